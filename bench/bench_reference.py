@@ -1,0 +1,58 @@
+"""Benchmark: one configuration-based reference update for the 7-wheel prototype.
+
+Target (issue 2): median under 20 microseconds on the project's 2-core machine. Prints figures;
+it asserts nothing, because these machines are shared and noisy.
+
+    make bench            # or: .venv/bin/python bench/bench_reference.py
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+from pathlib import Path
+
+import numpy as np
+
+from stepclimb_ros.core.kinematics import BodyTwist
+from stepclimb_ros.core.reference import Mode, ReferenceGenerator
+from stepclimb_ros.core.vehicle import load_vehicle
+
+PARAMS = Path(__file__).resolve().parents[1] / "config" / "stepclimb.yaml"
+BATCH = 200
+SAMPLES = 300
+
+
+def measure(call) -> list[float]:  # type: ignore[no-untyped-def]
+    for _ in range(2000):
+        call()
+    per_call = []
+    for _ in range(SAMPLES):
+        start = time.perf_counter_ns()
+        for _ in range(BATCH):
+            call()
+        per_call.append((time.perf_counter_ns() - start) / BATCH / 1000.0)
+    return per_call
+
+
+def main() -> None:
+    generator = ReferenceGenerator(load_vehicle(PARAMS))
+    rng = np.random.default_rng(0)
+    angles = rng.uniform(-0.3, 0.3, 4).tolist()
+    rates = rng.uniform(-1.0, 1.0, 4).tolist()
+    twist = BodyTwist(0.25, 0.05, 0.1)
+    cases = {
+        "configuration, list input": lambda: generator.compute(twist, angles, rates, Mode.CONFIGURATION),
+        "configuration, ndarray input": lambda: generator.compute(twist, np.array(angles), np.array(rates)),
+        "fixed": lambda: generator.compute(twist, angles, rates, Mode.FIXED),
+    }
+    print(f"reference update, 7 wheels, {SAMPLES} samples of {BATCH} calls (microseconds per call)")
+    for name, call in cases.items():
+        samples = sorted(measure(call))
+        p99 = samples[int(0.99 * (len(samples) - 1))]
+        print(f"  {name:<30} median {statistics.median(samples):6.2f}  p99 {p99:6.2f}  min {samples[0]:6.2f}")
+    print("target: configuration median < 20 us")
+
+
+if __name__ == "__main__":
+    main()

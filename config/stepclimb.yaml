@@ -1,0 +1,89 @@
+# stepclimb_ros parameters: one file for every node (ros2 run ... --ros-args --params-file).
+#
+# The vehicle description under `/**` is the paper's prototype (Chugo et al., Table 1 and
+# Eqs. 7-12). Frame {4}: origin at wheel 4's axle centre, x forward, y up, z to the right
+# (the paper's Fig. 4(b)); metres, radians, kilograms. Positions are at the rest configuration.
+# Where the paper does not give a value, the comment says ASSUMPTION and why this value.
+/**:
+  ros__parameters:
+    vehicle:
+      wheel_radius: 0.066            # Table 1: wheel diameter 132 mm
+      wheel_width: 0.040             # ASSUMPTION: not given; a narrow omni wheel with 12 rollers
+      wheel_mass: 0.50               # ASSUMPTION: rotating part of one wheel (included in the masses below)
+      reference_wheel: wheel_4       # Sec. 2.3: V0 is set on frame {4}
+      body_mass: 9.8                 # ASSUMPTION: Table 1 gives "Back 13.8 kg" for body + rear link; split 9.8 / 4.0
+      links: [front, rear]
+      wheels: [wheel_1, wheel_2, wheel_3, wheel_4, wheel_5, wheel_6, wheel_7]
+      joints: [front_pitch, front_roll, rear_pitch, rear_roll]
+      chassis:
+        length: 0.40                 # ASSUMPTION: body box 400 mm long (Table 1 "Back 400 mm" read as the rear link; see rear.length)
+        width: 0.30                  # ASSUMPTION
+        height: 0.10                 # ASSUMPTION
+        clearance: 0.114             # ASSUMPTION: underside 0.180 m above ground, the paper's mechanical step limit (Sec. 3.3)
+        front_offset: 0.10           # ASSUMPTION: chassis front face 0.10 m ahead of wheel 4, behind the front wheels
+      front:
+        pitch_joint: front_pitch     # theta1
+        roll_joint: front_roll       # gamma1
+        joint_position: [0.060, 0.0, 0.0]   # front row 0.255 m ahead of the middle row (Table 1) minus the 0.195 m link
+        roll_axis_height: 0.0        # ASSUMPTION: the paper's b is not given; 0 puts the roll axis through the joint point
+        mass: 7.8                    # Table 1: front 7.8 kg
+        length: 0.195                # Table 1: front linkage 195 mm
+      rear:
+        pitch_joint: rear_pitch      # theta2
+        roll_joint: rear_roll        # gamma2
+        joint_position: [0.185, 0.0, 0.0]   # ASSUMPTION: a trailing arm, rear row 0.215 m behind the middle row (Table 1) plus the 0.400 m link
+        roll_axis_height: 0.0        # ASSUMPTION: as front
+        mass: 4.0                    # ASSUMPTION: see body_mass
+        length: 0.400                # Table 1: back linkage 400 mm
+      front_pitch:
+        sensor: potentiometer        # Sec. 2.2: potentiometers on the passive joint
+        limits: [-1.0, 1.0]          # ASSUMPTION: a 0.152 m step needs asin(0.152/0.195) = 0.89 rad
+      front_roll:
+        sensor: potentiometer
+        limits: [-0.35, 0.35]        # ASSUMPTION
+      rear_pitch:
+        sensor: tilt                 # Sec. 2.2: tilt sensor on the back
+        limits: [-0.6, 0.6]          # ASSUMPTION: asin(0.180/0.400) = 0.47 rad for the mechanical limit
+      rear_roll:
+        sensor: tilt
+        limits: [-0.35, 0.35]        # ASSUMPTION
+      # Wheels in the paper's numbering (Fig. 1(a)). ASSUMPTION (the paper shows but does not
+      # dimension the omnidirectional arrangement): the link wheels 1, 3, 5, 7 and the reference
+      # wheel 4 drive forward; body wheels 2 and 6 drive sideways (their rollers let them roll
+      # forward freely), which makes the vehicle holonomic. Link wheels sit 0.15 m either side of
+      # the centre line (the paper's R2), body side wheels 0.17 m.
+      wheel_1:
+        link: rear
+        position: [-0.215, 0.0, -0.15]
+        drive_direction: [1.0, 0.0, 0.0]
+        group: rear
+      wheel_2:
+        link: body
+        position: [0.0, 0.0, -0.17]
+        drive_direction: [0.0, 0.0, -1.0]   # pushes left (REP-103 +y)
+        group: middle
+      wheel_3:
+        link: rear
+        position: [-0.215, 0.0, 0.15]
+        drive_direction: [1.0, 0.0, 0.0]
+        group: rear
+      wheel_4:
+        link: body
+        position: [0.0, 0.0, 0.0]
+        drive_direction: [1.0, 0.0, 0.0]
+        group: middle
+      wheel_5:
+        link: front
+        position: [0.255, 0.0, -0.15]
+        drive_direction: [1.0, 0.0, 0.0]
+        group: front
+      wheel_6:
+        link: body
+        position: [0.0, 0.0, 0.17]
+        drive_direction: [0.0, 0.0, -1.0]   # pushes left (REP-103 +y)
+        group: middle
+      wheel_7:
+        link: front
+        position: [0.255, 0.0, 0.15]
+        drive_direction: [1.0, 0.0, 0.0]
+        group: front

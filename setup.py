@@ -1,0 +1,32 @@
+"""ament_python build of stepclimb_ros: `colcon build` in a Jazzy workspace, or `pip install -e .` here."""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = "stepclimb_ros"
+
+# Every node and tool, as `ros2 run stepclimb_ros <name>` finds them under lib/stepclimb_ros.
+CONSOLE_SCRIPTS = [
+    "stepclimb-reference = stepclimb_ros.tools.reference_calculator:main",
+]
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(exclude=["test", "test.*", "bench"]),
+    package_data={PACKAGE: ["py.typed"]},
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/config", sorted(glob("config/*"))),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="stepclimb_ros maintainers",
+    maintainer_email="maintainers@stepclimb-ros.invalid",
+    description="Configuration-based wheel control for step-climbing vehicles with passive links.",
+    license="Apache-2.0",
+    tests_require=["pytest"],
+    entry_points={"console_scripts": CONSOLE_SCRIPTS},
+)

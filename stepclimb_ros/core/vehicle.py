@@ -1,0 +1,405 @@
+"""The vehicle description: one validated, frozen object for the core, the simulator and the URDF.
+
+Frame {4} (the paper's, Fig. 4(b)): origin at the axle centre of the reference wheel (wheel 4),
+``x`` forward (the reference wheel's drive direction), ``y`` up (perpendicular to the ground),
+``z = x × y`` to the vehicle's right. Every position and direction in the description is in this
+frame, in metres, at the rest configuration (all passive joints at zero, all wheels on flat ground).
+
+Passive links hang from the body on 2-DOF joints: pitch ``theta`` about the body's lateral axis
+``z`` through the joint point (at axle height, as the paper's free joint point 1), then roll
+``gamma`` about the link's own longitudinal axis, which passes ``roll_axis_height`` (the paper's
+``b``) above the joint point. Positive pitch lifts whatever lies ahead of the joint.
+
+The description is read from the ROS 2 params file (flat keys under ``vehicle.``, because ROS 2
+parameters hold only scalars and arrays of scalars) and validated here, once; the rest of the
+core trusts it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import yaml
+
+from stepclimb_ros.core.errors import ParamsFileError, VehicleConfigError
+
+if TYPE_CHECKING:
+    from collections.abc import Iterable, Mapping
+
+    from numpy.typing import NDArray
+
+BODY = "body"
+"""Name a wheel gives as its ``link`` when it is mounted on the body itself."""
+
+SENSOR_KINDS = ("potentiometer", "tilt")
+WHEEL_GROUPS = ("front", "middle", "rear")
+_UNIT_TOLERANCE = 1e-6
+
+
+@dataclass(frozen=True)
+class Joint:
+    """A passive joint angle and the sensor that measures it."""
+
+    name: str
+    sensor: str
+    lower: float
+    """Lowest angle the joint can reach (rad); a reading below it is a sensor fault."""
+    upper: float
+
+
+@dataclass(frozen=True)
+class PassiveLink:
+    """A passive link on a 2-DOF joint (pitch, then roll) attached to the body."""
+
+    name: str
+    pitch_joint: str
+    roll_joint: str
+    joint_position: tuple[float, float, float]
+    """Pitch joint point in frame {4} (m); at axle height, so its y is 0."""
+    roll_axis_height: float
+    """The paper's ``b``: height of the roll axis above the pitch joint point (m)."""
+    mass: float
+    length: float
+    """Longitudinal distance from the joint point to the link's wheel axles (m), Table 1."""
+
+
+@dataclass(frozen=True)
+class Wheel:
+    """A driven wheel: where it is at rest, what carries it, which way it pushes."""
+
+    name: str
+    link: str
+    """Name of the passive link carrying the wheel, or ``"body"``."""
+    position: tuple[float, float, float]
+    """Axle centre in frame {4} at the rest configuration (m)."""
+    drive_direction: tuple[float, float, float]
+    """Unit vector, horizontal at rest, along which a positive omega pushes the vehicle."""
+    group: str
+    """Longitudinal row (front, middle or rear) for the paper's per-group metrics (Table 2)."""
+
+
+@dataclass(frozen=True)
+class Chassis:
+    """Box that bounds the body, for collisions with a step edge (simulator, URDF)."""
+
+    length: float
+    width: float
+    height: float
+    clearance: float
+    """Height of the chassis underside above the wheel axles (m)."""
+    front_offset: float
+    """x of the chassis front face in frame {4} (m)."""
+
+
+@dataclass(frozen=True)
+class Vehicle:
+    """A validated vehicle description. Build it with :meth:`from_parameters` or :func:`load_vehicle`."""
+
+    wheel_radius: float
+    wheel_width: float
+    wheel_mass: float
+    reference_wheel: str
+    body_mass: float
+    chassis: Chassis
+    links: tuple[PassiveLink, ...]
+    wheels: tuple[Wheel, ...]
+    joints: tuple[Joint, ...]
+
+    @property
+    def wheel_names(self) -> tuple[str, ...]:
+        return tuple(wheel.name for wheel in self.wheels)
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        return tuple(joint.name for joint in self.joints)
+
+    def joint(self, name: str) -> Joint:
+        for joint in self.joints:
+            if joint.name == name:
+                return joint
+        raise VehicleConfigError(f"unknown joint {name!r}; the vehicle has {list(self.joint_names)}")
+
+    def link(self, name: str) -> PassiveLink:
+        for link in self.links:
+            if link.name == name:
+                return link
+        raise VehicleConfigError(f"unknown link {name!r}; the vehicle has {[k.name for k in self.links]}")
+
+    def wheel(self, name: str) -> Wheel:
+        for wheel in self.wheels:
+            if wheel.name == name:
+                return wheel
+        raise VehicleConfigError(f"unknown wheel {name!r}; the vehicle has {list(self.wheel_names)}")
+
+    def rest_positions(self) -> NDArray[np.float64]:
+        """Axle centres at rest, shape (wheels, 3), frame {4} (m)."""
+        return np.array([wheel.position for wheel in self.wheels], dtype=float)
+
+    def drive_directions(self) -> NDArray[np.float64]:
+        """Drive directions, shape (wheels, 3), frame {4}."""
+        return np.array([wheel.drive_direction for wheel in self.wheels], dtype=float)
+
+    @classmethod
+    def from_parameters(cls, parameters: Mapping[str, Any], prefix: str = "vehicle") -> Vehicle:
+        """Build and validate a vehicle from flat ROS 2 parameter names (``vehicle.wheel_radius``, ...).
+
+        Raises :class:`VehicleConfigError` naming the key and value of the first problem found.
+        """
+        reader = _Reader(parameters, prefix)
+        radius = reader.positive("wheel_radius")
+        link_names = reader.names("links")
+        wheel_names = reader.names("wheels")
+        joint_names = reader.names("joints")
+
+        joints = tuple(_read_joint(reader, name) for name in joint_names)
+        links = tuple(_read_link(reader, name, set(joint_names)) for name in link_names)
+        _check_joints_used_once(links, joint_names)
+        wheels = tuple(_read_wheel(reader, name, set(link_names)) for name in wheel_names)
+
+        reference = reader.string("reference_wheel")
+        if reference not in wheel_names:
+            raise VehicleConfigError(f"{prefix}.reference_wheel = {reference!r} is not in {prefix}.wheels {wheel_names}")
+        reference_wheel = next(w for w in wheels if w.name == reference)
+        if reference_wheel.link != BODY:
+            raise VehicleConfigError(
+                f"{prefix}.{reference}.link = {reference_wheel.link!r}: the reference wheel must be on the body"
+            )
+        if any(abs(c) > 1e-9 for c in reference_wheel.position):
+            raise VehicleConfigError(
+                f"{prefix}.{reference}.position = {list(reference_wheel.position)}: frame {{4}} has its origin "
+                "at the reference wheel, so its position must be [0, 0, 0]"
+            )
+        for link in links:
+            if not any(w.link == link.name for w in wheels):
+                raise VehicleConfigError(f"{prefix}.links: link {link.name!r} carries no wheel")
+
+        chassis = Chassis(
+            length=reader.positive("chassis.length"),
+            width=reader.positive("chassis.width"),
+            height=reader.positive("chassis.height"),
+            clearance=reader.non_negative("chassis.clearance"),
+            front_offset=reader.number("chassis.front_offset"),
+        )
+        return cls(
+            wheel_radius=radius,
+            wheel_width=reader.positive("wheel_width"),
+            wheel_mass=reader.positive("wheel_mass"),
+            reference_wheel=reference,
+            body_mass=reader.positive("body_mass"),
+            chassis=chassis,
+            links=links,
+            wheels=wheels,
+            joints=joints,
+        )
+
+
+def _read_joint(reader: _Reader, name: str) -> Joint:
+    sensor = reader.string(f"{name}.sensor")
+    if sensor not in SENSOR_KINDS:
+        raise VehicleConfigError(f"{reader.key(name + '.sensor')} = {sensor!r}: expected one of {list(SENSOR_KINDS)}")
+    lower, upper = reader.vector(f"{name}.limits", 2)
+    if not lower < upper:
+        raise VehicleConfigError(f"{reader.key(name + '.limits')} = {[lower, upper]}: lower limit must be below upper")
+    if lower < -math.pi / 2 or upper > math.pi / 2:
+        raise VehicleConfigError(
+            f"{reader.key(name + '.limits')} = {[lower, upper]}: a passive joint beyond ±pi/2 rad is not a vehicle"
+        )
+    return Joint(name=name, sensor=sensor, lower=lower, upper=upper)
+
+
+def _read_link(reader: _Reader, name: str, joint_names: set[str]) -> PassiveLink:
+    pitch = reader.string(f"{name}.pitch_joint")
+    roll = reader.string(f"{name}.roll_joint")
+    for key, joint in ((f"{name}.pitch_joint", pitch), (f"{name}.roll_joint", roll)):
+        if joint not in joint_names:
+            raise VehicleConfigError(f"{reader.key(key)} = {joint!r} is not in {reader.key('joints')} {sorted(joint_names)}")
+    position = reader.vector(f"{name}.joint_position", 3)
+    if abs(position[1]) > 1e-9:
+        raise VehicleConfigError(
+            f"{reader.key(name + '.joint_position')} = {list(position)}: the joint point is at axle height, so y must be 0"
+        )
+    return PassiveLink(
+        name=name,
+        pitch_joint=pitch,
+        roll_joint=roll,
+        joint_position=(position[0], position[1], position[2]),
+        roll_axis_height=reader.number(f"{name}.roll_axis_height"),
+        mass=reader.positive(f"{name}.mass"),
+        length=reader.positive(f"{name}.length"),
+    )
+
+
+def _check_joints_used_once(links: Iterable[PassiveLink], joint_names: list[str]) -> None:
+    used: dict[str, str] = {}
+    for link in links:
+        for joint in (link.pitch_joint, link.roll_joint):
+            if joint in used:
+                raise VehicleConfigError(f"joint {joint!r} is used by both link {used[joint]!r} and link {link.name!r}")
+            used[joint] = link.name
+    unused = [name for name in joint_names if name not in used]
+    if unused:
+        raise VehicleConfigError(f"joints {unused} are listed in vehicle.joints but no link uses them")
+
+
+def _read_wheel(reader: _Reader, name: str, link_names: set[str]) -> Wheel:
+    link = reader.string(f"{name}.link")
+    if link != BODY and link not in link_names:
+        raise VehicleConfigError(
+            f"{reader.key(name + '.link')} = {link!r}: expected {BODY!r} or one of {reader.key('links')} {sorted(link_names)}"
+        )
+    position = reader.vector(f"{name}.position", 3)
+    if abs(position[1]) > 1e-9:
+        raise VehicleConfigError(
+            f"{reader.key(name + '.position')} = {list(position)}: at rest every axle is at the reference wheel's "
+            "height, so y must be 0"
+        )
+    direction = reader.vector(f"{name}.drive_direction", 3)
+    norm = math.sqrt(sum(c * c for c in direction))
+    if abs(norm - 1.0) > _UNIT_TOLERANCE:
+        raise VehicleConfigError(
+            f"{reader.key(name + '.drive_direction')} = {list(direction)}: must be a unit vector (norm is {norm:.6g})"
+        )
+    if abs(direction[1]) > _UNIT_TOLERANCE:
+        raise VehicleConfigError(
+            f"{reader.key(name + '.drive_direction')} = {list(direction)}: must be horizontal at rest (y = 0)"
+        )
+    group = reader.string(f"{name}.group")
+    if group not in WHEEL_GROUPS:
+        raise VehicleConfigError(f"{reader.key(name + '.group')} = {group!r}: expected one of {list(WHEEL_GROUPS)}")
+    return Wheel(
+        name=name,
+        link=link,
+        position=(position[0], position[1], position[2]),
+        drive_direction=(direction[0], direction[1], direction[2]),
+        group=group,
+    )
+
+
+class _Reader:
+    """Typed access to flat parameters, with errors that name the full key and the bad value."""
+
+    def __init__(self, parameters: Mapping[str, Any], prefix: str) -> None:
+        self._parameters = parameters
+        self._prefix = prefix
+
+    def key(self, name: str) -> str:
+        return f"{self._prefix}.{name}" if self._prefix else name
+
+    def raw(self, name: str) -> Any:
+        key = self.key(name)
+        if key not in self._parameters:
+            raise VehicleConfigError(f"missing parameter {key!r}")
+        return self._parameters[key]
+
+    def string(self, name: str) -> str:
+        value = self.raw(name)
+        if not isinstance(value, str) or not value:
+            raise VehicleConfigError(f"{self.key(name)} = {value!r}: expected a non-empty string")
+        return value
+
+    def names(self, name: str) -> list[str]:
+        value = self.raw(name)
+        if not isinstance(value, (list, tuple)) or not all(isinstance(v, str) and v for v in value):
+            raise VehicleConfigError(f"{self.key(name)} = {value!r}: expected a list of names")
+        seen: set[str] = set()
+        for item in value:
+            if item in seen:
+                raise VehicleConfigError(f"{self.key(name)} = {list(value)}: duplicate name {item!r}")
+            seen.add(item)
+        return list(value)
+
+    def number(self, name: str) -> float:
+        value = self.raw(name)
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise VehicleConfigError(f"{self.key(name)} = {value!r}: expected a finite number")
+        return float(value)
+
+    def positive(self, name: str) -> float:
+        value = self.number(name)
+        if value <= 0.0:
+            raise VehicleConfigError(f"{self.key(name)} = {value!r}: must be > 0")
+        return value
+
+    def non_negative(self, name: str) -> float:
+        value = self.number(name)
+        if value < 0.0:
+            raise VehicleConfigError(f"{self.key(name)} = {value!r}: must be >= 0")
+        return value
+
+    def vector(self, name: str, length: int) -> tuple[float, ...]:
+        value = self.raw(name)
+        if (
+            not isinstance(value, (list, tuple))
+            or len(value) != length
+            or not all(not isinstance(v, bool) and isinstance(v, (int, float)) and math.isfinite(v) for v in value)
+        ):
+            raise VehicleConfigError(f"{self.key(name)} = {value!r}: expected {length} finite numbers")
+        return tuple(float(v) for v in value)
+
+
+def flatten(tree: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    """Nested YAML mapping -> flat ROS 2 parameter names joined with dots."""
+    flat: dict[str, Any] = {}
+    for key, value in tree.items():
+        name = f"{prefix}.{key}" if prefix else str(key)
+        if isinstance(value, dict):
+            flat.update(flatten(value, name))
+        else:
+            flat[name] = value
+    return flat
+
+
+def load_params_file(path: str | Path, node_name: str | None = None) -> dict[str, Any]:
+    """Read a ROS 2 params file into flat parameter names.
+
+    The ``/**`` section applies to every node; a section named after ``node_name`` (with or without
+    a leading slash) overrides it, as ``--ros-args --params-file`` does.
+    """
+    path = Path(path)
+    try:
+        document = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise ParamsFileError(f"cannot read params file {str(path)!r}: {exc.strerror}") from exc
+    except yaml.YAMLError as exc:
+        raise ParamsFileError(f"params file {str(path)!r} is not valid YAML: {exc}") from exc
+    if not isinstance(document, dict):
+        raise ParamsFileError(f"params file {str(path)!r}: expected a mapping of node names, got {type(document).__name__}")
+    sections = ["/**", "**"]
+    if node_name:
+        sections += [node_name, "/" + node_name.lstrip("/")]
+    merged: dict[str, Any] = {}
+    for section in sections:
+        body = document.get(section)
+        if body is None:
+            continue
+        if not isinstance(body, dict) or not isinstance(body.get("ros__parameters"), dict):
+            raise ParamsFileError(f"params file {str(path)!r}: section {section!r} has no 'ros__parameters' mapping")
+        merged.update(flatten(body["ros__parameters"]))
+    if not merged:
+        raise ParamsFileError(f"params file {str(path)!r} has no '/**' section with ros__parameters")
+    return merged
+
+
+def load_vehicle(path: str | Path) -> Vehicle:
+    """Read and validate the vehicle description from a ROS 2 params file."""
+    return Vehicle.from_parameters(load_params_file(path))
+
+
+def default_params_path() -> Path:
+    """The prototype's params file: the installed share directory, else the source tree's config/."""
+    here = Path(__file__).resolve()
+    candidates = [here.parents[2] / "config" / "stepclimb.yaml"]
+    try:
+        from ament_index_python.packages import get_package_share_directory
+
+        candidates.insert(0, Path(get_package_share_directory("stepclimb_ros")) / "config" / "stepclimb.yaml")
+    except Exception:  # noqa: BLE001 - not installed through colcon, or no ament index: use the source tree
+        pass
+    for candidate in candidates:
+        if candidate.is_file():
+            return candidate
+    raise ParamsFileError(f"no stepclimb.yaml found; looked in {[str(c) for c in candidates]}")

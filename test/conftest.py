@@ -1,0 +1,40 @@
+"""Suite-wide set-up: DDS stays on this host, in a domain of this run's own.
+
+Set before anything imports rclpy, so every node in this process and every subprocess a test
+starts inherits it: localhost-only discovery, shared-memory transport (no multicast, no traffic to
+any non-loopback address).
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+
+import pytest
+
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+os.environ["FASTDDS_BUILTIN_TRANSPORTS"] = "SHM"
+os.environ.pop("ROS_STATIC_PEERS", None)
+# One domain per test run: pid-derived, in the range Fast DDS maps to free ports (0-232).
+os.environ["ROS_DOMAIN_ID"] = str(100 + os.getpid() % 100)
+
+REPO = Path(__file__).resolve().parents[1]
+PARAMS = REPO / "config" / "stepclimb.yaml"
+
+
+@pytest.fixture(scope="session")
+def params_path() -> Path:
+    return PARAMS
+
+
+@pytest.fixture(scope="session")
+def vehicle():  # type: ignore[no-untyped-def]
+    from stepclimb_ros.core.vehicle import load_vehicle
+
+    return load_vehicle(PARAMS)
+
+
+@pytest.fixture(scope="session")
+def python_bin() -> str:
+    return sys.executable

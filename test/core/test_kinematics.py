@@ -1,0 +1,111 @@
+"""Eqs. (1)-(12) as rigid-body motion: checked against numerical differentiation of the wheel positions."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from stepclimb_ros.core.errors import CommandError, JointInputError
+from stepclimb_ros.core.kinematics import BodyTwist, JointVector, KinematicModel
+from stepclimb_ros.core.vehicle import Vehicle, load_params_file
+
+angles_st = st.lists(st.floats(-0.8, 0.8), min_size=4, max_size=4)
+rates_st = st.lists(st.floats(-3.0, 3.0), min_size=4, max_size=4)
+
+
+def _vehicle_with_roll_offset(params_path, b: float) -> Vehicle:  # type: ignore[no-untyped-def]
+    parameters = load_params_file(params_path)
+    parameters["vehicle.front.roll_axis_height"] = b
+    parameters["vehicle.rear.roll_axis_height"] = b
+    return Vehicle.from_parameters(parameters)
+
+
+@settings(max_examples=200, deadline=None)
+@given(angles=angles_st, rates=rates_st, vx=st.floats(-1, 1), vy=st.floats(-1, 1), wz=st.floats(-2, 2))
+def test_velocity_is_the_time_derivative_of_position(params_path, angles, rates, vx, vy, wz) -> None:  # type: ignore[no-untyped-def]
+    """v_i = V + Omega × p_i + d p_i / dt: the truth that Eq. (1) states, for every wheel."""
+    model = KinematicModel(_vehicle_with_roll_offset(params_path, 0.03))
+    twist = BodyTwist(vx, vy, wz)
+    angles_a, rates_a = np.array(angles), np.array(rates)
+    step = 1e-6
+    derivative = (model.wheel_positions(angles_a + step * rates_a) - model.wheel_positions(angles_a - step * rates_a)) / (
+        2 * step
+    )
+    positions = model.wheel_positions(angles_a)
+    expected = twist.linear + np.cross(twist.angular, positions) + derivative
+    motion = model.wheel_motion(twist.linear, twist.angular, angles_a, rates_a)
+    np.testing.assert_allclose(motion.velocity, expected, atol=1e-7)
+
+
+@settings(max_examples=100, deadline=None)
+@given(angles=angles_st, rates=rates_st)
+def test_rotation_vector_is_the_link_angular_velocity(vehicle, angles, rates) -> None:  # type: ignore[no-untyped-def]
+    """sigma from the rotation matrix: [sigma]x = dR/dt R^T, with R = Rz(theta) Rx(gamma)."""
+    model = KinematicModel(vehicle)
+    motion = model.wheel_motion(np.zeros(3), np.zeros(3), np.array(angles), np.array(rates))
+
+    def rotation(theta: float, gamma: float) -> np.ndarray:
+        ct, st_, cg, sg = math.cos(theta), math.sin(theta), math.cos(gamma), math.sin(gamma)
+        return np.array([[ct, -st_, 0], [st_, ct, 0], [0, 0, 1]]) @ np.array([[1, 0, 0], [0, cg, -sg], [0, sg, cg]])
+
+    index = {name: i for i, name in enumerate(vehicle.wheel_names)}
+    for link, wheel in (("front", "wheel_7"), ("rear", "wheel_1")):
+        pitch = vehicle.joint_names.index(vehicle.link(link).pitch_joint)
+        roll = vehicle.joint_names.index(vehicle.link(link).roll_joint)
+        step = 1e-6
+        r_plus = rotation(angles[pitch] + step * rates[pitch], angles[roll] + step * rates[roll])
+        r_minus = rotation(angles[pitch] - step * rates[pitch], angles[roll] - step * rates[roll])
+        skew = (r_plus - r_minus) / (2 * step) @ rotation(angles[pitch], angles[roll]).T
+        expected = np.array([skew[2, 1], skew[0, 2], skew[1, 0]])
+        np.testing.assert_allclose(motion.rotation[index[wheel]], expected, atol=1e-7)
+
+
+def test_eq1_chain_body_wheels_move_with_the_body(vehicle) -> None:  # type: ignore[no-untyped-def]
+    """Eq. (1) on the body: v_6 = v_4 + sigma_4 × P_6^4, sigma_4 = Omega (a turning body)."""
+    model = KinematicModel(vehicle)
+    twist = BodyTwist(0.2, 0.1, 0.5)
+    motion = model.wheel_motion(twist.linear, twist.angular, np.zeros(4), np.array([0.4, -0.2, 0.1, 0.3]))
+    index = vehicle.wheel_names.index
+    for name in ("wheel_2", "wheel_6"):
+        p = np.array(vehicle.wheel(name).position)
+        np.testing.assert_allclose(motion.velocity[index(name)], motion.velocity[index("wheel_4")] + np.cross(twist.angular, p))
+        np.testing.assert_allclose(motion.rotation[index(name)], twist.angular)
+
+
+def test_rest_configuration_positions_are_the_description(vehicle) -> None:  # type: ignore[no-untyped-def]
+    model = KinematicModel(vehicle)
+    np.testing.assert_allclose(model.wheel_positions(np.zeros(4)), vehicle.rest_positions(), atol=1e-15)
+
+
+def test_pitching_the_front_link_lifts_the_front_wheels(vehicle) -> None:  # type: ignore[no-untyped-def]
+    model = KinematicModel(vehicle)
+    theta = math.asin(0.065 / 0.195)  # the front row on top of the paper's 0.065 m step
+    positions = model.wheel_positions(np.array([theta, 0.0, 0.0, 0.0]))
+    for name in ("wheel_5", "wheel_7"):
+        assert positions[vehicle.wheel_names.index(name)][1] == pytest.approx(0.065)
+
+
+def test_body_twist_maps_rep103_into_frame_4() -> None:
+    twist = BodyTwist(0.3, 0.2, 0.5)
+    np.testing.assert_allclose(twist.linear, [0.3, 0.0, -0.2])  # left (REP-103 +y) is -z in {4}
+    np.testing.assert_allclose(twist.angular, [0.0, 0.5, 0.0])  # yaw about up, y in {4}
+
+
+@pytest.mark.parametrize("bad", [float("nan"), float("inf"), "fast"])
+def test_non_finite_twist_is_refused(bad) -> None:  # type: ignore[no-untyped-def]
+    with pytest.raises(CommandError, match="body twist vx"):
+        BodyTwist(bad)  # type: ignore[arg-type]
+
+
+def test_joint_vector_names_the_bad_joint(vehicle) -> None:  # type: ignore[no-untyped-def]
+    joints = JointVector(vehicle)
+    angles, rates = joints.from_mapping({"front_pitch": 0.2}, {"rear_roll": -0.1})
+    assert angles.tolist() == [0.2, 0.0, 0.0, 0.0] and rates.tolist() == [0.0, 0.0, 0.0, -0.1]
+    with pytest.raises(JointInputError, match="unknown joint 'front_yaw'"):
+        joints.from_mapping({"front_yaw": 0.1}, {})
+    with pytest.raises(JointInputError, match="joint 'front_pitch' rate = nan"):
+        joints.from_mapping({}, {"front_pitch": float("nan")})

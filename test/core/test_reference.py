@@ -1,0 +1,178 @@
+"""Eqs. (13)-(18), the fixed baseline and the holonomic generalisation."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
+
+from stepclimb_ros.core.errors import JointInputError
+from stepclimb_ros.core.kinematics import BodyTwist
+from stepclimb_ros.core.reference import Mode, ReferenceGenerator
+
+V0 = 0.25
+R = 0.066
+FORWARD = ["wheel_1", "wheel_3", "wheel_4", "wheel_5", "wheel_7"]
+SIDEWAYS = ["wheel_2", "wheel_6"]
+
+
+@pytest.fixture(scope="module")
+def generator(vehicle):  # type: ignore[no-untyped-def]
+    return ReferenceGenerator(vehicle)
+
+
+def index(generator, names):  # type: ignore[no-untyped-def]
+    return [generator.vehicle.wheel_names.index(n) for n in names]
+
+
+def limits_strategy(vehicle):  # type: ignore[no-untyped-def]
+    return st.tuples(*[st.floats(j.lower, j.upper) for j in vehicle.joints])
+
+
+def test_flat_ground_rest_links_is_the_plain_kinematic_reference(generator) -> None:  # type: ignore[no-untyped-def]
+    result = generator.compute(BodyTwist(V0), np.zeros(4), np.zeros(4))
+    assert result.c == 1.0
+    np.testing.assert_allclose(result.omega[index(generator, FORWARD)], V0 / R)
+    np.testing.assert_allclose(result.omega[index(generator, SIDEWAYS)], 0.0, atol=1e-15)
+    np.testing.assert_allclose(result.alpha, 0.0, atol=1e-15)
+    fixed = generator.compute(BodyTwist(V0), np.zeros(4), np.zeros(4), Mode.FIXED)
+    np.testing.assert_allclose(result.omega, fixed.omega, atol=1e-15)
+
+
+def test_eq14_eq15_the_fastest_wheel_sets_c(generator) -> None:  # type: ignore[no-untyped-def]
+    """A rising front link makes wheels 5 and 7 faster than V0: c = |V0| / |v_7| and no scaled
+    wheel is faster than |V0|."""
+    angles, rates = np.array([0.2, 0.0, 0.0, 0.0]), np.array([2.0, 0.0, 0.0, 0.0])
+    result = generator.compute(BodyTwist(V0), angles, rates)
+    speeds = np.linalg.norm(result.velocity, axis=1)
+    c_i = np.where(speeds > V0, V0 / speeds, 1.0)  # Eq. (14)
+    assert result.c == pytest.approx(c_i.min()) and result.c < 1.0
+    np.testing.assert_allclose(result.scaled_velocity, result.c * result.velocity)  # Eq. (15)
+    assert np.linalg.norm(result.scaled_velocity, axis=1).max() == pytest.approx(V0)
+
+
+@settings(max_examples=200, deadline=None)
+@given(data=st.data(), v0=st.floats(-1.0, 1.0).filter(lambda v: abs(v) > 1e-3))
+def test_eq16_to_eq18_forward_command(generator, data, v0) -> None:  # type: ignore[no-untyped-def]
+    """For the forward wheels: Eq. (18) zeroes the rotated y component and Eq. (17) is the x one
+    plus sigma_z, recomputed here literally from the published form."""
+    angles = np.array(data.draw(limits_strategy(generator.vehicle)))
+    rates = np.array(data.draw(st.tuples(*[st.floats(-2, 2)] * 4)))
+    result = generator.compute(BodyTwist(v0), angles, rates)
+    motion = generator.model.wheel_motion(np.array([v0, 0, 0]), np.zeros(3), angles, rates)
+    for i in index(generator, FORWARD):
+        vx, vy, _ = result.scaled_velocity[i]
+        a = result.alpha[i]
+        assert math.sin(a) * vx + math.cos(a) * vy == pytest.approx(0.0, abs=1e-12)  # Eq. (18)
+        rotated = np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]]) @ [vx, vy]  # Eq. (16)
+        assert rotated[1] == pytest.approx(0.0, abs=1e-12)
+        expected = (math.cos(a) * vx - math.sin(a) * vy) / R + motion.rotation[i][2]  # Eq. (17)
+        assert result.omega[i] == pytest.approx(expected, abs=1e-12)
+        assert abs(a) <= math.pi / 2 + 1e-12
+        # The wheel turns the way it travels.
+        assert math.copysign(1.0, result.omega[i] - motion.rotation[i][2]) == math.copysign(1.0, vx) or abs(vx) < 1e-12
+
+
+def test_fixed_mode_ignores_the_configuration(generator) -> None:  # type: ignore[no-untyped-def]
+    angles, rates = np.array([0.4, 0.1, -0.2, 0.05]), np.array([1.0, 0.3, -0.5, 0.1])
+    result = generator.compute(BodyTwist(V0), angles, rates, Mode.FIXED)
+    np.testing.assert_allclose(result.omega[index(generator, FORWARD)], V0 / R)
+    assert result.c == 1.0 and result.mode is Mode.FIXED
+    configured = generator.compute(BodyTwist(V0), angles, rates, Mode.CONFIGURATION)
+    assert not np.allclose(configured.omega, result.omega)
+
+
+def test_sideways_command_drives_the_side_wheels(generator) -> None:  # type: ignore[no-untyped-def]
+    result = generator.compute(BodyTwist(0.0, 0.2), np.zeros(4), np.zeros(4))
+    np.testing.assert_allclose(result.omega[index(generator, SIDEWAYS)], 0.2 / R)
+    np.testing.assert_allclose(result.omega[index(generator, FORWARD)], 0.0, atol=1e-15)
+
+
+def test_yaw_command_turns_right_wheels_forward(generator) -> None:  # type: ignore[no-untyped-def]
+    wz = 0.5
+    result = generator.compute(BodyTwist(0.0, 0.0, wz), np.zeros(4), np.zeros(4))
+    for name in ("wheel_3", "wheel_7"):  # right side, z = +0.15
+        assert result.omega[generator.vehicle.wheel_names.index(name)] == pytest.approx(wz * 0.15 / R)
+    for name in ("wheel_1", "wheel_5"):
+        assert result.omega[generator.vehicle.wheel_names.index(name)] == pytest.approx(-wz * 0.15 / R)
+    assert result.omega[generator.vehicle.wheel_names.index("wheel_4")] == pytest.approx(0.0, abs=1e-15)
+
+
+def test_zero_command_gives_zero_references_even_with_joint_rates(generator) -> None:  # type: ignore[no-untyped-def]
+    result = generator.compute(BodyTwist(0.0), np.array([0.3, 0, 0, 0]), np.array([0.5, 0.2, 0.1, 0.0]))
+    assert result.c == 1.0
+    np.testing.assert_array_equal(result.omega, 0.0)
+
+
+@settings(max_examples=200, deadline=None)
+@given(data=st.data(), v0=st.floats(0.01, 1.0))
+def test_twist_generalisation_reduces_to_eqs_13_18_for_a_forward_command(generator, data, v0) -> None:  # type: ignore[no-untyped-def]
+    """The published derivation, written out literally with V0: identical to the generalised code."""
+    angles = np.array(data.draw(limits_strategy(generator.vehicle)))
+    rates = np.array(data.draw(st.tuples(*[st.floats(-2, 2)] * 4)))
+    result = generator.compute(BodyTwist(v0, 0.0, 0.0), angles, rates)
+    motion = generator.model.wheel_motion(np.array([v0, 0.0, 0.0]), np.zeros(3), angles, rates)  # Eq. (13)
+    speeds = np.linalg.norm(motion.velocity, axis=1)
+    c = min(1.0 if s <= v0 else v0 / s for s in speeds)  # Eq. (14), c = min c_i
+    out = c * motion.velocity  # Eq. (15)
+    for i in index(generator, FORWARD):
+        alpha = math.atan2(-out[i][1], out[i][0])  # Eq. (18), forward travel
+        omega = (math.cos(alpha) * out[i][0] - math.sin(alpha) * out[i][1]) / R + motion.rotation[i][2]  # Eq. (17)
+        if out[i][0] > 0:
+            assert result.alpha[i] == pytest.approx(alpha, abs=1e-12)
+            assert result.omega[i] == pytest.approx(omega, abs=1e-12)
+    assert result.c == pytest.approx(c, abs=1e-15)
+
+
+twist_st = st.tuples(st.floats(-1, 1), st.floats(-1, 1), st.floats(-2, 2)).filter(lambda t: max(map(abs, t)) > 1e-3)
+
+
+@settings(max_examples=300, deadline=None)
+@given(data=st.data(), twist=twist_st)
+def test_properties_over_configurations_and_commands(generator, data, twist) -> None:  # type: ignore[no-untyped-def]
+    angles = np.array(data.draw(limits_strategy(generator.vehicle)))
+    rates = np.array(data.draw(st.tuples(*[st.floats(-3, 3)] * 4)))
+    command = BodyTwist(*twist)
+    result = generator.compute(command, angles, rates)
+    assert np.isfinite(result.omega).all() and np.isfinite(result.alpha).all()
+    assert 0.0 < result.c <= 1.0
+    bound = np.linalg.norm(generator.nominal_velocity(command), axis=1).max()
+    assert np.linalg.norm(result.scaled_velocity, axis=1).max() <= bound * (1 + 1e-12)
+
+
+@settings(max_examples=200, deadline=None)
+@given(data=st.data(), v0=st.floats(0.05, 1.0))
+def test_forward_command_no_wheel_faster_than_v0_and_continuous_in_rates(generator, data, v0) -> None:  # type: ignore[no-untyped-def]
+    angles = np.array(data.draw(limits_strategy(generator.vehicle)))
+    rates = np.array(data.draw(st.tuples(*[st.floats(-3, 3)] * 4)))
+    result = generator.compute(BodyTwist(v0), angles, rates)
+    assert np.linalg.norm(result.scaled_velocity, axis=1).max() <= v0 * (1 + 1e-12)
+    # Continuity: a small change of the rates moves omega by a proportionally small amount, except
+    # where a wheel's drive speed crosses zero (there the wheel reverses, by construction).
+    drive = result.scaled_velocity[:, 0]
+    assume(np.abs(drive[index(generator, FORWARD)]).min() > 1e-3)
+    delta = np.array(data.draw(st.tuples(*[st.floats(-1e-6, 1e-6)] * 4)))
+    nudged = generator.compute(BodyTwist(v0), angles, rates + delta)
+    assert np.abs(nudged.omega - result.omega).max() <= 1e3 * max(np.abs(delta).max(), 1e-12)
+
+
+@pytest.mark.parametrize(
+    ("angles", "rates", "message"),
+    [
+        ([0.1, float("nan"), 0, 0], [0, 0, 0, 0], "front_roll': nan"),
+        ([0, 0, 0, 0], [0, 0, float("inf"), 0], "rear_pitch': inf"),
+        ([0, 0, 0], [0, 0, 0, 0], "expected 4 joint angles"),
+    ],
+)
+def test_bad_joint_input_never_becomes_a_reference(generator, angles, rates, message) -> None:  # type: ignore[no-untyped-def]
+    with pytest.raises(JointInputError, match=message):
+        generator.compute(BodyTwist(V0), angles, rates)
+
+
+def test_mode_parse_names_the_value() -> None:
+    assert Mode.parse("fixed") is Mode.FIXED
+    with pytest.raises(ValueError, match="mode = 'fast'"):
+        Mode.parse("fast")

@@ -1,0 +1,25 @@
+"""The core never imports rclpy: import every core module with rclpy made unimportable."""
+
+from __future__ import annotations
+
+import pkgutil
+import subprocess
+import sys
+
+import stepclimb_ros.core
+
+
+def test_core_imports_without_rclpy() -> None:
+    modules = [f"stepclimb_ros.core.{m.name}" for m in pkgutil.iter_modules(stepclimb_ros.core.__path__)]
+    assert "stepclimb_ros.core.reference" in modules
+    script = (
+        "import sys\n"
+        "sys.modules['rclpy'] = None\n"  # any `import rclpy` now raises ImportError
+        "import importlib\n"
+        f"for name in {modules!r}:\n"
+        "    importlib.import_module(name)\n"
+        "assert not any(m == 'rclpy' or m.startswith('rclpy.') for m in sys.modules if sys.modules[m] is not None)\n"
+        "print('ok', len(sys.argv))\n"
+    )
+    completed = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
+    assert completed.returncode == 0, completed.stderr

@@ -1,0 +1,62 @@
+"""stepclimb-reference through the console script a user runs."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+V0 = 0.25
+
+
+def run(*args: str) -> subprocess.CompletedProcess[str]:
+    script = shutil.which("stepclimb-reference", path=str(Path(sys.executable).parent))
+    assert script, "the console script is installed next to the interpreter (make installs the package)"
+    return subprocess.run([script, *args], capture_output=True, text=True, timeout=60)
+
+
+def test_json_output_has_the_documented_shape(params_path) -> None:  # type: ignore[no-untyped-def]
+    completed = run("--params", str(params_path), "--mode", "configuration", "--vx", str(V0),
+                    "--set", "front_pitch=0.3", "--set", "front_pitch_rate=0.5", "--json")  # fmt: skip
+    assert completed.returncode == 0, completed.stderr
+    document = json.loads(completed.stdout)
+    assert set(document) == {"c", "mode", "wheels"} and document["mode"] == "configuration"
+    assert [w["name"] for w in document["wheels"]] == [f"wheel_{i}" for i in range(1, 8)]
+    for wheel in document["wheels"]:
+        assert set(wheel) == {"name", "velocity", "scaled_velocity", "alpha", "omega"}
+        assert len(wheel["velocity"]) == 3 and len(wheel["scaled_velocity"]) == 3
+    front = next(w for w in document["wheels"] if w["name"] == "wheel_7")
+    rear = next(w for w in document["wheels"] if w["name"] == "wheel_1")
+    assert front["alpha"] < 0.0 < front["omega"]  # climbing: a slope, and sigma_z = 0.5 added
+    assert rear["omega"] == pytest.approx(V0 / 0.066)
+
+
+def test_table_output_lists_every_wheel(params_path) -> None:  # type: ignore[no-untyped-def]
+    completed = run("--params", str(params_path), "--mode", "fixed", "--vx", str(V0))
+    assert completed.returncode == 0, completed.stderr
+    assert "mode: fixed" in completed.stdout and "c = 1.000000" in completed.stdout
+    assert all(f"wheel_{i}" in completed.stdout for i in range(1, 8))
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--set", "front_yaw=0.1"], "unknown joint 'front_yaw'"),
+        (["--set", "front_pitch=steep"], "'steep' is not a number"),
+        (["--set", "front_pitch_rate=nan"], "'nan' is not finite"),
+        (["--set", "front_pitch"], "expected JOINT=ANGLE"),
+    ],
+)
+def test_bad_assignments_name_the_value(params_path, args, message) -> None:  # type: ignore[no-untyped-def]
+    completed = run("--params", str(params_path), "--vx", str(V0), *args)
+    assert completed.returncode == 2
+    assert message in completed.stderr
+
+
+def test_bad_params_file_is_named(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    completed = run("--params", str(tmp_path / "missing.yaml"), "--vx", str(V0))
+    assert completed.returncode == 2 and "missing.yaml" in completed.stderr
