@@ -38,6 +38,7 @@ test-core: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python bench/bench_reference.py
+	$(BIN)/python bench/bench_wheel_driver.py
 
 clean:
 	rm -rf $(VENV) build install log .pytest_cache .hypothesis

@@ -24,3 +24,19 @@ class JointInputError(StepclimbError, ValueError):
 
 class CommandError(StepclimbError, ValueError):
     """A body-twist command is not finite or outside its limits."""
+
+
+class ProtocolError(StepclimbError):
+    """The CAN protocol description, or a frame, does not fit what the project expects."""
+
+
+class FrameEncodeError(ProtocolError, ValueError):
+    """A value cannot be put in a frame: not finite, or outside the signal's range."""
+
+
+class FrameDecodeError(ProtocolError, ValueError):
+    """A received frame is unknown, too short or carries an impossible value."""
+
+
+class ControlConfigError(StepclimbError, ValueError):
+    """A controller gain, limit or timeout is impossible."""

@@ -1,0 +1,90 @@
+"""Per-wheel velocity PID: omega reference and measurement in, torque out.
+
+``u = kff * omega_ref + kp * e + I - kd * d(omega_measured)/dt``, with
+
+* derivative on the measurement (a reference step does not kick the motor), low-pass filtered
+  with time constant ``derivative_tau`` (s);
+* output clamped to ``±output_limit`` (N m);
+* anti-windup by conditional integration: the integral stops growing while the output is
+  saturated in the direction the error pushes, and is itself bounded to ``±output_limit``;
+* traction coordination (the paper's driver "coordinates the output traction", its ref. 17):
+  :func:`coordinate_torques` keeps every wheel within ``max_spread`` N m of the median torque, so
+  one stalled or slipping wheel cannot run away from the others.
+"""
+
+from __future__ import annotations
+
+import math
+import statistics
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+from stepclimb_ros.core.errors import ControlConfigError
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+
+@dataclass(frozen=True)
+class PidGains:
+    kp: float
+    """N m per rad/s of error."""
+    ki: float
+    """N m per rad of integrated error."""
+    kd: float
+    """N m per rad/s^2."""
+    kff: float
+    """Feed-forward, N m per rad/s of reference (viscous friction)."""
+    output_limit: float
+    """Torque limit (N m)."""
+    derivative_tau: float = 0.01
+    """Derivative filter time constant (s)."""
+
+    def __post_init__(self) -> None:
+        for name in ("kp", "ki", "kd", "kff", "output_limit", "derivative_tau"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
+                raise ControlConfigError(f"PID {name} = {value!r}: expected a finite number >= 0")
+        if self.output_limit <= 0:
+            raise ControlConfigError(f"PID output_limit = {self.output_limit!r}: must be > 0")
+
+
+class PidController:
+    """One wheel's velocity loop. Call :meth:`update` at the control rate."""
+
+    def __init__(self, gains: PidGains) -> None:
+        self.gains = gains
+        self.reset()
+
+    def reset(self) -> None:
+        self.integral = 0.0
+        self._previous_measurement: float | None = None
+        self._derivative = 0.0
+
+    def update(self, reference: float, measurement: float, dt: float) -> float:
+        """Torque command (N m) for this period. ``dt`` in seconds, > 0."""
+        if not dt > 0.0:
+            raise ControlConfigError(f"PID dt = {dt!r}: must be > 0")
+        g = self.gains
+        error = reference - measurement
+        if self._previous_measurement is None:
+            self._previous_measurement = measurement
+        raw_derivative = (measurement - self._previous_measurement) / dt
+        self._previous_measurement = measurement
+        self._derivative += dt / (g.derivative_tau + dt) * (raw_derivative - self._derivative)
+        unclamped_without_i = g.kff * reference + g.kp * error - g.kd * self._derivative
+        candidate = self.integral + g.ki * error * dt
+        saturated_high = unclamped_without_i + candidate > g.output_limit and error > 0
+        saturated_low = unclamped_without_i + candidate < -g.output_limit and error < 0
+        if not (saturated_high or saturated_low):
+            self.integral = max(-g.output_limit, min(g.output_limit, candidate))
+        output = unclamped_without_i + self.integral
+        return max(-g.output_limit, min(g.output_limit, output))
+
+
+def coordinate_torques(torques: Sequence[float], max_spread: float) -> list[float]:
+    """Clamp every torque into ``median ± max_spread``; ``max_spread = inf`` leaves them alone."""
+    if not torques or math.isinf(max_spread):
+        return list(torques)
+    centre = statistics.median(torques)
+    return [max(centre - max_spread, min(centre + max_spread, t)) for t in torques]

@@ -1,0 +1,280 @@
+"""The wheel driver's logic without ROS or a bus: references and feedback in, commands out.
+
+The node (``stepclimb_ros.nodes.wheel_driver_node``) owns the timers, the bus and the messages;
+everything that decides what a motor is told lives here, so every fail-safe rule is tested
+directly. The rules:
+
+* **Start, and after any stop:** zero torque, disabled, until every wheel has fresh feedback with
+  no fault *and* a reference arrives that is newer than the stop. A setpoint left in a motor
+  driver, or an old ``wheel_reference``, never moves the vehicle.
+* **No reference for** ``reference_timeout``: the references ramp to zero at
+  ``stop_deceleration``, then every wheel is disabled.
+* **A wheel's feedback older than** ``feedback_timeout``, **or a fault bit:** that wheel is
+  disabled; with ``fault_stops_all`` (default) every wheel goes to zero torque, disabled. Recovery
+  only after the fault clears and a new reference arrives.
+* **Bus lost:** like a fault of every wheel.
+* **A non-finite value** (reference, feedback or controller output) is refused and counted; it
+  never becomes a command.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from collections import deque
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+from stepclimb_ros.core.can_protocol import COUNTER_MODULO, WheelCommand
+from stepclimb_ros.core.errors import CommandError, ControlConfigError
+from stepclimb_ros.core.pid import PidController, PidGains, coordinate_torques
+
+if TYPE_CHECKING:
+    from collections.abc import Mapping
+
+    from stepclimb_ros.core.can_protocol import WheelFeedback
+
+
+class DriverState(str, enum.Enum):
+    WAITING = "waiting"
+    """Disabled, zero torque, waiting for fresh feedback from every wheel and a new reference."""
+    RUNNING = "running"
+    STOPPING = "stopping"
+    """Reference timed out: ramping to zero, then WAITING."""
+    FAULT = "fault"
+    """A wheel fault, stale feedback or the bus: disabled until it clears and a new reference comes."""
+
+
+@dataclass(frozen=True)
+class WheelDriverConfig:
+    wheels: tuple[str, ...]
+    gains: Mapping[str, PidGains]
+    reference_timeout: float = 0.25
+    feedback_timeout: float = 0.05
+    stop_deceleration: float = 20.0
+    """rad/s^2 at which references ramp to zero after a reference timeout."""
+    fault_stops_all: bool = True
+    max_torque_spread: float = math.inf
+    """N m; see :func:`stepclimb_ros.core.pid.coordinate_torques`."""
+
+    def __post_init__(self) -> None:
+        if set(self.gains) != set(self.wheels):
+            raise ControlConfigError(f"gains are given for {sorted(self.gains)} but the wheels are {list(self.wheels)}")
+        for name in ("reference_timeout", "feedback_timeout", "stop_deceleration", "max_torque_spread"):
+            value = getattr(self, name)
+            if not value > 0 or math.isnan(value):
+                raise ControlConfigError(f"{name} = {value!r}: must be > 0")
+
+
+@dataclass
+class WheelStatus:
+    reference: float = 0.0
+    measured_velocity: float = math.nan
+    measured_position: float = math.nan
+    torque: float = 0.0
+    enabled: bool = False
+    feedback_time: float | None = None
+    faults: frozenset[str] = frozenset()
+    fault_reason: str = ""
+
+
+@dataclass
+class Counters:
+    references_accepted: int = 0
+    references_rejected: int = 0
+    feedback_frames: int = 0
+    feedback_rejected: int = 0
+    non_finite_outputs: int = 0
+    faults: int = 0
+    last_rejection: str = ""
+    periods: deque[float] = field(default_factory=lambda: deque(maxlen=2000))
+
+
+class WheelDriverCore:
+    """One instance per vehicle; not thread-safe (the node calls it from one executor thread)."""
+
+    def __init__(self, config: WheelDriverConfig, now: float) -> None:
+        self.config = config
+        self.state = DriverState.WAITING
+        self.counters = Counters()
+        self.wheels = {name: WheelStatus() for name in config.wheels}
+        self._pids = {name: PidController(config.gains[name]) for name in config.wheels}
+        self._target: dict[str, float] = dict.fromkeys(config.wheels, 0.0)
+        self._reference_time: float | None = None
+        self._stopped_at = now
+        self._counter = dict.fromkeys(config.wheels, 0)
+        self._bus_ok = True
+        self._last_step: float | None = None
+        self.state_reason = "starting: waiting for feedback from every wheel and a reference"
+
+    # -- inputs ---------------------------------------------------------------------------------
+    def on_reference(self, omegas: Mapping[str, float], now: float) -> None:
+        """A ``wheel_reference``: omega per wheel (rad/s). Every wheel must be present and finite.
+
+        Raises :class:`CommandError` naming the problem; the previous reference stays in force
+        (and times out as usual).
+        """
+        try:
+            missing = [w for w in self.config.wheels if w not in omegas]
+            unknown = [w for w in omegas if w not in self.wheels]
+            if missing or unknown:
+                raise CommandError(f"wheel_reference must name every wheel {list(self.config.wheels)}: missing {missing}, unknown {unknown}")
+            for name, value in omegas.items():
+                if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+                    raise CommandError(f"wheel_reference {name} = {value!r}: not a finite number")
+        except CommandError as exc:
+            self.counters.references_rejected += 1
+            self.counters.last_rejection = str(exc)
+            raise
+        self.counters.references_accepted += 1
+        self._target = {name: float(omegas[name]) for name in self.config.wheels}
+        self._reference_time = now
+
+    def on_feedback(self, feedback: WheelFeedback, now: float) -> None:
+        status = self.wheels.get(feedback.wheel)
+        if status is None:
+            return
+        if not (math.isfinite(feedback.velocity) and math.isfinite(feedback.position)):
+            self.counters.feedback_rejected += 1
+            self.counters.last_rejection = f"{feedback.wheel} feedback not finite: {feedback}"
+            return
+        self.counters.feedback_frames += 1
+        status.measured_velocity = feedback.velocity
+        status.measured_position = feedback.position
+        status.feedback_time = now
+        status.faults = feedback.faults
+
+    def set_gains(self, wheel: str, gains: PidGains) -> None:
+        """New gains for one wheel, from the next period on; the integral is kept."""
+        self._pids[wheel].gains = gains
+
+    def bus_lost(self, reason: str) -> None:
+        self._bus_ok = False
+        self._enter_fault(f"CAN bus: {reason}")
+
+    def bus_restored(self) -> None:
+        self._bus_ok = True
+
+    # -- the control period ---------------------------------------------------------------------
+    def step(self, now: float) -> list[WheelCommand]:
+        """One control period: a command for every wheel (zero torque and disabled unless RUNNING or
+        STOPPING)."""
+        dt = (now - self._last_step) if self._last_step is not None else 0.0
+        if self._last_step is not None:
+            self.counters.periods.append(dt)
+        self._last_step = now
+        unhealthy = self._unhealthy_wheels(now)
+        reference_fresh = self._reference_time is not None and now - self._reference_time <= self.config.reference_timeout
+        new_reference = reference_fresh and self._reference_time is not None and self._reference_time > self._stopped_at
+
+        if self.state in (DriverState.RUNNING, DriverState.STOPPING) and unhealthy:
+            reasons = "; ".join(f"{w}: {r}" for w, r in unhealthy.items())
+            self._enter_fault(reasons, unhealthy)
+        if self.state in (DriverState.WAITING, DriverState.FAULT):
+            if unhealthy or not self._bus_ok:
+                # Only a reference that arrives after every wheel is healthy again may restart them.
+                self._stopped_at = max(self._stopped_at, now)
+                new_reference = False
+            if not unhealthy and self._bus_ok and new_reference:
+                self.state = DriverState.RUNNING
+                self.state_reason = "running"
+                for pid in self._pids.values():
+                    pid.reset()
+                for status in self.wheels.values():
+                    status.fault_reason = ""
+            elif self.state is DriverState.FAULT and not self.config.fault_stops_all and self._bus_ok and reference_fresh:
+                # fault_stops_all off: only the faulty wheels stay disabled; the rest run on.
+                return self._run(now, dt, unhealthy, self._target)
+            else:
+                if self.state is DriverState.WAITING and unhealthy:
+                    self.state_reason = "waiting for feedback: " + "; ".join(f"{w}: {r}" for w, r in unhealthy.items())
+                return self._zero_all()
+        if self.state is DriverState.RUNNING and not reference_fresh:
+            self.state = DriverState.STOPPING
+            self.state_reason = f"no wheel_reference for {self.config.reference_timeout} s: ramping to zero"
+            self._ramp = {w: self.wheels[w].reference for w in self.config.wheels}
+        if self.state is DriverState.STOPPING:
+            if reference_fresh:
+                self.state = DriverState.RUNNING
+                self.state_reason = "running"
+            else:
+                step = self.config.stop_deceleration * dt
+                self._ramp = {w: _towards_zero(v, step) for w, v in self._ramp.items()}
+                if all(v == 0.0 for v in self._ramp.values()):
+                    self._stop("reference timed out; ramp finished, wheels disabled")
+                    return self._zero_all()
+                return self._run(now, dt, {}, self._ramp)
+        return self._run(now, dt, {}, self._target)
+
+    def zero_commands(self) -> list[WheelCommand]:
+        """Zero torque, disabled, for every wheel: what goes on the bus on every way out."""
+        return self._zero_all()
+
+    # -- internals ------------------------------------------------------------------------------
+    def _run(self, now: float, dt: float, disabled: Mapping[str, str], targets: Mapping[str, float]) -> list[WheelCommand]:
+        active = [w for w in self.config.wheels if w not in disabled]
+        raw = []
+        for name in active:
+            status = self.wheels[name]
+            status.reference = targets[name]
+            raw.append(self._pids[name].update(status.reference, status.measured_velocity, dt) if dt > 0 else 0.0)
+        torques = dict(zip(active, coordinate_torques(raw, self.config.max_torque_spread)))
+        commands = []
+        for name in self.config.wheels:
+            torque = torques.get(name, 0.0)
+            if not math.isfinite(torque):
+                self.counters.non_finite_outputs += 1
+                self.counters.last_rejection = f"{name} controller output {torque!r} not finite: zero sent"
+                torque = 0.0
+                self._pids[name].reset()
+            commands.append(self._command(name, torque, name in torques))
+        return commands
+
+    def _command(self, wheel: str, torque: float, enable: bool) -> WheelCommand:
+        status = self.wheels[wheel]
+        status.torque = torque if enable else 0.0
+        status.enabled = enable
+        counter = self._counter[wheel]
+        self._counter[wheel] = (counter + 1) % COUNTER_MODULO
+        return WheelCommand(wheel, status.torque, enable, counter)
+
+    def _zero_all(self) -> list[WheelCommand]:
+        return [self._command(name, 0.0, False) for name in self.config.wheels]
+
+    def _unhealthy_wheels(self, now: float) -> dict[str, str]:
+        unhealthy = {}
+        for name, status in self.wheels.items():
+            if status.feedback_time is None:
+                unhealthy[name] = "no feedback yet"
+            elif now - status.feedback_time > self.config.feedback_timeout:
+                unhealthy[name] = f"feedback silent for {now - status.feedback_time:.3f} s"
+            elif status.faults:
+                unhealthy[name] = "fault " + ",".join(sorted(status.faults))
+        return unhealthy
+
+    def _enter_fault(self, reason: str, wheels: Mapping[str, str] | None = None) -> None:
+        if self.state is not DriverState.FAULT:
+            self.counters.faults += 1
+        for name, why in (wheels or {}).items():
+            self.wheels[name].fault_reason = why
+        self.state = DriverState.FAULT
+        self.state_reason = reason
+        self._stopped_at = self._last_step if self._last_step is not None else self._stopped_at
+        if self._reference_time is not None:
+            # A reference from before the fault must not restart the wheels.
+            self._stopped_at = max(self._stopped_at, self._reference_time)
+
+    def _stop(self, reason: str) -> None:
+        self.state = DriverState.WAITING
+        self.state_reason = reason
+        self._stopped_at = self._last_step if self._last_step is not None else self._stopped_at
+        if self._reference_time is not None:
+            self._stopped_at = max(self._stopped_at, self._reference_time)
+        for pid in self._pids.values():
+            pid.reset()
+
+
+def _towards_zero(value: float, step: float) -> float:
+    if abs(value) <= step:
+        return 0.0
+    return value - math.copysign(step, value)

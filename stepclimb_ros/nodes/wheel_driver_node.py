@@ -1,0 +1,322 @@
+"""wheel_driver_node: ``wheel_reference`` -> per-wheel PID -> CAN torque commands; feedback -> ``wheel_states``.
+
+A thin adapter over :class:`stepclimb_ros.core.wheel_control.WheelDriverCore`, which holds every
+fail-safe rule. This node owns the bus (python-can, interface from parameters), the control timer,
+parameters, diagnostics, and the zero-torque frames on every way out.
+
+The receive path never blocks the executor: python-can's Notifier thread appends frames to a
+bounded deque, and the control timer drains it. Commands are sent by the timer itself, never with
+the bus's kernel-side periodic sending, so a hung process stops commanding and the motor drivers'
+watchdog takes over.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import statistics
+import time
+from collections import deque
+from pathlib import Path
+from typing import Any
+
+import can
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+
+from stepclimb_ros.core.can_protocol import MotorProtocol, WheelFeedback, default_ids
+from stepclimb_ros.core.errors import CommandError, FrameDecodeError, FrameEncodeError, StepclimbError
+from stepclimb_ros.core.pid import PidGains
+from stepclimb_ros.core.wheel_control import DriverState, WheelDriverConfig, WheelDriverCore
+from stepclimb_ros.core.vehicle import default_params_path
+from stepclimb_ros.nodes.common import CONTROL_SUBSCRIPTION_QOS, STATE_QOS, declare, describe, run_node
+
+DEFAULT_WHEELS = [f"wheel_{i}" for i in range(1, 8)]
+GAIN_RANGES = {
+    "kp": (0.0, 50.0, 0.4, "proportional gain (N m per rad/s)"),
+    "ki": (0.0, 500.0, 4.0, "integral gain (N m per rad)"),
+    "kd": (0.0, 5.0, 0.0, "derivative gain on the measurement (N m per rad/s^2)"),
+    "kff": (0.0, 5.0, 0.01, "feed-forward (N m per rad/s of reference)"),
+    "torque_limit": (0.01, 30.0, 8.0, "torque limit (N m)"),
+}
+RX_QUEUE = 4096
+BACKOFF_START, BACKOFF_MAX = 0.1, 5.0
+
+
+class _BoundedListener(can.Listener):
+    """Frames from the Notifier thread into a bounded deque; overflow drops the oldest and counts."""
+
+    def __init__(self) -> None:
+        self.frames: deque[tuple[float, can.Message]] = deque(maxlen=RX_QUEUE)
+        self.dropped = 0
+        self.error: Exception | None = None
+
+    def on_message_received(self, msg: can.Message) -> None:
+        if len(self.frames) == self.frames.maxlen:
+            self.dropped += 1
+        self.frames.append((time.monotonic(), msg))
+
+    def on_error(self, exc: Exception) -> None:
+        self.error = exc
+
+
+class WheelDriverNode(Node):
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__("wheel_driver_node", **kwargs)
+        ro = {"read_only": True}
+        self.can_interface = declare(self, "can_interface", "socketcan", describe("python-can interface", **ro))
+        self.can_channel = declare(self, "can_channel", "can0", describe("python-can channel", **ro))
+        self.can_bitrate = declare(self, "can_bitrate", 0, describe("bit/s where the interface takes one; 0 = the interface's setting", int_range=(0, 8_000_000), **ro))
+        self.dbc_file = declare(self, "dbc_file", "", describe("DBC file of the motor drivers; empty = the package's config/stepclimb.dbc", **ro))
+        self.wheel_names = list(declare(self, "wheels", DEFAULT_WHEELS, describe("wheel joint names, in command-id order", **ro)))
+        command_ids = declare(self, "command_ids", list(default_ids(tuple(self.wheel_names), 0x100).values()), describe("command frame id per wheel", **ro))
+        feedback_ids = declare(self, "feedback_ids", list(default_ids(tuple(self.wheel_names), 0x180).values()), describe("feedback frame id per wheel", **ro))
+        self.control_rate = declare(self, "control_rate", 200.0, describe("control loop rate (Hz)", float_range=(1.0, 500.0), **ro))
+        reference_timeout = declare(self, "reference_timeout", 0.25, describe("s without wheel_reference before ramping to zero", float_range=(0.01, 5.0)))
+        feedback_timeout = declare(self, "feedback_timeout", 0.05, describe("s without a wheel's feedback before it is a fault", float_range=(0.005, 1.0)))
+        stop_deceleration = declare(self, "stop_deceleration", 20.0, describe("rad/s^2 of the ramp to zero after a reference timeout", float_range=(0.1, 1000.0)))
+        fault_stops_all = declare(self, "fault_stops_all", True, describe("a fault of one wheel stops all wheels"))
+        spread = declare(self, "max_torque_spread", 0.0, describe("N m a wheel's torque may differ from the median (traction coordination); 0 = off", float_range=(0.0, 30.0)))
+        gains = {}
+        for wheel in self.wheel_names:
+            values = {}
+            for gain, (low, high, default, text) in GAIN_RANGES.items():
+                values[gain] = declare(self, f"gains.{wheel}.{gain}", default, describe(f"{wheel}: {text}", float_range=(low, high)))
+            gains[wheel] = _gains(values)
+        if len(command_ids) != len(self.wheel_names) or len(feedback_ids) != len(self.wheel_names):
+            raise StepclimbError(f"command_ids {list(command_ids)} and feedback_ids {list(feedback_ids)} need one id per wheel {self.wheel_names}")
+        dbc = Path(self.dbc_file) if self.dbc_file else default_params_path().parent / "stepclimb.dbc"
+        self.protocol = MotorProtocol(dbc, dict(zip(self.wheel_names, command_ids)), dict(zip(self.wheel_names, feedback_ids)))
+        for wheel, gain in gains.items():
+            if gain.output_limit > self.protocol.torque_limit:
+                raise StepclimbError(f"gains.{wheel}.torque_limit = {gain.output_limit} exceeds the frame's {self.protocol.torque_limit} N m")
+        self.config = WheelDriverConfig(
+            wheels=tuple(self.wheel_names), gains=gains, reference_timeout=reference_timeout, feedback_timeout=feedback_timeout,
+            stop_deceleration=stop_deceleration, fault_stops_all=fault_stops_all, max_torque_spread=spread or math.inf,
+        )  # fmt: skip
+        self.core = WheelDriverCore(self.config, time.monotonic())
+        self.add_on_set_parameters_callback(self._validate_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
+
+        self.bus: can.BusABC | None = None
+        self._notifier: can.Notifier | None = None
+        self._listener = _BoundedListener()
+        self._bus_error = ""
+        self._reopen_at = 0.0
+        self._backoff = BACKOFF_START
+        self._frames_sent = 0
+        self._send_errors = 0
+        self._decode_errors = 0
+        self._last_decode_error = ""
+        self._cycle_cpu: deque[float] = deque(maxlen=2000)
+        self._shut_down = False
+        self._open_bus()
+
+        self.state_publisher = self.create_publisher(JointState, "wheel_states", STATE_QOS)
+        self.diagnostics_publisher = self.create_publisher(DiagnosticArray, "diagnostics", STATE_QOS)
+        self.create_subscription(JointState, "wheel_reference", self._on_reference, CONTROL_SUBSCRIPTION_QOS)
+        self.timer = self.create_timer(1.0 / self.control_rate, self._control_step)
+        self.create_timer(1.0, self._publish_diagnostics)
+        self.get_logger().info(
+            f"{self.can_interface}:{self.can_channel} at {self.control_rate:g} Hz for {self.wheel_names}; disabled until feedback and a reference arrive"
+        )
+
+    # -- parameters -----------------------------------------------------------------------------
+    def _validate_parameters(self, parameters: list[Any]) -> SetParametersResult:
+        for parameter in parameters:
+            if parameter.name.endswith(".torque_limit") and parameter.value > self.protocol.torque_limit:
+                return SetParametersResult(successful=False, reason=f"{parameter.name} = {parameter.value} exceeds the frame's {self.protocol.torque_limit} N m")
+        return SetParametersResult(successful=True)
+
+    def _apply_parameters(self, parameters: list[Any]) -> None:
+        for parameter in parameters:
+            name = parameter.name
+            if name.startswith("gains."):
+                wheel = name.split(".")[1]
+                values = {g: self.get_parameter(f"gains.{wheel}.{g}").value for g in GAIN_RANGES}
+                self.core.set_gains(wheel, _gains(values))
+            elif name in ("reference_timeout", "feedback_timeout", "stop_deceleration", "fault_stops_all", "max_torque_spread"):
+                value = parameter.value
+                if name == "max_torque_spread":
+                    value = value or math.inf
+                self.config = dataclasses.replace(self.config, **{name: value})
+                self.core.config = self.config
+
+    # -- bus ------------------------------------------------------------------------------------
+    def _open_bus(self) -> None:
+        kwargs: dict[str, Any] = {"interface": self.can_interface, "channel": self.can_channel}
+        if self.can_bitrate:
+            kwargs["bitrate"] = self.can_bitrate
+        try:
+            self.bus = can.Bus(**kwargs)
+            self._listener = _BoundedListener()
+            self._notifier = can.Notifier(self.bus, [self._listener], timeout=0.1)
+        except (can.CanError, OSError, ValueError, ImportError) as exc:
+            self._bus_failed(f"cannot open {self.can_interface}:{self.can_channel}: {exc}")
+            return
+        self._bus_error = ""
+        self._backoff = BACKOFF_START
+        self.core.bus_restored()
+
+    def _close_bus(self) -> None:
+        if self._notifier is not None:
+            self._notifier.stop()  # before the bus, as python-can asks
+            self._notifier = None
+        if self.bus is not None:
+            try:
+                self.bus.shutdown()
+            except (can.CanError, OSError):
+                pass
+            self.bus = None
+
+    def _bus_failed(self, reason: str) -> None:
+        self._close_bus()
+        self._bus_error = reason
+        self.core.bus_lost(reason)
+        self._reopen_at = time.monotonic() + self._backoff
+        self.get_logger().error(f"{reason}; retrying in {self._backoff:.1f} s", throttle_duration_sec=5.0)
+        self._backoff = min(BACKOFF_MAX, self._backoff * 2)
+
+    def _send(self, commands: list[Any]) -> None:
+        if self.bus is None:
+            return
+        for command in commands:
+            try:
+                frame_id, data = self.protocol.encode_command(command)
+            except FrameEncodeError as exc:  # the core never produces these; belt and braces
+                self.get_logger().error(str(exc))
+                frame_id, data = self.protocol.encode_command(type(command)(command.wheel, 0.0, False, command.counter))
+            try:
+                self.bus.send(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False), timeout=0.005)
+                self._frames_sent += 1
+            except (can.CanError, OSError) as exc:
+                self._send_errors += 1
+                self._bus_failed(f"send to {self.can_interface}:{self.can_channel} failed: {exc}")
+                return
+
+    # -- callbacks ------------------------------------------------------------------------------
+    def _on_reference(self, message: JointState) -> None:
+        if len(message.name) != len(message.velocity):
+            self.core.counters.references_rejected += 1
+            self.core.counters.last_rejection = f"wheel_reference has {len(message.name)} names but {len(message.velocity)} velocities"
+            self.get_logger().warn(self.core.counters.last_rejection, throttle_duration_sec=2.0)
+            return
+        try:
+            self.core.on_reference(dict(zip(message.name, message.velocity)), time.monotonic())
+        except CommandError as exc:
+            self.get_logger().warn(f"rejected: {exc}", throttle_duration_sec=2.0)
+
+    def _control_step(self) -> None:
+        start = time.process_time()
+        try:
+            now = time.monotonic()
+            if self.bus is None and now >= self._reopen_at and not self._shut_down:
+                self._open_bus()
+            if self._listener.error is not None and self.bus is not None:
+                error, self._listener.error = self._listener.error, None
+                self._bus_failed(f"receive failed: {error}")
+            frames = self._listener.frames
+            while frames:
+                received, message = frames.popleft()
+                try:
+                    decoded = self.protocol.decode(message.arbitration_id, bytes(message.data))
+                except FrameDecodeError as exc:
+                    self._decode_errors += 1
+                    self._last_decode_error = str(exc)
+                    continue
+                if isinstance(decoded, WheelFeedback):
+                    self.core.on_feedback(decoded, received)
+            commands = self.core.step(now)
+            self._send(commands)
+            self._publish_states()
+        except Exception:
+            # Zero on the bus before anything else, then let the exception end the node.
+            self.emergency_stop()
+            raise
+        finally:
+            self._cycle_cpu.append(time.process_time() - start)
+
+    def _publish_states(self) -> None:
+        message = JointState()
+        message.header.stamp = self.get_clock().now().to_msg()
+        message.name = self.wheel_names
+        message.position = [self.core.wheels[w].measured_position for w in self.wheel_names]
+        message.velocity = [self.core.wheels[w].measured_velocity for w in self.wheel_names]
+        message.effort = [self.core.wheels[w].torque for w in self.wheel_names]
+        self.state_publisher.publish(message)
+
+    def _publish_diagnostics(self) -> None:
+        core = self.core
+        level = {
+            DriverState.RUNNING: DiagnosticStatus.OK,
+            DriverState.WAITING: DiagnosticStatus.OK,
+            DriverState.STOPPING: DiagnosticStatus.WARN,
+            DriverState.FAULT: DiagnosticStatus.ERROR,
+        }[core.state]
+        periods = sorted(core.counters.periods)
+        values = {
+            "state": core.state.value,
+            "reason": core.state_reason,
+            "bus": f"{self.can_interface}:{self.can_channel} " + ("open" if self.bus is not None else f"down ({self._bus_error})"),
+            "frames_sent": self._frames_sent,
+            "send_errors": self._send_errors,
+            "feedback_frames": core.counters.feedback_frames,
+            "frames_rejected": self._decode_errors + core.counters.feedback_rejected,
+            "last_frame_rejection": self._last_decode_error,
+            "rx_queue_dropped": self._listener.dropped,
+            "references_accepted": core.counters.references_accepted,
+            "references_rejected": core.counters.references_rejected,
+            "last_reference_rejection": core.counters.last_rejection,
+            "non_finite_outputs": core.counters.non_finite_outputs,
+            "faults": core.counters.faults,
+            "loop_period_p50_ms": 1e3 * statistics.median(periods) if periods else math.nan,
+            "loop_period_p99_ms": 1e3 * periods[int(0.99 * (len(periods) - 1))] if periods else math.nan,
+            "loop_cpu_mean_us": 1e6 * statistics.fmean(self._cycle_cpu) if self._cycle_cpu else math.nan,
+        }
+        for wheel in self.wheel_names:
+            status = core.wheels[wheel]
+            values[wheel] = (
+                f"ref {status.reference:.3f} rad/s, measured {status.measured_velocity:.3f} rad/s, torque {status.torque:.3f} N m, "
+                f"{'enabled' if status.enabled else 'disabled'}{', ' + status.fault_reason if status.fault_reason else ''}"
+            )
+        array = DiagnosticArray()
+        array.header.stamp = self.get_clock().now().to_msg()
+        array.status = [
+            DiagnosticStatus(
+                level=level, name=f"{self.get_name()}: wheels", message=f"{core.state.value}: {core.state_reason}",
+                hardware_id=f"{self.can_interface}:{self.can_channel}", values=[KeyValue(key=k, value=str(v)) for k, v in values.items()],
+            )  # fmt: skip
+        ]
+        self.diagnostics_publisher.publish(array)
+
+    # -- safe stop ------------------------------------------------------------------------------
+    def emergency_stop(self) -> None:
+        """Zero torque and disable to every wheel, three times (one lost frame must not matter)."""
+        for _ in range(3):
+            self._send(self.core.zero_commands())
+
+    def shutdown(self) -> None:
+        """Zero frames, then close the bus; idempotent."""
+        if self._shut_down:
+            return
+        self._shut_down = True
+        self.emergency_stop()
+        self._close_bus()
+
+    def destroy_node(self) -> None:
+        self.shutdown()
+        super().destroy_node()
+
+
+def _gains(values: dict[str, float]) -> PidGains:
+    return PidGains(kp=values["kp"], ki=values["ki"], kd=values["kd"], kff=values["kff"], output_limit=values["torque_limit"])
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node(WheelDriverNode, args, on_exit=lambda node: node.shutdown())  # type: ignore[attr-defined]
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,1 @@
+"""ROS-free simulation: emulated motor drivers and sensors (and, later, the vehicle physics)."""

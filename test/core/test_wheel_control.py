@@ -1,0 +1,158 @@
+"""Every fail-safe rule of the wheel driver, on the ROS-free core with a fake clock."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from stepclimb_ros.core.can_protocol import WheelFeedback
+from stepclimb_ros.core.errors import CommandError
+from stepclimb_ros.core.pid import PidGains
+from stepclimb_ros.core.wheel_control import DriverState, WheelDriverConfig, WheelDriverCore
+
+WHEELS = ("wheel_1", "wheel_2")
+GAINS = PidGains(kp=0.4, ki=2.0, kd=0.0, kff=0.0, output_limit=8.0)
+DT = 0.005
+
+
+def make(**overrides):  # type: ignore[no-untyped-def]
+    config = WheelDriverConfig(wheels=WHEELS, gains=dict.fromkeys(WHEELS, GAINS), **overrides)
+    return WheelDriverCore(config, now=0.0)
+
+
+def feed(core, now, velocity=0.0, faults=frozenset(), wheels=WHEELS):  # type: ignore[no-untyped-def]
+    for wheel in wheels:
+        core.on_feedback(WheelFeedback(wheel, velocity, 0.0, True, faults, 0), now)
+
+
+def enabled(commands) -> bool:  # type: ignore[no-untyped-def]
+    return any(c.enable or c.torque != 0.0 for c in commands)
+
+
+def run_until(core, start, stop, reference=None, feedback=True):  # type: ignore[no-untyped-def]
+    now, commands = start, []
+    while now < stop - 1e-12:
+        now += DT
+        if feedback:
+            feed(core, now)
+        if reference is not None:
+            core.on_reference(reference, now)
+        commands = core.step(now)
+    return now, commands
+
+
+def test_start_is_disabled_until_feedback_and_a_new_reference() -> None:
+    core = make()
+    assert not enabled(core.step(0.005))  # nothing yet
+    core.on_reference({"wheel_1": 3.0, "wheel_2": 3.0}, 0.006)
+    assert not enabled(core.step(0.01)) and core.state is DriverState.WAITING  # no feedback
+    feed(core, 0.012, wheels=("wheel_1",))
+    assert not enabled(core.step(0.015))  # one wheel still silent
+    feed(core, 0.016)
+    core.on_reference({"wheel_1": 3.0, "wheel_2": 3.0}, 0.017)
+    commands = core.step(0.02)
+    assert core.state is DriverState.RUNNING and all(c.enable for c in commands) and commands[0].torque > 0
+
+
+def test_a_reference_from_before_the_start_never_moves_the_vehicle() -> None:
+    core = make()
+    core.on_reference({"wheel_1": 3.0, "wheel_2": 3.0}, -0.01)  # stale setpoint, older than the node
+    _, commands = run_until(core, 0.0, 0.1)
+    assert core.state is DriverState.WAITING and not enabled(commands)
+
+
+def test_reference_timeout_ramps_to_zero_then_disables() -> None:
+    core = make(reference_timeout=0.1, stop_deceleration=20.0)
+    now, _ = run_until(core, 0.0, 0.2, reference={"wheel_1": 4.0, "wheel_2": 4.0})
+    assert core.state is DriverState.RUNNING
+    references, states = [], []
+    while now < 0.7:
+        now += DT
+        feed(core, now)
+        core.step(now)
+        references.append(core.wheels["wheel_1"].reference)
+        states.append(core.state)
+    assert DriverState.STOPPING in states
+    ramp = [r for r, s in zip(references, states) if s is DriverState.STOPPING]
+    assert ramp[0] <= 4.0 and all(b <= a for a, b in zip(ramp, ramp[1:]))  # monotone ramp down at 20 rad/s^2
+    assert core.state is DriverState.WAITING and not enabled(core.step(now + DT))
+    # Ramp duration: 4 rad/s at 20 rad/s^2 = 0.2 s.
+    assert len(ramp) * DT == pytest.approx(0.2, abs=2 * DT)
+
+
+def test_silent_wheel_disables_all_and_recovers_only_after_a_new_reference() -> None:
+    core = make(feedback_timeout=0.02)
+    reference = {"wheel_1": 3.0, "wheel_2": 3.0}
+    now, _ = run_until(core, 0.0, 0.1, reference=reference)
+    for _ in range(6):  # wheel_2 stops answering
+        now += DT
+        feed(core, now, wheels=("wheel_1",))
+        core.on_reference(reference, now)
+        commands = core.step(now)
+    assert core.state is DriverState.FAULT and not enabled(commands)
+    assert "wheel_2: feedback silent" in core.state_reason
+    feed(core, now + DT)  # wheel_2 is back, but no new reference yet
+    assert not enabled(core.step(now + DT))
+    core.on_reference(reference, now + 2 * DT)
+    feed(core, now + 2 * DT)
+    assert enabled(core.step(now + 2 * DT)) and core.state is DriverState.RUNNING
+
+
+def test_fault_bit_disables_the_wheel_and_others_run_on_when_configured() -> None:
+    core = make(fault_stops_all=False)
+    reference = {"wheel_1": 3.0, "wheel_2": 3.0}
+    now, _ = run_until(core, 0.0, 0.1, reference=reference)
+    now += DT
+    feed(core, now, wheels=("wheel_1",))
+    feed(core, now, faults=frozenset({"overcurrent"}), wheels=("wheel_2",))
+    core.on_reference(reference, now)
+    commands = {c.wheel: c for c in core.step(now)}
+    assert core.state is DriverState.FAULT and "overcurrent" in core.state_reason
+    assert commands["wheel_1"].enable and not commands["wheel_2"].enable and commands["wheel_2"].torque == 0.0
+
+
+def test_fault_bit_stops_every_wheel_by_default() -> None:
+    core = make()
+    reference = {"wheel_1": 3.0, "wheel_2": 3.0}
+    now, _ = run_until(core, 0.0, 0.1, reference=reference)
+    feed(core, now + DT, faults=frozenset({"overtemperature"}), wheels=("wheel_1",))
+    assert not enabled(core.step(now + DT)) and core.counters.faults == 1
+
+
+def test_bus_loss_is_a_fault_of_every_wheel() -> None:
+    core = make()
+    now, _ = run_until(core, 0.0, 0.1, reference={"wheel_1": 3.0, "wheel_2": 3.0})
+    core.bus_lost("send failed: Network is down")
+    now, commands = run_until(core, now, now + 0.05, reference={"wheel_1": 3.0, "wheel_2": 3.0})
+    assert core.state is DriverState.FAULT and not enabled(commands)
+    core.bus_restored()
+    now, commands = run_until(core, now, now + 0.02, reference={"wheel_1": 3.0, "wheel_2": 3.0})
+    assert core.state is DriverState.RUNNING
+
+
+@pytest.mark.parametrize(
+    ("reference", "message"),
+    [
+        ({"wheel_1": math.nan, "wheel_2": 1.0}, "wheel_1 = nan: not a finite number"),
+        ({"wheel_1": 1.0}, "missing ['wheel_2']"),
+        ({"wheel_1": 1.0, "wheel_2": 1.0, "wheel_9": 1.0}, "unknown ['wheel_9']"),
+    ],
+)
+def test_bad_references_are_refused_and_counted(reference, message) -> None:  # type: ignore[no-untyped-def]
+    core = make()
+    with pytest.raises(CommandError, match=message.replace("[", r"\[").replace("]", r"\]")):
+        core.on_reference(reference, 0.01)
+    assert core.counters.references_rejected == 1 and message.split(" ")[0] in core.counters.last_rejection
+
+
+def test_non_finite_feedback_is_dropped() -> None:
+    core = make()
+    core.on_feedback(WheelFeedback("wheel_1", math.nan, 0.0, True, frozenset(), 0), 0.01)
+    assert core.counters.feedback_rejected == 1 and core.wheels["wheel_1"].feedback_time is None
+
+
+def test_counters_roll_over_modulo_16() -> None:
+    core = make()
+    counters = [core.step(0.005 * (i + 1))[0].counter for i in range(20)]
+    assert counters == [i % 16 for i in range(20)]

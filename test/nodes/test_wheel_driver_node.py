@@ -1,0 +1,180 @@
+"""wheel_driver_node with real rclpy against emulated motor drivers on python-can's virtual bus."""
+
+from __future__ import annotations
+
+import time
+import uuid
+
+import can
+import pytest
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+
+from stepclimb_ros.core.can_protocol import MotorProtocol, default_ids
+from stepclimb_ros.core.wheel_control import DriverState
+from stepclimb_ros.nodes.wheel_driver_node import WheelDriverNode
+from stepclimb_ros.sim.motor_emulator import EmulatedWheel, MotorDriverEmulator, settle_time
+
+pytestmark = pytest.mark.graph
+WHEELS = [f"wheel_{i}" for i in range(1, 8)]
+TARGET = 3.8  # rad/s: 0.25 m/s on 66 mm wheels
+
+
+@pytest.fixture
+def ros():  # type: ignore[no-untyped-def]
+    rclpy.init()
+    yield
+    rclpy.shutdown()
+
+
+@pytest.fixture
+def rig(ros, params_path):  # type: ignore[no-untyped-def]
+    """A wheel driver, seven emulated motor drivers and a reference publisher on one virtual channel."""
+    channel = f"test-{uuid.uuid4().hex[:8]}"
+    protocol = MotorProtocol(params_path.parent / "stepclimb.dbc", default_ids(tuple(WHEELS), 0x100), default_ids(tuple(WHEELS), 0x180))
+    emulator_bus = can.Bus(interface="virtual", channel=channel)
+    emulator = MotorDriverEmulator(emulator_bus, protocol, [EmulatedWheel(w) for w in WHEELS], watchdog=0.2)
+    emulator.send_feedback_all()
+    emulator.start(period=0.001)
+    node = WheelDriverNode(
+        parameter_overrides=[
+            Parameter("can_interface", value="virtual"),
+            Parameter("can_channel", value=channel),
+            Parameter("control_rate", value=200.0),
+            Parameter("reference_timeout", value=0.3),
+            Parameter("feedback_timeout", value=0.1),
+        ]
+    )
+    helper = Node("reference_publisher")
+    publisher = helper.create_publisher(JointState, "wheel_reference", 10)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    executor.add_node(helper)
+
+    class Rig:
+        pass
+
+    rig = Rig()
+    rig.node, rig.emulator, rig.executor, rig.protocol, rig.channel = node, emulator, executor, protocol, channel
+
+    def publish(value: float) -> None:
+        publisher.publish(JointState(name=WHEELS, velocity=[value] * len(WHEELS)))
+
+    def spin_until(condition, timeout: float, what: str, value: float | None = None) -> float:  # type: ignore[no-untyped-def]
+        start = time.monotonic()
+        next_publish = start
+        while time.monotonic() - start < timeout:
+            if value is not None and time.monotonic() >= next_publish:
+                publish(value)
+                next_publish += 0.02
+            executor.spin_once(timeout_sec=0.002)
+            if condition():
+                return time.monotonic() - start
+        pytest.fail(f"timed out after {timeout} s waiting for {what}; driver state {node.core.state.value}: {node.core.state_reason}")
+
+    rig.publish, rig.spin_until = publish, spin_until
+    yield rig
+    emulator.shutdown()
+    executor.shutdown()
+    node.destroy_node()
+    helper.destroy_node()
+    emulator_bus.shutdown()
+
+
+def wait_for(condition, timeout: float, what: str) -> None:  # type: ignore[no-untyped-def]
+    """Bounded wait without spinning (the emulator runs in its own thread)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if condition():
+            return
+        time.sleep(0.001)
+    pytest.fail(f"timed out after {timeout} s waiting for {what}")
+
+
+def all_stopped(emulator) -> bool:  # type: ignore[no-untyped-def]
+    return all(not w.enabled and w.torque == 0.0 for w in emulator.wheels.values())
+
+
+def all_at(emulator, target: float, band: float) -> bool:  # type: ignore[no-untyped-def]
+    return all(abs(w.velocity - target) <= band for w in emulator.wheels.values())
+
+
+def test_reference_in_emulated_wheels_reach_it(rig) -> None:  # type: ignore[no-untyped-def]
+    assert rig.node.core.state is DriverState.WAITING
+    start = time.monotonic()
+    rig.spin_until(lambda: rig.node.core.state is DriverState.RUNNING, 5.0, "running", value=TARGET)
+    rig.spin_until(lambda: all_at(rig.emulator, TARGET, 0.05 * TARGET), 5.0, "wheels within 5 % of omega_ref", value=TARGET)
+    # Hold it there for 0.5 s: settled, not passing through.
+    rig.spin_until(lambda: time.monotonic() - start > 1.5, 5.0, "hold", value=TARGET)
+    assert all_at(rig.emulator, TARGET, 0.05 * TARGET)
+    history = list(rig.emulator.wheels["wheel_4"].torque_history)
+    assert history and max(abs(t) for _, t in history) <= 8.0
+
+
+def test_reference_timeout_ramps_down_and_disables(rig) -> None:  # type: ignore[no-untyped-def]
+    rig.spin_until(lambda: all_at(rig.emulator, TARGET, 0.1 * TARGET), 6.0, "wheels at speed", value=TARGET)
+    rig.spin_until(lambda: rig.node.core.state is DriverState.WAITING, 3.0, "ramp finished and disabled")
+    rig.spin_until(lambda: all_stopped(rig.emulator), 1.0, "emulated drivers disabled")
+
+
+def test_a_silent_motor_driver_stops_every_wheel(rig) -> None:  # type: ignore[no-untyped-def]
+    rig.spin_until(lambda: rig.node.core.state is DriverState.RUNNING, 5.0, "running", value=TARGET)
+    rig.emulator.set_silent("wheel_3")
+    rig.spin_until(lambda: rig.node.core.state is DriverState.FAULT, 3.0, "fault", value=TARGET)
+    assert "wheel_3: feedback silent" in rig.node.core.state_reason
+    rig.spin_until(lambda: all(w.torque == 0.0 for w in rig.emulator.wheels.values()), 1.0, "all torques zero", value=TARGET)
+
+
+def test_garbage_frames_are_counted_not_fatal(rig) -> None:  # type: ignore[no-untyped-def]
+    for _ in range(5):
+        rig.emulator.send_garbage("wheel_2")
+    rig.spin_until(lambda: rig.node._decode_errors >= 5, 3.0, "five rejected frames")  # noqa: SLF001
+    assert rig.node.core.state is not DriverState.FAULT
+
+
+def test_destroying_the_node_sends_zero_and_disable_before_the_bus_closes(rig) -> None:  # type: ignore[no-untyped-def]
+    rig.spin_until(lambda: all_at(rig.emulator, TARGET, 0.2 * TARGET), 6.0, "wheels moving", value=TARGET)
+    assert any(w.torque != 0.0 for w in rig.emulator.wheels.values())
+    rig.node.destroy_node()
+    assert rig.node.bus is None
+    wait_for(lambda: all_stopped(rig.emulator), 1.0, "zero and disable at every emulated driver")
+
+
+def test_an_exception_in_the_control_callback_sends_zero_first(rig, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    rig.spin_until(lambda: all_at(rig.emulator, TARGET, 0.2 * TARGET), 6.0, "wheels moving", value=TARGET)
+
+    def broken(now: float):  # type: ignore[no-untyped-def]
+        raise RuntimeError("injected")
+
+    monkeypatch.setattr(rig.node.core, "step", broken)
+    with pytest.raises(RuntimeError, match="injected"):
+        for _ in range(200):
+            rig.executor.spin_once(timeout_sec=0.01)
+    wait_for(lambda: all_stopped(rig.emulator), 1.0, "zero and disable at every emulated driver")
+
+
+def test_send_failure_stops_commanding_and_reopens_with_backoff(rig, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    rig.spin_until(lambda: rig.node.core.state is DriverState.RUNNING, 5.0, "running", value=TARGET)
+
+    def fail(*args, **kwargs):  # type: ignore[no-untyped-def]
+        raise can.CanOperationError("Network is down")
+
+    monkeypatch.setattr(rig.node.bus, "send", fail)
+    rig.spin_until(lambda: rig.node.bus is None, 2.0, "bus closed after the send error", value=TARGET)
+    assert rig.node.core.state is DriverState.FAULT and "Network is down" in rig.node._bus_error  # noqa: SLF001
+    reopened = rig.spin_until(lambda: rig.node.bus is not None, 3.0, "bus reopened", value=TARGET)
+    assert reopened >= 0.09  # the first back-off is 0.1 s, not a busy loop
+    rig.spin_until(lambda: rig.node.core.state is DriverState.RUNNING, 5.0, "running again after a new reference", value=TARGET)
+
+
+def test_gains_are_settable_in_range_and_refused_outside(rig) -> None:  # type: ignore[no-untyped-def]
+    node = rig.node
+    ok = node.set_parameters([Parameter("gains.wheel_1.kp", value=0.8)])[0]
+    assert ok.successful and node.core._pids["wheel_1"].gains.kp == 0.8  # noqa: SLF001
+    too_big = node.set_parameters([Parameter("gains.wheel_1.kp", value=80.0)])[0]
+    assert not too_big.successful
+    read_only = node.set_parameters([Parameter("can_channel", value="can1")])[0]
+    assert not read_only.successful and "read-only" in read_only.reason

@@ -1,0 +1,44 @@
+"""SIGINT and SIGTERM to a running wheel driver: zero torque and disabled at every motor driver, exit 0."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+import time
+import uuid
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.graph
+HARNESS = Path(__file__).with_name("wheel_driver_harness.py")
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_signal_zeroes_every_wheel_and_exits_cleanly(signum) -> None:  # type: ignore[no-untyped-def]
+    process = subprocess.Popen(
+        [sys.executable, str(HARNESS), f"sig-{uuid.uuid4().hex[:8]}"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
+    try:
+        deadline = time.monotonic() + 30
+        assert process.stdout is not None
+        line = ""
+        while time.monotonic() < deadline:
+            line = process.stdout.readline()
+            if line.strip() == "moving" or not line:
+                break
+        if line.strip() != "moving":
+            process.kill()
+            pytest.fail(f"wheels never moved: {process.communicate(timeout=10)}")
+        process.send_signal(signum)
+        out, err = process.communicate(timeout=20)
+    finally:
+        if process.poll() is None:
+            process.kill()
+    report = json.loads(out.strip().splitlines()[-1])
+    assert report["moved"]
+    assert report["status"] == 0 and process.returncode == 0, err
+    assert all(t == 0.0 for t in report["torques"].values()), report
+    assert not any(report["enabled"].values()), report

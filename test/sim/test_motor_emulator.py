@@ -1,0 +1,85 @@
+"""The emulated motor driver follows config/PROTOCOL.md: enable, rolling counter, watchdog, fault reset."""
+
+from __future__ import annotations
+
+import uuid
+
+import can
+import pytest
+
+from stepclimb_ros.core.can_protocol import MotorProtocol, WheelCommand, WheelFeedback, default_ids
+from stepclimb_ros.sim.motor_emulator import EmulatedWheel, MotorDriverEmulator
+
+WHEELS = ("wheel_1",)
+
+
+@pytest.fixture
+def setup(params_path):  # type: ignore[no-untyped-def]
+    channel = f"emu-{uuid.uuid4().hex[:8]}"
+    protocol = MotorProtocol(params_path.parent / "stepclimb.dbc", default_ids(WHEELS, 0x100), default_ids(WHEELS, 0x180))
+    with can.Bus(interface="virtual", channel=channel) as driver_bus, can.Bus(interface="virtual", channel=channel) as computer:
+        emulator = MotorDriverEmulator(driver_bus, protocol, [EmulatedWheel("wheel_1")], watchdog=0.015)
+        yield emulator, computer, protocol
+
+
+def send(computer, protocol, torque, enable, counter):  # type: ignore[no-untyped-def]
+    frame_id, data = protocol.encode_command(WheelCommand("wheel_1", torque, enable, counter))
+    computer.send(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False))
+
+
+def last_feedback(computer, protocol) -> WheelFeedback:  # type: ignore[no-untyped-def]
+    feedback = None
+    while (message := computer.recv(timeout=0.0)) is not None:
+        decoded = protocol.decode(message.arbitration_id, bytes(message.data))
+        if isinstance(decoded, WheelFeedback):
+            feedback = decoded
+    assert feedback is not None, "the emulator answers every valid command"
+    return feedback
+
+
+def test_enable_applies_torque_and_every_command_is_answered(setup) -> None:  # type: ignore[no-untyped-def]
+    emulator, computer, protocol = setup
+    send(computer, protocol, 2.0, True, 0)
+    emulator.step(0.0)
+    assert emulator.torque_of("wheel_1") == 2.0
+    emulator.step(0.01)
+    assert emulator.wheels["wheel_1"].velocity > 0.0
+    assert last_feedback(computer, protocol).enabled
+
+
+def test_watchdog_zeroes_torque_and_latches_until_a_disable_frame(setup) -> None:  # type: ignore[no-untyped-def]
+    emulator, computer, protocol = setup
+    send(computer, protocol, 2.0, True, 0)
+    emulator.step(0.0)
+    emulator.step(0.010)
+    assert emulator.torque_of("wheel_1") == 2.0  # within 15 ms
+    emulator.step(0.016)
+    assert emulator.torque_of("wheel_1") == 0.0 and "watchdog" in emulator.wheels["wheel_1"].latched_faults
+    send(computer, protocol, 2.0, True, 1)  # enabling again does not clear it
+    emulator.step(0.017)
+    assert emulator.torque_of("wheel_1") == 0.0 and "watchdog" in last_feedback(computer, protocol).faults
+    send(computer, protocol, 0.0, False, 2)  # a disable frame resets it
+    emulator.step(0.018)
+    send(computer, protocol, 1.0, True, 3)
+    emulator.step(0.019)
+    assert emulator.torque_of("wheel_1") == 1.0 and not last_feedback(computer, protocol).faults
+
+
+def test_a_frozen_counter_does_not_feed_the_watchdog(setup) -> None:  # type: ignore[no-untyped-def]
+    emulator, computer, protocol = setup
+    now = 0.0
+    send(computer, protocol, 2.0, True, 5)
+    emulator.step(now)
+    for _ in range(10):  # the same frame again and again, as a hung sender's retransmission would
+        now += 0.005
+        send(computer, protocol, 2.0, True, 5)
+        emulator.step(now)
+    assert emulator.torque_of("wheel_1") == 0.0 and "watchdog" in emulator.wheels["wheel_1"].latched_faults
+
+
+def test_injected_fault_keeps_the_stage_disabled(setup) -> None:  # type: ignore[no-untyped-def]
+    emulator, computer, protocol = setup
+    emulator.inject_fault("wheel_1", "overcurrent")
+    send(computer, protocol, 2.0, True, 0)
+    emulator.step(0.0)
+    assert emulator.torque_of("wheel_1") == 0.0 and last_feedback(computer, protocol).faults == {"overcurrent"}
