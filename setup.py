@@ -9,6 +9,7 @@ PACKAGE = "stepclimb_ros"
 # Every node and tool, as `ros2 run stepclimb_ros <name>` finds them under lib/stepclimb_ros.
 CONSOLE_SCRIPTS = [
     "stepclimb-reference = stepclimb_ros.tools.reference_calculator:main",
+    "stepclimb-motor-emulator = stepclimb_ros.tools.motor_emulator_cli:main",
     "wheel_driver_node = stepclimb_ros.nodes.wheel_driver_node:main",
 ]
 

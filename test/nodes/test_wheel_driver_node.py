@@ -11,6 +11,7 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from sensor_msgs.msg import JointState
 
 from stepclimb_ros.core.can_protocol import MotorProtocol, default_ids
@@ -50,6 +51,10 @@ def rig(ros, params_path):  # type: ignore[no-untyped-def]
     )
     helper = Node("reference_publisher")
     publisher = helper.create_publisher(JointState, "wheel_reference", 10)
+    states: list[JointState] = []
+    diagnostics: list[DiagnosticArray] = []
+    helper.create_subscription(JointState, "wheel_states", states.append, 10)
+    helper.create_subscription(DiagnosticArray, "diagnostics", diagnostics.append, 10)
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     executor.add_node(helper)
@@ -59,6 +64,7 @@ def rig(ros, params_path):  # type: ignore[no-untyped-def]
 
     rig = Rig()
     rig.node, rig.emulator, rig.executor, rig.protocol, rig.channel = node, emulator, executor, protocol, channel
+    rig.states, rig.diagnostics = states, diagnostics
 
     def publish(value: float) -> None:
         publisher.publish(JointState(name=WHEELS, velocity=[value] * len(WHEELS)))
@@ -112,6 +118,12 @@ def test_reference_in_emulated_wheels_reach_it(rig) -> None:  # type: ignore[no-
     assert all_at(rig.emulator, TARGET, 0.05 * TARGET)
     history = list(rig.emulator.wheels["wheel_4"].torque_history)
     assert history and max(abs(t) for _, t in history) <= 8.0
+    # wheel_states: the measured velocity and, as effort, the torque that was commanded.
+    rig.spin_until(lambda: len(rig.states) > 10, 2.0, "wheel_states", value=TARGET)
+    last = rig.states[-1]
+    assert list(last.name) == WHEELS and len(last.position) == len(last.velocity) == len(last.effort) == 7
+    assert all(abs(v - TARGET) < 0.1 * TARGET for v in last.velocity)
+    assert all(0.0 < e <= 8.0 for e in last.effort)
 
 
 def test_reference_timeout_ramps_down_and_disables(rig) -> None:  # type: ignore[no-untyped-def]
@@ -126,6 +138,13 @@ def test_a_silent_motor_driver_stops_every_wheel(rig) -> None:  # type: ignore[n
     rig.spin_until(lambda: rig.node.core.state is DriverState.FAULT, 3.0, "fault", value=TARGET)
     assert "wheel_3: feedback silent" in rig.node.core.state_reason
     rig.spin_until(lambda: all(w.torque == 0.0 for w in rig.emulator.wheels.values()), 1.0, "all torques zero", value=TARGET)
+
+    def error_reported() -> bool:
+        return any(status.level == DiagnosticStatus.ERROR and "wheel_3" in status.message for array in rig.diagnostics for status in array.status)
+
+    rig.spin_until(error_reported, 3.0, "ERROR on diagnostics naming wheel_3", value=TARGET)
+    values = {kv.key: kv.value for kv in rig.diagnostics[-1].status[0].values}
+    assert values["state"] == "fault" and "disabled" in values["wheel_3"] and float(values["loop_period_p50_ms"]) > 0
 
 
 def test_garbage_frames_are_counted_not_fatal(rig) -> None:  # type: ignore[no-untyped-def]

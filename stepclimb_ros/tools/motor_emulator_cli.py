@@ -1,0 +1,78 @@
+"""``stepclimb-motor-emulator``: the emulated motor drivers on any python-can bus, standing alone.
+
+Answers the wheel driver exactly as ``config/PROTOCOL.md`` specifies (watchdog included), so a
+bench with real drivers can be compared with it. Prints one JSON line per torque change on
+stdout, stamped with the system-wide monotonic clock (comparable across processes)::
+
+    stepclimb-motor-emulator --interface remote --channel ws://127.0.0.1:54701/ --watchdog-ms 15
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import sys
+import time
+from typing import TYPE_CHECKING
+
+import can
+
+from stepclimb_ros.core.can_protocol import MotorProtocol, default_ids
+from stepclimb_ros.core.errors import StepclimbError
+from stepclimb_ros.core.vehicle import default_params_path
+from stepclimb_ros.sim.motor_emulator import EmulatedWheel, MotorDriverEmulator
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="stepclimb-motor-emulator", description=__doc__.splitlines()[0])
+    parser.add_argument("--interface", default="virtual", help="python-can interface (default virtual)")
+    parser.add_argument("--channel", required=True, help="python-can channel")
+    parser.add_argument("--dbc", help="DBC file (default: the package's config/stepclimb.dbc)")
+    parser.add_argument("--wheels", type=int, default=7, help="emulate wheel_1 .. wheel_N (default 7)")
+    parser.add_argument("--watchdog-ms", type=float, default=15.0, help="command watchdog (default 15 ms)")
+    parser.add_argument("--period-ms", type=float, default=1.0, help="emulation step (default 1 ms)")
+    args = parser.parse_args(argv)
+    if not args.watchdog_ms > 0 or not args.period_ms > 0:
+        parser.exit(2, f"stepclimb-motor-emulator: error: --watchdog-ms {args.watchdog_ms} and --period-ms {args.period_ms} must be > 0\n")
+    wheels = tuple(f"wheel_{i}" for i in range(1, args.wheels + 1))
+    try:
+        protocol = MotorProtocol(args.dbc or default_params_path().parent / "stepclimb.dbc", default_ids(wheels, 0x100), default_ids(wheels, 0x180))
+        bus = can.Bus(interface=args.interface, channel=args.channel)
+    except (StepclimbError, can.CanError, OSError, ValueError) as exc:
+        parser.exit(2, f"stepclimb-motor-emulator: error: {exc}\n")
+    stop = False
+
+    def request_stop(*_: object) -> None:
+        nonlocal stop
+        stop = True
+
+    signal.signal(signal.SIGINT, request_stop)
+    signal.signal(signal.SIGTERM, request_stop)
+    emulator = MotorDriverEmulator(bus, protocol, [EmulatedWheel(w) for w in wheels], watchdog=args.watchdog_ms / 1000.0)
+    print(json.dumps({"event": "ready", "t": time.monotonic(), "wheels": list(wheels)}), flush=True)
+    try:
+        emulator.send_feedback_all()
+        last = {w: 0.0 for w in wheels}
+        while not stop:
+            now = time.monotonic()
+            emulator.step(now)
+            for name, wheel in emulator.wheels.items():
+                if wheel.torque != last[name]:
+                    last[name] = wheel.torque
+                    print(json.dumps({
+                        "event": "torque", "t": now, "wheel": name, "torque": wheel.torque,
+                        "last_command": wheel.last_command_time, "faults": sorted(wheel.latched_faults),
+                    }), flush=True)  # fmt: skip
+            time.sleep(max(0.0, args.period_ms / 1000.0 - (time.monotonic() - now)))
+    finally:
+        emulator.shutdown()
+        bus.shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
