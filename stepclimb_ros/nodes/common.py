@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import signal
 import sys
+import threading
 import traceback
 from typing import TYPE_CHECKING, Any
 
@@ -46,26 +47,27 @@ def declare(node: Node, name: str, default: Any, descriptor: ParameterDescriptor
     return node.declare_parameter(name, default, descriptor).value
 
 
-def _interrupt(signum: int, frame: object) -> None:
-    raise KeyboardInterrupt(signal.Signals(signum).name)
-
-
 def run_node(factory: Callable[[], Node], args: list[str] | None = None, on_exit: Callable[[Node], None] | None = None) -> int:
     """The Jazzy ``main()`` shape: init, spin, catch Ctrl-C and external shutdown, and always run
     ``on_exit`` (command zero) and destroy the node.
 
-    SIGINT and SIGTERM raise KeyboardInterrupt here instead of going to rclpy's handler: rclpy's
-    would shut the context down mid-spin, and ``on_exit`` needs a live context to publish zeros.
+    SIGINT and SIGTERM only set a flag that the spin loop checks between bounded ``spin_once``
+    calls (at most 50 ms apart). Neither rclpy's handler (it shuts the context down mid-spin, and
+    ``on_exit`` needs a live context to publish zeros) nor an exception raised from a Python
+    handler (it can land inside a pybind call in the executor and surface as a RuntimeError) is
+    used.
     """
     rclpy.init(args=args if args is not None else sys.argv, signal_handler_options=SignalHandlerOptions.NO)
+    stop = threading.Event()
+    previous = {signum: signal.signal(signum, lambda *_: stop.set()) for signum in (signal.SIGINT, signal.SIGTERM)}
     node = None
     status = 0
-    previous = {signum: signal.signal(signum, _interrupt) for signum in (signal.SIGINT, signal.SIGTERM)}
     try:
         node = factory()
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        executor.spin()
+        while not stop.is_set() and rclpy.ok():
+            executor.spin_once(timeout_sec=0.05)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception:  # noqa: BLE001 - logged, zero commanded in finally, non-zero exit

@@ -83,3 +83,15 @@ def test_injected_fault_keeps_the_stage_disabled(setup) -> None:  # type: ignore
     send(computer, protocol, 2.0, True, 0)
     emulator.step(0.0)
     assert emulator.torque_of("wheel_1") == 0.0 and last_feedback(computer, protocol).faults == {"overcurrent"}
+
+
+def test_injected_reply_delay_holds_the_feedback_back(setup) -> None:  # type: ignore[no-untyped-def]
+    emulator, computer, protocol = setup
+    emulator.wheels["wheel_1"].reply_delay = 0.010
+    send(computer, protocol, 1.0, True, 0)
+    emulator.step(0.0)
+    assert computer.recv(timeout=0.0) is None  # not yet
+    emulator.step(0.005)
+    assert computer.recv(timeout=0.0) is None
+    emulator.step(0.011)
+    assert last_feedback(computer, protocol).enabled
