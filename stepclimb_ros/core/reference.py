@@ -142,7 +142,7 @@ class ReferenceGenerator:
         vx, vz, wy = twist.vx, -twist.vy, twist.wz
         nominal = []
         omega = []
-        for _, _, px, pz, (dx, dy, dz), _ in self._wheels:
+        for _, _, px, pz, (dx, _dy, dz), _ in self._wheels:
             nx, nz = vx + wy * pz, vz - wy * px  # V + Omega × p at rest, Omega = (0, wy, 0)
             nominal.append((nx, 0.0, nz))
             omega.append((dx * nx + dz * nz) / self._radius)

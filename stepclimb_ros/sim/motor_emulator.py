@@ -12,7 +12,6 @@ Faults can be injected for tests: silence, fault bits, garbage frames, reply del
 
 from __future__ import annotations
 
-import math
 import threading
 import time
 from collections import deque
@@ -203,10 +202,3 @@ class MotorDriverEmulator:
         with self._lock:
             return self.wheels[wheel].torque
 
-
-def settle_time(samples: list[tuple[float, float]], target: float, band: float) -> float:
-    """First time after which every sample stays within ``band`` of ``target`` (math.inf if never)."""
-    for i, (t, _) in enumerate(samples):
-        if all(abs(v - target) <= band for _, v in samples[i:]):
-            return t
-    return math.inf

@@ -17,7 +17,7 @@ from sensor_msgs.msg import JointState
 from stepclimb_ros.core.can_protocol import MotorProtocol, default_ids
 from stepclimb_ros.core.wheel_control import DriverState
 from stepclimb_ros.nodes.wheel_driver_node import WheelDriverNode
-from stepclimb_ros.sim.motor_emulator import EmulatedWheel, MotorDriverEmulator, settle_time
+from stepclimb_ros.sim.motor_emulator import EmulatedWheel, MotorDriverEmulator
 
 pytestmark = pytest.mark.graph
 WHEELS = [f"wheel_{i}" for i in range(1, 8)]
