@@ -110,7 +110,12 @@ class ReferenceGenerator:
 
     def nominal_velocity(self, twist: BodyTwist) -> NDArray[np.float64]:
         """Wheel-centre velocities the command asks for at rest links, shape (wheels, 3)."""
-        return twist.linear + np.cross(twist.angular, self._rest)
+        return np.array(self._nominal_rows(twist))
+
+    def _nominal_rows(self, twist: BodyTwist) -> list[tuple[float, float, float]]:
+        """V + Omega × p at rest, with Omega = (0, wz, 0) in frame {4}."""
+        vx, vz, wy = twist.vx, -twist.vy, twist.wz
+        return [(vx + wy * pz, 0.0, vz - wy * px) for _, _, px, pz, _, _ in self._wheels]
 
     def compute(
         self,
@@ -139,13 +144,9 @@ class ReferenceGenerator:
         return self._configuration(twist, angles, rates)
 
     def _fixed(self, twist: BodyTwist, mode: Mode) -> WheelReferences:
-        vx, vz, wy = twist.vx, -twist.vy, twist.wz
-        nominal = []
-        omega = []
-        for _, _, px, pz, (dx, _dy, dz), _ in self._wheels:
-            nx, nz = vx + wy * pz, vz - wy * px  # V + Omega × p at rest, Omega = (0, wy, 0)
-            nominal.append((nx, 0.0, nz))
-            omega.append((dx * nx + dz * nz) / self._radius)
+        nominal = self._nominal_rows(twist)
+        radius = self._radius
+        omega = [(dx * nx + dz * nz) / radius for (nx, _, nz), (_, _, _, _, (dx, _, dz), _) in zip(nominal, self._wheels)]
         velocity = np.array(nominal)
         return WheelReferences(
             names=self.vehicle.wheel_names,

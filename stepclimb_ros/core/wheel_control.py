@@ -23,14 +23,14 @@ import enum
 import math
 from collections import deque
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NoReturn
 
 from stepclimb_ros.core.can_protocol import COUNTER_MODULO, WheelCommand
 from stepclimb_ros.core.errors import CommandError, ControlConfigError
 from stepclimb_ros.core.pid import PidController, PidGains, coordinate_torques
 
 if TYPE_CHECKING:
-    from collections.abc import Mapping
+    from collections.abc import Mapping, Sequence
 
     from stepclimb_ros.core.can_protocol import WheelFeedback
 
@@ -114,21 +114,27 @@ class WheelDriverCore:
         Raises :class:`CommandError` naming the problem; the previous reference stays in force
         (and times out as usual).
         """
-        try:
-            missing = [w for w in self.config.wheels if w not in omegas]
-            unknown = [w for w in omegas if w not in self.wheels]
-            if missing or unknown:
-                raise CommandError(f"wheel_reference must name every wheel {list(self.config.wheels)}: missing {missing}, unknown {unknown}")
-            for name, value in omegas.items():
-                if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-                    raise CommandError(f"wheel_reference {name} = {value!r}: not a finite number")
-        except CommandError as exc:
-            self.counters.references_rejected += 1
-            self.counters.last_rejection = str(exc)
-            raise
+        missing = [w for w in self.config.wheels if w not in omegas]
+        unknown = [w for w in omegas if w not in self.wheels]
+        if missing or unknown:
+            self._reject(f"wheel_reference must name every wheel {list(self.config.wheels)}: missing {missing}, unknown {unknown}")
+        for name, value in omegas.items():
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+                self._reject(f"wheel_reference {name} = {value!r}: not a finite number")
         self.counters.references_accepted += 1
         self._target = {name: float(omegas[name]) for name in self.config.wheels}
         self._reference_time = now
+
+    def on_reference_lists(self, names: Sequence[str], velocities: Sequence[float], now: float) -> None:
+        """:meth:`on_reference` from a JointState's parallel ``name`` and ``velocity`` lists."""
+        if len(names) != len(velocities):
+            self._reject(f"wheel_reference has {len(names)} names but {len(velocities)} velocities")
+        self.on_reference(dict(zip(names, velocities)), now)
+
+    def _reject(self, reason: str) -> NoReturn:
+        self.counters.references_rejected += 1
+        self.counters.last_rejection = reason
+        raise CommandError(reason)
 
     def on_feedback(self, feedback: WheelFeedback, now: float) -> None:
         status = self.wheels.get(feedback.wheel)
@@ -165,7 +171,7 @@ class WheelDriverCore:
         self._last_step = now
         unhealthy = self._unhealthy_wheels(now)
         reference_fresh = self._reference_time is not None and now - self._reference_time <= self.config.reference_timeout
-        new_reference = reference_fresh and self._reference_time is not None and self._reference_time > self._stopped_at
+        new_reference = reference_fresh and self._reference_time > self._stopped_at  # type: ignore[operator]
 
         if self.state in (DriverState.RUNNING, DriverState.STOPPING) and unhealthy:
             reasons = "; ".join(f"{w}: {r}" for w, r in unhealthy.items())
@@ -259,20 +265,22 @@ class WheelDriverCore:
             self.wheels[name].fault_reason = why
         self.state = DriverState.FAULT
         self.state_reason = reason
-        self._stopped_at = self._last_step if self._last_step is not None else self._stopped_at
-        if self._reference_time is not None:
-            # A reference from before the fault must not restart the wheels.
-            self._stopped_at = max(self._stopped_at, self._reference_time)
+        self._mark_stopped()
 
     def _stop(self, reason: str) -> None:
         self.state = DriverState.WAITING
         self.state_reason = reason
-        self._stopped_at = self._last_step if self._last_step is not None else self._stopped_at
-        if self._reference_time is not None:
-            self._stopped_at = max(self._stopped_at, self._reference_time)
+        self._mark_stopped()
         for pid in self._pids.values():
             pid.reset()
 
+    def _mark_stopped(self) -> None:
+        """From now on only a reference newer than this stop, and than any reference already
+        received, may start the wheels again."""
+        if self._last_step is not None:
+            self._stopped_at = self._last_step
+        if self._reference_time is not None:
+            self._stopped_at = max(self._stopped_at, self._reference_time)
 
 def _towards_zero(value: float, step: float) -> float:
     if abs(value) <= step:

@@ -26,7 +26,7 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from stepclimb_ros.core.can_protocol import MotorProtocol, WheelFeedback, default_ids
+from stepclimb_ros.core.can_protocol import MotorProtocol, WheelCommand, WheelFeedback, default_ids
 from stepclimb_ros.core.errors import CommandError, FrameDecodeError, FrameEncodeError, StepclimbError
 from stepclimb_ros.core.pid import PidGains
 from stepclimb_ros.core.wheel_control import DriverState, WheelDriverConfig, WheelDriverCore
@@ -187,7 +187,7 @@ class WheelDriverNode(Node):
                 frame_id, data = self.protocol.encode_command(command)
             except FrameEncodeError as exc:  # the core never produces these; belt and braces
                 self.get_logger().error(str(exc))
-                frame_id, data = self.protocol.encode_command(type(command)(command.wheel, 0.0, False, command.counter))
+                frame_id, data = self.protocol.encode_command(WheelCommand(command.wheel, 0.0, False, command.counter))
             try:
                 self.bus.send(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False), timeout=0.005)
                 self._frames_sent += 1
@@ -198,13 +198,8 @@ class WheelDriverNode(Node):
 
     # -- callbacks ------------------------------------------------------------------------------
     def _on_reference(self, message: JointState) -> None:
-        if len(message.name) != len(message.velocity):
-            self.core.counters.references_rejected += 1
-            self.core.counters.last_rejection = f"wheel_reference has {len(message.name)} names but {len(message.velocity)} velocities"
-            self.get_logger().warn(self.core.counters.last_rejection, throttle_duration_sec=2.0)
-            return
         try:
-            self.core.on_reference(dict(zip(message.name, message.velocity)), time.monotonic())
+            self.core.on_reference_lists(message.name, message.velocity, time.monotonic())
         except CommandError as exc:
             self.get_logger().warn(f"rejected: {exc}", throttle_duration_sec=2.0)
 

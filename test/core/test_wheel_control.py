@@ -156,3 +156,12 @@ def test_counters_roll_over_modulo_16() -> None:
     core = make()
     counters = [core.step(0.005 * (i + 1))[0].counter for i in range(20)]
     assert counters == [i % 16 for i in range(20)]
+
+
+def test_reference_lists_of_different_lengths_are_refused() -> None:
+    core = make()
+    with pytest.raises(CommandError, match="has 2 names but 1 velocities"):
+        core.on_reference_lists(["wheel_1", "wheel_2"], [1.0], 0.01)
+    assert core.counters.references_rejected == 1 and "2 names" in core.counters.last_rejection
+    core.on_reference_lists(["wheel_1", "wheel_2"], [1.0, 2.0], 0.02)
+    assert core.counters.references_accepted == 1
