@@ -38,3 +38,13 @@ def vehicle():  # type: ignore[no-untyped-def]
 @pytest.fixture(scope="session")
 def python_bin() -> str:
     return sys.executable
+
+
+@pytest.fixture
+def ros():  # type: ignore[no-untyped-def]
+    """rclpy initialised for one test, shut down after it."""
+    import rclpy
+
+    rclpy.init()
+    yield
+    rclpy.shutdown()

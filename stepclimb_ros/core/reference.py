@@ -36,7 +36,7 @@ from __future__ import annotations
 import enum
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, TypeVar
 
 import numpy as np
 
@@ -52,6 +52,7 @@ if TYPE_CHECKING:
     from stepclimb_ros.core.vehicle import Vehicle
 
 _UP = np.array([0.0, 1.0, 0.0])
+ChoiceT = TypeVar("ChoiceT", bound=enum.Enum)
 
 
 class Mode(str, enum.Enum):
@@ -64,10 +65,16 @@ class Mode(str, enum.Enum):
 
     @classmethod
     def parse(cls, value: str) -> Mode:
-        try:
-            return cls(value)
-        except ValueError:
-            raise ValueError(f"mode = {value!r}: expected one of {[m.value for m in cls]}") from None
+        return parse_choice(cls, "mode", value)
+
+
+def parse_choice(choices: type[ChoiceT], parameter: str, value: str) -> ChoiceT:
+    """``value`` as a member of the string enum ``choices``; a ValueError names the parameter,
+    the value and the choices otherwise."""
+    try:
+        return choices(value)
+    except ValueError:
+        raise ValueError(f"{parameter} = {value!r}: expected one of {[c.value for c in choices]}") from None
 
 
 @dataclass(frozen=True)

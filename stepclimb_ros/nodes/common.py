@@ -5,19 +5,30 @@ from __future__ import annotations
 import signal
 import sys
 import threading
+import time
 import traceback
 from typing import TYPE_CHECKING, Any
 
 import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from stepclimb_ros.core.errors import StepclimbError
+from stepclimb_ros.core.vehicle import Vehicle, default_params_path, load_params_file
+
 if TYPE_CHECKING:
-    from collections.abc import Callable
+    from collections.abc import Callable, Mapping, Sequence
 
     from rclpy.node import Node
+    from rclpy.publisher import Publisher
+
+LINGER = 0.2
+"""s the executor keeps spinning after the zeros are published, so they reach other processes."""
+LEVELS = {"ok": DiagnosticStatus.OK, "warn": DiagnosticStatus.WARN, "error": DiagnosticStatus.ERROR}
 
 # Topic QoS (README "Topics and QoS"). Publishers are reliable/volatile: `ros2 bag record` and
 # best-effort or reliable subscribers all match. Control-stream subscribers are best effort with a
@@ -47,38 +58,104 @@ def declare(node: Node, name: str, default: Any, descriptor: ParameterDescriptor
     return node.declare_parameter(name, default, descriptor).value
 
 
-def run_node(factory: Callable[[], Node], args: list[str] | None = None, on_exit: Callable[[Node], None] | None = None) -> int:
-    """The Jazzy ``main()`` shape: init, spin, catch Ctrl-C and external shutdown, and always run
-    ``on_exit`` (command zero) and destroy the node.
+def declare_vehicle(node: Node) -> Vehicle:
+    """Declare the vehicle description read-only and build it.
+
+    The description comes from the params file the node was started with (``vehicle.*`` under
+    ``/**``); without one, from the package's ``config/stepclimb.yaml``. Every key is declared, so
+    ``ros2 param dump`` shows the vehicle the node actually uses.
+    """
+    overrides = {name: p.value for name, p in node._parameter_overrides.items() if name.startswith("vehicle.")}  # noqa: SLF001
+    if not overrides:
+        overrides = {k: v for k, v in load_params_file(default_params_path()).items() if k.startswith("vehicle.")}
+    values = {}
+    for name, value in overrides.items():
+        values[name] = node.declare_parameter(name, value, describe("vehicle description (see config/stepclimb.yaml)", read_only=True)).value
+    return Vehicle.from_parameters(values)
+
+
+def publish_status(
+    node: Node, publisher: Publisher, level: str, name: str, message: str, hardware_id: str, values: Mapping[str, Any]
+) -> None:
+    """One DiagnosticStatus named ``<node>: <name>`` on ``diagnostics``; ``level`` is ok, warn or error."""
+    array = DiagnosticArray()
+    array.header.stamp = node.get_clock().now().to_msg()
+    array.status = [
+        DiagnosticStatus(
+            level=LEVELS[level], name=f"{node.get_name()}: {name}", message=message, hardware_id=hardware_id,
+            values=[KeyValue(key=str(k), value=str(v)) for k, v in values.items()],
+        )  # fmt: skip
+    ]
+    publisher.publish(array)
+
+
+def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
+    """The Jazzy ``main()`` of one node; see :func:`run_nodes`."""
+    return run_nodes([factory], args)
+
+
+def run_nodes(
+    factories: Sequence[Callable[[], Node]],
+    args: list[str] | None = None,
+    multi_threaded: bool = False,
+    before_exit: Callable[[], None] | None = None,
+) -> int:
+    """The Jazzy ``main()`` shape for one or more nodes in this process: init, build the nodes in
+    order, spin, and on every way out (SIGINT, SIGTERM, external shutdown, exception) call each
+    node's ``shutdown()`` in order (zero references, zero torque), linger ``LINGER`` s so the
+    zeros reach other processes, then destroy the nodes. ``before_exit`` runs after that (the
+    simulator's own shutdown).
+
+    Returns the exit code: 0 for a signal or shutdown, 2 for a configuration error (printed as one
+    line naming the value), 1 for any other exception (traceback printed).
 
     SIGINT and SIGTERM only set a flag that the spin loop checks between bounded ``spin_once``
     calls (at most 50 ms apart). Neither rclpy's handler (it shuts the context down mid-spin, and
-    ``on_exit`` needs a live context to publish zeros) nor an exception raised from a Python
+    the shutdown needs a live context to publish zeros) nor an exception raised from a Python
     handler (it can land inside a pybind call in the executor and surface as a RuntimeError) is
     used.
     """
     rclpy.init(args=args if args is not None else sys.argv, signal_handler_options=SignalHandlerOptions.NO)
     stop = threading.Event()
     previous = {signum: signal.signal(signum, lambda *_: stop.set()) for signum in (signal.SIGINT, signal.SIGTERM)}
-    node = None
+    nodes: list[Node] = []
+    executor = MultiThreadedExecutor(num_threads=max(2, len(factories))) if multi_threaded else SingleThreadedExecutor()
     status = 0
     try:
-        node = factory()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
+        for factory in factories:
+            node = factory()
+            nodes.append(node)
+            executor.add_node(node)
         while not stop.is_set() and rclpy.ok():
             executor.spin_once(timeout_sec=0.05)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except (StepclimbError, ValueError, ParameterException) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        status = 2
     except Exception:  # noqa: BLE001 - logged, zero commanded in finally, non-zero exit
         traceback.print_exc()
         status = 1
     finally:
         try:
-            if node is not None:
-                if on_exit is not None:
-                    on_exit(node)
+            for node in nodes:
+                shutdown = getattr(node, "shutdown", None)
+                if shutdown is not None:
+                    shutdown()
+            if nodes and rclpy.ok():
+                end = time.monotonic() + LINGER
+                while time.monotonic() < end:
+                    executor.spin_once(timeout_sec=0.01)
+            # Jazzy's MultiThreadedExecutor.shutdown neither joins its pool nor waits for it, and a
+            # task still running there touches the executor's guard condition: join it first.
+            pool = getattr(executor, "_executor", None)
+            if pool is not None:
+                pool.shutdown(wait=True)
+            executor.shutdown(timeout_sec=1.0)
+            for node in reversed(nodes):
                 node.destroy_node()
+            if before_exit is not None:
+                before_exit()
         finally:
             for signum, handler in previous.items():
                 signal.signal(signum, handler)

@@ -21,17 +21,18 @@ from pathlib import Path
 from typing import Any
 
 import can
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from stepclimb_ros.core.can_protocol import MotorProtocol, WheelCommand, WheelFeedback, default_ids
-from stepclimb_ros.core.errors import CommandError, FrameDecodeError, FrameEncodeError, StepclimbError
+from stepclimb_ros.core.errors import CommandError, FrameEncodeError, StepclimbError
 from stepclimb_ros.core.pid import PidGains
 from stepclimb_ros.core.wheel_control import DriverState, WheelDriverConfig, WheelDriverCore
 from stepclimb_ros.core.vehicle import default_params_path
-from stepclimb_ros.nodes.common import CONTROL_SUBSCRIPTION_QOS, STATE_QOS, declare, describe, run_node
+from stepclimb_ros.nodes.can_io import OPEN_ERRORS, BoundedListener, close_bus, open_bus
+from stepclimb_ros.nodes.common import CONTROL_SUBSCRIPTION_QOS, STATE_QOS, declare, describe, publish_status, run_node
 
 DEFAULT_WHEELS = [f"wheel_{i}" for i in range(1, 8)]
 GAIN_RANGES = {
@@ -41,25 +42,7 @@ GAIN_RANGES = {
     "kff": (0.0, 5.0, 0.01, "feed-forward (N m per rad/s of reference)"),
     "torque_limit": (0.01, 30.0, 8.0, "torque limit (N m)"),
 }
-RX_QUEUE = 4096
 BACKOFF_START, BACKOFF_MAX = 0.1, 5.0
-
-
-class _BoundedListener(can.Listener):
-    """Frames from the Notifier thread into a bounded deque; overflow drops the oldest and counts."""
-
-    def __init__(self) -> None:
-        self.frames: deque[tuple[float, can.Message]] = deque(maxlen=RX_QUEUE)
-        self.dropped = 0
-        self.error: Exception | None = None
-
-    def on_message_received(self, msg: can.Message) -> None:
-        if len(self.frames) == self.frames.maxlen:
-            self.dropped += 1
-        self.frames.append((time.monotonic(), msg))
-
-    def on_error(self, exc: Exception) -> None:
-        self.error = exc
 
 
 class WheelDriverNode(Node):
@@ -102,7 +85,7 @@ class WheelDriverNode(Node):
 
         self.bus: can.BusABC | None = None
         self._notifier: can.Notifier | None = None
-        self._listener = _BoundedListener()
+        self._listener = BoundedListener()
         self._bus_error = ""
         self._reopen_at = 0.0
         self._backoff = BACKOFF_START
@@ -146,30 +129,27 @@ class WheelDriverNode(Node):
 
     # -- bus ------------------------------------------------------------------------------------
     def _open_bus(self) -> None:
-        kwargs: dict[str, Any] = {"interface": self.can_interface, "channel": self.can_channel}
-        if self.can_bitrate:
-            kwargs["bitrate"] = self.can_bitrate
         try:
-            self.bus = can.Bus(**kwargs)
-            self._listener = _BoundedListener()
-            self._notifier = can.Notifier(self.bus, [self._listener], timeout=0.1)
-        except (can.CanError, OSError, ValueError, ImportError) as exc:
+            self.bus, self._notifier, self._listener = open_bus(self.can_interface, self.can_channel, self.can_bitrate)
+        except OPEN_ERRORS as exc:
             self._bus_failed(f"cannot open {self.can_interface}:{self.can_channel}: {exc}")
             return
         self._bus_error = ""
         self._backoff = BACKOFF_START
         self.core.bus_restored()
 
+    @property
+    def malformed_frames(self) -> int:
+        """Frames with one of our ids that did not decode, over every bus this node opened."""
+        return self._decode_errors + self._listener.decode_errors
+
     def _close_bus(self) -> None:
-        if self._notifier is not None:
-            self._notifier.stop()  # before the bus, as python-can asks
-            self._notifier = None
-        if self.bus is not None:
-            try:
-                self.bus.shutdown()
-            except (can.CanError, OSError):
-                pass
-            self.bus = None
+        # Keep the rejection count across reopenings (each bus gets a new listener).
+        self._decode_errors += self._listener.decode_errors
+        self._last_decode_error = self._listener.last_decode_error or self._last_decode_error
+        self._listener.decode_errors, self._listener.last_decode_error = 0, ""
+        close_bus(self.bus, self._notifier)
+        self.bus, self._notifier = None, None
 
     def _bus_failed(self, reason: str) -> None:
         self._close_bus()
@@ -212,15 +192,7 @@ class WheelDriverNode(Node):
             if self._listener.error is not None and self.bus is not None:
                 error, self._listener.error = self._listener.error, None
                 self._bus_failed(f"receive failed: {error}")
-            frames = self._listener.frames
-            while frames:
-                received, message = frames.popleft()
-                try:
-                    decoded = self.protocol.decode(message.arbitration_id, bytes(message.data))
-                except FrameDecodeError as exc:
-                    self._decode_errors += 1
-                    self._last_decode_error = str(exc)
-                    continue
+            for received, decoded in self._listener.decode_pending(self.protocol):
                 if isinstance(decoded, WheelFeedback):
                     self.core.on_feedback(decoded, received)
             commands = self.core.step(now)
@@ -244,12 +216,7 @@ class WheelDriverNode(Node):
 
     def _publish_diagnostics(self) -> None:
         core = self.core
-        level = {
-            DriverState.RUNNING: DiagnosticStatus.OK,
-            DriverState.WAITING: DiagnosticStatus.OK,
-            DriverState.STOPPING: DiagnosticStatus.WARN,
-            DriverState.FAULT: DiagnosticStatus.ERROR,
-        }[core.state]
+        level = {DriverState.RUNNING: "ok", DriverState.WAITING: "ok", DriverState.STOPPING: "warn", DriverState.FAULT: "error"}[core.state]
         periods = sorted(core.counters.periods)
         values = {
             "state": core.state.value,
@@ -258,8 +225,8 @@ class WheelDriverNode(Node):
             "frames_sent": self._frames_sent,
             "send_errors": self._send_errors,
             "feedback_frames": core.counters.feedback_frames,
-            "frames_rejected": self._decode_errors + core.counters.feedback_rejected,
-            "last_frame_rejection": self._last_decode_error,
+            "frames_rejected": self.malformed_frames + core.counters.feedback_rejected,
+            "last_frame_rejection": self._listener.last_decode_error or self._last_decode_error,
             "rx_queue_dropped": self._listener.dropped,
             "references_accepted": core.counters.references_accepted,
             "references_rejected": core.counters.references_rejected,
@@ -276,15 +243,9 @@ class WheelDriverNode(Node):
                 f"ref {status.reference:.3f} rad/s, measured {status.measured_velocity:.3f} rad/s, torque {status.torque:.3f} N m, "
                 f"{'enabled' if status.enabled else 'disabled'}{', ' + status.fault_reason if status.fault_reason else ''}"
             )
-        array = DiagnosticArray()
-        array.header.stamp = self.get_clock().now().to_msg()
-        array.status = [
-            DiagnosticStatus(
-                level=level, name=f"{self.get_name()}: wheels", message=f"{core.state.value}: {core.state_reason}",
-                hardware_id=f"{self.can_interface}:{self.can_channel}", values=[KeyValue(key=k, value=str(v)) for k, v in values.items()],
-            )  # fmt: skip
-        ]
-        self.diagnostics_publisher.publish(array)
+        publish_status(
+            self, self.diagnostics_publisher, level, "wheels", f"{core.state.value}: {core.state_reason}", f"{self.can_interface}:{self.can_channel}", values
+        )
 
     # -- safe stop ------------------------------------------------------------------------------
     def emergency_stop(self) -> None:
@@ -310,7 +271,7 @@ def _gains(values: dict[str, float]) -> PidGains:
 
 
 def main(args: list[str] | None = None) -> int:
-    return run_node(WheelDriverNode, args, on_exit=lambda node: node.shutdown())  # type: ignore[attr-defined]
+    return run_node(WheelDriverNode, args)
 
 
 if __name__ == "__main__":

@@ -25,13 +25,6 @@ TARGET = 3.8  # rad/s: 0.25 m/s on 66 mm wheels
 
 
 @pytest.fixture
-def ros():  # type: ignore[no-untyped-def]
-    rclpy.init()
-    yield
-    rclpy.shutdown()
-
-
-@pytest.fixture
 def rig(ros, params_path):  # type: ignore[no-untyped-def]
     """A wheel driver, seven emulated motor drivers and a reference publisher on one virtual channel."""
     channel = f"test-{uuid.uuid4().hex[:8]}"
@@ -150,7 +143,7 @@ def test_a_silent_motor_driver_stops_every_wheel(rig) -> None:  # type: ignore[n
 def test_garbage_frames_are_counted_not_fatal(rig) -> None:  # type: ignore[no-untyped-def]
     for _ in range(5):
         rig.emulator.send_garbage("wheel_2")
-    rig.spin_until(lambda: rig.node._decode_errors >= 5, 3.0, "five rejected frames")  # noqa: SLF001
+    rig.spin_until(lambda: rig.node.malformed_frames >= 5, 3.0, "five rejected frames")
     assert rig.node.core.state is not DriverState.FAULT
 
 

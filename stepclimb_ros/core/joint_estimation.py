@@ -1,0 +1,202 @@
+"""Passive-joint state from raw sensor samples: calibration, validation and rate estimation.
+
+The reference (Eqs. 7-12) needs the joint rates ``theta_dot`` and ``gamma_dot`` as well as the
+angles, and the sensors only give angles. Differencing potentiometer samples amplifies their
+noise by ``sqrt(2) / dt`` (at 100 Hz, 1 mrad of noise becomes 0.14 rad/s of rate noise, more
+than the rates that matter while climbing), so every joint has a tracking filter instead:
+
+**Critically damped alpha-beta filter** (the "g-h" or fading-memory filter of order 2), per joint,
+with state angle ``x`` and rate ``v``. For a sample ``z`` after ``dt``::
+
+    x_pred = x + v dt;   e = z - x_pred
+    x = x_pred + (1 - theta^2) e;   v = v + (1 - theta)^2 e / dt;   theta = exp(-2 pi f dt)
+
+``f`` is the filter bandwidth (Hz, parameter ``rate_filter_bandwidth``). ``theta`` from ``dt``
+keeps the bandwidth the same when samples arrive irregularly. The filter is of type 2: a joint
+turning at a constant rate is tracked with zero steady-state error in both angle and rate, so the
+lag is a transient, not a constant offset. Measured (test/core/test_joint_estimation.py) at the
+default 10 Hz with 100 Hz samples and 2 mrad of sensor noise: rate noise 6x lower than finite
+differences (0.049 vs 0.28 rad/s standard deviation); a rate step settles to within 10 % in 0.05 s;
+on a 0.3 rad, 0.5 Hz swing the rms rate error is 0.074 rad/s against 0.27 for differences. 5 Hz
+rejects 16x but settles in 0.11 s; 2 Hz rejects 59x but lags the swing worse than differencing.
+
+A sample is never used when it is not finite or outside the joint's declared range (after
+calibration); a joint whose last valid sample is older than the sensor timeout is ``silent``.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+from stepclimb_ros.core.errors import JointInputError
+
+if TYPE_CHECKING:
+    from collections.abc import Mapping, Sequence
+
+    from stepclimb_ros.core.vehicle import Joint
+
+DEFAULT_BANDWIDTH_HZ = 10.0
+
+
+@dataclass(frozen=True)
+class JointCalibration:
+    """``angle = sign * gain * (raw - offset)``: the sensor's zero, scale and mounting direction."""
+
+    offset: float = 0.0
+    """Raw reading at the joint's zero (rad, sensor units)."""
+    gain: float = 1.0
+    sign: int = 1
+
+    def __post_init__(self) -> None:
+        if self.sign not in (-1, 1):
+            raise JointInputError(f"calibration sign = {self.sign!r}: expected -1 or 1")
+        if not (math.isfinite(self.gain) and self.gain > 0.0):
+            raise JointInputError(f"calibration gain = {self.gain!r}: expected a positive finite number")
+        if not math.isfinite(self.offset):
+            raise JointInputError(f"calibration offset = {self.offset!r}: expected a finite number")
+
+    def apply(self, raw: float) -> float:
+        return self.sign * self.gain * (raw - self.offset)
+
+
+class RateFilter:
+    """Critically damped alpha-beta filter for one joint (see the module docstring)."""
+
+    def __init__(self, bandwidth_hz: float = DEFAULT_BANDWIDTH_HZ) -> None:
+        self.bandwidth_hz = check_bandwidth(bandwidth_hz)
+        self.angle = math.nan
+        self.rate = 0.0
+        self.time = math.nan
+
+    def reset(self) -> None:
+        self.angle, self.rate, self.time = math.nan, 0.0, math.nan
+
+    def update(self, time: float, angle: float) -> None:
+        """Take one sample (s, rad). The first sample after a reset starts the filter at rest there."""
+        if math.isnan(self.time):
+            self.angle, self.rate, self.time = angle, 0.0, time
+            return
+        dt = time - self.time
+        if dt <= 0.0:
+            return  # a repeated or reordered sample carries no rate information
+        theta = math.exp(-2.0 * math.pi * self.bandwidth_hz * dt)
+        predicted = self.angle + self.rate * dt
+        error = angle - predicted
+        self.angle = predicted + (1.0 - theta * theta) * error
+        self.rate += (1.0 - theta) ** 2 * error / dt
+        self.time = time
+
+
+def check_bandwidth(bandwidth_hz: float) -> float:
+    if not (math.isfinite(bandwidth_hz) and bandwidth_hz > 0.0):
+        raise JointInputError(f"rate_filter_bandwidth = {bandwidth_hz!r}: expected a positive number of Hz")
+    return float(bandwidth_hz)
+
+
+class JointStatus(str, enum.Enum):
+    OK = "ok"
+    WAITING = "waiting"
+    """No valid sample yet."""
+    SILENT = "silent"
+    """No valid sample within the sensor timeout."""
+    OUT_OF_RANGE = "out_of_range"
+    NOT_FINITE = "not_finite"
+
+
+@dataclass
+class JointEstimate:
+    name: str
+    status: JointStatus
+    angle: float
+    """rad, filtered, at ``time``."""
+    rate: float
+    """rad/s."""
+    time: float
+    """Time of the last valid sample (s, the source's clock)."""
+    detail: str = ""
+
+
+class JointStateEstimator:
+    """Every passive joint: calibrate, validate against the joint's range, filter.
+
+    ``update`` takes raw samples as they come (any subset of the joints), ``estimates`` says what
+    is valid now. Nothing invalid reaches the filter, so one bad reading cannot corrupt the rate.
+    """
+
+    def __init__(
+        self,
+        joints: Sequence[Joint],
+        calibration: Mapping[str, JointCalibration] | None = None,
+        bandwidth_hz: float = DEFAULT_BANDWIDTH_HZ,
+        sensor_timeout: float = 0.1,
+    ) -> None:
+        self.joints = {joint.name: joint for joint in joints}
+        self.calibration = {name: JointCalibration() for name in self.joints}
+        for name, value in (calibration or {}).items():
+            self.set_calibration(name, value)
+        self.filters = {name: RateFilter(bandwidth_hz) for name in self.joints}
+        self.sensor_timeout = sensor_timeout
+        self._rejection: dict[str, tuple[JointStatus, str]] = {}
+        self.samples_accepted = 0
+        self.samples_rejected = 0
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(self.joints)
+
+    def set_calibration(self, name: str, calibration: JointCalibration) -> None:
+        if name not in self.joints:
+            raise JointInputError(f"unknown joint {name!r}; joints are {list(self.joints)}")
+        self.calibration[name] = calibration
+
+    def set_bandwidth(self, bandwidth_hz: float) -> None:
+        check_bandwidth(bandwidth_hz)
+        for rate_filter in self.filters.values():
+            rate_filter.bandwidth_hz = bandwidth_hz
+
+    def update(self, time: float, raw: Mapping[str, float]) -> list[str]:
+        """Take raw readings (sensor units) sampled at ``time``; returns one line per rejected reading.
+
+        Unknown joint names are ignored (a sensor frame may carry more than this vehicle uses).
+        """
+        problems = []
+        for name, value in raw.items():
+            joint = self.joints.get(name)
+            if joint is None:
+                continue
+            angle = self.calibration[name].apply(value) if math.isfinite(value) else math.nan
+            if not math.isfinite(angle):
+                status, detail = JointStatus.NOT_FINITE, f"{name} reading = {value!r} is not a number"
+            elif not joint.lower <= angle <= joint.upper:
+                status = JointStatus.OUT_OF_RANGE
+                detail = f"{name} = {angle:.4f} rad (raw {value:.4f}) outside its range [{joint.lower}, {joint.upper}]"
+            else:
+                self._rejection.pop(name, None)
+                self.filters[name].update(time, angle)
+                self.samples_accepted += 1
+                continue
+            # A rejected reading also restarts the filter: the rate across a gap is unknown.
+            self._rejection[name] = (status, detail)
+            self.filters[name].reset()
+            self.samples_rejected += 1
+            problems.append(detail)
+        return problems
+
+    def estimates(self, now: float) -> list[JointEstimate]:
+        """Per joint, in the vehicle's order: the status and, when OK, the filtered angle and rate."""
+        result = []
+        for name, rate_filter in self.filters.items():
+            rejection = self._rejection.get(name)
+            if rejection is not None:
+                status, detail = rejection
+            elif math.isnan(rate_filter.time):
+                status, detail = JointStatus.WAITING, f"{name}: no sample yet"
+            elif now - rate_filter.time > self.sensor_timeout:
+                status, detail = JointStatus.SILENT, f"{name} silent: no valid sample for {now - rate_filter.time:.3f} s"
+            else:
+                status, detail = JointStatus.OK, ""
+            result.append(JointEstimate(name, status, rate_filter.angle, rate_filter.rate, rate_filter.time, detail))
+        return result

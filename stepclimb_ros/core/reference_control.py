@@ -1,0 +1,175 @@
+"""What the reference node decides each control period, ROS-free.
+
+Inputs are the latest body-twist command and the latest joint state, each with the time it was
+received (s, one monotonic clock). Each period :meth:`ReferenceController.step`:
+
+1. takes the command as the target, or zero when it is older than ``cmd_vel_timeout``;
+2. clamps the target to the velocity limits and moves the applied twist toward it no faster than
+   the acceleration limits (the same limits slow a timed-out command to zero);
+3. derives the wheel references (Eqs. 13-18) from the applied twist and the joint state; with
+   no joint state younger than ``joint_state_timeout`` it applies the policy: ``stop`` (every
+   reference zero) or ``fixed`` (the fixed reference, which needs no joint state).
+
+Units: linear velocity m/s, yaw rate rad/s, linear acceleration m/s^2, yaw acceleration rad/s^2.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+from stepclimb_ros.core.errors import CommandError
+from stepclimb_ros.core.kinematics import BodyTwist
+from stepclimb_ros.core.reference import Mode, ReferenceGenerator, parse_choice
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+    from stepclimb_ros.core.reference import WheelReferences
+    from stepclimb_ros.core.vehicle import Vehicle
+
+
+class StalePolicy(str, enum.Enum):
+    """What the wheels get when the joint state is too old."""
+
+    STOP = "stop"
+    FIXED = "fixed"
+
+    @classmethod
+    def parse(cls, value: str) -> StalePolicy:
+        return parse_choice(cls, "joint_state_policy", value)
+
+
+@dataclass(frozen=True)
+class TwistLimits:
+    max_linear: float = 0.5
+    """|vx| and |vy| each, m/s."""
+    max_angular: float = 1.0
+    """|wz|, rad/s."""
+    max_linear_acceleration: float = 1.0
+    """m/s^2 on vx and vy each."""
+    max_angular_acceleration: float = 2.0
+    """rad/s^2."""
+
+    def __post_init__(self) -> None:
+        for name in ("max_linear", "max_angular", "max_linear_acceleration", "max_angular_acceleration"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise CommandError(f"{name} = {value!r}: expected a positive finite number")
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    mode: Mode = Mode.CONFIGURATION
+    cmd_vel_timeout: float = 0.5
+    joint_state_timeout: float = 0.1
+    policy: StalePolicy = StalePolicy.STOP
+    limits: TwistLimits = field(default_factory=TwistLimits)
+
+
+class Condition(str, enum.Enum):
+    """Why the references are what they are (reported on diagnostics)."""
+
+    RUNNING = "running"
+    NO_COMMAND = "no command"
+    COMMAND_TIMEOUT = "command timed out"
+    JOINTS_STALE_STOP = "joint state stale: stopped"
+    JOINTS_STALE_FIXED = "joint state stale: fixed reference"
+
+
+@dataclass(frozen=True)
+class ControlOutput:
+    references: WheelReferences
+    applied: BodyTwist
+    """The twist after limits, m/s and rad/s."""
+    condition: Condition
+    command_age: float
+    """s since the last accepted command (inf before the first)."""
+    joint_age: float
+
+
+def _approach(current: float, target: float, step: float) -> float:
+    return current + max(-step, min(step, target - current))
+
+
+def _clamp(value: float, bound: float) -> float:
+    return max(-bound, min(bound, value))
+
+
+class ReferenceController:
+    """Command timeout, limits, stale-joint policy, then :class:`ReferenceGenerator`."""
+
+    def __init__(self, vehicle: Vehicle, config: ControllerConfig, now: float) -> None:
+        self.generator = ReferenceGenerator(vehicle)
+        self.config = config
+        self._joint_count = len(vehicle.joints)
+        self._command: BodyTwist | None = None
+        self._command_time = -math.inf
+        self._angles: list[float] = [0.0] * self._joint_count
+        self._rates: list[float] = [0.0] * self._joint_count
+        self._joint_time = -math.inf
+        self._applied = BodyTwist(0.0)
+        self._last_step = now
+        self.commands_accepted = 0
+        self.commands_rejected = 0
+        self.last_rejection = ""
+
+    def on_command(self, vx: float, vy: float, wz: float, received: float, stamp_age: float = 0.0) -> None:
+        """A ``cmd_vel``: REP-103 vx, vy (m/s), wz (rad/s). ``stamp_age`` is now minus the header
+        stamp for a stamped command (s). Raises :class:`CommandError` naming the value for a
+        non-finite or stale command, which is then ignored: the previous command keeps ageing."""
+        try:
+            twist = BodyTwist(float(vx), float(vy), float(wz))
+            if not stamp_age <= self.config.cmd_vel_timeout:  # also catches a NaN age
+                raise CommandError(f"cmd_vel stamped {stamp_age:.3f} s ago is older than cmd_vel_timeout = {self.config.cmd_vel_timeout} s")
+        except CommandError as exc:
+            self.commands_rejected += 1
+            self.last_rejection = str(exc)
+            raise
+        self._command, self._command_time = twist, received
+        self.commands_accepted += 1
+
+    def on_joints(self, angles: Sequence[float], rates: Sequence[float], received: float) -> None:
+        """A complete joint state in the vehicle's joint order (rad, rad/s)."""
+        if len(angles) != self._joint_count or len(rates) != self._joint_count:
+            raise CommandError(f"joint state needs {self._joint_count} angles and rates, got {len(angles)} and {len(rates)}")
+        self._angles, self._rates, self._joint_time = [float(a) for a in angles], [float(r) for r in rates], received
+
+    def stop(self) -> None:
+        """Forget the command and the applied twist: the next step gives zero references."""
+        self._command = None
+        self._command_time = -math.inf
+        self._applied = BodyTwist(0.0)
+
+    def step(self, now: float) -> ControlOutput:
+        config = self.config
+        limits = config.limits
+        dt = max(0.0, now - self._last_step)
+        self._last_step = now
+        command_age = now - self._command_time
+        if self._command is None:
+            target, condition = BodyTwist(0.0), Condition.NO_COMMAND
+        elif command_age > config.cmd_vel_timeout:
+            target, condition = BodyTwist(0.0), Condition.COMMAND_TIMEOUT
+        else:
+            target, condition = self._command, Condition.RUNNING
+        applied = self._applied
+        linear_step, angular_step = limits.max_linear_acceleration * dt, limits.max_angular_acceleration * dt
+        self._applied = applied = BodyTwist(
+            _approach(applied.vx, _clamp(target.vx, limits.max_linear), linear_step),
+            _approach(applied.vy, _clamp(target.vy, limits.max_linear), linear_step),
+            _approach(applied.wz, _clamp(target.wz, limits.max_angular), angular_step),
+        )
+        joint_age = now - self._joint_time
+        mode = config.mode
+        twist = applied
+        if mode is Mode.CONFIGURATION and joint_age > config.joint_state_timeout:
+            if config.policy is StalePolicy.STOP:
+                twist, condition = BodyTwist(0.0), Condition.JOINTS_STALE_STOP
+                self._applied = twist  # restart from rest when the joints come back
+            else:
+                mode, condition = Mode.FIXED, Condition.JOINTS_STALE_FIXED
+        references = self.generator.compute(twist, self._angles, self._rates, mode)
+        return ControlOutput(references, twist, condition, command_age, joint_age)

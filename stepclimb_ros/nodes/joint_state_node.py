@@ -1,0 +1,151 @@
+"""joint_state_node: passive-joint sensors -> calibrated, validated, filtered ``joint_states``.
+
+A thin adapter over :class:`stepclimb_ros.core.joint_estimation.JointStateEstimator`. The source
+(parameter ``source``: ``can`` on the robot, ``sim`` in the simulator) is polled by the publish
+timer. Each publish carries only the joints whose last reading was valid and recent, with
+``position`` the filtered angle (rad) and ``velocity`` the estimated rate (rad/s); the stamp is
+the time of the newest sample in it. A joint that is out of range, not a number or silent is left
+out and reported on ``diagnostics`` as ERROR.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+from typing import Any
+
+from diagnostic_msgs.msg import DiagnosticArray
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.duration import Duration
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+
+from stepclimb_ros.core.errors import JointInputError
+from stepclimb_ros.core.joint_estimation import DEFAULT_BANDWIDTH_HZ, JointCalibration, JointStateEstimator, JointStatus
+from stepclimb_ros.core.vehicle import default_params_path
+from stepclimb_ros.nodes.common import STATE_QOS, declare, declare_vehicle, describe, publish_status, run_node
+from stepclimb_ros.nodes.joint_sources import SOURCES, make_source
+
+CALIBRATION = {
+    "offset": (0.0, "raw reading at the joint's zero (rad)", {"float_range": (-math.pi, math.pi)}),
+    "gain": (1.0, "scale from raw reading to angle", {"float_range": (0.01, 100.0)}),
+    "sign": (1, "+1 or -1: mounting direction of the sensor", {"int_range": (-1, 1)}),
+}
+
+
+class JointStateNode(Node):
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__("joint_state_node", **kwargs)
+        ro = {"read_only": True}
+        self.vehicle = declare_vehicle(self)
+        source = declare(self, "source", "can", describe(f"where the readings come from: {sorted(SOURCES)}", **ro))
+        interface = declare(self, "can_interface", "socketcan", describe("python-can interface (source can)", **ro))
+        channel = declare(self, "can_channel", "can0", describe("python-can channel (source can)", **ro))
+        bitrate = declare(self, "can_bitrate", 0, describe("bit/s where the interface takes one; 0 = the interface's setting", int_range=(0, 8_000_000), **ro))
+        dbc_file = declare(self, "dbc_file", "", describe("DBC file with the sensor frames; empty = the package's config/stepclimb.dbc", **ro))
+        self.publish_rate = declare(self, "publish_rate", 100.0, describe("joint_states rate (Hz)", float_range=(1.0, 1000.0), **ro))
+        sensor_timeout = declare(self, "sensor_timeout", 0.1, describe("s without a valid reading before a joint is silent", float_range=(0.005, 5.0)))
+        bandwidth = declare(self, "rate_filter_bandwidth", DEFAULT_BANDWIDTH_HZ, describe("rate filter bandwidth (Hz); see core/joint_estimation.py", float_range=(0.1, 100.0)))
+        calibration = {}
+        for joint in self.vehicle.joint_names:
+            values = {key: declare(self, f"calibration.{joint}.{key}", default, describe(f"{joint}: {text}", **extra)) for key, (default, text, extra) in CALIBRATION.items()}
+            calibration[joint] = _calibration(joint, values)
+        self.estimator = JointStateEstimator(self.vehicle.joints, calibration, bandwidth, sensor_timeout)
+        dbc = Path(dbc_file) if dbc_file else default_params_path().parent / "stepclimb.dbc"
+        self.source = make_source(source, interface=interface, channel=channel, bitrate=bitrate, dbc=dbc)
+        self.add_on_set_parameters_callback(self._validate_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
+
+        self._published_time = -math.inf
+        self._problems = 0
+        self._last_problem = ""
+        self._published = 0
+        self.publisher = self.create_publisher(JointState, "joint_states", STATE_QOS)
+        self.diagnostics_publisher = self.create_publisher(DiagnosticArray, "diagnostics", STATE_QOS)
+        self.create_timer(1.0 / self.publish_rate, self._publish)
+        self.create_timer(1.0, self._publish_diagnostics)
+        self.get_logger().info(f"joints {list(self.vehicle.joint_names)} from {self.source.description} at {self.publish_rate:g} Hz")
+
+    # -- parameters -----------------------------------------------------------------------------
+    def _validate_parameters(self, parameters: list[Any]) -> SetParametersResult:
+        for parameter in parameters:
+            if parameter.name.startswith("calibration.") and parameter.name.endswith(".sign") and parameter.value not in (-1, 1):
+                return SetParametersResult(successful=False, reason=f"{parameter.name} = {parameter.value}: expected -1 or 1")
+        return SetParametersResult(successful=True)
+
+    def _apply_parameters(self, parameters: list[Any]) -> None:
+        for parameter in parameters:
+            if parameter.name.startswith("calibration."):
+                joint = parameter.name.split(".")[1]
+                values = {key: self.get_parameter(f"calibration.{joint}.{key}").value for key in CALIBRATION}
+                self.estimator.set_calibration(joint, _calibration(joint, values))
+            elif parameter.name == "rate_filter_bandwidth":
+                self.estimator.set_bandwidth(parameter.value)
+            elif parameter.name == "sensor_timeout":
+                self.estimator.sensor_timeout = parameter.value
+
+    # -- publishing -----------------------------------------------------------------------------
+    def _publish(self) -> None:
+        for sample in self.source.poll():
+            for problem in self.estimator.update(sample.time, sample.values):
+                self._problems += 1
+                self._last_problem = problem
+                self.get_logger().error(f"not published: {problem}", throttle_duration_sec=2.0)
+        now = time.monotonic()
+        valid = [e for e in self.estimator.estimates(now) if e.status is JointStatus.OK]
+        if not valid:
+            return
+        newest = max(e.time for e in valid)
+        if newest <= self._published_time:
+            return  # nothing new since the last message
+        self._published_time = newest
+        message = JointState()
+        message.header.stamp = (self.get_clock().now() - Duration(seconds=now - newest)).to_msg()
+        message.name = [e.name for e in valid]
+        message.position = [e.angle for e in valid]
+        message.velocity = [e.rate for e in valid]
+        self.publisher.publish(message)
+        self._published += 1
+
+    def _publish_diagnostics(self) -> None:
+        estimates = self.estimator.estimates(time.monotonic())
+        bad = [e for e in estimates if e.status is not JointStatus.OK]
+        if not bad:
+            level, summary = "ok", "all joints valid"
+        elif all(e.status is JointStatus.WAITING for e in bad):
+            level, summary = "warn", f"waiting for {[e.name for e in bad]}"
+        else:
+            level, summary = "error", "; ".join(e.detail for e in bad)
+        values: dict[str, Any] = {
+            e.name: f"{e.status.value}: {e.angle:.4f} rad, {e.rate:.4f} rad/s" if e.status is JointStatus.OK else f"{e.status.value}: {e.detail}"
+            for e in estimates
+        }
+        values.update(self.source.health())
+        values.update(
+            samples_accepted=self.estimator.samples_accepted, samples_rejected=self.estimator.samples_rejected,
+            last_rejection=self._last_problem, messages_published=self._published,
+        )  # fmt: skip
+        publish_status(self, self.diagnostics_publisher, level, "joints", summary, self.source.description, values)
+
+    def shutdown(self) -> None:
+        self.source.shutdown()
+
+    def destroy_node(self) -> None:
+        self.shutdown()
+        super().destroy_node()
+
+
+def _calibration(joint: str, values: dict[str, Any]) -> JointCalibration:
+    try:
+        return JointCalibration(offset=values["offset"], gain=values["gain"], sign=values["sign"])
+    except JointInputError as exc:
+        raise JointInputError(f"calibration.{joint}: {exc}") from None
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node(JointStateNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,103 @@
+"""``stepclimb-bringup``: every node of the vehicle in one process, on a multi-threaded executor.
+
+Examples::
+
+    stepclimb-bringup --params config/stepclimb.yaml                 # the robot: CAN on can0
+    stepclimb-bringup --params config/stepclimb.yaml --sim           # the simulated vehicle
+    stepclimb-bringup --sim --step-height 0.065 --step-distance 0.5
+    stepclimb-bringup --params my.yaml --only reference_node wheel_driver_node
+
+Anything after ``--ros-args`` goes to rclpy unchanged (remaps, ``-p name:=value``, a namespace).
+SIGINT and SIGTERM stop every node in order: reference_node publishes zero references, the wheel
+driver sends zero torque and disables the drives, then the process exits with 0.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from stepclimb_ros.core.errors import StepclimbError
+from stepclimb_ros.core.vehicle import default_params_path, load_params_file
+from stepclimb_ros.nodes.common import run_nodes
+
+if TYPE_CHECKING:
+    from collections.abc import Callable, Sequence
+
+    from rclpy.node import Node
+
+NODE_ORDER = ("reference_node", "wheel_driver_node", "joint_state_node")
+"""Construction and shutdown order: the reference stops first, so the driver's last input is zero."""
+
+
+def _node_class(name: str) -> Callable[..., Node]:
+    if name == "joint_state_node":
+        from stepclimb_ros.nodes.joint_state_node import JointStateNode
+
+        return JointStateNode
+    if name == "reference_node":
+        from stepclimb_ros.nodes.reference_node import ReferenceNode
+
+        return ReferenceNode
+    from stepclimb_ros.nodes.wheel_driver_node import WheelDriverNode
+
+    return WheelDriverNode
+
+
+def parse_args(argv: Sequence[str]) -> tuple[argparse.Namespace, list[str]]:
+    argv = list(argv)
+    ros_args: list[str] = []
+    if "--ros-args" in argv:
+        index = argv.index("--ros-args")
+        argv, ros_args = argv[:index], argv[index:]
+    parser = argparse.ArgumentParser(prog="stepclimb-bringup", description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--params", type=Path, default=None, help="ROS 2 params file (default: the package's config/stepclimb.yaml)")
+    parser.add_argument("--only", nargs="+", choices=NODE_ORDER, metavar="NODE", help=f"start only these nodes, of {list(NODE_ORDER)}")
+    parser.add_argument("--sim", action="store_true", help="run against the MuJoCo simulation: emulated sensors and motor drivers on a virtual CAN bus")
+    parser.add_argument("--step-height", type=float, default=None, help="with --sim: step height (m); 0 is a flat floor")
+    parser.add_argument("--step-distance", type=float, default=None, help="with --sim: distance from the front wheels to the step edge (m)")
+    parser.add_argument("--friction", type=float, default=None, help="with --sim: wheel-floor friction coefficient")
+    parser.add_argument("--seed", type=int, default=None, help="with --sim: sensor-noise seed")
+    args = parser.parse_args(argv)
+    if not args.sim:
+        given = [f"--{name.replace('_', '-')}" for name in ("step_height", "step_distance", "friction", "seed") if getattr(args, name) is not None]
+        if given:
+            parser.error(f"{', '.join(given)} only apply with --sim")
+    return args, ros_args
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args, ros_args = parse_args(sys.argv[1:] if argv is None else argv)
+    params = args.params or default_params_path()
+    try:
+        load_params_file(params)  # a clear error before any node starts
+    except StepclimbError as exc:
+        print(f"stepclimb-bringup: {exc}", file=sys.stderr)
+        return 2
+    names = [name for name in NODE_ORDER if args.only is None or name in args.only]
+    rclpy_args = ["stepclimb-bringup", "--ros-args", "--params-file", str(params), *ros_args[1:]]
+    overrides: dict[str, list[Any]] = {name: [] for name in names}
+    before_exit = None
+    if args.sim:
+        from stepclimb_ros.sim.session import SimulationSession  # MuJoCo only when asked for
+
+        try:
+            session = SimulationSession.from_params_file(params, step_height=args.step_height, step_distance=args.step_distance, friction=args.friction, seed=args.seed)
+        except StepclimbError as exc:
+            print(f"stepclimb-bringup: {exc}", file=sys.stderr)
+            return 2
+        session.start()
+        overrides = {name: session.parameter_overrides(name) for name in names}
+        before_exit = session.shutdown
+    factories = [(lambda cls=_node_class(name), extra=overrides[name]: cls(parameter_overrides=extra)) for name in names]
+    try:
+        return run_nodes(factories, rclpy_args, multi_threaded=True, before_exit=before_exit)
+    finally:
+        if before_exit is not None:
+            before_exit()  # idempotent; covers a failure before the executor ran
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

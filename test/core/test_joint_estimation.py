@@ -1,0 +1,100 @@
+"""Joint calibration, validation and the rate filter: noise rejection and lag, measured."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from stepclimb_ros.core.errors import JointInputError
+from stepclimb_ros.core.joint_estimation import DEFAULT_BANDWIDTH_HZ, JointCalibration, JointStateEstimator, JointStatus, RateFilter
+
+DT = 0.01  # 100 Hz, the sensor board's rate
+NOISE = 0.002  # rad: a potentiometer through a 12-bit ADC with some pick-up
+
+
+def _run(signal: np.ndarray, bandwidth: float = DEFAULT_BANDWIDTH_HZ) -> np.ndarray:
+    rate_filter = RateFilter(bandwidth)
+    rates = []
+    for i, value in enumerate(signal):
+        rate_filter.update(i * DT, float(value))
+        rates.append(rate_filter.rate)
+    return np.array(rates)
+
+
+def test_noise_rejection_against_finite_differences() -> None:
+    noise = np.random.default_rng(7).normal(0.0, NOISE, 2000)
+    filtered = _run(noise)[200:].std()
+    differenced = (np.diff(noise) / DT).std()
+    # Measured: 0.049 vs 0.28 rad/s (ratio 6); the docstring of core/joint_estimation.py says so.
+    assert differenced / filtered > 4.5
+    assert filtered < 0.07
+
+
+def test_rate_step_lag() -> None:
+    t = np.arange(0.0, 2.0, DT)
+    angle = np.maximum(0.0, t - 1.0)  # the joint starts turning at 1 rad/s at t = 1 s
+    rates = _run(angle)
+    outside = t[(np.abs(rates - 1.0) > 0.1) & (t > 1.0)]
+    settle = outside.max() - 1.0
+    assert 0.0 < settle <= 0.08  # measured 0.05 s
+    assert rates[-1] == pytest.approx(1.0, abs=1e-6)  # type 2: no steady-state error on a ramp
+
+
+def test_tracks_a_climbing_swing_better_than_differences() -> None:
+    t = np.arange(0.0, 10.0, DT)
+    true_rate = 0.3 * math.pi * np.cos(math.pi * t)  # 0.3 rad swing at 0.5 Hz
+    measured = 0.3 * np.sin(math.pi * t) + np.random.default_rng(3).normal(0.0, NOISE, t.size)
+    filtered_error = np.sqrt(np.mean((_run(measured) - true_rate)[100:] ** 2))
+    differenced_error = np.sqrt(np.mean((np.diff(measured) / DT - true_rate[1:])[100:] ** 2))
+    assert filtered_error < 0.5 * differenced_error  # measured 0.074 vs 0.27 rad/s
+
+
+def test_irregular_samples_keep_the_rate() -> None:
+    rate_filter = RateFilter()
+    times = np.cumsum(np.random.default_rng(1).uniform(0.005, 0.015, 300))
+    for time in times:
+        rate_filter.update(float(time), 0.5 * float(time))
+    assert rate_filter.rate == pytest.approx(0.5, rel=1e-6)
+    rate_filter.update(float(times[-1]), 9.0)  # repeated time stamp: ignored
+    assert rate_filter.rate == pytest.approx(0.5, rel=1e-6)
+
+
+@pytest.mark.parametrize("bandwidth", [0.0, -1.0, math.nan, math.inf])
+def test_bad_bandwidth_is_refused(bandwidth: float) -> None:
+    with pytest.raises(JointInputError, match="rate_filter_bandwidth"):
+        RateFilter(bandwidth)
+
+
+def test_calibration_offset_gain_sign() -> None:
+    assert JointCalibration(offset=0.1, gain=2.0, sign=-1).apply(0.3) == pytest.approx(-0.4)
+    with pytest.raises(JointInputError, match="sign = 0"):
+        JointCalibration(sign=0)
+    with pytest.raises(JointInputError, match="gain = -1"):
+        JointCalibration(gain=-1.0)
+
+
+def test_invalid_readings_are_reported_not_estimated(vehicle) -> None:  # type: ignore[no-untyped-def]
+    estimator = JointStateEstimator(vehicle.joints, sensor_timeout=0.1)
+    assert {e.status for e in estimator.estimates(0.0)} == {JointStatus.WAITING}
+    assert estimator.update(0.0, {"front_pitch": 0.2, "front_roll": 0.0, "rear_pitch": 0.0, "rear_roll": 0.0}) == []
+    problems = estimator.update(0.01, {"front_pitch": 1.5, "front_roll": math.nan, "unknown": 3.0})
+    assert len(problems) == 2
+    assert "front_pitch = 1.5000 rad" in problems[0] and "[-1.0, 1.0]" in problems[0]
+    assert "front_roll reading = nan" in problems[1]
+    by_name = {e.name: e for e in estimator.estimates(0.02)}
+    assert by_name["front_pitch"].status is JointStatus.OUT_OF_RANGE
+    assert by_name["front_roll"].status is JointStatus.NOT_FINITE
+    assert by_name["rear_pitch"].status is JointStatus.OK
+    assert {e.name: e.status for e in estimator.estimates(0.5)}["rear_pitch"] is JointStatus.SILENT
+    # A valid reading again: valid, and the filter restarted at rest (no rate across the gap).
+    estimator.update(0.6, {"front_pitch": 0.3})
+    again = {e.name: e for e in estimator.estimates(0.6)}["front_pitch"]
+    assert again.status is JointStatus.OK and again.angle == 0.3 and again.rate == 0.0
+
+
+def test_calibration_decides_the_range_check(vehicle) -> None:  # type: ignore[no-untyped-def]
+    estimator = JointStateEstimator(vehicle.joints, {"front_pitch": JointCalibration(offset=2.0)})
+    assert estimator.update(0.0, {"front_pitch": 2.5}) == []
+    assert estimator.estimates(0.0)[0].angle == pytest.approx(0.5)

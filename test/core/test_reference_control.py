@@ -1,0 +1,113 @@
+"""Command timeout, limits and the stale-joint policy of the reference node's core."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from stepclimb_ros.core.errors import CommandError
+from stepclimb_ros.core.reference import Mode
+from stepclimb_ros.core.reference_control import Condition, ControllerConfig, ReferenceController, StalePolicy, TwistLimits
+
+CLIMBING = ([0.35, 0.0, 0.0, 0.0], [0.8, 0.0, 0.0, 0.0])
+
+
+def _controller(vehicle, **changes) -> ReferenceController:  # type: ignore[no-untyped-def]
+    return ReferenceController(vehicle, ControllerConfig(**changes), now=0.0)
+
+
+def _run_to(controller: ReferenceController, end: float, joints: bool = True, period: float = 0.01):  # type: ignore[no-untyped-def]
+    output = None
+    t = controller._last_step
+    while t < end - 1e-9:
+        t += period
+        if joints:
+            controller.on_joints(*CLIMBING, received=t)
+        output = controller.step(t)
+    return output
+
+
+def test_steady_command_gives_the_generator_reference(vehicle) -> None:  # type: ignore[no-untyped-def]
+    controller = _controller(vehicle)
+    controller.on_command(0.25, 0.0, 0.0, received=0.0)
+    for k in range(1, 40):
+        controller.on_command(0.25, 0.0, 0.0, received=k * 0.01)
+        output = _run_to(controller, k * 0.01 + 0.01)
+    expected = controller.generator.compute(output.applied, *CLIMBING, Mode.CONFIGURATION)
+    assert output.condition is Condition.RUNNING
+    assert output.applied.vx == pytest.approx(0.25)
+    assert list(output.references.omega) == pytest.approx(list(expected.omega))
+    assert output.references.omega_by_name()["wheel_5"] != pytest.approx(0.25 / vehicle.wheel_radius)  # the configuration counts
+
+
+def test_acceleration_limit_ramps_the_twist(vehicle) -> None:  # type: ignore[no-untyped-def]
+    controller = _controller(vehicle, limits=TwistLimits(max_linear_acceleration=1.0))
+    controller.on_command(0.25, 0.0, 0.0, received=0.0)
+    assert _run_to(controller, 0.1).applied.vx == pytest.approx(0.1)  # 1 m/s^2 for 0.1 s
+
+
+def test_velocity_limit_clamps(vehicle) -> None:  # type: ignore[no-untyped-def]
+    controller = _controller(vehicle, limits=TwistLimits(max_linear=0.3, max_angular=0.5, max_linear_acceleration=50, max_angular_acceleration=50))
+    for k in range(20):
+        controller.on_command(2.0, -2.0, 3.0, received=k * 0.01)
+        output = _run_to(controller, (k + 1) * 0.01)
+    assert (output.applied.vx, output.applied.vy, output.applied.wz) == pytest.approx((0.3, -0.3, 0.5))
+
+
+def test_command_timeout_brings_zero(vehicle) -> None:  # type: ignore[no-untyped-def]
+    controller = _controller(vehicle, cmd_vel_timeout=0.5)
+    controller.on_command(0.25, 0.0, 0.0, received=0.0)
+    assert _run_to(controller, 0.45).condition is Condition.RUNNING
+    output = _run_to(controller, 0.8)  # timed out at 0.5 s, then 0.25 s of 1 m/s^2 deceleration
+    assert output.condition is Condition.COMMAND_TIMEOUT
+    assert output.applied.is_zero
+    assert not any(output.references.omega)
+
+
+@pytest.mark.parametrize("bad", [(math.nan, 0.0, 0.0), (0.0, math.inf, 0.0), (0.0, 0.0, -math.inf)])
+def test_non_finite_command_is_rejected_and_named(vehicle, bad) -> None:  # type: ignore[no-untyped-def]
+    controller = _controller(vehicle)
+    controller.on_command(0.2, 0.0, 0.0, received=0.0)
+    with pytest.raises(CommandError, match=r"(nan|inf)"):
+        controller.on_command(*bad, received=0.01)
+    assert controller.commands_rejected == 1 and "expected a finite number" in controller.last_rejection
+    assert _run_to(controller, 0.3).applied.vx > 0.0  # the previous command still holds
+
+
+def test_stale_stamped_command_is_rejected(vehicle) -> None:  # type: ignore[no-untyped-def]
+    controller = _controller(vehicle, cmd_vel_timeout=0.5)
+    with pytest.raises(CommandError, match=r"stamped 0.700 s ago .* cmd_vel_timeout = 0.5"):
+        controller.on_command(0.2, 0.0, 0.0, received=0.0, stamp_age=0.7)
+    assert _run_to(controller, 0.2).condition is Condition.NO_COMMAND
+
+
+def test_stale_joints_stop_by_default(vehicle) -> None:  # type: ignore[no-untyped-def]
+    controller = _controller(vehicle, joint_state_timeout=0.1)
+    controller.on_command(0.25, 0.0, 0.0, received=0.0)
+    output = _run_to(controller, 0.3, joints=False)
+    assert output.condition is Condition.JOINTS_STALE_STOP
+    assert not any(output.references.omega)
+
+
+def test_stale_joints_fall_back_to_fixed(vehicle) -> None:  # type: ignore[no-untyped-def]
+    controller = _controller(vehicle, joint_state_timeout=0.1, policy=StalePolicy.FIXED)
+    for k in range(30):
+        controller.on_command(0.25, 0.0, 0.0, received=k * 0.01)
+        output = _run_to(controller, (k + 1) * 0.01, joints=False)
+    assert output.condition is Condition.JOINTS_STALE_FIXED
+    assert output.references.mode is Mode.FIXED
+    assert output.references.omega_by_name()["wheel_5"] == pytest.approx(0.25 / vehicle.wheel_radius)
+
+
+def test_fixed_mode_needs_no_joints(vehicle) -> None:  # type: ignore[no-untyped-def]
+    controller = _controller(vehicle, mode=Mode.FIXED)
+    controller.on_command(0.1, 0.0, 0.0, received=0.0)
+    assert _run_to(controller, 0.3, joints=False).condition is Condition.RUNNING
+
+
+def test_bad_policy_and_limits_are_named() -> None:
+    with pytest.raises(ValueError, match="joint_state_policy = 'halt'"):
+        StalePolicy.parse("halt")
+    with pytest.raises(CommandError, match="max_linear = 0"):
+        TwistLimits(max_linear=0.0)

@@ -1,0 +1,100 @@
+"""stepclimb-bringup as a user starts it: a subprocess, talked to over DDS from this process."""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+import rclpy
+from geometry_msgs.msg import Twist
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+
+from graph_tools import spin_until
+from stepclimb_ros.core.kinematics import BodyTwist
+from stepclimb_ros.core.reference import Mode, ReferenceGenerator
+
+pytestmark = pytest.mark.graph
+JOINTS = ["front_pitch", "front_roll", "rear_pitch", "rear_roll"]
+STATE = ([0.30, 0.05, -0.10, 0.0], [0.6, 0.0, -0.1, 0.0])
+
+
+def _start(params_path, *extra: str) -> subprocess.Popen:  # type: ignore[no-untyped-def,type-arg]
+    command = [sys.executable, "-m", "stepclimb_ros.tools.bringup", "--params", str(params_path), *extra]
+    return subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_cmd_vel_in_wheel_reference_out_timeout_and_signal(ros, params_path, vehicle, signum) -> None:  # type: ignore[no-untyped-def]
+    process = _start(params_path, "--only", "reference_node", "--ros-args", "-p", "max_linear_acceleration:=20.0")
+    node = Node("bringup_test")
+    cmd = node.create_publisher(Twist, "cmd_vel", 10)
+    joints = node.create_publisher(JointState, "joint_states", 10)
+    references: list[JointState] = []
+    node.create_subscription(JointState, "wheel_reference", references.append, 100)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    expected = list(ReferenceGenerator(vehicle).compute(BodyTwist(0.2), *STATE, Mode.CONFIGURATION).omega)
+    sending = {"cmd": True}
+
+    def publish() -> None:
+        if sending["cmd"]:
+            twist = Twist()
+            twist.linear.x = 0.2
+            cmd.publish(twist)
+        joints.publish(JointState(name=JOINTS, position=STATE[0], velocity=STATE[1]))
+
+    def latest() -> list[float]:
+        return list(references[-1].velocity) if references else []
+
+    def matches() -> bool:
+        return len(latest()) == 7 and all(abs(a - e) < 1e-6 for a, e in zip(latest(), expected))
+
+    try:
+        spin_until(executor, matches, 20.0, f"wheel_reference {expected} from the bringup process", every=publish)
+        sending["cmd"] = False
+        took = spin_until(executor, lambda: latest() and not any(latest()), 5.0, "zero references after cmd_vel_timeout", every=publish)
+        assert took >= 0.4
+        sending["cmd"] = True
+        spin_until(executor, matches, 5.0, "moving again", every=publish)
+        count = len(references)
+        process.send_signal(signum)
+        deadline = time.monotonic() + 15
+        while process.poll() is None and time.monotonic() < deadline:
+            publish()
+            executor.spin_once(timeout_sec=0.01)
+        if process.poll() is None:
+            pytest.fail("bringup did not exit within 15 s of the signal")
+        end = time.monotonic() + 0.5
+        while time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.01)
+        out, err = process.communicate(timeout=5)
+        assert process.returncode == 0, err
+        after = references[count:]
+        assert after and not any(after[-1].velocity), f"last reference after the signal: {list(after[-1].velocity) if after else None}"
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.communicate()
+        executor.shutdown()
+        node.destroy_node()
+
+
+def test_bad_params_file_is_one_clear_line(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    broken = tmp_path / "broken.yaml"
+    broken.write_text("/**:\n  ros__parameters:\n    vehicle:\n      wheel_radius: -1.0\n")
+    process = _start(broken, "--only", "reference_node")
+    out, err = process.communicate(timeout=30)
+    assert process.returncode == 2
+    assert "vehicle.wheel_radius" in err and "-1.0" in err
+    assert "Traceback" not in err
+
+
+def test_sim_options_need_sim(params_path) -> None:  # type: ignore[no-untyped-def]
+    process = _start(params_path, "--step-height", "0.05")
+    out, err = process.communicate(timeout=30)
+    assert process.returncode == 2 and "--step-height only apply with --sim" in err

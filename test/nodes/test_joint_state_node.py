@@ -1,0 +1,127 @@
+"""joint_state_node with real rclpy: sensor frames on a virtual CAN bus in, joint_states out."""
+
+from __future__ import annotations
+
+import math
+import uuid
+
+import can
+import pytest
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+
+from graph_tools import spin_until, statuses, value
+from stepclimb_ros.core.can_protocol import MotorProtocol
+from stepclimb_ros.nodes.joint_state_node import JointStateNode
+
+pytestmark = pytest.mark.graph
+DIAGNOSTICS = "joint_state_node: joints"
+
+
+class SensorBoard:
+    """The test's sensor board: joint-sensor frames on the virtual channel, as the DBC describes."""
+
+    def __init__(self, channel: str, dbc) -> None:  # type: ignore[no-untyped-def]
+        self.bus = can.Bus(interface="virtual", channel=channel)
+        self.protocol = MotorProtocol(dbc, {}, {})
+        self.angles = {"front_pitch": 0.0, "front_roll": 0.0, "rear_pitch": 0.0, "rear_roll": 0.0}
+        self.front_silent = False
+        self.time = 0.0
+
+    def send(self) -> None:
+        self.time += 0.01
+        messages = ["RearTiltSensor"] if self.front_silent else ["FrontJointSensors", "RearTiltSensor"]
+        for message in messages:
+            frame_id, data = self.protocol.encode_joint_sample(message, self.angles)
+            self.bus.send(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False))
+
+
+@pytest.fixture
+def rig(ros, params_path):  # type: ignore[no-untyped-def]
+    channel = f"joints-{uuid.uuid4().hex[:8]}"
+    board = SensorBoard(channel, params_path.parent / "stepclimb.dbc")
+    node = JointStateNode(
+        parameter_overrides=[Parameter("can_interface", value="virtual"), Parameter("can_channel", value=channel), Parameter("sensor_timeout", value=0.1)]
+    )
+    helper = Node("joint_listener")
+    states: list[JointState] = []
+    diagnostics: list[DiagnosticArray] = []
+    helper.create_subscription(JointState, "joint_states", states.append, 50)
+    helper.create_subscription(DiagnosticArray, "diagnostics", diagnostics.append, 10)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    executor.add_node(helper)
+    yield node, board, executor, states, diagnostics
+    executor.shutdown()
+    node.destroy_node()
+    helper.destroy_node()
+    board.bus.shutdown()
+
+
+def test_frames_in_calibrated_angles_and_rates_out(rig) -> None:  # type: ignore[no-untyped-def]
+    node, board, executor, states, _ = rig
+
+    def climb() -> None:  # the front link rises at 0.5 rad/s from 0.1 rad
+        board.angles["front_pitch"] = 0.1 + 0.5 * board.time
+        board.angles["rear_pitch"] = -0.05
+        board.send()
+
+    spin_until(executor, lambda: len(states) > 40, 5.0, "40 joint_states", every=climb)
+    last = states[-1]
+    by_name = dict(zip(last.name, zip(last.position, last.velocity)))
+    assert set(by_name) == {"front_pitch", "front_roll", "rear_pitch", "rear_roll"}
+    angle, rate = by_name["front_pitch"]
+    assert angle == pytest.approx(board.angles["front_pitch"], abs=0.02)  # frames quantise to 0.1 mrad
+    # The filter runs on receive times; the test's send jitter shows as rate noise.
+    assert rate == pytest.approx(0.5, rel=0.25)
+    assert by_name["rear_pitch"][0] == pytest.approx(-0.05, abs=1e-3)
+    stamps = [s.header.stamp.sec + 1e-9 * s.header.stamp.nanosec for s in states[-10:]]
+    assert all(b > a for a, b in zip(stamps, stamps[1:]))  # stamps are sample times: they advance
+
+
+def test_calibration_parameters_apply_and_bad_ones_are_refused(rig) -> None:  # type: ignore[no-untyped-def]
+    node, board, executor, states, _ = rig
+    result = node.set_parameters([Parameter("calibration.rear_pitch.sign", value=0)])[0]
+    assert not result.successful and "calibration.rear_pitch.sign = 0" in result.reason
+    result = node.set_parameters([Parameter("calibration.rear_pitch.gain", value=500.0)])[0]
+    assert not result.successful  # outside the descriptor's range
+    assert node.set_parameters([Parameter("calibration.rear_pitch.offset", value=0.1), Parameter("calibration.rear_pitch.sign", value=-1)])[0].successful
+    board.angles["rear_pitch"] = 0.3
+    states.clear()
+    spin_until(executor, lambda: len(states) > 5, 5.0, "joint_states", every=board.send)
+    rear = dict(zip(states[-1].name, states[-1].position))["rear_pitch"]
+    assert rear == pytest.approx(-0.2, abs=1e-3)  # -1 * (0.3 - 0.1)
+
+
+def test_out_of_range_reading_is_left_out_and_reported(rig) -> None:  # type: ignore[no-untyped-def]
+    node, board, executor, states, diagnostics = rig
+    board.angles["front_pitch"] = 1.4  # the joint's range is [-1.0, 1.0]
+    spin_until(executor, lambda: len(states) > 5, 5.0, "joint_states", every=board.send)
+    assert all("front_pitch" not in s.name for s in states)
+    spin_until(executor, lambda: any(s.level == DiagnosticStatus.ERROR for s in statuses(diagnostics, DIAGNOSTICS)), 3.0, "an ERROR", every=board.send)
+    error = [s for s in statuses(diagnostics, DIAGNOSTICS) if s.level == DiagnosticStatus.ERROR][-1]
+    assert "front_pitch = 1.4000 rad" in error.message and "outside its range [-1.0, 1.0]" in error.message
+    assert value(error, "front_pitch").startswith("out_of_range")
+
+
+def test_silent_sensor_is_reported_and_not_published(rig) -> None:  # type: ignore[no-untyped-def]
+    node, board, executor, states, diagnostics = rig
+    spin_until(executor, lambda: len(states) > 5, 5.0, "joint_states", every=board.send)
+    board.front_silent = True
+    spin_until(executor, lambda: any("silent" in s.message for s in statuses(diagnostics, DIAGNOSTICS)), 4.0, "silent reported", every=board.send)
+    states.clear()
+    spin_until(executor, lambda: len(states) > 5, 5.0, "joint_states", every=board.send)
+    assert all(set(s.name) == {"rear_pitch", "rear_roll"} for s in states)
+    error = [s for s in statuses(diagnostics, DIAGNOSTICS) if "silent" in s.message][-1]
+    assert error.level == DiagnosticStatus.ERROR and value(error, "front_roll").startswith("silent")
+
+
+def test_nan_reading_is_reported(rig, params_path) -> None:  # type: ignore[no-untyped-def]
+    node, board, executor, states, diagnostics = rig
+    # A frame cannot carry NaN, so feed the estimator as a source would: the same path the node uses.
+    assert node.estimator.update(0.0, {"rear_roll": math.nan}) == ["rear_roll reading = nan is not a number"]
+    spin_until(executor, lambda: any("not a number" in s.message for s in statuses(diagnostics, DIAGNOSTICS)), 3.0, "NaN reported")

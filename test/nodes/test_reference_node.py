@@ -1,0 +1,161 @@
+"""reference_node with real rclpy: cmd_vel and joint_states in, wheel_reference out."""
+
+from __future__ import annotations
+
+import pytest
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import Twist, TwistStamped
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+
+from graph_tools import spin_until, statuses, value
+from stepclimb_ros.core.kinematics import BodyTwist
+from stepclimb_ros.core.reference import Mode, ReferenceGenerator
+from stepclimb_ros.nodes.reference_node import ReferenceNode
+
+pytestmark = pytest.mark.graph
+JOINTS = ["front_pitch", "front_roll", "rear_pitch", "rear_roll"]
+CLIMBING = ([0.35, 0.0, -0.1, 0.0], [0.8, 0.0, -0.2, 0.0])
+DIAGNOSTICS = "reference_node: reference"
+
+
+class Rig:
+    def __init__(self, overrides: list[Parameter]) -> None:
+        self.node = ReferenceNode(parameter_overrides=overrides)
+        self.helper = Node("teleop")
+        self.stamped = self.node.stamped
+        self.cmd = self.helper.create_publisher(TwistStamped if self.stamped else Twist, "cmd_vel", 10)
+        self.joints = self.helper.create_publisher(JointState, "joint_states", 10)
+        self.references: list[JointState] = []
+        self.diagnostics: list[DiagnosticArray] = []
+        self.helper.create_subscription(JointState, "wheel_reference", self.references.append, 50)
+        self.helper.create_subscription(DiagnosticArray, "diagnostics", self.diagnostics.append, 10)
+        self.executor = SingleThreadedExecutor()
+        self.executor.add_node(self.node)
+        self.executor.add_node(self.helper)
+        self.vx = 0.25
+        self.send_joints = True
+
+    def publish(self) -> None:
+        twist = Twist()
+        twist.linear.x = self.vx
+        if self.stamped:
+            message = TwistStamped()
+            message.header.stamp = self.helper.get_clock().now().to_msg()
+            message.twist = twist
+            self.cmd.publish(message)
+        else:
+            self.cmd.publish(twist)
+        if self.send_joints:
+            self.joints.publish(JointState(name=JOINTS, position=CLIMBING[0], velocity=CLIMBING[1]))
+
+    def omega(self) -> list[float]:
+        return list(self.references[-1].velocity) if self.references else []
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self.helper.destroy_node()
+
+
+@pytest.fixture
+def rig(ros, request):  # type: ignore[no-untyped-def]
+    rig = Rig(getattr(request, "param", []) + [Parameter("max_linear_acceleration", value=10.0)])
+    yield rig
+    rig.close()
+
+
+def _expected(vehicle, mode: Mode) -> list[float]:  # type: ignore[no-untyped-def]
+    return list(ReferenceGenerator(vehicle).compute(BodyTwist(0.25), *CLIMBING, mode).omega)
+
+
+def _close(actual: list[float], expected: list[float]) -> bool:
+    return len(actual) == len(expected) and all(abs(a - e) < 1e-6 for a, e in zip(actual, expected))
+
+
+@pytest.mark.parametrize("rig", [[], [Parameter("cmd_vel_stamped", value=True)]], indirect=True, ids=["Twist", "TwistStamped"])
+def test_command_and_joints_give_the_configuration_reference(rig, vehicle) -> None:  # type: ignore[no-untyped-def]
+    expected = _expected(vehicle, Mode.CONFIGURATION)
+    spin_until(rig.executor, lambda: _close(rig.omega(), expected), 5.0, f"wheel_reference {expected}", every=rig.publish)
+    assert list(rig.references[-1].name) == list(vehicle.wheel_names)
+    assert expected != _expected(vehicle, Mode.FIXED)  # the configuration matters for this state
+
+
+def test_mode_switches_at_run_time_and_bad_values_are_refused(rig, vehicle) -> None:  # type: ignore[no-untyped-def]
+    spin_until(rig.executor, lambda: _close(rig.omega(), _expected(vehicle, Mode.CONFIGURATION)), 5.0, "configuration", every=rig.publish)
+    assert rig.node.set_parameters([Parameter("mode", value="fixed")])[0].successful
+    spin_until(rig.executor, lambda: _close(rig.omega(), _expected(vehicle, Mode.FIXED)), 5.0, "fixed", every=rig.publish)
+    refused = rig.node.set_parameters([Parameter("mode", value="config")])[0]
+    assert not refused.successful and "mode = 'config'" in refused.reason
+    assert not rig.node.set_parameters([Parameter("joint_state_policy", value="halt")])[0].successful
+    assert not rig.node.set_parameters([Parameter("control_rate", value=50.0)])[0].successful  # read-only
+    assert not rig.node.set_parameters([Parameter("cmd_vel_timeout", value=-1.0)])[0].successful  # out of range
+    spin_until(rig.executor, lambda: any(value(s, "mode") == "fixed" for s in statuses(rig.diagnostics, DIAGNOSTICS)), 3.0, "mode on diagnostics", every=rig.publish)
+    status = statuses(rig.diagnostics, DIAGNOSTICS)[-1]
+    assert float(value(status, "c")) == 1.0
+
+
+def test_cmd_vel_timeout_zeroes_the_references(rig, vehicle) -> None:  # type: ignore[no-untyped-def]
+    spin_until(rig.executor, lambda: _close(rig.omega(), _expected(vehicle, Mode.CONFIGURATION)), 5.0, "moving", every=rig.publish)
+
+    def joints_only() -> None:
+        rig.joints.publish(JointState(name=JOINTS, position=CLIMBING[0], velocity=CLIMBING[1]))
+
+    took = spin_until(rig.executor, lambda: rig.omega() and not any(rig.omega()), 3.0, "zero references", every=joints_only)
+    assert took >= 0.45  # cmd_vel_timeout 0.5 s: not before
+    spin_until(rig.executor, lambda: "command timed out" in statuses(rig.diagnostics, DIAGNOSTICS)[-1].message if statuses(rig.diagnostics, DIAGNOSTICS) else False, 3.0, "timeout on diagnostics", every=joints_only)
+
+
+@pytest.mark.parametrize("rig", [[], [Parameter("joint_state_policy", value="fixed")]], indirect=True, ids=["stop", "fixed"])
+def test_stale_joint_states_apply_the_policy(rig, vehicle) -> None:  # type: ignore[no-untyped-def]
+    rig.send_joints = False
+    policy = rig.node.config.policy.value
+    expected = [0.0] * 7 if policy == "stop" else _expected(vehicle, Mode.FIXED)
+    spin_until(rig.executor, lambda: _close(rig.omega(), expected), 5.0, f"{policy} references", every=rig.publish)
+    spin_until(rig.executor, lambda: any(s.level == DiagnosticStatus.ERROR for s in statuses(rig.diagnostics, DIAGNOSTICS)), 3.0, "ERROR", every=rig.publish)
+    assert f"joint state stale" in statuses(rig.diagnostics, DIAGNOSTICS)[-1].message
+
+
+def test_incomplete_joint_state_is_not_used(rig) -> None:  # type: ignore[no-untyped-def]
+    rig.send_joints = False
+
+    def partial() -> None:
+        rig.publish()
+        rig.joints.publish(JointState(name=JOINTS[:2], position=[0.1, 0.0], velocity=[0.0, 0.0]))
+
+    spin_until(rig.executor, lambda: rig.node._incomplete_joint_states > 5, 3.0, "incomplete counted", every=partial)
+    assert not any(rig.omega())  # still stale: stopped
+
+
+def test_non_finite_cmd_vel_is_rejected(rig) -> None:  # type: ignore[no-untyped-def]
+    rig.vx = float("nan")
+    spin_until(rig.executor, lambda: rig.node.controller.commands_rejected > 3, 3.0, "rejections", every=rig.publish)
+    assert "vx = nan" in rig.node.controller.last_rejection
+    assert not any(rig.omega())
+
+
+def test_warns_once_when_cmd_vel_has_the_other_type(rig) -> None:  # type: ignore[no-untyped-def]
+    # Another context is another DDS participant, as another process would be: one participant
+    # refuses a second type on a topic it already has.
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        node = Node("stamped_teleop", context=context)
+        other = node.create_publisher(TwistStamped, "cmd_vel", 10)
+        spin_until(rig.executor, lambda: rig.node._type_warned, 4.0, "type mismatch noticed", every=lambda: other.publish(TwistStamped()))
+        node.destroy_node()
+    finally:
+        rclpy.shutdown(context=context)
+    spin_until(rig.executor, lambda: "other type" in value(statuses(rig.diagnostics, DIAGNOSTICS)[-1], "cmd_vel_type") if statuses(rig.diagnostics, DIAGNOSTICS) else False, 3.0, "on diagnostics")
+    assert statuses(rig.diagnostics, DIAGNOSTICS)[-1].level >= DiagnosticStatus.WARN
+
+
+def test_shutdown_publishes_zero(rig, vehicle) -> None:  # type: ignore[no-untyped-def]
+    spin_until(rig.executor, lambda: _close(rig.omega(), _expected(vehicle, Mode.CONFIGURATION)), 5.0, "moving", every=rig.publish)
+    rig.references.clear()
+    rig.node.shutdown()
+    spin_until(rig.executor, lambda: len(rig.references) >= 1, 2.0, "zero references")
+    assert all(not any(m.velocity) for m in rig.references)
