@@ -24,11 +24,9 @@ $(STAMP): requirements.txt setup.py setup.cfg package.xml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	@echo "# stepclimb-reference: the prototype's wheel references with the front link climbing"
-	$(BIN)/stepclimb-reference --params config/stepclimb.yaml --mode fixed --vx 0.25 \
-		--set front_pitch=0.35 --set front_pitch_rate=0.8
-	$(BIN)/stepclimb-reference --params config/stepclimb.yaml --mode configuration --vx 0.25 \
-		--set front_pitch=0.35 --set front_pitch_rate=0.8
+	@echo "# stepclimb-experiment table2: the paper's experiment 1 on the simulated prototype"
+	$(BIN)/stepclimb-experiment table2 --plots plots --json plots/table2.json
+	@echo "# figures like the paper's Figs. 8-10 are in $(CURDIR)/plots/"
 
 test: $(STAMP)
 	$(BIN)/python -m pytest
@@ -39,6 +37,7 @@ test-core: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python bench/bench_reference.py
 	$(BIN)/python bench/bench_wheel_driver.py
+	$(BIN)/python bench/bench_sim.py
 
 clean:
-	rm -rf $(VENV) build install log .pytest_cache .hypothesis
+	rm -rf $(VENV) build install log .pytest_cache .hypothesis plots

@@ -31,10 +31,10 @@
       rear:
         pitch_joint: rear_pitch      # theta2
         roll_joint: rear_roll        # gamma2
-        joint_position: [0.185, 0.0, 0.0]   # ASSUMPTION: a trailing arm, rear row 0.215 m behind the middle row (Table 1) plus the 0.400 m link
+        joint_position: [0.0, 0.0, 0.0]     # ASSUMPTION: the back tilts about the middle axle; theta2/gamma2 are its attitude (tilt sensors, Sec. 2.2)
         roll_axis_height: 0.0        # ASSUMPTION: as front
-        mass: 4.0                    # ASSUMPTION: see body_mass
-        length: 0.400                # Table 1: back linkage 400 mm
+        mass: 4.0                    # ASSUMPTION: see body_mass (the simulator joins it to the body: the back is one rigid part)
+        length: 0.215                # Table 1: middle-rear spacing 215 mm (the "Back 400 mm" is the back's overall length, chassis.length)
       front_pitch:
         sensor: potentiometer        # Sec. 2.2: potentiometers on the passive joint
         limits: [-1.0, 1.0]          # ASSUMPTION: a 0.152 m step needs asin(0.152/0.195) = 0.89 rad
@@ -43,7 +43,7 @@
         limits: [-0.35, 0.35]        # ASSUMPTION
       rear_pitch:
         sensor: tilt                 # Sec. 2.2: tilt sensor on the back
-        limits: [-0.6, 0.6]          # ASSUMPTION: asin(0.180/0.400) = 0.47 rad for the mechanical limit
+        limits: [-1.1, 1.1]          # ASSUMPTION: the back tilts asin(0.180/0.215) = 0.99 rad on the 0.180 m mechanical-limit step
       rear_roll:
         sensor: tilt
         limits: [-0.35, 0.35]        # ASSUMPTION
@@ -87,3 +87,22 @@
         position: [0.255, 0.0, 0.15]
         drive_direction: [1.0, 0.0, 0.0]
         group: front
+    # The simulated world (stepclimb-bringup --sim, stepclimb-experiment). Nodes ignore it.
+    simulation:
+      timestep: 0.001                # s, physics step
+      floor_friction: 1.1            # static, wheel-floor: the lowest at which both references climb 0.065 m in every sweep run (README "Simulation")
+      step_friction: 1.1             # static, wheel-step (real steps are often another material)
+      dynamic_friction_ratio: 0.8333 # Table 1: dynamic 0.25 / static 0.3
+      slip_speed: 0.005              # m/s of contact sliding above which the dynamic coefficient applies
+      chassis_friction: 0.3          # chassis on a step edge
+      motor_inertia: 0.002           # kg m^2 reflected to the wheel. ASSUMPTION: 2e-6 kg m^2 rotor through a 1:32 gear
+      wheel_damping: 0.01            # N m s, drive and gear losses. ASSUMPTION
+      torque_limit: 8.0              # N m per wheel at the motor driver (the wheel driver's default limit)
+      step_heights: [0.065]          # m, one entry per step (a staircase: several)
+      step_distances: [0.3]          # m, front wheels' ground contact at the start to the first edge, then edge to edge
+      potentiometer_noise: 0.001     # rad, standard deviation. ASSUMPTION
+      potentiometer_resolution: 0.0015  # rad: 12 bits over 2 pi
+      tilt_noise: 0.002              # rad. ASSUMPTION
+      tilt_resolution: 0.001         # rad
+      sensor_rate: 100.0             # Hz, the sensor board
+      seed: 0

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import subprocess
 import time
 from typing import TYPE_CHECKING
 
@@ -37,3 +38,31 @@ def statuses(arrays: list, name: str) -> list:  # type: ignore[type-arg]
 
 def value(status, key: str) -> str:  # type: ignore[no-untyped-def]
     return {kv.key: kv.value for kv in status.values}[key]
+
+
+def signal_and_wait(process: subprocess.Popen, signum: int, executor: Executor, every: Callable[[], None] | None = None, timeout: float = 15.0) -> str:  # type: ignore[type-arg]
+    """Send ``signum``, keep spinning (and calling ``every``) until the process exits, then spin
+    0.5 s more for its last messages. Fails the test if it does not exit in ``timeout`` s or exits
+    non-zero; returns its stderr."""
+    process.send_signal(signum)
+    deadline = time.monotonic() + timeout
+    while process.poll() is None and time.monotonic() < deadline:
+        if every is not None:
+            every()
+        executor.spin_once(timeout_sec=0.01)
+    if process.poll() is None:
+        pytest.fail(f"the process did not exit within {timeout} s of signal {signum}")
+    end = time.monotonic() + 0.5
+    while time.monotonic() < end:
+        executor.spin_once(timeout_sec=0.01)
+    _, err = process.communicate(timeout=5)
+    assert process.returncode == 0, err
+    return err
+
+
+def stop_and_expect_zero(process: subprocess.Popen, signum: int, executor: Executor, references: list, every: Callable[[], None] | None = None) -> None:  # type: ignore[type-arg]
+    """Signal the process; it must exit with 0 and the last wheel_reference it sent must be zero."""
+    count = len(references)
+    signal_and_wait(process, signum, executor, every=every)
+    after = references[count:]
+    assert after and not any(after[-1].velocity), f"last reference after the signal: {list(after[-1].velocity) if after else None}"

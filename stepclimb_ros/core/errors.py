@@ -40,3 +40,7 @@ class FrameDecodeError(ProtocolError, ValueError):
 
 class ControlConfigError(StepclimbError, ValueError):
     """A controller gain, limit or timeout is impossible."""
+
+
+class SimulationConfigError(StepclimbError, ValueError):
+    """A simulation or experiment setting (terrain, friction, noise, motor model) is impossible."""

@@ -42,6 +42,16 @@ DEFAULT_BANDWIDTH_HZ = 10.0
 
 
 @dataclass(frozen=True)
+class RawSample:
+    """Readings of one sensor frame as a source delivers them."""
+
+    time: float
+    """Receive time, ``time.monotonic()`` (s)."""
+    values: dict[str, float]
+    """Raw reading per joint name (sensor units, rad before calibration)."""
+
+
+@dataclass(frozen=True)
 class JointCalibration:
     """``angle = sign * gain * (raw - offset)``: the sensor's zero, scale and mounting direction."""
 

@@ -25,7 +25,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import yaml
 
-from stepclimb_ros.core.errors import ParamsFileError, VehicleConfigError
+from stepclimb_ros.core.errors import ParamsFileError, StepclimbError, VehicleConfigError
 
 if TYPE_CHECKING:
     from collections.abc import Iterable, Mapping
@@ -149,7 +149,7 @@ class Vehicle:
 
         Raises :class:`VehicleConfigError` naming the key and value of the first problem found.
         """
-        reader = _Reader(parameters, prefix)
+        reader = ParameterReader(parameters, prefix)
         radius = reader.positive("wheel_radius")
         link_names = reader.names("links")
         wheel_names = reader.names("wheels")
@@ -197,7 +197,7 @@ class Vehicle:
         )
 
 
-def _read_joint(reader: _Reader, name: str) -> Joint:
+def _read_joint(reader: ParameterReader, name: str) -> Joint:
     sensor = reader.string(f"{name}.sensor")
     if sensor not in SENSOR_KINDS:
         raise VehicleConfigError(f"{reader.key(name + '.sensor')} = {sensor!r}: expected one of {list(SENSOR_KINDS)}")
@@ -211,7 +211,7 @@ def _read_joint(reader: _Reader, name: str) -> Joint:
     return Joint(name=name, sensor=sensor, lower=lower, upper=upper)
 
 
-def _read_link(reader: _Reader, name: str, joint_names: set[str]) -> PassiveLink:
+def _read_link(reader: ParameterReader, name: str, joint_names: set[str]) -> PassiveLink:
     pitch = reader.string(f"{name}.pitch_joint")
     roll = reader.string(f"{name}.roll_joint")
     for key, joint in ((f"{name}.pitch_joint", pitch), (f"{name}.roll_joint", roll)):
@@ -245,7 +245,7 @@ def _check_joints_used_once(links: Iterable[PassiveLink], joint_names: list[str]
         raise VehicleConfigError(f"joints {unused} are listed in vehicle.joints but no link uses them")
 
 
-def _read_wheel(reader: _Reader, name: str, link_names: set[str]) -> Wheel:
+def _read_wheel(reader: ParameterReader, name: str, link_names: set[str]) -> Wheel:
     link = reader.string(f"{name}.link")
     if link != BODY and link not in link_names:
         raise VehicleConfigError(
@@ -279,12 +279,17 @@ def _read_wheel(reader: _Reader, name: str, link_names: set[str]) -> Wheel:
     )
 
 
-class _Reader:
-    """Typed access to flat parameters, with errors that name the full key and the bad value."""
+class ParameterReader:
+    """Typed access to flat parameters, with errors (of class ``error``) that name the full key and
+    the bad value."""
 
-    def __init__(self, parameters: Mapping[str, Any], prefix: str) -> None:
+    def __init__(self, parameters: Mapping[str, Any], prefix: str, error: type[StepclimbError] = VehicleConfigError) -> None:
         self._parameters = parameters
         self._prefix = prefix
+        self._error = error
+
+    def has(self, name: str) -> bool:
+        return self.key(name) in self._parameters
 
     def key(self, name: str) -> str:
         return f"{self._prefix}.{name}" if self._prefix else name
@@ -292,42 +297,42 @@ class _Reader:
     def raw(self, name: str) -> Any:
         key = self.key(name)
         if key not in self._parameters:
-            raise VehicleConfigError(f"missing parameter {key!r}")
+            raise self._error(f"missing parameter {key!r}")
         return self._parameters[key]
 
     def string(self, name: str) -> str:
         value = self.raw(name)
         if not isinstance(value, str) or not value:
-            raise VehicleConfigError(f"{self.key(name)} = {value!r}: expected a non-empty string")
+            raise self._error(f"{self.key(name)} = {value!r}: expected a non-empty string")
         return value
 
     def names(self, name: str) -> list[str]:
         value = self.raw(name)
         if not isinstance(value, (list, tuple)) or not all(isinstance(v, str) and v for v in value):
-            raise VehicleConfigError(f"{self.key(name)} = {value!r}: expected a list of names")
+            raise self._error(f"{self.key(name)} = {value!r}: expected a list of names")
         seen: set[str] = set()
         for item in value:
             if item in seen:
-                raise VehicleConfigError(f"{self.key(name)} = {list(value)}: duplicate name {item!r}")
+                raise self._error(f"{self.key(name)} = {list(value)}: duplicate name {item!r}")
             seen.add(item)
         return list(value)
 
     def number(self, name: str) -> float:
         value = self.raw(name)
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-            raise VehicleConfigError(f"{self.key(name)} = {value!r}: expected a finite number")
+            raise self._error(f"{self.key(name)} = {value!r}: expected a finite number")
         return float(value)
 
     def positive(self, name: str) -> float:
         value = self.number(name)
         if value <= 0.0:
-            raise VehicleConfigError(f"{self.key(name)} = {value!r}: must be > 0")
+            raise self._error(f"{self.key(name)} = {value!r}: must be > 0")
         return value
 
     def non_negative(self, name: str) -> float:
         value = self.number(name)
         if value < 0.0:
-            raise VehicleConfigError(f"{self.key(name)} = {value!r}: must be >= 0")
+            raise self._error(f"{self.key(name)} = {value!r}: must be >= 0")
         return value
 
     def vector(self, name: str, length: int) -> tuple[float, ...]:
@@ -337,7 +342,7 @@ class _Reader:
             or len(value) != length
             or not all(not isinstance(v, bool) and isinstance(v, (int, float)) and math.isfinite(v) for v in value)
         ):
-            raise VehicleConfigError(f"{self.key(name)} = {value!r}: expected {length} finite numbers")
+            raise self._error(f"{self.key(name)} = {value!r}: expected {length} finite numbers")
         return tuple(float(v) for v in value)
 
 

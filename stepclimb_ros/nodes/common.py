@@ -13,7 +13,7 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -23,11 +23,12 @@ from stepclimb_ros.core.vehicle import Vehicle, default_params_path, load_params
 if TYPE_CHECKING:
     from collections.abc import Callable, Mapping, Sequence
 
+    from rclpy.executors import Executor
     from rclpy.node import Node
     from rclpy.publisher import Publisher
 
 LINGER = 0.2
-"""s the executor keeps spinning after the zeros are published, so they reach other processes."""
+"""s to wait after the zeros are published, so they reach other processes before the nodes go."""
 LEVELS = {"ok": DiagnosticStatus.OK, "warn": DiagnosticStatus.WARN, "error": DiagnosticStatus.ERROR}
 
 # Topic QoS (README "Topics and QoS"). Publishers are reliable/volatile: `ros2 bag record` and
@@ -99,6 +100,7 @@ def run_nodes(
     args: list[str] | None = None,
     multi_threaded: bool = False,
     before_exit: Callable[[], None] | None = None,
+    executor_factory: Callable[[], Executor] = SingleThreadedExecutor,
 ) -> int:
     """The Jazzy ``main()`` shape for one or more nodes in this process: init, build the nodes in
     order, spin, and on every way out (SIGINT, SIGTERM, external shutdown, exception) call each
@@ -106,10 +108,15 @@ def run_nodes(
     zeros reach other processes, then destroy the nodes. ``before_exit`` runs after that (the
     simulator's own shutdown).
 
+    ``multi_threaded`` spins every node on its own thread with its own executor from
+    ``executor_factory``. rclpy 7.1's MultiThreadedExecutor busy-waits while a callback sits in
+    its pool (rclpy issues #1452, #1223): with the three nodes it held a core at 100 %, which
+    starved the simulation thread; one executor per thread does not.
+
     Returns the exit code: 0 for a signal or shutdown, 2 for a configuration error (printed as one
     line naming the value), 1 for any other exception (traceback printed).
 
-    SIGINT and SIGTERM only set a flag that the spin loop checks between bounded ``spin_once``
+    SIGINT and SIGTERM only set a flag that the spin loops check between bounded ``spin_once``
     calls (at most 50 ms apart). Neither rclpy's handler (it shuts the context down mid-spin, and
     the shutdown needs a live context to publish zeros) nor an exception raised from a Python
     handler (it can land inside a pybind call in the executor and surface as a RuntimeError) is
@@ -119,15 +126,40 @@ def run_nodes(
     stop = threading.Event()
     previous = {signum: signal.signal(signum, lambda *_: stop.set()) for signum in (signal.SIGINT, signal.SIGTERM)}
     nodes: list[Node] = []
-    executor = MultiThreadedExecutor(num_threads=max(2, len(factories))) if multi_threaded else SingleThreadedExecutor()
+    executors: list[Executor] = []
+    failures: list[BaseException] = []
+    threads: list[threading.Thread] = []
     status = 0
+
+    def spin(executor: Executor) -> None:
+        try:
+            while not stop.is_set() and rclpy.ok():
+                executor.spin_once(timeout_sec=0.05)
+        except ExternalShutdownException:
+            stop.set()
+        except BaseException as exc:  # noqa: BLE001 - handed to the main thread, which stops everything
+            failures.append(exc)
+            stop.set()
+
     try:
         for factory in factories:
             node = factory()
             nodes.append(node)
+            executor = executor_factory()
             executor.add_node(node)
-        while not stop.is_set() and rclpy.ok():
-            executor.spin_once(timeout_sec=0.05)
+            executors.append(executor)
+        if multi_threaded:
+            threads = [threading.Thread(target=spin, args=(e,), name=f"spin-{n.get_name()}", daemon=True) for e, n in zip(executors, nodes)]
+            for thread in threads:
+                thread.start()
+            while not stop.is_set() and rclpy.ok():
+                stop.wait(0.05)
+        elif executors:
+            for node in nodes[1:]:
+                executors[0].add_node(node)
+            spin(executors[0])
+        if failures:
+            raise failures[0]
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (StepclimbError, ValueError, ParameterException) as exc:
@@ -138,20 +170,17 @@ def run_nodes(
         status = 1
     finally:
         try:
+            stop.set()
+            for thread in threads:
+                thread.join(timeout=2.0)
             for node in nodes:
                 shutdown = getattr(node, "shutdown", None)
                 if shutdown is not None:
                     shutdown()
-            if nodes and rclpy.ok():
-                end = time.monotonic() + LINGER
-                while time.monotonic() < end:
-                    executor.spin_once(timeout_sec=0.01)
-            # Jazzy's MultiThreadedExecutor.shutdown neither joins its pool nor waits for it, and a
-            # task still running there touches the executor's guard condition: join it first.
-            pool = getattr(executor, "_executor", None)
-            if pool is not None:
-                pool.shutdown(wait=True)
-            executor.shutdown(timeout_sec=1.0)
+            if nodes:
+                time.sleep(LINGER)  # Fast DDS delivers from its own threads; nothing needs spinning
+            for executor in executors:
+                executor.shutdown(timeout_sec=1.0)
             for node in reversed(nodes):
                 node.destroy_node()
             if before_exit is not None:

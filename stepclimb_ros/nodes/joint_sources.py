@@ -9,11 +9,11 @@ checks are the estimator's (:mod:`stepclimb_ros.core.joint_estimation`).
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Protocol
 
 from stepclimb_ros.core.can_protocol import JointSample, MotorProtocol
 from stepclimb_ros.core.errors import StepclimbError
+from stepclimb_ros.core.joint_estimation import RawSample
 from stepclimb_ros.nodes.can_io import OPEN_ERRORS, close_bus, open_bus
 
 if TYPE_CHECKING:
@@ -21,14 +21,6 @@ if TYPE_CHECKING:
     from pathlib import Path
 
 REOPEN_PERIOD = 1.0
-
-
-@dataclass(frozen=True)
-class RawSample:
-    time: float
-    """Receive time, ``time.monotonic()`` (s)."""
-    values: dict[str, float]
-    """Raw reading per joint name (sensor units, rad before calibration)."""
 
 
 class JointSource(Protocol):

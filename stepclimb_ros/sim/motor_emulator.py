@@ -61,7 +61,10 @@ class MotorDriverEmulator:
         wheels: list[EmulatedWheel],
         watchdog: float = 0.015,
         clock: callable = time.monotonic,  # type: ignore[valid-type]
+        integrate_rotors: bool = True,
     ) -> None:
+        """``integrate_rotors=False`` when a physics simulation owns the wheels' motion: it writes
+        each wheel's ``velocity`` and ``position`` and reads back ``torque``."""
         self.bus = bus
         self.protocol = protocol
         self.wheels = {wheel.name: wheel for wheel in wheels}
@@ -74,6 +77,7 @@ class MotorDriverEmulator:
         self._stop = threading.Event()
         self._lock = threading.Lock()
         self._last_step: float | None = None
+        self.integrate_rotors = integrate_rotors
 
     # -- fault injection ----------------------------------------------------------------------
     def set_silent(self, wheel: str, silent: bool = True) -> None:
@@ -142,7 +146,7 @@ class MotorDriverEmulator:
                     wheel.enabled = False
                     wheel.torque = 0.0
                     wheel.torque_history.append((now, 0.0))
-                if dt > 0:
+                if dt > 0 and self.integrate_rotors:
                     acceleration = (wheel.torque - wheel.damping * wheel.velocity - wheel.load_torque) / wheel.inertia
                     wheel.velocity += acceleration * dt
                     wheel.position += wheel.velocity * dt
@@ -201,4 +205,11 @@ class MotorDriverEmulator:
     def torque_of(self, wheel: str) -> float:
         with self._lock:
             return self.wheels[wheel].torque
+
+    def exchange(self, velocities: dict[str, float], positions: dict[str, float]) -> dict[str, float]:
+        """For a physics simulation: set every wheel's measured motion, return the applied torques."""
+        with self._lock:
+            for name, wheel in self.wheels.items():
+                wheel.velocity, wheel.position = velocities[name], positions[name]
+            return {name: wheel.torque for name, wheel in self.wheels.items()}
 

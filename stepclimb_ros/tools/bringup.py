@@ -46,6 +46,19 @@ def _node_class(name: str) -> Callable[..., Node]:
     return WheelDriverNode
 
 
+def _executor_factory(name: str) -> Callable[[], Any]:
+    """rclpy's EventsExecutor (rclpy.experimental in Jazzy) spends far less Python per callback
+    than SingleThreadedExecutor: with --sim, the three nodes and the physics thread need 83 % of a
+    core with it and could not keep real time without it (joint_states at 79 Hz instead of 100)."""
+    if name == "events":
+        from rclpy.experimental import EventsExecutor
+
+        return EventsExecutor
+    from rclpy.executors import SingleThreadedExecutor
+
+    return SingleThreadedExecutor
+
+
 def parse_args(argv: Sequence[str]) -> tuple[argparse.Namespace, list[str]]:
     argv = list(argv)
     ros_args: list[str] = []
@@ -60,6 +73,10 @@ def parse_args(argv: Sequence[str]) -> tuple[argparse.Namespace, list[str]]:
     parser.add_argument("--step-distance", type=float, default=None, help="with --sim: distance from the front wheels to the step edge (m)")
     parser.add_argument("--friction", type=float, default=None, help="with --sim: wheel-floor friction coefficient")
     parser.add_argument("--seed", type=int, default=None, help="with --sim: sensor-noise seed")
+    parser.add_argument(
+        "--executor", choices=("events", "single"), default="events",
+        help="each node's executor: rclpy's EventsExecutor (default; a third of the CPU) or SingleThreadedExecutor",
+    )  # fmt: skip
     args = parser.parse_args(argv)
     if not args.sim:
         given = [f"--{name.replace('_', '-')}" for name in ("step_height", "step_distance", "friction", "seed") if getattr(args, name) is not None]
@@ -78,7 +95,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     names = [name for name in NODE_ORDER if args.only is None or name in args.only]
     rclpy_args = ["stepclimb-bringup", "--ros-args", "--params-file", str(params), *ros_args[1:]]
-    overrides: dict[str, list[Any]] = {name: [] for name in names}
+    overrides: dict[str, dict[str, Any]] = {name: {} for name in names}
     before_exit = None
     if args.sim:
         from stepclimb_ros.sim.session import SimulationSession  # MuJoCo only when asked for
@@ -91,9 +108,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         session.start()
         overrides = {name: session.parameter_overrides(name) for name in names}
         before_exit = session.shutdown
-    factories = [(lambda cls=_node_class(name), extra=overrides[name]: cls(parameter_overrides=extra)) for name in names]
+    from rclpy.parameter import Parameter
+
+    factories = [
+        (lambda cls=_node_class(name), extra=overrides[name]: cls(parameter_overrides=[Parameter(k, value=v) for k, v in extra.items()]))
+        for name in names
+    ]
     try:
-        return run_nodes(factories, rclpy_args, multi_threaded=True, before_exit=before_exit)
+        return run_nodes(factories, rclpy_args, multi_threaded=True, before_exit=before_exit, executor_factory=_executor_factory(args.executor))
     finally:
         if before_exit is not None:
             before_exit()  # idempotent; covers a failure before the executor ran

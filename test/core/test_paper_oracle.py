@@ -5,7 +5,7 @@ are not is a test below that states the difference and shows, by numerical diffe
 wheel positions, that the general model is the one that matches the geometry.
 
 Mapping of the paper's symbols onto the description: R1 = longitudinal offset of the link's axles
-from its joint (front +0.195 m; the rear link trails, so R1 = -0.400 m in Eqs. 8-9), R2 = lateral
+from its joint (front +0.195 m; the back tilts about the middle axle, so R1 = -0.215 m in Eqs. 8-9), R2 = lateral
 offset of the wheel (wheels 7 and 3 at z = +R2, wheels 5 and 1 at z = -R2), b = roll_axis_height.
 """
 
@@ -58,8 +58,8 @@ def eq11(theta_dot: float, gamma_dot: float) -> np.ndarray:
 WHEELS = [
     ("wheel_7", eq7, "front", 0.195),
     ("wheel_5", eq10, "front", 0.195),
-    ("wheel_3", eq7, "rear", -0.400),
-    ("wheel_1", eq10, "rear", -0.400),
+    ("wheel_3", eq7, "rear", -0.215),
+    ("wheel_1", eq10, "rear", -0.215),
 ]
 
 

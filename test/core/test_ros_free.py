@@ -1,4 +1,4 @@
-"""The core never imports rclpy: import every core module with rclpy made unimportable."""
+"""The core and the simulator never import rclpy: import every module of both with rclpy made unimportable."""
 
 from __future__ import annotations
 
@@ -7,11 +7,12 @@ import subprocess
 import sys
 
 import stepclimb_ros.core
+import stepclimb_ros.sim
 
 
-def test_core_imports_without_rclpy() -> None:
-    modules = [f"stepclimb_ros.core.{m.name}" for m in pkgutil.iter_modules(stepclimb_ros.core.__path__)]
-    assert "stepclimb_ros.core.reference" in modules
+def test_core_and_simulator_import_without_rclpy() -> None:
+    modules = [f"{package.__name__}.{m.name}" for package in (stepclimb_ros.core, stepclimb_ros.sim) for m in pkgutil.iter_modules(package.__path__)]
+    assert "stepclimb_ros.core.reference" in modules and "stepclimb_ros.sim.world" in modules
     script = (
         "import sys\n"
         "sys.modules['rclpy'] = None\n"  # any `import rclpy` now raises ImportError

@@ -23,7 +23,7 @@ def test_prototype_matches_table_1(vehicle) -> None:  # type: ignore[no-untyped-
     assert {w.name for w in vehicle.wheels if w.link == "front"} == {"wheel_5", "wheel_7"}
     assert {w.name for w in vehicle.wheels if w.link == "rear"} == {"wheel_1", "wheel_3"}
     front, rear = vehicle.link("front"), vehicle.link("rear")
-    assert (front.length, rear.length) == (0.195, 0.400)
+    assert (front.length, rear.length) == (0.195, 0.215)
     assert front.mass == 7.8 and rear.mass + vehicle.body_mass == pytest.approx(13.8)
     # Wheel spacings: front-middle 255 mm, middle-rear 215 mm; link wheels one link length from the joint.
     assert vehicle.wheel("wheel_5").position[0] - vehicle.wheel("wheel_4").position[0] == pytest.approx(0.255)

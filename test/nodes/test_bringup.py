@@ -5,16 +5,14 @@ from __future__ import annotations
 import signal
 import subprocess
 import sys
-import time
 
 import pytest
-import rclpy
 from geometry_msgs.msg import Twist
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from graph_tools import spin_until
+from graph_tools import spin_until, stop_and_expect_zero
 from stepclimb_ros.core.kinematics import BodyTwist
 from stepclimb_ros.core.reference import Mode, ReferenceGenerator
 
@@ -61,25 +59,10 @@ def test_cmd_vel_in_wheel_reference_out_timeout_and_signal(ros, params_path, veh
         assert took >= 0.4
         sending["cmd"] = True
         spin_until(executor, matches, 5.0, "moving again", every=publish)
-        count = len(references)
-        process.send_signal(signum)
-        deadline = time.monotonic() + 15
-        while process.poll() is None and time.monotonic() < deadline:
-            publish()
-            executor.spin_once(timeout_sec=0.01)
-        if process.poll() is None:
-            pytest.fail("bringup did not exit within 15 s of the signal")
-        end = time.monotonic() + 0.5
-        while time.monotonic() < end:
-            executor.spin_once(timeout_sec=0.01)
-        out, err = process.communicate(timeout=5)
-        assert process.returncode == 0, err
-        after = references[count:]
-        assert after and not any(after[-1].velocity), f"last reference after the signal: {list(after[-1].velocity) if after else None}"
+        stop_and_expect_zero(process, signum, executor, references, every=publish)
     finally:
-        if process.poll() is None:
-            process.kill()
-            process.communicate()
+        process.kill()
+        process.communicate()
         executor.shutdown()
         node.destroy_node()
 

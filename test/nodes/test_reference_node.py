@@ -116,7 +116,7 @@ def test_stale_joint_states_apply_the_policy(rig, vehicle) -> None:  # type: ign
     expected = [0.0] * 7 if policy == "stop" else _expected(vehicle, Mode.FIXED)
     spin_until(rig.executor, lambda: _close(rig.omega(), expected), 5.0, f"{policy} references", every=rig.publish)
     spin_until(rig.executor, lambda: any(s.level == DiagnosticStatus.ERROR for s in statuses(rig.diagnostics, DIAGNOSTICS)), 3.0, "ERROR", every=rig.publish)
-    assert f"joint state stale" in statuses(rig.diagnostics, DIAGNOSTICS)[-1].message
+    assert "joint state stale" in statuses(rig.diagnostics, DIAGNOSTICS)[-1].message
 
 
 def test_incomplete_joint_state_is_not_used(rig) -> None:  # type: ignore[no-untyped-def]

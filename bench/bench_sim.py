@@ -1,0 +1,71 @@
+"""Benchmark: real-time factor of the simulated vehicle at 1 ms steps, and of the experiment loop.
+
+Prints figures; asserts nothing (shared, noisy machines). Three figures, each the median of 5
+repetitions of 3 simulated seconds on a flat floor at V0 = 0.25 m/s:
+
+* ``mj_step`` alone: MuJoCo's own cost for this model;
+* ``World.step``: physics plus the torque application, friction switching and contact bookkeeping
+  (what ``stepclimb-bringup --sim`` runs per millisecond, besides the emulator);
+* ``run_climb``: the whole experiment loop (sensors through the CAN codec, rate filter, reference
+  controller, wheel-driver core, CAN frames on a virtual bus, emulator, physics).
+
+    make bench            # or: .venv/bin/python bench/bench_sim.py
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from stepclimb_ros.core.reference import Mode
+from stepclimb_ros.core.vehicle import load_vehicle
+from stepclimb_ros.sim.config import SimulationConfig, Step
+from stepclimb_ros.sim.experiment import run_climb
+from stepclimb_ros.sim.world import World
+
+PARAMS = Path(__file__).resolve().parents[1] / "config" / "stepclimb.yaml"
+SIMULATED = 3.0
+REPEATS = 5
+
+
+def real_time_factor(run) -> float:  # type: ignore[no-untyped-def]
+    factors = []
+    for _ in range(REPEATS):
+        start = time.perf_counter()
+        run()
+        factors.append(SIMULATED / (time.perf_counter() - start))
+    return statistics.median(factors)
+
+
+def main() -> None:
+    vehicle = load_vehicle(PARAMS)
+    config = SimulationConfig(steps=(Step(0.3, 0.0),))
+    steps = round(SIMULATED / config.timestep)
+    torques = np.full(len(vehicle.wheels), 0.5)
+
+    def raw() -> None:
+        world = World(vehicle, config)
+        for _ in range(steps):
+            mujoco.mj_step(world.model, world.data)
+
+    def stepped() -> None:
+        world = World(vehicle, config)
+        for _ in range(steps):
+            world.wheel_state()
+            world.step(torques)
+
+    def loop() -> None:
+        run_climb(vehicle, config, Mode.CONFIGURATION, time_limit=SIMULATED)
+
+    print(f"real-time factor at {1000 * config.timestep:g} ms steps (median of {REPEATS} x {SIMULATED:g} s simulated):")
+    print(f"  mj_step alone                     {real_time_factor(raw):7.1f}x")
+    print(f"  World.step + wheel_state          {real_time_factor(stepped):7.1f}x")
+    print(f"  run_climb (the experiment loop)   {real_time_factor(loop):7.1f}x")
+
+
+if __name__ == "__main__":
+    main()

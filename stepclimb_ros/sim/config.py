@@ -1,0 +1,120 @@
+"""Simulation settings: terrain, contact friction, motor model and sensor emulation.
+
+They live in the params file under ``simulation.`` (next to ``vehicle.``, in the ``/**`` section),
+so one file describes the vehicle and the world it is simulated in; the command lines of
+``stepclimb-bringup --sim`` and ``stepclimb-experiment`` override single values.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+from stepclimb_ros.core.errors import SimulationConfigError
+from stepclimb_ros.core.vehicle import ParameterReader
+
+if TYPE_CHECKING:
+    from collections.abc import Mapping
+
+
+@dataclass(frozen=True)
+class Step:
+    distance: float
+    """m from the previous edge (for the first step: from the front wheels' ground contact at the start)."""
+    height: float
+    """m this step rises above the surface before it (0 is allowed: no step)."""
+
+
+@dataclass(frozen=True)
+class SimulationConfig:
+    timestep: float = 0.001
+    """Physics step (s)."""
+    floor_friction: float = 1.1
+    """Static Coulomb coefficient of wheel-floor contacts."""
+    step_friction: float = 1.1
+    """Static coefficient of wheel contacts with the step (its face and its top)."""
+    dynamic_friction_ratio: float = 0.25 / 0.3
+    """Dynamic / static coefficient; Table 1 gives 0.3 static and 0.25 dynamic."""
+    slip_speed: float = 0.005
+    """Contact-point sliding speed (m/s) above which a contact uses the dynamic coefficient."""
+    chassis_friction: float = 0.3
+    """Chassis-terrain contacts (the chassis scraping a step edge)."""
+    motor_inertia: float = 0.002
+    """Motor rotor inertia reflected to the wheel (kg m^2): rotor times gear ratio squared."""
+    wheel_damping: float = 0.01
+    """Viscous loss of drive and gear, N m per rad/s."""
+    torque_limit: float = 8.0
+    """Largest torque a motor driver applies (N m)."""
+    steps: tuple[Step, ...] = (Step(0.3, 0.065),)
+    potentiometer_noise: float = 0.001
+    """Standard deviation of the potentiometer reading (rad)."""
+    potentiometer_resolution: float = 0.0015
+    """Quantisation step of the potentiometer reading (rad): 12 bits over 2 pi."""
+    tilt_noise: float = 0.002
+    tilt_resolution: float = 0.001
+    sensor_rate: float = 100.0
+    """Hz of the emulated sensor board."""
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        positive = ("timestep", "dynamic_friction_ratio", "slip_speed", "motor_inertia", "torque_limit", "sensor_rate")
+        non_negative = ("floor_friction", "step_friction", "chassis_friction", "wheel_damping", "potentiometer_noise", "potentiometer_resolution", "tilt_noise", "tilt_resolution")
+        for name in positive + non_negative:
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0 or (name in positive and value == 0):
+                raise SimulationConfigError(f"simulation.{name} = {value!r}: expected a {'positive' if name in positive else 'non-negative'} finite number")
+        if self.timestep > 0.01:
+            raise SimulationConfigError(f"simulation.timestep = {self.timestep}: at most 0.01 s (contacts go unstable above)")
+        if self.dynamic_friction_ratio > 1.0:
+            raise SimulationConfigError(f"simulation.dynamic_friction_ratio = {self.dynamic_friction_ratio}: dynamic friction cannot exceed static")
+        if not self.steps:
+            raise SimulationConfigError("simulation.steps: at least one step (height 0 for a flat floor)")
+        for index, step in enumerate(self.steps):
+            if not (math.isfinite(step.distance) and step.distance > 0.0):
+                raise SimulationConfigError(f"simulation.step_distances[{index}] = {step.distance!r}: expected a positive distance (m)")
+            if not (math.isfinite(step.height) and 0.0 <= step.height <= 0.5):
+                raise SimulationConfigError(f"simulation.step_heights[{index}] = {step.height!r}: expected 0 .. 0.5 m")
+
+    @property
+    def total_height(self) -> float:
+        return sum(step.height for step in self.steps)
+
+    def replace(self, **changes: Any) -> SimulationConfig:
+        """A copy with ``changes`` (``None`` values are ignored), validated again."""
+        return dataclasses.replace(self, **{k: v for k, v in changes.items() if v is not None})
+
+    def scaled_sensors(self, scale: float) -> SimulationConfig:
+        """Sensor noise and quantisation times ``scale`` (0: ideal sensors)."""
+        names = ("potentiometer_noise", "potentiometer_resolution", "tilt_noise", "tilt_resolution")
+        return dataclasses.replace(self, **{name: getattr(self, name) * scale for name in names})
+
+    def with_step(self, height: float | None = None, distance: float | None = None) -> SimulationConfig:
+        """One step of ``height`` at ``distance`` (either left as configured when None)."""
+        first = self.steps[0]
+        return dataclasses.replace(self, steps=(Step(first.distance if distance is None else distance, first.height if height is None else height),))
+
+    @classmethod
+    def from_parameters(cls, parameters: Mapping[str, Any], prefix: str = "simulation") -> SimulationConfig:
+        """From flat params-file keys; keys left out keep their defaults."""
+        reader = ParameterReader(parameters, prefix, SimulationConfigError)
+        values: dict[str, Any] = {}
+        for field in dataclasses.fields(cls):
+            if field.name in ("steps",) or not reader.has(field.name):
+                continue
+            values[field.name] = int(reader.number(field.name)) if field.name == "seed" else reader.number(field.name)
+        if reader.has("step_heights") or reader.has("step_distances"):
+            heights = _numbers(reader, "step_heights")
+            distances = _numbers(reader, "step_distances")
+            if len(heights) != len(distances):
+                raise SimulationConfigError(f"{prefix}.step_heights {heights} and {prefix}.step_distances {distances}: need one distance per height")
+            values["steps"] = tuple(Step(d, h) for d, h in zip(distances, heights))
+        return cls(**values)
+
+
+def _numbers(reader: ParameterReader, name: str) -> list[float]:
+    value = reader.raw(name)
+    if not isinstance(value, (list, tuple)) or not all(not isinstance(v, bool) and isinstance(v, (int, float)) and math.isfinite(v) for v in value):
+        raise SimulationConfigError(f"{reader.key(name)} = {value!r}: expected a list of finite numbers")
+    return [float(v) for v in value]

@@ -1,0 +1,270 @@
+"""The paper's experiments in simulation, faster than real time, with the nodes' own core objects.
+
+One climb (:func:`run_climb`) wires, on simulated time and in one thread:
+
+* the MuJoCo world (:class:`~stepclimb_ros.sim.world.World`), 1 ms steps;
+* the sensor board (:class:`~stepclimb_ros.sim.sensors.SensorEmulator`) at 100 Hz, through the
+  DBC's sensor frames, into the joint-state estimator of ``joint_state_node``
+  (:class:`~stepclimb_ros.core.joint_estimation.JointStateEstimator`, same rate filter);
+* ``reference_node``'s controller (:class:`~stepclimb_ros.core.reference_control.ReferenceController`)
+  at 100 Hz with the commanded forward speed V0;
+* ``wheel_driver_node``'s core (:class:`~stepclimb_ros.core.wheel_control.WheelDriverCore`, the
+  PID) at 200 Hz, whose commands travel as CAN frames on a python-can virtual bus to the motor
+  driver emulator (:class:`~stepclimb_ros.sim.motor_emulator.MotorDriverEmulator`), which
+  applies the torque to the physics and answers with feedback frames.
+
+Only the clock differs from the robot: it is the simulation's.
+
+A run **climbs** when every wheel centre ends on the top surface of the last step. The
+**climbing phase**, over which the metrics are taken, runs from the first wheel contact with a
+step to the moment the last wheel's centre is on top.
+"""
+
+from __future__ import annotations
+
+import math
+import uuid
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import can
+import numpy as np
+
+from stepclimb_ros.core.can_protocol import MotorProtocol, WheelFeedback, default_ids
+from stepclimb_ros.core.joint_estimation import JointStateEstimator, JointStatus
+from stepclimb_ros.core.metrics import wheel_metrics
+from stepclimb_ros.core.pid import PidGains
+from stepclimb_ros.core.reference import Mode
+from stepclimb_ros.core.reference_control import ControllerConfig, ReferenceController, TwistLimits
+from stepclimb_ros.core.vehicle import default_params_path
+from stepclimb_ros.core.wheel_control import WheelDriverConfig, WheelDriverCore
+from stepclimb_ros.sim.model import terrain_surfaces
+from stepclimb_ros.sim.motor_emulator import EmulatedWheel, MotorDriverEmulator
+from stepclimb_ros.sim.sensors import SensorEmulator
+from stepclimb_ros.sim.world import World
+
+if TYPE_CHECKING:
+    from numpy.typing import NDArray
+
+    from stepclimb_ros.core.vehicle import Vehicle
+    from stepclimb_ros.sim.config import SimulationConfig
+
+V0 = 0.25
+"""m/s, Table 1."""
+DEFAULT_GAINS = PidGains(kp=0.4, ki=4.0, kd=0.0, kff=0.01, output_limit=8.0)
+"""The wheel driver's defaults (README "Wheel driver"), the same for both references."""
+REFERENCE_RATE = 100.0
+CONTROL_RATE = 200.0
+SETTLE_TIME = 0.3
+"""s at rest before the command starts: the suspension settles on its wheels."""
+END_MARGIN = 0.3
+"""s the run continues after the last wheel is on top."""
+ON_TOP_TOLERANCE = 0.01
+"""m: a wheel centre within this of radius above the top surface is on it."""
+
+
+@dataclass
+class ClimbRecord:
+    """Time series of one run, rows are samples at the reference rate."""
+
+    time: list[float] = field(default_factory=list)
+    omega: list[NDArray[np.float64]] = field(default_factory=list)
+    omega_ref: list[NDArray[np.float64]] = field(default_factory=list)
+    path_speed: list[NDArray[np.float64]] = field(default_factory=list)
+    in_contact: list[NDArray[np.bool_]] = field(default_factory=list)
+    torque: list[NDArray[np.float64]] = field(default_factory=list)
+    c: list[float] = field(default_factory=list)
+    body_x: list[float] = field(default_factory=list)
+    centre: list[NDArray[np.float64]] = field(default_factory=list)
+    """Wheel centres in the world (m), wheels x 3."""
+    joints: list[NDArray[np.float64]] = field(default_factory=list)
+
+    def arrays(self) -> dict[str, NDArray[Any]]:
+        return {name: np.array(getattr(self, name)) for name in self.__dataclass_fields__}
+
+
+@dataclass(frozen=True)
+class ClimbResult:
+    mode: Mode
+    climbed: bool
+    reason: str
+    """Why the run ended: climbed, stalled, timed out, tipped over."""
+    slip: dict[str, float]
+    rotation_error: dict[str, float]
+    samples: int
+    """Wheel-samples counted by the metrics."""
+    phase: tuple[float, float]
+    """Climbing phase (s)."""
+    duration: float
+    """Simulated seconds."""
+    chassis_contact: bool
+    record: ClimbRecord
+
+    def summary(self) -> dict[str, Any]:
+        """The JSON RUN object: ``{"climbed", "slip", "rotation_error"}`` as fractions, and more."""
+        return {
+            "climbed": self.climbed, "reason": self.reason, "slip": self.slip, "rotation_error": self.rotation_error,
+            "samples": self.samples, "phase_s": list(self.phase), "simulated_s": self.duration, "chassis_contact": self.chassis_contact,
+        }  # fmt: skip
+
+
+class _Bus:
+    """Two ends of one python-can virtual channel: the computer's and the motor drivers'."""
+
+    def __init__(self) -> None:
+        channel = f"sim-{uuid.uuid4().hex[:12]}"
+        self.computer = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
+        self.drivers = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
+
+    def shutdown(self) -> None:
+        self.computer.shutdown()
+        self.drivers.shutdown()
+
+
+def run_climb(
+    vehicle: Vehicle,
+    config: SimulationConfig,
+    mode: Mode,
+    v0: float = V0,
+    gains: PidGains = DEFAULT_GAINS,
+    start_offset: float = 0.0,
+    time_limit: float | None = None,
+    dbc: str | None = None,
+) -> ClimbResult:
+    """One climb over ``config``'s steps with the ``mode`` reference (see the module docstring)."""
+    names = vehicle.wheel_names
+    protocol = MotorProtocol(dbc or default_params_path().parent / "stepclimb.dbc", default_ids(names, 0x100), default_ids(names, 0x180))
+    surfaces = terrain_surfaces(config)
+    top = surfaces[-1].top
+    last_edge = max((s.edge_x for s in surfaces[1:]), default=0.0)
+    wheelbase = max(w.position[0] for w in vehicle.wheels) - min(w.position[0] for w in vehicle.wheels)
+    if time_limit is None:
+        time_limit = SETTLE_TIME + 2.5 * (last_edge + wheelbase + 2 * vehicle.wheel_radius + 0.1) / v0
+    bus = _Bus()
+    world = World(vehicle, config, start_offset=start_offset)
+    try:
+        emulator = MotorDriverEmulator(
+            bus.drivers, protocol, [EmulatedWheel(n, torque_limit=config.torque_limit) for n in names], watchdog=0.05,
+            clock=lambda: world.time, integrate_rotors=False,
+        )  # fmt: skip
+        driver = WheelDriverCore(WheelDriverConfig(wheels=names, gains={n: gains for n in names}), now=0.0)
+        estimator = JointStateEstimator(vehicle.joints)
+        sensors = SensorEmulator(vehicle, config, protocol)
+        controller = ReferenceController(vehicle, ControllerConfig(mode=mode, limits=TwistLimits(max_linear=max(0.5, v0))), now=0.0)
+        record = ClimbRecord()
+        emulator.send_feedback_all()
+        dt = config.timestep
+        steps_per = {name: max(1, round(period / dt)) for name, period in (("sensor", sensors.period), ("reference", 1 / REFERENCE_RATE), ("control", 1 / CONTROL_RATE))}
+        joint_names = vehicle.joint_names
+        references = np.zeros(len(names))
+        c = 1.0
+        reason = "timed out"
+        on_top_since: float | None = None
+        chassis_contact = False
+        step = 0
+        while world.time < time_limit:
+            now = world.time
+            if step % steps_per["sensor"] == 0:
+                for values in sensors.samples(world.joint_angles()):
+                    estimator.update(now, values)
+            if step % steps_per["reference"] == 0:
+                if now >= SETTLE_TIME:
+                    controller.on_command(v0, 0.0, 0.0, now)
+                estimates = estimator.estimates(now)
+                if all(e.status is JointStatus.OK for e in estimates):
+                    controller.on_joints([e.angle for e in estimates], [e.rate for e in estimates], now)
+                output = controller.step(now)
+                references, c = output.references.omega, output.references.c
+                driver.on_reference_lists(names, list(references), now)
+            if step % steps_per["control"] == 0:
+                while (message := bus.computer.recv(timeout=0.0)) is not None:
+                    decoded = protocol.decode(message.arbitration_id, bytes(message.data))
+                    if isinstance(decoded, WheelFeedback):
+                        driver.on_feedback(decoded, now)
+                for command in driver.step(now):
+                    frame_id, data = protocol.encode_command(command)
+                    bus.computer.send(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False))
+            state = world.wheel_state()
+            applied = emulator.exchange(dict(zip(names, state.speed)), dict(zip(names, state.angle)))
+            emulator.step(now)
+            world.step([applied[n] for n in names])
+            chassis_contact = chassis_contact or world.chassis_contact()
+            if step % steps_per["reference"] == 0:
+                _record(record, now, state, references, applied, names, c, world, joint_names)
+            step += 1
+            position, _ = world.body_pose()
+            if world.body_up()[2] < 0.5:
+                reason = "tipped over"
+                break
+            on_top = bool(np.all(state.centre[:, 2] > top + vehicle.wheel_radius - ON_TOP_TOLERANCE)) and bool(np.all(state.centre[:, 0] > last_edge))
+            if on_top:
+                on_top_since = now if on_top_since is None else on_top_since
+                if now - on_top_since > END_MARGIN:
+                    reason = "climbed"
+                    break
+            else:
+                on_top_since = None
+        climbed = reason == "climbed"
+        if not climbed and reason == "timed out":
+            reason = _why_not(record)
+        first_edge = min((s.edge_x for s in surfaces[1:]), default=math.inf)
+        return _result(vehicle, mode, climbed, reason, record, world.time, chassis_contact, first_edge, top)
+    finally:
+        world.shutdown()
+        bus.shutdown()
+
+
+def _record(record: ClimbRecord, now: float, state: Any, references: NDArray[np.float64], applied: dict[str, float], names: tuple[str, ...], c: float, world: World, joint_names: tuple[str, ...]) -> None:
+    record.time.append(now)
+    record.omega.append(state.speed.copy())
+    record.omega_ref.append(np.array(references, dtype=float))
+    record.path_speed.append(state.path_speed.copy())
+    record.in_contact.append(state.in_contact.copy())
+    record.torque.append(np.array([applied[n] for n in names]))
+    record.c.append(float(c))
+    record.body_x.append(float(world.body_pose()[0][0]))
+    record.centre.append(state.centre.copy())
+    angles = world.joint_angles()
+    record.joints.append(np.array([angles[j] for j in joint_names]))
+
+
+def _why_not(record: ClimbRecord) -> str:
+    """A run that timed out either stopped moving (stalled) or was still creeping."""
+    x = record.body_x
+    window = max(1, int(REFERENCE_RATE))  # the last second
+    return "stalled" if len(x) > window and abs(x[-1] - x[-window]) < 0.02 else "timed out"
+
+
+def _phase(record: ClimbRecord, vehicle: Vehicle, first_edge: float, top: float) -> tuple[float, float, NDArray[np.bool_]]:
+    """First wheel reaching the first step's edge (its rim at the edge face) to the last wheel's
+    centre on the top surface (or the end of the run)."""
+    times = np.array(record.time)
+    centres = np.array(record.centre)
+    if times.size == 0:
+        return math.nan, math.nan, np.zeros(0, dtype=bool)
+    radius = vehicle.wheel_radius
+    touching = centres[:, :, 0].max(axis=1) >= first_edge - radius - 0.002
+    all_on_top = (centres[:, :, 2] > top + radius - ON_TOP_TOLERANCE).all(axis=1)
+    if not touching.any():
+        return math.nan, math.nan, np.zeros(times.size, dtype=bool)
+    start = float(times[np.argmax(touching)])
+    after = all_on_top & (times >= start)
+    end = float(times[np.argmax(after)]) if after.any() else float(times[-1])
+    return start, end, (times >= start) & (times <= end)
+
+
+def _result(vehicle: Vehicle, mode: Mode, climbed: bool, reason: str, record: ClimbRecord, duration: float, chassis_contact: bool, first_edge: float, top: float) -> ClimbResult:
+    start, end, in_phase = _phase(record, vehicle, first_edge, top)
+    data = record.arrays()
+    groups = [w.group for w in vehicle.wheels]
+    if data["time"].size == 0 or not in_phase.any():
+        empty = {"front": math.nan, "middle": math.nan, "rear": math.nan, "average": math.nan}
+        return ClimbResult(mode, climbed, reason, empty, dict(empty), 0, (start, end), duration, chassis_contact, record)
+    slip, error, counted = wheel_metrics(vehicle.wheel_radius, data["omega"], data["omega_ref"], data["path_speed"], data["in_contact"], in_phase, groups)
+    return ClimbResult(mode, climbed, reason, slip.as_dict(), error.as_dict(), counted, (start, end), duration, chassis_contact, record)
+
+
+def run_pair(vehicle: Vehicle, config: SimulationConfig, **kwargs: Any) -> dict[Mode, ClimbResult]:
+    """The same climb with the fixed and the configuration-based reference."""
+    return {mode: run_climb(vehicle, config, mode, **kwargs) for mode in (Mode.FIXED, Mode.CONFIGURATION)}
+

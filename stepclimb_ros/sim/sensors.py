@@ -1,0 +1,108 @@
+"""Emulated joint sensors: potentiometers on the front joint, a tilt sensor on the back.
+
+A reading is the simulated angle (:meth:`World.joint_angles`) plus Gaussian noise, quantised to
+the sensor's resolution, then put into the DBC's sensor frames and decoded again, so the node and
+the experiment see exactly what the sensor board would send (the frames quantise to 0.1 mrad
+once more). Noise comes from a generator seeded by ``simulation.seed``: a run is repeatable.
+
+:class:`SimJointSource` is ``joint_state_node``'s ``sim`` source: the simulation running in this
+process (``stepclimb-bringup --sim``) hands it its frames.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections import deque
+from typing import TYPE_CHECKING, Any, ClassVar
+
+import numpy as np
+
+from stepclimb_ros.core.can_protocol import JOINT_SENSOR_SIGNALS, JointSample
+from stepclimb_ros.core.errors import StepclimbError
+from stepclimb_ros.core.joint_estimation import RawSample
+
+if TYPE_CHECKING:
+    from stepclimb_ros.core.can_protocol import MotorProtocol
+    from stepclimb_ros.core.vehicle import Vehicle
+    from stepclimb_ros.sim.config import SimulationConfig
+
+
+class SensorEmulator:
+    """Noisy, quantised readings of every joint, as sensor-board frames."""
+
+    def __init__(self, vehicle: Vehicle, config: SimulationConfig, protocol: MotorProtocol) -> None:
+        self.protocol = protocol
+        self.rng = np.random.default_rng(config.seed)
+        self._noise = {}
+        for joint in vehicle.joints:
+            tilt = joint.sensor == "tilt"
+            self._noise[joint.name] = (config.tilt_noise, config.tilt_resolution) if tilt else (config.potentiometer_noise, config.potentiometer_resolution)
+        self.period = 1.0 / config.sensor_rate
+
+    def read(self, angles: dict[str, float]) -> dict[str, float]:
+        """One noisy, quantised reading per joint (rad)."""
+        readings = {}
+        for name, angle in angles.items():
+            sigma, resolution = self._noise[name]
+            value = angle + (self.rng.normal(0.0, sigma) if sigma else 0.0)
+            readings[name] = round(value / resolution) * resolution if resolution else value
+        return readings
+
+    def frames(self, angles: dict[str, float]) -> list[tuple[int, bytes]]:
+        """The sensor board's frames for one reading."""
+        readings = self.read(angles)
+        return [self.protocol.encode_joint_sample(message, readings) for message in JOINT_SENSOR_SIGNALS]
+
+    def samples(self, angles: dict[str, float]) -> list[dict[str, float]]:
+        """One reading through the CAN codec and back: what a receiver decodes."""
+        decoded = (self.protocol.decode(frame_id, data) for frame_id, data in self.frames(angles))
+        return [sample.angles for sample in decoded if isinstance(sample, JointSample)]
+
+
+class SimJointSource:
+    """``joint_state_node``'s ``sim`` source: decoded sensor frames from the in-process simulation."""
+
+    _active: ClassVar[SimJointSource | None] = None
+    _lock: ClassVar[threading.Lock] = threading.Lock()
+
+    def __init__(self) -> None:
+        self.description = "sim (emulated sensor board)"
+        self._queue: deque[RawSample] = deque(maxlen=1000)
+        self.samples = 0
+
+    @classmethod
+    def publish(cls) -> SimJointSource:
+        """The simulation's side: make the source that a ``sim`` joint_state_node will attach to."""
+        with cls._lock:
+            cls._active = SimJointSource()
+            return cls._active
+
+    @classmethod
+    def withdraw(cls) -> None:
+        with cls._lock:
+            cls._active = None
+
+    @classmethod
+    def attach(cls) -> SimJointSource:
+        with cls._lock:
+            if cls._active is None:
+                raise StepclimbError("source = 'sim' needs the simulation in this process: start it with stepclimb-bringup --sim")
+            return cls._active
+
+    def push(self, values: dict[str, float]) -> None:
+        """Called by the simulation thread for every decoded sensor frame."""
+        self._queue.append(RawSample(time.monotonic(), values))
+
+    def poll(self) -> list[RawSample]:
+        samples = []
+        while self._queue:
+            samples.append(self._queue.popleft())
+        self.samples += len(samples)
+        return samples
+
+    def health(self) -> dict[str, Any]:
+        return {"sim_samples": self.samples}
+
+    def shutdown(self) -> None:
+        self._queue.clear()

@@ -1,0 +1,146 @@
+"""The simulated vehicle in real time, for ``stepclimb-bringup --sim``: the nodes cannot tell it
+from the robot except by their CAN channel and joint source.
+
+A daemon thread steps the physics at 1 ms, keeping simulated time on the wall clock. Each step it
+gives the motor-driver emulator the wheels' motion and takes its torques; the emulator answers the
+wheel driver's command frames on a python-can virtual channel with the real protocol (watchdog
+included: if the wheel driver stops commanding, the emulated drives stop). The sensor board's
+frames are decoded and handed to ``joint_state_node``'s ``sim`` source.
+"""
+
+from __future__ import annotations
+
+import sys
+import threading
+import time
+import uuid
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import can
+
+from stepclimb_ros.core.can_protocol import MotorProtocol, default_ids
+from stepclimb_ros.core.vehicle import Vehicle, default_params_path, load_params_file
+from stepclimb_ros.sim.config import SimulationConfig
+from stepclimb_ros.sim.motor_emulator import EmulatedWheel, MotorDriverEmulator
+from stepclimb_ros.sim.sensors import SensorEmulator, SimJointSource
+from stepclimb_ros.sim.world import World
+
+if TYPE_CHECKING:
+    from collections.abc import Mapping
+
+WATCHDOG = 0.05
+"""s: the emulated drives' command watchdog, as config/PROTOCOL.md recommends for 200 Hz."""
+MAX_CATCH_UP = 50
+"""Steps the thread runs back to back before it yields; beyond that it falls behind real time
+(counted in ``lag``) rather than starving the nodes."""
+
+
+class SimulationSession:
+    """World, emulated motor drivers and sensor board, running in real time. A context manager."""
+
+    def __init__(self, vehicle: Vehicle, config: SimulationConfig, dbc: str | Path | None = None) -> None:
+        self.vehicle, self.config = vehicle, config
+        names = vehicle.wheel_names
+        dbc = dbc or default_params_path().parent / "stepclimb.dbc"
+        self.protocol = MotorProtocol(dbc, default_ids(names, 0x100), default_ids(names, 0x180))
+        self.world = World(vehicle, config)
+        self.channel = f"stepclimb-sim-{uuid.uuid4().hex[:8]}"
+        self.bus = can.Bus(interface="virtual", channel=self.channel)
+        self.emulator = MotorDriverEmulator(
+            self.bus, self.protocol, [EmulatedWheel(n, torque_limit=config.torque_limit) for n in names], watchdog=WATCHDOG, integrate_rotors=False
+        )
+        self.sensors = SensorEmulator(vehicle, config, self.protocol)
+        self.source = SimJointSource.publish()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._closed = False
+        self._started = time.monotonic()
+        self.lag = 0.0
+        """s the simulation fell behind the wall clock in total."""
+        self.error: BaseException | None = None
+
+    @classmethod
+    def from_params_file(
+        cls, path: str | Path, step_height: float | None = None, step_distance: float | None = None, friction: float | None = None, seed: int | None = None
+    ) -> SimulationSession:
+        parameters = load_params_file(path)
+        config = SimulationConfig.from_parameters(parameters).replace(floor_friction=friction, step_friction=friction, seed=seed)
+        if step_height is not None or step_distance is not None:
+            config = config.with_step(height=step_height, distance=step_distance)
+        return cls(Vehicle.from_parameters(parameters), config)
+
+    def parameter_overrides(self, node_name: str) -> dict[str, Any]:
+        """What a node needs to run against this simulation instead of the robot."""
+        return {
+            "wheel_driver_node": {"can_interface": "virtual", "can_channel": self.channel},
+            "joint_state_node": {"source": "sim"},
+        }.get(node_name, {})
+
+    # -- the real-time loop ---------------------------------------------------------------------
+    def start(self) -> None:
+        self.emulator.send_feedback_all()
+        self._started = time.monotonic()
+        self._thread = threading.Thread(target=self._run, name="stepclimb-sim", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        names = self.vehicle.wheel_names
+        dt = self.config.timestep
+        sensor_steps = max(1, round(self.sensors.period / dt))
+        step = 0
+        origin = time.monotonic()
+        try:
+            while not self._stop.is_set():
+                due = int((time.monotonic() - origin) / dt) - step
+                if due > MAX_CATCH_UP:
+                    self.lag += (due - MAX_CATCH_UP) * dt
+                    origin += (due - MAX_CATCH_UP) * dt
+                    due = MAX_CATCH_UP
+                for _ in range(max(0, due)):
+                    speeds, angles = self.world.encoders()
+                    torques = self.emulator.exchange(dict(zip(names, speeds)), dict(zip(names, angles)))
+                    self.emulator.step(time.monotonic())
+                    self.world.step([torques[n] for n in names])
+                    if step % sensor_steps == 0:
+                        for values in self.sensors.samples(self.world.joint_angles()):
+                            self.source.push(values)
+                    step += 1
+                self._stop.wait(dt)
+        except BaseException as exc:  # noqa: BLE001 - reported by status(); the drives' torques go to zero below
+            self.error = exc
+        finally:
+            self.world.shutdown()
+
+    def status(self) -> Mapping[str, Any]:
+        position, pitch = self.world.body_pose()
+        return {
+            "sim_time_s": self.world.time, "wall_time_s": time.monotonic() - self._started, "lag_s": self.lag,
+            "body_x_m": float(position[0]), "body_pitch_rad": pitch, "error": repr(self.error) if self.error else "",
+        }  # fmt: skip
+
+    # -- resource -------------------------------------------------------------------------------
+    def shutdown(self) -> None:
+        """Stop the thread, the emulator and the bus; idempotent."""
+        if self._closed:
+            return
+        self._closed = True
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+        status = self.status()
+        print(
+            f"simulation: {status['sim_time_s']:.1f} s simulated in {status['wall_time_s']:.1f} s, {status['lag_s']:.2f} s behind real time"
+            + (f"; stopped by {status['error']}" if status["error"] else ""),
+            file=sys.stderr,
+        )
+        self.emulator.shutdown()
+        self.bus.shutdown()
+        SimJointSource.withdraw()
+        self.world.shutdown()
+
+    def __enter__(self) -> SimulationSession:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.shutdown()

@@ -1,0 +1,263 @@
+"""The simulated vehicle: MuJoCo physics with motor torques in and wheel and joint states out.
+
+A context manager with an idempotent :meth:`World.shutdown`, like every resource of the project.
+Deterministic: the same model, time step and torque sequence give the same trajectory (MuJoCo is
+deterministic on one thread; sensor noise is drawn elsewhere, from a seeded generator).
+
+**Static and dynamic friction.** MuJoCo has one Coulomb coefficient per contact. Before every
+step each wheel's contact pairs get the static coefficient if the wheel's contact point slid
+slower than ``slip_speed`` in the previous step, else the dynamic one (``static *
+dynamic_friction_ratio``). A slipping wheel so keeps slipping more easily until it grips again,
+which is the drop in friction that Table 1's 0.3 / 0.25 describes; the threshold is needed because
+MuJoCo's soft contacts always creep a little.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import mujoco
+import numpy as np
+
+from stepclimb_ros.core.vehicle import BODY
+from stepclimb_ros.sim.model import UP, build_mjcf, passive_links, rigid_links, terrain_surfaces, to_world
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+    from numpy.typing import NDArray
+
+    from stepclimb_ros.core.vehicle import Vehicle
+    from stepclimb_ros.sim.config import SimulationConfig
+
+
+@dataclass(frozen=True)
+class WheelState:
+    """One instant of every wheel, rows in the vehicle's wheel order."""
+
+    speed: NDArray[np.float64]
+    """Wheel rotation about its axle relative to its carrier (rad/s), what an encoder measures;
+    positive pushes along the drive direction."""
+    angle: NDArray[np.float64]
+    """Integrated encoder angle (rad)."""
+    path_speed: NDArray[np.float64]
+    """Wheel-centre speed along its path, in the plane of the wheel (m/s): the ``v`` of Eq. (19)."""
+    centre: NDArray[np.float64]
+    """World position of each wheel centre (m), shape (wheels, 3)."""
+    in_contact: NDArray[np.bool_]
+    slipping: NDArray[np.bool_]
+    """Contact point sliding faster than ``slip_speed``: dynamic friction in use."""
+
+
+def _cross(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Row-wise cross product of (n, 3) arrays; numpy's general ``cross`` costs more than the step."""
+    return np.stack(
+        (a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1], a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2], a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]), axis=1
+    )
+
+
+class World:
+    """The MuJoCo model of ``vehicle`` on ``config``'s terrain, stepped with wheel torques."""
+
+    def __init__(self, vehicle: Vehicle, config: SimulationConfig, start_offset: float = 0.0) -> None:
+        self.vehicle = vehicle
+        self.config = config
+        self.mjcf = build_mjcf(vehicle, config)
+        self.model = mujoco.MjModel.from_xml_string(self.mjcf)
+        self.data = mujoco.MjData(self.model)
+        model = self.model
+        body_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "body")
+        self._body = body_id
+        self._wheel_bodies = []
+        self._carriers = []
+        self._drive_axes = []  # the positive rotation axis e = up x d, in the carrier's frame
+        self._drive_dirs = []
+        for wheel in vehicle.wheels:
+            self._wheel_bodies.append(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, wheel.name))
+            carrier = body_id if wheel.link == BODY else mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, wheel.link)
+            self._carriers.append(carrier)
+            drive = to_world(wheel.drive_direction)
+            self._drive_dirs.append(drive)
+            self._drive_axes.append(np.cross(UP, drive))
+        self._wheel_bodies = np.array(self._wheel_bodies)
+        self._carriers = np.array(self._carriers)
+        self._drive_axes = np.array(self._drive_axes)
+        self._drive_dirs = np.array(self._drive_dirs)
+        self._wheel_of_geom = np.full(model.ngeom, -1)
+        for index, wheel in enumerate(vehicle.wheels):
+            self._wheel_of_geom[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, wheel.name)] = index
+        self._joint_qpos = {
+            name: int(model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)])
+            for link in passive_links(vehicle) for name in (link.pitch_joint, link.roll_joint)
+        }
+        self._tilt_joints = [(link.pitch_joint, link.roll_joint) for link in rigid_links(vehicle)]
+        surfaces = {s.name: s for s in terrain_surfaces(config)}
+        pairs = []
+        for index, wheel in enumerate(vehicle.wheels):
+            for surface in surfaces.values():
+                pair = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_PAIR, f"{wheel.name}:{surface.name}")
+                pairs.append((pair, index, config.floor_friction if surface.kind == "floor" else config.step_friction))
+        self._pair_ids = np.array([p for p, _, _ in pairs])
+        self._pair_wheel = np.array([w for _, w, _ in pairs])
+        self._pair_static = np.array([f for _, _, f in pairs])
+        count = len(vehicle.wheels)
+        self.torques = np.zeros(count)
+        self._angles = np.zeros(count)
+        self._slipping = np.zeros(count, dtype=bool)
+        self._contact = np.zeros(count, dtype=bool)
+        self._velocity_time = math.nan
+        self._axes_time = math.nan
+        self._axes_cache = np.zeros((count, 3))
+        self._speeds = np.zeros(count)
+        self._incidence = np.zeros((model.nbody, count))
+        for index, (wheel, carrier) in enumerate(zip(self._wheel_bodies, self._carriers)):
+            self._incidence[wheel, index] += 1.0
+            self._incidence[carrier, index] -= 1.0
+        self._velocity_cache: tuple[NDArray[np.float64], NDArray[np.float64]] = (np.zeros((0, 3)), np.zeros((0, 3)))
+        self._chassis = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "chassis")
+        if start_offset:
+            self.data.qpos[0] += start_offset
+        mujoco.mj_forward(model, self.data)
+        self._closed = False
+
+    # -- stepping -------------------------------------------------------------------------------
+    @property
+    def time(self) -> float:
+        return float(self.data.time)
+
+    def step(self, torques: Sequence[float] | NDArray[np.float64] | None = None) -> None:
+        """One physics step with ``torques`` (N m per wheel, clamped to ``torque_limit``) held."""
+        if torques is not None:
+            requested = np.asarray(torques, dtype=float)
+            if not np.all(np.isfinite(requested)):
+                raise ValueError(f"wheel torques {list(requested)} are not finite")
+            limit = self.config.torque_limit
+            self.torques = np.clip(requested, -limit, limit)
+        model, data = self.model, self.data
+        scale = np.where(self._slipping, self.config.dynamic_friction_ratio, 1.0)[self._pair_wheel]
+        model.pair_friction[self._pair_ids, 0] = model.pair_friction[self._pair_ids, 1] = self._pair_static * scale
+        # Each wheel gets +torque about its axle, its carrier the reaction: one product with the
+        # (bodies x wheels) incidence matrix instead of two scatter-adds.
+        data.xfrc_applied[:, 3:] = self._incidence @ (self.torques[:, None] * self._axes())
+        mujoco.mj_step(model, data)
+        self._speeds = self.wheel_speeds()
+        self._angles += self._speeds * model.opt.timestep
+        self._update_contacts()
+
+    def _axes(self) -> NDArray[np.float64]:
+        """Each wheel's positive rotation axis in the world (wheels x 3)."""
+        if self._axes_time != self.data.time:
+            rotations = self.data.xmat[self._carriers].reshape(-1, 3, 3)
+            self._axes_cache = np.einsum("nij,nj->ni", rotations, self._drive_axes)
+            self._axes_time = float(self.data.time)
+        return self._axes_cache
+
+    def encoders(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Wheel speeds (rad/s) and integrated angles (rad) as of the last step: what the motor
+        drivers' encoders report, without the rest of :meth:`wheel_state`."""
+        return self._speeds, self._angles
+
+    def _velocities(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Angular and linear velocity of every body at its origin, world frame (bodies x 3).
+
+        From MuJoCo's com-based ``cvel``, as ``mj_objectVelocity`` computes it, for all bodies at
+        once (the per-call overhead of that function dominated the step time)."""
+        data = self.data
+        if self._velocity_time != data.time:
+            angular = data.cvel[:, :3].copy()
+            offset = data.xpos - data.subtree_com[self.model.body_rootid]
+            self._velocity_cache = (angular, data.cvel[:, 3:] + _cross(angular, offset))
+            self._velocity_time = float(data.time)
+        return self._velocity_cache
+
+    def _update_contacts(self) -> None:
+        data = self.data
+        count = len(self._wheel_bodies)
+        self._contact = np.zeros(count, dtype=bool)
+        slip = np.zeros(count)
+        if data.ncon:
+            contacts = data.contact
+            geoms = np.stack([contacts.geom1, contacts.geom2], axis=1)
+            wheel_of = self._wheel_of_geom[geoms]  # -1 where the geom is not a wheel
+            rows, sides = np.nonzero(wheel_of >= 0)
+            if rows.size:
+                wheels = wheel_of[rows, sides]
+                angular, linear = self._velocities()
+                bodies = self._wheel_bodies[wheels]
+                point = contacts.pos[rows] - data.xpos[bodies]
+                sliding = linear[bodies] + _cross(angular[bodies], point)
+                normal = contacts.frame[rows, :3]
+                tangential = sliding - np.sum(sliding * normal, axis=1)[:, None] * normal
+                self._contact[wheels] = True
+                np.maximum.at(slip, wheels, np.linalg.norm(tangential, axis=1))
+        self._slipping = slip > self.config.slip_speed
+
+    # -- state ----------------------------------------------------------------------------------
+    def wheel_speeds(self) -> NDArray[np.float64]:
+        angular, _ = self._velocities()
+        relative = angular[self._wheel_bodies] - angular[self._carriers]
+        return np.sum(relative * self._axes(), axis=1)
+
+    def wheel_state(self) -> WheelState:
+        angular, linear = self._velocities()
+        axes = self._axes()
+        velocity = linear[self._wheel_bodies]
+        in_plane = velocity - np.sum(velocity * axes, axis=1)[:, None] * axes
+        rotations = self.data.xmat[self._carriers].reshape(-1, 3, 3)
+        drive = np.einsum("nij,nj->ni", rotations, self._drive_dirs)
+        path = np.copysign(np.linalg.norm(in_plane, axis=1), np.sum(velocity * drive, axis=1))
+        speed = np.sum((angular[self._wheel_bodies] - angular[self._carriers]) * axes, axis=1)
+        return WheelState(
+            speed=speed, angle=self._angles.copy(), path_speed=path, centre=self.data.xpos[self._wheel_bodies].copy(),
+            in_contact=self._contact.copy(), slipping=self._slipping.copy(),
+        )  # fmt: skip
+
+    def joint_angles(self) -> dict[str, float]:
+        """What the joint sensors see, noise-free (rad), in the core's sign conventions: the
+        passive hinges' angles, and for the back (tilt-sensor joints) the body's pitch and roll."""
+        angles = {name: float(self.data.qpos[address]) for name, address in self._joint_qpos.items()}
+        pitch, roll = self.body_attitude()
+        for pitch_joint, roll_joint in self._tilt_joints:
+            angles[pitch_joint], angles[roll_joint] = pitch, roll
+        return angles
+
+    def body_attitude(self) -> tuple[float, float]:
+        """Body pitch (nose up positive) and roll (about forward, left side up positive), rad."""
+        rotation = self.data.xmat[self._body].reshape(3, 3)
+        pitch = math.atan2(float(rotation[2, 0]), math.hypot(float(rotation[0, 0]), float(rotation[1, 0])))
+        roll = math.atan2(float(rotation[2, 1]), float(rotation[2, 2]))
+        return pitch, roll
+
+    def body_pose(self) -> tuple[NDArray[np.float64], float]:
+        """World position of frame {4}'s origin (m) and the body's pitch (rad, nose up positive)."""
+        return self.data.xpos[self._body].copy(), self.body_attitude()[0]
+
+    def body_velocity(self) -> NDArray[np.float64]:
+        """Linear velocity of frame {4}'s origin, world frame (m/s)."""
+        return self._velocities()[1][self._body].copy()
+
+    def body_up(self) -> NDArray[np.float64]:
+        return self.data.xmat[self._body].reshape(3, 3)[:, 2].copy()
+
+    def chassis_contact(self) -> bool:
+        """The chassis box touches the terrain (a step edge)."""
+        contacts = self.data.contact
+        return bool(self.data.ncon) and bool(np.any((contacts.geom1 == self._chassis) | (contacts.geom2 == self._chassis)))
+
+    def total_mass(self) -> float:
+        return float(np.sum(self.model.body_mass))
+
+    # -- resource ---------------------------------------------------------------------------------
+    def shutdown(self) -> None:
+        """Zero torques; idempotent. MuJoCo frees the model and data with the objects."""
+        self.torques = np.zeros(len(self._wheel_bodies))
+        self.data.xfrc_applied[:] = 0.0
+        self._closed = True
+
+    def __enter__(self) -> World:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.shutdown()

@@ -1,0 +1,73 @@
+"""stepclimb-bringup --sim: the whole graph against the simulated vehicle, driven by cmd_vel."""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import Twist
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+
+from graph_tools import spin_until, statuses, stop_and_expect_zero
+from stepclimb_ros.core.errors import StepclimbError
+from stepclimb_ros.sim.sensors import SimJointSource
+
+pytestmark = pytest.mark.graph
+V0 = 0.2
+
+
+def test_sim_source_needs_the_simulation_in_process() -> None:
+    SimJointSource.withdraw()
+    with pytest.raises(StepclimbError, match="stepclimb-bringup --sim"):
+        SimJointSource.attach()
+
+
+def test_cmd_vel_drives_the_simulated_vehicle_and_sigint_stops_it(ros, params_path, vehicle) -> None:  # type: ignore[no-untyped-def]
+    process = subprocess.Popen(
+        [sys.executable, "-m", "stepclimb_ros.tools.bringup", "--params", str(params_path), "--sim", "--step-height", "0"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    node = Node("sim_teleop")
+    cmd = node.create_publisher(Twist, "cmd_vel", 10)
+    latest: dict[str, JointState] = {}
+    diagnostics: list[DiagnosticArray] = []
+    references: list[JointState] = []
+    node.create_subscription(JointState, "wheel_states", lambda m: latest.__setitem__("wheels", m), 10)
+    node.create_subscription(JointState, "joint_states", lambda m: latest.__setitem__("joints", m), 10)
+    node.create_subscription(JointState, "wheel_reference", references.append, 100)
+    node.create_subscription(DiagnosticArray, "diagnostics", diagnostics.append, 10)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    target = V0 / vehicle.wheel_radius
+    forward = [w.name for w in vehicle.wheels if w.drive_direction[0] > 0.5]
+
+    def drive() -> None:
+        twist = Twist()
+        twist.linear.x = V0
+        cmd.publish(twist)
+
+    def at_speed() -> bool:
+        wheels = latest.get("wheels")
+        if wheels is None:
+            return False
+        speeds = dict(zip(wheels.name, wheels.velocity))
+        return all(abs(speeds[name] - target) < 0.1 * target for name in forward)
+
+    try:
+        spin_until(executor, at_speed, 30.0, f"every forward wheel within 10 % of {target:.2f} rad/s", every=drive, period=0.05)
+        joints = latest["joints"]
+        assert set(joints.name) == set(vehicle.joint_names)  # joint_state_node's sim source is live
+        assert all(abs(a) < 0.05 for a in joints.position)  # flat floor: links level
+        spin_until(executor, lambda: bool(statuses(diagnostics, "wheel_driver_node: wheels")), 3.0, "wheel driver diagnostics", every=drive, period=0.05)
+        assert statuses(diagnostics, "wheel_driver_node: wheels")[-1].message.startswith("running")
+        stop_and_expect_zero(process, signal.SIGINT, executor, references)
+    finally:
+        process.kill()
+        process.communicate()
+        executor.shutdown()
+        node.destroy_node()

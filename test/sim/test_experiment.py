@@ -1,0 +1,85 @@
+"""The climb loop: flat-ground sanity, determinism, bisection and sweep bookkeeping."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from stepclimb_ros.core.metrics import slip_ratio
+from stepclimb_ros.core.reference import Mode
+from stepclimb_ros.sim.config import SimulationConfig, Step
+from stepclimb_ros.sim.experiment import V0, run_climb, run_pair
+from stepclimb_ros.sim.study import bisect_max_step, lowest_friction_both_climb, summarise, sweep_points
+
+FLAT = SimulationConfig(steps=(Step(0.3, 0.0),))
+
+
+@pytest.fixture(scope="module")
+def flat_runs(vehicle):  # type: ignore[no-untyped-def]
+    return run_pair(vehicle, FLAT, time_limit=2.5)
+
+
+def _cruise(result):  # type: ignore[no-untyped-def]
+    data = result.record.arrays()
+    return data, data["time"] > 1.2  # after the 0.3 s settle and the acceleration ramp
+
+
+def test_on_flat_ground_the_references_agree(flat_runs, vehicle) -> None:  # type: ignore[no-untyped-def]
+    fixed, fixed_cruise = _cruise(flat_runs[Mode.FIXED])
+    configuration, cruise = _cruise(flat_runs[Mode.CONFIGURATION])
+    forward = [i for i, w in enumerate(vehicle.wheels) if w.drive_direction[0] > 0.5]
+    difference = np.abs(configuration["omega_ref"][cruise][:, forward] - fixed["omega_ref"][fixed_cruise][:, forward])
+    # Only sensor noise through the rate filter separates them: 0.1 rad/s is 2.6 % of V0 / r.
+    assert difference.mean() < 0.1
+    assert fixed["omega_ref"][fixed_cruise][:, forward] == pytest.approx(V0 / vehicle.wheel_radius)
+
+
+def test_on_flat_ground_slip_is_near_zero(flat_runs, vehicle) -> None:  # type: ignore[no-untyped-def]
+    forward = [i for i, w in enumerate(vehicle.wheels) if w.drive_direction[0] > 0.5]
+    for result in flat_runs.values():
+        data, cruise = _cruise(result)
+        slip = slip_ratio(vehicle.wheel_radius, data["omega"][cruise][:, forward], data["path_speed"][cruise][:, forward])
+        assert np.abs(slip).mean() < 0.01
+        assert data["omega"][cruise][:, forward].mean() == pytest.approx(V0 / vehicle.wheel_radius, rel=0.05)
+        assert data["in_contact"][cruise].all()
+
+
+def test_a_run_is_deterministic_for_its_seed(vehicle) -> None:  # type: ignore[no-untyped-def]
+    first = run_climb(vehicle, FLAT, Mode.CONFIGURATION, time_limit=1.0).record.arrays()
+    again = run_climb(vehicle, FLAT, Mode.CONFIGURATION, time_limit=1.0).record.arrays()
+    other = run_climb(vehicle, FLAT.replace(seed=7), Mode.CONFIGURATION, time_limit=1.0).record.arrays()
+    assert np.array_equal(first["omega"], again["omega"]) and np.array_equal(first["omega_ref"], again["omega_ref"])
+    assert not np.array_equal(first["omega_ref"], other["omega_ref"])  # the seed drives the sensor noise
+
+
+def test_bisection_finds_the_threshold() -> None:
+    calls: list[float] = []
+
+    def climbs(height: float) -> bool:
+        calls.append(height)
+        return height <= 0.1234
+
+    assert bisect_max_step(climbs, 0.0, 0.25, 0.001) == pytest.approx(0.1234, abs=0.001)
+    assert len(calls) <= 10
+    assert bisect_max_step(lambda h: True, 0.0, 0.25) == 0.25
+
+
+def test_sweep_points_share_offsets_between_references() -> None:
+    points = sweep_points([0.8, 1.0], [0.05], [8.0], repeats=3, seed=4)
+    assert len(points) == 2 * 2 * 3
+    offsets = {(p.friction, p.repeat): set() for p in points}
+    for point in points:
+        offsets[(point.friction, point.repeat)].add(point.start_offset)
+    assert all(len(values) == 1 for values in offsets.values())
+    assert points[0].start_offset == 0.0 and max(abs(p.start_offset) for p in points) <= 0.05
+
+
+def test_summary_and_lowest_friction() -> None:
+    points = sweep_points([0.8, 1.0], [0.05], [8.0], repeats=2, seed=0)
+    outcomes = [{"point": p, "climbed": p.friction > 0.9 or p.mode is Mode.FIXED, "slip": 0.1, "rotation_error": 0.2} for p in points]
+    rows = summarise(outcomes)
+    by_key = {(r["friction"], r["mode"]): r for r in rows}
+    assert by_key[(0.8, "configuration")]["success_rate"] == 0.0 and by_key[(0.8, "fixed")]["success_rate"] == 1.0
+    assert by_key[(1.0, "fixed")]["slip_mean"] == pytest.approx(0.1)
+    assert lowest_friction_both_climb(rows, 0.05) == 1.0
+    assert lowest_friction_both_climb(rows, 0.09) is None

@@ -1,0 +1,116 @@
+"""The MuJoCo model against the vehicle description, at rest, and the friction emulation."""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+import pytest
+
+from stepclimb_ros.core.errors import SimulationConfigError
+from stepclimb_ros.core.kinematics import KinematicModel
+from stepclimb_ros.core.vehicle import load_params_file
+from stepclimb_ros.sim.config import SimulationConfig, Step
+from stepclimb_ros.sim.model import WORLD_FROM_4, build_mjcf
+from stepclimb_ros.sim.world import World
+
+FLAT = SimulationConfig(steps=(Step(0.3, 0.0),))
+
+
+def test_masses_and_dimensions_match_the_description(vehicle) -> None:  # type: ignore[no-untyped-def]
+    world = World(vehicle, FLAT)
+    assert world.total_mass() == pytest.approx(vehicle.body_mass + sum(link.mass for link in vehicle.links))  # 21.6 kg, Table 1
+    model = world.model
+    for wheel in vehicle.wheels:
+        geom = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, wheel.name)
+        assert model.geom_size[geom][0] == vehicle.wheel_radius
+        assert model.body_mass[model.geom_bodyid[geom]] == pytest.approx(vehicle.wheel_mass)
+    front = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "front")
+    assert model.body_mass[front] == pytest.approx(7.8 - 2 * vehicle.wheel_mass)
+    # The back (body + rear link) weighs Table 1's 13.8 kg with its five wheels.
+    assert world.total_mass() - 7.8 == pytest.approx(13.8)
+
+
+@pytest.mark.parametrize("angles", [(0.3, 0.0), (0.0, 0.2), (0.3, 0.2), (-0.2, -0.1)])
+def test_wheel_positions_follow_the_core_kinematics(vehicle, angles) -> None:  # type: ignore[no-untyped-def]
+    """Front link deflected in the simulator and in the core: the same wheel positions in frame {4}."""
+    world = World(vehicle, FLAT)
+    data = world.data
+    for name, angle in zip(("front_pitch", "front_roll"), angles):
+        data.qpos[world._joint_qpos[name]] = angle  # noqa: SLF001
+    mujoco.mj_forward(world.model, data)
+    body = world._body  # noqa: SLF001
+    rotation, origin = data.xmat[body].reshape(3, 3), data.xpos[body]
+    simulated = np.array([WORLD_FROM_4.T @ (rotation.T @ (data.xpos[b] - origin)) for b in world._wheel_bodies])  # noqa: SLF001
+    expected = KinematicModel(vehicle).wheel_positions([angles[0], angles[1], 0.0, 0.0])
+    assert np.abs(simulated - expected).max() < 1e-9
+    assert world.joint_angles()["front_pitch"] == pytest.approx(angles[0])
+
+
+def test_at_rest_on_flat_ground(vehicle) -> None:  # type: ignore[no-untyped-def]
+    world = World(vehicle, FLAT)
+    for _ in range(1000):
+        world.step(np.zeros(len(vehicle.wheels)))
+    state = world.wheel_state()
+    assert all(abs(a) < 1e-3 for a in world.joint_angles().values())
+    assert np.abs(state.speed).max() < 0.01
+    assert state.in_contact.all() and not state.slipping.any()
+    position, pitch = world.body_pose()
+    assert position[2] == pytest.approx(vehicle.wheel_radius, abs=1e-3)
+    assert abs(pitch) < 1e-3
+
+
+def test_a_slipping_wheel_switches_to_dynamic_friction(vehicle) -> None:  # type: ignore[no-untyped-def]
+    world = World(vehicle, FLAT.replace(floor_friction=0.3, dynamic_friction_ratio=0.25 / 0.3))
+    index = vehicle.wheel_names.index("wheel_4")
+    torques = np.zeros(len(vehicle.wheels))
+    torques[index] = 3.0  # beyond what 0.3 of its load holds
+    slipping = 0
+    own = mujoco.mj_name2id(world.model, mujoco.mjtObj.mjOBJ_PAIR, "wheel_4:floor")
+    other = mujoco.mj_name2id(world.model, mujoco.mjtObj.mjOBJ_PAIR, "wheel_1:floor")
+    for _ in range(300):
+        was_slipping = world.wheel_state().slipping[index]
+        world.step(torques)
+        expected = 0.25 if was_slipping else 0.3
+        assert world.model.pair_friction[own, 0] == pytest.approx(expected)
+        slipping += was_slipping
+    assert 10 < slipping < 300  # both branches of the rule were taken
+    assert world.model.pair_friction[other, 0] == pytest.approx(0.3)  # a rolling wheel keeps the static value
+
+
+def test_steps_and_friction_come_from_the_params_file(params_path) -> None:  # type: ignore[no-untyped-def]
+    parameters = load_params_file(params_path)
+    config = SimulationConfig.from_parameters(parameters)
+    assert config.steps == (Step(0.3, 0.065),)
+    staircase = SimulationConfig.from_parameters({**parameters, "simulation.step_heights": [0.05, 0.05], "simulation.step_distances": [0.3, 0.6]})
+    assert staircase.total_height == pytest.approx(0.10)
+
+
+def test_mjcf_has_explicit_pairs_with_separate_step_friction(vehicle) -> None:  # type: ignore[no-untyped-def]
+    text = build_mjcf(vehicle, SimulationConfig(floor_friction=0.5, step_friction=0.9))
+    assert 'name="wheel_4:floor" geom1="wheel_4" geom2="floor" condim="3" friction="0.5 0.5' in text
+    assert 'name="wheel_4:step_1" geom1="wheel_4" geom2="step_1" condim="3" friction="0.9 0.9' in text
+
+
+@pytest.mark.parametrize(
+    ("changes", "message"),
+    [
+        ({"floor_friction": -0.1}, "simulation.floor_friction = -0.1"),
+        ({"timestep": 0.05}, "simulation.timestep = 0.05"),
+        ({"dynamic_friction_ratio": 1.5}, "simulation.dynamic_friction_ratio = 1.5"),
+        ({"steps": (Step(0.3, 0.9),)}, r"simulation.step_heights\[0\] = 0.9"),
+        ({"motor_inertia": math.nan}, "simulation.motor_inertia = nan"),
+    ],
+)
+def test_bad_settings_are_named(changes, message) -> None:  # type: ignore[no-untyped-def]
+    with pytest.raises(SimulationConfigError, match=message):
+        SimulationConfig(**changes)
+
+
+def test_bad_params_file_entries_are_named(params_path) -> None:  # type: ignore[no-untyped-def]
+    parameters = load_params_file(params_path)
+    with pytest.raises(SimulationConfigError, match="need one distance per height"):
+        SimulationConfig.from_parameters({**parameters, "simulation.step_heights": [0.05, 0.05]})
+    with pytest.raises(SimulationConfigError, match="simulation.seed = 'x'"):
+        SimulationConfig.from_parameters({**parameters, "simulation.seed": "x"})

@@ -1,0 +1,104 @@
+"""stepclimb-experiment through the console script a user runs."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+GROUP_KEYS = {"front", "middle", "rear", "average"}
+
+
+def run(*args: str, timeout: float = 240) -> subprocess.CompletedProcess[str]:
+    script = shutil.which("stepclimb-experiment", path=str(Path(sys.executable).parent))
+    assert script, "the console script is installed next to the interpreter (make installs the package)"
+    return subprocess.run([script, *args, "--no-progress"], capture_output=True, text=True, timeout=timeout)
+
+
+@pytest.fixture(scope="module")
+def table2(tmp_path_factory):  # type: ignore[no-untyped-def]
+    directory = tmp_path_factory.mktemp("table2")
+    completed = run("table2", "--json", str(directory / "table2.json"), "--plots", str(directory / "plots"))
+    assert completed.returncode == 0, completed.stderr
+    return completed, json.loads((directory / "table2.json").read_text()), directory / "plots"
+
+
+def test_table2_prints_the_table_beside_the_papers(table2) -> None:  # type: ignore[no-untyped-def]
+    completed, _, plots = table2
+    assert "slippage        fixed" in completed.stdout and "rotation error  configuration" in completed.stdout
+    assert "25.7" in completed.stdout and "13.4" in completed.stdout  # the paper's averages
+    assert "kp 0.4, ki 4" in completed.stdout  # the PID, the same in both runs
+    assert f"plots: {plots / 'fig8_references.png'}" in completed.stdout
+
+
+def test_table2_json_has_the_documented_shape(table2) -> None:  # type: ignore[no-untyped-def]
+    _, document, _ = table2
+    assert {"step_height", "friction", "paper", "fixed", "configuration"} <= set(document)
+    assert document["step_height"] == pytest.approx(0.065)
+    for mode in ("fixed", "configuration"):
+        run_ = document[mode]
+        assert isinstance(run_["climbed"], bool)
+        assert set(run_["slip"]) == GROUP_KEYS and set(run_["rotation_error"]) == GROUP_KEYS
+        assert set(document["paper"][mode]["slip"]) == GROUP_KEYS
+    assert document["paper"]["fixed"]["slip"]["average"] == pytest.approx(0.257)
+
+
+def test_table2_default_setting_measured_truth(table2) -> None:  # type: ignore[no-untyped-def]
+    """At the default friction (1.1, the lowest at which both references climbed 0.065 m in every
+    sweep run) both climb, and the configuration-based reference slips MORE than the fixed one:
+    17.5 % against 13.7 % on average when this was written. The paper reports the opposite
+    (11.7 % against 25.7 %). README "Simulation: what the physics gives" explains why: Eqs. 7-12
+    take frame {4} as not rotating, while the simulated back, whose tilt is theta2, rotates it."""
+    _, document, _ = table2
+    fixed, configuration = document["fixed"], document["configuration"]
+    assert fixed["climbed"] and configuration["climbed"]
+    assert configuration["slip"]["average"] > fixed["slip"]["average"]
+    assert 0.05 < fixed["slip"]["average"] < 0.3
+
+
+def test_table2_writes_figures_like_8_to_10(table2) -> None:  # type: ignore[no-untyped-def]
+    _, _, plots = table2
+    for name in ("fig8_references.png", "fig9_slip.png", "fig10_rotation_error.png"):
+        data = (plots / name).read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 20_000
+
+
+def test_sweep_table_json_and_heat_map(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    completed = run("sweep", "--frictions", "1.1", "--heights", "0.02", "--repeats", "2", "--jobs", "2",
+                    "--json", str(tmp_path / "sweep.json"), "--plots", str(tmp_path))  # fmt: skip
+    assert completed.returncode == 0, completed.stderr
+    document = json.loads((tmp_path / "sweep.json").read_text())
+    rows = document["rows"]
+    assert {r["mode"] for r in rows} == {"fixed", "configuration"} and all(r["runs"] == 2 for r in rows)
+    assert all(r["success_rate"] == 1.0 for r in rows)  # 20 mm is well within reach
+    assert document["lowest_friction_both_climb"] == {"0.02": 1.1}
+    assert (tmp_path / "sweep_success_8Nm.png").stat().st_size > 10_000
+    assert "lowest friction at which both references climbed 20 mm in every run: 1.1" in completed.stdout
+
+
+def test_max_step_json_shape(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    completed = run("max-step", "--tolerance", "0.05", "--json", str(tmp_path / "max.json"))
+    assert completed.returncode == 0, completed.stderr
+    document = json.loads((tmp_path / "max.json").read_text())
+    assert document["mechanical_limit_m"] == pytest.approx(0.180)
+    for mode in ("fixed", "configuration"):
+        assert 0.0 <= document[mode]["max_step_m"] <= 0.2
+    assert "mechanical limit" in completed.stdout and "152mm" in completed.stdout
+
+
+@pytest.mark.parametrize(
+    ("arguments", "message"),
+    [
+        (["table2", "--friction", "-1"], "--friction -1.0: expected a positive number"),
+        (["table2", "--step-height", "0.9"], "simulation.step_heights[0] = 0.9"),
+        (["sweep", "--repeats", "0"], "--repeats 0"),
+    ],
+)
+def test_bad_options_exit_2_and_name_the_value(arguments, message) -> None:  # type: ignore[no-untyped-def]
+    completed = run(*arguments, timeout=60)
+    assert completed.returncode == 2
+    assert message in completed.stderr
