@@ -192,7 +192,6 @@ def run_climb(
             if step % steps_per["reference"] == 0:
                 _record(record, now, state, references, applied, names, c, world, joint_names)
             step += 1
-            position, _ = world.body_pose()
             if world.body_up()[2] < 0.5:
                 reason = "tipped over"
                 break
