@@ -152,6 +152,7 @@ class JointStateEstimator:
         self._rejection: dict[str, tuple[JointStatus, str]] = {}
         self.samples_accepted = 0
         self.samples_rejected = 0
+        self.last_rejection = ""
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -192,6 +193,7 @@ class JointStateEstimator:
             self._rejection[name] = (status, detail)
             self.filters[name].reset()
             self.samples_rejected += 1
+            self.last_rejection = detail
             problems.append(detail)
         return problems
 

@@ -98,20 +98,17 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
 def run_nodes(
     factories: Sequence[Callable[[], Node]],
     args: list[str] | None = None,
-    multi_threaded: bool = False,
-    before_exit: Callable[[], None] | None = None,
     executor_factory: Callable[[], Executor] = SingleThreadedExecutor,
 ) -> int:
     """The Jazzy ``main()`` shape for one or more nodes in this process: init, build the nodes in
     order, spin, and on every way out (SIGINT, SIGTERM, external shutdown, exception) call each
     node's ``shutdown()`` in order (zero references, zero torque), linger ``LINGER`` s so the
-    zeros reach other processes, then destroy the nodes. ``before_exit`` runs after that (the
-    simulator's own shutdown).
+    zeros reach other processes, then destroy the nodes.
 
-    ``multi_threaded`` spins every node on its own thread with its own executor from
-    ``executor_factory``. rclpy 7.1's MultiThreadedExecutor busy-waits while a callback sits in
-    its pool (rclpy issues #1452, #1223): with the three nodes it held a core at 100 %, which
-    starved the simulation thread; one executor per thread does not.
+    Every node has its own executor from ``executor_factory``. One node spins in the calling
+    thread; several spin on a thread each. rclpy 7.1's MultiThreadedExecutor busy-waits while a
+    callback sits in its pool (rclpy issues #1452, #1223): with the three nodes it held a core at
+    100 %, which starved the simulation thread; one executor per thread does not.
 
     Returns the exit code: 0 for a signal or shutdown, 2 for a configuration error (printed as one
     line naming the value), 1 for any other exception (traceback printed).
@@ -148,16 +145,14 @@ def run_nodes(
             executor = executor_factory()
             executor.add_node(node)
             executors.append(executor)
-        if multi_threaded:
+        if len(executors) == 1:
+            spin(executors[0])
+        else:
             threads = [threading.Thread(target=spin, args=(e,), name=f"spin-{n.get_name()}", daemon=True) for e, n in zip(executors, nodes)]
             for thread in threads:
                 thread.start()
             while not stop.is_set() and rclpy.ok():
                 stop.wait(0.05)
-        elif executors:
-            for node in nodes[1:]:
-                executors[0].add_node(node)
-            spin(executors[0])
         if failures:
             raise failures[0]
     except (KeyboardInterrupt, ExternalShutdownException):
@@ -183,8 +178,6 @@ def run_nodes(
                 executor.shutdown(timeout_sec=1.0)
             for node in reversed(nodes):
                 node.destroy_node()
-            if before_exit is not None:
-                before_exit()
         finally:
             for signum, handler in previous.items():
                 signal.signal(signum, handler)

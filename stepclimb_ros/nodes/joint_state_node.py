@@ -58,8 +58,6 @@ class JointStateNode(Node):
         self.add_post_set_parameters_callback(self._apply_parameters)
 
         self._published_time = -math.inf
-        self._problems = 0
-        self._last_problem = ""
         self._published = 0
         self.publisher = self.create_publisher(JointState, "joint_states", STATE_QOS)
         self.diagnostics_publisher = self.create_publisher(DiagnosticArray, "diagnostics", STATE_QOS)
@@ -89,8 +87,6 @@ class JointStateNode(Node):
     def _publish(self) -> None:
         for sample in self.source.poll():
             for problem in self.estimator.update(sample.time, sample.values):
-                self._problems += 1
-                self._last_problem = problem
                 self.get_logger().error(f"not published: {problem}", throttle_duration_sec=2.0)
         now = time.monotonic()
         valid = [e for e in self.estimator.estimates(now) if e.status is JointStatus.OK]
@@ -124,7 +120,7 @@ class JointStateNode(Node):
         values.update(self.source.health())
         values.update(
             samples_accepted=self.estimator.samples_accepted, samples_rejected=self.estimator.samples_rejected,
-            last_rejection=self._last_problem, messages_published=self._published,
+            last_rejection=self.estimator.last_rejection, messages_published=self._published,
         )  # fmt: skip
         publish_status(self, self.diagnostics_publisher, level, "joints", summary, self.source.description, values)
 

@@ -52,11 +52,11 @@ class ReferenceNode(Node):
         joint_state_timeout = declare(self, "joint_state_timeout", 0.1, describe("s without a complete joint_states before the policy applies", float_range=(0.005, 10.0)))
         policy = declare(self, "joint_state_policy", StalePolicy.STOP.value, describe("with stale joint states: stop (zero references) or fixed (the fixed reference)"))
         limits = {field: declare(self, name, default, describe(text, float_range=bounds)) for name, (field, default, text, bounds) in LIMITS.items()}
-        self.config = ControllerConfig(
+        config = ControllerConfig(
             mode=Mode.parse(mode), cmd_vel_timeout=cmd_vel_timeout, joint_state_timeout=joint_state_timeout,
             policy=StalePolicy.parse(policy), limits=TwistLimits(**limits),
         )  # fmt: skip
-        self.controller = ReferenceController(self.vehicle, self.config, time.monotonic())
+        self.controller = ReferenceController(self.vehicle, config, time.monotonic())
         self._joint_index = {name: i for i, name in enumerate(self.vehicle.joint_names)}
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
@@ -72,6 +72,11 @@ class ReferenceNode(Node):
         self.create_timer(1.0 / self.control_rate, self._control_step)
         self.create_timer(1.0, self._publish_diagnostics)
         self.get_logger().info(f"{self.config.mode.value} references for {list(self.vehicle.wheel_names)} at {self.control_rate:g} Hz; cmd_vel is {TWIST_TYPES[self.stamped]}")
+
+    @property
+    def config(self) -> ControllerConfig:
+        """The controller's settings, as the parameters last set them."""
+        return self.controller.config
 
     # -- parameters -----------------------------------------------------------------------------
     def _validate_parameters(self, parameters: list[Any]) -> SetParametersResult:
@@ -100,8 +105,7 @@ class ReferenceNode(Node):
                 changes[name] = value
             elif name in LIMITS:
                 limits[LIMITS[name][0]] = value
-        self.config = dataclasses.replace(config, **changes, limits=TwistLimits(**limits))
-        self.controller.config = self.config
+        self.controller.config = dataclasses.replace(config, **changes, limits=TwistLimits(**limits))
 
     # -- callbacks ------------------------------------------------------------------------------
     def _on_cmd_vel(self, message: Twist | TwistStamped) -> None:
@@ -117,7 +121,6 @@ class ReferenceNode(Node):
             self.controller.on_command(message.linear.x, message.linear.y, message.angular.z, now, stamp_age)
         except CommandError as exc:
             self.get_logger().warn(f"cmd_vel rejected: {exc}", throttle_duration_sec=2.0)
-            return
 
     def _on_joint_states(self, message: JointState) -> None:
         angles = [math.nan] * len(self._joint_index)

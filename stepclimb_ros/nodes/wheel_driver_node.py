@@ -75,11 +75,11 @@ class WheelDriverNode(Node):
         for wheel, gain in gains.items():
             if gain.output_limit > self.protocol.torque_limit:
                 raise StepclimbError(f"gains.{wheel}.torque_limit = {gain.output_limit} exceeds the frame's {self.protocol.torque_limit} N m")
-        self.config = WheelDriverConfig(
+        config = WheelDriverConfig(
             wheels=tuple(self.wheel_names), gains=gains, reference_timeout=reference_timeout, feedback_timeout=feedback_timeout,
             stop_deceleration=stop_deceleration, fault_stops_all=fault_stops_all, max_torque_spread=spread or math.inf,
         )  # fmt: skip
-        self.core = WheelDriverCore(self.config, time.monotonic())
+        self.core = WheelDriverCore(config, time.monotonic())
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
 
@@ -106,6 +106,11 @@ class WheelDriverNode(Node):
             f"{self.can_interface}:{self.can_channel} at {self.control_rate:g} Hz for {self.wheel_names}; disabled until feedback and a reference arrive"
         )
 
+    @property
+    def config(self) -> WheelDriverConfig:
+        """The core's settings, as the parameters last set them."""
+        return self.core.config
+
     # -- parameters -----------------------------------------------------------------------------
     def _validate_parameters(self, parameters: list[Any]) -> SetParametersResult:
         for parameter in parameters:
@@ -124,8 +129,7 @@ class WheelDriverNode(Node):
                 value = parameter.value
                 if name == "max_torque_spread":
                     value = value or math.inf
-                self.config = dataclasses.replace(self.config, **{name: value})
-                self.core.config = self.config
+                self.core.config = dataclasses.replace(self.core.config, **{name: value})
 
     # -- bus ------------------------------------------------------------------------------------
     def _open_bus(self) -> None:

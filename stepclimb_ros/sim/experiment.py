@@ -30,24 +30,22 @@ from typing import TYPE_CHECKING, Any
 import can
 import numpy as np
 
-from stepclimb_ros.core.can_protocol import MotorProtocol, WheelFeedback, default_ids
+from stepclimb_ros.core.can_protocol import WheelFeedback
 from stepclimb_ros.core.joint_estimation import JointStateEstimator, JointStatus
 from stepclimb_ros.core.metrics import wheel_metrics
 from stepclimb_ros.core.pid import PidGains
 from stepclimb_ros.core.reference import Mode
 from stepclimb_ros.core.reference_control import ControllerConfig, ReferenceController, TwistLimits
-from stepclimb_ros.core.vehicle import default_params_path
 from stepclimb_ros.core.wheel_control import WheelDriverConfig, WheelDriverCore
 from stepclimb_ros.sim.model import terrain_surfaces
-from stepclimb_ros.sim.motor_emulator import EmulatedWheel, MotorDriverEmulator
-from stepclimb_ros.sim.sensors import SensorEmulator
-from stepclimb_ros.sim.world import World
+from stepclimb_ros.sim.plant import SimulatedVehicle
 
 if TYPE_CHECKING:
     from numpy.typing import NDArray
 
     from stepclimb_ros.core.vehicle import Vehicle
     from stepclimb_ros.sim.config import SimulationConfig
+    from stepclimb_ros.sim.world import World, WheelState
 
 V0 = 0.25
 """m/s, Table 1."""
@@ -133,7 +131,6 @@ def run_climb(
 ) -> ClimbResult:
     """One climb over ``config``'s steps with the ``mode`` reference (see the module docstring)."""
     names = vehicle.wheel_names
-    protocol = MotorProtocol(dbc or default_params_path().parent / "stepclimb.dbc", default_ids(names, 0x100), default_ids(names, 0x180))
     surfaces = terrain_surfaces(config)
     top = surfaces[-1].top
     last_edge = max((s.edge_x for s in surfaces[1:]), default=0.0)
@@ -141,20 +138,17 @@ def run_climb(
     if time_limit is None:
         time_limit = SETTLE_TIME + 2.5 * (last_edge + wheelbase + 2 * vehicle.wheel_radius + 0.1) / v0
     bus = _Bus()
-    world = World(vehicle, config, start_offset=start_offset)
+    plant: SimulatedVehicle | None = None
     try:
-        emulator = MotorDriverEmulator(
-            bus.drivers, protocol, [EmulatedWheel(n, torque_limit=config.torque_limit) for n in names], watchdog=0.05,
-            clock=lambda: world.time, integrate_rotors=False,
-        )  # fmt: skip
+        plant = SimulatedVehicle(vehicle, config, bus.drivers, start_offset=start_offset, dbc=dbc)
+        world, protocol = plant.world, plant.protocol
         driver = WheelDriverCore(WheelDriverConfig(wheels=names, gains={n: gains for n in names}), now=0.0)
         estimator = JointStateEstimator(vehicle.joints)
-        sensors = SensorEmulator(vehicle, config, protocol)
         controller = ReferenceController(vehicle, ControllerConfig(mode=mode, limits=TwistLimits(max_linear=max(0.5, v0))), now=0.0)
         record = ClimbRecord()
-        emulator.send_feedback_all()
+        plant.emulator.send_feedback_all()
         dt = config.timestep
-        steps_per = {name: max(1, round(period / dt)) for name, period in (("sensor", sensors.period), ("reference", 1 / REFERENCE_RATE), ("control", 1 / CONTROL_RATE))}
+        steps_per = {name: max(1, round(period / dt)) for name, period in (("sensor", plant.sensors.period), ("reference", 1 / REFERENCE_RATE), ("control", 1 / CONTROL_RATE))}
         joint_names = vehicle.joint_names
         references = np.zeros(len(names))
         c = 1.0
@@ -165,9 +159,10 @@ def run_climb(
         while world.time < time_limit:
             now = world.time
             if step % steps_per["sensor"] == 0:
-                for values in sensors.samples(world.joint_angles()):
+                for values in plant.sensor_samples():
                     estimator.update(now, values)
-            if step % steps_per["reference"] == 0:
+            recording = step % steps_per["reference"] == 0
+            if recording:
                 if now >= SETTLE_TIME:
                     controller.on_command(v0, 0.0, 0.0, now)
                 estimates = estimator.estimates(now)
@@ -184,18 +179,18 @@ def run_climb(
                 for command in driver.step(now):
                     frame_id, data = protocol.encode_command(command)
                     bus.computer.send(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False))
-            state = world.wheel_state()
-            applied = emulator.exchange(dict(zip(names, state.speed)), dict(zip(names, state.angle)))
-            emulator.step(now)
-            world.step([applied[n] for n in names])
+            # The full wheel state is for the record only; the centres decide the end every step.
+            state = world.wheel_state() if recording else None
+            centres = world.wheel_centres()
+            applied = plant.step(now)
             chassis_contact = chassis_contact or world.chassis_contact()
-            if step % steps_per["reference"] == 0:
+            if state is not None:
                 _record(record, now, state, references, applied, names, c, world, joint_names)
             step += 1
             if world.body_up()[2] < 0.5:
                 reason = "tipped over"
                 break
-            on_top = bool(np.all(state.centre[:, 2] > top + vehicle.wheel_radius - ON_TOP_TOLERANCE)) and bool(np.all(state.centre[:, 0] > last_edge))
+            on_top = bool(np.all(centres[:, 2] > top + vehicle.wheel_radius - ON_TOP_TOLERANCE)) and bool(np.all(centres[:, 0] > last_edge))
             if on_top:
                 on_top_since = now if on_top_since is None else on_top_since
                 if now - on_top_since > END_MARGIN:
@@ -209,11 +204,12 @@ def run_climb(
         first_edge = min((s.edge_x for s in surfaces[1:]), default=math.inf)
         return _result(vehicle, mode, climbed, reason, record, world.time, chassis_contact, first_edge, top)
     finally:
-        world.shutdown()
+        if plant is not None:
+            plant.shutdown()
         bus.shutdown()
 
 
-def _record(record: ClimbRecord, now: float, state: Any, references: NDArray[np.float64], applied: dict[str, float], names: tuple[str, ...], c: float, world: World, joint_names: tuple[str, ...]) -> None:
+def _record(record: ClimbRecord, now: float, state: WheelState, references: NDArray[np.float64], applied: dict[str, float], names: tuple[str, ...], c: float, world: World, joint_names: tuple[str, ...]) -> None:
     record.time.append(now)
     record.omega.append(state.speed.copy())
     record.omega_ref.append(np.array(references, dtype=float))

@@ -19,18 +19,14 @@ from typing import TYPE_CHECKING, Any
 
 import can
 
-from stepclimb_ros.core.can_protocol import MotorProtocol, default_ids
-from stepclimb_ros.core.vehicle import Vehicle, default_params_path, load_params_file
+from stepclimb_ros.core.vehicle import Vehicle, load_params_file
 from stepclimb_ros.sim.config import SimulationConfig
-from stepclimb_ros.sim.motor_emulator import EmulatedWheel, MotorDriverEmulator
-from stepclimb_ros.sim.sensors import SensorEmulator, SimJointSource
-from stepclimb_ros.sim.world import World
+from stepclimb_ros.sim.plant import SimulatedVehicle
+from stepclimb_ros.sim.sensors import SimJointSource
 
 if TYPE_CHECKING:
     from collections.abc import Mapping
 
-WATCHDOG = 0.05
-"""s: the emulated drives' command watchdog, as config/PROTOCOL.md recommends for 200 Hz."""
 MAX_CATCH_UP = 50
 """Steps the thread runs back to back before it yields; beyond that it falls behind real time
 (counted in ``lag``) rather than starving the nodes."""
@@ -41,16 +37,9 @@ class SimulationSession:
 
     def __init__(self, vehicle: Vehicle, config: SimulationConfig, dbc: str | Path | None = None) -> None:
         self.vehicle, self.config = vehicle, config
-        names = vehicle.wheel_names
-        dbc = dbc or default_params_path().parent / "stepclimb.dbc"
-        self.protocol = MotorProtocol(dbc, default_ids(names, 0x100), default_ids(names, 0x180))
-        self.world = World(vehicle, config)
         self.channel = f"stepclimb-sim-{uuid.uuid4().hex[:8]}"
         self.bus = can.Bus(interface="virtual", channel=self.channel)
-        self.emulator = MotorDriverEmulator(
-            self.bus, self.protocol, [EmulatedWheel(n, torque_limit=config.torque_limit) for n in names], watchdog=WATCHDOG, integrate_rotors=False
-        )
-        self.sensors = SensorEmulator(vehicle, config, self.protocol)
+        self.plant = SimulatedVehicle(vehicle, config, self.bus, dbc=dbc)
         self.source = SimJointSource.publish()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
@@ -79,15 +68,14 @@ class SimulationSession:
 
     # -- the real-time loop ---------------------------------------------------------------------
     def start(self) -> None:
-        self.emulator.send_feedback_all()
+        self.plant.emulator.send_feedback_all()
         self._started = time.monotonic()
         self._thread = threading.Thread(target=self._run, name="stepclimb-sim", daemon=True)
         self._thread.start()
 
     def _run(self) -> None:
-        names = self.vehicle.wheel_names
         dt = self.config.timestep
-        sensor_steps = max(1, round(self.sensors.period / dt))
+        sensor_steps = max(1, round(self.plant.sensors.period / dt))
         step = 0
         origin = time.monotonic()
         try:
@@ -98,24 +86,21 @@ class SimulationSession:
                     origin += (due - MAX_CATCH_UP) * dt
                     due = MAX_CATCH_UP
                 for _ in range(max(0, due)):
-                    speeds, angles = self.world.encoders()
-                    torques = self.emulator.exchange(dict(zip(names, speeds)), dict(zip(names, angles)))
-                    self.emulator.step(time.monotonic())
-                    self.world.step([torques[n] for n in names])
+                    self.plant.step(time.monotonic())
                     if step % sensor_steps == 0:
-                        for values in self.sensors.samples(self.world.joint_angles()):
+                        for values in self.plant.sensor_samples():
                             self.source.push(values)
                     step += 1
                 self._stop.wait(dt)
         except BaseException as exc:  # noqa: BLE001 - reported by status(); the drives' torques go to zero below
             self.error = exc
         finally:
-            self.world.shutdown()
+            self.plant.world.shutdown()
 
     def status(self) -> Mapping[str, Any]:
-        position, pitch = self.world.body_pose()
+        position, pitch = self.plant.world.body_pose()
         return {
-            "sim_time_s": self.world.time, "wall_time_s": time.monotonic() - self._started, "lag_s": self.lag,
+            "sim_time_s": self.plant.world.time, "wall_time_s": time.monotonic() - self._started, "lag_s": self.lag,
             "body_x_m": float(position[0]), "body_pitch_rad": pitch, "error": repr(self.error) if self.error else "",
         }  # fmt: skip
 
@@ -134,10 +119,9 @@ class SimulationSession:
             + (f"; stopped by {status['error']}" if status["error"] else ""),
             file=sys.stderr,
         )
-        self.emulator.shutdown()
+        self.plant.shutdown()
         self.bus.shutdown()
         SimJointSource.withdraw()
-        self.world.shutdown()
 
     def __enter__(self) -> SimulationSession:
         return self

@@ -36,21 +36,24 @@ PAPER_MAX_STEP = {"fixed": 0.072, "configuration": 0.152, "mechanical_limit": 0.
 """Sec. 3.3, m."""
 
 
-def table2(vehicle: Vehicle, config: SimulationConfig, v0: float = V0, progress: Callable[[], None] | None = None) -> dict[str, Any]:
-    """Both references over ``config``'s step; the JSON of ``stepclimb-experiment table2``."""
+def table2(
+    vehicle: Vehicle, config: SimulationConfig, v0: float = V0, progress: Callable[[], None] | None = None
+) -> tuple[dict[str, Any], dict[str, ClimbResult]]:
+    """Both references over ``config``'s step: the JSON of ``stepclimb-experiment table2``, and
+    the runs themselves (for the figures)."""
     results: dict[str, ClimbResult] = {}
     for mode in MODES:
         results[mode.value] = run_climb(vehicle, config, mode, v0=v0)
         if progress:
             progress()
-    return {
+    document = {
         "step_height": config.total_height,
         "friction": config.floor_friction,
         "step_friction": config.step_friction,
         "paper": PAPER_TABLE2,
         **{name: result.summary() for name, result in results.items()},
-        "_results": results,
     }
+    return document, results
 
 
 def bisect_max_step(

@@ -120,7 +120,6 @@ class World:
         if start_offset:
             self.data.qpos[0] += start_offset
         mujoco.mj_forward(model, self.data)
-        self._closed = False
 
     # -- stepping -------------------------------------------------------------------------------
     @property
@@ -201,18 +200,21 @@ class World:
         return np.sum(relative * self._axes(), axis=1)
 
     def wheel_state(self) -> WheelState:
-        angular, linear = self._velocities()
+        _, linear = self._velocities()
         axes = self._axes()
         velocity = linear[self._wheel_bodies]
         in_plane = velocity - np.sum(velocity * axes, axis=1)[:, None] * axes
         rotations = self.data.xmat[self._carriers].reshape(-1, 3, 3)
         drive = np.einsum("nij,nj->ni", rotations, self._drive_dirs)
         path = np.copysign(np.linalg.norm(in_plane, axis=1), np.sum(velocity * drive, axis=1))
-        speed = np.sum((angular[self._wheel_bodies] - angular[self._carriers]) * axes, axis=1)
         return WheelState(
-            speed=speed, angle=self._angles.copy(), path_speed=path, centre=self.data.xpos[self._wheel_bodies].copy(),
+            speed=self.wheel_speeds(), angle=self._angles.copy(), path_speed=path, centre=self.wheel_centres(),
             in_contact=self._contact.copy(), slipping=self._slipping.copy(),
         )  # fmt: skip
+
+    def wheel_centres(self) -> NDArray[np.float64]:
+        """World position of each wheel centre (m), wheels x 3."""
+        return self.data.xpos[self._wheel_bodies].copy()
 
     def joint_angles(self) -> dict[str, float]:
         """What the joint sensors see, noise-free (rad), in the core's sign conventions: the
@@ -254,7 +256,6 @@ class World:
         """Zero torques; idempotent. MuJoCo frees the model and data with the objects."""
         self.torques = np.zeros(len(self._wheel_bodies))
         self.data.xfrc_applied[:] = 0.0
-        self._closed = True
 
     def __enter__(self) -> World:
         return self

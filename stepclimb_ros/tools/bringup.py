@@ -96,7 +96,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     names = [name for name in NODE_ORDER if args.only is None or name in args.only]
     rclpy_args = ["stepclimb-bringup", "--ros-args", "--params-file", str(params), *ros_args[1:]]
     overrides: dict[str, dict[str, Any]] = {name: {} for name in names}
-    before_exit = None
+    session = None
     if args.sim:
         from stepclimb_ros.sim.session import SimulationSession  # MuJoCo only when asked for
 
@@ -107,7 +107,6 @@ def main(argv: Sequence[str] | None = None) -> int:
             return 2
         session.start()
         overrides = {name: session.parameter_overrides(name) for name in names}
-        before_exit = session.shutdown
     from rclpy.parameter import Parameter
 
     factories = [
@@ -115,10 +114,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         for name in names
     ]
     try:
-        return run_nodes(factories, rclpy_args, multi_threaded=True, before_exit=before_exit, executor_factory=_executor_factory(args.executor))
+        return run_nodes(factories, rclpy_args, executor_factory=_executor_factory(args.executor))
     finally:
-        if before_exit is not None:
-            before_exit()  # idempotent; covers a failure before the executor ran
+        if session is not None:
+            session.shutdown()  # after the nodes sent their zeros and were destroyed
 
 
 if __name__ == "__main__":

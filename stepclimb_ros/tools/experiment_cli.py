@@ -147,10 +147,9 @@ def _write_json(path: Path | None, document: dict[str, Any]) -> None:
 
 
 def _json_default(value: Any) -> Any:
+    """numpy scalars; NaN floats were already made None by :func:`_nan_to_none`."""
     if hasattr(value, "item"):
         return value.item()
-    if isinstance(value, float) and math.isnan(value):
-        return None
     raise TypeError(f"not JSON serialisable: {value!r}")
 
 
@@ -167,10 +166,9 @@ def _nan_to_none(value: Any) -> Any:
 def run_table2(args: argparse.Namespace, vehicle: Vehicle, config: SimulationConfig) -> dict[str, Any]:
     progress = Progress(2, not args.no_progress, "table2")
     try:
-        result = table2(vehicle, config, v0=args.v0, progress=progress)
+        result, results = table2(vehicle, config, v0=args.v0, progress=progress)
     finally:
         progress.close()
-    results = result.pop("_results")
     print(format_table2(result, config))
     if args.plots is not None:
         from stepclimb_ros.sim.plots import climb_figures

@@ -1,0 +1,71 @@
+"""The robot's hardware, simulated: the MuJoCo world, the motor drivers on a CAN bus and the
+sensor board. The experiment loop (simulated time) and the real-time session drive the same
+object, so both couple the physics to the drives in one way.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from stepclimb_ros.core.can_protocol import MotorProtocol, default_ids
+from stepclimb_ros.core.vehicle import default_params_path
+from stepclimb_ros.sim.motor_emulator import EmulatedWheel, MotorDriverEmulator
+from stepclimb_ros.sim.sensors import SensorEmulator
+from stepclimb_ros.sim.world import World
+
+if TYPE_CHECKING:
+    from pathlib import Path
+
+    import can
+
+    from stepclimb_ros.core.vehicle import Vehicle
+    from stepclimb_ros.sim.config import SimulationConfig
+
+WATCHDOG = 0.05
+"""s: the emulated drives' command watchdog, as config/PROTOCOL.md recommends for 200 Hz."""
+
+
+class SimulatedVehicle:
+    """World, emulated motor drivers answering on ``bus``, and the sensor board. A context manager."""
+
+    def __init__(
+        self,
+        vehicle: Vehicle,
+        config: SimulationConfig,
+        bus: can.BusABC,
+        start_offset: float = 0.0,
+        dbc: str | Path | None = None,
+    ) -> None:
+        self.names = vehicle.wheel_names
+        self.protocol = MotorProtocol(dbc or default_params_path().parent / "stepclimb.dbc", default_ids(self.names, 0x100), default_ids(self.names, 0x180))
+        self.world = World(vehicle, config, start_offset=start_offset)
+        self.emulator = MotorDriverEmulator(
+            bus, self.protocol, [EmulatedWheel(n, torque_limit=config.torque_limit) for n in self.names], watchdog=WATCHDOG,
+            integrate_rotors=False,
+        )  # fmt: skip
+        self.sensors = SensorEmulator(vehicle, config, self.protocol)
+
+    def step(self, now: float) -> dict[str, float]:
+        """One physics step: the drives see the encoders, handle their frames at ``now`` (their
+        clock), and the torques they apply drive the world. Returns those torques (N m)."""
+        speeds, angles = self.world.encoders()
+        torques = self.emulator.exchange(dict(zip(self.names, speeds)), dict(zip(self.names, angles)))
+        self.emulator.step(now)
+        self.world.step([torques[n] for n in self.names])
+        return torques
+
+    def sensor_samples(self) -> list[dict[str, float]]:
+        """One reading of the sensor board, through its CAN frames and back."""
+        return self.sensors.samples(self.world.joint_angles())
+
+    def shutdown(self) -> None:
+        """Stop the emulator's thread if any and zero the world's torques; idempotent. The bus
+        belongs to the caller."""
+        self.emulator.shutdown()
+        self.world.shutdown()
+
+    def __enter__(self) -> SimulatedVehicle:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.shutdown()
