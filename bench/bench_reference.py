@@ -1,6 +1,9 @@
 """Benchmark: one configuration-based reference update for the 7-wheel prototype.
 
-Target (issue 2): median under 20 microseconds on the project's 2-core machine. Prints figures;
+The default is the row-median estimate of wheel 4's velocity on the ground-aligned link tree; the
+per-command part is kept while the twist holds, so "twist ramping" shows a new command every call.
+
+Target (issues 2 and 10): median under 20 microseconds on the project's 2-core machine. Prints figures;
 it asserts nothing, because these machines are shared and noisy.
 
     make bench            # or: .venv/bin/python bench/bench_reference.py
@@ -8,6 +11,7 @@ it asserts nothing, because these machines are shared and noisy.
 
 from __future__ import annotations
 
+import itertools
 import statistics
 import time
 from pathlib import Path
@@ -15,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from stepclimb_ros.core.kinematics import BodyTwist
-from stepclimb_ros.core.reference import Mode, ReferenceGenerator
+from stepclimb_ros.core.reference import BodyVelocity, Mode, ReferenceGenerator
 from stepclimb_ros.core.vehicle import load_vehicle
 
 PARAMS = Path(__file__).resolve().parents[1] / "config" / "stepclimb.yaml"
@@ -41,8 +45,11 @@ def main() -> None:
     angles = rng.uniform(-0.3, 0.3, 4).tolist()
     rates = rng.uniform(-1.0, 1.0, 4).tolist()
     twist = BodyTwist(0.25, 0.05, 0.1)
+    ramp = itertools.cycle([BodyTwist(0.25 * k / 100, 0.05, 0.1) for k in range(1, 101)])
     cases = {
         "configuration, list input": lambda: generator.compute(twist, angles, rates, Mode.CONFIGURATION),
+        "configuration, twist ramping": lambda: generator.compute(next(ramp), angles, rates),
+        "configuration, Eq. 13": lambda: generator.compute(twist, angles, rates, body_velocity=BodyVelocity.EQ13),
         "configuration, ndarray input": lambda: generator.compute(twist, np.array(angles), np.array(rates)),
         "fixed": lambda: generator.compute(twist, angles, rates, Mode.FIXED),
     }

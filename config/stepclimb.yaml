@@ -22,6 +22,7 @@
         clearance: 0.114             # ASSUMPTION: underside 0.180 m above ground, the paper's mechanical step limit (Sec. 3.3)
         front_offset: 0.10           # ASSUMPTION: chassis front face 0.10 m ahead of wheel 4, behind the front wheels
       front:
+        parent: rear                 # hangs from the back: theta1/gamma1 are relative to it (potentiometers)
         pitch_joint: front_pitch     # theta1
         roll_joint: front_roll       # gamma1
         joint_position: [0.060, 0.0, 0.0]   # front row 0.255 m ahead of the middle row (Table 1) minus the 0.195 m link
@@ -29,6 +30,7 @@
         mass: 7.8                    # Table 1: front 7.8 kg
         length: 0.195                # Table 1: front linkage 195 mm
       rear:
+        parent: ground               # the back: theta2/gamma2 are its attitude in ground-aligned frame {4} (tilt sensors); it carries the body wheels
         pitch_joint: rear_pitch      # theta2
         roll_joint: rear_roll        # gamma2
         joint_position: [0.0, 0.0, 0.0]     # ASSUMPTION: the back tilts about the middle axle; theta2/gamma2 are its attitude (tilt sensors, Sec. 2.2)

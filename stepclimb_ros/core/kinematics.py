@@ -1,21 +1,26 @@
-"""Wheel velocity and rotation vectors in frame {4} from the body twist and the passive joints.
+"""Wheel velocity and rotation vectors in frame {4} from wheel 4's velocity and the joints.
 
 This is the paper's Eq. (1), ``v_{i+1} = v_i + sigma_i × P_{i+1}``, applied over the link tree
-with exact rigid-body kinematics. For a wheel on a passive link (pitch ``theta`` about the body's
-lateral axis through the joint point J, then roll ``gamma`` about the link's longitudinal axis,
-which passes ``b`` above J):
+with exact rigid-body kinematics. Frame {4} has its origin at wheel 4's axle and is
+ground-aligned (``y`` up, "perpendicular to the ground", Sec. 2.1); it turns only with the
+vehicle's yaw. The links form a tree (:mod:`stepclimb_ros.core.vehicle`):
 
-* link orientation ``R = Rz(theta) Rx(gamma)``; wheel centre ``p = J + Rz(theta) h + R q`` with
-  ``h = (0, b, 0)`` and ``q`` the wheel's rest offset from the roll axis;
-* the link's rotation vector relative to the body (the paper's Eqs. 11-12 give
-  ``(gamma_dot, 0, theta_dot)``; the roll axis turns with the pitch, so exactly it is)
-  ``omega_link = (gamma_dot cos theta, gamma_dot sin theta, theta_dot)``;
-* the wheel velocity ``v = V + Omega × p + omega_link × (p - J) - gamma_dot b z``, the last term
-  because the roll axis does not pass through J when ``b != 0``.
+* the root link, the back, carries the body wheels (wheel 4 among them) and its own. Its joints
+  are its attitude (tilt sensors): ``A = Rz(theta2) Rx(gamma2)`` about wheel 4's axle, and its
+  rotation vector is ``sigma = Omega + (gamma2_dot cos theta2, gamma2_dot sin theta2, theta2_dot)``
+  (the paper's Eq. 12 prints ``(gamma_dot, 0, theta_dot)``; the roll axis turns with the pitch);
+* a link hanging from a parent P turns by ``R = Rz(theta) Rx(gamma)`` relative to it, about the
+  pitch joint point J, then about the roll axis ``b`` above J (all in P's rest coordinates). So
+  its orientation is ``A = A_P R``, its rotation vector ``sigma = sigma_P + A_P omega_rel`` with
+  ``omega_rel = (gamma_dot cos theta, gamma_dot sin theta, theta_dot)``, and a point at rest
+  position x moves with ``v = v_P(y) + A_P (omega_rel × (y - J) - gamma_dot b z)``, where
+  ``y = J + Rz(theta) h + R (x - J - h)``, ``h = (0, b, 0)``, is where x sits in P's rest
+  coordinates.
 
-For the prototype this reproduces Eqs. (7)-(10) where the printed equations are rigid-body
-motion, and differs where they are not: ``test/core/test_paper_oracle.py`` shows each place.
-Body wheels move with the body: ``v = V + Omega × p``, ``sigma = Omega``.
+Every carrier's velocity field is affine in the rest position: ``v = M x + const``, with
+``M = [sigma]x A``. With the back level (theta2 = gamma2 = 0) this reproduces Eqs. (7)-(10)
+where the printed equations are rigid-body motion, and differs where they are not:
+``test/core/test_paper_oracle.py`` shows each place.
 """
 
 from __future__ import annotations
@@ -27,7 +32,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from stepclimb_ros.core.errors import CommandError, JointInputError
-from stepclimb_ros.core.vehicle import BODY
+from stepclimb_ros.core.vehicle import BODY, GROUND
 
 if TYPE_CHECKING:
     from collections.abc import Mapping, Sequence
@@ -79,6 +84,9 @@ class WheelMotion:
     """Shape (wheels, 3), m/s: the paper's ``^4 v_i``."""
     rotation: NDArray[np.float64]
     """Shape (wheels, 3), rad/s: the paper's ``^4 sigma_i``, the rotation vector of what carries the wheel."""
+    axle: NDArray[np.float64]
+    """Shape (wheels, 3): each wheel's positive rotation axis ``e = y × d`` turned with its carrier
+    (a positive omega about it pushes along the drive direction ``d`` on level ground)."""
 
 
 class JointVector:
@@ -106,23 +114,77 @@ class JointVector:
         return result
 
 
-class _LinkGeometry:
-    """Precomputed per-link data: joint indices, joint point J and the paper's b."""
+Matrix = tuple[float, float, float, float, float, float, float, float, float]
+"""3x3, row-major."""
+Vector = tuple[float, float, float]
+IDENTITY: Matrix = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
 
-    def __init__(self, vehicle: Vehicle, link_name: str) -> None:
+
+def joint_rotation(theta: float, gamma: float) -> tuple[Matrix, float, float]:
+    """``Rz(theta) Rx(gamma)`` (pitch, then roll about the pitched longitudinal axis), with
+    ``cos theta`` and ``sin theta``."""
+    ct, st, cg, sg = math.cos(theta), math.sin(theta), math.cos(gamma), math.sin(gamma)
+    return (ct, -st * cg, st * sg, st, ct * cg, -ct * sg, 0.0, sg, cg), ct, st
+
+
+def _mul(a: Matrix, b: Matrix) -> Matrix:
+    a0, a1, a2, a3, a4, a5, a6, a7, a8 = a
+    b0, b1, b2, b3, b4, b5, b6, b7, b8 = b
+    return (
+        a0 * b0 + a1 * b3 + a2 * b6, a0 * b1 + a1 * b4 + a2 * b7, a0 * b2 + a1 * b5 + a2 * b8,
+        a3 * b0 + a4 * b3 + a5 * b6, a3 * b1 + a4 * b4 + a5 * b7, a3 * b2 + a4 * b5 + a5 * b8,
+        a6 * b0 + a7 * b3 + a8 * b6, a6 * b1 + a7 * b4 + a8 * b7, a6 * b2 + a7 * b5 + a8 * b8,
+    )  # fmt: skip
+
+
+def _apply(a: Matrix, x: float, y: float, z: float) -> Vector:
+    return (a[0] * x + a[1] * y + a[2] * z, a[3] * x + a[4] * y + a[5] * z, a[6] * x + a[7] * y + a[8] * z)
+
+
+def _skew_times(s: Vector, a: Matrix) -> Matrix:
+    """``[s]x A``: the velocity field of a body turning at ``s`` with orientation ``A``."""
+    sx, sy, sz = s
+    a0, a1, a2, a3, a4, a5, a6, a7, a8 = a
+    return (
+        sy * a6 - sz * a3, sy * a7 - sz * a4, sy * a8 - sz * a5,
+        sz * a0 - sx * a6, sz * a1 - sx * a7, sz * a2 - sx * a8,
+        sx * a3 - sy * a0, sx * a4 - sy * a1, sx * a5 - sy * a2,
+    )  # fmt: skip
+
+
+class _LinkGeometry:
+    """Precomputed per-link data: joint indices, parent carrier, joint point J and the paper's b."""
+
+    def __init__(self, vehicle: Vehicle, link_name: str, parent: int) -> None:
         link = vehicle.link(link_name)
         joint_index = {name: i for i, name in enumerate(vehicle.joint_names)}
         self.pitch = joint_index[link.pitch_joint]
         self.roll = joint_index[link.roll_joint]
+        self.parent = parent
+        """Index of the parent carrier, -1 for the ground (the root link)."""
         self.joint = link.joint_position
         self.b = link.roll_axis_height
 
 
-_Carrier = tuple[tuple[float, ...], tuple[float, float, float], tuple[float, float, float]]
+CarrierMotion = tuple[Matrix, Vector, Vector, Matrix]
+"""``(M, const, sigma, A)`` of one carrier: a point at rest position x moves with ``M x + const``;
+``sigma`` is the carrier's rotation vector and ``A`` its orientation in frame {4}."""
+
+
+def _ordered_links(vehicle: Vehicle) -> list[str]:
+    """Link names, every parent before its children; the root first."""
+    ordered = [vehicle.root_link.name]
+    remaining = [link for link in vehicle.links if link.parent != GROUND]
+    while remaining:
+        ready = [link for link in remaining if link.parent in ordered]
+        ordered += [link.name for link in ready]
+        remaining = [link for link in remaining if link not in ready]
+    return ordered
 
 
 class KinematicModel:
-    """Eqs. (1)-(12) for any vehicle description: body twist and joints -> wheel motion in {4}.
+    """Eqs. (1)-(12) for any vehicle description: wheel 4's velocity, the frame's yaw rate and the
+    joints -> every wheel's motion in frame {4}.
 
     Scalar Python on purpose: for a handful of wheels numpy's per-call overhead costs more than the
     arithmetic (see ``bench/bench_reference.py``).
@@ -130,54 +192,50 @@ class KinematicModel:
 
     def __init__(self, vehicle: Vehicle) -> None:
         self.vehicle = vehicle
-        self._links = [_LinkGeometry(vehicle, link.name) for link in vehicle.links]
-        carrier_of = {link.name: k + 1 for k, link in enumerate(vehicle.links)}  # 0 is the body
-        self.carriers = tuple(0 if w.link == BODY else carrier_of[w.link] for w in vehicle.wheels)
-        offsets = []
-        for wheel, carrier in zip(vehicle.wheels, self.carriers):
-            if carrier == 0:
-                offsets.append(wheel.position)
-            else:
-                link = self._links[carrier - 1]
-                j = link.joint
-                # q: rest offset of the wheel centre from the roll axis point J + h.
-                offsets.append((wheel.position[0] - j[0], wheel.position[1] - j[1] - link.b, wheel.position[2] - j[2]))
-        self.offsets = tuple(offsets)
+        order = _ordered_links(vehicle)
+        position = {name: k for k, name in enumerate(order)}
+        self._links = [
+            _LinkGeometry(vehicle, name, -1 if vehicle.link(name).parent == GROUND else position[vehicle.link(name).parent])
+            for name in order
+        ]
+        self.link_names = tuple(order)
+        """Carrier k is link ``link_names[k]``; carrier 0 is the root link, which carries the body wheels."""
+        self.carriers = tuple(position[vehicle.carrier_link(w).name] for w in vehicle.wheels)
+        self.offsets = tuple(wheel.position for wheel in vehicle.wheels)
+        """Each wheel's rest position: the x of ``v = M x + const``."""
+        up = (0.0, 1.0, 0.0)
+        self.axles = tuple(_cross(up, wheel.drive_direction) for wheel in vehicle.wheels)
+        """Each wheel's positive rotation axis at rest, ``e = y × d``."""
 
-    def carrier_motion(
-        self, linear: tuple[float, float, float], angular: tuple[float, float, float], angles: Sequence[float], rates: Sequence[float]
-    ) -> list[_Carrier]:
-        """Per carrier (body first, then each link): ``(M, const, sigma)`` with ``v = M q + const``.
+    def carrier_motion(self, linear: Vector, angular: Vector, angles: Sequence[float], rates: Sequence[float]) -> list[CarrierMotion]:
+        """Per carrier, in :attr:`link_names` order: ``(M, const, sigma, A)`` (module docstring).
 
-        For the body ``M = [Omega]x``; for a link ``M = [sigma]x R`` and
-        ``const = V + sigma × t - omega_link × J - gamma_dot b z`` (module docstring).
+        ``linear`` is wheel 4's velocity and ``angular`` frame {4}'s rotation vector (the yaw rate
+        about y), both in frame {4}.
         """
-        wx, wy, wz = angular
-        carriers: list[_Carrier] = [((0.0, -wz, wy, wz, 0.0, -wx, -wy, wx, 0.0), linear, angular)]
+        carriers: list[CarrierMotion] = []
         for link in self._links:
-            theta, gamma = angles[link.pitch], angles[link.roll]
-            ox_, oz = rates[link.roll], rates[link.pitch]  # gamma_dot, theta_dot
-            ct, st, cg, sg = math.cos(theta), math.sin(theta), math.cos(gamma), math.sin(gamma)
-            ox, oy = ox_ * ct, ox_ * st  # omega_link = (gamma_dot cos theta, gamma_dot sin theta, theta_dot)
-            sx, sy, sz = wx + ox, wy + oy, wz + oz
+            rotation, ct, st = joint_rotation(angles[link.pitch], angles[link.roll])
+            gamma_dot, theta_dot = rates[link.roll], rates[link.pitch]
+            wx, wy, wz = gamma_dot * ct, gamma_dot * st, theta_dot  # omega_rel
+            if link.parent < 0:
+                # The root turns about wheel 4's axle (validated): const is wheel 4's velocity.
+                sigma = (angular[0] + wx, angular[1] + wy, angular[2] + wz)
+                carriers.append((_skew_times(sigma, rotation), linear, sigma, rotation))
+                continue
+            m_p, c_p, s_p, a_p = carriers[link.parent]
+            orientation = _mul(a_p, rotation)
+            rx, ry, rz = _apply(a_p, wx, wy, wz)
+            sigma = (s_p[0] + rx, s_p[1] + ry, s_p[2] + rz)
             jx, jy, jz = link.joint
             b = link.b
-            tx, ty, tz = jx - st * b, jy + ct * b, jz  # t = J + Rz(theta) h, a point on the roll axis
-            # Columns of R = Rz(theta) Rx(gamma).
-            r00, r01, r02 = ct, -st * cg, st * sg
-            r10, r11, r12 = st, ct * cg, -ct * sg
-            r20, r21, r22 = 0.0, sg, cg
-            m = (
-                sy * r20 - sz * r10, sy * r21 - sz * r11, sy * r22 - sz * r12,
-                sz * r00 - sx * r20, sz * r01 - sx * r21, sz * r02 - sx * r22,
-                sx * r10 - sy * r00, sx * r11 - sy * r01, sx * r12 - sy * r02,
-            )  # fmt: skip
-            const = (
-                linear[0] + (sy * tz - sz * ty) - (oy * jz - oz * jy),
-                linear[1] + (sz * tx - sx * tz) - (oz * jx - ox * jz),
-                linear[2] + (sx * ty - sy * tx) - (ox * jy - oy * jx) - ox_ * b,
-            )
-            carriers.append((m, const, (sx, sy, sz)))
+            kx, ky, kz = _apply(rotation, jx, jy + b, jz)
+            tx, ty, tz = jx - st * b - kx, jy + ct * b - ky, jz - kz  # y = R x + t (module docstring)
+            px, py, pz = _apply(m_p, tx, ty, tz)
+            dx, dy, dz = tx - jx, ty - jy, tz - jz
+            qx, qy, qz = _apply(a_p, wy * dz - wz * dy, wz * dx - wx * dz, wx * dy - wy * dx - gamma_dot * b)
+            const = (c_p[0] + px + qx, c_p[1] + py + qy, c_p[2] + pz + qz)
+            carriers.append((_skew_times(sigma, orientation), const, sigma, orientation))
         return carriers
 
     def wheel_motion(
@@ -187,10 +245,10 @@ class KinematicModel:
         angles: Sequence[float],
         rates: Sequence[float],
     ) -> WheelMotion:
-        """Every wheel's velocity ``^4 v_i`` and rotation vector ``^4 sigma_i`` (Eqs. 1, 7-12).
+        """Every wheel's velocity ``^4 v_i``, rotation vector ``^4 sigma_i`` and axle (Eqs. 1, 7-12).
 
-        ``linear`` and ``angular`` are the body twist in frame {4}; ``angles`` (rad) and ``rates``
-        (rad/s) follow ``vehicle.joint_names``.
+        ``linear`` is wheel 4's velocity and ``angular`` frame {4}'s rotation (yaw), both in frame
+        {4}; ``angles`` (rad) and ``rates`` (rad/s) follow ``vehicle.joint_names``.
         """
         carriers = self.carrier_motion(
             (float(linear[0]), float(linear[1]), float(linear[2])),
@@ -200,29 +258,41 @@ class KinematicModel:
         )
         velocity = []
         rotation = []
-        for carrier, (qx, qy, qz) in zip(self.carriers, self.offsets):
-            m, c, sigma = carriers[carrier]
-            velocity.append(
-                (
-                    m[0] * qx + m[1] * qy + m[2] * qz + c[0],
-                    m[3] * qx + m[4] * qy + m[5] * qz + c[1],
-                    m[6] * qx + m[7] * qy + m[8] * qz + c[2],
-                )
-            )
+        axle = []
+        for carrier, (x, y, z), (ex, ey, ez) in zip(self.carriers, self.offsets, self.axles):
+            m, c, sigma, orientation = carriers[carrier]
+            vx, vy, vz = _apply(m, x, y, z)
+            velocity.append((vx + c[0], vy + c[1], vz + c[2]))
             rotation.append(sigma)
-        return WheelMotion(velocity=np.array(velocity), rotation=np.array(rotation))
+            axle.append(_apply(orientation, ex, ey, ez))
+        return WheelMotion(velocity=np.array(velocity), rotation=np.array(rotation), axle=np.array(axle))
+
+    def carrier_poses(self, angles: Sequence[float]) -> list[tuple[Matrix, Vector]]:
+        """Per carrier: ``(A, a)``, so a point at rest position x is at ``A x + a`` in frame {4}."""
+        poses: list[tuple[Matrix, Vector]] = []
+        for link in self._links:
+            rotation, ct, st = joint_rotation(float(angles[link.pitch]), float(angles[link.roll]))
+            if link.parent < 0:
+                poses.append((rotation, (0.0, 0.0, 0.0)))
+                continue
+            a_p, o_p = poses[link.parent]
+            jx, jy, jz = link.joint
+            b = link.b
+            kx, ky, kz = _apply(rotation, jx, jy + b, jz)
+            tx, ty, tz = _apply(a_p, jx - st * b - kx, jy + ct * b - ky, jz - kz)
+            poses.append((_mul(a_p, rotation), (tx + o_p[0], ty + o_p[1], tz + o_p[2])))
+        return poses
 
     def wheel_positions(self, angles: Sequence[float]) -> NDArray[np.float64]:
         """Wheel centres in frame {4} for the given joint angles, shape (wheels, 3) (m)."""
+        poses = self.carrier_poses(angles)
         positions = []
-        for carrier, q in zip(self.carriers, self.offsets):
-            if carrier == 0:
-                positions.append(q)
-                continue
-            link = self._links[carrier - 1]
-            theta, gamma = float(angles[link.pitch]), float(angles[link.roll])
-            ct, st, cg, sg = math.cos(theta), math.sin(theta), math.cos(gamma), math.sin(gamma)
-            rotation = np.array([[ct, -st * cg, st * sg], [st, ct * cg, -ct * sg], [0.0, sg, cg]])
-            roll_point = np.array(link.joint) + np.array([-st * link.b, ct * link.b, 0.0])
-            positions.append(tuple(rotation @ np.array(q) + roll_point))
+        for carrier, (x, y, z) in zip(self.carriers, self.offsets):
+            orientation, origin = poses[carrier]
+            px, py, pz = _apply(orientation, x, y, z)
+            positions.append((px + origin[0], py + origin[1], pz + origin[2]))
         return np.array(positions, dtype=float)
+
+
+def _cross(a: Sequence[float], b: Sequence[float]) -> Vector:
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])

@@ -5,16 +5,22 @@ Per sample and wheel::
     slip            s = (r omega - v) / (r omega)          (19)
     rotation error  d = (omega_ref - omega) / omega        (20)
 
-``omega`` is the measured wheel speed (encoder, relative to its carrier), ``omega_ref`` the
-reference the wheel was given, ``r`` the radius and ``v`` the wheel-centre speed along its path
-(in the plane of the wheel, so climbing counts, sideways rolling on the rollers does not).
+In Eq. (19) ``omega`` is the wheel's rotation relative to the **ground**: the encoder speed
+minus the carrier's rotation about the axle (Eq. 2: the encoder reads ``v / r + sigma_z``), so a
+wheel rolling without slip on a pitching carrier scores 0. ``v`` is the wheel-centre speed along
+its rim at the contact (``t = e × n``): climbing counts, sideways rolling on the rollers does not.
+In Eq. (20) ``omega`` is the encoder speed, what the reference commands, and ``omega_ref`` that
+reference.
 
-Which samples count: the wheel is in contact with the ground or the step, ``|omega|`` is above
-``omega_floor`` (both ratios divide by omega; a wheel at rest, such as a sideways-driving wheel
-on a straight run, has no ratio), and the sample lies in the climbing phase (chosen by the
-caller: from the first wheel touching the step to the last wheel on top). A group's figure is
-the mean of ``|s|`` (or ``|d|``) over its wheels' counted samples; "average" is the mean of the
-three groups, as the paper's Table 2 averages its columns (25.7 = mean of 26.7, 25.9, 24.4).
+Which samples count: the wheel is in contact with the ground or the step, the ratio's divisor
+``|omega|`` is above ``omega_floor`` (a wheel at rest, such as a sideways-driving wheel on a
+straight run, has no ratio), and the sample lies in the climbing phase (chosen by the caller:
+from the first wheel touching the step to the last wheel on top). A group's figure is the mean
+of ``|s|`` (or ``|d|``) over its wheels' counted samples; "average" is the mean of the three
+groups, as the paper's Table 2 averages its columns (25.7 = mean of 26.7, 25.9, 24.4).
+
+Beside them, where a simulator knows it: the mean speed of the contact point over the terrain
+(``sliding_speed``, m/s), slip itself rather than a ratio of rates.
 """
 
 from __future__ import annotations
@@ -69,20 +75,59 @@ def group_means(values: NDArray[np.float64], counted: NDArray[np.bool_], groups:
     return GroupFigures(average=float(np.mean(present)) if present else math.nan, **means)
 
 
+@dataclass(frozen=True)
+class WheelFigures:
+    slip: GroupFigures
+    """Eq. (19) on the ground-relative rotation."""
+    rotation_error: GroupFigures
+    """Eq. (20) on the encoder speed."""
+    sliding_speed: GroupFigures
+    """Mean contact-point speed over the terrain (m/s) over the slip samples; NaN without it."""
+    samples: int
+    """Wheel-samples counted for slip."""
+
+
 def wheel_metrics(
     radius: float,
     omega: NDArray[np.float64],
     omega_ref: NDArray[np.float64],
+    ground_rate: NDArray[np.float64],
     path_speed: NDArray[np.float64],
     in_contact: NDArray[np.bool_],
     in_phase: NDArray[np.bool_],
     groups: Sequence[str],
+    sliding_speed: NDArray[np.float64] | None = None,
     omega_floor: float = OMEGA_FLOOR,
-) -> tuple[GroupFigures, GroupFigures, int]:
-    """Slip and rotation-error figures over a run (arrays samples x wheels; ``in_phase`` per
-    sample) and how many wheel-samples counted."""
-    counted = in_contact & (np.abs(omega) > omega_floor) & in_phase[:, None]
-    safe = np.where(counted, omega, 1.0)
-    slip = slip_ratio(radius, safe, path_speed)
-    error = rotation_error_ratio(omega_ref, safe)
-    return group_means(slip, counted, groups), group_means(error, counted, groups), int(counted.sum())
+) -> WheelFigures:
+    """Slip, rotation-error and sliding figures over a run (arrays samples x wheels; ``in_phase``
+    per sample): ``omega`` the encoder speeds, ``ground_rate`` the rotation relative to the ground."""
+    touching = in_contact & in_phase[:, None]
+    slip_counted = touching & (np.abs(ground_rate) > omega_floor)
+    error_counted = touching & (np.abs(omega) > omega_floor)
+    slip = slip_ratio(radius, np.where(slip_counted, ground_rate, 1.0), path_speed)
+    error = rotation_error_ratio(omega_ref, np.where(error_counted, omega, 1.0))
+    sliding = (
+        group_means(sliding_speed, slip_counted, groups) if sliding_speed is not None else GroupFigures(math.nan, math.nan, math.nan, math.nan)
+    )
+    return WheelFigures(group_means(slip, slip_counted, groups), group_means(error, error_counted, groups), sliding, int(slip_counted.sum()))
+
+
+def no_slip_rate(
+    radius: float, velocity: NDArray[np.float64], rotation: NDArray[np.float64], axle: NDArray[np.float64], normal: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """The encoder speed at which a wheel would roll without slip (rad/s), rows of wheels: its
+    centre velocity along its rim at the contact, ``t = e × n``, over ``r |t|^2``, minus the
+    carrier's rotation about the axle ``e``. The same rule the configuration reference applies to
+    its hypothesised ground (:mod:`stepclimb_ros.core.reference`), here with the true contact
+    normal ``n``; NaN where there is no contact (``n = 0``)."""
+    tangent = np.cross(axle, normal)
+    tt = np.sum(tangent * tangent, axis=1)
+    drive = np.sum(velocity * tangent, axis=1) / np.where(tt > 1e-12, tt, np.nan)
+    return drive / radius - np.sum(rotation * axle, axis=1)
+
+
+def rms_and_max(errors: NDArray[np.float64]) -> dict[str, float]:
+    """``{"rms", "max"}`` of the absolute values; NaN for no value."""
+    if errors.size == 0:
+        return {"rms": math.nan, "max": math.nan}
+    return {"rms": float(np.sqrt(np.mean(errors * errors))), "max": float(np.max(np.abs(errors)))}

@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING
 
 from stepclimb_ros.core.errors import CommandError
 from stepclimb_ros.core.kinematics import BodyTwist
-from stepclimb_ros.core.reference import Mode, ReferenceGenerator, parse_choice
+from stepclimb_ros.core.reference import BodyVelocity, Mode, ReferenceGenerator, parse_choice
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
@@ -63,6 +63,8 @@ class TwistLimits:
 @dataclass(frozen=True)
 class ControllerConfig:
     mode: Mode = Mode.CONFIGURATION
+    body_velocity: BodyVelocity = BodyVelocity.ROW_MEDIAN
+    """How the configuration reference finds wheel 4's velocity (Eq. 13 or the row median)."""
     cmd_vel_timeout: float = 0.5
     joint_state_timeout: float = 0.1
     policy: StalePolicy = StalePolicy.STOP
@@ -171,5 +173,5 @@ class ReferenceController:
                 self._applied = twist  # restart from rest when the joints come back
             else:
                 mode, condition = Mode.FIXED, Condition.JOINTS_STALE_FIXED
-        references = self.generator.compute(twist, self._angles, self._rates, mode)
+        references = self.generator.compute(twist, self._angles, self._rates, mode, config.body_velocity)
         return ControlOutput(references, twist, condition, command_age, joint_age)

@@ -5,10 +5,19 @@ Frame {4} (the paper's, Fig. 4(b)): origin at the axle centre of the reference w
 ``z = x × y`` to the vehicle's right. Every position and direction in the description is in this
 frame, in metres, at the rest configuration (all passive joints at zero, all wheels on flat ground).
 
-Passive links hang from the body on 2-DOF joints: pitch ``theta`` about the body's lateral axis
-``z`` through the joint point (at axle height, as the paper's free joint point 1), then roll
-``gamma`` about the link's own longitudinal axis, which passes ``roll_axis_height`` (the paper's
-``b``) above the joint point. Positive pitch lifts whatever lies ahead of the joint.
+Frame {4} is ground-aligned, not body-fixed: the paper's wheel frames have their "y-axis
+perpendicular to the ground" (Sec. 2.1). The links form a tree, and each link names its
+``parent``:
+
+* the **root** link has ``parent: ground``. Its joints are the tilt sensors on the back (Sec. 2.2):
+  theta2 and gamma2 are the back's attitude in frame {4}. It is rigid with the body, so it
+  carries the body wheels (``link: body``, among them the reference wheel 4) as well as its own,
+  and it turns about wheel 4's axle (its joint point is the origin, its ``b`` is 0);
+* every other link hangs from its parent on a 2-DOF joint: pitch ``theta`` about the parent's
+  lateral axis ``z`` through the joint point (at axle height, as the paper's free joint point 1),
+  then roll ``gamma`` about the link's own longitudinal axis, which passes ``roll_axis_height``
+  (the paper's ``b``) above the joint point. Positive pitch lifts whatever lies ahead of the
+  joint. Its angles (potentiometers) are relative to the parent, so they compose onto it.
 
 The description is read from the ROS 2 params file (flat keys under ``vehicle.``, because ROS 2
 parameters hold only scalars and arrays of scalars) and validated here, once; the rest of the
@@ -33,7 +42,9 @@ if TYPE_CHECKING:
     from numpy.typing import NDArray
 
 BODY = "body"
-"""Name a wheel gives as its ``link`` when it is mounted on the body itself."""
+"""Name a wheel gives as its ``link`` when it is mounted on the body itself (rigid with the root link)."""
+GROUND = "ground"
+"""The ``parent`` of the root link: its joint angles are its attitude in ground-aligned frame {4}."""
 
 SENSOR_KINDS = ("potentiometer", "tilt")
 WHEEL_GROUPS = ("front", "middle", "rear")
@@ -53,9 +64,11 @@ class Joint:
 
 @dataclass(frozen=True)
 class PassiveLink:
-    """A passive link on a 2-DOF joint (pitch, then roll) attached to the body."""
+    """A link on a 2-DOF joint (pitch, then roll) attached to its parent (module docstring)."""
 
     name: str
+    parent: str
+    """``"ground"`` for the root link (the back, tilt sensors), else the name of the link it hangs from."""
     pitch_joint: str
     roll_joint: str
     joint_position: tuple[float, float, float]
@@ -135,6 +148,15 @@ class Vehicle:
                 return wheel
         raise VehicleConfigError(f"unknown wheel {name!r}; the vehicle has {list(self.wheel_names)}")
 
+    @property
+    def root_link(self) -> PassiveLink:
+        """The link whose parent is the ground: the back, rigid with the body."""
+        return next(link for link in self.links if link.parent == GROUND)
+
+    def carrier_link(self, wheel: Wheel) -> PassiveLink:
+        """The link that carries ``wheel``: its own, or the root link for a body wheel."""
+        return self.root_link if wheel.link == BODY else self.link(wheel.link)
+
     def rest_positions(self) -> NDArray[np.float64]:
         """Axle centres at rest, shape (wheels, 3), frame {4} (m)."""
         return np.array([wheel.position for wheel in self.wheels], dtype=float)
@@ -158,6 +180,7 @@ class Vehicle:
         joints = tuple(_read_joint(reader, name) for name in joint_names)
         links = tuple(_read_link(reader, name, set(joint_names)) for name in link_names)
         _check_joints_used_once(links, joint_names)
+        _check_link_tree(reader, links, joints)
         wheels = tuple(_read_wheel(reader, name, set(link_names)) for name in wheel_names)
 
         reference = reader.string("reference_wheel")
@@ -212,6 +235,7 @@ def _read_joint(reader: ParameterReader, name: str) -> Joint:
 
 
 def _read_link(reader: ParameterReader, name: str, joint_names: set[str]) -> PassiveLink:
+    parent = reader.string(f"{name}.parent")
     pitch = reader.string(f"{name}.pitch_joint")
     roll = reader.string(f"{name}.roll_joint")
     for key, joint in ((f"{name}.pitch_joint", pitch), (f"{name}.roll_joint", roll)):
@@ -224,6 +248,7 @@ def _read_link(reader: ParameterReader, name: str, joint_names: set[str]) -> Pas
         )
     return PassiveLink(
         name=name,
+        parent=parent,
         pitch_joint=pitch,
         roll_joint=roll,
         joint_position=(position[0], position[1], position[2]),
@@ -243,6 +268,41 @@ def _check_joints_used_once(links: Iterable[PassiveLink], joint_names: list[str]
     unused = [name for name in joint_names if name not in used]
     if unused:
         raise VehicleConfigError(f"joints {unused} are listed in vehicle.joints but no link uses them")
+
+
+def _check_link_tree(reader: ParameterReader, links: tuple[PassiveLink, ...], joints: tuple[Joint, ...]) -> None:
+    """One root (``parent: ground``, tilt sensors, turning about wheel 4's axle); every other
+    link's parent is a link (potentiometers), and following parents always ends at the root."""
+    by_name = {link.name: link for link in links}
+    sensor = {joint.name: joint.sensor for joint in joints}
+    roots = [link.name for link in links if link.parent == GROUND]
+    if len(roots) != 1:
+        raise VehicleConfigError(
+            f"{reader.key('links')}: exactly one link needs parent {GROUND!r} (the back, measured by tilt sensors); found {roots}"
+        )
+    for link in links:
+        key = reader.key(f"{link.name}.parent")
+        kinds = {sensor[link.pitch_joint], sensor[link.roll_joint]}
+        if link.parent == GROUND:
+            if kinds != {"tilt"}:
+                raise VehicleConfigError(f"{key} = {GROUND!r}: the root link's joints must be tilt sensors (its attitude), got {sorted(kinds)}")
+            if any(abs(c) > 1e-9 for c in link.joint_position) or abs(link.roll_axis_height) > 1e-9:
+                raise VehicleConfigError(
+                    f"{reader.key(link.name + '.joint_position')} = {list(link.joint_position)}, roll_axis_height = {link.roll_axis_height}: "
+                    "the root link turns about the reference wheel's axle (frame {4}'s origin), so both must be 0"
+                )
+            continue
+        if link.parent not in by_name:
+            raise VehicleConfigError(f"{key} = {link.parent!r}: expected {GROUND!r} or one of {reader.key('links')} {sorted(by_name)}")
+        if "tilt" in kinds:
+            raise VehicleConfigError(f"{key} = {link.parent!r}: a link measured by tilt sensors hangs from the ground, not from a link")
+        seen = {link.name}
+        parent = link.parent
+        while parent != GROUND:
+            if parent in seen:
+                raise VehicleConfigError(f"{key} = {link.parent!r}: the parents form a loop through {sorted(seen)}")
+            seen.add(parent)
+            parent = by_name[parent].parent
 
 
 def _read_wheel(reader: ParameterReader, name: str, link_names: set[str]) -> Wheel:

@@ -26,7 +26,7 @@ from rclpy.time import Time
 from sensor_msgs.msg import JointState
 
 from stepclimb_ros.core.errors import CommandError
-from stepclimb_ros.core.reference import Mode
+from stepclimb_ros.core.reference import BodyVelocity, Mode
 from stepclimb_ros.core.reference_control import Condition, ControllerConfig, ReferenceController, StalePolicy, TwistLimits
 from stepclimb_ros.nodes.common import CONTROL_SUBSCRIPTION_QOS, STATE_QOS, declare, declare_vehicle, describe, publish_status, run_node
 
@@ -46,6 +46,10 @@ class ReferenceNode(Node):
         ro = {"read_only": True}
         self.vehicle = declare_vehicle(self)
         mode = declare(self, "mode", Mode.CONFIGURATION.value, describe("configuration (Eqs. 13-18) or fixed (the paper's baseline); settable at run time"))
+        body_velocity = declare(
+            self, "body_velocity", BodyVelocity.ROW_MEDIAN.value,
+            describe("wheel 4's velocity for the configuration reference: row_median (estimated from the configuration) or eq13 (the paper: horizontal); settable at run time"),
+        )  # fmt: skip
         self.stamped = declare(self, "cmd_vel_stamped", False, describe("cmd_vel is TwistStamped (true) or Twist (false)", **ro))
         self.control_rate = declare(self, "control_rate", 100.0, describe("wheel_reference rate (Hz)", float_range=(1.0, 500.0), **ro))
         cmd_vel_timeout = declare(self, "cmd_vel_timeout", 0.5, describe("s without cmd_vel before the references go to zero", float_range=(0.01, 10.0)))
@@ -53,7 +57,7 @@ class ReferenceNode(Node):
         policy = declare(self, "joint_state_policy", StalePolicy.STOP.value, describe("with stale joint states: stop (zero references) or fixed (the fixed reference)"))
         limits = {field: declare(self, name, default, describe(text, float_range=bounds)) for name, (field, default, text, bounds) in LIMITS.items()}
         config = ControllerConfig(
-            mode=Mode.parse(mode), cmd_vel_timeout=cmd_vel_timeout, joint_state_timeout=joint_state_timeout,
+            mode=Mode.parse(mode), body_velocity=BodyVelocity.parse(body_velocity), cmd_vel_timeout=cmd_vel_timeout, joint_state_timeout=joint_state_timeout,
             policy=StalePolicy.parse(policy), limits=TwistLimits(**limits),
         )  # fmt: skip
         self.controller = ReferenceController(self.vehicle, config, time.monotonic())
@@ -84,6 +88,8 @@ class ReferenceNode(Node):
             try:
                 if parameter.name == "mode":
                     Mode.parse(parameter.value)
+                elif parameter.name == "body_velocity":
+                    BodyVelocity.parse(parameter.value)
                 elif parameter.name == "joint_state_policy":
                     StalePolicy.parse(parameter.value)
             except ValueError as exc:
@@ -99,6 +105,9 @@ class ReferenceNode(Node):
             if name == "mode":
                 changes["mode"] = Mode.parse(value)
                 self.get_logger().info(f"mode -> {value}")
+            elif name == "body_velocity":
+                changes["body_velocity"] = BodyVelocity.parse(value)
+                self.get_logger().info(f"body_velocity -> {value}")
             elif name == "joint_state_policy":
                 changes["policy"] = StalePolicy.parse(value)
             elif name in ("cmd_vel_timeout", "joint_state_timeout"):

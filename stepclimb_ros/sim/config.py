@@ -24,7 +24,7 @@ class Step:
     distance: float
     """m from the previous edge (for the first step: from the front wheels' ground contact at the start)."""
     height: float
-    """m this step rises above the surface before it (0 is allowed: no step)."""
+    """m this step rises above the surface before it; negative: a step down (0 is allowed: no step)."""
 
 
 @dataclass(frozen=True)
@@ -74,12 +74,22 @@ class SimulationConfig:
         for index, step in enumerate(self.steps):
             if not (math.isfinite(step.distance) and step.distance > 0.0):
                 raise SimulationConfigError(f"simulation.step_distances[{index}] = {step.distance!r}: expected a positive distance (m)")
-            if not (math.isfinite(step.height) and 0.0 <= step.height <= 0.5):
-                raise SimulationConfigError(f"simulation.step_heights[{index}] = {step.height!r}: expected 0 .. 0.5 m")
+            if not (math.isfinite(step.height) and -0.5 <= step.height <= 0.5):
+                raise SimulationConfigError(f"simulation.step_heights[{index}] = {step.height!r}: expected -0.5 .. 0.5 m (negative: a step down)")
 
     @property
     def total_height(self) -> float:
         return sum(step.height for step in self.steps)
+
+    @property
+    def start_height(self) -> float:
+        """Height of the surface the vehicle starts on (m): a platform high enough that every
+        surface after a step down is at or above the floor."""
+        level, lowest = 0.0, 0.0
+        for step in self.steps:
+            level += step.height
+            lowest = min(lowest, level)
+        return -lowest
 
     def replace(self, **changes: Any) -> SimulationConfig:
         """A copy with ``changes`` (``None`` values are ignored), validated again."""

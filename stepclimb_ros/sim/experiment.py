@@ -15,9 +15,14 @@ One climb (:func:`run_climb`) wires, on simulated time and in one thread:
 
 Only the clock differs from the robot: it is the simulation's.
 
-A run **climbs** when every wheel centre ends on the top surface of the last step. The
-**climbing phase**, over which the metrics are taken, runs from the first wheel contact with a
-step to the moment the last wheel's centre is on top.
+A run **climbs** when every wheel centre ends on the surface after the last step edge (above it
+for a step up, below for a step down). The **climbing phase**, over which the metrics are taken,
+runs from the first wheel reaching the first edge to the moment the last wheel's centre is on
+that surface.
+
+``observer``, if given, is called at every reference period with the simulated time, the world
+(its ground truth), the joint-state estimates and the controller's output: the kinematics
+harness (:mod:`stepclimb_ros.sim.kinematics_check`) watches a run through it.
 """
 
 from __future__ import annotations
@@ -34,14 +39,19 @@ from stepclimb_ros.core.can_protocol import WheelFeedback
 from stepclimb_ros.core.joint_estimation import JointStateEstimator, JointStatus
 from stepclimb_ros.core.metrics import wheel_metrics
 from stepclimb_ros.core.pid import PidGains
-from stepclimb_ros.core.reference import Mode
+from stepclimb_ros.core.reference import BodyVelocity, Mode
 from stepclimb_ros.core.reference_control import ControllerConfig, ReferenceController, TwistLimits
 from stepclimb_ros.core.wheel_control import WheelDriverConfig, WheelDriverCore
-from stepclimb_ros.sim.model import terrain_surfaces
+from stepclimb_ros.sim.model import step_edges, terrain_surfaces
 from stepclimb_ros.sim.plant import SimulatedVehicle
 
 if TYPE_CHECKING:
+    from collections.abc import Callable, Sequence
+
     from numpy.typing import NDArray
+
+    from stepclimb_ros.core.joint_estimation import JointEstimate
+    from stepclimb_ros.core.reference_control import ControlOutput
 
     from stepclimb_ros.core.vehicle import Vehicle
     from stepclimb_ros.sim.config import SimulationConfig
@@ -58,7 +68,9 @@ SETTLE_TIME = 0.3
 END_MARGIN = 0.3
 """s the run continues after the last wheel is on top."""
 ON_TOP_TOLERANCE = 0.01
-"""m: a wheel centre within this of radius above the top surface is on it."""
+"""m: a wheel centre within this of radius above the last surface is on it."""
+STOPPED_SPEED = 0.02
+"""m/s of the body's horizontal speed below which the vehicle counts as stopped (at a wall)."""
 
 
 @dataclass
@@ -69,6 +81,12 @@ class ClimbRecord:
     omega: list[NDArray[np.float64]] = field(default_factory=list)
     omega_ref: list[NDArray[np.float64]] = field(default_factory=list)
     path_speed: list[NDArray[np.float64]] = field(default_factory=list)
+    ground_rate: list[NDArray[np.float64]] = field(default_factory=list)
+    """Wheel rotation relative to the ground (rad/s): Eq. (19)'s omega."""
+    sliding_speed: list[NDArray[np.float64]] = field(default_factory=list)
+    """Contact-point speed over the terrain (m/s)."""
+    body_speed: list[float] = field(default_factory=list)
+    """Horizontal speed of frame {4}'s origin (m/s)."""
     in_contact: list[NDArray[np.bool_]] = field(default_factory=list)
     torque: list[NDArray[np.float64]] = field(default_factory=list)
     c: list[float] = field(default_factory=list)
@@ -89,6 +107,10 @@ class ClimbResult:
     """Why the run ended: climbed, stalled, timed out, tipped over."""
     slip: dict[str, float]
     rotation_error: dict[str, float]
+    sliding_speed: dict[str, float]
+    """Mean contact-point speed over the terrain per group (m/s): the simulator's slip."""
+    stopped: float
+    """Seconds of the climbing phase with the body slower than ``STOPPED_SPEED``."""
     samples: int
     """Wheel-samples counted by the metrics."""
     phase: tuple[float, float]
@@ -102,7 +124,7 @@ class ClimbResult:
         """The JSON RUN object: ``{"climbed", "slip", "rotation_error"}`` as fractions, and more."""
         return {
             "climbed": self.climbed, "reason": self.reason, "slip": self.slip, "rotation_error": self.rotation_error,
-            "samples": self.samples, "phase_s": list(self.phase), "simulated_s": self.duration, "chassis_contact": self.chassis_contact,
+            "sliding_speed": self.sliding_speed, "stopped_s": self.stopped, "samples": self.samples, "phase_s": list(self.phase), "simulated_s": self.duration, "chassis_contact": self.chassis_contact,
         }  # fmt: skip
 
 
@@ -128,23 +150,28 @@ def run_climb(
     start_offset: float = 0.0,
     time_limit: float | None = None,
     dbc: str | None = None,
+    body_velocity: BodyVelocity = BodyVelocity.ROW_MEDIAN,
+    start_yaw: float = 0.0,
+    observer: Callable[[float, World, Sequence[JointEstimate], ControlOutput], None] | None = None,
 ) -> ClimbResult:
     """One climb over ``config``'s steps with the ``mode`` reference (see the module docstring)."""
     names = vehicle.wheel_names
-    surfaces = terrain_surfaces(config)
-    top = surfaces[-1].top
-    last_edge = max((s.edge_x for s in surfaces[1:]), default=0.0)
+    top = terrain_surfaces(config)[-1].top
+    edges = step_edges(config)
+    last_edge = max(edges, default=0.0)
     wheelbase = max(w.position[0] for w in vehicle.wheels) - min(w.position[0] for w in vehicle.wheels)
     if time_limit is None:
         time_limit = SETTLE_TIME + 2.5 * (last_edge + wheelbase + 2 * vehicle.wheel_radius + 0.1) / v0
     bus = _Bus()
     plant: SimulatedVehicle | None = None
     try:
-        plant = SimulatedVehicle(vehicle, config, bus.drivers, start_offset=start_offset, dbc=dbc)
+        plant = SimulatedVehicle(vehicle, config, bus.drivers, start_offset=start_offset, start_yaw=start_yaw, dbc=dbc)
         world, protocol = plant.world, plant.protocol
         driver = WheelDriverCore(WheelDriverConfig(wheels=names, gains={n: gains for n in names}), now=0.0)
         estimator = JointStateEstimator(vehicle.joints)
-        controller = ReferenceController(vehicle, ControllerConfig(mode=mode, limits=TwistLimits(max_linear=max(0.5, v0))), now=0.0)
+        controller = ReferenceController(
+            vehicle, ControllerConfig(mode=mode, body_velocity=body_velocity, limits=TwistLimits(max_linear=max(0.5, v0))), now=0.0
+        )
         record = ClimbRecord()
         plant.emulator.send_feedback_all()
         dt = config.timestep
@@ -170,6 +197,8 @@ def run_climb(
                     controller.on_joints([e.angle for e in estimates], [e.rate for e in estimates], now)
                 output = controller.step(now)
                 references, c = output.references.omega, output.references.c
+                if observer is not None:
+                    observer(now, world, estimates, output)
                 driver.on_reference_lists(names, list(references), now)
             if step % steps_per["control"] == 0:
                 while (message := bus.computer.recv(timeout=0.0)) is not None:
@@ -190,8 +219,7 @@ def run_climb(
             if world.body_up()[2] < 0.5:
                 reason = "tipped over"
                 break
-            on_top = bool(np.all(centres[:, 2] > top + vehicle.wheel_radius - ON_TOP_TOLERANCE)) and bool(np.all(centres[:, 0] > last_edge))
-            if on_top:
+            if bool(_on_last_surface(centres[None], vehicle.wheel_radius, top, last_edge)[0]):
                 on_top_since = now if on_top_since is None else on_top_since
                 if now - on_top_since > END_MARGIN:
                     reason = "climbed"
@@ -201,8 +229,7 @@ def run_climb(
         climbed = reason == "climbed"
         if not climbed and reason == "timed out":
             reason = _why_not(record)
-        first_edge = min((s.edge_x for s in surfaces[1:]), default=math.inf)
-        return _result(vehicle, mode, climbed, reason, record, world.time, chassis_contact, first_edge, top)
+        return _result(vehicle, mode, climbed, reason, record, world.time, chassis_contact, min(edges, default=math.inf), top, last_edge)
     finally:
         if plant is not None:
             plant.shutdown()
@@ -214,6 +241,9 @@ def _record(record: ClimbRecord, now: float, state: WheelState, references: NDAr
     record.omega.append(state.speed.copy())
     record.omega_ref.append(np.array(references, dtype=float))
     record.path_speed.append(state.path_speed.copy())
+    record.ground_rate.append(state.ground_rate.copy())
+    record.sliding_speed.append(state.sliding_speed.copy())
+    record.body_speed.append(float(np.hypot(*world.body_velocity()[:2])))
     record.in_contact.append(state.in_contact.copy())
     record.torque.append(np.array([applied[n] for n in names]))
     record.c.append(float(c))
@@ -230,16 +260,23 @@ def _why_not(record: ClimbRecord) -> str:
     return "stalled" if len(x) > window and abs(x[-1] - x[-window]) < 0.02 else "timed out"
 
 
-def _phase(record: ClimbRecord, vehicle: Vehicle, first_edge: float, top: float) -> tuple[float, float, NDArray[np.bool_]]:
+def _on_last_surface(centres: NDArray[np.float64], radius: float, top: float, last_edge: float) -> NDArray[np.bool_]:
+    """Per sample (samples x wheels x 3 world centres): every wheel past the last edge with its
+    centre within ``ON_TOP_TOLERANCE`` of resting on the last surface."""
+    resting = np.abs(centres[:, :, 2] - (top + radius)) < ON_TOP_TOLERANCE
+    return (resting & (centres[:, :, 0] > last_edge)).all(axis=1)
+
+
+def _phase(record: ClimbRecord, vehicle: Vehicle, first_edge: float, top: float, last_edge: float) -> tuple[float, float, NDArray[np.bool_]]:
     """First wheel reaching the first step's edge (its rim at the edge face) to the last wheel's
-    centre on the top surface (or the end of the run)."""
+    centre on the last surface (or the end of the run)."""
     times = np.array(record.time)
     centres = np.array(record.centre)
     if times.size == 0:
         return math.nan, math.nan, np.zeros(0, dtype=bool)
     radius = vehicle.wheel_radius
     touching = centres[:, :, 0].max(axis=1) >= first_edge - radius - 0.002
-    all_on_top = (centres[:, :, 2] > top + radius - ON_TOP_TOLERANCE).all(axis=1)
+    all_on_top = _on_last_surface(centres, radius, top, last_edge)
     if not touching.any():
         return math.nan, math.nan, np.zeros(times.size, dtype=bool)
     start = float(times[np.argmax(touching)])
@@ -248,15 +285,22 @@ def _phase(record: ClimbRecord, vehicle: Vehicle, first_edge: float, top: float)
     return start, end, (times >= start) & (times <= end)
 
 
-def _result(vehicle: Vehicle, mode: Mode, climbed: bool, reason: str, record: ClimbRecord, duration: float, chassis_contact: bool, first_edge: float, top: float) -> ClimbResult:
-    start, end, in_phase = _phase(record, vehicle, first_edge, top)
+def _result(vehicle: Vehicle, mode: Mode, climbed: bool, reason: str, record: ClimbRecord, duration: float, chassis_contact: bool, first_edge: float, top: float, last_edge: float) -> ClimbResult:
+    start, end, in_phase = _phase(record, vehicle, first_edge, top, last_edge)
     data = record.arrays()
     groups = [w.group for w in vehicle.wheels]
     if data["time"].size == 0 or not in_phase.any():
         empty = {"front": math.nan, "middle": math.nan, "rear": math.nan, "average": math.nan}
-        return ClimbResult(mode, climbed, reason, empty, dict(empty), 0, (start, end), duration, chassis_contact, record)
-    slip, error, counted = wheel_metrics(vehicle.wheel_radius, data["omega"], data["omega_ref"], data["path_speed"], data["in_contact"], in_phase, groups)
-    return ClimbResult(mode, climbed, reason, slip.as_dict(), error.as_dict(), counted, (start, end), duration, chassis_contact, record)
+        return ClimbResult(mode, climbed, reason, empty, dict(empty), dict(empty), math.nan, 0, (start, end), duration, chassis_contact, record)
+    figures = wheel_metrics(
+        vehicle.wheel_radius, data["omega"], data["omega_ref"], data["ground_rate"], data["path_speed"], data["in_contact"], in_phase, groups,
+        sliding_speed=data["sliding_speed"],
+    )  # fmt: skip
+    stopped = float(np.sum(data["body_speed"][in_phase] < STOPPED_SPEED)) / REFERENCE_RATE
+    return ClimbResult(
+        mode, climbed, reason, figures.slip.as_dict(), figures.rotation_error.as_dict(), figures.sliding_speed.as_dict(), stopped,
+        figures.samples, (start, end), duration, chassis_contact, record,
+    )  # fmt: skip
 
 
 def run_pair(vehicle: Vehicle, config: SimulationConfig, **kwargs: Any) -> dict[Mode, ClimbResult]:

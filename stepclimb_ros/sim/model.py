@@ -39,6 +39,7 @@ Modelling choices (each is a parameter or stated in the README):
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -54,6 +55,8 @@ if TYPE_CHECKING:
 
 STEP_LENGTH_AFTER = 3.0
 """m of flat top after the last step edge."""
+PLATFORM_LENGTH_BEFORE = 3.0
+"""m of start platform behind the first edge, when the terrain starts high (a step down)."""
 PASSIVE_JOINT_DAMPING = 0.05
 """N m s on the passive joints: bearing friction, and it keeps the links from ringing."""
 SOLREF = "0.004 1"
@@ -73,7 +76,7 @@ class TerrainSurface:
     kind: str
     """``floor`` or ``step``: which friction it has."""
     edge_x: float
-    """World x of the step's edge (m); -inf for the floor."""
+    """World x where the surface begins, at a step edge (m); -inf for the floor and the start platform."""
     top: float
     """World z of the surface (m)."""
 
@@ -88,21 +91,37 @@ def start_x(vehicle: Vehicle) -> float:
 
 
 def terrain_surfaces(config: SimulationConfig) -> list[TerrainSurface]:
+    """The floor plane, the start platform when the terrain starts high (a step down), then one
+    surface per step edge that is above the floor; the last is where a run ends."""
+    start = config.start_height
     surfaces = [TerrainSurface("floor", "floor", -np.inf, 0.0)]
-    edge, top = 0.0, 0.0
+    if start > 0.0:
+        surfaces.append(TerrainSurface("platform", "step", -np.inf, start))
+    edge, top = 0.0, start
     for index, step in enumerate(config.steps):
         edge += step.distance
         top += step.height
-        if step.height > 0.0:
+        if step.height != 0.0 and top > 0.0:
             surfaces.append(TerrainSurface(f"step_{index + 1}", "step", edge, top))
+        elif step.height != 0.0:  # back down on the floor: the floor is the surface after this edge
+            surfaces.append(TerrainSurface(f"step_{index + 1}", "floor", edge, 0.0))
     return surfaces
+
+
+def step_edges(config: SimulationConfig) -> list[float]:
+    """World x of every step edge (m), in driving order."""
+    edge, edges = 0.0, []
+    for step in config.steps:
+        edge += step.distance
+        if step.height != 0.0:
+            edges.append(edge)
+    return edges
 
 
 def build_mjcf(vehicle: Vehicle, config: SimulationConfig) -> str:
     """The MJCF text of ``vehicle`` on ``config``'s terrain."""
     radius = vehicle.wheel_radius
     surfaces = terrain_surfaces(config)
-    edges = [s.edge_x for s in surfaces[1:]] + [None]
     lines = [
         '<mujoco model="stepclimb">',
         '  <compiler angle="radian" autolimits="true"/>',
@@ -112,14 +131,17 @@ def build_mjcf(vehicle: Vehicle, config: SimulationConfig) -> str:
         f'    <geom name="floor" type="plane" size="0 0 0.05" rgba="0.75 0.75 0.72 1" friction="{config.chassis_friction:.6g}"/>',
         '    <light pos="0 0 3" dir="0 0 -1" directional="true"/>',
     ]
-    for surface, next_edge in zip(surfaces[1:], edges[1:]):
-        end = (next_edge if next_edge is not None else surface.edge_x + STEP_LENGTH_AFTER)
-        half_length = (end - surface.edge_x) / 2.0
+    solid = [surface for surface in surfaces[1:] if surface.top > 0.0]
+    ends = [next((s.edge_x for s in surfaces if s.edge_x > surface.edge_x), None) for surface in solid]
+    for surface, end in zip(solid, ends):
+        begin = surface.edge_x if math.isfinite(surface.edge_x) else -PLATFORM_LENGTH_BEFORE
+        end = end if end is not None else begin + STEP_LENGTH_AFTER + (0.0 if math.isfinite(surface.edge_x) else PLATFORM_LENGTH_BEFORE)
+        half_length = (end - begin) / 2.0
         lines.append(
             f'    <geom name="{surface.name}" type="box" size="{half_length:.6g} 1.5 {surface.top / 2:.6g}" '
-            f'pos="{surface.edge_x + half_length:.6g} 0 {surface.top / 2:.6g}" rgba="0.55 0.5 0.45 1" friction="{config.chassis_friction:.6g}"/>'
+            f'pos="{begin + half_length:.6g} 0 {surface.top / 2:.6g}" rgba="0.55 0.5 0.45 1" friction="{config.chassis_friction:.6g}"/>'
         )
-    origin = np.array([start_x(vehicle), 0.0, radius])
+    origin = np.array([start_x(vehicle), 0.0, config.start_height + radius])
     chassis = vehicle.chassis
     body_wheels = [w for w in vehicle.wheels if w.link == BODY]
     body_mass = vehicle.body_mass - vehicle.wheel_mass * len(body_wheels)
@@ -170,11 +192,16 @@ def build_mjcf(vehicle: Vehicle, config: SimulationConfig) -> str:
         lines.append("      </body>")
     lines += ["    </body>", "  </worldbody>", "  <contact>"]
     for wheel in vehicle.wheels:
-        for surface in surfaces:
+        for surface in contact_surfaces(surfaces):
             friction = config.floor_friction if surface.kind == "floor" else config.step_friction
             lines.append(f'    <pair name="{wheel.name}:{surface.name}" geom1="{wheel.name}" geom2="{surface.name}" condim="3" friction="{friction:.6g} {friction:.6g} 0.005 0.0001 0.0001" solref="{SOLREF}"/>')
     lines += ["  </contact>", "</mujoco>"]
     return "\n".join(lines)
+
+
+def contact_surfaces(surfaces: list[TerrainSurface]) -> list[TerrainSurface]:
+    """The surfaces that are geoms of their own: the floor plane and every box above it."""
+    return [surface for surface in surfaces if surface.name == "floor" or surface.top > 0.0]
 
 
 def rigid_links(vehicle: Vehicle) -> list[PassiveLink]:

@@ -34,11 +34,12 @@ class SimulatedVehicle:
         config: SimulationConfig,
         bus: can.BusABC,
         start_offset: float = 0.0,
+        start_yaw: float = 0.0,
         dbc: str | Path | None = None,
     ) -> None:
         self.names = vehicle.wheel_names
         self.protocol = MotorProtocol(dbc or default_params_path().parent / "stepclimb.dbc", default_ids(self.names, 0x100), default_ids(self.names, 0x180))
-        self.world = World(vehicle, config, start_offset=start_offset)
+        self.world = World(vehicle, config, start_offset=start_offset, start_yaw=start_yaw)
         self.emulator = MotorDriverEmulator(
             bus, self.protocol, [EmulatedWheel(n, torque_limit=config.torque_limit) for n in self.names], watchdog=WATCHDOG,
             integrate_rotors=False,

@@ -18,6 +18,7 @@ if TYPE_CHECKING:
 
     from stepclimb_ros.core.vehicle import Vehicle
     from stepclimb_ros.sim.experiment import ClimbResult
+    from stepclimb_ros.sim.kinematics_check import ScenarioResult
 
 GROUP_STYLE = {"front": "tab:red", "middle": "tab:green", "rear": "tab:blue"}
 
@@ -40,7 +41,7 @@ def _per_wheel(ax: Any, result: ClimbResult, vehicle: Vehicle, values: np.ndarra
 
 def _ratio(result: ClimbResult, vehicle: Vehicle, which: str) -> np.ndarray:
     data = result.record.arrays()
-    omega = data["omega"]
+    omega = data["ground_rate"] if which == "slip" else data["omega"]  # as core.metrics: Eq. 19 on the ground rate
     counted = data["in_contact"] & (np.abs(omega) > OMEGA_FLOOR)
     safe = np.where(counted, omega, 1.0)
     values = slip_ratio(vehicle.wheel_radius, safe, data["path_speed"]) if which == "slip" else rotation_error_ratio(data["omega_ref"], safe)
@@ -97,6 +98,40 @@ def sweep_heatmaps(rows: Sequence[dict[str, Any]], directory: Path) -> list[Path
                     ax.text(j, i, f"{value:.0%}", ha="center", va="center", color="w" if value < 0.6 else "k", fontsize=8)
         figure.colorbar(image, ax=axes[0].tolist(), shrink=0.8)
         path = directory / f"sweep_success_{torque:g}Nm.png"
+        figure.savefig(path, dpi=110)
+        plt.close(figure)
+        written.append(path)
+    return written
+
+
+def kinematics_figures(results: Sequence[ScenarioResult], vehicle: Vehicle, directory: Path) -> list[Path]:
+    """kinematics_<scenario>.png: per row (one forward wheel each), the true no-slip rate against
+    the fixed reference, Eq. (13) and the row-median estimate as the controller sees them."""
+    from stepclimb_ros.sim.kinematics_check import forward_wheels
+
+    directory.mkdir(parents=True, exist_ok=True)
+    written = []
+    shown = {}
+    for index in forward_wheels(vehicle):
+        shown.setdefault(vehicle.wheels[index].group, index)
+    cases = (("fixed", "fixed", "0.5"), ("eq13/sensors", "Eq. 13, sensors", "tab:orange"), ("row_median/sensors", "row median, sensors", "tab:blue"), ("exact", "exact (true v4)", "tab:green"))
+    for result in results:
+        trace = result.trace
+        times = np.array(trace.time)
+        truth = np.array(trace.truth)
+        figure, axes = plt.subplots(len(shown), 1, figsize=(9, 2.6 * len(shown)), sharex=True, squeeze=False)
+        for ax, (group, index) in zip(axes[:, 0], shown.items()):
+            ax.plot(times, truth[:, index], color="k", lw=1.6, label="true no-slip rate")
+            for case, label, colour in cases:
+                ax.plot(times, np.array(trace.cases[case])[:, index], color=colour, lw=1.0, label=label)
+            ax.axvspan(*result.phase, color="0.92", zorder=0)
+            ax.set_ylabel(f"{vehicle.wheels[index].name} (rad/s)")
+            ax.set_title(f"{result.scenario.name}: {group} row", fontsize=9)
+            ax.grid(alpha=0.3)
+        axes[-1, 0].set_xlabel("time (s)")
+        axes[0, 0].legend(fontsize=7, ncol=3, loc="upper right")
+        figure.tight_layout()
+        path = directory / f"kinematics_{result.scenario.name}.png"
         figure.savefig(path, dpi=110)
         plt.close(figure)
         written.append(path)

@@ -7,6 +7,7 @@ deterministic for its seed and start offset, so the results do not depend on the
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
@@ -14,8 +15,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from stepclimb_ros.core.reference import Mode
-from stepclimb_ros.sim.experiment import V0, run_climb
+from stepclimb_ros.core.reference import BodyVelocity, Mode
+from stepclimb_ros.sim.experiment import DEFAULT_GAINS, V0, run_climb
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Iterable, Sequence
@@ -37,19 +38,24 @@ PAPER_MAX_STEP = {"fixed": 0.072, "configuration": 0.152, "mechanical_limit": 0.
 
 
 def table2(
-    vehicle: Vehicle, config: SimulationConfig, v0: float = V0, progress: Callable[[], None] | None = None
+    vehicle: Vehicle,
+    config: SimulationConfig,
+    v0: float = V0,
+    progress: Callable[[], None] | None = None,
+    body_velocity: BodyVelocity = BodyVelocity.ROW_MEDIAN,
 ) -> tuple[dict[str, Any], dict[str, ClimbResult]]:
     """Both references over ``config``'s step: the JSON of ``stepclimb-experiment table2``, and
     the runs themselves (for the figures)."""
     results: dict[str, ClimbResult] = {}
     for mode in MODES:
-        results[mode.value] = run_climb(vehicle, config, mode, v0=v0)
+        results[mode.value] = run_climb(vehicle, config, mode, v0=v0, body_velocity=body_velocity)
         if progress:
             progress()
     document = {
         "step_height": config.total_height,
         "friction": config.floor_friction,
         "step_friction": config.step_friction,
+        "body_velocity": body_velocity.value,
         "paper": PAPER_TABLE2,
         **{name: result.summary() for name, result in results.items()},
     }
@@ -76,13 +82,20 @@ def bisect_max_step(
     return low
 
 
-def max_step(vehicle: Vehicle, config: SimulationConfig, v0: float = V0, tolerance: float = 0.002, progress: Callable[[], None] | None = None) -> dict[str, Any]:
+def max_step(
+    vehicle: Vehicle,
+    config: SimulationConfig,
+    v0: float = V0,
+    tolerance: float = 0.002,
+    progress: Callable[[], None] | None = None,
+    body_velocity: BodyVelocity = BodyVelocity.ROW_MEDIAN,
+) -> dict[str, Any]:
     """The JSON of ``stepclimb-experiment max-step``."""
     limit = vehicle.wheel_radius + vehicle.chassis.clearance  # the chassis underside above ground
     result: dict[str, Any] = {"mechanical_limit_m": limit, "paper": PAPER_MAX_STEP, "friction": config.floor_friction, "tolerance_m": tolerance}
     for mode in MODES:
         def climbs(height: float, mode: Mode = mode) -> bool:
-            return run_climb(vehicle, config.with_step(height=height), mode, v0=v0).climbed
+            return run_climb(vehicle, config.with_step(height=height), mode, v0=v0, body_velocity=body_velocity).climbed
 
         result[mode.value] = {"max_step_m": bisect_max_step(climbs, 0.0, min(0.25, limit + 0.02), tolerance, progress)}
     return result
@@ -110,20 +123,31 @@ def sweep_points(frictions: Sequence[float], heights: Sequence[float], torque_li
     ]  # fmt: skip
 
 
-def _run_point(arguments: tuple[Vehicle, SimulationConfig, SweepPoint, float]) -> dict[str, Any]:
-    vehicle, config, point, v0 = arguments
+def _run_point(arguments: tuple[Vehicle, SimulationConfig, SweepPoint, float, BodyVelocity]) -> dict[str, Any]:
+    vehicle, config, point, v0, body_velocity = arguments
     setting = config.replace(floor_friction=point.friction, step_friction=point.friction, torque_limit=point.torque_limit, seed=point.seed).with_step(height=point.height)
-    result = run_climb(vehicle, setting, point.mode, v0=v0, start_offset=point.start_offset)
-    return {"point": point, "climbed": result.climbed, "slip": result.slip["average"], "rotation_error": result.rotation_error["average"]}
+    # The wheel driver's PID saturates where the drive does, so its anti-windup sees the swept limit.
+    gains = dataclasses.replace(DEFAULT_GAINS, output_limit=point.torque_limit)
+    result = run_climb(vehicle, setting, point.mode, v0=v0, gains=gains, start_offset=point.start_offset, body_velocity=body_velocity)
+    return {
+        "point": point, "climbed": result.climbed, "slip": result.slip["average"], "rotation_error": result.rotation_error["average"],
+        "sliding_speed": result.sliding_speed["average"], "stopped_s": result.stopped,
+    }  # fmt: skip
 
 
 def sweep(
-    vehicle: Vehicle, config: SimulationConfig, points: Sequence[SweepPoint], v0: float = V0, jobs: int = 1, progress: Callable[[], None] | None = None
+    vehicle: Vehicle,
+    config: SimulationConfig,
+    points: Sequence[SweepPoint],
+    v0: float = V0,
+    jobs: int = 1,
+    progress: Callable[[], None] | None = None,
+    body_velocity: BodyVelocity = BodyVelocity.ROW_MEDIAN,
 ) -> list[dict[str, Any]]:
     """Run every point; one row per (friction, height, torque limit, mode) with the success rate
     and the mean and standard deviation of the average slip and rotation error over the runs
     that climbed."""
-    arguments = [(vehicle, config, point, v0) for point in points]
+    arguments = [(vehicle, config, point, v0, body_velocity) for point in points]
     outcomes: list[dict[str, Any]] = []
     if jobs > 1:
         with ProcessPoolExecutor(max_workers=jobs) as pool:
@@ -148,7 +172,7 @@ def summarise(outcomes: Iterable[dict[str, Any]]) -> list[dict[str, Any]]:
     for (friction, height, torque, mode), runs in sorted(cells.items()):
         climbed = [r for r in runs if r["climbed"]]
         row: dict[str, Any] = {"friction": friction, "step_height": height, "torque_limit": torque, "mode": mode, "runs": len(runs), "success_rate": len(climbed) / len(runs)}
-        for metric in ("slip", "rotation_error"):
+        for metric in ("slip", "rotation_error", "sliding_speed", "stopped_s"):
             values = [r[metric] for r in climbed if not math.isnan(r[metric])]
             row[f"{metric}_mean"] = float(np.mean(values)) if values else math.nan
             row[f"{metric}_std"] = float(np.std(values)) if values else math.nan

@@ -22,7 +22,7 @@ import mujoco
 import numpy as np
 
 from stepclimb_ros.core.vehicle import BODY
-from stepclimb_ros.sim.model import UP, build_mjcf, passive_links, rigid_links, terrain_surfaces, to_world
+from stepclimb_ros.sim.model import UP, build_mjcf, contact_surfaces, passive_links, rigid_links, terrain_surfaces, to_world
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
@@ -43,12 +43,45 @@ class WheelState:
     angle: NDArray[np.float64]
     """Integrated encoder angle (rad)."""
     path_speed: NDArray[np.float64]
-    """Wheel-centre speed along its path, in the plane of the wheel (m/s): the ``v`` of Eq. (19)."""
+    """Wheel-centre speed along the wheel's rim at its contact, ``t = e × n`` (m/s): the ``v`` of
+    Eq. (19); without contact, the speed in the plane of the wheel, signed by the drive direction."""
     centre: NDArray[np.float64]
     """World position of each wheel centre (m), shape (wheels, 3)."""
     in_contact: NDArray[np.bool_]
     slipping: NDArray[np.bool_]
     """Contact point sliding faster than ``slip_speed``: dynamic friction in use."""
+    ground_rate: NDArray[np.float64]
+    """Wheel rotation about its axle relative to the ground (rad/s): the encoder speed plus the
+    carrier's rotation about the axle (Eq. 2 turned round), the ``omega`` of Eq. (19)."""
+    sliding_speed: NDArray[np.float64]
+    """Speed of the contact point over the terrain (m/s; 0 without contact): the simulator's slip."""
+
+
+@dataclass(frozen=True)
+class TrueMotion:
+    """Ground truth at one instant, in frame {4} (origin at wheel 4, x the heading, y up, z right),
+    rows in the vehicle's wheel (or joint) order: what the kinematics harness and the metrics
+    compare the references with."""
+
+    joint_angles: NDArray[np.float64]
+    """rad: the front hinges, and the back's pitch and roll for the tilt-sensed joints."""
+    joint_rates: NDArray[np.float64]
+    """rad/s, the same joints."""
+    yaw_rate: float
+    """rad/s about y."""
+    velocity: NDArray[np.float64]
+    """Wheel-centre velocities (m/s), wheels x 3; the reference wheel's is ``^4 v_4``."""
+    carrier_rotation: NDArray[np.float64]
+    """Rotation vector of each wheel's carrier (rad/s): the paper's ``sigma_i``."""
+    axle: NDArray[np.float64]
+    """Each wheel's positive axle ``e`` (unit)."""
+    normal: NDArray[np.float64]
+    """Contact normal into each wheel (unit; zero without contact)."""
+    in_contact: NDArray[np.bool_]
+    sliding_speed: NDArray[np.float64]
+    """Speed of the contact point over the terrain (m/s; 0 without contact): true slip."""
+    encoder: NDArray[np.float64]
+    """Wheel speed relative to its carrier (rad/s)."""
 
 
 def _cross(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -61,7 +94,7 @@ def _cross(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64
 class World:
     """The MuJoCo model of ``vehicle`` on ``config``'s terrain, stepped with wheel torques."""
 
-    def __init__(self, vehicle: Vehicle, config: SimulationConfig, start_offset: float = 0.0) -> None:
+    def __init__(self, vehicle: Vehicle, config: SimulationConfig, start_offset: float = 0.0, start_yaw: float = 0.0) -> None:
         self.vehicle = vehicle
         self.config = config
         self.mjcf = build_mjcf(vehicle, config)
@@ -88,12 +121,11 @@ class World:
         self._wheel_of_geom = np.full(model.ngeom, -1)
         for index, wheel in enumerate(vehicle.wheels):
             self._wheel_of_geom[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, wheel.name)] = index
-        self._joint_qpos = {
-            name: int(model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)])
-            for link in passive_links(vehicle) for name in (link.pitch_joint, link.roll_joint)
-        }
+        hinges = {name: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name) for link in passive_links(vehicle) for name in (link.pitch_joint, link.roll_joint)}
+        self._joint_qpos = {name: int(model.jnt_qposadr[joint]) for name, joint in hinges.items()}
+        self._joint_dof = {name: int(model.jnt_dofadr[joint]) for name, joint in hinges.items()}
         self._tilt_joints = [(link.pitch_joint, link.roll_joint) for link in rigid_links(vehicle)]
-        surfaces = {s.name: s for s in terrain_surfaces(config)}
+        surfaces = {s.name: s for s in contact_surfaces(terrain_surfaces(config))}
         pairs = []
         for index, wheel in enumerate(vehicle.wheels):
             for surface in surfaces.values():
@@ -107,6 +139,8 @@ class World:
         self._angles = np.zeros(count)
         self._slipping = np.zeros(count, dtype=bool)
         self._contact = np.zeros(count, dtype=bool)
+        self._normals = np.zeros((count, 3))
+        self._sliding = np.zeros(count)
         self._velocity_time = math.nan
         self._axes_time = math.nan
         self._axes_cache = np.zeros((count, 3))
@@ -119,6 +153,8 @@ class World:
         self._chassis = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "chassis")
         if start_offset:
             self.data.qpos[0] += start_offset
+        if start_yaw:  # about the vertical through frame {4}'s origin: a diagonal approach
+            self.data.qpos[3:7] = [math.cos(start_yaw / 2.0), 0.0, 0.0, math.sin(start_yaw / 2.0)]
         mujoco.mj_forward(model, self.data)
 
     # -- stepping -------------------------------------------------------------------------------
@@ -175,6 +211,7 @@ class World:
         data = self.data
         count = len(self._wheel_bodies)
         self._contact = np.zeros(count, dtype=bool)
+        self._normals = np.zeros((count, 3))
         slip = np.zeros(count)
         if data.ncon:
             contacts = data.contact
@@ -191,6 +228,12 @@ class World:
                 tangential = sliding - np.sum(sliding * normal, axis=1)[:, None] * normal
                 self._contact[wheels] = True
                 np.maximum.at(slip, wheels, np.linalg.norm(tangential, axis=1))
+                # The contact frame's normal points from geom1 to geom2; into the wheel it is
+                # +normal where the wheel is geom2. The deepest contact of a wheel wins.
+                into_wheel = np.where(sides[:, None] == 1, normal, -normal)
+                order = np.argsort(-contacts.dist[rows])
+                self._normals[wheels[order]] = into_wheel[order]
+        self._sliding = slip
         self._slipping = slip > self.config.slip_speed
 
     # -- state ----------------------------------------------------------------------------------
@@ -200,17 +243,53 @@ class World:
         return np.sum(relative * self._axes(), axis=1)
 
     def wheel_state(self) -> WheelState:
-        _, linear = self._velocities()
+        angular, linear = self._velocities()
         axes = self._axes()
         velocity = linear[self._wheel_bodies]
         in_plane = velocity - np.sum(velocity * axes, axis=1)[:, None] * axes
         rotations = self.data.xmat[self._carriers].reshape(-1, 3, 3)
         drive = np.einsum("nij,nj->ni", rotations, self._drive_dirs)
-        path = np.copysign(np.linalg.norm(in_plane, axis=1), np.sum(velocity * drive, axis=1))
+        # Along the rim at the contact, t = e × n, where there is one; else the in-plane speed,
+        # signed by the drive direction.
+        tangent = _cross(axes, self._normals)
+        norm = np.linalg.norm(tangent, axis=1)
+        along_contact = np.sum(velocity * tangent, axis=1) / np.where(norm > 1e-9, norm, 1.0)
+        free = np.copysign(np.linalg.norm(in_plane, axis=1), np.sum(velocity * drive, axis=1))
+        speed = self.wheel_speeds()
         return WheelState(
-            speed=self.wheel_speeds(), angle=self._angles.copy(), path_speed=path, centre=self.wheel_centres(),
+            speed=speed, angle=self._angles.copy(), path_speed=np.where(norm > 1e-9, along_contact, free), centre=self.wheel_centres(),
             in_contact=self._contact.copy(), slipping=self._slipping.copy(),
+            ground_rate=speed + np.sum(angular[self._carriers] * axes, axis=1), sliding_speed=self._sliding.copy(),
         )  # fmt: skip
+
+    def true_motion(self) -> TrueMotion:
+        """The simulator's ground truth in frame {4} (module :class:`TrueMotion`), as of the last step."""
+        rotation = self.data.xmat[self._body].reshape(3, 3)
+        heading = np.array([rotation[0, 0], rotation[1, 0], 0.0])
+        heading /= np.linalg.norm(heading)
+        to_4 = np.array([heading, UP, np.cross(heading, UP)])  # rows: {4}'s x, y, z in the world
+        angular, linear = self._velocities()
+        body_rotation = to_4 @ angular[self._body]
+        angles = self.joint_angles()
+        rates = {name: float(self.data.qvel[address]) for name, address in self._joint_dof.items()}
+        pitch, _ = self.body_attitude()
+        # sigma_back = (gamma_dot cos theta, yaw_rate + gamma_dot sin theta, theta_dot) in {4} (core.kinematics).
+        roll_rate = float(body_rotation[0]) / math.cos(pitch)
+        for pitch_joint, roll_joint in self._tilt_joints:
+            rates[pitch_joint], rates[roll_joint] = float(body_rotation[2]), roll_rate
+        names = self.vehicle.joint_names
+        return TrueMotion(
+            joint_angles=np.array([angles[n] for n in names]),
+            joint_rates=np.array([rates[n] for n in names]),
+            yaw_rate=float(body_rotation[1]) - roll_rate * math.sin(pitch),
+            velocity=linear[self._wheel_bodies] @ to_4.T,
+            carrier_rotation=angular[self._carriers] @ to_4.T,
+            axle=self._axes() @ to_4.T,
+            normal=self._normals @ to_4.T,
+            in_contact=self._contact.copy(),
+            sliding_speed=self._sliding.copy(),
+            encoder=self._speeds.copy(),
+        )
 
     def wheel_centres(self) -> NDArray[np.float64]:
         """World position of each wheel centre (m), wheels x 3."""

@@ -6,6 +6,7 @@ Examples::
     stepclimb-experiment table2 --friction 0.3         # the paper's friction
     stepclimb-experiment max-step --json max.json      # highest step per reference, by bisection
     stepclimb-experiment sweep --frictions 0.8 1.0 1.2 --heights 0.05 0.065 0.08 --repeats 3 --plots plots
+    stepclimb-experiment kinematics --json kinematics.json --plots plots   # references against the true no-slip rates
 
 Each run uses the core objects the nodes use: the rate filter, the reference controller, the PID
 and fail-safe core of the wheel driver, and the DBC codec on a virtual CAN bus. Exit status: 0
@@ -23,6 +24,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from stepclimb_ros.core.errors import StepclimbError
+from stepclimb_ros.core.metrics import GROUPS
+from stepclimb_ros.core.reference import BodyVelocity
 from stepclimb_ros.core.vehicle import Vehicle, default_params_path, load_params_file
 from stepclimb_ros.sim.config import SimulationConfig
 from stepclimb_ros.sim.experiment import DEFAULT_GAINS, V0
@@ -42,6 +45,10 @@ def _add_common(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=None, help="sensor-noise seed (default: simulation.seed)")
     parser.add_argument("--sensor-noise", type=float, default=None, help="scale the sensors' noise and quantisation (0: ideal sensors; default 1)")
     parser.add_argument("--v0", type=float, default=V0, help=f"commanded speed, m/s (default {V0}, Table 1)")
+    parser.add_argument(
+        "--body-velocity", choices=[b.value for b in BodyVelocity], default=BodyVelocity.ROW_MEDIAN.value,
+        help="wheel 4's velocity for the configuration reference: row_median (estimated, default) or eq13 (the paper)",
+    )  # fmt: skip
     parser.add_argument("--json", type=Path, default=None, help="write the results as JSON to this file")
     parser.add_argument("--plots", type=Path, default=None, help="write PNG figures into this directory")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
@@ -64,6 +71,9 @@ def parse_args(argv: Sequence[str]) -> argparse.Namespace:
     grid.add_argument("--torque-limits", type=float, nargs="+", default=None, help="N m (default: simulation.torque_limit)")
     grid.add_argument("--repeats", type=int, default=3, help="runs per cell from varied start positions and noise seeds (default 3)")
     grid.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
+    check = commands.add_parser("kinematics", help="every reference against the wheels' true no-slip rates: a step up, down and a diagonal")
+    _add_common(check)
+    check.add_argument("--step-height", type=float, default=0.065, help="m (default 0.065); the down scenario uses the same drop")
     args = parser.parse_args(argv)
     if args.sensor_noise is not None and not (math.isfinite(args.sensor_noise) and args.sensor_noise >= 0):
         parser.error(f"--sensor-noise {args.sensor_noise}: expected a number >= 0")
@@ -87,6 +97,8 @@ def load_setting(args: argparse.Namespace) -> tuple[Vehicle, SimulationConfig]:
         config = config.scaled_sensors(args.sensor_noise)
     if args.command == "table2":
         config = config.with_step(height=args.step_height, distance=args.step_distance)
+    if args.command == "kinematics" and not (math.isfinite(args.step_height) and 0.0 < args.step_height <= 0.5):
+        raise StepclimbError(f"--step-height {args.step_height}: expected 0 < height <= 0.5 m")
     return vehicle, config
 
 
@@ -110,7 +122,11 @@ class Progress:
 
 
 def _percent(value: float) -> str:
-    return "   n/a" if math.isnan(value) else f"{100 * value:6.1f}"
+    return _scaled(value, 100)
+
+
+def _scaled(value: float, scale: float, width: int = 6) -> str:
+    return "n/a".rjust(width) if math.isnan(value) else f"{scale * value:{width}.{1 if scale > 1 else 2}f}"
 
 
 def format_table2(result: dict[str, Any], config: SimulationConfig) -> str:
@@ -130,6 +146,11 @@ def format_table2(result: dict[str, Any], config: SimulationConfig) -> str:
                 f"{label:<16}{mode:<15}{'yes' if run['climbed'] else 'no':<9}" + "".join(f"{_percent(run[metric][k]):>8}" for k in GROUP_KEYS)
                 + "   |       " + "".join(f"{_percent(paper[k]):>8}" for k in GROUP_KEYS)
             )  # fmt: skip
+    lines.append(f"{'sliding [mm/s]':<16}" + "".join(
+        f"{mode}:" + "".join(f"{_scaled(result[mode]['sliding_speed'][k], 1000, 7)}" for k in GROUP_KEYS) + "  " for mode in ("fixed", "configuration")
+    ))  # fmt: skip
+    lines.append(f"configuration reference: body_velocity {result['body_velocity']}; time stopped in the climbing phase: "
+                 + ", ".join(f"{mode} {result[mode]['stopped_s']:.2f} s" for mode in ("fixed", "configuration")))  # fmt: skip
     for mode in ("fixed", "configuration"):
         run = result[mode]
         start, end = run["phase_s"]
@@ -166,7 +187,7 @@ def _nan_to_none(value: Any) -> Any:
 def run_table2(args: argparse.Namespace, vehicle: Vehicle, config: SimulationConfig) -> dict[str, Any]:
     progress = Progress(2, not args.no_progress, "table2")
     try:
-        result, results = table2(vehicle, config, v0=args.v0, progress=progress)
+        result, results = table2(vehicle, config, v0=args.v0, progress=progress, body_velocity=BodyVelocity(args.body_velocity))
     finally:
         progress.close()
     print(format_table2(result, config))
@@ -182,7 +203,7 @@ def run_max_step(args: argparse.Namespace, vehicle: Vehicle, config: SimulationC
     steps = 2 * (math.ceil(math.log2(0.25 / args.tolerance)) + 1)
     progress = Progress(steps, not args.no_progress, "max-step")
     try:
-        result = max_step(vehicle, config, v0=args.v0, tolerance=args.tolerance, progress=progress)
+        result = max_step(vehicle, config, v0=args.v0, tolerance=args.tolerance, progress=progress, body_velocity=BodyVelocity(args.body_velocity))
     finally:
         progress.close()
     print(f"highest step climbed (bisection to {1000 * args.tolerance:g} mm), friction {config.floor_friction:g} / {config.step_friction:g}:")
@@ -198,14 +219,16 @@ def run_sweep(args: argparse.Namespace, vehicle: Vehicle, config: SimulationConf
     points = sweep_points(args.frictions, args.heights, torques, args.repeats, config.seed)
     progress = Progress(len(points), not args.no_progress, "sweep")
     try:
-        rows = sweep(vehicle, config, points, v0=args.v0, jobs=args.jobs, progress=progress)
+        rows = sweep(vehicle, config, points, v0=args.v0, jobs=args.jobs, progress=progress, body_velocity=BodyVelocity(args.body_velocity))
     finally:
         progress.close()
-    print(f"{len(points)} runs: success rate, and mean +- sd of the average slip and rotation error over the runs that climbed")
-    print(f"{'friction':>8}{'step mm':>8}{'torque':>7}  {'reference':<14}{'success':>8}{'slip %':>15}{'rot. err. %':>15}")
+    print(f"{len(points)} runs: success rate, and mean +- sd over the runs that climbed of the average slip, rotation error, "
+          "contact sliding speed and time stopped")  # fmt: skip
+    print(f"{'friction':>8}{'step mm':>8}{'torque':>7}  {'reference':<14}{'success':>8}{'slip %':>15}{'rot. err. %':>15}{'slide mm/s':>15}{'stopped s':>13}")
     for row in rows:
         print(f"{row['friction']:>8g}{1000 * row['step_height']:>8.0f}{row['torque_limit']:>7g}  {row['mode']:<14}{row['success_rate']:>8.0%}"
-              f"{_percent(row['slip_mean'])} +-{_percent(row['slip_std'])}{_percent(row['rotation_error_mean'])} +-{_percent(row['rotation_error_std'])}")  # fmt: skip
+              f"{_percent(row['slip_mean'])} +-{_percent(row['slip_std'])}{_percent(row['rotation_error_mean'])} +-{_percent(row['rotation_error_std'])}"
+              f"{_scaled(row['sliding_speed_mean'], 1000)} +-{_scaled(row['sliding_speed_std'], 1000)}{_scaled(row['stopped_s_mean'], 1, 5)} +-{_scaled(row['stopped_s_std'], 1, 4)}")  # fmt: skip
     for height in args.heights:
         lowest = lowest_friction_both_climb(rows, height)
         print(f"lowest friction at which both references climbed {1000 * height:.0f} mm in every run: {lowest if lowest is not None else 'none in the grid'}")
@@ -216,6 +239,36 @@ def run_sweep(args: argparse.Namespace, vehicle: Vehicle, config: SimulationConf
     return {"rows": rows, "repeats": args.repeats, "lowest_friction_both_climb": {str(h): lowest_friction_both_climb(rows, h) for h in args.heights}}
 
 
+def run_kinematics(args: argparse.Namespace, vehicle: Vehicle, config: SimulationConfig) -> dict[str, Any]:
+    from stepclimb_ros.sim.kinematics_check import kinematics_check, scenarios
+
+    progress = Progress(len(scenarios(args.step_height)), not args.no_progress, "kinematics")
+    try:
+        document, results = kinematics_check(vehicle, config, height=args.step_height, v0=args.v0, progress=progress)
+    finally:
+        progress.close()
+    print(format_kinematics(document, [(r.scenario.name, r.climbed) for r in results]))
+    if args.plots is not None:
+        from stepclimb_ros.sim.plots import kinematics_figures
+
+        print("plots: " + ", ".join(str(p) for p in kinematics_figures(results, vehicle, args.plots)))
+    return document
+
+
+def format_kinematics(document: dict[str, Any], runs: Sequence[tuple[str, bool]]) -> str:
+    names = [name for name, _ in runs]
+    lines = [
+        "reference minus the true no-slip rate (rad/s), RMS / max, forward-driving wheels in contact, climbing phase",
+        "runs (driven by the fixed reference): " + ", ".join(f"{name} {'climbed' if climbed else 'did not climb'}" for name, climbed in runs),
+        f"{'case':<34}{'all':>20}" + "".join(f"{name:>20}" for name in names),
+    ]
+    for case, entry in document.items():
+        for group in GROUPS:
+            cells = [entry[group]] + [entry["scenarios"][name][group] for name in names]
+            lines.append(f"{case if group == 'front' else '':<27}{group:<7}" + "".join(f"{c['rms']:>10.2f} /{c['max']:>7.2f}" for c in cells))
+    return "\n".join(lines)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = parse_args(sys.argv[1:] if argv is None else argv)
     try:
@@ -224,13 +277,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"stepclimb-experiment: {exc}", file=sys.stderr)
         return 2
     runners: dict[str, Callable[[argparse.Namespace, Vehicle, SimulationConfig], dict[str, Any]]] = {
-        "table2": run_table2, "max-step": run_max_step, "sweep": run_sweep,
+        "table2": run_table2, "max-step": run_max_step, "sweep": run_sweep, "kinematics": run_kinematics,
     }  # fmt: skip
     start = time.perf_counter()
     result = runners[args.command](args, vehicle, config)
     wall = time.perf_counter() - start
     print(f"wall time {wall:.1f} s")
-    result["wall_time_s"] = wall
+    if args.command != "kinematics":  # its JSON is {CASE: ...} alone
+        result["wall_time_s"] = wall
     _write_json(args.json, _nan_to_none(result))
     return 0
 

@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING
 
 from stepclimb_ros.core.errors import StepclimbError
 from stepclimb_ros.core.kinematics import BodyTwist, JointVector
-from stepclimb_ros.core.reference import Mode, ReferenceGenerator
+from stepclimb_ros.core.reference import BodyVelocity, Mode, ReferenceGenerator
 from stepclimb_ros.core.vehicle import default_params_path, load_vehicle
 
 if TYPE_CHECKING:
@@ -56,10 +56,12 @@ def parse_assignments(assignments: Sequence[str], joint_names: Sequence[str]) ->
 
 
 def as_json(result: WheelReferences) -> dict[str, object]:
-    """The documented JSON shape: ``{"c", "mode", "wheels": [{"name", "velocity", ...}]}``."""
+    """The documented JSON shape: ``{"c", "mode", "body_velocity", "wheels": [{"name", "velocity", ...}]}``;
+    ``sigma_term`` is Eq. (17)'s carrier rotation about the wheel's axle (rad/s)."""
     return {
         "c": result.c,
         "mode": result.mode.value,
+        "body_velocity": list(result.body_velocity),
         "wheels": [
             {
                 "name": name,
@@ -67,6 +69,7 @@ def as_json(result: WheelReferences) -> dict[str, object]:
                 "scaled_velocity": result.scaled_velocity[i].tolist(),
                 "alpha": float(result.alpha[i]),
                 "omega": float(result.omega[i]),
+                "sigma_term": result.rows[i][5],
             }
             for i, name in enumerate(result.names)
         ],
@@ -78,13 +81,14 @@ def as_table(result: WheelReferences) -> str:
         return " ".join(f"{v:+8.4f}" for v in values)
 
     lines = [
-        f"mode: {result.mode.value}    c = {result.c:.6f}    (frame {{4}}: x forward, y up, z right; m/s, rad, rad/s)",
-        f"{'wheel':<9} {'velocity ^4v_i (x y z)':>28} {'scaled c*^4v_i (x y z)':>28} {'alpha':>9} {'omega':>9}",
+        f"mode: {result.mode.value}    c = {result.c:.6f}    ^4v_4 = ({vector(result.body_velocity).strip()})    "
+        "(frame {4}: ground-aligned, x forward, y up, z right; m/s, rad, rad/s)",
+        f"{'wheel':<9} {'velocity ^4v_i (x y z)':>28} {'scaled c*^4v_i (x y z)':>28} {'alpha':>9} {'sigma':>9} {'omega':>9}",
     ]
     for i, name in enumerate(result.names):
         lines.append(
             f"{name:<9} {vector(result.velocity[i]):>28} {vector(result.scaled_velocity[i]):>28} "
-            f"{result.alpha[i]:+9.4f} {result.omega[i]:+9.4f}"
+            f"{result.alpha[i]:+9.4f} {result.rows[i][5]:+9.4f} {result.omega[i]:+9.4f}"
         )
     return "\n".join(lines)
 
@@ -96,6 +100,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--params", help="ROS 2 params file with the vehicle description (default: the prototype)")
     parser.add_argument("--mode", choices=[m.value for m in Mode], default=Mode.CONFIGURATION.value)
+    parser.add_argument(
+        "--body-velocity",
+        choices=[b.value for b in BodyVelocity],
+        default=BodyVelocity.ROW_MEDIAN.value,
+        help="wheel 4's velocity (Eq. 13): row_median estimates its direction from the configuration, eq13 is the paper's (horizontal)",
+    )
     parser.add_argument("--vx", type=float, required=True, help="forward speed (m/s)")
     parser.add_argument("--vy", type=float, default=0.0, help="speed to the left, REP-103 (m/s)")
     parser.add_argument("--wz", type=float, default=0.0, help="yaw rate, counter-clockwise (rad/s)")
@@ -118,7 +128,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         angles, rates = parse_assignments(args.set, vehicle.joint_names)
         twist = BodyTwist(args.vx, args.vy, args.wz)
         angle_array, rate_array = JointVector(vehicle).from_mapping(angles, rates)
-        result = ReferenceGenerator(vehicle).compute(twist, angle_array, rate_array, Mode.parse(args.mode))
+        result = ReferenceGenerator(vehicle).compute(
+            twist, angle_array, rate_array, Mode.parse(args.mode), BodyVelocity.parse(args.body_velocity)
+        )
     except (StepclimbError, ValueError) as exc:
         parser.exit(2, f"stepclimb-reference: error: {exc}\n")
     print(json.dumps(as_json(result)) if args.json else as_table(result))

@@ -19,8 +19,7 @@ rates_st = st.lists(st.floats(-3.0, 3.0), min_size=4, max_size=4)
 
 def _vehicle_with_roll_offset(params_path, b: float) -> Vehicle:  # type: ignore[no-untyped-def]
     parameters = load_params_file(params_path)
-    parameters["vehicle.front.roll_axis_height"] = b
-    parameters["vehicle.rear.roll_axis_height"] = b
+    parameters["vehicle.front.roll_axis_height"] = b  # the root link (the back) turns about wheel 4: its b is 0
     return Vehicle.from_parameters(parameters)
 
 
@@ -41,39 +40,67 @@ def test_velocity_is_the_time_derivative_of_position(params_path, angles, rates,
     np.testing.assert_allclose(motion.velocity, expected, atol=1e-7)
 
 
+def _rotation(theta: float, gamma: float) -> np.ndarray:
+    ct, st_, cg, sg = math.cos(theta), math.sin(theta), math.cos(gamma), math.sin(gamma)
+    return np.array([[ct, -st_, 0], [st_, ct, 0], [0, 0, 1]]) @ np.array([[1, 0, 0], [0, cg, -sg], [0, sg, cg]])
+
+
+def _orientations(angles) -> dict[str, np.ndarray]:  # type: ignore[no-untyped-def]
+    """The tree written out: the back's attitude in frame {4}, the front link's composed onto it."""
+    back = _rotation(angles[2], angles[3])  # rear_pitch, rear_roll: tilt sensors
+    return {"rear": back, "front": back @ _rotation(angles[0], angles[1])}
+
+
 @settings(max_examples=100, deadline=None)
 @given(angles=angles_st, rates=rates_st)
-def test_rotation_vector_is_the_link_angular_velocity(vehicle, angles, rates) -> None:  # type: ignore[no-untyped-def]
-    """sigma from the rotation matrix: [sigma]x = dR/dt R^T, with R = Rz(theta) Rx(gamma)."""
+def test_rotation_vector_is_the_carrier_angular_velocity(vehicle, angles, rates) -> None:  # type: ignore[no-untyped-def]
+    """sigma from the composed rotation: [sigma]x = dA/dt A^T, A_back = Rz(theta2) Rx(gamma2) and
+    A_front = A_back Rz(theta1) Rx(gamma1); the body wheels turn with the back."""
     model = KinematicModel(vehicle)
     motion = model.wheel_motion(np.zeros(3), np.zeros(3), np.array(angles), np.array(rates))
-
-    def rotation(theta: float, gamma: float) -> np.ndarray:
-        ct, st_, cg, sg = math.cos(theta), math.sin(theta), math.cos(gamma), math.sin(gamma)
-        return np.array([[ct, -st_, 0], [st_, ct, 0], [0, 0, 1]]) @ np.array([[1, 0, 0], [0, cg, -sg], [0, sg, cg]])
-
+    step = 1e-6
+    plus = _orientations(np.array(angles) + step * np.array(rates))
+    minus = _orientations(np.array(angles) - step * np.array(rates))
+    now = _orientations(np.array(angles))
     index = {name: i for i, name in enumerate(vehicle.wheel_names)}
-    for link, wheel in (("front", "wheel_7"), ("rear", "wheel_1")):
-        pitch = vehicle.joint_names.index(vehicle.link(link).pitch_joint)
-        roll = vehicle.joint_names.index(vehicle.link(link).roll_joint)
-        step = 1e-6
-        r_plus = rotation(angles[pitch] + step * rates[pitch], angles[roll] + step * rates[roll])
-        r_minus = rotation(angles[pitch] - step * rates[pitch], angles[roll] - step * rates[roll])
-        skew = (r_plus - r_minus) / (2 * step) @ rotation(angles[pitch], angles[roll]).T
+    for link, wheels in (("front", ("wheel_5", "wheel_7")), ("rear", ("wheel_1", "wheel_2", "wheel_3", "wheel_4", "wheel_6"))):
+        skew = (plus[link] - minus[link]) / (2 * step) @ now[link].T
         expected = np.array([skew[2, 1], skew[0, 2], skew[1, 0]])
-        np.testing.assert_allclose(motion.rotation[index[wheel]], expected, atol=1e-7)
+        for wheel in wheels:
+            np.testing.assert_allclose(motion.rotation[index[wheel]], expected, atol=1e-7)
+            axle = now[link] @ np.cross([0.0, 1.0, 0.0], vehicle.wheel(wheel).drive_direction)
+            np.testing.assert_allclose(motion.axle[index[wheel]], axle, atol=1e-12)
 
 
-def test_eq1_chain_body_wheels_move_with_the_body(vehicle) -> None:  # type: ignore[no-untyped-def]
-    """Eq. (1) on the body: v_6 = v_4 + sigma_4 × P_6^4, sigma_4 = Omega (a turning body)."""
+@settings(max_examples=50, deadline=None)
+@given(angles=angles_st)
+def test_positions_compose_the_tree(vehicle, angles) -> None:  # type: ignore[no-untyped-def]
+    """Front wheels at A_back (J + A_rel (p - J)) with b = 0; body and rear wheels at A_back p."""
+    positions = KinematicModel(vehicle).wheel_positions(np.array(angles))
+    orientations = _orientations(np.array(angles))
+    joint = np.array(vehicle.link("front").joint_position)
+    for i, wheel in enumerate(vehicle.wheels):
+        p = np.array(wheel.position)
+        back = orientations["rear"]
+        expected = back @ (joint + _rotation(angles[0], angles[1]) @ (p - joint)) if wheel.link == "front" else back @ p
+        np.testing.assert_allclose(positions[i], expected, atol=1e-12)
+
+
+def test_eq1_chain_body_wheels_move_with_the_back(vehicle) -> None:  # type: ignore[no-untyped-def]
+    """Eq. (1) on the back: v_6 = v_4 + sigma_4 × P_6^4, sigma_4 = Omega plus the back's tilt rate."""
     model = KinematicModel(vehicle)
     twist = BodyTwist(0.2, 0.1, 0.5)
-    motion = model.wheel_motion(twist.linear, twist.angular, np.zeros(4), np.array([0.4, -0.2, 0.1, 0.3]))
+    angles, rates = np.array([0.1, 0.0, 0.2, -0.1]), np.array([0.4, -0.2, 0.1, 0.3])
+    motion = model.wheel_motion(twist.linear, twist.angular, angles, rates)
+    positions = model.wheel_positions(angles)
     index = vehicle.wheel_names.index
-    for name in ("wheel_2", "wheel_6"):
-        p = np.array(vehicle.wheel(name).position)
-        np.testing.assert_allclose(motion.velocity[index(name)], motion.velocity[index("wheel_4")] + np.cross(twist.angular, p))
-        np.testing.assert_allclose(motion.rotation[index(name)], twist.angular)
+    sigma_4 = motion.rotation[index("wheel_4")]
+    assert sigma_4[2] == pytest.approx(0.1)  # theta2_dot: wheel 4 turns with the back (Eq. 2's sigma_z)
+    for name in ("wheel_2", "wheel_6", "wheel_1", "wheel_3"):
+        p = positions[index(name)]
+        np.testing.assert_allclose(motion.velocity[index(name)], motion.velocity[index("wheel_4")] + np.cross(sigma_4, p), atol=1e-15)
+        np.testing.assert_allclose(motion.rotation[index(name)], sigma_4)
+    np.testing.assert_allclose(motion.velocity[index("wheel_4")], twist.linear)
 
 
 def test_rest_configuration_positions_are_the_description(vehicle) -> None:  # type: ignore[no-untyped-def]

@@ -7,6 +7,9 @@ wheel positions, that the general model is the one that matches the geometry.
 Mapping of the paper's symbols onto the description: R1 = longitudinal offset of the link's axles
 from its joint (front +0.195 m; the back tilts about the middle axle, so R1 = -0.215 m in Eqs. 8-9), R2 = lateral
 offset of the wheel (wheels 7 and 3 at z = +R2, wheels 5 and 1 at z = -R2), b = roll_axis_height.
+Eqs. 7 and 10 are for a level back (theta2 = gamma2 = 0), which is how these tests set it; with the
+back tilted the front link's motion composes onto the back's (test_kinematics.py). The back is the
+root link and turns about wheel 4's axle, so for Eqs. 8-9 b is 0.
 """
 
 from __future__ import annotations
@@ -63,12 +66,13 @@ WHEELS = [
 ]
 
 
-def model_with_b(params_path, b: float) -> tuple[Vehicle, KinematicModel]:  # type: ignore[no-untyped-def]
+def model_with_b(params_path, b: float, link: str = "front") -> tuple[Vehicle, KinematicModel, float]:  # type: ignore[no-untyped-def]
+    """The prototype with the front link's roll axis ``b`` above its joint, and the ``b`` that
+    holds for ``link``: the back is the root link, which turns about wheel 4's axle, so its b is 0."""
     parameters = load_params_file(params_path)
     parameters["vehicle.front.roll_axis_height"] = b
-    parameters["vehicle.rear.roll_axis_height"] = b
     vehicle = Vehicle.from_parameters(parameters)
-    return vehicle, KinematicModel(vehicle)
+    return vehicle, KinematicModel(vehicle), vehicle.link(link).roll_axis_height
 
 
 def general(vehicle, model, wheel, link, theta, gamma, theta_dot, gamma_dot):  # type: ignore[no-untyped-def]
@@ -98,7 +102,7 @@ roll_offset = st.floats(-0.05, 0.05)
 @pytest.mark.parametrize(("wheel", "paper", "link", "r1"), WHEELS)
 def test_agree_exactly_without_roll(params_path, wheel, paper, link, r1, theta, theta_dot, b) -> None:  # type: ignore[no-untyped-def]
     """gamma = gamma_dot = 0: Eqs. (7)-(10) are exact in every component, for any pitch and b."""
-    vehicle, model = model_with_b(params_path, b)
+    vehicle, model, b = model_with_b(params_path, b, link)
     ours, sigma, _, _ = general(vehicle, model, wheel, link, theta, 0.0, theta_dot, 0.0)
     np.testing.assert_allclose(ours, paper(V0, theta, 0.0, theta_dot, 0.0, r1, R2, b), atol=1e-12)
     np.testing.assert_allclose(sigma, eq11(theta_dot, 0.0), atol=1e-12)
@@ -111,7 +115,7 @@ def test_agree_exactly_at_zero_pitch_with_the_roll_axis_through_the_joint(  # ty
     params_path, wheel, paper, link, r1, gamma, theta_dot, gamma_dot
 ) -> None:
     """theta = 0 and b = 0 (the prototype's description): exact for any roll and any rates."""
-    vehicle, model = model_with_b(params_path, 0.0)
+    vehicle, model, _ = model_with_b(params_path, 0.0)
     ours, sigma, _, _ = general(vehicle, model, wheel, link, 0.0, gamma, theta_dot, gamma_dot)
     np.testing.assert_allclose(ours, paper(V0, 0.0, gamma, theta_dot, gamma_dot, r1, R2, 0.0), atol=1e-12)
     np.testing.assert_allclose(sigma, eq11(theta_dot, gamma_dot), atol=1e-12)
@@ -137,7 +141,7 @@ def test_difference_eq7_eq9_z_misses_the_roll_axis_offset(  # type: ignore[no-un
 ) -> None:
     """Eqs. (7) and (9) take sigma × P about the pitch joint, but the roll axis lies b above it: at
     theta = 0 x and y agree and z lacks -gamma_dot b. The general model is d/dt of the position."""
-    vehicle, model = model_with_b(params_path, b)
+    vehicle, model, b = model_with_b(params_path, b, link)
     ours, _, angles, rates = general(vehicle, model, wheel, link, 0.0, gamma, theta_dot, gamma_dot)
     printed = paper(V0, 0.0, gamma, theta_dot, gamma_dot, r1, R2, b)
     np.testing.assert_allclose(ours - printed, [0.0, 0.0, -gamma_dot * b], atol=1e-12)
@@ -152,7 +156,7 @@ def test_difference_eq8_eq10_carry_b_with_the_mirrored_sign(  # type: ignore[no-
 ) -> None:
     """Wheels 5 and 1 are the mirror images of 7 and 3 across the centre line; a mirror keeps the
     roll axis height, yet Eqs. (8) and (10) flip the sign of every b term. With b = 0 they agree."""
-    vehicle, model = model_with_b(params_path, b)
+    vehicle, model, b = model_with_b(params_path, b, link)
     ours, _, angles, rates = general(vehicle, model, wheel, link, 0.0, gamma, theta_dot, 0.0)
     printed = paper(V0, 0.0, gamma, theta_dot, 0.0, r1, R2, b)
     np.testing.assert_allclose(ours[0] - printed[0], -2 * theta_dot * b * (1 - math.cos(gamma)), atol=1e-12)
@@ -165,7 +169,7 @@ def test_difference_pitch_and_roll_together_is_first_order_in_the_angles(params_
     amount proportional to the angles (from Eq. 11's unpitched roll axis and the sign of the
     theta-gamma coupling in the y rows), so they are a small-angle form: the ratio stays bounded
     as the angles shrink and the difference vanishes at zero."""
-    vehicle, model = model_with_b(params_path, 0.0)
+    vehicle, model, _ = model_with_b(params_path, 0.0)
     ratios = []
     for scale in (1e-1, 1e-2, 1e-3, 1e-4):
         ours, _, angles, rates = general(vehicle, model, wheel, link, 0.5 * scale, -0.8 * scale, 1.2, -0.9)

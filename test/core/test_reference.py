@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 from stepclimb_ros.core.errors import JointInputError
 from stepclimb_ros.core.kinematics import BodyTwist
-from stepclimb_ros.core.reference import Mode, ReferenceGenerator
+from stepclimb_ros.core.reference import BodyVelocity, Mode, ReferenceGenerator
 
 V0 = 0.25
 R = 0.066
@@ -28,8 +28,10 @@ def index(generator, names):  # type: ignore[no-untyped-def]
     return [generator.vehicle.wheel_names.index(n) for n in names]
 
 
-def limits_strategy(vehicle):  # type: ignore[no-untyped-def]
-    return st.tuples(*[st.floats(j.lower, j.upper) for j in vehicle.joints])
+def limits_strategy(vehicle, roll: bool = True):  # type: ignore[no-untyped-def]
+    """Joint angles within the limits; ``roll=False`` keeps both links unrolled, where Eqs. (16)-(17)
+    hold literally (a rolled carrier tilts the wheel's axle, which the printed equations ignore)."""
+    return st.tuples(*[st.floats(j.lower, j.upper) if roll or not j.name.endswith("roll") else st.just(0.0) for j in vehicle.joints])
 
 
 def test_flat_ground_rest_links_is_the_plain_kinematic_reference(generator) -> None:  # type: ignore[no-untyped-def]
@@ -57,9 +59,9 @@ def test_eq14_eq15_the_fastest_wheel_sets_c(generator) -> None:  # type: ignore[
 @settings(max_examples=200, deadline=None)
 @given(data=st.data(), v0=st.floats(-1.0, 1.0).filter(lambda v: abs(v) > 1e-3))
 def test_eq16_to_eq18_forward_command(generator, data, v0) -> None:  # type: ignore[no-untyped-def]
-    """For the forward wheels: Eq. (18) zeroes the rotated y component and Eq. (17) is the x one
-    plus sigma_z, recomputed here literally from the published form."""
-    angles = np.array(data.draw(limits_strategy(generator.vehicle)))
+    """For the forward wheels on unrolled links: Eq. (18) zeroes the rotated y component and Eq. (17)
+    is the x one plus sigma_z, recomputed here literally from the published form."""
+    angles = np.array(data.draw(limits_strategy(generator.vehicle, roll=False)))
     rates = np.array(data.draw(st.tuples(*[st.floats(-2, 2)] * 4)))
     result = generator.compute(BodyTwist(v0), angles, rates)
     motion = generator.model.wheel_motion(np.array([v0, 0, 0]), np.zeros(3), angles, rates)
@@ -71,9 +73,13 @@ def test_eq16_to_eq18_forward_command(generator, data, v0) -> None:  # type: ign
         assert rotated[1] == pytest.approx(0.0, abs=1e-12)
         expected = (math.cos(a) * vx - math.sin(a) * vy) / R + motion.rotation[i][2]  # Eq. (17)
         assert result.omega[i] == pytest.approx(expected, abs=1e-12)
-        assert abs(a) <= math.pi / 2 + 1e-12
-        # The wheel turns the way it travels.
-        assert math.copysign(1.0, result.omega[i] - motion.rotation[i][2]) == math.copysign(1.0, vx) or abs(vx) < 1e-12
+        # The wheel turns the way it travels along the command; a wheel that rises while it moves
+        # back more slowly than it rises climbs a wall ahead of it (a slope up to 3 pi / 4).
+        along = vx * math.copysign(1.0, v0)
+        travels_forward = along + max(vy, 0.0) >= 0.0
+        assert abs(a) <= (3 * math.pi / 4 if vy > 0 else math.pi / 2) + 1e-12
+        turning = result.omega[i] - motion.rotation[i][2]
+        assert math.copysign(1.0, turning) == (1.0 if travels_forward else -1.0) * math.copysign(1.0, v0) or abs(turning) < 1e-12
 
 
 def test_fixed_mode_ignores_the_configuration(generator) -> None:  # type: ignore[no-untyped-def]
@@ -110,10 +116,11 @@ def test_zero_command_gives_zero_references_even_with_joint_rates(generator) -> 
 @settings(max_examples=200, deadline=None)
 @given(data=st.data(), v0=st.floats(0.01, 1.0))
 def test_twist_generalisation_reduces_to_eqs_13_18_for_a_forward_command(generator, data, v0) -> None:  # type: ignore[no-untyped-def]
-    """The published derivation, written out literally with V0: identical to the generalised code."""
-    angles = np.array(data.draw(limits_strategy(generator.vehicle)))
+    """The published derivation, written out literally with V0 (Eq. 13) on unrolled links: identical
+    to the generalised code."""
+    angles = np.array(data.draw(limits_strategy(generator.vehicle, roll=False)))
     rates = np.array(data.draw(st.tuples(*[st.floats(-2, 2)] * 4)))
-    result = generator.compute(BodyTwist(v0, 0.0, 0.0), angles, rates)
+    result = generator.compute(BodyTwist(v0, 0.0, 0.0), angles, rates, body_velocity=BodyVelocity.EQ13)
     motion = generator.model.wheel_motion(np.array([v0, 0.0, 0.0]), np.zeros(3), angles, rates)  # Eq. (13)
     speeds = np.linalg.norm(motion.velocity, axis=1)
     c = min(1.0 if s <= v0 else v0 / s for s in speeds)  # Eq. (14), c = min c_i
@@ -170,6 +177,69 @@ def test_forward_command_no_wheel_faster_than_v0_and_continuous_in_rates(generat
 def test_bad_joint_input_never_becomes_a_reference(generator, angles, rates, message) -> None:  # type: ignore[no-untyped-def]
     with pytest.raises(JointInputError, match=message):
         generator.compute(BodyTwist(V0), angles, rates)
+
+
+def test_a_level_front_link_on_a_pitching_back_moves_with_its_joint_point(generator) -> None:  # type: ignore[no-untyped-def]
+    """The back pitches up at 0.5 rad/s and the front link pitches down relative to it as fast:
+    the front link stays level in the world, so wheels 5 and 7 translate with their joint point and
+    get no sigma term (frame {4} is ground-aligned; the front link hangs from the back)."""
+    angles, rates = np.array([-0.3, 0.0, 0.3, 0.0]), np.array([-0.5, 0.0, 0.5, 0.0])
+    vehicle = generator.vehicle
+    joint = np.array(vehicle.link("front").joint_position)
+    for method in BodyVelocity:
+        result = generator.compute(BodyTwist(V0), angles, rates, body_velocity=method)
+        motion = generator.model.wheel_motion(np.array(result.body_velocity), np.zeros(3), angles, rates)
+        back_sigma = motion.rotation[vehicle.wheel_names.index("wheel_4")]
+        attitude = np.array([[math.cos(0.3), -math.sin(0.3), 0.0], [math.sin(0.3), math.cos(0.3), 0.0], [0.0, 0.0, 1.0]])
+        joint_velocity = np.array(result.body_velocity) + np.cross(back_sigma, attitude @ joint)
+        for name in ("wheel_5", "wheel_7"):
+            i = vehicle.wheel_names.index(name)
+            np.testing.assert_allclose(motion.rotation[i], 0.0, atol=1e-15)
+            np.testing.assert_allclose(result.velocity[i], joint_velocity, atol=1e-15)
+            assert result.omega_unscaled[i] == pytest.approx(math.copysign(np.linalg.norm(joint_velocity[:2]), joint_velocity[0]) / R)
+
+
+def test_row_median_finds_wheel_4_climbing_while_the_other_rows_roll_flat(generator) -> None:  # type: ignore[no-untyped-def]
+    """Wheel 4 climbs at (V0, w) while the front and rear rows stay on their flats (the middle row
+    at the wall): Eq. (13) says wheel 4 moves horizontally, the row median finds its direction and
+    the references then equal the rows' true rolling rates."""
+    vehicle = generator.vehicle
+    w, theta2, theta1 = 0.2, 0.15, -0.1
+    # Rear row horizontal: w + theta2_dot * p_x(rear) = 0, with p_x = -0.215 cos(theta2).
+    theta2_dot = w / (0.215 * math.cos(theta2))
+    # Front row horizontal: solve the front pitch rate by linearity in it.
+    angles = np.array([theta1, 0.0, theta2, 0.0])
+
+    def front_vy(theta1_dot: float) -> float:
+        motion = generator.model.wheel_motion(np.array([V0, w, 0.0]), np.zeros(3), angles, np.array([theta1_dot, 0.0, theta2_dot, 0.0]))
+        return float(motion.velocity[vehicle.wheel_names.index("wheel_5")][1])
+
+    theta1_dot = -front_vy(0.0) / (front_vy(1.0) - front_vy(0.0))
+    rates = np.array([theta1_dot, 0.0, theta2_dot, 0.0])
+    estimated = generator.compute(BodyTwist(V0), angles, rates, body_velocity=BodyVelocity.ROW_MEDIAN)
+    direction = np.array(estimated.body_velocity) / np.linalg.norm(estimated.body_velocity)
+    np.testing.assert_allclose(direction, np.array([V0, w, 0.0]) / math.hypot(V0, w), atol=1e-12)
+    assert np.linalg.norm(estimated.body_velocity) == pytest.approx(V0)
+    paper = generator.compute(BodyTwist(V0), angles, rates, body_velocity=BodyVelocity.EQ13)
+    assert paper.body_velocity == (V0, 0.0, 0.0)
+    true = generator.compute(BodyTwist(V0), angles, rates, reference_velocity=[V0, w, 0.0])
+    for name in ("wheel_1", "wheel_3", "wheel_5", "wheel_7"):  # rolling on the flat at their horizontal speed
+        i = vehicle.wheel_names.index(name)
+        motion = generator.model.wheel_motion(np.array([V0, w, 0.0]), np.zeros(3), angles, rates)
+        assert motion.velocity[i][1] == pytest.approx(0.0, abs=1e-12)
+        assert true.omega_unscaled[i] == pytest.approx(motion.velocity[i][0] / R + motion.rotation[i][2], abs=1e-12)
+    assert abs(paper.omega_unscaled[vehicle.wheel_names.index("wheel_5")] - true.omega_unscaled[vehicle.wheel_names.index("wheel_5")]) > 0.5
+
+
+def test_row_median_is_eq13_at_rest_links(generator) -> None:  # type: ignore[no-untyped-def]
+    result = generator.compute(BodyTwist(V0, 0.1, 0.3), np.array([0.2, 0.1, -0.1, 0.05]), np.zeros(4))
+    assert result.body_velocity == pytest.approx((V0, 0.0, -0.1))
+
+
+def test_body_velocity_parse_names_the_value() -> None:
+    assert BodyVelocity.parse("eq13") is BodyVelocity.EQ13
+    with pytest.raises(ValueError, match="body_velocity = 'guess'"):
+        BodyVelocity.parse("guess")
 
 
 def test_mode_parse_names_the_value() -> None:

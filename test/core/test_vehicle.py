@@ -69,6 +69,16 @@ _MISSING = object()
         ("vehicle.front_pitch.limits", [-2.0, 2.0], "beyond ±pi/2"),
         ("vehicle.front.mass", -1.0, "vehicle.front.mass = -1.0: must be > 0"),
         ("vehicle.chassis.clearance", -0.1, "vehicle.chassis.clearance = -0.1: must be >= 0"),
+        # The link tree: one root on the ground (the back, tilt sensors), the rest hang from links.
+        ("vehicle.front.parent", "ground", "exactly one link needs parent 'ground'"),
+        ("vehicle.rear.parent", "front", "exactly one link needs parent 'ground' (the back, measured by tilt sensors); found []"),
+        ("vehicle.front.parent", "chassis", "vehicle.front.parent = 'chassis': expected 'ground' or one of"),
+        ("vehicle.front.parent", _MISSING, "missing parameter 'vehicle.front.parent'"),
+        ("vehicle.front.parent", "front", "the parents form a loop"),
+        ("vehicle.front_pitch.sensor", "tilt", "a link measured by tilt sensors hangs from the ground"),
+        ("vehicle.rear_pitch.sensor", "potentiometer", "the root link's joints must be tilt sensors"),
+        ("vehicle.rear.joint_position", [0.1, 0.0, 0.0], "the root link turns about the reference wheel's axle"),
+        ("vehicle.rear.roll_axis_height", 0.02, "roll_axis_height = 0.02: the root link turns about"),
     ],
 )
 def test_impossible_values_are_refused_by_key_and_value(parameters, key, value, message) -> None:  # type: ignore[no-untyped-def]

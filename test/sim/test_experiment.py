@@ -52,6 +52,40 @@ def test_a_run_is_deterministic_for_its_seed(vehicle) -> None:  # type: ignore[n
     assert not np.array_equal(first["omega_ref"], other["omega_ref"])  # the seed drives the sensor noise
 
 
+def test_a_step_down_from_a_platform(vehicle) -> None:  # type: ignore[no-untyped-def]
+    """A negative step height starts the vehicle on a platform and drops it to the floor; the run
+    ends with every wheel resting on the floor past the edge."""
+    down = SimulationConfig(steps=(Step(0.3, -0.065),))
+    assert down.start_height == pytest.approx(0.065)
+    result = run_climb(vehicle, down, Mode.CONFIGURATION)
+    assert result.climbed and result.reason == "climbed"
+    centres = np.array(result.record.centre)
+    assert centres[0, :, 2].min() == pytest.approx(0.065 + vehicle.wheel_radius, abs=0.003)  # on the platform
+    assert centres[-1, :, 2].max() == pytest.approx(vehicle.wheel_radius, abs=0.003)  # on the floor
+    assert result.phase[0] < result.phase[1] and result.samples > 0
+
+
+def test_ground_truth_rates_match_the_encoders_when_rolling(vehicle) -> None:  # type: ignore[no-untyped-def]
+    """Cruising on the flat, every forward wheel's true no-slip rate (true state) equals what its
+    encoder reads, and the back's true joint rates are near zero."""
+    from stepclimb_ros.core.metrics import no_slip_rate
+
+    seen = []
+
+    def observe(now, world, estimates, output) -> None:  # type: ignore[no-untyped-def]
+        if now > 1.2:
+            true = world.true_motion()
+            seen.append((no_slip_rate(vehicle.wheel_radius, true.velocity, true.carrier_rotation, true.axle, true.normal), true))
+
+    run_climb(vehicle, FLAT, Mode.FIXED, time_limit=2.0, observer=observe)
+    forward = [i for i, w in enumerate(vehicle.wheels) if w.drive_direction[0] > 0.5]
+    for rates, true in seen:
+        assert true.in_contact.all()
+        np.testing.assert_allclose(rates[forward], true.encoder[forward], atol=0.05)
+        assert np.abs(true.joint_rates).max() < 0.05 and np.abs(true.velocity[:, 1]).max() < 0.01
+    assert len(seen) > 50
+
+
 def test_bisection_finds_the_threshold() -> None:
     calls: list[float] = []
 
@@ -76,10 +110,14 @@ def test_sweep_points_share_offsets_between_references() -> None:
 
 def test_summary_and_lowest_friction() -> None:
     points = sweep_points([0.8, 1.0], [0.05], [8.0], repeats=2, seed=0)
-    outcomes = [{"point": p, "climbed": p.friction > 0.9 or p.mode is Mode.FIXED, "slip": 0.1, "rotation_error": 0.2} for p in points]
+    outcomes = [
+        {"point": p, "climbed": p.friction > 0.9 or p.mode is Mode.FIXED, "slip": 0.1, "rotation_error": 0.2, "sliding_speed": 0.01, "stopped_s": 0.5}
+        for p in points
+    ]
     rows = summarise(outcomes)
     by_key = {(r["friction"], r["mode"]): r for r in rows}
     assert by_key[(0.8, "configuration")]["success_rate"] == 0.0 and by_key[(0.8, "fixed")]["success_rate"] == 1.0
     assert by_key[(1.0, "fixed")]["slip_mean"] == pytest.approx(0.1)
+    assert by_key[(1.0, "fixed")]["sliding_speed_mean"] == pytest.approx(0.01) and by_key[(1.0, "fixed")]["stopped_s_mean"] == pytest.approx(0.5)
     assert lowest_friction_both_climb(rows, 0.05) == 1.0
     assert lowest_friction_both_climb(rows, 0.09) is None

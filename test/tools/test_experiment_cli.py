@@ -102,3 +102,28 @@ def test_bad_options_exit_2_and_name_the_value(arguments, message) -> None:  # t
     completed = run(*arguments, timeout=60)
     assert completed.returncode == 2
     assert message in completed.stderr
+
+
+def test_kinematics_against_ground_truth(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """``stepclimb-experiment kinematics``: with the true joint states and wheel 4's true velocity,
+    the configuration reference is the wheels' true no-slip rate (the kinematics are right), and
+    with wheel 4's true speed the row-median direction is closer to the truth than Eq. (13)'s on
+    the front and rear rows. Measured when this was written (RMS rad/s, front / middle / rear,
+    all scenarios): exact 0.22 / 0.04 / 0.10; row_median/true_speed 0.33 / 0.11 / 0.39;
+    eq13/true_speed 1.15 / 0.11 / 1.30; fixed 1.54 / 1.79 / 1.76."""
+    completed = run("kinematics", "--json", str(tmp_path / "k.json"), "--plots", str(tmp_path))
+    assert completed.returncode == 0, completed.stderr
+    document = json.loads((tmp_path / "k.json").read_text())
+    cases = {"fixed", "exact"} | {f"{m}/{k}" for m in ("eq13", "row_median") for k in ("true_speed", "sensors", "sensors/scaled")}
+    assert set(document) == cases
+    for entry in document.values():
+        assert {"front", "middle", "rear"} <= set(entry) and set(entry["scenarios"]) == {"up", "down", "diagonal"}
+        assert all(set(entry[row]) == {"rms", "max"} for row in ("front", "middle", "rear"))
+    exact = document["exact"]
+    assert max(exact["scenarios"]["down"][row]["rms"] for row in ("front", "middle", "rear")) < 0.1
+    assert max(exact[row]["rms"] for row in ("front", "middle", "rear")) < 0.4
+    for row in ("front", "rear"):
+        assert document["row_median/true_speed"][row]["rms"] < 0.5 * document["eq13/true_speed"][row]["rms"]
+        assert exact[row]["rms"] < 0.3 * document["fixed"][row]["rms"]
+    assert "up climbed, down climbed, diagonal climbed" in completed.stdout
+    assert (tmp_path / "kinematics_down.png").stat().st_size > 20_000

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import shutil
 import subprocess
 import sys
@@ -24,15 +25,32 @@ def test_json_output_has_the_documented_shape(params_path) -> None:  # type: ign
                     "--set", "front_pitch=0.3", "--set", "front_pitch_rate=0.5", "--json")  # fmt: skip
     assert completed.returncode == 0, completed.stderr
     document = json.loads(completed.stdout)
-    assert set(document) == {"c", "mode", "wheels"} and document["mode"] == "configuration"
+    assert set(document) == {"c", "mode", "body_velocity", "wheels"} and document["mode"] == "configuration"
     assert [w["name"] for w in document["wheels"]] == [f"wheel_{i}" for i in range(1, 8)]
     for wheel in document["wheels"]:
-        assert set(wheel) == {"name", "velocity", "scaled_velocity", "alpha", "omega"}
+        assert set(wheel) == {"name", "velocity", "scaled_velocity", "alpha", "omega", "sigma_term"}
         assert len(wheel["velocity"]) == 3 and len(wheel["scaled_velocity"]) == 3
     front = next(w for w in document["wheels"] if w["name"] == "wheel_7")
     rear = next(w for w in document["wheels"] if w["name"] == "wheel_1")
     assert front["alpha"] < 0.0 < front["omega"]  # climbing: a slope, and sigma_z = 0.5 added
     assert rear["omega"] == pytest.approx(V0 / 0.066)
+
+
+@pytest.mark.parametrize("body_velocity", ["row_median", "eq13"])
+def test_a_level_front_link_rolls_at_its_joint_point_speed(params_path, body_velocity) -> None:  # type: ignore[no-untyped-def]
+    """The back pitches up, the front link pitches down relative to it as fast: level in the world,
+    so wheels 5 and 7 get the speed of their joint point and no sigma term; wheel 4 gets theta2_dot."""
+    completed = run("--params", str(params_path), "--vx", str(V0), "--body-velocity", body_velocity, "--json",
+                    "--set", "rear_pitch=0.3", "--set", "rear_pitch_rate=0.5",
+                    "--set", "front_pitch=-0.3", "--set", "front_pitch_rate=-0.5")  # fmt: skip
+    assert completed.returncode == 0, completed.stderr
+    wheels = {w["name"]: w for w in json.loads(completed.stdout)["wheels"]}
+    # The joint point (0.060 m ahead of wheel 4 on the back) moves with the back: v4 + theta2_dot z × A J.
+    joint_velocity = [V0 - 0.5 * 0.060 * math.sin(0.3), 0.5 * 0.060 * math.cos(0.3), 0.0]
+    for name in ("wheel_5", "wheel_7"):
+        assert wheels[name]["velocity"] == pytest.approx(joint_velocity, abs=1e-12)
+        assert wheels[name]["sigma_term"] == pytest.approx(0.0, abs=1e-15)
+    assert wheels["wheel_4"]["sigma_term"] == pytest.approx(0.5)
 
 
 def test_table_output_lists_every_wheel(params_path) -> None:  # type: ignore[no-untyped-def]

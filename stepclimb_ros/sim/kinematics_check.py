@@ -1,0 +1,186 @@
+"""How far each reference is from the wheels' true no-slip rates, over whole climbs.
+
+``stepclimb-experiment kinematics`` drives the simulated vehicle over a step up, a step down and a
+diagonal approach at 10 degrees that rolls the links (friction at least 1.3 there), with the fixed
+reference, which climbs all three; at
+every reference period compares, per wheel, what each reference would command with the rate at
+which that wheel would roll without slip, from the simulator's true state
+(:func:`~stepclimb_ros.core.metrics.no_slip_rate`: the centre velocity along the rim at the true
+contact, plus the carrier's rotation about the axle).
+
+Cases (rad/s of error, per row, over the forward-driving wheels in contact during the climbing
+phase; the sideways wheels 2 and 6 are left out):
+
+* ``fixed``: the paper's baseline, V0 / r for every forward wheel.
+* ``exact``: the configuration reference fed the true joint states and wheel 4's true velocity
+  vector: the kinematics alone. Eq. (17) before Eq. (15)'s scaling (c = 1).
+* ``NAME/true_speed``: true joint states, wheel 4's true speed, the direction the ``NAME``
+  estimate of :class:`~stepclimb_ros.core.reference.BodyVelocity` gives. Unscaled.
+* ``NAME/sensors``: the emulated sensors through the joint-state filter and V0, as the controller
+  sees them. Unscaled; ``NAME/sensors/scaled`` is the same after Eq. (15), what the wheels get.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from stepclimb_ros.core.joint_estimation import JointStatus
+from stepclimb_ros.core.kinematics import BodyTwist
+from stepclimb_ros.core.metrics import GROUPS, no_slip_rate, rms_and_max
+from stepclimb_ros.core.reference import BodyVelocity, Mode, ReferenceGenerator
+from stepclimb_ros.sim.experiment import V0, run_climb
+
+if TYPE_CHECKING:
+    from collections.abc import Callable, Sequence
+
+    from numpy.typing import NDArray
+
+    from stepclimb_ros.core.joint_estimation import JointEstimate
+    from stepclimb_ros.core.reference_control import ControlOutput
+    from stepclimb_ros.core.vehicle import Vehicle
+    from stepclimb_ros.sim.config import SimulationConfig
+    from stepclimb_ros.sim.world import World
+
+DIAGONAL_YAW = math.radians(10.0)
+"""Heading of the diagonal approach to the edge: left and right wheels meet it apart, so the links roll."""
+DIAGONAL_FRICTION = 1.3
+"""At least this friction on the diagonal: at 1.1 neither reference climbs a 0.065 m step at 10 degrees
+(both stall at the wall), and a run that stalls measures the wall, not the kinematics."""
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    height: float
+    """m; negative is a step down."""
+    yaw: float = 0.0
+    min_friction: float = 0.0
+    """Floor and step friction are raised to at least this."""
+
+
+def scenarios(height: float) -> tuple[Scenario, ...]:
+    return (Scenario("up", abs(height)), Scenario("down", -abs(height)), Scenario("diagonal", abs(height), DIAGONAL_YAW, DIAGONAL_FRICTION))
+
+
+def case_names() -> list[str]:
+    names = ["fixed", "exact"]
+    for method in BodyVelocity:
+        names += [f"{method.value}/true_speed", f"{method.value}/sensors", f"{method.value}/sensors/scaled"]
+    return names
+
+
+@dataclass
+class Trace:
+    """Per sample: time, the true no-slip rates and every case's references (wheels), rad/s."""
+
+    time: list[float] = field(default_factory=list)
+    truth: list[NDArray[np.float64]] = field(default_factory=list)
+    cases: dict[str, list[NDArray[np.float64]]] = field(default_factory=lambda: {name: [] for name in case_names()})
+
+
+class _Observer:
+    """Called by :func:`run_climb` every reference period: evaluates every case on the true state."""
+
+    def __init__(self, vehicle: Vehicle, v0: float) -> None:
+        self.generator = ReferenceGenerator(vehicle)
+        self.v0 = v0
+        self.radius = vehicle.wheel_radius
+        self.reference = vehicle.wheel_names.index(vehicle.reference_wheel)
+        self.trace = Trace()
+
+    def __call__(self, now: float, world: World, estimates: Sequence[JointEstimate], output: ControlOutput) -> None:
+        if output.applied.is_zero:
+            return
+        true = world.true_motion()
+        compute = self.generator.compute
+        command = BodyTwist(self.v0)
+        turning = BodyTwist(self.v0, 0.0, true.yaw_rate)  # the frame's true yaw, for the true-state cases
+        angles, rates = true.joint_angles.tolist(), true.joint_rates.tolist()
+        v4 = true.velocity[self.reference]
+        speed = float(np.linalg.norm(v4))
+        cases = self.trace.cases
+        cases["fixed"].append(compute(command, angles, rates, Mode.FIXED).omega)
+        cases["exact"].append(compute(turning, angles, rates, reference_velocity=v4.tolist()).omega_unscaled)
+        sensed = all(e.status is JointStatus.OK for e in estimates)
+        for method in BodyVelocity:
+            direction = np.array(compute(turning, angles, rates, body_velocity=method).body_velocity)
+            direction /= np.linalg.norm(direction)
+            cases[f"{method.value}/true_speed"].append(compute(turning, angles, rates, reference_velocity=(speed * direction).tolist()).omega_unscaled)
+            if sensed:
+                result = compute(command, [e.angle for e in estimates], [e.rate for e in estimates], body_velocity=method)
+                unscaled, scaled = result.omega_unscaled, result.omega
+            else:
+                unscaled = scaled = np.full(len(true.in_contact), math.nan)  # no complete joint state yet
+            cases[f"{method.value}/sensors"].append(unscaled)
+            cases[f"{method.value}/sensors/scaled"].append(scaled)
+        self.trace.time.append(now)
+        self.trace.truth.append(no_slip_rate(self.radius, true.velocity, true.carrier_rotation, true.axle, true.normal))
+
+
+@dataclass(frozen=True)
+class ScenarioResult:
+    scenario: Scenario
+    climbed: bool
+    phase: tuple[float, float]
+    errors: dict[str, dict[str, NDArray[np.float64]]]
+    """case -> row -> errors (rad/s) of every counted wheel-sample."""
+    trace: Trace
+
+
+def forward_wheels(vehicle: Vehicle) -> list[int]:
+    """Wheels that drive along the forward command (the others' rollers carry it)."""
+    return [i for i, wheel in enumerate(vehicle.wheels) if abs(wheel.drive_direction[0]) > 0.5]
+
+
+def run_scenario(vehicle: Vehicle, config: SimulationConfig, scenario: Scenario, v0: float = V0) -> ScenarioResult:
+    observer = _Observer(vehicle, v0)
+    setting = config.with_step(height=scenario.height).replace(
+        floor_friction=max(config.floor_friction, scenario.min_friction), step_friction=max(config.step_friction, scenario.min_friction)
+    )
+    result = run_climb(vehicle, setting, Mode.FIXED, v0=v0, start_yaw=scenario.yaw, observer=observer)
+    trace = observer.trace
+    time = np.array(trace.time)
+    start, end = result.phase
+    in_phase = (time >= start) & (time <= end)
+    truth = np.array(trace.truth)
+    forward = forward_wheels(vehicle)
+    groups = np.array([vehicle.wheels[i].group for i in forward])
+    errors: dict[str, dict[str, NDArray[np.float64]]] = {}
+    for name, rows in trace.cases.items():
+        difference = (np.array(rows) - truth)[in_phase][:, forward]
+        errors[name] = {group: _finite(difference[:, groups == group]) for group in GROUPS}
+    return ScenarioResult(scenario, result.climbed, (start, end), errors, trace)
+
+
+def _finite(values: NDArray[np.float64]) -> NDArray[np.float64]:
+    flat = values.ravel()
+    return flat[np.isfinite(flat)]
+
+
+def summarise(results: Sequence[ScenarioResult]) -> dict[str, Any]:
+    """``{CASE: {"front"|"middle"|"rear": {"rms", "max"}, "scenarios": {NAME: {row: {...}}}}}`` over all
+    scenarios together, and each scenario's figures under ``scenarios``."""
+    document: dict[str, Any] = {}
+    for name in case_names():
+        entry: dict[str, Any] = {}
+        for group in GROUPS:
+            entry[group] = rms_and_max(np.concatenate([r.errors[name][group] for r in results]))
+        entry["scenarios"] = {r.scenario.name: {group: rms_and_max(r.errors[name][group]) for group in GROUPS} for r in results}
+        document[name] = entry
+    return document
+
+
+def kinematics_check(
+    vehicle: Vehicle, config: SimulationConfig, height: float = 0.065, v0: float = V0, progress: Callable[[], None] | None = None
+) -> tuple[dict[str, Any], list[ScenarioResult]]:
+    """Every scenario (:func:`scenarios`), the JSON document and the runs (for the figures)."""
+    results = []
+    for scenario in scenarios(height):
+        results.append(run_scenario(vehicle, config, scenario, v0))
+        if progress:
+            progress()
+    return summarise(results), results
