@@ -8,8 +8,11 @@
 * anti-windup by conditional integration: the integral stops growing while the output is
   saturated in the direction the error pushes, and is itself bounded to ``±output_limit``;
 * traction coordination (the paper's driver "coordinates the output traction", its ref. 17):
-  :func:`coordinate_torques` keeps every wheel within ``max_spread`` N m of the median torque, so
-  one stalled or slipping wheel cannot run away from the others.
+  :func:`coordinate_torques` keeps every wheel that drives along the motion within ``max_spread``
+  N m of those wheels' median torque, so one stalled or slipping wheel cannot run away from the
+  others. A wheel whose reference is near zero (a sideways wheel on a straight run, at about
+  0 N m) is neither counted nor clamped: counting it would pull the median, and so the wheels
+  at a wall, toward zero.
 """
 
 from __future__ import annotations
@@ -82,9 +85,18 @@ class PidController:
         return max(-g.output_limit, min(g.output_limit, output))
 
 
-def coordinate_torques(torques: Sequence[float], max_spread: float) -> list[float]:
-    """Clamp every torque into ``median ± max_spread``; ``max_spread = inf`` leaves them alone."""
+DRIVING_REFERENCE = 0.5
+"""rad/s: a wheel whose |reference| is above this drives along the motion (about 3 cm/s at the rim)."""
+
+
+def coordinate_torques(torques: Sequence[float], max_spread: float, references: Sequence[float] | None = None) -> list[float]:
+    """Clamp the torques of the driving wheels (``|reference| > DRIVING_REFERENCE``; all wheels
+    without ``references``) into their ``median ± max_spread``; ``max_spread = inf`` leaves them alone."""
     if not torques or math.isinf(max_spread):
         return list(torques)
-    centre = statistics.median(torques)
-    return [max(centre - max_spread, min(centre + max_spread, t)) for t in torques]
+    driving = [i for i in range(len(torques)) if references is None or abs(references[i]) > DRIVING_REFERENCE]
+    if not driving:
+        return list(torques)
+    centre = statistics.median(torques[i] for i in driving)
+    chosen = set(driving)
+    return [max(centre - max_spread, min(centre + max_spread, t)) if i in chosen else t for i, t in enumerate(torques)]

@@ -224,7 +224,8 @@ class WheelDriverCore:
             status = self.wheels[name]
             status.reference = targets[name]
             raw.append(self._pids[name].update(status.reference, status.measured_velocity, dt) if dt > 0 else 0.0)
-        torques = dict(zip(active, coordinate_torques(raw, self.config.max_torque_spread)))
+        references = [self.wheels[name].reference for name in active]
+        torques = dict(zip(active, coordinate_torques(raw, self.config.max_torque_spread, references)))
         commands = []
         for name in self.config.wheels:
             torque = torques.get(name, 0.0)

@@ -34,7 +34,11 @@ class SimulationConfig:
     floor_friction: float = 1.1
     """Static Coulomb coefficient of wheel-floor contacts."""
     step_friction: float = 1.1
-    """Static coefficient of wheel contacts with the step (its face and its top)."""
+    """Static coefficient of wheel contacts with a step's top (and a start platform's)."""
+    edge_friction: float | None = None
+    """Static coefficient while a wheel touches a step's edge (contact normal more than
+    ``EDGE_TILT`` from vertical): an omni wheel's rollers catch an edge (README "Simulation").
+    None: as ``step_friction``."""
     dynamic_friction_ratio: float = 0.25 / 0.3
     """Dynamic / static coefficient; Table 1 gives 0.3 static and 0.25 dynamic."""
     slip_speed: float = 0.005
@@ -61,7 +65,7 @@ class SimulationConfig:
     def __post_init__(self) -> None:
         positive = ("timestep", "dynamic_friction_ratio", "slip_speed", "motor_inertia", "torque_limit", "sensor_rate")
         non_negative = ("floor_friction", "step_friction", "chassis_friction", "wheel_damping", "potentiometer_noise", "potentiometer_resolution", "tilt_noise", "tilt_resolution")
-        for name in positive + non_negative:
+        for name in positive + non_negative + (("edge_friction",) if self.edge_friction is not None else ()):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0 or (name in positive and value == 0):
                 raise SimulationConfigError(f"simulation.{name} = {value!r}: expected a {'positive' if name in positive else 'non-negative'} finite number")
@@ -76,6 +80,11 @@ class SimulationConfig:
                 raise SimulationConfigError(f"simulation.step_distances[{index}] = {step.distance!r}: expected a positive distance (m)")
             if not (math.isfinite(step.height) and -0.5 <= step.height <= 0.5):
                 raise SimulationConfigError(f"simulation.step_heights[{index}] = {step.height!r}: expected -0.5 .. 0.5 m (negative: a step down)")
+
+    @property
+    def edge_static(self) -> float:
+        """The static coefficient at a step's edge."""
+        return self.step_friction if self.edge_friction is None else self.edge_friction
 
     @property
     def total_height(self) -> float:
@@ -111,7 +120,7 @@ class SimulationConfig:
         reader = ParameterReader(parameters, prefix, SimulationConfigError)
         values: dict[str, Any] = {}
         for field in dataclasses.fields(cls):
-            if field.name in ("steps",) or not reader.has(field.name):
+            if field.name == "steps" or not reader.has(field.name):
                 continue
             values[field.name] = int(reader.number(field.name)) if field.name == "seed" else reader.number(field.name)
         if reader.has("step_heights") or reader.has("step_distances"):

@@ -55,6 +55,7 @@ def table2(
         "step_height": config.total_height,
         "friction": config.floor_friction,
         "step_friction": config.step_friction,
+        "edge_friction": config.edge_static,
         "body_velocity": body_velocity.value,
         "paper": PAPER_TABLE2,
         **{name: result.summary() for name, result in results.items()},

@@ -10,6 +10,11 @@ slower than ``slip_speed`` in the previous step, else the dynamic one (``static 
 dynamic_friction_ratio``). A slipping wheel so keeps slipping more easily until it grips again,
 which is the drop in friction that Table 1's 0.3 / 0.25 describes; the threshold is needed because
 MuJoCo's soft contacts always creep a little.
+
+**Step edges.** While a wheel touches a step's box with a contact normal leaning more than
+``EDGE_TILT`` from vertical (on the corner or the face), its pair gets ``edge_friction`` instead of
+the top's coefficient: an omni wheel's rollers catch an edge (README "Simulation", where the
+value is derived from the rim's geometry).
 """
 
 from __future__ import annotations
@@ -31,6 +36,11 @@ if TYPE_CHECKING:
 
     from stepclimb_ros.core.vehicle import Vehicle
     from stepclimb_ros.sim.config import SimulationConfig
+
+
+EDGE_TILT = math.radians(20.0)
+"""A contact whose normal leans more than this from vertical is on a step's edge (or its face)."""
+EDGE_COS = math.cos(EDGE_TILT)
 
 
 @dataclass(frozen=True)
@@ -127,13 +137,20 @@ class World:
         self._tilt_joints = [(link.pitch_joint, link.roll_joint) for link in rigid_links(vehicle)]
         surfaces = {s.name: s for s in contact_surfaces(terrain_surfaces(config))}
         pairs = []
+        self._pair_row = np.full((len(vehicle.wheels), model.ngeom), -1)
+        """(wheel, terrain geom) -> row of the pair arrays below."""
         for index, wheel in enumerate(vehicle.wheels):
             for surface in surfaces.values():
                 pair = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_PAIR, f"{wheel.name}:{surface.name}")
-                pairs.append((pair, index, config.floor_friction if surface.kind == "floor" else config.step_friction))
-        self._pair_ids = np.array([p for p, _, _ in pairs])
-        self._pair_wheel = np.array([w for _, w, _ in pairs])
-        self._pair_static = np.array([f for _, _, f in pairs])
+                self._pair_row[index, mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, surface.name)] = len(pairs)
+                top = config.floor_friction if surface.kind == "floor" else config.step_friction
+                # A box has edges; the floor plane has none.
+                pairs.append((pair, index, top, config.edge_static if surface.name != "floor" else top))
+        self._pair_ids = np.array([p for p, _, _, _ in pairs])
+        self._pair_wheel = np.array([w for _, w, _, _ in pairs])
+        self._pair_static = np.array([f for _, _, f, _ in pairs])
+        self._pair_edge_static = np.array([e for _, _, _, e in pairs])
+        self._pair_at_edge = np.zeros(len(pairs), dtype=bool)
         count = len(vehicle.wheels)
         self.torques = np.zeros(count)
         self._angles = np.zeros(count)
@@ -172,7 +189,8 @@ class World:
             self.torques = np.clip(requested, -limit, limit)
         model, data = self.model, self.data
         scale = np.where(self._slipping, self.config.dynamic_friction_ratio, 1.0)[self._pair_wheel]
-        model.pair_friction[self._pair_ids, 0] = model.pair_friction[self._pair_ids, 1] = self._pair_static * scale
+        static = np.where(self._pair_at_edge, self._pair_edge_static, self._pair_static)
+        model.pair_friction[self._pair_ids, 0] = model.pair_friction[self._pair_ids, 1] = static * scale
         # Each wheel gets +torque about its axle, its carrier the reaction: one product with the
         # (bodies x wheels) incidence matrix instead of two scatter-adds.
         data.xfrc_applied[:, 3:] = self._incidence @ (self.torques[:, None] * self._axes())
@@ -212,6 +230,7 @@ class World:
         count = len(self._wheel_bodies)
         self._contact = np.zeros(count, dtype=bool)
         self._normals = np.zeros((count, 3))
+        self._pair_at_edge[:] = False
         slip = np.zeros(count)
         if data.ncon:
             contacts = data.contact
@@ -233,6 +252,10 @@ class World:
                 into_wheel = np.where(sides[:, None] == 1, normal, -normal)
                 order = np.argsort(-contacts.dist[rows])
                 self._normals[wheels[order]] = into_wheel[order]
+                # On a step's edge the contact normal leans away from vertical (module docstring).
+                pair_rows = self._pair_row[wheels, geoms[rows, 1 - sides]]
+                known = pair_rows >= 0
+                self._pair_at_edge[pair_rows[known]] = np.abs(into_wheel[known, 2]) < EDGE_COS
         self._sliding = slip
         self._slipping = slip > self.config.slip_speed
 

@@ -40,7 +40,8 @@ GROUP_KEYS = ("front", "middle", "rear", "average")
 def _add_common(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--params", type=Path, default=None, help="ROS 2 params file with vehicle.* and simulation.* (default: the package's)")
     parser.add_argument("--friction", type=float, default=None, help="static friction of wheel-floor contacts (default: simulation.floor_friction)")
-    parser.add_argument("--step-friction", type=float, default=None, help="static friction of wheel-step contacts (default: as --friction)")
+    parser.add_argument("--step-friction", type=float, default=None, help="static friction on a step's top (default: as --friction)")
+    parser.add_argument("--edge-friction", type=float, default=None, help="static friction at a step's edge, where the rollers catch it (default: simulation.edge_friction)")
     parser.add_argument("--torque-limit", type=float, default=None, help="motor torque limit, N m (default: simulation.torque_limit)")
     parser.add_argument("--seed", type=int, default=None, help="sensor-noise seed (default: simulation.seed)")
     parser.add_argument("--sensor-noise", type=float, default=None, help="scale the sensors' noise and quantisation (0: ideal sensors; default 1)")
@@ -77,7 +78,7 @@ def parse_args(argv: Sequence[str]) -> argparse.Namespace:
     args = parser.parse_args(argv)
     if args.sensor_noise is not None and not (math.isfinite(args.sensor_noise) and args.sensor_noise >= 0):
         parser.error(f"--sensor-noise {args.sensor_noise}: expected a number >= 0")
-    for name in ("friction", "step_friction", "torque_limit", "v0"):
+    for name in ("friction", "step_friction", "edge_friction", "torque_limit", "v0"):
         value = getattr(args, name)
         if value is not None and not (math.isfinite(value) and value > 0):
             parser.error(f"--{name.replace('_', '-')} {value}: expected a positive number")
@@ -92,7 +93,7 @@ def load_setting(args: argparse.Namespace) -> tuple[Vehicle, SimulationConfig]:
     config = SimulationConfig.from_parameters(parameters)
     friction = args.friction
     step_friction = args.step_friction if args.step_friction is not None else friction
-    config = config.replace(floor_friction=friction, step_friction=step_friction, torque_limit=args.torque_limit, seed=args.seed)
+    config = config.replace(floor_friction=friction, step_friction=step_friction, edge_friction=args.edge_friction, torque_limit=args.torque_limit, seed=args.seed)
     if args.sensor_noise is not None:
         config = config.scaled_sensors(args.sensor_noise)
     if args.command == "table2":
@@ -132,7 +133,7 @@ def _scaled(value: float, scale: float, width: int = 6) -> str:
 def format_table2(result: dict[str, Any], config: SimulationConfig) -> str:
     gains = DEFAULT_GAINS
     lines = [
-        f"Table 2 (simulated): step {result['step_height']:.3f} m, friction floor {config.floor_friction:g} / step {config.step_friction:g} "
+        f"Table 2 (simulated): step {result['step_height']:.3f} m, friction floor {config.floor_friction:g} / step {config.step_friction:g} / edge {config.edge_static:g} "
         f"(dynamic x{config.dynamic_friction_ratio:.3f}), torque limit {config.torque_limit:g} N m",
         f"wheel PID, the same in both runs: kp {gains.kp:g}, ki {gains.ki:g}, kd {gains.kd:g}, kff {gains.kff:g}, limit {gains.output_limit:g} N m",
         "",

@@ -60,3 +60,16 @@ def test_bad_gains_are_refused_by_name(name, value) -> None:  # type: ignore[no-
 def test_coordination_keeps_every_wheel_near_the_median() -> None:
     assert coordinate_torques([1.0, 1.2, 8.0, 0.9], 0.5) == pytest.approx([1.0, 1.2, 1.6, 0.9])  # median 1.1
     assert coordinate_torques([1.0, 8.0], math.inf) == [1.0, 8.0]
+
+
+def test_coordination_counts_only_the_wheels_that_drive_along_the_motion() -> None:
+    """Wheels 2 and 6 drive sideways: on a straight run their reference and torque are about 0.
+    Counted, they would pull the median to 1.0 N m and cap wheel 4 at the wall at 3.0 N m; left
+    out, the median of the five driving wheels is 1.2 and wheel 4 may take 3.2 N m."""
+    torques = [1.0, 0.0, 1.2, 6.0, 1.5, 0.0, 0.9]
+    references = [3.8, 0.0, 3.8, 3.8, 3.8, 0.0, 3.8]
+    assert coordinate_torques(torques, 2.0)[3] == pytest.approx(3.0)
+    coordinated = coordinate_torques(torques, 2.0, references)
+    assert coordinated[3] == pytest.approx(3.2)
+    assert coordinated[1] == 0.0 and coordinated[5] == 0.0
+    assert coordinate_torques([1.0, 8.0], 1.0, [0.0, 0.0]) == [1.0, 8.0]  # nothing drives: nothing to coordinate

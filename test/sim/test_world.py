@@ -114,3 +114,35 @@ def test_bad_params_file_entries_are_named(params_path) -> None:  # type: ignore
         SimulationConfig.from_parameters({**parameters, "simulation.step_heights": [0.05, 0.05]})
     with pytest.raises(SimulationConfigError, match="simulation.seed = 'x'"):
         SimulationConfig.from_parameters({**parameters, "simulation.seed": "x"})
+
+
+def test_a_wheel_on_a_step_edge_gets_the_edge_friction(vehicle) -> None:  # type: ignore[no-untyped-def]
+    """Driven into a 0.065 m step: while a front wheel's contact with the step leans from vertical
+    (the corner) its pair gets ``edge_friction``; on the flat it has the floor's coefficient."""
+    config = SimulationConfig(steps=(Step(0.1, 0.065),), floor_friction=0.3, step_friction=0.3, edge_friction=4.0)
+    world = World(vehicle, config)
+    forward = np.array([1.5 if w.drive_direction[0] > 0.5 else 0.0 for w in vehicle.wheels])
+    index = vehicle.wheel_names.index("wheel_5")
+    pair = mujoco.mj_name2id(world.model, mujoco.mjtObj.mjOBJ_PAIR, "wheel_5:step_1")
+    floor = mujoco.mj_name2id(world.model, mujoco.mjtObj.mjOBJ_PAIR, "wheel_5:floor")
+    on_edge = []
+    for _ in range(1500):
+        leaning = bool(world.true_motion().in_contact[index]) and abs(world.true_motion().normal[index][1]) < math.cos(math.radians(20.0))
+        world.step(forward)
+        if leaning:
+            on_edge.append(float(world.model.pair_friction[pair, 0]))
+        assert world.model.pair_friction[floor, 0] in (pytest.approx(0.3), pytest.approx(0.25))
+    ratio = config.dynamic_friction_ratio
+    assert on_edge and all(value in (pytest.approx(4.0), pytest.approx(4.0 * ratio)) for value in on_edge)
+    assert SimulationConfig(step_friction=0.7).edge_static == 0.7  # without edge_friction: as the step
+
+
+def test_a_step_down_starts_on_a_platform(vehicle) -> None:  # type: ignore[no-untyped-def]
+    config = SimulationConfig(steps=(Step(0.3, -0.05), Step(0.4, -0.03)))
+    assert config.start_height == pytest.approx(0.08)
+    world = World(vehicle, config)
+    for _ in range(300):
+        world.step(np.zeros(len(vehicle.wheels)))
+    assert world.wheel_centres()[:, 2] == pytest.approx(0.08 + vehicle.wheel_radius, abs=2e-3)
+    with pytest.raises(SimulationConfigError, match=r"step_heights\[0\] = -0.6"):
+        SimulationConfig(steps=(Step(0.3, -0.6),))
