@@ -36,7 +36,7 @@ import can
 import numpy as np
 
 from stepclimb_ros.core.can_protocol import WheelFeedback
-from stepclimb_ros.core.joint_estimation import JointStateEstimator, JointStatus
+from stepclimb_ros.core.joint_estimation import DEFAULT_BANDWIDTH_HZ, JointStateEstimator, JointStatus
 from stepclimb_ros.core.metrics import wheel_metrics
 from stepclimb_ros.core.pid import PidGains
 from stepclimb_ros.core.reference import BodyVelocity, Mode
@@ -111,6 +111,8 @@ class ClimbResult:
     """Mean contact-point speed over the terrain per group (m/s): the simulator's slip."""
     stopped: float
     """Seconds of the climbing phase with the body slower than ``STOPPED_SPEED``."""
+    max_torque: float
+    """Largest |torque| any drive applied in the climbing phase (N m)."""
     samples: int
     """Wheel-samples counted by the metrics."""
     phase: tuple[float, float]
@@ -124,7 +126,7 @@ class ClimbResult:
         """The JSON RUN object: ``{"climbed", "slip", "rotation_error"}`` as fractions, and more."""
         return {
             "climbed": self.climbed, "reason": self.reason, "slip": self.slip, "rotation_error": self.rotation_error,
-            "sliding_speed": self.sliding_speed, "stopped_s": self.stopped, "samples": self.samples, "phase_s": list(self.phase), "simulated_s": self.duration, "chassis_contact": self.chassis_contact,
+            "sliding_speed": self.sliding_speed, "stopped_s": self.stopped, "max_torque_nm": self.max_torque, "samples": self.samples, "phase_s": list(self.phase), "simulated_s": self.duration, "chassis_contact": self.chassis_contact,
         }  # fmt: skip
 
 
@@ -153,8 +155,14 @@ def run_climb(
     body_velocity: BodyVelocity = BodyVelocity.ROW_MEDIAN,
     start_yaw: float = 0.0,
     observer: Callable[[float, World, Sequence[JointEstimate], ControlOutput], None] | None = None,
+    rate_filter_bandwidth: float = DEFAULT_BANDWIDTH_HZ,
+    true_joint_states: bool = False,
 ) -> ClimbResult:
-    """One climb over ``config``'s steps with the ``mode`` reference (see the module docstring)."""
+    """One climb over ``config``'s steps with the ``mode`` reference (see the module docstring).
+
+    ``true_joint_states`` gives the controller the simulator's true joint angles and rates instead
+    of the emulated sensors through the rate filter: what the reference does with perfect sensing.
+    """
     names = vehicle.wheel_names
     top = terrain_surfaces(config)[-1].top
     edges = step_edges(config)
@@ -168,7 +176,7 @@ def run_climb(
         plant = SimulatedVehicle(vehicle, config, bus.drivers, start_offset=start_offset, start_yaw=start_yaw, dbc=dbc)
         world, protocol = plant.world, plant.protocol
         driver = WheelDriverCore(WheelDriverConfig(wheels=names, gains={n: gains for n in names}), now=0.0)
-        estimator = JointStateEstimator(vehicle.joints)
+        estimator = JointStateEstimator(vehicle.joints, bandwidth_hz=rate_filter_bandwidth)
         controller = ReferenceController(
             vehicle, ControllerConfig(mode=mode, body_velocity=body_velocity, limits=TwistLimits(max_linear=max(0.5, v0))), now=0.0
         )
@@ -193,7 +201,10 @@ def run_climb(
                 if now >= SETTLE_TIME:
                     controller.on_command(v0, 0.0, 0.0, now)
                 estimates = estimator.estimates(now)
-                if all(e.status is JointStatus.OK for e in estimates):
+                if true_joint_states:
+                    true = world.true_motion()
+                    controller.on_joints(true.joint_angles.tolist(), true.joint_rates.tolist(), now)
+                elif all(e.status is JointStatus.OK for e in estimates):
                     controller.on_joints([e.angle for e in estimates], [e.rate for e in estimates], now)
                 output = controller.step(now)
                 references, c = output.references.omega, output.references.c
@@ -291,15 +302,16 @@ def _result(vehicle: Vehicle, mode: Mode, climbed: bool, reason: str, record: Cl
     groups = [w.group for w in vehicle.wheels]
     if data["time"].size == 0 or not in_phase.any():
         empty = {"front": math.nan, "middle": math.nan, "rear": math.nan, "average": math.nan}
-        return ClimbResult(mode, climbed, reason, empty, dict(empty), dict(empty), math.nan, 0, (start, end), duration, chassis_contact, record)
+        return ClimbResult(mode, climbed, reason, empty, dict(empty), dict(empty), math.nan, math.nan, 0, (start, end), duration, chassis_contact, record)
     figures = wheel_metrics(
         vehicle.wheel_radius, data["omega"], data["omega_ref"], data["ground_rate"], data["path_speed"], data["in_contact"], in_phase, groups,
         sliding_speed=data["sliding_speed"],
     )  # fmt: skip
     stopped = float(np.sum(data["body_speed"][in_phase] < STOPPED_SPEED)) / REFERENCE_RATE
+    max_torque = float(np.max(np.abs(data["torque"][in_phase])))
     return ClimbResult(
         mode, climbed, reason, figures.slip.as_dict(), figures.rotation_error.as_dict(), figures.sliding_speed.as_dict(), stopped,
-        figures.samples, (start, end), duration, chassis_contact, record,
+        max_torque, figures.samples, (start, end), duration, chassis_contact, record,
     )  # fmt: skip
 
 

@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from stepclimb_ros.core.joint_estimation import DEFAULT_BANDWIDTH_HZ
 from stepclimb_ros.core.reference import BodyVelocity, Mode
 from stepclimb_ros.sim.experiment import DEFAULT_GAINS, V0, run_climb
 
@@ -37,18 +38,37 @@ PAPER_MAX_STEP = {"fixed": 0.072, "configuration": 0.152, "mechanical_limit": 0.
 """Sec. 3.3, m."""
 
 
+@dataclass(frozen=True)
+class RunOptions:
+    """How the controller side of every run is set up, beyond the simulation's settings."""
+
+    body_velocity: BodyVelocity = BodyVelocity.ROW_MEDIAN
+    """The configuration reference's estimate of wheel 4's velocity."""
+    rate_filter_bandwidth: float = DEFAULT_BANDWIDTH_HZ
+    """Hz of the joint-rate filter (joint_state_node's ``rate_filter_bandwidth``)."""
+    true_joint_states: bool = False
+    """The controller gets the simulator's true joint states instead of the sensors."""
+
+    def as_kwargs(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    def summary(self) -> dict[str, Any]:
+        return {**dataclasses.asdict(self), "body_velocity": self.body_velocity.value}
+
+
 def table2(
     vehicle: Vehicle,
     config: SimulationConfig,
     v0: float = V0,
     progress: Callable[[], None] | None = None,
-    body_velocity: BodyVelocity = BodyVelocity.ROW_MEDIAN,
+    options: RunOptions | None = None,
 ) -> tuple[dict[str, Any], dict[str, ClimbResult]]:
     """Both references over ``config``'s step: the JSON of ``stepclimb-experiment table2``, and
     the runs themselves (for the figures)."""
+    options = options or RunOptions()
     results: dict[str, ClimbResult] = {}
     for mode in MODES:
-        results[mode.value] = run_climb(vehicle, config, mode, v0=v0, body_velocity=body_velocity)
+        results[mode.value] = run_climb(vehicle, config, mode, v0=v0, **options.as_kwargs())
         if progress:
             progress()
     document = {
@@ -56,7 +76,7 @@ def table2(
         "friction": config.floor_friction,
         "step_friction": config.step_friction,
         "edge_friction": config.edge_static,
-        "body_velocity": body_velocity.value,
+        **options.summary(),
         "paper": PAPER_TABLE2,
         **{name: result.summary() for name, result in results.items()},
     }
@@ -89,14 +109,14 @@ def max_step(
     v0: float = V0,
     tolerance: float = 0.002,
     progress: Callable[[], None] | None = None,
-    body_velocity: BodyVelocity = BodyVelocity.ROW_MEDIAN,
+    options: RunOptions | None = None,
 ) -> dict[str, Any]:
     """The JSON of ``stepclimb-experiment max-step``."""
     limit = vehicle.wheel_radius + vehicle.chassis.clearance  # the chassis underside above ground
     result: dict[str, Any] = {"mechanical_limit_m": limit, "paper": PAPER_MAX_STEP, "friction": config.floor_friction, "tolerance_m": tolerance}
     for mode in MODES:
         def climbs(height: float, mode: Mode = mode) -> bool:
-            return run_climb(vehicle, config.with_step(height=height), mode, v0=v0, body_velocity=body_velocity).climbed
+            return run_climb(vehicle, config.with_step(height=height), mode, v0=v0, **(options or RunOptions()).as_kwargs()).climbed
 
         result[mode.value] = {"max_step_m": bisect_max_step(climbs, 0.0, min(0.25, limit + 0.02), tolerance, progress)}
     return result
@@ -124,12 +144,13 @@ def sweep_points(frictions: Sequence[float], heights: Sequence[float], torque_li
     ]  # fmt: skip
 
 
-def _run_point(arguments: tuple[Vehicle, SimulationConfig, SweepPoint, float, BodyVelocity]) -> dict[str, Any]:
-    vehicle, config, point, v0, body_velocity = arguments
-    setting = config.replace(floor_friction=point.friction, step_friction=point.friction, torque_limit=point.torque_limit, seed=point.seed).with_step(height=point.height)
+def _run_point(arguments: tuple[Vehicle, SimulationConfig, SweepPoint, float, RunOptions, float | None]) -> dict[str, Any]:
+    vehicle, config, point, v0, options, step_friction = arguments
+    step = point.friction if step_friction is None else step_friction
+    setting = config.replace(floor_friction=point.friction, step_friction=step, torque_limit=point.torque_limit, seed=point.seed).with_step(height=point.height)
     # The wheel driver's PID saturates where the drive does, so its anti-windup sees the swept limit.
     gains = dataclasses.replace(DEFAULT_GAINS, output_limit=point.torque_limit)
-    result = run_climb(vehicle, setting, point.mode, v0=v0, gains=gains, start_offset=point.start_offset, body_velocity=body_velocity)
+    result = run_climb(vehicle, setting, point.mode, v0=v0, gains=gains, start_offset=point.start_offset, **options.as_kwargs())
     return {
         "point": point, "climbed": result.climbed, "slip": result.slip["average"], "rotation_error": result.rotation_error["average"],
         "sliding_speed": result.sliding_speed["average"], "stopped_s": result.stopped,
@@ -143,12 +164,14 @@ def sweep(
     v0: float = V0,
     jobs: int = 1,
     progress: Callable[[], None] | None = None,
-    body_velocity: BodyVelocity = BodyVelocity.ROW_MEDIAN,
+    options: RunOptions | None = None,
+    step_friction: float | None = None,
 ) -> list[dict[str, Any]]:
     """Run every point; one row per (friction, height, torque limit, mode) with the success rate
-    and the mean and standard deviation of the average slip and rotation error over the runs
-    that climbed."""
-    arguments = [(vehicle, config, point, v0, body_velocity) for point in points]
+    and the mean and standard deviation of the average slip, rotation error, sliding speed and
+    time stopped over the runs that climbed. A point's friction is the floor's and, unless
+    ``step_friction`` is given, the step's too."""
+    arguments = [(vehicle, config, point, v0, options or RunOptions(), step_friction) for point in points]
     outcomes: list[dict[str, Any]] = []
     if jobs > 1:
         with ProcessPoolExecutor(max_workers=jobs) as pool:

@@ -24,12 +24,13 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from stepclimb_ros.core.errors import StepclimbError
+from stepclimb_ros.core.joint_estimation import DEFAULT_BANDWIDTH_HZ
 from stepclimb_ros.core.metrics import GROUPS
 from stepclimb_ros.core.reference import BodyVelocity
 from stepclimb_ros.core.vehicle import Vehicle, default_params_path, load_params_file
 from stepclimb_ros.sim.config import SimulationConfig
 from stepclimb_ros.sim.experiment import DEFAULT_GAINS, V0
-from stepclimb_ros.sim.study import PAPER_MAX_STEP, lowest_friction_both_climb, max_step, sweep, sweep_points, table2
+from stepclimb_ros.sim.study import PAPER_MAX_STEP, RunOptions, lowest_friction_both_climb, max_step, sweep, sweep_points, table2
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Sequence
@@ -50,6 +51,8 @@ def _add_common(parser: argparse.ArgumentParser) -> None:
         "--body-velocity", choices=[b.value for b in BodyVelocity], default=BodyVelocity.ROW_MEDIAN.value,
         help="wheel 4's velocity for the configuration reference: row_median (estimated, default) or eq13 (the paper)",
     )  # fmt: skip
+    parser.add_argument("--rate-filter-bandwidth", type=float, default=DEFAULT_BANDWIDTH_HZ, help=f"Hz of the joint-rate filter (default {DEFAULT_BANDWIDTH_HZ:g}, joint_state_node's)")
+    parser.add_argument("--true-joint-states", action="store_true", help="give the controller the simulator's true joint states instead of the sensors")
     parser.add_argument("--json", type=Path, default=None, help="write the results as JSON to this file")
     parser.add_argument("--plots", type=Path, default=None, help="write PNG figures into this directory")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
@@ -78,7 +81,7 @@ def parse_args(argv: Sequence[str]) -> argparse.Namespace:
     args = parser.parse_args(argv)
     if args.sensor_noise is not None and not (math.isfinite(args.sensor_noise) and args.sensor_noise >= 0):
         parser.error(f"--sensor-noise {args.sensor_noise}: expected a number >= 0")
-    for name in ("friction", "step_friction", "edge_friction", "torque_limit", "v0"):
+    for name in ("friction", "step_friction", "edge_friction", "torque_limit", "v0", "rate_filter_bandwidth"):
         value = getattr(args, name)
         if value is not None and not (math.isfinite(value) and value > 0):
             parser.error(f"--{name.replace('_', '-')} {value}: expected a positive number")
@@ -147,15 +150,18 @@ def format_table2(result: dict[str, Any], config: SimulationConfig) -> str:
                 f"{label:<16}{mode:<15}{'yes' if run['climbed'] else 'no':<9}" + "".join(f"{_percent(run[metric][k]):>8}" for k in GROUP_KEYS)
                 + "   |       " + "".join(f"{_percent(paper[k]):>8}" for k in GROUP_KEYS)
             )  # fmt: skip
-    lines.append(f"{'sliding [mm/s]':<16}" + "".join(
-        f"{mode}:" + "".join(f"{_scaled(result[mode]['sliding_speed'][k], 1000, 7)}" for k in GROUP_KEYS) + "  " for mode in ("fixed", "configuration")
-    ))  # fmt: skip
-    lines.append(f"configuration reference: body_velocity {result['body_velocity']}; time stopped in the climbing phase: "
+    for mode in ("fixed", "configuration"):
+        run = result[mode]
+        lines.append(f"{'sliding [mm/s]':<16}{mode:<15}{'yes' if run['climbed'] else 'no':<9}"
+                     + "".join(f"{_scaled(run['sliding_speed'][k], 1000):>8}" for k in GROUP_KEYS) + "   | contact-point speed over the terrain")  # fmt: skip
+    lines.append(f"configuration reference: body_velocity {result['body_velocity']}, rate filter {result['rate_filter_bandwidth']:g} Hz"
+                 + (", true joint states" if result["true_joint_states"] else "") + "; time stopped in the climbing phase: "
                  + ", ".join(f"{mode} {result[mode]['stopped_s']:.2f} s" for mode in ("fixed", "configuration")))  # fmt: skip
     for mode in ("fixed", "configuration"):
         run = result[mode]
         start, end = run["phase_s"]
-        lines.append(f"{mode}: {run['reason']} after {run['simulated_s']:.1f} s simulated; climbing phase {start:.2f}-{end:.2f} s, {run['samples']} wheel-samples"
+        lines.append(f"{mode}: {run['reason']} after {run['simulated_s']:.1f} s simulated; climbing phase {start:.2f}-{end:.2f} s, {run['samples']} wheel-samples, "
+                     f"largest torque {run['max_torque_nm']:.1f} N m"
                      + (", the chassis touched the step" if run["chassis_contact"] else ""))  # fmt: skip
     return "\n".join(lines)
 
@@ -185,10 +191,14 @@ def _nan_to_none(value: Any) -> Any:
     return value
 
 
+def run_options(args: argparse.Namespace) -> RunOptions:
+    return RunOptions(BodyVelocity(args.body_velocity), args.rate_filter_bandwidth, args.true_joint_states)
+
+
 def run_table2(args: argparse.Namespace, vehicle: Vehicle, config: SimulationConfig) -> dict[str, Any]:
     progress = Progress(2, not args.no_progress, "table2")
     try:
-        result, results = table2(vehicle, config, v0=args.v0, progress=progress, body_velocity=BodyVelocity(args.body_velocity))
+        result, results = table2(vehicle, config, v0=args.v0, progress=progress, options=run_options(args))
     finally:
         progress.close()
     print(format_table2(result, config))
@@ -204,7 +214,7 @@ def run_max_step(args: argparse.Namespace, vehicle: Vehicle, config: SimulationC
     steps = 2 * (math.ceil(math.log2(0.25 / args.tolerance)) + 1)
     progress = Progress(steps, not args.no_progress, "max-step")
     try:
-        result = max_step(vehicle, config, v0=args.v0, tolerance=args.tolerance, progress=progress, body_velocity=BodyVelocity(args.body_velocity))
+        result = max_step(vehicle, config, v0=args.v0, tolerance=args.tolerance, progress=progress, options=run_options(args))
     finally:
         progress.close()
     print(f"highest step climbed (bisection to {1000 * args.tolerance:g} mm), friction {config.floor_friction:g} / {config.step_friction:g}:")
@@ -220,7 +230,7 @@ def run_sweep(args: argparse.Namespace, vehicle: Vehicle, config: SimulationConf
     points = sweep_points(args.frictions, args.heights, torques, args.repeats, config.seed)
     progress = Progress(len(points), not args.no_progress, "sweep")
     try:
-        rows = sweep(vehicle, config, points, v0=args.v0, jobs=args.jobs, progress=progress, body_velocity=BodyVelocity(args.body_velocity))
+        rows = sweep(vehicle, config, points, v0=args.v0, jobs=args.jobs, progress=progress, options=run_options(args), step_friction=args.step_friction)
     finally:
         progress.close()
     print(f"{len(points)} runs: success rate, and mean +- sd over the runs that climbed of the average slip, rotation error, "

@@ -48,16 +48,32 @@ def test_table2_json_has_the_documented_shape(table2) -> None:  # type: ignore[n
 
 
 def test_table2_default_setting_measured_truth(table2) -> None:  # type: ignore[no-untyped-def]
-    """At the default friction (1.1, the lowest at which both references climbed 0.065 m in every
-    sweep run) both climb, and the configuration-based reference slips MORE than the fixed one:
-    17.5 % against 13.7 % on average when this was written. The paper reports the opposite
-    (11.7 % against 25.7 %). README "Simulation: what the physics gives" explains why: Eqs. 7-12
-    take frame {4} as not rotating, while the simulated back, whose tilt is theta2, rotates it."""
+    """At the default friction (1.1) both climb. With the emulated sensors the configuration
+    reference (row median) slips a little MORE than the fixed one on Eq. 19, 6.9 % against 6.5 %
+    when this was written, while its contact points slide less (13.1 against 15.3 mm/s). The paper
+    reports 11.7 % against 25.7 %. README "What the physics gives": the sensors' noise decides it;
+    with the true joint states it slips less (the next test)."""
     _, document, _ = table2
     fixed, configuration = document["fixed"], document["configuration"]
     assert fixed["climbed"] and configuration["climbed"]
     assert configuration["slip"]["average"] > fixed["slip"]["average"]
-    assert 0.05 < fixed["slip"]["average"] < 0.3
+    assert configuration["sliding_speed"]["average"] < fixed["sliding_speed"]["average"]
+    assert 0.03 < fixed["slip"]["average"] < 0.3
+    assert max(fixed["max_torque_nm"], configuration["max_torque_nm"]) < 7.0  # the wall is traction, not torque
+    assert document["body_velocity"] == "row_median"
+
+
+def test_table2_with_the_true_joint_states_the_configuration_reference_slips_less(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """The method with perfect sensing: 5.6 % against 6.5 % slip and 11.7 against 15.3 mm/s of
+    sliding when this was written."""
+    completed = run("table2", "--true-joint-states", "--json", str(tmp_path / "t.json"))
+    assert completed.returncode == 0, completed.stderr
+    document = json.loads((tmp_path / "t.json").read_text())
+    fixed, configuration = document["fixed"], document["configuration"]
+    assert fixed["climbed"] and configuration["climbed"] and document["true_joint_states"] is True
+    assert configuration["slip"]["average"] < fixed["slip"]["average"]
+    assert configuration["sliding_speed"]["average"] < fixed["sliding_speed"]["average"]
+    assert "true joint states" in completed.stdout
 
 
 def test_table2_writes_figures_like_8_to_10(table2) -> None:  # type: ignore[no-untyped-def]
@@ -96,6 +112,9 @@ def test_max_step_json_shape(tmp_path) -> None:  # type: ignore[no-untyped-def]
         (["table2", "--friction", "-1"], "--friction -1.0: expected a positive number"),
         (["table2", "--step-height", "0.9"], "simulation.step_heights[0] = 0.9"),
         (["sweep", "--repeats", "0"], "--repeats 0"),
+        (["table2", "--edge-friction", "nan"], "--edge-friction nan: expected a positive number"),
+        (["kinematics", "--step-height", "-0.1"], "--step-height -0.1: expected 0 < height <= 0.5 m"),
+        (["table2", "--body-velocity", "guess"], "invalid choice: 'guess'"),
     ],
 )
 def test_bad_options_exit_2_and_name_the_value(arguments, message) -> None:  # type: ignore[no-untyped-def]
