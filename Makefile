@@ -1,6 +1,6 @@
 # Two commands do all the set-up on a fresh machine: `make demo` and `make test`.
 # Both create or reuse .venv, install requirements.txt and the package, then run.
-.PHONY: all venv demo test test-core test-graph bench clean
+.PHONY: all venv demo test lint test-core test-graph bench clean
 
 PYTHON ?= python3.11
 VENV := .venv
@@ -16,7 +16,7 @@ all: test
 
 venv: $(STAMP)
 
-$(STAMP): requirements.txt setup.py setup.cfg package.xml
+$(STAMP): requirements.txt setup.py setup.cfg package.xml ruff.toml mypy.ini
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -r requirements.txt
@@ -28,8 +28,13 @@ demo: $(STAMP)
 	$(BIN)/stepclimb-experiment table2 --plots plots --json plots/table2.json
 	@echo "# figures like the paper's Figs. 8-10 are in $(CURDIR)/plots/"
 
-test: $(STAMP)
+# ruff (ruff.toml) and mypy (mypy.ini: strict on core/ and sim/) first, then the suite.
+test: lint
 	$(BIN)/python -m pytest
+
+lint: $(STAMP)
+	$(BIN)/ruff check .
+	$(BIN)/mypy
 
 test-core: $(STAMP)
 	$(BIN)/python -m pytest -m "not graph and not build"

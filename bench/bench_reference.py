@@ -27,7 +27,7 @@ BATCH = 200
 SAMPLES = 300
 
 
-def measure(call) -> list[float]:  # type: ignore[no-untyped-def]
+def measure(call) -> list[float]:
     for _ in range(2000):
         call()
     per_call = []

@@ -32,7 +32,7 @@ SIMULATED = 3.0
 REPEATS = 5
 
 
-def real_time_factor(run) -> float:  # type: ignore[no-untyped-def]
+def real_time_factor(run) -> float:
     factors = []
     for _ in range(REPEATS):
         start = time.perf_counter()

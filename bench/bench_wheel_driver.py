@@ -20,15 +20,15 @@ os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 os.environ.setdefault("FASTDDS_BUILTIN_TRANSPORTS", "SHM")
 os.environ.setdefault("ROS_DOMAIN_ID", str(100 + os.getpid() % 100))
 
-import can  # noqa: E402
-import rclpy  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
-from rclpy.parameter import Parameter  # noqa: E402
-from sensor_msgs.msg import JointState  # noqa: E402
+import can
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
 
-from stepclimb_ros.core.can_protocol import MotorProtocol, default_ids  # noqa: E402
-from stepclimb_ros.nodes.wheel_driver_node import WheelDriverNode  # noqa: E402
-from stepclimb_ros.sim.motor_emulator import EmulatedWheel, MotorDriverEmulator  # noqa: E402
+from stepclimb_ros.core.can_protocol import MotorProtocol, default_ids
+from stepclimb_ros.nodes.wheel_driver_node import WheelDriverNode
+from stepclimb_ros.sim.motor_emulator import EmulatedWheel, MotorDriverEmulator
 
 WHEELS = tuple(f"wheel_{i}" for i in range(1, 8))
 DBC = Path(__file__).resolve().parents[1] / "config" / "stepclimb.dbc"
@@ -73,14 +73,14 @@ def run(rate: float) -> None:
             settled_at = now - start
         if now - start < 1.0:
             node.core.counters.periods.clear()
-            node._cycle_cpu.clear()  # noqa: SLF001 - benchmark reads the node's own statistics
-            sent_before = node._frames_sent  # noqa: SLF001
+            node._cycle_cpu.clear()
+            sent_before = node._frames_sent
             window_start = now
     periods = sorted(node.core.counters.periods)
-    cpu = list(node._cycle_cpu)  # noqa: SLF001
+    cpu = list(node._cycle_cpu)
     window = time.monotonic() - window_start
     achieved = len(periods) / window
-    commands_per_s = (node._frames_sent - sent_before) / window  # noqa: SLF001
+    commands_per_s = (node._frames_sent - sent_before) / window
     p50 = 1e3 * statistics.median(periods)
     p99 = 1e3 * periods[int(0.99 * (len(periods) - 1))]
     print(f"{rate:5.0f} Hz: achieved {achieved:6.1f} Hz, period p50 {p50:.3f} ms p99 {p99:.3f} ms, "

@@ -29,7 +29,7 @@ def params_path() -> Path:
 
 
 @pytest.fixture(scope="session")
-def vehicle():  # type: ignore[no-untyped-def]
+def vehicle():
     from stepclimb_ros.core.vehicle import load_vehicle
 
     return load_vehicle(PARAMS)
@@ -41,7 +41,7 @@ def python_bin() -> str:
 
 
 @pytest.fixture
-def ros():  # type: ignore[no-untyped-def]
+def ros():
     """rclpy initialised for one test, shut down after it."""
     import rclpy
 

@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import subprocess
 import time
 from typing import TYPE_CHECKING
 
 import pytest
 
 if TYPE_CHECKING:
+    import subprocess
     from collections.abc import Callable
 
     from rclpy.executors import Executor
@@ -31,16 +31,16 @@ def spin_until(
     pytest.fail(f"timed out after {timeout} s waiting for {what}")
 
 
-def statuses(arrays: list, name: str) -> list:  # type: ignore[type-arg]
+def statuses(arrays: list, name: str) -> list:
     """DiagnosticStatus entries named ``name`` from received DiagnosticArrays, oldest first."""
     return [status for array in arrays for status in array.status if status.name == name]
 
 
-def value(status, key: str) -> str:  # type: ignore[no-untyped-def]
+def value(status, key: str) -> str:
     return {kv.key: kv.value for kv in status.values}[key]
 
 
-def signal_and_wait(process: subprocess.Popen, signum: int, executor: Executor, every: Callable[[], None] | None = None, timeout: float = 15.0) -> str:  # type: ignore[type-arg]
+def signal_and_wait(process: subprocess.Popen, signum: int, executor: Executor, every: Callable[[], None] | None = None, timeout: float = 15.0) -> str:
     """Send ``signum``, keep spinning (and calling ``every``) until the process exits, then spin
     0.5 s more for its last messages. Fails the test if it does not exit in ``timeout`` s or exits
     non-zero; returns its stderr."""
@@ -60,7 +60,7 @@ def signal_and_wait(process: subprocess.Popen, signum: int, executor: Executor, 
     return err
 
 
-def stop_and_expect_zero(process: subprocess.Popen, signum: int, executor: Executor, references: list, every: Callable[[], None] | None = None) -> None:  # type: ignore[type-arg]
+def stop_and_expect_zero(process: subprocess.Popen, signum: int, executor: Executor, references: list, every: Callable[[], None] | None = None) -> None:
     """Signal the process; it must exit with 0 and the last wheel_reference it sent must be zero."""
     count = len(references)
     signal_and_wait(process, signum, executor, every=every)

@@ -24,7 +24,7 @@ def console_scripts() -> list[str]:
 
 
 @pytest.mark.build
-def test_colcon_build_installs_every_executable_and_the_share_files(tmp_path) -> None:  # type: ignore[no-untyped-def]
+def test_colcon_build_installs_every_executable_and_the_share_files(tmp_path) -> None:
     colcon = Path(sys.executable).parent / "colcon"
     assert colcon.exists(), "colcon-core and colcon-ros come from requirements.txt"
     source = tmp_path / "src" / "stepclimb_ros"

@@ -58,7 +58,7 @@ class Emulator:
         for line in self.process.stdout:
             self.events.put(json.loads(line))
 
-    def wait(self, condition, timeout: float, what: str) -> dict:  # type: ignore[no-untyped-def]
+    def wait(self, condition, timeout: float, what: str) -> dict:
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             try:
@@ -82,7 +82,7 @@ class Emulator:
 
 
 @pytest.fixture
-def bus_url():  # type: ignore[no-untyped-def]
+def bus_url():
     port = free_port()
     server = subprocess.Popen(
         [sys.executable, "-m", "can_remote", "-H", "127.0.0.1", "-p", str(port), "-i", "virtual", "-c", "watchdog"],
@@ -104,7 +104,7 @@ def bus_url():  # type: ignore[no-untyped-def]
 
 
 @pytest.fixture
-def emulator(bus_url):  # type: ignore[no-untyped-def]
+def emulator(bus_url):
     emulator = Emulator(bus_url)
     emulator.wait(lambda e: e["event"] == "ready", 30, "emulator ready")
     yield emulator
@@ -132,7 +132,7 @@ def publish_references(stop: threading.Event) -> None:
 
 
 @pytest.mark.parametrize("signum", [signal.SIGKILL, signal.SIGSTOP], ids=["SIGKILL", "SIGSTOP"])
-def test_driver_process_stops_talking_torque_zero_within_the_watchdog(bus_url, emulator, signum) -> None:  # type: ignore[no-untyped-def]
+def test_driver_process_stops_talking_torque_zero_within_the_watchdog(bus_url, emulator, signum) -> None:
     driver = subprocess.Popen(
         [str(BIN / "wheel_driver_node"), "--ros-args", "-p", "can_interface:=remote", "-p", f"can_channel:={bus_url}",
          "-p", "feedback_timeout:=0.3"],
@@ -159,7 +159,7 @@ def test_driver_process_stops_talking_torque_zero_within_the_watchdog(bus_url, e
     assert after_signal_ms <= WATCHDOG_MS + 30.0
 
 
-def test_frozen_counter_is_not_a_command(bus_url, emulator, params_path) -> None:  # type: ignore[no-untyped-def]
+def test_frozen_counter_is_not_a_command(bus_url, emulator, params_path) -> None:
     """A live process resending one frame (same counter) stops the wheels as silence does."""
     protocol = MotorProtocol(params_path.parent / "stepclimb.dbc", default_ids(WHEELS, 0x100), default_ids(WHEELS, 0x180))
     with can.Bus(interface="remote", channel=bus_url) as bus:

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, cast
 
 import cantools
 
@@ -74,9 +74,12 @@ class MotorProtocol:
 
     def __init__(self, dbc_path: str | Path, command_ids: Mapping[str, int], feedback_ids: Mapping[str, int]) -> None:
         try:
-            self.database = cantools.database.load_file(str(dbc_path))
+            database = cantools.database.load_file(str(dbc_path))
         except (OSError, cantools.database.UnsupportedDatabaseFormatError) as exc:
             raise ProtocolError(f"cannot load DBC file {str(dbc_path)!r}: {exc}") from exc
+        if not isinstance(database, cantools.database.can.Database):
+            raise ProtocolError(f"{str(dbc_path)!r} is a {type(database).__name__}, not a CAN database (DBC)")
+        self.database = database
         try:
             self._command = self.database.get_message_by_name(COMMAND_MESSAGE)
             self._feedback = self.database.get_message_by_name(FEEDBACK_MESSAGE)
@@ -191,7 +194,8 @@ class MotorProtocol:
                 f"frame {frame_id:#x} ({message.name}) has {len(data)} data bytes, expected {message.length}: {bytes(data).hex()}"
             )
         try:
-            fields = message.decode(bytes(data), decode_choices=False, scaling=True)
+            # A plain (not multiplexed-container) message without choices decodes to numbers.
+            fields = cast("Mapping[str, float]", message.decode(bytes(data), decode_choices=False, scaling=True))
         except (cantools.database.DecodeError, ValueError) as exc:
             raise FrameDecodeError(f"frame {frame_id:#x} ({message.name}) data {bytes(data).hex()}: {exc}") from exc
         for signal in message.signals:
@@ -200,7 +204,7 @@ class MotorProtocol:
                 raise FrameDecodeError(
                     f"frame {frame_id:#x} ({message.name}) {signal.name} = {value} outside [{signal.minimum}, {signal.maximum}]"
                 )
-        return fields  # type: ignore[return-value]
+        return dict(fields)
 
 
 def _signal_range(message: cantools.database.Message, signal_name: str) -> tuple[float, float]:

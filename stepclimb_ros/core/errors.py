@@ -39,8 +39,12 @@ class FrameDecodeError(ProtocolError, ValueError):
 
 
 class ControlConfigError(StepclimbError, ValueError):
-    """A controller gain, limit or timeout is impossible."""
+    """A controller gain, limit, timeout or choice (mode, body_velocity, policy) is impossible."""
 
 
 class SimulationConfigError(StepclimbError, ValueError):
     """A simulation or experiment setting (terrain, friction, noise, motor model) is impossible."""
+
+
+class SimulationInputError(StepclimbError, ValueError):
+    """What the simulated hardware is given (a wheel torque) is not a finite number."""

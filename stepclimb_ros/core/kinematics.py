@@ -32,7 +32,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from stepclimb_ros.core.errors import CommandError, JointInputError
-from stepclimb_ros.core.vehicle import BODY, GROUND
+from stepclimb_ros.core.vehicle import GROUND
 
 if TYPE_CHECKING:
     from collections.abc import Mapping, Sequence

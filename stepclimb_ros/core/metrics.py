@@ -123,7 +123,8 @@ def no_slip_rate(
     tangent = np.cross(axle, normal)
     tt = np.sum(tangent * tangent, axis=1)
     drive = np.sum(velocity * tangent, axis=1) / np.where(tt > 1e-12, tt, np.nan)
-    return drive / radius - np.sum(rotation * axle, axis=1)
+    rate: NDArray[np.float64] = drive / radius - np.sum(rotation * axle, axis=1)
+    return rate
 
 
 def rms_and_max(errors: NDArray[np.float64]) -> dict[str, float]:

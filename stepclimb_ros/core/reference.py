@@ -49,7 +49,7 @@ from typing import TYPE_CHECKING, TypeVar
 
 import numpy as np
 
-from stepclimb_ros.core.errors import JointInputError
+from stepclimb_ros.core.errors import ControlConfigError, JointInputError
 from stepclimb_ros.core.kinematics import KinematicModel
 
 if TYPE_CHECKING:
@@ -77,12 +77,12 @@ class Mode(str, enum.Enum):
 
 
 def parse_choice(choices: type[ChoiceT], parameter: str, value: str) -> ChoiceT:
-    """``value`` as a member of the string enum ``choices``; a ValueError names the parameter,
-    the value and the choices otherwise."""
+    """``value`` as a member of the string enum ``choices``; a :class:`ControlConfigError` names
+    the parameter, the value and the choices otherwise."""
     try:
         return choices(value)
     except ValueError:
-        raise ValueError(f"{parameter} = {value!r}: expected one of {[c.value for c in choices]}") from None
+        raise ControlConfigError(f"{parameter} = {value!r}: expected one of {[c.value for c in choices]}") from None
 
 
 @dataclass(frozen=True)
@@ -197,8 +197,8 @@ class ReferenceGenerator:
     def compute(
         self,
         twist: BodyTwist,
-        angles: Sequence[float],
-        rates: Sequence[float],
+        angles: Sequence[float] | NDArray[np.float64],
+        rates: Sequence[float] | NDArray[np.float64],
         mode: Mode = Mode.CONFIGURATION,
         body_velocity: BodyVelocity | None = None,
         reference_velocity: Sequence[float] | None = None,

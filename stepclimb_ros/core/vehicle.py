@@ -462,7 +462,7 @@ def default_params_path() -> Path:
         from ament_index_python.packages import get_package_share_directory
 
         candidates.insert(0, Path(get_package_share_directory("stepclimb_ros")) / "config" / "stepclimb.yaml")
-    except Exception:  # noqa: BLE001 - not installed through colcon, or no ament index: use the source tree
+    except Exception:
         pass
     for candidate in candidates:
         if candidate.is_file():

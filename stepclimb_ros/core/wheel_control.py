@@ -170,8 +170,9 @@ class WheelDriverCore:
             self.counters.periods.append(dt)
         self._last_step = now
         unhealthy = self._unhealthy_wheels(now)
-        reference_fresh = self._reference_time is not None and now - self._reference_time <= self.config.reference_timeout
-        new_reference = reference_fresh and self._reference_time > self._stopped_at  # type: ignore[operator]
+        reference_time = self._reference_time
+        reference_fresh = reference_time is not None and now - reference_time <= self.config.reference_timeout
+        new_reference = reference_time is not None and reference_fresh and reference_time > self._stopped_at
 
         if self.state in (DriverState.RUNNING, DriverState.STOPPING) and unhealthy:
             reasons = "; ".join(f"{w}: {r}" for w, r in unhealthy.items())

@@ -14,8 +14,8 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-from rclpy.signals import SignalHandlerOptions
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 
 from stepclimb_ros.core.errors import StepclimbError
 from stepclimb_ros.core.vehicle import Vehicle, default_params_path, load_params_file
@@ -66,7 +66,7 @@ def declare_vehicle(node: Node) -> Vehicle:
     ``/**``); without one, from the package's ``config/stepclimb.yaml``. Every key is declared, so
     ``ros2 param dump`` shows the vehicle the node actually uses.
     """
-    overrides = {name: p.value for name, p in node._parameter_overrides.items() if name.startswith("vehicle.")}  # noqa: SLF001
+    overrides = {name: p.value for name, p in node._parameter_overrides.items() if name.startswith("vehicle.")}
     if not overrides:
         overrides = {k: v for k, v in load_params_file(default_params_path()).items() if k.startswith("vehicle.")}
     values = {}
@@ -134,7 +134,7 @@ def run_nodes(
                 executor.spin_once(timeout_sec=0.05)
         except ExternalShutdownException:
             stop.set()
-        except BaseException as exc:  # noqa: BLE001 - handed to the main thread, which stops everything
+        except BaseException as exc:
             failures.append(exc)
             stop.set()
 
@@ -160,7 +160,7 @@ def run_nodes(
     except (StepclimbError, ValueError, ParameterException) as exc:
         print(f"error: {exc}", file=sys.stderr)
         status = 2
-    except Exception:  # noqa: BLE001 - logged, zero commanded in finally, non-zero exit
+    except Exception:
         traceback.print_exc()
         status = 1
     finally:

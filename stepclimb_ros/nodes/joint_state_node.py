@@ -27,7 +27,7 @@ from stepclimb_ros.core.vehicle import default_params_path
 from stepclimb_ros.nodes.common import STATE_QOS, declare, declare_vehicle, describe, publish_status, run_node
 from stepclimb_ros.nodes.joint_sources import SOURCES, make_source
 
-CALIBRATION = {
+CALIBRATION: dict[str, tuple[float, str, dict[str, Any]]] = {
     "offset": (0.0, "raw reading at the joint's zero (rad)", {"float_range": (-math.pi, math.pi)}),
     "gain": (1.0, "scale from raw reading to angle", {"float_range": (0.01, 100.0)}),
     "sign": (1, "+1 or -1: mounting direction of the sensor", {"int_range": (-1, 1)}),
@@ -37,14 +37,13 @@ CALIBRATION = {
 class JointStateNode(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("joint_state_node", **kwargs)
-        ro = {"read_only": True}
         self.vehicle = declare_vehicle(self)
-        source = declare(self, "source", "can", describe(f"where the readings come from: {sorted(SOURCES)}", **ro))
-        interface = declare(self, "can_interface", "socketcan", describe("python-can interface (source can)", **ro))
-        channel = declare(self, "can_channel", "can0", describe("python-can channel (source can)", **ro))
-        bitrate = declare(self, "can_bitrate", 0, describe("bit/s where the interface takes one; 0 = the interface's setting", int_range=(0, 8_000_000), **ro))
-        dbc_file = declare(self, "dbc_file", "", describe("DBC file with the sensor frames; empty = the package's config/stepclimb.dbc", **ro))
-        self.publish_rate = declare(self, "publish_rate", 100.0, describe("joint_states rate (Hz)", float_range=(1.0, 1000.0), **ro))
+        source = declare(self, "source", "can", describe(f"where the readings come from: {sorted(SOURCES)}", read_only=True))
+        interface = declare(self, "can_interface", "socketcan", describe("python-can interface (source can)", read_only=True))
+        channel = declare(self, "can_channel", "can0", describe("python-can channel (source can)", read_only=True))
+        bitrate = declare(self, "can_bitrate", 0, describe("bit/s where the interface takes one; 0 = the interface's setting", int_range=(0, 8_000_000), read_only=True))
+        dbc_file = declare(self, "dbc_file", "", describe("DBC file with the sensor frames; empty = the package's config/stepclimb.dbc", read_only=True))
+        self.publish_rate = declare(self, "publish_rate", 100.0, describe("joint_states rate (Hz)", float_range=(1.0, 1000.0), read_only=True))
         sensor_timeout = declare(self, "sensor_timeout", 0.1, describe("s without a valid reading before a joint is silent", float_range=(0.005, 5.0)))
         bandwidth = declare(self, "rate_filter_bandwidth", DEFAULT_BANDWIDTH_HZ, describe("rate filter bandwidth (Hz); see core/joint_estimation.py", float_range=(0.1, 100.0)))
         calibration = {}

@@ -43,15 +43,14 @@ ZERO_REPEATS = 3
 class ReferenceNode(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("reference_node", **kwargs)
-        ro = {"read_only": True}
         self.vehicle = declare_vehicle(self)
         mode = declare(self, "mode", Mode.CONFIGURATION.value, describe("configuration (Eqs. 13-18) or fixed (the paper's baseline); settable at run time"))
         body_velocity = declare(
             self, "body_velocity", BodyVelocity.ROW_MEDIAN.value,
             describe("wheel 4's velocity for the configuration reference: row_median (estimated from the configuration) or eq13 (the paper: horizontal); settable at run time"),
         )  # fmt: skip
-        self.stamped = declare(self, "cmd_vel_stamped", False, describe("cmd_vel is TwistStamped (true) or Twist (false)", **ro))
-        self.control_rate = declare(self, "control_rate", 100.0, describe("wheel_reference rate (Hz)", float_range=(1.0, 500.0), **ro))
+        self.stamped = declare(self, "cmd_vel_stamped", False, describe("cmd_vel is TwistStamped (true) or Twist (false)", read_only=True))
+        self.control_rate = declare(self, "control_rate", 100.0, describe("wheel_reference rate (Hz)", float_range=(1.0, 500.0), read_only=True))
         cmd_vel_timeout = declare(self, "cmd_vel_timeout", 0.5, describe("s without cmd_vel before the references go to zero", float_range=(0.01, 10.0)))
         joint_state_timeout = declare(self, "joint_state_timeout", 0.1, describe("s without a complete joint_states before the policy applies", float_range=(0.005, 10.0)))
         policy = declare(self, "joint_state_policy", StalePolicy.STOP.value, describe("with stale joint states: stop (zero references) or fixed (the fixed reference)"))

@@ -29,8 +29,8 @@ from sensor_msgs.msg import JointState
 from stepclimb_ros.core.can_protocol import MotorProtocol, WheelCommand, WheelFeedback, default_ids
 from stepclimb_ros.core.errors import CommandError, FrameEncodeError, StepclimbError
 from stepclimb_ros.core.pid import PidGains
-from stepclimb_ros.core.wheel_control import DriverState, WheelDriverConfig, WheelDriverCore
 from stepclimb_ros.core.vehicle import default_params_path
+from stepclimb_ros.core.wheel_control import DriverState, WheelDriverConfig, WheelDriverCore
 from stepclimb_ros.nodes.can_io import OPEN_ERRORS, BoundedListener, close_bus, open_bus
 from stepclimb_ros.nodes.common import CONTROL_SUBSCRIPTION_QOS, STATE_QOS, declare, describe, publish_status, run_node
 
@@ -48,25 +48,24 @@ BACKOFF_START, BACKOFF_MAX = 0.1, 5.0
 class WheelDriverNode(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("wheel_driver_node", **kwargs)
-        ro = {"read_only": True}
-        self.can_interface = declare(self, "can_interface", "socketcan", describe("python-can interface", **ro))
-        self.can_channel = declare(self, "can_channel", "can0", describe("python-can channel", **ro))
-        self.can_bitrate = declare(self, "can_bitrate", 0, describe("bit/s where the interface takes one; 0 = the interface's setting", int_range=(0, 8_000_000), **ro))
-        self.dbc_file = declare(self, "dbc_file", "", describe("DBC file of the motor drivers; empty = the package's config/stepclimb.dbc", **ro))
-        self.wheel_names = list(declare(self, "wheels", DEFAULT_WHEELS, describe("wheel joint names, in command-id order", **ro)))
-        command_ids = declare(self, "command_ids", list(default_ids(tuple(self.wheel_names), 0x100).values()), describe("command frame id per wheel", **ro))
-        feedback_ids = declare(self, "feedback_ids", list(default_ids(tuple(self.wheel_names), 0x180).values()), describe("feedback frame id per wheel", **ro))
-        self.control_rate = declare(self, "control_rate", 200.0, describe("control loop rate (Hz)", float_range=(1.0, 500.0), **ro))
+        self.can_interface = declare(self, "can_interface", "socketcan", describe("python-can interface", read_only=True))
+        self.can_channel = declare(self, "can_channel", "can0", describe("python-can channel", read_only=True))
+        self.can_bitrate = declare(self, "can_bitrate", 0, describe("bit/s where the interface takes one; 0 = the interface's setting", int_range=(0, 8_000_000), read_only=True))
+        self.dbc_file = declare(self, "dbc_file", "", describe("DBC file of the motor drivers; empty = the package's config/stepclimb.dbc", read_only=True))
+        self.wheel_names = list(declare(self, "wheels", DEFAULT_WHEELS, describe("wheel joint names, in command-id order", read_only=True)))
+        command_ids = declare(self, "command_ids", list(default_ids(tuple(self.wheel_names), 0x100).values()), describe("command frame id per wheel", read_only=True))
+        feedback_ids = declare(self, "feedback_ids", list(default_ids(tuple(self.wheel_names), 0x180).values()), describe("feedback frame id per wheel", read_only=True))
+        self.control_rate = declare(self, "control_rate", 200.0, describe("control loop rate (Hz)", float_range=(1.0, 500.0), read_only=True))
         reference_timeout = declare(self, "reference_timeout", 0.25, describe("s without wheel_reference before ramping to zero", float_range=(0.01, 5.0)))
         feedback_timeout = declare(self, "feedback_timeout", 0.05, describe("s without a wheel's feedback before it is a fault", float_range=(0.005, 1.0)))
         stop_deceleration = declare(self, "stop_deceleration", 20.0, describe("rad/s^2 of the ramp to zero after a reference timeout", float_range=(0.1, 1000.0)))
         fault_stops_all = declare(self, "fault_stops_all", True, describe("a fault of one wheel stops all wheels"))
         spread = declare(self, "max_torque_spread", 0.0, describe("N m a wheel's torque may differ from the median (traction coordination); 0 = off", float_range=(0.0, 30.0)))
-        gains = {}
+        gains: dict[str, PidGains] = {}
         for wheel in self.wheel_names:
             values = {}
-            for gain, (low, high, default, text) in GAIN_RANGES.items():
-                values[gain] = declare(self, f"gains.{wheel}.{gain}", default, describe(f"{wheel}: {text}", float_range=(low, high)))
+            for key, (low, high, default, text) in GAIN_RANGES.items():
+                values[key] = declare(self, f"gains.{wheel}.{key}", default, describe(f"{wheel}: {text}", float_range=(low, high)))
             gains[wheel] = _gains(values)
         if len(command_ids) != len(self.wheel_names) or len(feedback_ids) != len(self.wheel_names):
             raise StepclimbError(f"command_ids {list(command_ids)} and feedback_ids {list(feedback_ids)} need one id per wheel {self.wheel_names}")

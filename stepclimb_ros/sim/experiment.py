@@ -52,10 +52,9 @@ if TYPE_CHECKING:
 
     from stepclimb_ros.core.joint_estimation import JointEstimate
     from stepclimb_ros.core.reference_control import ControlOutput
-
     from stepclimb_ros.core.vehicle import Vehicle
     from stepclimb_ros.sim.config import SimulationConfig
-    from stepclimb_ros.sim.world import World, WheelState
+    from stepclimb_ros.sim.world import WheelState, World
 
 V0 = 0.25
 """m/s, Table 1."""
@@ -275,7 +274,8 @@ def _on_last_surface(centres: NDArray[np.float64], radius: float, top: float, la
     """Per sample (samples x wheels x 3 world centres): every wheel past the last edge with its
     centre within ``ON_TOP_TOLERANCE`` of resting on the last surface."""
     resting = np.abs(centres[:, :, 2] - (top + radius)) < ON_TOP_TOLERANCE
-    return (resting & (centres[:, :, 0] > last_edge)).all(axis=1)
+    on: NDArray[np.bool_] = np.all(resting & (centres[:, :, 0] > last_edge), axis=1)
+    return on
 
 
 def _phase(record: ClimbRecord, vehicle: Vehicle, first_edge: float, top: float, last_edge: float) -> tuple[float, float, NDArray[np.bool_]]:

@@ -67,7 +67,8 @@ UP = np.array([0.0, 0.0, 1.0])
 
 
 def to_world(vector: tuple[float, float, float] | NDArray[np.float64]) -> NDArray[np.float64]:
-    return WORLD_FROM_4 @ np.asarray(vector, dtype=float)
+    world: NDArray[np.float64] = WORLD_FROM_4 @ np.asarray(vector, dtype=float)
+    return world
 
 
 @dataclass(frozen=True)
@@ -132,11 +133,11 @@ def build_mjcf(vehicle: Vehicle, config: SimulationConfig) -> str:
         '    <light pos="0 0 3" dir="0 0 -1" directional="true"/>',
     ]
     solid = [surface for surface in surfaces[1:] if surface.top > 0.0]
-    ends = [next((s.edge_x for s in surfaces if s.edge_x > surface.edge_x), None) for surface in solid]
-    for surface, end in zip(solid, ends):
+    next_edges = [next((s.edge_x for s in surfaces if s.edge_x > surface.edge_x), None) for surface in solid]
+    for surface, next_edge in zip(solid, next_edges):
         begin = surface.edge_x if math.isfinite(surface.edge_x) else -PLATFORM_LENGTH_BEFORE
-        end = end if end is not None else begin + STEP_LENGTH_AFTER + (0.0 if math.isfinite(surface.edge_x) else PLATFORM_LENGTH_BEFORE)
-        half_length = (end - begin) / 2.0
+        box_end = next_edge if next_edge is not None else begin + STEP_LENGTH_AFTER + (0.0 if math.isfinite(surface.edge_x) else PLATFORM_LENGTH_BEFORE)
+        half_length = (box_end - begin) / 2.0
         lines.append(
             f'    <geom name="{surface.name}" type="box" size="{half_length:.6g} 1.5 {surface.top / 2:.6g}" '
             f'pos="{begin + half_length:.6g} 0 {surface.top / 2:.6g}" rgba="0.55 0.5 0.45 1" friction="{config.chassis_friction:.6g}"/>'

@@ -24,6 +24,8 @@ from stepclimb_ros.core.can_protocol import WheelFeedback
 from stepclimb_ros.core.errors import FrameDecodeError
 
 if TYPE_CHECKING:
+    from collections.abc import Callable
+
     from stepclimb_ros.core.can_protocol import MotorProtocol
 
 
@@ -60,7 +62,7 @@ class MotorDriverEmulator:
         protocol: MotorProtocol,
         wheels: list[EmulatedWheel],
         watchdog: float = 0.015,
-        clock: callable = time.monotonic,  # type: ignore[valid-type]
+        clock: Callable[[], float] = time.monotonic,
         integrate_rotors: bool = True,
     ) -> None:
         """``integrate_rotors=False`` when a physics simulation owns the wheels' motion: it writes

@@ -7,10 +7,10 @@ from typing import TYPE_CHECKING, Any
 import matplotlib
 
 matplotlib.use("Agg")  # files only; no display on a robot computer or in CI
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-from stepclimb_ros.core.metrics import OMEGA_FLOOR, rotation_error_ratio, slip_ratio  # noqa: E402
+from stepclimb_ros.core.metrics import OMEGA_FLOOR, rotation_error_ratio, slip_ratio
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
@@ -111,7 +111,7 @@ def kinematics_figures(results: Sequence[ScenarioResult], vehicle: Vehicle, dire
 
     directory.mkdir(parents=True, exist_ok=True)
     written = []
-    shown = {}
+    shown: dict[str, int] = {}
     for index in forward_wheels(vehicle):
         shown.setdefault(vehicle.wheels[index].group, index)
     cases = (("fixed", "fixed", "0.5"), ("eq13/sensors", "Eq. 13, sensors", "tab:orange"), ("row_median/sensors", "row median, sensors", "tab:blue"), ("exact", "exact (true v4)", "tab:green"))

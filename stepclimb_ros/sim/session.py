@@ -14,7 +14,6 @@ import sys
 import threading
 import time
 import uuid
-from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import can
@@ -26,6 +25,7 @@ from stepclimb_ros.sim.sensors import SimJointSource
 
 if TYPE_CHECKING:
     from collections.abc import Mapping
+    from pathlib import Path
 
 MAX_CATCH_UP = 50
 """Steps the thread runs back to back before it yields; beyond that it falls behind real time
@@ -92,7 +92,7 @@ class SimulationSession:
                             self.source.push(values)
                     step += 1
                 self._stop.wait(dt)
-        except BaseException as exc:  # noqa: BLE001 - reported by status(); the drives' torques go to zero below
+        except BaseException as exc:
             self.error = exc
         finally:
             self.plant.world.shutdown()

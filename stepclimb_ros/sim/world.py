@@ -26,6 +26,7 @@ from typing import TYPE_CHECKING
 import mujoco
 import numpy as np
 
+from stepclimb_ros.core.errors import SimulationInputError
 from stepclimb_ros.core.vehicle import BODY
 from stepclimb_ros.sim.model import UP, build_mjcf, contact_surfaces, passive_links, rigid_links, terrain_surfaces, to_world
 
@@ -113,21 +114,15 @@ class World:
         model = self.model
         body_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "body")
         self._body = body_id
-        self._wheel_bodies = []
-        self._carriers = []
-        self._drive_axes = []  # the positive rotation axis e = up x d, in the carrier's frame
-        self._drive_dirs = []
+        wheel_bodies, carriers, drive_dirs = [], [], []
         for wheel in vehicle.wheels:
-            self._wheel_bodies.append(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, wheel.name))
-            carrier = body_id if wheel.link == BODY else mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, wheel.link)
-            self._carriers.append(carrier)
-            drive = to_world(wheel.drive_direction)
-            self._drive_dirs.append(drive)
-            self._drive_axes.append(np.cross(UP, drive))
-        self._wheel_bodies = np.array(self._wheel_bodies)
-        self._carriers = np.array(self._carriers)
-        self._drive_axes = np.array(self._drive_axes)
-        self._drive_dirs = np.array(self._drive_dirs)
+            wheel_bodies.append(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, wheel.name))
+            carriers.append(body_id if wheel.link == BODY else mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, wheel.link))
+            drive_dirs.append(to_world(wheel.drive_direction))
+        self._wheel_bodies = np.array(wheel_bodies)
+        self._carriers = np.array(carriers)
+        self._drive_dirs = np.array(drive_dirs)
+        self._drive_axes = np.cross(UP, self._drive_dirs)  # the positive rotation axis e = up x d, in the carrier's frame
         self._wheel_of_geom = np.full(model.ngeom, -1)
         for index, wheel in enumerate(vehicle.wheels):
             self._wheel_of_geom[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, wheel.name)] = index
@@ -136,7 +131,7 @@ class World:
         self._joint_dof = {name: int(model.jnt_dofadr[joint]) for name, joint in hinges.items()}
         self._tilt_joints = [(link.pitch_joint, link.roll_joint) for link in rigid_links(vehicle)]
         surfaces = {s.name: s for s in contact_surfaces(terrain_surfaces(config))}
-        pairs = []
+        pairs: list[tuple[int, int, float, float]] = []
         self._pair_row = np.full((len(vehicle.wheels), model.ngeom), -1)
         """(wheel, terrain geom) -> row of the pair arrays below."""
         for index, wheel in enumerate(vehicle.wheels):
@@ -184,7 +179,7 @@ class World:
         if torques is not None:
             requested = np.asarray(torques, dtype=float)
             if not np.all(np.isfinite(requested)):
-                raise ValueError(f"wheel torques {list(requested)} are not finite")
+                raise SimulationInputError(f"wheel torques {list(requested)} are not finite")
             limit = self.config.torque_limit
             self.torques = np.clip(requested, -limit, limit)
         model, data = self.model, self.data
@@ -263,7 +258,8 @@ class World:
     def wheel_speeds(self) -> NDArray[np.float64]:
         angular, _ = self._velocities()
         relative = angular[self._wheel_bodies] - angular[self._carriers]
-        return np.sum(relative * self._axes(), axis=1)
+        speeds: NDArray[np.float64] = np.sum(relative * self._axes(), axis=1)
+        return speeds
 
     def wheel_state(self) -> WheelState:
         angular, linear = self._velocities()
@@ -316,7 +312,7 @@ class World:
 
     def wheel_centres(self) -> NDArray[np.float64]:
         """World position of each wheel centre (m), wheels x 3."""
-        return self.data.xpos[self._wheel_bodies].copy()
+        return np.array(self.data.xpos[self._wheel_bodies], dtype=float)
 
     def joint_angles(self) -> dict[str, float]:
         """What the joint sensors see, noise-free (rad), in the core's sign conventions: the
@@ -340,10 +336,10 @@ class World:
 
     def body_velocity(self) -> NDArray[np.float64]:
         """Linear velocity of frame {4}'s origin, world frame (m/s)."""
-        return self._velocities()[1][self._body].copy()
+        return np.array(self._velocities()[1][self._body], dtype=float)
 
     def body_up(self) -> NDArray[np.float64]:
-        return self.data.xmat[self._body].reshape(3, 3)[:, 2].copy()
+        return np.array(self.data.xmat[self._body].reshape(3, 3)[:, 2], dtype=float)
 
     def chassis_contact(self) -> bool:
         """The chassis box touches the terrain (a step edge)."""

@@ -109,10 +109,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         overrides = {name: session.parameter_overrides(name) for name in names}
     from rclpy.parameter import Parameter
 
-    factories = [
-        (lambda cls=_node_class(name), extra=overrides[name]: cls(parameter_overrides=[Parameter(k, value=v) for k, v in extra.items()]))
-        for name in names
-    ]
+    def factory(name: str) -> Callable[[], Node]:
+        cls, extra = _node_class(name), overrides[name]
+        return lambda: cls(parameter_overrides=[Parameter(k, value=v) for k, v in extra.items()])
+
+    factories = [factory(name) for name in names]
     try:
         return run_nodes(factories, rclpy_args, executor_factory=_executor_factory(args.executor))
     finally:

@@ -14,7 +14,7 @@ import math
 import sys
 from typing import TYPE_CHECKING
 
-from stepclimb_ros.core.errors import StepclimbError
+from stepclimb_ros.core.errors import JointInputError, StepclimbError
 from stepclimb_ros.core.kinematics import BodyTwist, JointVector
 from stepclimb_ros.core.reference import BodyVelocity, Mode, ReferenceGenerator
 from stepclimb_ros.core.vehicle import default_params_path, load_vehicle
@@ -30,7 +30,7 @@ RATE_SUFFIX = "_rate"
 def parse_assignments(assignments: Sequence[str], joint_names: Sequence[str]) -> tuple[dict[str, float], dict[str, float]]:
     """``JOINT=ANGLE`` and ``JOINT_rate=RATE`` strings -> angle and rate mappings.
 
-    Raises ValueError naming the assignment that is malformed, unknown or not finite.
+    Raises :class:`JointInputError` naming the assignment that is malformed, unknown or not finite.
     """
     angles: dict[str, float] = {}
     rates: dict[str, float] = {}
@@ -38,19 +38,19 @@ def parse_assignments(assignments: Sequence[str], joint_names: Sequence[str]) ->
         name, sep, text = assignment.partition("=")
         name = name.strip()
         if not sep or not name:
-            raise ValueError(f"--set {assignment!r}: expected JOINT=ANGLE or JOINT_rate=RATE")
+            raise JointInputError(f"--set {assignment!r}: expected JOINT=ANGLE or JOINT_rate=RATE")
         target, joint = (rates, name[: -len(RATE_SUFFIX)]) if name.endswith(RATE_SUFFIX) else (angles, name)
         if joint not in joint_names:
-            raise ValueError(
+            raise JointInputError(
                 f"--set {assignment!r}: unknown joint {joint!r}; joints are {list(joint_names)} "
                 f"(append {RATE_SUFFIX!r} for a rate)"
             )
         try:
             value = float(text)
         except ValueError:
-            raise ValueError(f"--set {assignment!r}: {text!r} is not a number") from None
+            raise JointInputError(f"--set {assignment!r}: {text!r} is not a number") from None
         if not math.isfinite(value):
-            raise ValueError(f"--set {assignment!r}: {text!r} is not finite")
+            raise JointInputError(f"--set {assignment!r}: {text!r} is not finite")
         target[joint] = value
     return angles, rates
 
@@ -131,7 +131,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         result = ReferenceGenerator(vehicle).compute(
             twist, angle_array, rate_array, Mode.parse(args.mode), BodyVelocity.parse(args.body_velocity)
         )
-    except (StepclimbError, ValueError) as exc:
+    except StepclimbError as exc:
         parser.exit(2, f"stepclimb-reference: error: {exc}\n")
     print(json.dumps(as_json(result)) if args.json else as_table(result))
     return 0

@@ -15,7 +15,7 @@ WHEELS = tuple(f"wheel_{i}" for i in range(1, 8))
 
 
 @pytest.fixture(scope="module")
-def protocol(params_path):  # type: ignore[no-untyped-def]
+def protocol(params_path):
     return MotorProtocol(params_path.parent / "stepclimb.dbc", default_ids(WHEELS, 0x100), default_ids(WHEELS, 0x180))
 
 
@@ -32,25 +32,25 @@ GOLDEN_FEEDBACK = [
 
 
 @pytest.mark.parametrize(("command", "frame_id", "payload"), GOLDEN_COMMANDS)
-def test_command_golden_bytes(protocol, command, frame_id, payload) -> None:  # type: ignore[no-untyped-def]
+def test_command_golden_bytes(protocol, command, frame_id, payload) -> None:
     assert protocol.encode_command(command) == (frame_id, bytes.fromhex(payload))
     assert protocol.decode_command(frame_id, bytes.fromhex(payload)) == command
 
 
 @pytest.mark.parametrize(("feedback", "frame_id", "payload"), GOLDEN_FEEDBACK)
-def test_feedback_golden_bytes(protocol, feedback, frame_id, payload) -> None:  # type: ignore[no-untyped-def]
+def test_feedback_golden_bytes(protocol, feedback, frame_id, payload) -> None:
     assert protocol.encode_feedback(feedback) == (frame_id, bytes.fromhex(payload))
     assert protocol.decode(frame_id, bytes.fromhex(payload)) == feedback
 
 
-def test_joint_sensor_golden_bytes(protocol) -> None:  # type: ignore[no-untyped-def]
+def test_joint_sensor_golden_bytes(protocol) -> None:
     frame_id, data = protocol.encode_joint_sample("FrontJointSensors", {"front_pitch": 0.3, "front_roll": -0.05})
     assert (frame_id, data.hex()) == (0x300, "b80b0cfe")
     assert protocol.decode(frame_id, data) == JointSample({"front_pitch": 0.3, "front_roll": -0.05})
 
 
 @given(wheel=st.sampled_from(WHEELS), torque=st.integers(-30000, 30000), enable=st.booleans(), counter=st.integers(0, 15))
-def test_command_round_trip(protocol, wheel, torque, enable, counter) -> None:  # type: ignore[no-untyped-def]
+def test_command_round_trip(protocol, wheel, torque, enable, counter) -> None:
     command = WheelCommand(wheel, torque / 1000.0, enable, counter)
     frame_id, data = protocol.encode_command(command)
     decoded = protocol.decode_command(frame_id, data)
@@ -65,7 +65,7 @@ def test_command_round_trip(protocol, wheel, torque, enable, counter) -> None:  
     faults=st.frozensets(st.sampled_from(["overcurrent", "overtemperature", "watchdog", "encoder"])),
     counter=st.integers(0, 15),
 )
-def test_feedback_round_trip(protocol, wheel, velocity, position, faults, counter) -> None:  # type: ignore[no-untyped-def]
+def test_feedback_round_trip(protocol, wheel, velocity, position, faults, counter) -> None:
     feedback = WheelFeedback(wheel, velocity / 1000.0, position / 10000.0, bool(counter % 2), faults, counter)
     decoded = protocol.decode(*protocol.encode_feedback(feedback))
     assert isinstance(decoded, WheelFeedback)
@@ -78,7 +78,7 @@ def test_feedback_round_trip(protocol, wheel, velocity, position, faults, counte
     ("torque", "message"),
     [(math.nan, "not finite, never sent"), (math.inf, "not finite"), (30.5, "outside the frame's range"), (-31.0, "outside")],
 )
-def test_bad_torque_never_becomes_a_frame(protocol, torque, message) -> None:  # type: ignore[no-untyped-def]
+def test_bad_torque_never_becomes_a_frame(protocol, torque, message) -> None:
     with pytest.raises(FrameEncodeError, match=message):
         protocol.encode_command(WheelCommand("wheel_3", torque, True, 0))
 
@@ -92,20 +92,20 @@ def test_bad_torque_never_becomes_a_frame(protocol, torque, message) -> None:  #
         (0x101, "ff7f0000", "TorqueCommand = 32.767 outside"),
     ],
 )
-def test_malformed_frames_are_refused(protocol, frame_id, payload, message) -> None:  # type: ignore[no-untyped-def]
+def test_malformed_frames_are_refused(protocol, frame_id, payload, message) -> None:
     decode = protocol.decode_command if frame_id == 0x101 else protocol.decode
     with pytest.raises(FrameDecodeError, match=message):
         decode(frame_id, bytes.fromhex(payload))
 
 
-def test_foreign_ids_are_ignored_not_errors(protocol) -> None:  # type: ignore[no-untyped-def]
+def test_foreign_ids_are_ignored_not_errors(protocol) -> None:
     assert protocol.decode(0x101, bytes(4)) is None  # our own command frame, seen on the bus
     assert protocol.decode(0x555, bytes(8)) is None
     with pytest.raises(FrameDecodeError, match="not a wheel command id"):
         protocol.decode_command(0x555, bytes(4))
 
 
-def test_id_plans_are_validated(params_path) -> None:  # type: ignore[no-untyped-def]
+def test_id_plans_are_validated(params_path) -> None:
     dbc = params_path.parent / "stepclimb.dbc"
     with pytest.raises(ProtocolError, match="not unique"):
         MotorProtocol(dbc, {"wheel_1": 0x101, "wheel_2": 0x101}, {"wheel_1": 0x181, "wheel_2": 0x182})

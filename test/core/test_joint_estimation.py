@@ -75,7 +75,7 @@ def test_calibration_offset_gain_sign() -> None:
         JointCalibration(gain=-1.0)
 
 
-def test_invalid_readings_are_reported_not_estimated(vehicle) -> None:  # type: ignore[no-untyped-def]
+def test_invalid_readings_are_reported_not_estimated(vehicle) -> None:
     estimator = JointStateEstimator(vehicle.joints, sensor_timeout=0.1)
     assert {e.status for e in estimator.estimates(0.0)} == {JointStatus.WAITING}
     assert estimator.update(0.0, {"front_pitch": 0.2, "front_roll": 0.0, "rear_pitch": 0.0, "rear_roll": 0.0}) == []
@@ -94,7 +94,7 @@ def test_invalid_readings_are_reported_not_estimated(vehicle) -> None:  # type: 
     assert again.status is JointStatus.OK and again.angle == 0.3 and again.rate == 0.0
 
 
-def test_calibration_decides_the_range_check(vehicle) -> None:  # type: ignore[no-untyped-def]
+def test_calibration_decides_the_range_check(vehicle) -> None:
     estimator = JointStateEstimator(vehicle.joints, {"front_pitch": JointCalibration(offset=2.0)})
     assert estimator.update(0.0, {"front_pitch": 2.5}) == []
     assert estimator.estimates(0.0)[0].angle == pytest.approx(0.5)

@@ -17,7 +17,7 @@ angles_st = st.lists(st.floats(-0.8, 0.8), min_size=4, max_size=4)
 rates_st = st.lists(st.floats(-3.0, 3.0), min_size=4, max_size=4)
 
 
-def _vehicle_with_roll_offset(params_path, b: float) -> Vehicle:  # type: ignore[no-untyped-def]
+def _vehicle_with_roll_offset(params_path, b: float) -> Vehicle:
     parameters = load_params_file(params_path)
     parameters["vehicle.front.roll_axis_height"] = b  # the root link (the back) turns about wheel 4: its b is 0
     return Vehicle.from_parameters(parameters)
@@ -25,7 +25,7 @@ def _vehicle_with_roll_offset(params_path, b: float) -> Vehicle:  # type: ignore
 
 @settings(max_examples=200, deadline=None)
 @given(angles=angles_st, rates=rates_st, vx=st.floats(-1, 1), vy=st.floats(-1, 1), wz=st.floats(-2, 2))
-def test_velocity_is_the_time_derivative_of_position(params_path, angles, rates, vx, vy, wz) -> None:  # type: ignore[no-untyped-def]
+def test_velocity_is_the_time_derivative_of_position(params_path, angles, rates, vx, vy, wz) -> None:
     """v_i = V + Omega × p_i + d p_i / dt: the truth that Eq. (1) states, for every wheel."""
     model = KinematicModel(_vehicle_with_roll_offset(params_path, 0.03))
     twist = BodyTwist(vx, vy, wz)
@@ -45,7 +45,7 @@ def _rotation(theta: float, gamma: float) -> np.ndarray:
     return np.array([[ct, -st_, 0], [st_, ct, 0], [0, 0, 1]]) @ np.array([[1, 0, 0], [0, cg, -sg], [0, sg, cg]])
 
 
-def _orientations(angles) -> dict[str, np.ndarray]:  # type: ignore[no-untyped-def]
+def _orientations(angles) -> dict[str, np.ndarray]:
     """The tree written out: the back's attitude in frame {4}, the front link's composed onto it."""
     back = _rotation(angles[2], angles[3])  # rear_pitch, rear_roll: tilt sensors
     return {"rear": back, "front": back @ _rotation(angles[0], angles[1])}
@@ -53,7 +53,7 @@ def _orientations(angles) -> dict[str, np.ndarray]:  # type: ignore[no-untyped-d
 
 @settings(max_examples=100, deadline=None)
 @given(angles=angles_st, rates=rates_st)
-def test_rotation_vector_is_the_carrier_angular_velocity(vehicle, angles, rates) -> None:  # type: ignore[no-untyped-def]
+def test_rotation_vector_is_the_carrier_angular_velocity(vehicle, angles, rates) -> None:
     """sigma from the composed rotation: [sigma]x = dA/dt A^T, A_back = Rz(theta2) Rx(gamma2) and
     A_front = A_back Rz(theta1) Rx(gamma1); the body wheels turn with the back."""
     model = KinematicModel(vehicle)
@@ -74,7 +74,7 @@ def test_rotation_vector_is_the_carrier_angular_velocity(vehicle, angles, rates)
 
 @settings(max_examples=50, deadline=None)
 @given(angles=angles_st)
-def test_positions_compose_the_tree(vehicle, angles) -> None:  # type: ignore[no-untyped-def]
+def test_positions_compose_the_tree(vehicle, angles) -> None:
     """Front wheels at A_back (J + A_rel (p - J)) with b = 0; body and rear wheels at A_back p."""
     positions = KinematicModel(vehicle).wheel_positions(np.array(angles))
     orientations = _orientations(np.array(angles))
@@ -86,7 +86,7 @@ def test_positions_compose_the_tree(vehicle, angles) -> None:  # type: ignore[no
         np.testing.assert_allclose(positions[i], expected, atol=1e-12)
 
 
-def test_eq1_chain_body_wheels_move_with_the_back(vehicle) -> None:  # type: ignore[no-untyped-def]
+def test_eq1_chain_body_wheels_move_with_the_back(vehicle) -> None:
     """Eq. (1) on the back: v_6 = v_4 + sigma_4 × P_6^4, sigma_4 = Omega plus the back's tilt rate."""
     model = KinematicModel(vehicle)
     twist = BodyTwist(0.2, 0.1, 0.5)
@@ -103,12 +103,12 @@ def test_eq1_chain_body_wheels_move_with_the_back(vehicle) -> None:  # type: ign
     np.testing.assert_allclose(motion.velocity[index("wheel_4")], twist.linear)
 
 
-def test_rest_configuration_positions_are_the_description(vehicle) -> None:  # type: ignore[no-untyped-def]
+def test_rest_configuration_positions_are_the_description(vehicle) -> None:
     model = KinematicModel(vehicle)
     np.testing.assert_allclose(model.wheel_positions(np.zeros(4)), vehicle.rest_positions(), atol=1e-15)
 
 
-def test_pitching_the_front_link_lifts_the_front_wheels(vehicle) -> None:  # type: ignore[no-untyped-def]
+def test_pitching_the_front_link_lifts_the_front_wheels(vehicle) -> None:
     model = KinematicModel(vehicle)
     theta = math.asin(0.065 / 0.195)  # the front row on top of the paper's 0.065 m step
     positions = model.wheel_positions(np.array([theta, 0.0, 0.0, 0.0]))
@@ -123,12 +123,12 @@ def test_body_twist_maps_rep103_into_frame_4() -> None:
 
 
 @pytest.mark.parametrize("bad", [float("nan"), float("inf"), "fast"])
-def test_non_finite_twist_is_refused(bad) -> None:  # type: ignore[no-untyped-def]
+def test_non_finite_twist_is_refused(bad) -> None:
     with pytest.raises(CommandError, match="body twist vx"):
-        BodyTwist(bad)  # type: ignore[arg-type]
+        BodyTwist(bad)
 
 
-def test_joint_vector_names_the_bad_joint(vehicle) -> None:  # type: ignore[no-untyped-def]
+def test_joint_vector_names_the_bad_joint(vehicle) -> None:
     joints = JointVector(vehicle)
     angles, rates = joints.from_mapping({"front_pitch": 0.2}, {"rear_roll": -0.1})
     assert angles.tolist() == [0.2, 0.0, 0.0, 0.0] and rates.tolist() == [0.0, 0.0, 0.0, -0.1]

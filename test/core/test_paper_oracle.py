@@ -28,7 +28,7 @@ R2 = 0.15
 V0 = 0.25
 
 
-def eq7(v0, theta, gamma, theta_dot, gamma_dot, r1, r2, b):  # type: ignore[no-untyped-def]
+def eq7(v0, theta, gamma, theta_dot, gamma_dot, r1, r2, b):
     """Eq. (7) (wheel 7) and, with theta2/gamma2, Eq. (9) (wheel 3)."""
     s, c, sg, cg = math.sin(theta), math.cos(theta), math.sin(gamma), math.cos(gamma)
     return np.array(
@@ -40,7 +40,7 @@ def eq7(v0, theta, gamma, theta_dot, gamma_dot, r1, r2, b):  # type: ignore[no-u
     )
 
 
-def eq10(v0, theta, gamma, theta_dot, gamma_dot, r1, r2, b):  # type: ignore[no-untyped-def]
+def eq10(v0, theta, gamma, theta_dot, gamma_dot, r1, r2, b):
     """Eq. (10) (wheel 5) and, with theta2/gamma2, Eq. (8) (wheel 1)."""
     s, c, sg, cg = math.sin(theta), math.cos(theta), math.sin(gamma), math.cos(gamma)
     return np.array(
@@ -66,7 +66,7 @@ WHEELS = [
 ]
 
 
-def model_with_b(params_path, b: float, link: str = "front") -> tuple[Vehicle, KinematicModel, float]:  # type: ignore[no-untyped-def]
+def model_with_b(params_path, b: float, link: str = "front") -> tuple[Vehicle, KinematicModel, float]:
     """The prototype with the front link's roll axis ``b`` above its joint, and the ``b`` that
     holds for ``link``: the back is the root link, which turns about wheel 4's axle, so its b is 0."""
     parameters = load_params_file(params_path)
@@ -75,7 +75,7 @@ def model_with_b(params_path, b: float, link: str = "front") -> tuple[Vehicle, K
     return vehicle, KinematicModel(vehicle), vehicle.link(link).roll_axis_height
 
 
-def general(vehicle, model, wheel, link, theta, gamma, theta_dot, gamma_dot):  # type: ignore[no-untyped-def]
+def general(vehicle, model, wheel, link, theta, gamma, theta_dot, gamma_dot):
     angles, rates = np.zeros(4), np.zeros(4)
     pitch = vehicle.joint_names.index(vehicle.link(link).pitch_joint)
     roll = vehicle.joint_names.index(vehicle.link(link).roll_joint)
@@ -85,7 +85,7 @@ def general(vehicle, model, wheel, link, theta, gamma, theta_dot, gamma_dot):  #
     return motion.velocity[i], motion.rotation[i], angles, rates
 
 
-def numerical_velocity(vehicle, model, wheel, angles, rates) -> np.ndarray:  # type: ignore[no-untyped-def]
+def numerical_velocity(vehicle, model, wheel, angles, rates) -> np.ndarray:
     step = 1e-6
     i = vehicle.wheel_names.index(wheel)
     derivative = (model.wheel_positions(angles + step * rates) - model.wheel_positions(angles - step * rates)) / (2 * step)
@@ -100,7 +100,7 @@ roll_offset = st.floats(-0.05, 0.05)
 @settings(max_examples=100, deadline=None)
 @given(theta=angle, theta_dot=rate, b=roll_offset)
 @pytest.mark.parametrize(("wheel", "paper", "link", "r1"), WHEELS)
-def test_agree_exactly_without_roll(params_path, wheel, paper, link, r1, theta, theta_dot, b) -> None:  # type: ignore[no-untyped-def]
+def test_agree_exactly_without_roll(params_path, wheel, paper, link, r1, theta, theta_dot, b) -> None:
     """gamma = gamma_dot = 0: Eqs. (7)-(10) are exact in every component, for any pitch and b."""
     vehicle, model, b = model_with_b(params_path, b, link)
     ours, sigma, _, _ = general(vehicle, model, wheel, link, theta, 0.0, theta_dot, 0.0)
@@ -111,7 +111,7 @@ def test_agree_exactly_without_roll(params_path, wheel, paper, link, r1, theta, 
 @settings(max_examples=100, deadline=None)
 @given(gamma=angle, theta_dot=rate, gamma_dot=rate)
 @pytest.mark.parametrize(("wheel", "paper", "link", "r1"), WHEELS)
-def test_agree_exactly_at_zero_pitch_with_the_roll_axis_through_the_joint(  # type: ignore[no-untyped-def]
+def test_agree_exactly_at_zero_pitch_with_the_roll_axis_through_the_joint(
     params_path, wheel, paper, link, r1, gamma, theta_dot, gamma_dot
 ) -> None:
     """theta = 0 and b = 0 (the prototype's description): exact for any roll and any rates."""
@@ -123,7 +123,7 @@ def test_agree_exactly_at_zero_pitch_with_the_roll_axis_through_the_joint(  # ty
 
 @settings(max_examples=100, deadline=None)
 @given(theta=angle, gamma_dot=rate)
-def test_difference_eq11_roll_axis_turns_with_the_pitch(vehicle, theta, gamma_dot) -> None:  # type: ignore[no-untyped-def]
+def test_difference_eq11_roll_axis_turns_with_the_pitch(vehicle, theta, gamma_dot) -> None:
     """Eqs. (11)-(12) print sigma = (gamma_dot, 0, theta_dot); the roll axis is pitched by theta, so
     sigma = (gamma_dot cos theta, gamma_dot sin theta, theta_dot). The z component, the one Eq. (17)
     uses, is theta_dot in both."""
@@ -136,7 +136,7 @@ def test_difference_eq11_roll_axis_turns_with_the_pitch(vehicle, theta, gamma_do
 @settings(max_examples=100, deadline=None)
 @given(gamma=angle, theta_dot=rate, gamma_dot=rate, b=roll_offset)
 @pytest.mark.parametrize(("wheel", "paper", "link", "r1"), [WHEELS[0], WHEELS[2]])
-def test_difference_eq7_eq9_z_misses_the_roll_axis_offset(  # type: ignore[no-untyped-def]
+def test_difference_eq7_eq9_z_misses_the_roll_axis_offset(
     params_path, wheel, paper, link, r1, gamma, theta_dot, gamma_dot, b
 ) -> None:
     """Eqs. (7) and (9) take sigma × P about the pitch joint, but the roll axis lies b above it: at
@@ -151,7 +151,7 @@ def test_difference_eq7_eq9_z_misses_the_roll_axis_offset(  # type: ignore[no-un
 @settings(max_examples=100, deadline=None)
 @given(gamma=angle, theta_dot=rate, b=roll_offset)
 @pytest.mark.parametrize(("wheel", "paper", "link", "r1"), [WHEELS[1], WHEELS[3]])
-def test_difference_eq8_eq10_carry_b_with_the_mirrored_sign(  # type: ignore[no-untyped-def]
+def test_difference_eq8_eq10_carry_b_with_the_mirrored_sign(
     params_path, wheel, paper, link, r1, gamma, theta_dot, b
 ) -> None:
     """Wheels 5 and 1 are the mirror images of 7 and 3 across the centre line; a mirror keeps the
@@ -164,7 +164,7 @@ def test_difference_eq8_eq10_carry_b_with_the_mirrored_sign(  # type: ignore[no-
 
 
 @pytest.mark.parametrize(("wheel", "paper", "link", "r1"), WHEELS)
-def test_difference_pitch_and_roll_together_is_first_order_in_the_angles(params_path, wheel, paper, link, r1) -> None:  # type: ignore[no-untyped-def]
+def test_difference_pitch_and_roll_together_is_first_order_in_the_angles(params_path, wheel, paper, link, r1) -> None:
     """With both joints deflected (b = 0) the printed equations drift from rigid-body motion by an
     amount proportional to the angles (from Eq. 11's unpitched roll axis and the sign of the
     theta-gamma coupling in the y rows), so they are a small-angle form: the ratio stays bounded

@@ -12,7 +12,7 @@ from stepclimb_ros.core.pid import PidController, PidGains, coordinate_torques
 DT = 0.005
 
 
-def simulate(gains: PidGains, reference: float, steps: int, load: float = 0.0, inertia: float = 0.02):  # type: ignore[no-untyped-def]
+def simulate(gains: PidGains, reference: float, steps: int, load: float = 0.0, inertia: float = 0.02):
     pid, velocity, history = PidController(gains), 0.0, []
     for _ in range(steps):
         torque = pid.update(reference, velocity, DT)
@@ -51,7 +51,7 @@ def test_derivative_acts_on_the_measurement_not_the_reference() -> None:
 
 
 @pytest.mark.parametrize(("name", "value"), [("kp", -1.0), ("ki", math.nan), ("output_limit", 0.0), ("kd", math.inf)])
-def test_bad_gains_are_refused_by_name(name, value) -> None:  # type: ignore[no-untyped-def]
+def test_bad_gains_are_refused_by_name(name, value) -> None:
     values = {"kp": 1.0, "ki": 0.0, "kd": 0.0, "kff": 0.0, "output_limit": 1.0, name: value}
     with pytest.raises(ControlConfigError, match=f"PID {name} = "):
         PidGains(**values)

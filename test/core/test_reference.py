@@ -9,7 +9,7 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from stepclimb_ros.core.errors import JointInputError
+from stepclimb_ros.core.errors import ControlConfigError, JointInputError
 from stepclimb_ros.core.kinematics import BodyTwist
 from stepclimb_ros.core.reference import BodyVelocity, Mode, ReferenceGenerator
 
@@ -20,21 +20,21 @@ SIDEWAYS = ["wheel_2", "wheel_6"]
 
 
 @pytest.fixture(scope="module")
-def generator(vehicle):  # type: ignore[no-untyped-def]
+def generator(vehicle):
     return ReferenceGenerator(vehicle)
 
 
-def index(generator, names):  # type: ignore[no-untyped-def]
+def index(generator, names):
     return [generator.vehicle.wheel_names.index(n) for n in names]
 
 
-def limits_strategy(vehicle, roll: bool = True):  # type: ignore[no-untyped-def]
+def limits_strategy(vehicle, roll: bool = True):
     """Joint angles within the limits; ``roll=False`` keeps both links unrolled, where Eqs. (16)-(17)
     hold literally (a rolled carrier tilts the wheel's axle, which the printed equations ignore)."""
     return st.tuples(*[st.floats(j.lower, j.upper) if roll or not j.name.endswith("roll") else st.just(0.0) for j in vehicle.joints])
 
 
-def test_flat_ground_rest_links_is_the_plain_kinematic_reference(generator) -> None:  # type: ignore[no-untyped-def]
+def test_flat_ground_rest_links_is_the_plain_kinematic_reference(generator) -> None:
     result = generator.compute(BodyTwist(V0), np.zeros(4), np.zeros(4))
     assert result.c == 1.0
     np.testing.assert_allclose(result.omega[index(generator, FORWARD)], V0 / R)
@@ -44,7 +44,7 @@ def test_flat_ground_rest_links_is_the_plain_kinematic_reference(generator) -> N
     np.testing.assert_allclose(result.omega, fixed.omega, atol=1e-15)
 
 
-def test_eq14_eq15_the_fastest_wheel_sets_c(generator) -> None:  # type: ignore[no-untyped-def]
+def test_eq14_eq15_the_fastest_wheel_sets_c(generator) -> None:
     """A rising front link makes wheels 5 and 7 faster than V0: c = |V0| / |v_7| and no scaled
     wheel is faster than |V0|."""
     angles, rates = np.array([0.2, 0.0, 0.0, 0.0]), np.array([2.0, 0.0, 0.0, 0.0])
@@ -58,7 +58,7 @@ def test_eq14_eq15_the_fastest_wheel_sets_c(generator) -> None:  # type: ignore[
 
 @settings(max_examples=200, deadline=None)
 @given(data=st.data(), v0=st.floats(-1.0, 1.0).filter(lambda v: abs(v) > 1e-3))
-def test_eq16_to_eq18_forward_command(generator, data, v0) -> None:  # type: ignore[no-untyped-def]
+def test_eq16_to_eq18_forward_command(generator, data, v0) -> None:
     """For the forward wheels on unrolled links: Eq. (18) zeroes the rotated y component and Eq. (17)
     is the x one plus sigma_z, recomputed here literally from the published form."""
     angles = np.array(data.draw(limits_strategy(generator.vehicle, roll=False)))
@@ -82,7 +82,7 @@ def test_eq16_to_eq18_forward_command(generator, data, v0) -> None:  # type: ign
         assert math.copysign(1.0, turning) == (1.0 if travels_forward else -1.0) * math.copysign(1.0, v0) or abs(turning) < 1e-12
 
 
-def test_fixed_mode_ignores_the_configuration(generator) -> None:  # type: ignore[no-untyped-def]
+def test_fixed_mode_ignores_the_configuration(generator) -> None:
     angles, rates = np.array([0.4, 0.1, -0.2, 0.05]), np.array([1.0, 0.3, -0.5, 0.1])
     result = generator.compute(BodyTwist(V0), angles, rates, Mode.FIXED)
     np.testing.assert_allclose(result.omega[index(generator, FORWARD)], V0 / R)
@@ -91,13 +91,13 @@ def test_fixed_mode_ignores_the_configuration(generator) -> None:  # type: ignor
     assert not np.allclose(configured.omega, result.omega)
 
 
-def test_sideways_command_drives_the_side_wheels(generator) -> None:  # type: ignore[no-untyped-def]
+def test_sideways_command_drives_the_side_wheels(generator) -> None:
     result = generator.compute(BodyTwist(0.0, 0.2), np.zeros(4), np.zeros(4))
     np.testing.assert_allclose(result.omega[index(generator, SIDEWAYS)], 0.2 / R)
     np.testing.assert_allclose(result.omega[index(generator, FORWARD)], 0.0, atol=1e-15)
 
 
-def test_yaw_command_turns_right_wheels_forward(generator) -> None:  # type: ignore[no-untyped-def]
+def test_yaw_command_turns_right_wheels_forward(generator) -> None:
     wz = 0.5
     result = generator.compute(BodyTwist(0.0, 0.0, wz), np.zeros(4), np.zeros(4))
     for name in ("wheel_3", "wheel_7"):  # right side, z = +0.15
@@ -107,7 +107,7 @@ def test_yaw_command_turns_right_wheels_forward(generator) -> None:  # type: ign
     assert result.omega[generator.vehicle.wheel_names.index("wheel_4")] == pytest.approx(0.0, abs=1e-15)
 
 
-def test_zero_command_gives_zero_references_even_with_joint_rates(generator) -> None:  # type: ignore[no-untyped-def]
+def test_zero_command_gives_zero_references_even_with_joint_rates(generator) -> None:
     result = generator.compute(BodyTwist(0.0), np.array([0.3, 0, 0, 0]), np.array([0.5, 0.2, 0.1, 0.0]))
     assert result.c == 1.0
     np.testing.assert_array_equal(result.omega, 0.0)
@@ -115,7 +115,7 @@ def test_zero_command_gives_zero_references_even_with_joint_rates(generator) -> 
 
 @settings(max_examples=200, deadline=None)
 @given(data=st.data(), v0=st.floats(0.01, 1.0))
-def test_twist_generalisation_reduces_to_eqs_13_18_for_a_forward_command(generator, data, v0) -> None:  # type: ignore[no-untyped-def]
+def test_twist_generalisation_reduces_to_eqs_13_18_for_a_forward_command(generator, data, v0) -> None:
     """The published derivation, written out literally with V0 (Eq. 13) on unrolled links: identical
     to the generalised code."""
     angles = np.array(data.draw(limits_strategy(generator.vehicle, roll=False)))
@@ -139,7 +139,7 @@ twist_st = st.tuples(st.floats(-1, 1), st.floats(-1, 1), st.floats(-2, 2)).filte
 
 @settings(max_examples=300, deadline=None)
 @given(data=st.data(), twist=twist_st)
-def test_properties_over_configurations_and_commands(generator, data, twist) -> None:  # type: ignore[no-untyped-def]
+def test_properties_over_configurations_and_commands(generator, data, twist) -> None:
     angles = np.array(data.draw(limits_strategy(generator.vehicle)))
     rates = np.array(data.draw(st.tuples(*[st.floats(-3, 3)] * 4)))
     command = BodyTwist(*twist)
@@ -152,7 +152,7 @@ def test_properties_over_configurations_and_commands(generator, data, twist) -> 
 
 @settings(max_examples=200, deadline=None)
 @given(data=st.data(), v0=st.floats(0.05, 1.0))
-def test_forward_command_no_wheel_faster_than_v0_and_continuous_in_rates(generator, data, v0) -> None:  # type: ignore[no-untyped-def]
+def test_forward_command_no_wheel_faster_than_v0_and_continuous_in_rates(generator, data, v0) -> None:
     angles = np.array(data.draw(limits_strategy(generator.vehicle)))
     rates = np.array(data.draw(st.tuples(*[st.floats(-3, 3)] * 4)))
     result = generator.compute(BodyTwist(v0), angles, rates)
@@ -174,12 +174,12 @@ def test_forward_command_no_wheel_faster_than_v0_and_continuous_in_rates(generat
         ([0, 0, 0], [0, 0, 0, 0], "expected 4 joint angles"),
     ],
 )
-def test_bad_joint_input_never_becomes_a_reference(generator, angles, rates, message) -> None:  # type: ignore[no-untyped-def]
+def test_bad_joint_input_never_becomes_a_reference(generator, angles, rates, message) -> None:
     with pytest.raises(JointInputError, match=message):
         generator.compute(BodyTwist(V0), angles, rates)
 
 
-def test_a_level_front_link_on_a_pitching_back_moves_with_its_joint_point(generator) -> None:  # type: ignore[no-untyped-def]
+def test_a_level_front_link_on_a_pitching_back_moves_with_its_joint_point(generator) -> None:
     """The back pitches up at 0.5 rad/s and the front link pitches down relative to it as fast:
     the front link stays level in the world, so wheels 5 and 7 translate with their joint point and
     get no sigma term (frame {4} is ground-aligned; the front link hangs from the back)."""
@@ -199,7 +199,7 @@ def test_a_level_front_link_on_a_pitching_back_moves_with_its_joint_point(genera
             assert result.omega_unscaled[i] == pytest.approx(math.copysign(np.linalg.norm(joint_velocity[:2]), joint_velocity[0]) / R)
 
 
-def test_row_median_finds_wheel_4_climbing_while_the_other_rows_roll_flat(generator) -> None:  # type: ignore[no-untyped-def]
+def test_row_median_finds_wheel_4_climbing_while_the_other_rows_roll_flat(generator) -> None:
     """Wheel 4 climbs at (V0, w) while the front and rear rows stay on their flats (the middle row
     at the wall): Eq. (13) says wheel 4 moves horizontally, the row median finds its direction and
     the references then equal the rows' true rolling rates."""
@@ -231,18 +231,18 @@ def test_row_median_finds_wheel_4_climbing_while_the_other_rows_roll_flat(genera
     assert abs(paper.omega_unscaled[vehicle.wheel_names.index("wheel_5")] - true.omega_unscaled[vehicle.wheel_names.index("wheel_5")]) > 0.5
 
 
-def test_row_median_is_eq13_at_rest_links(generator) -> None:  # type: ignore[no-untyped-def]
+def test_row_median_is_eq13_at_rest_links(generator) -> None:
     result = generator.compute(BodyTwist(V0, 0.1, 0.3), np.array([0.2, 0.1, -0.1, 0.05]), np.zeros(4))
     assert result.body_velocity == pytest.approx((V0, 0.0, -0.1))
 
 
 def test_body_velocity_parse_names_the_value() -> None:
     assert BodyVelocity.parse("eq13") is BodyVelocity.EQ13
-    with pytest.raises(ValueError, match="body_velocity = 'guess'"):
+    with pytest.raises(ControlConfigError, match="body_velocity = 'guess'"):
         BodyVelocity.parse("guess")
 
 
 def test_mode_parse_names_the_value() -> None:
     assert Mode.parse("fixed") is Mode.FIXED
-    with pytest.raises(ValueError, match="mode = 'fast'"):
+    with pytest.raises(ControlConfigError, match="mode = 'fast'"):
         Mode.parse("fast")

@@ -6,18 +6,18 @@ import math
 
 import pytest
 
-from stepclimb_ros.core.errors import CommandError
+from stepclimb_ros.core.errors import CommandError, ControlConfigError
 from stepclimb_ros.core.reference import Mode
 from stepclimb_ros.core.reference_control import Condition, ControllerConfig, ReferenceController, StalePolicy, TwistLimits
 
 CLIMBING = ([0.35, 0.0, 0.0, 0.0], [0.8, 0.0, 0.0, 0.0])
 
 
-def _controller(vehicle, **changes) -> ReferenceController:  # type: ignore[no-untyped-def]
+def _controller(vehicle, **changes) -> ReferenceController:
     return ReferenceController(vehicle, ControllerConfig(**changes), now=0.0)
 
 
-def _run_to(controller: ReferenceController, end: float, joints: bool = True, period: float = 0.01):  # type: ignore[no-untyped-def]
+def _run_to(controller: ReferenceController, end: float, joints: bool = True, period: float = 0.01):
     output = None
     t = controller._last_step
     while t < end - 1e-9:
@@ -28,7 +28,7 @@ def _run_to(controller: ReferenceController, end: float, joints: bool = True, pe
     return output
 
 
-def test_steady_command_gives_the_generator_reference(vehicle) -> None:  # type: ignore[no-untyped-def]
+def test_steady_command_gives_the_generator_reference(vehicle) -> None:
     controller = _controller(vehicle)
     controller.on_command(0.25, 0.0, 0.0, received=0.0)
     for k in range(1, 40):
@@ -41,13 +41,13 @@ def test_steady_command_gives_the_generator_reference(vehicle) -> None:  # type:
     assert output.references.omega_by_name()["wheel_5"] != pytest.approx(0.25 / vehicle.wheel_radius)  # the configuration counts
 
 
-def test_acceleration_limit_ramps_the_twist(vehicle) -> None:  # type: ignore[no-untyped-def]
+def test_acceleration_limit_ramps_the_twist(vehicle) -> None:
     controller = _controller(vehicle, limits=TwistLimits(max_linear_acceleration=1.0))
     controller.on_command(0.25, 0.0, 0.0, received=0.0)
     assert _run_to(controller, 0.1).applied.vx == pytest.approx(0.1)  # 1 m/s^2 for 0.1 s
 
 
-def test_velocity_limit_clamps(vehicle) -> None:  # type: ignore[no-untyped-def]
+def test_velocity_limit_clamps(vehicle) -> None:
     controller = _controller(vehicle, limits=TwistLimits(max_linear=0.3, max_angular=0.5, max_linear_acceleration=50, max_angular_acceleration=50))
     for k in range(20):
         controller.on_command(2.0, -2.0, 3.0, received=k * 0.01)
@@ -55,7 +55,7 @@ def test_velocity_limit_clamps(vehicle) -> None:  # type: ignore[no-untyped-def]
     assert (output.applied.vx, output.applied.vy, output.applied.wz) == pytest.approx((0.3, -0.3, 0.5))
 
 
-def test_command_timeout_brings_zero(vehicle) -> None:  # type: ignore[no-untyped-def]
+def test_command_timeout_brings_zero(vehicle) -> None:
     controller = _controller(vehicle, cmd_vel_timeout=0.5)
     controller.on_command(0.25, 0.0, 0.0, received=0.0)
     assert _run_to(controller, 0.45).condition is Condition.RUNNING
@@ -66,7 +66,7 @@ def test_command_timeout_brings_zero(vehicle) -> None:  # type: ignore[no-untype
 
 
 @pytest.mark.parametrize("bad", [(math.nan, 0.0, 0.0), (0.0, math.inf, 0.0), (0.0, 0.0, -math.inf)])
-def test_non_finite_command_is_rejected_and_named(vehicle, bad) -> None:  # type: ignore[no-untyped-def]
+def test_non_finite_command_is_rejected_and_named(vehicle, bad) -> None:
     controller = _controller(vehicle)
     controller.on_command(0.2, 0.0, 0.0, received=0.0)
     with pytest.raises(CommandError, match=r"(nan|inf)"):
@@ -75,14 +75,14 @@ def test_non_finite_command_is_rejected_and_named(vehicle, bad) -> None:  # type
     assert _run_to(controller, 0.3).applied.vx > 0.0  # the previous command still holds
 
 
-def test_stale_stamped_command_is_rejected(vehicle) -> None:  # type: ignore[no-untyped-def]
+def test_stale_stamped_command_is_rejected(vehicle) -> None:
     controller = _controller(vehicle, cmd_vel_timeout=0.5)
     with pytest.raises(CommandError, match=r"stamped 0.700 s ago .* cmd_vel_timeout = 0.5"):
         controller.on_command(0.2, 0.0, 0.0, received=0.0, stamp_age=0.7)
     assert _run_to(controller, 0.2).condition is Condition.NO_COMMAND
 
 
-def test_stale_joints_stop_by_default(vehicle) -> None:  # type: ignore[no-untyped-def]
+def test_stale_joints_stop_by_default(vehicle) -> None:
     controller = _controller(vehicle, joint_state_timeout=0.1)
     controller.on_command(0.25, 0.0, 0.0, received=0.0)
     output = _run_to(controller, 0.3, joints=False)
@@ -90,7 +90,7 @@ def test_stale_joints_stop_by_default(vehicle) -> None:  # type: ignore[no-untyp
     assert not any(output.references.omega)
 
 
-def test_stale_joints_fall_back_to_fixed(vehicle) -> None:  # type: ignore[no-untyped-def]
+def test_stale_joints_fall_back_to_fixed(vehicle) -> None:
     controller = _controller(vehicle, joint_state_timeout=0.1, policy=StalePolicy.FIXED)
     for k in range(30):
         controller.on_command(0.25, 0.0, 0.0, received=k * 0.01)
@@ -100,14 +100,14 @@ def test_stale_joints_fall_back_to_fixed(vehicle) -> None:  # type: ignore[no-un
     assert output.references.omega_by_name()["wheel_5"] == pytest.approx(0.25 / vehicle.wheel_radius)
 
 
-def test_fixed_mode_needs_no_joints(vehicle) -> None:  # type: ignore[no-untyped-def]
+def test_fixed_mode_needs_no_joints(vehicle) -> None:
     controller = _controller(vehicle, mode=Mode.FIXED)
     controller.on_command(0.1, 0.0, 0.0, received=0.0)
     assert _run_to(controller, 0.3, joints=False).condition is Condition.RUNNING
 
 
 def test_bad_policy_and_limits_are_named() -> None:
-    with pytest.raises(ValueError, match="joint_state_policy = 'halt'"):
+    with pytest.raises(ControlConfigError, match="joint_state_policy = 'halt'"):
         StalePolicy.parse("halt")
     with pytest.raises(CommandError, match="max_linear = 0"):
         TwistLimits(max_linear=0.0)

@@ -11,11 +11,11 @@ from stepclimb_ros.core.vehicle import Vehicle, load_params_file
 
 
 @pytest.fixture
-def parameters(params_path):  # type: ignore[no-untyped-def]
+def parameters(params_path):
     return load_params_file(params_path)
 
 
-def test_prototype_matches_table_1(vehicle) -> None:  # type: ignore[no-untyped-def]
+def test_prototype_matches_table_1(vehicle) -> None:
     assert vehicle.wheel_radius == pytest.approx(0.132 / 2)
     assert vehicle.wheel_names == tuple(f"wheel_{i}" for i in range(1, 8))
     assert vehicle.joint_names == ("front_pitch", "front_roll", "rear_pitch", "rear_roll")
@@ -33,7 +33,7 @@ def test_prototype_matches_table_1(vehicle) -> None:  # type: ignore[no-untyped-
     assert vehicle.joint("front_pitch").sensor == "potentiometer" and vehicle.joint("rear_roll").sensor == "tilt"
 
 
-def _with(parameters, key, value):  # type: ignore[no-untyped-def]
+def _with(parameters, key, value):
     changed = copy.deepcopy(parameters)
     if value is _MISSING:
         del changed[key]
@@ -81,20 +81,20 @@ _MISSING = object()
         ("vehicle.rear.roll_axis_height", 0.02, "roll_axis_height = 0.02: the root link turns about"),
     ],
 )
-def test_impossible_values_are_refused_by_key_and_value(parameters, key, value, message) -> None:  # type: ignore[no-untyped-def]
+def test_impossible_values_are_refused_by_key_and_value(parameters, key, value, message) -> None:
     with pytest.raises(VehicleConfigError) as excinfo:
         Vehicle.from_parameters(_with(parameters, key, value))
     assert message in str(excinfo.value)
 
 
-def test_a_link_without_wheels_is_refused(parameters) -> None:  # type: ignore[no-untyped-def]
+def test_a_link_without_wheels_is_refused(parameters) -> None:
     changed = _with(parameters, "vehicle.wheel_5.link", "rear")
     changed["vehicle.wheel_7.link"] = "rear"
     with pytest.raises(VehicleConfigError, match="link 'front' carries no wheel"):
         Vehicle.from_parameters(changed)
 
 
-def test_params_file_errors_name_the_file(tmp_path) -> None:  # type: ignore[no-untyped-def]
+def test_params_file_errors_name_the_file(tmp_path) -> None:
     missing = tmp_path / "nope.yaml"
     with pytest.raises(ParamsFileError, match="nope.yaml"):
         load_params_file(missing)
@@ -108,7 +108,7 @@ def test_params_file_errors_name_the_file(tmp_path) -> None:  # type: ignore[no-
         load_params_file(no_section)
 
 
-def test_node_section_overrides_the_wildcard(tmp_path) -> None:  # type: ignore[no-untyped-def]
+def test_node_section_overrides_the_wildcard(tmp_path) -> None:
     path = tmp_path / "p.yaml"
     path.write_text("/**:\n  ros__parameters:\n    a: 1\n    n: {b: 2}\nreference_node:\n  ros__parameters:\n    a: 3\n")
     assert load_params_file(path) == {"a": 1, "n.b": 2}

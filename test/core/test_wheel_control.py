@@ -16,21 +16,21 @@ GAINS = PidGains(kp=0.4, ki=2.0, kd=0.0, kff=0.0, output_limit=8.0)
 DT = 0.005
 
 
-def make(**overrides):  # type: ignore[no-untyped-def]
+def make(**overrides):
     config = WheelDriverConfig(wheels=WHEELS, gains=dict.fromkeys(WHEELS, GAINS), **overrides)
     return WheelDriverCore(config, now=0.0)
 
 
-def feed(core, now, velocity=0.0, faults=frozenset(), wheels=WHEELS):  # type: ignore[no-untyped-def]
+def feed(core, now, velocity=0.0, faults=frozenset(), wheels=WHEELS):
     for wheel in wheels:
         core.on_feedback(WheelFeedback(wheel, velocity, 0.0, True, faults, 0), now)
 
 
-def enabled(commands) -> bool:  # type: ignore[no-untyped-def]
+def enabled(commands) -> bool:
     return any(c.enable or c.torque != 0.0 for c in commands)
 
 
-def run_until(core, start, stop, reference=None, feedback=True):  # type: ignore[no-untyped-def]
+def run_until(core, start, stop, reference=None, feedback=True):
     now, commands = start, []
     while now < stop - 1e-12:
         now += DT
@@ -139,7 +139,7 @@ def test_bus_loss_is_a_fault_of_every_wheel() -> None:
         ({"wheel_1": 1.0, "wheel_2": 1.0, "wheel_9": 1.0}, "unknown ['wheel_9']"),
     ],
 )
-def test_bad_references_are_refused_and_counted(reference, message) -> None:  # type: ignore[no-untyped-def]
+def test_bad_references_are_refused_and_counted(reference, message) -> None:
     core = make()
     with pytest.raises(CommandError, match=message.replace("[", r"\[").replace("]", r"\]")):
         core.on_reference(reference, 0.01)

@@ -8,11 +8,11 @@ import sys
 
 import pytest
 from geometry_msgs.msg import Twist
+from graph_tools import spin_until, stop_and_expect_zero
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from graph_tools import spin_until, stop_and_expect_zero
 from stepclimb_ros.core.kinematics import BodyTwist
 from stepclimb_ros.core.reference import Mode, ReferenceGenerator
 
@@ -21,13 +21,13 @@ JOINTS = ["front_pitch", "front_roll", "rear_pitch", "rear_roll"]
 STATE = ([0.30, 0.05, -0.10, 0.0], [0.6, 0.0, -0.1, 0.0])
 
 
-def _start(params_path, *extra: str) -> subprocess.Popen:  # type: ignore[no-untyped-def,type-arg]
+def _start(params_path, *extra: str) -> subprocess.Popen:
     command = [sys.executable, "-m", "stepclimb_ros.tools.bringup", "--params", str(params_path), *extra]
     return subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
-def test_cmd_vel_in_wheel_reference_out_timeout_and_signal(ros, params_path, vehicle, signum) -> None:  # type: ignore[no-untyped-def]
+def test_cmd_vel_in_wheel_reference_out_timeout_and_signal(ros, params_path, vehicle, signum) -> None:
     process = _start(params_path, "--only", "reference_node", "--ros-args", "-p", "max_linear_acceleration:=20.0")
     node = Node("bringup_test")
     cmd = node.create_publisher(Twist, "cmd_vel", 10)
@@ -67,7 +67,7 @@ def test_cmd_vel_in_wheel_reference_out_timeout_and_signal(ros, params_path, veh
         node.destroy_node()
 
 
-def test_bad_params_file_is_one_clear_line(tmp_path) -> None:  # type: ignore[no-untyped-def]
+def test_bad_params_file_is_one_clear_line(tmp_path) -> None:
     broken = tmp_path / "broken.yaml"
     broken.write_text("/**:\n  ros__parameters:\n    vehicle:\n      wheel_radius: -1.0\n")
     process = _start(broken, "--only", "reference_node")
@@ -77,7 +77,7 @@ def test_bad_params_file_is_one_clear_line(tmp_path) -> None:  # type: ignore[no
     assert "Traceback" not in err
 
 
-def test_sim_options_need_sim(params_path) -> None:  # type: ignore[no-untyped-def]
+def test_sim_options_need_sim(params_path) -> None:
     process = _start(params_path, "--step-height", "0.05")
     out, err = process.communicate(timeout=30)
     assert process.returncode == 2 and "--step-height only apply with --sim" in err

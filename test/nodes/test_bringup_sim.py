@@ -9,11 +9,11 @@ import sys
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Twist
+from graph_tools import spin_until, statuses, stop_and_expect_zero
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from graph_tools import spin_until, statuses, stop_and_expect_zero
 from stepclimb_ros.core.errors import StepclimbError
 from stepclimb_ros.sim.sensors import SimJointSource
 
@@ -27,7 +27,7 @@ def test_sim_source_needs_the_simulation_in_process() -> None:
         SimJointSource.attach()
 
 
-def test_cmd_vel_drives_the_simulated_vehicle_and_sigint_stops_it(ros, params_path, vehicle) -> None:  # type: ignore[no-untyped-def]
+def test_cmd_vel_drives_the_simulated_vehicle_and_sigint_stops_it(ros, params_path, vehicle) -> None:
     process = subprocess.Popen(
         [sys.executable, "-m", "stepclimb_ros.tools.bringup", "--params", str(params_path), "--sim", "--step-height", "0"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,

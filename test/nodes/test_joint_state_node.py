@@ -8,12 +8,12 @@ import uuid
 import can
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from graph_tools import spin_until, statuses, value
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
-from graph_tools import spin_until, statuses, value
 from stepclimb_ros.core.can_protocol import MotorProtocol
 from stepclimb_ros.nodes.joint_state_node import JointStateNode
 
@@ -24,7 +24,7 @@ DIAGNOSTICS = "joint_state_node: joints"
 class SensorBoard:
     """The test's sensor board: joint-sensor frames on the virtual channel, as the DBC describes."""
 
-    def __init__(self, channel: str, dbc) -> None:  # type: ignore[no-untyped-def]
+    def __init__(self, channel: str, dbc) -> None:
         self.bus = can.Bus(interface="virtual", channel=channel)
         self.protocol = MotorProtocol(dbc, {}, {})
         self.angles = {"front_pitch": 0.0, "front_roll": 0.0, "rear_pitch": 0.0, "rear_roll": 0.0}
@@ -40,7 +40,7 @@ class SensorBoard:
 
 
 @pytest.fixture
-def rig(ros, params_path):  # type: ignore[no-untyped-def]
+def rig(ros, params_path):
     channel = f"joints-{uuid.uuid4().hex[:8]}"
     board = SensorBoard(channel, params_path.parent / "stepclimb.dbc")
     node = JointStateNode(
@@ -61,7 +61,7 @@ def rig(ros, params_path):  # type: ignore[no-untyped-def]
     board.bus.shutdown()
 
 
-def test_frames_in_calibrated_angles_and_rates_out(rig) -> None:  # type: ignore[no-untyped-def]
+def test_frames_in_calibrated_angles_and_rates_out(rig) -> None:
     node, board, executor, states, _ = rig
 
     def climb() -> None:  # the front link rises at 0.5 rad/s from 0.1 rad
@@ -82,7 +82,7 @@ def test_frames_in_calibrated_angles_and_rates_out(rig) -> None:  # type: ignore
     assert all(b > a for a, b in zip(stamps, stamps[1:]))  # stamps are sample times: they advance
 
 
-def test_calibration_parameters_apply_and_bad_ones_are_refused(rig) -> None:  # type: ignore[no-untyped-def]
+def test_calibration_parameters_apply_and_bad_ones_are_refused(rig) -> None:
     node, board, executor, states, _ = rig
     result = node.set_parameters([Parameter("calibration.rear_pitch.sign", value=0)])[0]
     assert not result.successful and "calibration.rear_pitch.sign = 0" in result.reason
@@ -96,7 +96,7 @@ def test_calibration_parameters_apply_and_bad_ones_are_refused(rig) -> None:  # 
     assert rear == pytest.approx(-0.2, abs=1e-3)  # -1 * (0.3 - 0.1)
 
 
-def test_out_of_range_reading_is_left_out_and_reported(rig) -> None:  # type: ignore[no-untyped-def]
+def test_out_of_range_reading_is_left_out_and_reported(rig) -> None:
     node, board, executor, states, diagnostics = rig
     board.angles["front_pitch"] = 1.4  # the joint's range is [-1.0, 1.0]
     spin_until(executor, lambda: len(states) > 5, 5.0, "joint_states", every=board.send)
@@ -107,7 +107,7 @@ def test_out_of_range_reading_is_left_out_and_reported(rig) -> None:  # type: ig
     assert value(error, "front_pitch").startswith("out_of_range")
 
 
-def test_silent_sensor_is_reported_and_not_published(rig) -> None:  # type: ignore[no-untyped-def]
+def test_silent_sensor_is_reported_and_not_published(rig) -> None:
     node, board, executor, states, diagnostics = rig
     spin_until(executor, lambda: len(states) > 5, 5.0, "joint_states", every=board.send)
     board.front_silent = True
@@ -119,7 +119,7 @@ def test_silent_sensor_is_reported_and_not_published(rig) -> None:  # type: igno
     assert error.level == DiagnosticStatus.ERROR and value(error, "front_roll").startswith("silent")
 
 
-def test_nan_reading_is_reported(rig, params_path) -> None:  # type: ignore[no-untyped-def]
+def test_nan_reading_is_reported(rig, params_path) -> None:
     node, board, executor, states, diagnostics = rig
     # A frame cannot carry NaN, so feed the estimator as a source would: the same path the node uses.
     assert node.estimator.update(0.0, {"rear_roll": math.nan}) == ["rear_roll reading = nan is not a number"]

@@ -10,16 +10,15 @@ from pathlib import Path
 
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
+from graph_tools import signal_and_wait, spin_until
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-
-from graph_tools import signal_and_wait, spin_until
 
 pytestmark = pytest.mark.graph
 
 
 @pytest.mark.parametrize("name", ["joint_state_node", "reference_node", "wheel_driver_node"])
-def test_node_starts_from_its_script_reports_and_stops_on_sigterm(ros, params_path, name) -> None:  # type: ignore[no-untyped-def]
+def test_node_starts_from_its_script_reports_and_stops_on_sigterm(ros, params_path, name) -> None:
     script = shutil.which(name, path=str(Path(sys.executable).parent))
     assert script, f"{name} is installed next to the interpreter"
     # On this machine there is no can0: the CAN nodes must keep running and say so, not crash.

@@ -6,12 +6,12 @@ import pytest
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Twist, TwistStamped
+from graph_tools import spin_until, statuses, value
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
-from graph_tools import spin_until, statuses, value
 from stepclimb_ros.core.kinematics import BodyTwist
 from stepclimb_ros.core.reference import Mode, ReferenceGenerator
 from stepclimb_ros.nodes.reference_node import ReferenceNode
@@ -62,13 +62,13 @@ class Rig:
 
 
 @pytest.fixture
-def rig(ros, request):  # type: ignore[no-untyped-def]
+def rig(ros, request):
     rig = Rig(getattr(request, "param", []) + [Parameter("max_linear_acceleration", value=10.0)])
     yield rig
     rig.close()
 
 
-def _expected(vehicle, mode: Mode) -> list[float]:  # type: ignore[no-untyped-def]
+def _expected(vehicle, mode: Mode) -> list[float]:
     return list(ReferenceGenerator(vehicle).compute(BodyTwist(0.25), *CLIMBING, mode).omega)
 
 
@@ -77,14 +77,14 @@ def _close(actual: list[float], expected: list[float]) -> bool:
 
 
 @pytest.mark.parametrize("rig", [[], [Parameter("cmd_vel_stamped", value=True)]], indirect=True, ids=["Twist", "TwistStamped"])
-def test_command_and_joints_give_the_configuration_reference(rig, vehicle) -> None:  # type: ignore[no-untyped-def]
+def test_command_and_joints_give_the_configuration_reference(rig, vehicle) -> None:
     expected = _expected(vehicle, Mode.CONFIGURATION)
     spin_until(rig.executor, lambda: _close(rig.omega(), expected), 5.0, f"wheel_reference {expected}", every=rig.publish)
     assert list(rig.references[-1].name) == list(vehicle.wheel_names)
     assert expected != _expected(vehicle, Mode.FIXED)  # the configuration matters for this state
 
 
-def test_mode_switches_at_run_time_and_bad_values_are_refused(rig, vehicle) -> None:  # type: ignore[no-untyped-def]
+def test_mode_switches_at_run_time_and_bad_values_are_refused(rig, vehicle) -> None:
     spin_until(rig.executor, lambda: _close(rig.omega(), _expected(vehicle, Mode.CONFIGURATION)), 5.0, "configuration", every=rig.publish)
     assert rig.node.set_parameters([Parameter("mode", value="fixed")])[0].successful
     spin_until(rig.executor, lambda: _close(rig.omega(), _expected(vehicle, Mode.FIXED)), 5.0, "fixed", every=rig.publish)
@@ -98,7 +98,7 @@ def test_mode_switches_at_run_time_and_bad_values_are_refused(rig, vehicle) -> N
     assert float(value(status, "c")) == 1.0
 
 
-def test_cmd_vel_timeout_zeroes_the_references(rig, vehicle) -> None:  # type: ignore[no-untyped-def]
+def test_cmd_vel_timeout_zeroes_the_references(rig, vehicle) -> None:
     spin_until(rig.executor, lambda: _close(rig.omega(), _expected(vehicle, Mode.CONFIGURATION)), 5.0, "moving", every=rig.publish)
 
     def joints_only() -> None:
@@ -110,7 +110,7 @@ def test_cmd_vel_timeout_zeroes_the_references(rig, vehicle) -> None:  # type: i
 
 
 @pytest.mark.parametrize("rig", [[], [Parameter("joint_state_policy", value="fixed")]], indirect=True, ids=["stop", "fixed"])
-def test_stale_joint_states_apply_the_policy(rig, vehicle) -> None:  # type: ignore[no-untyped-def]
+def test_stale_joint_states_apply_the_policy(rig, vehicle) -> None:
     rig.send_joints = False
     policy = rig.node.config.policy.value
     expected = [0.0] * 7 if policy == "stop" else _expected(vehicle, Mode.FIXED)
@@ -119,7 +119,7 @@ def test_stale_joint_states_apply_the_policy(rig, vehicle) -> None:  # type: ign
     assert "joint state stale" in statuses(rig.diagnostics, DIAGNOSTICS)[-1].message
 
 
-def test_incomplete_joint_state_is_not_used(rig) -> None:  # type: ignore[no-untyped-def]
+def test_incomplete_joint_state_is_not_used(rig) -> None:
     rig.send_joints = False
 
     def partial() -> None:
@@ -130,14 +130,14 @@ def test_incomplete_joint_state_is_not_used(rig) -> None:  # type: ignore[no-unt
     assert not any(rig.omega())  # still stale: stopped
 
 
-def test_non_finite_cmd_vel_is_rejected(rig) -> None:  # type: ignore[no-untyped-def]
+def test_non_finite_cmd_vel_is_rejected(rig) -> None:
     rig.vx = float("nan")
     spin_until(rig.executor, lambda: rig.node.controller.commands_rejected > 3, 3.0, "rejections", every=rig.publish)
     assert "vx = nan" in rig.node.controller.last_rejection
     assert not any(rig.omega())
 
 
-def test_warns_once_when_cmd_vel_has_the_other_type(rig) -> None:  # type: ignore[no-untyped-def]
+def test_warns_once_when_cmd_vel_has_the_other_type(rig) -> None:
     # Another context is another DDS participant, as another process would be: one participant
     # refuses a second type on a topic it already has.
     context = rclpy.Context()
@@ -153,7 +153,7 @@ def test_warns_once_when_cmd_vel_has_the_other_type(rig) -> None:  # type: ignor
     assert statuses(rig.diagnostics, DIAGNOSTICS)[-1].level >= DiagnosticStatus.WARN
 
 
-def test_shutdown_publishes_zero(rig, vehicle) -> None:  # type: ignore[no-untyped-def]
+def test_shutdown_publishes_zero(rig, vehicle) -> None:
     spin_until(rig.executor, lambda: _close(rig.omega(), _expected(vehicle, Mode.CONFIGURATION)), 5.0, "moving", every=rig.publish)
     rig.references.clear()
     rig.node.shutdown()

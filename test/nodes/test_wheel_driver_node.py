@@ -7,10 +7,10 @@ import uuid
 
 import can
 import pytest
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from sensor_msgs.msg import JointState
 
 from stepclimb_ros.core.can_protocol import MotorProtocol, default_ids
@@ -24,7 +24,7 @@ TARGET = 3.8  # rad/s: 0.25 m/s on 66 mm wheels
 
 
 @pytest.fixture
-def rig(ros, params_path):  # type: ignore[no-untyped-def]
+def rig(ros, params_path):
     """A wheel driver, seven emulated motor drivers and a reference publisher on one virtual channel."""
     channel = f"test-{uuid.uuid4().hex[:8]}"
     protocol = MotorProtocol(params_path.parent / "stepclimb.dbc", default_ids(tuple(WHEELS), 0x100), default_ids(tuple(WHEELS), 0x180))
@@ -61,7 +61,7 @@ def rig(ros, params_path):  # type: ignore[no-untyped-def]
     def publish(value: float) -> None:
         publisher.publish(JointState(name=WHEELS, velocity=[value] * len(WHEELS)))
 
-    def spin_until(condition, timeout: float, what: str, value: float | None = None) -> float:  # type: ignore[no-untyped-def]
+    def spin_until(condition, timeout: float, what: str, value: float | None = None) -> float:
         start = time.monotonic()
         next_publish = start
         while time.monotonic() - start < timeout:
@@ -82,7 +82,7 @@ def rig(ros, params_path):  # type: ignore[no-untyped-def]
     emulator_bus.shutdown()
 
 
-def wait_for(condition, timeout: float, what: str) -> None:  # type: ignore[no-untyped-def]
+def wait_for(condition, timeout: float, what: str) -> None:
     """Bounded wait without spinning (the emulator runs in its own thread)."""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
@@ -92,15 +92,15 @@ def wait_for(condition, timeout: float, what: str) -> None:  # type: ignore[no-u
     pytest.fail(f"timed out after {timeout} s waiting for {what}")
 
 
-def all_stopped(emulator) -> bool:  # type: ignore[no-untyped-def]
+def all_stopped(emulator) -> bool:
     return all(not w.enabled and w.torque == 0.0 for w in emulator.wheels.values())
 
 
-def all_at(emulator, target: float, band: float) -> bool:  # type: ignore[no-untyped-def]
+def all_at(emulator, target: float, band: float) -> bool:
     return all(abs(w.velocity - target) <= band for w in emulator.wheels.values())
 
 
-def test_reference_in_emulated_wheels_reach_it(rig) -> None:  # type: ignore[no-untyped-def]
+def test_reference_in_emulated_wheels_reach_it(rig) -> None:
     assert rig.node.core.state is DriverState.WAITING
     start = time.monotonic()
     rig.spin_until(lambda: rig.node.core.state is DriverState.RUNNING, 5.0, "running", value=TARGET)
@@ -118,13 +118,13 @@ def test_reference_in_emulated_wheels_reach_it(rig) -> None:  # type: ignore[no-
     assert all(0.0 < e <= 8.0 for e in last.effort)
 
 
-def test_reference_timeout_ramps_down_and_disables(rig) -> None:  # type: ignore[no-untyped-def]
+def test_reference_timeout_ramps_down_and_disables(rig) -> None:
     rig.spin_until(lambda: all_at(rig.emulator, TARGET, 0.1 * TARGET), 6.0, "wheels at speed", value=TARGET)
     rig.spin_until(lambda: rig.node.core.state is DriverState.WAITING, 3.0, "ramp finished and disabled")
     rig.spin_until(lambda: all_stopped(rig.emulator), 1.0, "emulated drivers disabled")
 
 
-def test_a_silent_motor_driver_stops_every_wheel(rig) -> None:  # type: ignore[no-untyped-def]
+def test_a_silent_motor_driver_stops_every_wheel(rig) -> None:
     rig.spin_until(lambda: rig.node.core.state is DriverState.RUNNING, 5.0, "running", value=TARGET)
     rig.emulator.set_silent("wheel_3")
     rig.spin_until(lambda: rig.node.core.state is DriverState.FAULT, 3.0, "fault", value=TARGET)
@@ -139,14 +139,14 @@ def test_a_silent_motor_driver_stops_every_wheel(rig) -> None:  # type: ignore[n
     assert values["state"] == "fault" and "disabled" in values["wheel_3"] and float(values["loop_period_p50_ms"]) > 0
 
 
-def test_garbage_frames_are_counted_not_fatal(rig) -> None:  # type: ignore[no-untyped-def]
+def test_garbage_frames_are_counted_not_fatal(rig) -> None:
     for _ in range(5):
         rig.emulator.send_garbage("wheel_2")
     rig.spin_until(lambda: rig.node.malformed_frames >= 5, 3.0, "five rejected frames")
     assert rig.node.core.state is not DriverState.FAULT
 
 
-def test_destroying_the_node_sends_zero_and_disable_before_the_bus_closes(rig) -> None:  # type: ignore[no-untyped-def]
+def test_destroying_the_node_sends_zero_and_disable_before_the_bus_closes(rig) -> None:
     rig.spin_until(lambda: all_at(rig.emulator, TARGET, 0.2 * TARGET), 6.0, "wheels moving", value=TARGET)
     assert any(w.torque != 0.0 for w in rig.emulator.wheels.values())
     rig.node.destroy_node()
@@ -154,10 +154,10 @@ def test_destroying_the_node_sends_zero_and_disable_before_the_bus_closes(rig) -
     wait_for(lambda: all_stopped(rig.emulator), 1.0, "zero and disable at every emulated driver")
 
 
-def test_an_exception_in_the_control_callback_sends_zero_first(rig, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+def test_an_exception_in_the_control_callback_sends_zero_first(rig, monkeypatch) -> None:
     rig.spin_until(lambda: all_at(rig.emulator, TARGET, 0.2 * TARGET), 6.0, "wheels moving", value=TARGET)
 
-    def broken(now: float):  # type: ignore[no-untyped-def]
+    def broken(now: float):
         raise RuntimeError("injected")
 
     monkeypatch.setattr(rig.node.core, "step", broken)
@@ -167,24 +167,24 @@ def test_an_exception_in_the_control_callback_sends_zero_first(rig, monkeypatch)
     wait_for(lambda: all_stopped(rig.emulator), 1.0, "zero and disable at every emulated driver")
 
 
-def test_send_failure_stops_commanding_and_reopens_with_backoff(rig, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+def test_send_failure_stops_commanding_and_reopens_with_backoff(rig, monkeypatch) -> None:
     rig.spin_until(lambda: rig.node.core.state is DriverState.RUNNING, 5.0, "running", value=TARGET)
 
-    def fail(*args, **kwargs):  # type: ignore[no-untyped-def]
+    def fail(*args, **kwargs):
         raise can.CanOperationError("Network is down")
 
     monkeypatch.setattr(rig.node.bus, "send", fail)
     rig.spin_until(lambda: rig.node.bus is None, 2.0, "bus closed after the send error", value=TARGET)
-    assert rig.node.core.state is DriverState.FAULT and "Network is down" in rig.node._bus_error  # noqa: SLF001
+    assert rig.node.core.state is DriverState.FAULT and "Network is down" in rig.node._bus_error
     reopened = rig.spin_until(lambda: rig.node.bus is not None, 3.0, "bus reopened", value=TARGET)
     assert reopened >= 0.09  # the first back-off is 0.1 s, not a busy loop
     rig.spin_until(lambda: rig.node.core.state is DriverState.RUNNING, 5.0, "running again after a new reference", value=TARGET)
 
 
-def test_gains_are_settable_in_range_and_refused_outside(rig) -> None:  # type: ignore[no-untyped-def]
+def test_gains_are_settable_in_range_and_refused_outside(rig) -> None:
     node = rig.node
     ok = node.set_parameters([Parameter("gains.wheel_1.kp", value=0.8)])[0]
-    assert ok.successful and node.core._pids["wheel_1"].gains.kp == 0.8  # noqa: SLF001
+    assert ok.successful and node.core._pids["wheel_1"].gains.kp == 0.8
     too_big = node.set_parameters([Parameter("gains.wheel_1.kp", value=80.0)])[0]
     assert not too_big.successful
     read_only = node.set_parameters([Parameter("can_channel", value="can1")])[0]

@@ -17,7 +17,7 @@ HARNESS = Path(__file__).with_name("wheel_driver_harness.py")
 
 
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
-def test_signal_zeroes_every_wheel_and_exits_cleanly(signum) -> None:  # type: ignore[no-untyped-def]
+def test_signal_zeroes_every_wheel_and_exits_cleanly(signum) -> None:
     process = subprocess.Popen(
         [sys.executable, str(HARNESS), f"sig-{uuid.uuid4().hex[:8]}"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
     )

@@ -15,16 +15,16 @@ FLAT = SimulationConfig(steps=(Step(0.3, 0.0),))
 
 
 @pytest.fixture(scope="module")
-def flat_runs(vehicle):  # type: ignore[no-untyped-def]
+def flat_runs(vehicle):
     return run_pair(vehicle, FLAT, time_limit=2.5)
 
 
-def _cruise(result):  # type: ignore[no-untyped-def]
+def _cruise(result):
     data = result.record.arrays()
     return data, data["time"] > 1.2  # after the 0.3 s settle and the acceleration ramp
 
 
-def test_on_flat_ground_the_references_agree(flat_runs, vehicle) -> None:  # type: ignore[no-untyped-def]
+def test_on_flat_ground_the_references_agree(flat_runs, vehicle) -> None:
     fixed, fixed_cruise = _cruise(flat_runs[Mode.FIXED])
     configuration, cruise = _cruise(flat_runs[Mode.CONFIGURATION])
     forward = [i for i, w in enumerate(vehicle.wheels) if w.drive_direction[0] > 0.5]
@@ -34,7 +34,7 @@ def test_on_flat_ground_the_references_agree(flat_runs, vehicle) -> None:  # typ
     assert fixed["omega_ref"][fixed_cruise][:, forward] == pytest.approx(V0 / vehicle.wheel_radius)
 
 
-def test_on_flat_ground_slip_is_near_zero(flat_runs, vehicle) -> None:  # type: ignore[no-untyped-def]
+def test_on_flat_ground_slip_is_near_zero(flat_runs, vehicle) -> None:
     forward = [i for i, w in enumerate(vehicle.wheels) if w.drive_direction[0] > 0.5]
     for result in flat_runs.values():
         data, cruise = _cruise(result)
@@ -44,7 +44,7 @@ def test_on_flat_ground_slip_is_near_zero(flat_runs, vehicle) -> None:  # type: 
         assert data["in_contact"][cruise].all()
 
 
-def test_a_run_is_deterministic_for_its_seed(vehicle) -> None:  # type: ignore[no-untyped-def]
+def test_a_run_is_deterministic_for_its_seed(vehicle) -> None:
     first = run_climb(vehicle, FLAT, Mode.CONFIGURATION, time_limit=1.0).record.arrays()
     again = run_climb(vehicle, FLAT, Mode.CONFIGURATION, time_limit=1.0).record.arrays()
     other = run_climb(vehicle, FLAT.replace(seed=7), Mode.CONFIGURATION, time_limit=1.0).record.arrays()
@@ -52,7 +52,7 @@ def test_a_run_is_deterministic_for_its_seed(vehicle) -> None:  # type: ignore[n
     assert not np.array_equal(first["omega_ref"], other["omega_ref"])  # the seed drives the sensor noise
 
 
-def test_a_step_down_from_a_platform(vehicle) -> None:  # type: ignore[no-untyped-def]
+def test_a_step_down_from_a_platform(vehicle) -> None:
     """A negative step height starts the vehicle on a platform and drops it to the floor; the run
     ends with every wheel resting on the floor past the edge."""
     down = SimulationConfig(steps=(Step(0.3, -0.065),))
@@ -65,14 +65,14 @@ def test_a_step_down_from_a_platform(vehicle) -> None:  # type: ignore[no-untype
     assert result.phase[0] < result.phase[1] and result.samples > 0
 
 
-def test_ground_truth_rates_match_the_encoders_when_rolling(vehicle) -> None:  # type: ignore[no-untyped-def]
+def test_ground_truth_rates_match_the_encoders_when_rolling(vehicle) -> None:
     """Cruising on the flat, every forward wheel's true no-slip rate (true state) equals what its
     encoder reads, and the back's true joint rates are near zero."""
     from stepclimb_ros.core.metrics import no_slip_rate
 
     seen = []
 
-    def observe(now, world, estimates, output) -> None:  # type: ignore[no-untyped-def]
+    def observe(now, world, estimates, output) -> None:
         if now > 1.2:
             true = world.true_motion()
             seen.append((no_slip_rate(vehicle.wheel_radius, true.velocity, true.carrier_rotation, true.axle, true.normal), true))

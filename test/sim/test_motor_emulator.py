@@ -14,7 +14,7 @@ WHEELS = ("wheel_1",)
 
 
 @pytest.fixture
-def setup(params_path):  # type: ignore[no-untyped-def]
+def setup(params_path):
     channel = f"emu-{uuid.uuid4().hex[:8]}"
     protocol = MotorProtocol(params_path.parent / "stepclimb.dbc", default_ids(WHEELS, 0x100), default_ids(WHEELS, 0x180))
     with can.Bus(interface="virtual", channel=channel) as driver_bus, can.Bus(interface="virtual", channel=channel) as computer:
@@ -22,12 +22,12 @@ def setup(params_path):  # type: ignore[no-untyped-def]
         yield emulator, computer, protocol
 
 
-def send(computer, protocol, torque, enable, counter):  # type: ignore[no-untyped-def]
+def send(computer, protocol, torque, enable, counter):
     frame_id, data = protocol.encode_command(WheelCommand("wheel_1", torque, enable, counter))
     computer.send(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False))
 
 
-def last_feedback(computer, protocol) -> WheelFeedback:  # type: ignore[no-untyped-def]
+def last_feedback(computer, protocol) -> WheelFeedback:
     feedback = None
     while (message := computer.recv(timeout=0.0)) is not None:
         decoded = protocol.decode(message.arbitration_id, bytes(message.data))
@@ -37,7 +37,7 @@ def last_feedback(computer, protocol) -> WheelFeedback:  # type: ignore[no-untyp
     return feedback
 
 
-def test_enable_applies_torque_and_every_command_is_answered(setup) -> None:  # type: ignore[no-untyped-def]
+def test_enable_applies_torque_and_every_command_is_answered(setup) -> None:
     emulator, computer, protocol = setup
     send(computer, protocol, 2.0, True, 0)
     emulator.step(0.0)
@@ -47,7 +47,7 @@ def test_enable_applies_torque_and_every_command_is_answered(setup) -> None:  # 
     assert last_feedback(computer, protocol).enabled
 
 
-def test_watchdog_zeroes_torque_and_latches_until_a_disable_frame(setup) -> None:  # type: ignore[no-untyped-def]
+def test_watchdog_zeroes_torque_and_latches_until_a_disable_frame(setup) -> None:
     emulator, computer, protocol = setup
     send(computer, protocol, 2.0, True, 0)
     emulator.step(0.0)
@@ -65,7 +65,7 @@ def test_watchdog_zeroes_torque_and_latches_until_a_disable_frame(setup) -> None
     assert emulator.torque_of("wheel_1") == 1.0 and not last_feedback(computer, protocol).faults
 
 
-def test_a_frozen_counter_does_not_feed_the_watchdog(setup) -> None:  # type: ignore[no-untyped-def]
+def test_a_frozen_counter_does_not_feed_the_watchdog(setup) -> None:
     emulator, computer, protocol = setup
     now = 0.0
     send(computer, protocol, 2.0, True, 5)
@@ -77,7 +77,7 @@ def test_a_frozen_counter_does_not_feed_the_watchdog(setup) -> None:  # type: ig
     assert emulator.torque_of("wheel_1") == 0.0 and "watchdog" in emulator.wheels["wheel_1"].latched_faults
 
 
-def test_injected_fault_keeps_the_stage_disabled(setup) -> None:  # type: ignore[no-untyped-def]
+def test_injected_fault_keeps_the_stage_disabled(setup) -> None:
     emulator, computer, protocol = setup
     emulator.inject_fault("wheel_1", "overcurrent")
     send(computer, protocol, 2.0, True, 0)
@@ -85,7 +85,7 @@ def test_injected_fault_keeps_the_stage_disabled(setup) -> None:  # type: ignore
     assert emulator.torque_of("wheel_1") == 0.0 and last_feedback(computer, protocol).faults == {"overcurrent"}
 
 
-def test_injected_reply_delay_holds_the_feedback_back(setup) -> None:  # type: ignore[no-untyped-def]
+def test_injected_reply_delay_holds_the_feedback_back(setup) -> None:
     emulator, computer, protocol = setup
     emulator.wheels["wheel_1"].reply_delay = 0.010
     send(computer, protocol, 1.0, True, 0)

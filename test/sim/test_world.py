@@ -18,7 +18,7 @@ from stepclimb_ros.sim.world import World
 FLAT = SimulationConfig(steps=(Step(0.3, 0.0),))
 
 
-def test_masses_and_dimensions_match_the_description(vehicle) -> None:  # type: ignore[no-untyped-def]
+def test_masses_and_dimensions_match_the_description(vehicle) -> None:
     world = World(vehicle, FLAT)
     assert world.total_mass() == pytest.approx(vehicle.body_mass + sum(link.mass for link in vehicle.links))  # 21.6 kg, Table 1
     model = world.model
@@ -33,22 +33,22 @@ def test_masses_and_dimensions_match_the_description(vehicle) -> None:  # type: 
 
 
 @pytest.mark.parametrize("angles", [(0.3, 0.0), (0.0, 0.2), (0.3, 0.2), (-0.2, -0.1)])
-def test_wheel_positions_follow_the_core_kinematics(vehicle, angles) -> None:  # type: ignore[no-untyped-def]
+def test_wheel_positions_follow_the_core_kinematics(vehicle, angles) -> None:
     """Front link deflected in the simulator and in the core: the same wheel positions in frame {4}."""
     world = World(vehicle, FLAT)
     data = world.data
     for name, angle in zip(("front_pitch", "front_roll"), angles):
-        data.qpos[world._joint_qpos[name]] = angle  # noqa: SLF001
+        data.qpos[world._joint_qpos[name]] = angle
     mujoco.mj_forward(world.model, data)
-    body = world._body  # noqa: SLF001
+    body = world._body
     rotation, origin = data.xmat[body].reshape(3, 3), data.xpos[body]
-    simulated = np.array([WORLD_FROM_4.T @ (rotation.T @ (data.xpos[b] - origin)) for b in world._wheel_bodies])  # noqa: SLF001
+    simulated = np.array([WORLD_FROM_4.T @ (rotation.T @ (data.xpos[b] - origin)) for b in world._wheel_bodies])
     expected = KinematicModel(vehicle).wheel_positions([angles[0], angles[1], 0.0, 0.0])
     assert np.abs(simulated - expected).max() < 1e-9
     assert world.joint_angles()["front_pitch"] == pytest.approx(angles[0])
 
 
-def test_at_rest_on_flat_ground(vehicle) -> None:  # type: ignore[no-untyped-def]
+def test_at_rest_on_flat_ground(vehicle) -> None:
     world = World(vehicle, FLAT)
     for _ in range(1000):
         world.step(np.zeros(len(vehicle.wheels)))
@@ -61,7 +61,7 @@ def test_at_rest_on_flat_ground(vehicle) -> None:  # type: ignore[no-untyped-def
     assert abs(pitch) < 1e-3
 
 
-def test_a_slipping_wheel_switches_to_dynamic_friction(vehicle) -> None:  # type: ignore[no-untyped-def]
+def test_a_slipping_wheel_switches_to_dynamic_friction(vehicle) -> None:
     world = World(vehicle, FLAT.replace(floor_friction=0.3, dynamic_friction_ratio=0.25 / 0.3))
     index = vehicle.wheel_names.index("wheel_4")
     torques = np.zeros(len(vehicle.wheels))
@@ -79,7 +79,7 @@ def test_a_slipping_wheel_switches_to_dynamic_friction(vehicle) -> None:  # type
     assert world.model.pair_friction[other, 0] == pytest.approx(0.3)  # a rolling wheel keeps the static value
 
 
-def test_steps_and_friction_come_from_the_params_file(params_path) -> None:  # type: ignore[no-untyped-def]
+def test_steps_and_friction_come_from_the_params_file(params_path) -> None:
     parameters = load_params_file(params_path)
     config = SimulationConfig.from_parameters(parameters)
     assert config.steps == (Step(0.3, 0.065),)
@@ -87,7 +87,7 @@ def test_steps_and_friction_come_from_the_params_file(params_path) -> None:  # t
     assert staircase.total_height == pytest.approx(0.10)
 
 
-def test_mjcf_has_explicit_pairs_with_separate_step_friction(vehicle) -> None:  # type: ignore[no-untyped-def]
+def test_mjcf_has_explicit_pairs_with_separate_step_friction(vehicle) -> None:
     text = build_mjcf(vehicle, SimulationConfig(floor_friction=0.5, step_friction=0.9))
     assert 'name="wheel_4:floor" geom1="wheel_4" geom2="floor" condim="3" friction="0.5 0.5' in text
     assert 'name="wheel_4:step_1" geom1="wheel_4" geom2="step_1" condim="3" friction="0.9 0.9' in text
@@ -103,12 +103,12 @@ def test_mjcf_has_explicit_pairs_with_separate_step_friction(vehicle) -> None:  
         ({"motor_inertia": math.nan}, "simulation.motor_inertia = nan"),
     ],
 )
-def test_bad_settings_are_named(changes, message) -> None:  # type: ignore[no-untyped-def]
+def test_bad_settings_are_named(changes, message) -> None:
     with pytest.raises(SimulationConfigError, match=message):
         SimulationConfig(**changes)
 
 
-def test_bad_params_file_entries_are_named(params_path) -> None:  # type: ignore[no-untyped-def]
+def test_bad_params_file_entries_are_named(params_path) -> None:
     parameters = load_params_file(params_path)
     with pytest.raises(SimulationConfigError, match="need one distance per height"):
         SimulationConfig.from_parameters({**parameters, "simulation.step_heights": [0.05, 0.05]})
@@ -116,7 +116,7 @@ def test_bad_params_file_entries_are_named(params_path) -> None:  # type: ignore
         SimulationConfig.from_parameters({**parameters, "simulation.seed": "x"})
 
 
-def test_a_wheel_on_a_step_edge_gets_the_edge_friction(vehicle) -> None:  # type: ignore[no-untyped-def]
+def test_a_wheel_on_a_step_edge_gets_the_edge_friction(vehicle) -> None:
     """Driven into a 0.065 m step: while a front wheel's contact with the step leans from vertical
     (the corner) its pair gets ``edge_friction``; on the flat it has the floor's coefficient."""
     config = SimulationConfig(steps=(Step(0.1, 0.065),), floor_friction=0.3, step_friction=0.3, edge_friction=4.0)
@@ -137,7 +137,7 @@ def test_a_wheel_on_a_step_edge_gets_the_edge_friction(vehicle) -> None:  # type
     assert SimulationConfig(step_friction=0.7).edge_static == 0.7  # without edge_friction: as the step
 
 
-def test_a_step_down_starts_on_a_platform(vehicle) -> None:  # type: ignore[no-untyped-def]
+def test_a_step_down_starts_on_a_platform(vehicle) -> None:
     config = SimulationConfig(steps=(Step(0.3, -0.05), Step(0.4, -0.03)))
     assert config.start_height == pytest.approx(0.08)
     world = World(vehicle, config)

@@ -20,14 +20,14 @@ def run(*args: str, timeout: float = 240) -> subprocess.CompletedProcess[str]:
 
 
 @pytest.fixture(scope="module")
-def table2(tmp_path_factory):  # type: ignore[no-untyped-def]
+def table2(tmp_path_factory):
     directory = tmp_path_factory.mktemp("table2")
     completed = run("table2", "--json", str(directory / "table2.json"), "--plots", str(directory / "plots"))
     assert completed.returncode == 0, completed.stderr
     return completed, json.loads((directory / "table2.json").read_text()), directory / "plots"
 
 
-def test_table2_prints_the_table_beside_the_papers(table2) -> None:  # type: ignore[no-untyped-def]
+def test_table2_prints_the_table_beside_the_papers(table2) -> None:
     completed, _, plots = table2
     assert "slippage        fixed" in completed.stdout and "rotation error  configuration" in completed.stdout
     assert "25.7" in completed.stdout and "13.4" in completed.stdout  # the paper's averages
@@ -35,7 +35,7 @@ def test_table2_prints_the_table_beside_the_papers(table2) -> None:  # type: ign
     assert f"plots: {plots / 'fig8_references.png'}" in completed.stdout
 
 
-def test_table2_json_has_the_documented_shape(table2) -> None:  # type: ignore[no-untyped-def]
+def test_table2_json_has_the_documented_shape(table2) -> None:
     _, document, _ = table2
     assert {"step_height", "friction", "paper", "fixed", "configuration"} <= set(document)
     assert document["step_height"] == pytest.approx(0.065)
@@ -47,7 +47,7 @@ def test_table2_json_has_the_documented_shape(table2) -> None:  # type: ignore[n
     assert document["paper"]["fixed"]["slip"]["average"] == pytest.approx(0.257)
 
 
-def test_table2_default_setting_measured_truth(table2) -> None:  # type: ignore[no-untyped-def]
+def test_table2_default_setting_measured_truth(table2) -> None:
     """At the default friction (1.1) both climb. With the emulated sensors the configuration
     reference (row median) slips a little MORE than the fixed one on Eq. 19, 6.9 % against 6.5 %
     when this was written, while its contact points slide less (13.1 against 15.3 mm/s). The paper
@@ -63,7 +63,7 @@ def test_table2_default_setting_measured_truth(table2) -> None:  # type: ignore[
     assert document["body_velocity"] == "row_median"
 
 
-def test_table2_with_the_true_joint_states_the_configuration_reference_slips_less(tmp_path) -> None:  # type: ignore[no-untyped-def]
+def test_table2_with_the_true_joint_states_the_configuration_reference_slips_less(tmp_path) -> None:
     """The method with perfect sensing: 5.6 % against 6.5 % slip and 11.7 against 15.3 mm/s of
     sliding when this was written."""
     completed = run("table2", "--true-joint-states", "--json", str(tmp_path / "t.json"))
@@ -76,14 +76,14 @@ def test_table2_with_the_true_joint_states_the_configuration_reference_slips_les
     assert "true joint states" in completed.stdout
 
 
-def test_table2_writes_figures_like_8_to_10(table2) -> None:  # type: ignore[no-untyped-def]
+def test_table2_writes_figures_like_8_to_10(table2) -> None:
     _, _, plots = table2
     for name in ("fig8_references.png", "fig9_slip.png", "fig10_rotation_error.png"):
         data = (plots / name).read_bytes()
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 20_000
 
 
-def test_sweep_table_json_and_heat_map(tmp_path) -> None:  # type: ignore[no-untyped-def]
+def test_sweep_table_json_and_heat_map(tmp_path) -> None:
     completed = run("sweep", "--frictions", "1.1", "--heights", "0.02", "--repeats", "2", "--jobs", "2",
                     "--json", str(tmp_path / "sweep.json"), "--plots", str(tmp_path))  # fmt: skip
     assert completed.returncode == 0, completed.stderr
@@ -96,7 +96,7 @@ def test_sweep_table_json_and_heat_map(tmp_path) -> None:  # type: ignore[no-unt
     assert "lowest friction at which both references climbed 20 mm in every run: 1.1" in completed.stdout
 
 
-def test_max_step_json_shape(tmp_path) -> None:  # type: ignore[no-untyped-def]
+def test_max_step_json_shape(tmp_path) -> None:
     completed = run("max-step", "--tolerance", "0.05", "--json", str(tmp_path / "max.json"))
     assert completed.returncode == 0, completed.stderr
     document = json.loads((tmp_path / "max.json").read_text())
@@ -117,13 +117,13 @@ def test_max_step_json_shape(tmp_path) -> None:  # type: ignore[no-untyped-def]
         (["table2", "--body-velocity", "guess"], "invalid choice: 'guess'"),
     ],
 )
-def test_bad_options_exit_2_and_name_the_value(arguments, message) -> None:  # type: ignore[no-untyped-def]
+def test_bad_options_exit_2_and_name_the_value(arguments, message) -> None:
     completed = run(*arguments, timeout=60)
     assert completed.returncode == 2
     assert message in completed.stderr
 
 
-def test_kinematics_against_ground_truth(tmp_path) -> None:  # type: ignore[no-untyped-def]
+def test_kinematics_against_ground_truth(tmp_path) -> None:
     """``stepclimb-experiment kinematics``: with the true joint states and wheel 4's true velocity,
     the configuration reference is the wheels' true no-slip rate (the kinematics are right), and
     with wheel 4's true speed the row-median direction is closer to the truth than Eq. (13)'s on

@@ -20,7 +20,7 @@ def run(*args: str) -> subprocess.CompletedProcess[str]:
     return subprocess.run([script, *args], capture_output=True, text=True, timeout=60)
 
 
-def test_json_output_has_the_documented_shape(params_path) -> None:  # type: ignore[no-untyped-def]
+def test_json_output_has_the_documented_shape(params_path) -> None:
     completed = run("--params", str(params_path), "--mode", "configuration", "--vx", str(V0),
                     "--set", "front_pitch=0.3", "--set", "front_pitch_rate=0.5", "--json")  # fmt: skip
     assert completed.returncode == 0, completed.stderr
@@ -37,7 +37,7 @@ def test_json_output_has_the_documented_shape(params_path) -> None:  # type: ign
 
 
 @pytest.mark.parametrize("body_velocity", ["row_median", "eq13"])
-def test_a_level_front_link_rolls_at_its_joint_point_speed(params_path, body_velocity) -> None:  # type: ignore[no-untyped-def]
+def test_a_level_front_link_rolls_at_its_joint_point_speed(params_path, body_velocity) -> None:
     """The back pitches up, the front link pitches down relative to it as fast: level in the world,
     so wheels 5 and 7 get the speed of their joint point and no sigma term; wheel 4 gets theta2_dot."""
     completed = run("--params", str(params_path), "--vx", str(V0), "--body-velocity", body_velocity, "--json",
@@ -53,7 +53,7 @@ def test_a_level_front_link_rolls_at_its_joint_point_speed(params_path, body_vel
     assert wheels["wheel_4"]["sigma_term"] == pytest.approx(0.5)
 
 
-def test_table_output_lists_every_wheel(params_path) -> None:  # type: ignore[no-untyped-def]
+def test_table_output_lists_every_wheel(params_path) -> None:
     completed = run("--params", str(params_path), "--mode", "fixed", "--vx", str(V0))
     assert completed.returncode == 0, completed.stderr
     assert "mode: fixed" in completed.stdout and "c = 1.000000" in completed.stdout
@@ -69,12 +69,12 @@ def test_table_output_lists_every_wheel(params_path) -> None:  # type: ignore[no
         (["--set", "front_pitch"], "expected JOINT=ANGLE"),
     ],
 )
-def test_bad_assignments_name_the_value(params_path, args, message) -> None:  # type: ignore[no-untyped-def]
+def test_bad_assignments_name_the_value(params_path, args, message) -> None:
     completed = run("--params", str(params_path), "--vx", str(V0), *args)
     assert completed.returncode == 2
     assert message in completed.stderr
 
 
-def test_bad_params_file_is_named(tmp_path) -> None:  # type: ignore[no-untyped-def]
+def test_bad_params_file_is_named(tmp_path) -> None:
     completed = run("--params", str(tmp_path / "missing.yaml"), "--vx", str(V0))
     assert completed.returncode == 2 and "missing.yaml" in completed.stderr
