@@ -7,6 +7,7 @@ import sys
 import threading
 import time
 import traceback
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import rclpy
@@ -27,6 +28,9 @@ if TYPE_CHECKING:
     from rclpy.node import Node
     from rclpy.publisher import Publisher
 
+DIAGNOSTICS_TOPIC = "/diagnostics"
+"""Absolute, as diagnostic_updater publishes: the aggregator and rqt_robot_monitor listen there,
+whatever namespace the nodes run in."""
 LINGER = 0.2
 """s to wait after the zeros are published, so they reach other processes before the nodes go."""
 LEVELS = {"ok": DiagnosticStatus.OK, "warn": DiagnosticStatus.WARN, "error": DiagnosticStatus.ERROR}
@@ -75,6 +79,45 @@ def declare_vehicle(node: Node) -> Vehicle:
     return Vehicle.from_parameters(values)
 
 
+def create_diagnostics_publisher(node: Node) -> Publisher:
+    return node.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, STATE_QOS)
+
+
+def check_overrides(nodes: Sequence[Node], ignored_prefixes: Sequence[str] = ("simulation.",)) -> None:
+    """Refuse a parameter override (``-p NAME:=VALUE``, a params-file key) that no node in this
+    process declares: rclpy ignores it silently, so a typo, or ``node.name`` for ``node:name``,
+    would leave a setting at its default without a word. ``simulation.*`` belongs to the
+    simulator, which reads it from the same file, and ``vehicle.*`` to the nodes that read the
+    description."""
+    declared = {name for node in nodes for name in node._parameters}
+    ignored = tuple(ignored_prefixes)
+    if not any(name.startswith("vehicle.") for name in declared):
+        ignored += ("vehicle.",)  # the shared description, for nodes that do not read it (the wheel driver)
+    unknown = sorted({name for node in nodes for name in node._parameter_overrides if name not in declared and not name.startswith(ignored)})
+    if unknown:
+        names = [node.get_name() for node in nodes]
+        hints = [f"{name.split('.', 1)[0]}:{name.split('.', 1)[1]}" for name in unknown if name.split(".", 1)[0] in names]
+        raise StepclimbError(
+            f"parameter override {unknown} is declared by no node here ({names})"
+            + (f"; for one node write NODE:NAME:=VALUE, e.g. -p {hints[0]}:=..." if hints else "")
+        )
+
+
+def usage(name: str, doc: str | None, args: Sequence[str]) -> str | None:
+    """The usage text when ``args`` (before ``--ros-args``) ask for help, else None."""
+    own = list(args)[1:]
+    if "--ros-args" in own:
+        own = own[: own.index("--ros-args")]
+    if not {"-h", "--help"} & set(own):
+        return None
+    summary = (doc or "").strip().split("\n\n")[0]
+    return (
+        f"usage: {name} [--ros-args [--params-file FILE] [-p NAME:=VALUE] [-r FROM:=TO] ...]\n\n{summary}\n\n"
+        f"Parameters: README.md's table, or `ros2 param describe /{name} <name>` while it runs; "
+        "every one is in config/stepclimb.yaml."
+    )
+
+
 def publish_status(
     node: Node, publisher: Publisher, level: str, name: str, message: str, hardware_id: str, values: Mapping[str, Any]
 ) -> None:
@@ -90,15 +133,20 @@ def publish_status(
     publisher.publish(array)
 
 
-def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
-    """The Jazzy ``main()`` of one node; see :func:`run_nodes`."""
-    return run_nodes([factory], args)
+def run_node(factory: Callable[[], Node], args: list[str] | None = None, name: str = "", doc: str | None = None) -> int:
+    """The Jazzy ``main()`` of one node (``-h`` / ``--help`` print its usage); see :func:`run_nodes`."""
+    text = usage(name, doc, args if args is not None else sys.argv)
+    if text is not None:
+        print(text)
+        return 0
+    return run_nodes([factory], args, prog=name)
 
 
 def run_nodes(
     factories: Sequence[Callable[[], Node]],
     args: list[str] | None = None,
     executor_factory: Callable[[], Executor] = SingleThreadedExecutor,
+    prog: str = "",
 ) -> int:
     """The Jazzy ``main()`` shape for one or more nodes in this process: init, build the nodes in
     order, spin, and on every way out (SIGINT, SIGTERM, external shutdown, exception) call each
@@ -111,7 +159,8 @@ def run_nodes(
     100 %, which starved the simulation thread; one executor per thread does not.
 
     Returns the exit code: 0 for a signal or shutdown, 2 for a configuration error (printed as one
-    line naming the value), 1 for any other exception (traceback printed).
+    line ``PROG: error: ...`` naming the value, an override that no node declares included), 1 for
+    any other exception (traceback printed).
 
     SIGINT and SIGTERM only set a flag that the spin loops check between bounded ``spin_once``
     calls (at most 50 ms apart). Neither rclpy's handler (it shuts the context down mid-spin, and
@@ -145,6 +194,7 @@ def run_nodes(
             executor = executor_factory()
             executor.add_node(node)
             executors.append(executor)
+        check_overrides(nodes)
         if len(executors) == 1:
             spin(executors[0])
         else:
@@ -158,7 +208,7 @@ def run_nodes(
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (StepclimbError, ValueError, ParameterException) as exc:
-        print(f"error: {exc}", file=sys.stderr)
+        print(f"{prog or Path(sys.argv[0]).name}: error: {exc}", file=sys.stderr)
         status = 2
     except Exception:
         traceback.print_exc()

@@ -15,7 +15,6 @@ import time
 from pathlib import Path
 from typing import Any
 
-from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.duration import Duration
 from rclpy.node import Node
@@ -24,7 +23,7 @@ from sensor_msgs.msg import JointState
 from stepclimb_ros.core.errors import JointInputError
 from stepclimb_ros.core.joint_estimation import DEFAULT_BANDWIDTH_HZ, JointCalibration, JointStateEstimator, JointStatus
 from stepclimb_ros.core.vehicle import default_params_path
-from stepclimb_ros.nodes.common import STATE_QOS, declare, declare_vehicle, describe, publish_status, run_node
+from stepclimb_ros.nodes.common import STATE_QOS, create_diagnostics_publisher, declare, declare_vehicle, describe, publish_status, run_node
 from stepclimb_ros.nodes.joint_sources import SOURCES, make_source
 
 CALIBRATION: dict[str, tuple[float, str, dict[str, Any]]] = {
@@ -59,10 +58,12 @@ class JointStateNode(Node):
         self._published_time = -math.inf
         self._published = 0
         self.publisher = self.create_publisher(JointState, "joint_states", STATE_QOS)
-        self.diagnostics_publisher = self.create_publisher(DiagnosticArray, "diagnostics", STATE_QOS)
+        self.diagnostics_publisher = create_diagnostics_publisher(self)
         self.create_timer(1.0 / self.publish_rate, self._publish)
         self.create_timer(1.0, self._publish_diagnostics)
         self.get_logger().info(f"joints {list(self.vehicle.joint_names)} from {self.source.description} at {self.publish_rate:g} Hz")
+        self._bus_state = ""
+        self._log_bus_state()
 
     # -- parameters -----------------------------------------------------------------------------
     def _validate_parameters(self, parameters: list[Any]) -> SetParametersResult:
@@ -117,11 +118,23 @@ class JointStateNode(Node):
             for e in estimates
         }
         values.update(self.source.health())
+        self._log_bus_state()
         values.update(
             samples_accepted=self.estimator.samples_accepted, samples_rejected=self.estimator.samples_rejected,
             last_rejection=self.estimator.last_rejection, messages_published=self._published,
         )  # fmt: skip
         publish_status(self, self.diagnostics_publisher, level, "joints", summary, self.source.description, values)
+
+    def _log_bus_state(self) -> None:
+        """An ERROR when the sensor bus goes down (a missing ``can0`` at start included), INFO when it
+        is back: the same rule as the wheel driver's."""
+        state = str(self.source.health().get("bus", "open"))
+        if state != self._bus_state:
+            if state.startswith("down"):
+                self.get_logger().error(f"{self.source.description}: {state}; retrying")
+            elif self._bus_state:
+                self.get_logger().info(f"{self.source.description}: bus open again")
+            self._bus_state = state
 
     def shutdown(self) -> None:
         self.source.shutdown()
@@ -139,7 +152,7 @@ def _calibration(joint: str, values: dict[str, Any]) -> JointCalibration:
 
 
 def main(args: list[str] | None = None) -> int:
-    return run_node(JointStateNode, args)
+    return run_node(JointStateNode, args, "joint_state_node", __doc__)
 
 
 if __name__ == "__main__":

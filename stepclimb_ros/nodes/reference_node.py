@@ -18,7 +18,6 @@ import math
 import time
 from typing import Any
 
-from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Twist, TwistStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
@@ -28,7 +27,7 @@ from sensor_msgs.msg import JointState
 from stepclimb_ros.core.errors import CommandError
 from stepclimb_ros.core.reference import BodyVelocity, Mode
 from stepclimb_ros.core.reference_control import Condition, ControllerConfig, ReferenceController, StalePolicy, TwistLimits
-from stepclimb_ros.nodes.common import CONTROL_SUBSCRIPTION_QOS, STATE_QOS, declare, declare_vehicle, describe, publish_status, run_node
+from stepclimb_ros.nodes.common import CONTROL_SUBSCRIPTION_QOS, STATE_QOS, create_diagnostics_publisher, declare, declare_vehicle, describe, publish_status, run_node
 
 TWIST_TYPES = {False: "geometry_msgs/msg/Twist", True: "geometry_msgs/msg/TwistStamped"}
 LIMITS = {
@@ -66,10 +65,11 @@ class ReferenceNode(Node):
 
         self._incomplete_joint_states = 0
         self._type_warned = False
+        self._type_problem = ""
         self._last_output: Any = None
         self._stopped = False
         self.publisher = self.create_publisher(JointState, "wheel_reference", STATE_QOS)
-        self.diagnostics_publisher = self.create_publisher(DiagnosticArray, "diagnostics", STATE_QOS)
+        self.diagnostics_publisher = create_diagnostics_publisher(self)
         self.create_subscription(TwistStamped if self.stamped else Twist, "cmd_vel", self._on_cmd_vel, CONTROL_SUBSCRIPTION_QOS)
         self.create_subscription(JointState, "joint_states", self._on_joint_states, CONTROL_SUBSCRIPTION_QOS)
         self.create_timer(1.0 / self.control_rate, self._control_step)
@@ -166,11 +166,13 @@ class ReferenceNode(Node):
         others = sorted({info.topic_type for info in self.get_publishers_info_by_topic(topic)} - {expected})
         if others:
             self._type_warned = True
-            flip = "false" if self.stamped else "true"
-            self.get_logger().warn(
-                f"{topic} has a publisher of type {', '.join(others)} but this node subscribes to {expected}: "
-                f"no command will arrive. Set the parameter cmd_vel_stamped:={flip} (or make the publisher send {expected})."
+            self._type_problem = f"{topic} has a publisher of type {', '.join(others)}; this node takes {expected}"
+            other_twist = TWIST_TYPES[not self.stamped]
+            advice = (
+                f"set the parameter cmd_vel_stamped:={'false' if self.stamped else 'true'} (or make the publisher send {expected})"
+                if other_twist in others else f"make it publish {expected}"
             )
+            self.get_logger().warn(f"{self._type_problem}: no command will arrive from it; {advice}.")
 
     def _publish_diagnostics(self) -> None:
         self._check_cmd_vel_type()
@@ -178,7 +180,9 @@ class ReferenceNode(Node):
         if output is None:
             return
         condition = output.condition
-        level = {Condition.RUNNING: "ok", Condition.NO_COMMAND: "ok", Condition.COMMAND_TIMEOUT: "warn"}.get(condition, "error")
+        # After a teleop stops the command times out: that is idle, not a fault.
+        level = {Condition.RUNNING: "ok", Condition.NO_COMMAND: "ok", Condition.COMMAND_TIMEOUT: "ok"}.get(condition, "error")
+        state = f"idle (no cmd_vel for {output.command_age:.1f} s)" if condition is Condition.COMMAND_TIMEOUT else condition.value
         if self._type_warned and level == "ok":
             level = "warn"
         references = output.references
@@ -198,7 +202,8 @@ class ReferenceNode(Node):
             "incomplete_joint_states": self._incomplete_joint_states,
         }
         values.update({name: f"{omega:.4f} rad/s" for name, omega in references.omega_by_name().items()})
-        publish_status(self, self.diagnostics_publisher, level, "reference", f"{references.mode.value}, c = {references.c:.3f}: {condition.value}", "", values)
+        message = f"{references.mode.value}, c = {references.c:.3f}: {state}" + (f"; {self._type_problem}" if self._type_warned else "")
+        publish_status(self, self.diagnostics_publisher, level, "reference", message, "", values)
 
     # -- safe stop ------------------------------------------------------------------------------
     def shutdown(self) -> None:
@@ -217,7 +222,7 @@ class ReferenceNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    return run_node(ReferenceNode, args)
+    return run_node(ReferenceNode, args, "reference_node", __doc__)
 
 
 if __name__ == "__main__":

@@ -21,7 +21,6 @@ from pathlib import Path
 from typing import Any
 
 import can
-from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -32,7 +31,7 @@ from stepclimb_ros.core.pid import PidGains
 from stepclimb_ros.core.vehicle import default_params_path
 from stepclimb_ros.core.wheel_control import DriverState, WheelDriverConfig, WheelDriverCore
 from stepclimb_ros.nodes.can_io import OPEN_ERRORS, BoundedListener, close_bus, open_bus
-from stepclimb_ros.nodes.common import CONTROL_SUBSCRIPTION_QOS, STATE_QOS, declare, describe, publish_status, run_node
+from stepclimb_ros.nodes.common import CONTROL_SUBSCRIPTION_QOS, STATE_QOS, create_diagnostics_publisher, declare, describe, publish_status, run_node
 
 DEFAULT_WHEELS = [f"wheel_{i}" for i in range(1, 8)]
 GAIN_RANGES = {
@@ -97,7 +96,7 @@ class WheelDriverNode(Node):
         self._open_bus()
 
         self.state_publisher = self.create_publisher(JointState, "wheel_states", STATE_QOS)
-        self.diagnostics_publisher = self.create_publisher(DiagnosticArray, "diagnostics", STATE_QOS)
+        self.diagnostics_publisher = create_diagnostics_publisher(self)
         self.create_subscription(JointState, "wheel_reference", self._on_reference, CONTROL_SUBSCRIPTION_QOS)
         self.timer = self.create_timer(1.0 / self.control_rate, self._control_step)
         self.create_timer(1.0, self._publish_diagnostics)
@@ -236,9 +235,9 @@ class WheelDriverNode(Node):
             "last_reference_rejection": core.counters.last_rejection,
             "non_finite_outputs": core.counters.non_finite_outputs,
             "faults": core.counters.faults,
-            "loop_period_p50_ms": 1e3 * statistics.median(periods) if periods else math.nan,
-            "loop_period_p99_ms": 1e3 * periods[int(0.99 * (len(periods) - 1))] if periods else math.nan,
-            "loop_cpu_mean_us": 1e6 * statistics.fmean(self._cycle_cpu) if self._cycle_cpu else math.nan,
+            "loop_period_p50_ms": f"{1e3 * statistics.median(periods):.3f}" if periods else "n/a",
+            "loop_period_p99_ms": f"{1e3 * periods[int(0.99 * (len(periods) - 1))]:.3f}" if periods else "n/a",
+            "loop_cpu_mean_us": f"{1e6 * statistics.fmean(self._cycle_cpu):.1f}" if self._cycle_cpu else "n/a",
         }
         for wheel in self.wheel_names:
             status = core.wheels[wheel]
@@ -247,7 +246,7 @@ class WheelDriverNode(Node):
                 f"{'enabled' if status.enabled else 'disabled'}{', ' + status.fault_reason if status.fault_reason else ''}"
             )
         publish_status(
-            self, self.diagnostics_publisher, level, "wheels", f"{core.state.value}: {core.state_reason}", f"{self.can_interface}:{self.can_channel}", values
+            self, self.diagnostics_publisher, level, "wheels", _status_message(core.state.value, core.state_reason), f"{self.can_interface}:{self.can_channel}", values
         )
 
     # -- safe stop ------------------------------------------------------------------------------
@@ -269,12 +268,17 @@ class WheelDriverNode(Node):
         super().destroy_node()
 
 
+def _status_message(state: str, reason: str) -> str:
+    """``state: reason``, or the state alone where the reason only repeats it."""
+    return state if reason in ("", state) else f"{state}: {reason}"
+
+
 def _gains(values: dict[str, float]) -> PidGains:
     return PidGains(kp=values["kp"], ki=values["ki"], kd=values["kd"], kff=values["kff"], output_limit=values["torque_limit"])
 
 
 def main(args: list[str] | None = None) -> int:
-    return run_node(WheelDriverNode, args)
+    return run_node(WheelDriverNode, args, "wheel_driver_node", __doc__)
 
 
 if __name__ == "__main__":

@@ -1,4 +1,4 @@
-"""``stepclimb-bringup``: every node of the vehicle in one process, on a multi-threaded executor.
+"""``stepclimb-bringup``: every node of the vehicle in one process, each on its own executor thread.
 
 Examples::
 
@@ -7,7 +7,9 @@ Examples::
     stepclimb-bringup --sim --step-height 0.065 --step-distance 0.5
     stepclimb-bringup --params my.yaml --only reference_node wheel_driver_node
 
-Anything after ``--ros-args`` goes to rclpy unchanged (remaps, ``-p name:=value``, a namespace).
+Anything after ``--ros-args`` goes to rclpy unchanged (remaps, a namespace, ``-p NAME:=VALUE`` for
+every node, ``-p NODE:NAME:=VALUE`` for one, e.g. ``-p reference_node:mode:=fixed``). An override
+that no node declares is refused with exit status 2.
 SIGINT and SIGTERM stop every node in order: reference_node publishes zero references, the wheel
 driver sends zero torque and disables the drives, then the process exits with 0.
 """
@@ -65,7 +67,7 @@ def parse_args(argv: Sequence[str]) -> tuple[argparse.Namespace, list[str]]:
     if "--ros-args" in argv:
         index = argv.index("--ros-args")
         argv, ros_args = argv[:index], argv[index:]
-    parser = argparse.ArgumentParser(prog="stepclimb-bringup", description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(prog="stepclimb-bringup", description=__doc__.replace("``", ""), formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--params", type=Path, default=None, help="ROS 2 params file (default: the package's config/stepclimb.yaml)")
     parser.add_argument("--only", nargs="+", choices=NODE_ORDER, metavar="NODE", help=f"start only these nodes, of {list(NODE_ORDER)}")
     parser.add_argument("--sim", action="store_true", help="run against the MuJoCo simulation: emulated sensors and motor drivers on a virtual CAN bus")
@@ -91,7 +93,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         load_params_file(params)  # a clear error before any node starts
     except StepclimbError as exc:
-        print(f"stepclimb-bringup: {exc}", file=sys.stderr)
+        print(f"stepclimb-bringup: error: {exc}", file=sys.stderr)
         return 2
     names = [name for name in NODE_ORDER if args.only is None or name in args.only]
     rclpy_args = ["stepclimb-bringup", "--ros-args", "--params-file", str(params), *ros_args[1:]]
@@ -103,7 +105,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         try:
             session = SimulationSession.from_params_file(params, step_height=args.step_height, step_distance=args.step_distance, friction=args.friction, seed=args.seed)
         except StepclimbError as exc:
-            print(f"stepclimb-bringup: {exc}", file=sys.stderr)
+            print(f"stepclimb-bringup: error: {exc}", file=sys.stderr)
             return 2
         session.start()
         overrides = {name: session.parameter_overrides(name) for name in names}
@@ -115,7 +117,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     factories = [factory(name) for name in names]
     try:
-        return run_nodes(factories, rclpy_args, executor_factory=_executor_factory(args.executor))
+        return run_nodes(factories, rclpy_args, executor_factory=_executor_factory(args.executor), prog="stepclimb-bringup")
     finally:
         if session is not None:
             session.shutdown()  # after the nodes sent their zeros and were destroyed

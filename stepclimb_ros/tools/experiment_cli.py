@@ -59,7 +59,7 @@ def _add_common(parser: argparse.ArgumentParser) -> None:
 
 
 def parse_args(argv: Sequence[str]) -> argparse.Namespace:
-    parser = argparse.ArgumentParser(prog="stepclimb-experiment", description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(prog="stepclimb-experiment", description=__doc__.replace("``", ""), formatter_class=argparse.RawDescriptionHelpFormatter)
     commands = parser.add_subparsers(dest="command", required=True)
     table = commands.add_parser("table2", help="Table 2: slip and rotation error on a 0.065 m step, both references")
     _add_common(table)
@@ -285,7 +285,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         vehicle, config = load_setting(args)
     except StepclimbError as exc:
-        print(f"stepclimb-experiment: {exc}", file=sys.stderr)
+        print(f"stepclimb-experiment: error: {exc}", file=sys.stderr)
         return 2
     runners: dict[str, Callable[[argparse.Namespace, Vehicle, SimulationConfig], dict[str, Any]]] = {
         "table2": run_table2, "max-step": run_max_step, "sweep": run_sweep, "kinematics": run_kinematics,

@@ -59,21 +59,26 @@ def as_json(result: WheelReferences) -> dict[str, object]:
     """The documented JSON shape: ``{"c", "mode", "body_velocity", "wheels": [{"name", "velocity", ...}]}``;
     ``sigma_term`` is Eq. (17)'s carrier rotation about the wheel's axle (rad/s)."""
     return {
-        "c": result.c,
+        "c": _plain(result.c),
         "mode": result.mode.value,
-        "body_velocity": list(result.body_velocity),
+        "body_velocity": [_plain(v) for v in result.body_velocity],
         "wheels": [
             {
                 "name": name,
-                "velocity": result.velocity[i].tolist(),
-                "scaled_velocity": result.scaled_velocity[i].tolist(),
-                "alpha": float(result.alpha[i]),
-                "omega": float(result.omega[i]),
-                "sigma_term": result.rows[i][5],
+                "velocity": [_plain(v) for v in result.velocity[i]],
+                "scaled_velocity": [_plain(v) for v in result.scaled_velocity[i]],
+                "alpha": _plain(result.alpha[i]),
+                "omega": _plain(result.omega[i]),
+                "sigma_term": _plain(result.rows[i][5]),
             }
             for i, name in enumerate(result.names)
         ],
     }
+
+
+def _plain(value: float) -> float:
+    """A Python float without the sign of a zero (``-0.0`` reads as a bug in a JSON file)."""
+    return float(value) + 0.0
 
 
 def as_table(result: WheelReferences) -> str:
@@ -96,7 +101,8 @@ def as_table(result: WheelReferences) -> str:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="stepclimb-reference",
-        description="Print every wheel's reference (Eqs. 13-18) for one joint configuration and body twist.",
+        description=__doc__.replace("``", ""),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("--params", help="ROS 2 params file with the vehicle description (default: the prototype)")
     parser.add_argument("--mode", choices=[m.value for m in Mode], default=Mode.CONFIGURATION.value)

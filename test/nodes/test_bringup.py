@@ -81,3 +81,16 @@ def test_sim_options_need_sim(params_path) -> None:
     process = _start(params_path, "--step-height", "0.05")
     out, err = process.communicate(timeout=30)
     assert process.returncode == 2 and "--step-height only apply with --sim" in err
+
+
+def test_help_and_an_override_no_node_declares(params_path) -> None:
+    """--help names today's executors and no reST markup; ``-p reference_node.mode:=fixed`` (the
+    node's parameter is ``mode``) exits 2, naming it and the NODE:NAME form that works."""
+    completed = subprocess.run([sys.executable, "-m", "stepclimb_ros.tools.bringup", "--help"], capture_output=True, text=True, timeout=60)
+    assert completed.returncode == 0
+    assert "multi-threaded" not in completed.stdout and "``" not in completed.stdout and "reference_node:mode:=fixed" in completed.stdout
+    process = _start(params_path, "--only", "reference_node", "--ros-args", "-p", "reference_node.mode:=fixed")
+    _, err = process.communicate(timeout=60)
+    assert process.returncode == 2, err
+    assert "stepclimb-bringup: error: parameter override ['reference_node.mode'] is declared by no node here (['reference_node'])" in err
+    assert "-p reference_node:mode:=..." in err

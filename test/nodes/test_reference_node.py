@@ -11,6 +11,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
+from std_msgs.msg import String
 
 from stepclimb_ros.core.kinematics import BodyTwist
 from stepclimb_ros.core.reference import Mode, ReferenceGenerator
@@ -106,7 +107,12 @@ def test_cmd_vel_timeout_zeroes_the_references(rig, vehicle) -> None:
 
     took = spin_until(rig.executor, lambda: rig.omega() and not any(rig.omega()), 3.0, "zero references", every=joints_only)
     assert took >= 0.45  # cmd_vel_timeout 0.5 s: not before
-    spin_until(rig.executor, lambda: "command timed out" in statuses(rig.diagnostics, DIAGNOSTICS)[-1].message if statuses(rig.diagnostics, DIAGNOSTICS) else False, 3.0, "timeout on diagnostics", every=joints_only)
+    # After a teleop stops, the node is idle: OK, not a warning that never clears.
+    def idle() -> bool:
+        found = statuses(rig.diagnostics, DIAGNOSTICS)
+        return bool(found) and "idle (no cmd_vel for" in found[-1].message and found[-1].level == DiagnosticStatus.OK
+
+    spin_until(rig.executor, idle, 3.0, "OK idle on diagnostics", every=joints_only)
 
 
 @pytest.mark.parametrize("rig", [[], [Parameter("joint_state_policy", value="fixed")]], indirect=True, ids=["stop", "fixed"])
@@ -137,20 +143,27 @@ def test_non_finite_cmd_vel_is_rejected(rig) -> None:
     assert not any(rig.omega())
 
 
-def test_warns_once_when_cmd_vel_has_the_other_type(rig) -> None:
+@pytest.mark.parametrize(("message_type", "seen"), [(TwistStamped, "geometry_msgs/msg/TwistStamped"), (String, "std_msgs/msg/String")], ids=["stamped", "string"])
+def test_warns_once_when_cmd_vel_has_another_type(rig, message_type, seen) -> None:
     # Another context is another DDS participant, as another process would be: one participant
     # refuses a second type on a topic it already has.
     context = rclpy.Context()
     rclpy.init(context=context)
     try:
-        node = Node("stamped_teleop", context=context)
-        other = node.create_publisher(TwistStamped, "cmd_vel", 10)
-        spin_until(rig.executor, lambda: rig.node._type_warned, 4.0, "type mismatch noticed", every=lambda: other.publish(TwistStamped()))
+        node = Node("other_teleop", context=context)
+        other = node.create_publisher(message_type, "cmd_vel", 10)
+        spin_until(rig.executor, lambda: rig.node._type_warned, 4.0, "type mismatch noticed", every=lambda: other.publish(message_type()))
         node.destroy_node()
     finally:
         rclpy.shutdown(context=context)
-    spin_until(rig.executor, lambda: "other type" in value(statuses(rig.diagnostics, DIAGNOSTICS)[-1], "cmd_vel_type") if statuses(rig.diagnostics, DIAGNOSTICS) else False, 3.0, "on diagnostics")
+
+    def reported() -> bool:
+        found = statuses(rig.diagnostics, DIAGNOSTICS)
+        return bool(found) and "other type" in value(found[-1], "cmd_vel_type") and seen in found[-1].message
+
+    spin_until(rig.executor, reported, 3.0, f"{seen} in the status message")
     assert statuses(rig.diagnostics, DIAGNOSTICS)[-1].level >= DiagnosticStatus.WARN
+    assert seen in rig.node._type_problem
 
 
 def test_shutdown_publishes_zero(rig, vehicle) -> None:

@@ -24,6 +24,7 @@ def test_json_output_has_the_documented_shape(params_path) -> None:
     completed = run("--params", str(params_path), "--mode", "configuration", "--vx", str(V0),
                     "--set", "front_pitch=0.3", "--set", "front_pitch_rate=0.5", "--json")  # fmt: skip
     assert completed.returncode == 0, completed.stderr
+    assert "-0.0," not in completed.stdout
     document = json.loads(completed.stdout)
     assert set(document) == {"c", "mode", "body_velocity", "wheels"} and document["mode"] == "configuration"
     assert [w["name"] for w in document["wheels"]] == [f"wheel_{i}" for i in range(1, 8)]
