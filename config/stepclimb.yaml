@@ -99,7 +99,7 @@
       chassis_friction: 0.3          # chassis on a step edge
       motor_inertia: 0.002           # kg m^2 reflected to the wheel. ASSUMPTION: 2e-6 kg m^2 rotor through a 1:32 gear
       wheel_damping: 0.01            # N m s, drive and gear losses. ASSUMPTION
-      torque_limit: 8.0              # N m per wheel at the motor driver (the wheel driver's default limit)
+      drive_torque_limit: 8.0        # N m: the most an emulated motor driver applies (the wheel driver's PID limit is wheel_driver_node's gains.<wheel>.torque_limit)
       step_heights: [0.065]          # m, one entry per step (a staircase: several)
       step_distances: [0.3]          # m, front wheels' ground contact at the start to the first edge, then edge to edge
       potentiometer_noise: 0.001     # rad, standard deviation. ASSUMPTION
@@ -108,3 +108,112 @@
       tilt_resolution: 0.001         # rad
       sensor_rate: 100.0             # Hz, the sensor board
       seed: 0
+
+
+# Every node's settings with their defaults (from the schemas in stepclimb_ros/core; a test keeps
+# this file and the schemas equal, so `ros2 param dump` shows these values). Read-only ones are
+# fixed for a node's life; the others can be set at run time (`ros2 param set`).
+reference_node:
+  ros__parameters:
+    # the reference controller (core/reference_control.py)
+    mode: configuration                  # configuration | fixed
+    body_velocity: row_median            # eq13 | row_median
+    cmd_vel_stamped: false               # read-only
+    control_rate: 100.0                  # Hz; 1 .. 500; read-only
+    cmd_vel_timeout: 0.5                 # s; 0.01 .. 10
+    joint_state_timeout: 0.1             # s; 0.005 .. 10
+    joint_state_policy: stop             # stop | fixed
+    max_linear_velocity: 0.5             # m/s; 0.01 .. 5
+    max_angular_velocity: 1.0            # rad/s; 0.01 .. 10
+    max_linear_acceleration: 1.0         # m/s^2; 0.01 .. 50
+    max_angular_acceleration: 2.0        # rad/s^2; 0.01 .. 100
+joint_state_node:
+  ros__parameters:
+    # joint-state estimation (core/joint_estimation.py)
+    source: can                          # can | sim; read-only
+    publish_rate: 100.0                  # Hz; 1 .. 1000; read-only
+    sensor_timeout: 0.1                  # s; 0.005 .. 5
+    rate_filter_bandwidth: 10.0          # Hz; 0.1 .. 100
+    # the CAN link, with source can (core/can_protocol.py)
+    can_interface: socketcan             # read-only
+    can_channel: can0                    # read-only
+    can_bitrate: 0                       # bit/s; 0 .. 8000000; read-only
+    dbc_file: ""                         # read-only
+    # calibration per joint: angle = sign * gain * (raw - offset)
+    calibration:
+      front_pitch:
+        offset: 0.0                      # rad; -3.14159 .. 3.14159
+        gain: 1.0                        # 0.01 .. 100
+        sign: 1                          # -1 .. 1
+      front_roll:
+        offset: 0.0                      # rad; -3.14159 .. 3.14159
+        gain: 1.0                        # 0.01 .. 100
+        sign: 1                          # -1 .. 1
+      rear_pitch:
+        offset: 0.0                      # rad; -3.14159 .. 3.14159
+        gain: 1.0                        # 0.01 .. 100
+        sign: 1                          # -1 .. 1
+      rear_roll:
+        offset: 0.0                      # rad; -3.14159 .. 3.14159
+        gain: 1.0                        # 0.01 .. 100
+        sign: 1                          # -1 .. 1
+wheel_driver_node:
+  ros__parameters:
+    # the CAN link and the drives' frame ids (core/can_protocol.py)
+    can_interface: socketcan             # read-only
+    can_channel: can0                    # read-only
+    can_bitrate: 0                       # bit/s; 0 .. 8000000; read-only
+    dbc_file: ""                         # read-only
+    command_ids: [257, 258, 259, 260, 261, 262, 263]  # 0x101 .. 0x107; read-only
+    feedback_ids: [385, 386, 387, 388, 389, 390, 391]  # 0x181 .. 0x187; read-only
+    # the wheel-driver core (core/wheel_control.py)
+    control_rate: 200.0                  # Hz; 1 .. 500; read-only
+    reference_timeout: 0.25              # s; 0.01 .. 5
+    feedback_timeout: 0.05               # s; 0.005 .. 1
+    stop_deceleration: 20.0              # rad/s^2; 0.1 .. 1000
+    fault_stops_all: true
+    max_torque_spread: 0.0               # N m; 0 .. 30
+    # PID gains per wheel (core/pid.py); torque_limit is the PID's output limit
+    gains:
+      wheel_1:
+        kp: 0.4                          # N m per rad/s; 0 .. 50
+        ki: 4.0                          # N m per rad; 0 .. 500
+        kd: 0.0                          # N m per rad/s^2; 0 .. 5
+        kff: 0.01                        # N m per rad/s; 0 .. 5
+        torque_limit: 8.0                # N m; 0.01 .. 30
+      wheel_2:
+        kp: 0.4                          # N m per rad/s; 0 .. 50
+        ki: 4.0                          # N m per rad; 0 .. 500
+        kd: 0.0                          # N m per rad/s^2; 0 .. 5
+        kff: 0.01                        # N m per rad/s; 0 .. 5
+        torque_limit: 8.0                # N m; 0.01 .. 30
+      wheel_3:
+        kp: 0.4                          # N m per rad/s; 0 .. 50
+        ki: 4.0                          # N m per rad; 0 .. 500
+        kd: 0.0                          # N m per rad/s^2; 0 .. 5
+        kff: 0.01                        # N m per rad/s; 0 .. 5
+        torque_limit: 8.0                # N m; 0.01 .. 30
+      wheel_4:
+        kp: 0.4                          # N m per rad/s; 0 .. 50
+        ki: 4.0                          # N m per rad; 0 .. 500
+        kd: 0.0                          # N m per rad/s^2; 0 .. 5
+        kff: 0.01                        # N m per rad/s; 0 .. 5
+        torque_limit: 8.0                # N m; 0.01 .. 30
+      wheel_5:
+        kp: 0.4                          # N m per rad/s; 0 .. 50
+        ki: 4.0                          # N m per rad; 0 .. 500
+        kd: 0.0                          # N m per rad/s^2; 0 .. 5
+        kff: 0.01                        # N m per rad/s; 0 .. 5
+        torque_limit: 8.0                # N m; 0.01 .. 30
+      wheel_6:
+        kp: 0.4                          # N m per rad/s; 0 .. 50
+        ki: 4.0                          # N m per rad; 0 .. 500
+        kd: 0.0                          # N m per rad/s^2; 0 .. 5
+        kff: 0.01                        # N m per rad/s; 0 .. 5
+        torque_limit: 8.0                # N m; 0.01 .. 30
+      wheel_7:
+        kp: 0.4                          # N m per rad/s; 0 .. 50
+        ki: 4.0                          # N m per rad; 0 .. 500
+        kd: 0.0                          # N m per rad/s^2; 0 .. 5
+        kff: 0.01                        # N m per rad/s; 0 .. 5
+        torque_limit: 8.0                # N m; 0.01 .. 30

@@ -15,9 +15,10 @@ from typing import TYPE_CHECKING, cast
 import cantools
 
 from stepclimb_ros.core.errors import FrameDecodeError, FrameEncodeError, ProtocolError
+from stepclimb_ros.core.settings import Schema, Setting
 
 if TYPE_CHECKING:
-    from collections.abc import Mapping
+    from collections.abc import Mapping, Sequence
     from pathlib import Path
 
 COMMAND_MESSAGE = "WheelCommand"
@@ -64,9 +65,28 @@ class JointSample:
     angles: dict[str, float]
 
 
-def default_ids(wheel_names: tuple[str, ...], base: int) -> dict[str, int]:
-    """``base + n`` for ``wheel_n``: the default id plan (command 0x100, feedback 0x180)."""
-    return {name: base + int(name.rsplit("_", 1)[-1]) for name in wheel_names}
+COMMAND_BASE, FEEDBACK_BASE = 0x100, 0x180
+CAN_LINK = Schema(
+    Setting("can_interface", "socketcan", "python-can interface (socketcan on the robot; virtual in tests)", read_only=True),
+    Setting("can_channel", "can0", "python-can channel", read_only=True),
+    Setting("can_bitrate", 0, "bit rate where the interface takes one; 0 = the interface's own setting", "bit/s", (0, 8_000_000), read_only=True),
+    Setting("dbc_file", "", "DBC file of the frames; empty = the package's config/stepclimb.dbc", read_only=True),
+)
+"""A node's CAN link (both CAN nodes)."""
+
+
+def default_ids(wheel_names: Sequence[str], base: int) -> dict[str, int]:
+    """``base + 1 + k`` for the k-th wheel of the description: the default id plan (command 0x100,
+    feedback 0x180; wheel_1 .. wheel_7 get 0x101 .. 0x107 and 0x181 .. 0x187)."""
+    return {name: base + 1 + index for index, name in enumerate(wheel_names)}
+
+
+def frame_id_settings(wheel_names: Sequence[str]) -> Schema:
+    """The wheel driver's frame ids, one per wheel in the description's order, defaults from :func:`default_ids`."""
+    return Schema(
+        Setting("command_ids", list(default_ids(wheel_names, COMMAND_BASE).values()), f"command frame id per wheel, in the order {list(wheel_names)}", "", (0, 0x7FF), read_only=True),
+        Setting("feedback_ids", list(default_ids(wheel_names, FEEDBACK_BASE).values()), f"feedback frame id per wheel, in the order {list(wheel_names)}", "", (0, 0x7FF), read_only=True),
+    )
 
 
 class MotorProtocol:

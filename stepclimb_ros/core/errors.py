@@ -38,6 +38,10 @@ class FrameDecodeError(ProtocolError, ValueError):
     """A received frame is unknown, too short or carries an impossible value."""
 
 
+class SettingError(StepclimbError, ValueError):
+    """A setting (a node parameter, a params-file key) has the wrong type or is out of its range."""
+
+
 class ControlConfigError(StepclimbError, ValueError):
     """A controller gain, limit, timeout or choice (mode, body_velocity, policy) is impossible."""
 

@@ -31,14 +31,34 @@ import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
+from stepclimb_ros.core.can_protocol import CAN_LINK
 from stepclimb_ros.core.errors import JointInputError
+from stepclimb_ros.core.settings import Schema, Setting
 
 if TYPE_CHECKING:
     from collections.abc import Mapping, Sequence
 
     from stepclimb_ros.core.vehicle import Joint
 
-DEFAULT_BANDWIDTH_HZ = 10.0
+SETTINGS = Schema(
+    Setting("source", "can", "where the readings come from: can (the sensor board's frames) or sim (the simulator)", choices=("can", "sim"), read_only=True),
+    Setting("publish_rate", 100.0, "joint_states rate", "Hz", (1.0, 1000.0), read_only=True),
+    Setting("sensor_timeout", 0.1, "time without a valid reading before a joint is silent", "s", (0.005, 5.0)),
+    Setting("rate_filter_bandwidth", 10.0, "bandwidth of the joint-rate filter (module docstring)", "Hz", (0.1, 100.0)),
+)
+"""The joint-state estimation's settings (``joint_state_node``'s parameters, with the CAN link)."""
+CALIBRATION = Schema(
+    Setting("offset", 0.0, "raw reading at the joint's zero", "rad", (-math.pi, math.pi)),
+    Setting("gain", 1.0, "scale from raw reading to angle", "", (0.01, 100.0)),
+    Setting("sign", 1, "+1 or -1: the sensor's mounting direction", "", (-1, 1)),
+)
+"""One joint's calibration, under ``calibration.<joint>.``."""
+DEFAULT_BANDWIDTH_HZ = SETTINGS.number("rate_filter_bandwidth")
+
+
+def node_settings(joint_names: Sequence[str]) -> Schema:
+    """Every setting of ``joint_state_node``: the estimation, the CAN link, each joint's calibration."""
+    return SETTINGS + CAN_LINK + Schema.each(CALIBRATION, (f"calibration.{joint}" for joint in joint_names))
 
 
 @dataclass(frozen=True)
@@ -141,7 +161,7 @@ class JointStateEstimator:
         joints: Sequence[Joint],
         calibration: Mapping[str, JointCalibration] | None = None,
         bandwidth_hz: float = DEFAULT_BANDWIDTH_HZ,
-        sensor_timeout: float = 0.1,
+        sensor_timeout: float = SETTINGS.number("sensor_timeout"),
     ) -> None:
         self.joints = {joint.name: joint for joint in joints}
         self.calibration = {name: JointCalibration() for name in self.joints}

@@ -23,9 +23,10 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 from stepclimb_ros.core.errors import ControlConfigError
+from stepclimb_ros.core.settings import Schema, Setting
 
 if TYPE_CHECKING:
-    from collections.abc import Sequence
+    from collections.abc import Mapping, Sequence
 
 
 @dataclass(frozen=True)
@@ -50,6 +51,24 @@ class PidGains:
                 raise ControlConfigError(f"PID {name} = {value!r}: expected a finite number >= 0")
         if self.output_limit <= 0:
             raise ControlConfigError(f"PID output_limit = {self.output_limit!r}: must be > 0")
+
+
+GAINS = Schema(
+    Setting("kp", 0.4, "proportional gain", "N m per rad/s", (0.0, 50.0)),
+    Setting("ki", 4.0, "integral gain", "N m per rad", (0.0, 500.0)),
+    Setting("kd", 0.0, "derivative gain on the measured speed", "N m per rad/s^2", (0.0, 5.0)),
+    Setting("kff", 0.01, "feed-forward on the reference", "N m per rad/s", (0.0, 5.0)),
+    Setting("torque_limit", 8.0, "the PID's output limit: the most torque the wheel driver commands", "N m", (0.01, 30.0)),
+)
+"""One wheel's gains; the wheel driver has them under ``gains.<wheel>.``, the experiment runner reads the same."""
+
+
+def gains_from_settings(values: Mapping[str, float]) -> PidGains:
+    """:class:`PidGains` from :data:`GAINS` values (``torque_limit`` is the output limit)."""
+    checked = GAINS.values(values)
+    return PidGains(
+        kp=float(checked["kp"]), ki=float(checked["ki"]), kd=float(checked["kd"]), kff=float(checked["kff"]), output_limit=float(checked["torque_limit"])
+    )
 
 
 class PidController:

@@ -18,14 +18,15 @@ from __future__ import annotations
 import enum
 import math
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from stepclimb_ros.core.errors import CommandError
 from stepclimb_ros.core.kinematics import BodyTwist
 from stepclimb_ros.core.reference import BodyVelocity, Mode, ReferenceGenerator, parse_choice
+from stepclimb_ros.core.settings import Schema, Setting
 
 if TYPE_CHECKING:
-    from collections.abc import Sequence
+    from collections.abc import Mapping, Sequence
 
     from stepclimb_ros.core.reference import WheelReferences
     from stepclimb_ros.core.vehicle import Vehicle
@@ -42,15 +43,38 @@ class StalePolicy(str, enum.Enum):
         return parse_choice(cls, "joint_state_policy", value)
 
 
+SETTINGS = Schema(
+    Setting("mode", Mode.CONFIGURATION.value, "which reference the wheels get: configuration (Eqs. 13-18) or fixed (the paper's baseline)", choices=tuple(m.value for m in Mode)),
+    Setting(
+        "body_velocity", BodyVelocity.ROW_MEDIAN.value,
+        "wheel 4's velocity for the configuration reference: row_median (estimated from the configuration) or eq13 (the paper: horizontal)",
+        choices=tuple(b.value for b in BodyVelocity),
+    ),  # fmt: skip
+    Setting("cmd_vel_stamped", False, "cmd_vel is TwistStamped (true) or Twist (false)", read_only=True),
+    Setting("control_rate", 100.0, "wheel_reference rate", "Hz", (1.0, 500.0), read_only=True),
+    Setting("cmd_vel_timeout", 0.5, "time without cmd_vel before the references go to zero", "s", (0.01, 10.0)),
+    Setting("joint_state_timeout", 0.1, "time without a complete joint_states before joint_state_policy applies", "s", (0.005, 10.0)),
+    Setting(
+        "joint_state_policy", StalePolicy.STOP.value, "with stale joint states: stop (zero references) or fixed (the fixed reference)",
+        choices=tuple(p.value for p in StalePolicy),
+    ),  # fmt: skip
+    Setting("max_linear_velocity", 0.5, "limit on |vx| and |vy| each", "m/s", (0.01, 5.0)),
+    Setting("max_angular_velocity", 1.0, "limit on |wz|", "rad/s", (0.01, 10.0)),
+    Setting("max_linear_acceleration", 1.0, "acceleration limit on vx and vy", "m/s^2", (0.01, 50.0)),
+    Setting("max_angular_acceleration", 2.0, "acceleration limit on wz", "rad/s^2", (0.01, 100.0)),
+)
+"""The reference controller's settings (``reference_node``'s parameters)."""
+
+
 @dataclass(frozen=True)
 class TwistLimits:
-    max_linear: float = 0.5
+    max_linear: float = SETTINGS.number("max_linear_velocity")
     """|vx| and |vy| each, m/s."""
-    max_angular: float = 1.0
+    max_angular: float = SETTINGS.number("max_angular_velocity")
     """|wz|, rad/s."""
-    max_linear_acceleration: float = 1.0
+    max_linear_acceleration: float = SETTINGS.number("max_linear_acceleration")
     """m/s^2 on vx and vy each."""
-    max_angular_acceleration: float = 2.0
+    max_angular_acceleration: float = SETTINGS.number("max_angular_acceleration")
     """rad/s^2."""
 
     def __post_init__(self) -> None:
@@ -65,10 +89,24 @@ class ControllerConfig:
     mode: Mode = Mode.CONFIGURATION
     body_velocity: BodyVelocity = BodyVelocity.ROW_MEDIAN
     """How the configuration reference finds wheel 4's velocity (Eq. 13 or the row median)."""
-    cmd_vel_timeout: float = 0.5
-    joint_state_timeout: float = 0.1
+    cmd_vel_timeout: float = SETTINGS.number("cmd_vel_timeout")
+    joint_state_timeout: float = SETTINGS.number("joint_state_timeout")
     policy: StalePolicy = StalePolicy.STOP
     limits: TwistLimits = field(default_factory=TwistLimits)
+
+
+def controller_config(values: Mapping[str, Any]) -> ControllerConfig:
+    """:class:`ControllerConfig` from :data:`SETTINGS` values (defaults where left out)."""
+    v = SETTINGS.values(values)
+    return ControllerConfig(
+        mode=Mode.parse(str(v["mode"])), body_velocity=BodyVelocity.parse(str(v["body_velocity"])),
+        cmd_vel_timeout=float(v["cmd_vel_timeout"]), joint_state_timeout=float(v["joint_state_timeout"]),
+        policy=StalePolicy.parse(str(v["joint_state_policy"])),
+        limits=TwistLimits(
+            max_linear=float(v["max_linear_velocity"]), max_angular=float(v["max_angular_velocity"]),
+            max_linear_acceleration=float(v["max_linear_acceleration"]), max_angular_acceleration=float(v["max_angular_acceleration"]),
+        ),
+    )  # fmt: skip
 
 
 class Condition(str, enum.Enum):

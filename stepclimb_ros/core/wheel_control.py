@@ -23,11 +23,12 @@ import enum
 import math
 from collections import deque
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, NoReturn
+from typing import TYPE_CHECKING, Any, NoReturn
 
-from stepclimb_ros.core.can_protocol import COUNTER_MODULO, WheelCommand
+from stepclimb_ros.core.can_protocol import CAN_LINK, COUNTER_MODULO, WheelCommand, frame_id_settings
 from stepclimb_ros.core.errors import CommandError, ControlConfigError
-from stepclimb_ros.core.pid import PidController, PidGains, coordinate_torques
+from stepclimb_ros.core.pid import GAINS, PidController, PidGains, coordinate_torques
+from stepclimb_ros.core.settings import Schema, Setting
 
 if TYPE_CHECKING:
     from collections.abc import Mapping, Sequence
@@ -45,17 +46,47 @@ class DriverState(str, enum.Enum):
     """A wheel fault, stale feedback or the bus: disabled until it clears and a new reference comes."""
 
 
+SETTINGS = Schema(
+    Setting("control_rate", 200.0, "control loop rate", "Hz", (1.0, 500.0), read_only=True),
+    Setting("reference_timeout", 0.25, "time without wheel_reference before the wheels ramp to zero", "s", (0.01, 5.0)),
+    Setting("feedback_timeout", 0.05, "time without a wheel's feedback before it is a fault", "s", (0.005, 1.0)),
+    Setting("stop_deceleration", 20.0, "deceleration of the ramp to zero after a reference timeout", "rad/s^2", (0.1, 1000.0)),
+    Setting("fault_stops_all", True, "a fault of one wheel stops all wheels"),
+    Setting(
+        "max_torque_spread", 0.0,
+        "how far a driving wheel's torque may be from the driving wheels' median (traction coordination); 0 = off", "N m", (0.0, 30.0),
+    ),  # fmt: skip
+)
+"""The wheel-driver core's settings (``wheel_driver_node``'s parameters, with the gains and the CAN link)."""
+
+
+def node_settings(wheel_names: Sequence[str]) -> Schema:
+    """Every setting of ``wheel_driver_node``: the CAN link and frame ids, the core, each wheel's gains."""
+    return CAN_LINK + frame_id_settings(wheel_names) + SETTINGS + Schema.each(GAINS, (f"gains.{wheel}" for wheel in wheel_names))
+
+
 @dataclass(frozen=True)
 class WheelDriverConfig:
     wheels: tuple[str, ...]
     gains: Mapping[str, PidGains]
-    reference_timeout: float = 0.25
-    feedback_timeout: float = 0.05
-    stop_deceleration: float = 20.0
+    reference_timeout: float = SETTINGS.number("reference_timeout")
+    feedback_timeout: float = SETTINGS.number("feedback_timeout")
+    stop_deceleration: float = SETTINGS.number("stop_deceleration")
     """rad/s^2 at which references ramp to zero after a reference timeout."""
-    fault_stops_all: bool = True
+    fault_stops_all: bool = SETTINGS.flag("fault_stops_all")
     max_torque_spread: float = math.inf
     """N m; see :func:`stepclimb_ros.core.pid.coordinate_torques`."""
+
+    @classmethod
+    def from_settings(cls, wheels: Sequence[str], gains: Mapping[str, PidGains], values: Mapping[str, Any]) -> WheelDriverConfig:
+        """From :data:`SETTINGS` values (``control_rate`` is the node's); a spread of 0 is off."""
+        checked = SETTINGS.values(values)
+        spread = float(checked["max_torque_spread"])
+        return cls(
+            wheels=tuple(wheels), gains=dict(gains), reference_timeout=float(checked["reference_timeout"]),
+            feedback_timeout=float(checked["feedback_timeout"]), stop_deceleration=float(checked["stop_deceleration"]),
+            fault_stops_all=bool(checked["fault_stops_all"]), max_torque_spread=spread or math.inf,
+        )  # fmt: skip
 
     def __post_init__(self) -> None:
         if set(self.gains) != set(self.wheels):

@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING, Any
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -20,6 +20,9 @@ from rclpy.signals import SignalHandlerOptions
 
 from stepclimb_ros.core.errors import StepclimbError
 from stepclimb_ros.core.vehicle import Vehicle, default_params_path, load_params_file
+
+if TYPE_CHECKING:
+    from stepclimb_ros.core.settings import Schema, Setting
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Mapping, Sequence
@@ -61,6 +64,42 @@ def describe(
 
 def declare(node: Node, name: str, default: Any, descriptor: ParameterDescriptor) -> Any:
     return node.declare_parameter(name, default, descriptor).value
+
+
+def descriptor_of(setting: Setting) -> ParameterDescriptor:
+    """A ROS parameter descriptor from a core setting: its text, range and read-only flag."""
+    default = setting.default
+    integer = isinstance(default, int) and not isinstance(default, bool) or (isinstance(default, list) and default and isinstance(default[0], int))
+    bounds = setting.range
+    return describe(
+        setting.text,
+        float_range=bounds if bounds is not None and not integer else None,
+        int_range=(int(bounds[0]), int(bounds[1])) if bounds is not None and integer and not isinstance(default, list) else None,
+        read_only=setting.read_only,
+    )
+
+
+def declare_settings(node: Node, schema: Schema) -> dict[str, Any]:
+    """Declare every setting of ``schema`` on ``node`` and return the values, checked: a params-file
+    value of the wrong type or out of range is a SettingError naming it (exit 2)."""
+    values = {setting.name: node.declare_parameter(setting.name, setting.default, descriptor_of(setting)).value for setting in schema}
+    return schema.values(values)
+
+
+def check_settings(schema: Schema, parameters: Sequence[Any]) -> SetParametersResult:
+    """A set-parameters callback's answer: refused with the reason where a value does not fit."""
+    for parameter in parameters:
+        if parameter.name in schema:
+            try:
+                schema[parameter.name].check(parameter.value)
+            except StepclimbError as exc:
+                return SetParametersResult(successful=False, reason=str(exc))
+    return SetParametersResult(successful=True)
+
+
+def current_settings(node: Node, schema: Schema) -> dict[str, Any]:
+    """Every setting's value on ``node`` now."""
+    return {setting.name: node.get_parameter(setting.name).value for setting in schema}
 
 
 def declare_vehicle(node: Node) -> Vehicle:

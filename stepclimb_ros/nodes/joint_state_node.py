@@ -21,37 +21,25 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from stepclimb_ros.core.errors import JointInputError
-from stepclimb_ros.core.joint_estimation import DEFAULT_BANDWIDTH_HZ, JointCalibration, JointStateEstimator, JointStatus
+from stepclimb_ros.core.joint_estimation import JointCalibration, JointStateEstimator, JointStatus, node_settings
 from stepclimb_ros.core.vehicle import default_params_path
-from stepclimb_ros.nodes.common import STATE_QOS, create_diagnostics_publisher, declare, declare_vehicle, describe, publish_status, run_node
-from stepclimb_ros.nodes.joint_sources import SOURCES, make_source
-
-CALIBRATION: dict[str, tuple[float, str, dict[str, Any]]] = {
-    "offset": (0.0, "raw reading at the joint's zero (rad)", {"float_range": (-math.pi, math.pi)}),
-    "gain": (1.0, "scale from raw reading to angle", {"float_range": (0.01, 100.0)}),
-    "sign": (1, "+1 or -1: mounting direction of the sensor", {"int_range": (-1, 1)}),
-}
+from stepclimb_ros.nodes.common import STATE_QOS, check_settings, create_diagnostics_publisher, current_settings, declare_settings, declare_vehicle, publish_status, run_node
+from stepclimb_ros.nodes.joint_sources import make_source
 
 
 class JointStateNode(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("joint_state_node", **kwargs)
         self.vehicle = declare_vehicle(self)
-        source = declare(self, "source", "can", describe(f"where the readings come from: {sorted(SOURCES)}", read_only=True))
-        interface = declare(self, "can_interface", "socketcan", describe("python-can interface (source can)", read_only=True))
-        channel = declare(self, "can_channel", "can0", describe("python-can channel (source can)", read_only=True))
-        bitrate = declare(self, "can_bitrate", 0, describe("bit/s where the interface takes one; 0 = the interface's setting", int_range=(0, 8_000_000), read_only=True))
-        dbc_file = declare(self, "dbc_file", "", describe("DBC file with the sensor frames; empty = the package's config/stepclimb.dbc", read_only=True))
-        self.publish_rate = declare(self, "publish_rate", 100.0, describe("joint_states rate (Hz)", float_range=(1.0, 1000.0), read_only=True))
-        sensor_timeout = declare(self, "sensor_timeout", 0.1, describe("s without a valid reading before a joint is silent", float_range=(0.005, 5.0)))
-        bandwidth = declare(self, "rate_filter_bandwidth", DEFAULT_BANDWIDTH_HZ, describe("rate filter bandwidth (Hz); see core/joint_estimation.py", float_range=(0.1, 100.0)))
-        calibration = {}
-        for joint in self.vehicle.joint_names:
-            values = {key: declare(self, f"calibration.{joint}.{key}", default, describe(f"{joint}: {text}", **extra)) for key, (default, text, extra) in CALIBRATION.items()}
-            calibration[joint] = _calibration(joint, values)
-        self.estimator = JointStateEstimator(self.vehicle.joints, calibration, bandwidth, sensor_timeout)
-        dbc = Path(dbc_file) if dbc_file else default_params_path().parent / "stepclimb.dbc"
-        self.source = make_source(source, interface=interface, channel=channel, bitrate=bitrate, dbc=dbc)
+        self.schema = node_settings(self.vehicle.joint_names)
+        values = declare_settings(self, self.schema)
+        self.publish_rate = float(values["publish_rate"])
+        calibration = {joint: _calibration(joint, values) for joint in self.vehicle.joint_names}
+        self.estimator = JointStateEstimator(self.vehicle.joints, calibration, float(values["rate_filter_bandwidth"]), float(values["sensor_timeout"]))
+        dbc = Path(values["dbc_file"]) if values["dbc_file"] else default_params_path().parent / "stepclimb.dbc"
+        self.source = make_source(
+            str(values["source"]), interface=values["can_interface"], channel=values["can_channel"], bitrate=values["can_bitrate"], dbc=dbc
+        )
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
 
@@ -67,17 +55,17 @@ class JointStateNode(Node):
 
     # -- parameters -----------------------------------------------------------------------------
     def _validate_parameters(self, parameters: list[Any]) -> SetParametersResult:
+        result = check_settings(self.schema, parameters)
         for parameter in parameters:
-            if parameter.name.startswith("calibration.") and parameter.name.endswith(".sign") and parameter.value not in (-1, 1):
+            if result.successful and parameter.name.startswith("calibration.") and parameter.name.endswith(".sign") and parameter.value not in (-1, 1):
                 return SetParametersResult(successful=False, reason=f"{parameter.name} = {parameter.value}: expected -1 or 1")
-        return SetParametersResult(successful=True)
+        return result
 
     def _apply_parameters(self, parameters: list[Any]) -> None:
         for parameter in parameters:
             if parameter.name.startswith("calibration."):
                 joint = parameter.name.split(".")[1]
-                values = {key: self.get_parameter(f"calibration.{joint}.{key}").value for key in CALIBRATION}
-                self.estimator.set_calibration(joint, _calibration(joint, values))
+                self.estimator.set_calibration(joint, _calibration(joint, current_settings(self, self.schema)))
             elif parameter.name == "rate_filter_bandwidth":
                 self.estimator.set_bandwidth(parameter.value)
             elif parameter.name == "sensor_timeout":
@@ -145,8 +133,10 @@ class JointStateNode(Node):
 
 
 def _calibration(joint: str, values: dict[str, Any]) -> JointCalibration:
+    """The joint's calibration from its ``calibration.<joint>.*`` settings."""
+    key = f"calibration.{joint}"
     try:
-        return JointCalibration(offset=values["offset"], gain=values["gain"], sign=values["sign"])
+        return JointCalibration(offset=values[f"{key}.offset"], gain=values[f"{key}.gain"], sign=values[f"{key}.sign"])
     except JointInputError as exc:
         raise JointInputError(f"calibration.{joint}: {exc}") from None
 

@@ -13,29 +13,30 @@ once, naming the parameter to flip.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import time
 from typing import Any
 
 from geometry_msgs.msg import Twist, TwistStamped
-from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.time import Time
 from sensor_msgs.msg import JointState
 
 from stepclimb_ros.core.errors import CommandError
-from stepclimb_ros.core.reference import BodyVelocity, Mode
-from stepclimb_ros.core.reference_control import Condition, ControllerConfig, ReferenceController, StalePolicy, TwistLimits
-from stepclimb_ros.nodes.common import CONTROL_SUBSCRIPTION_QOS, STATE_QOS, create_diagnostics_publisher, declare, declare_vehicle, describe, publish_status, run_node
+from stepclimb_ros.core.reference_control import SETTINGS, Condition, ControllerConfig, ReferenceController, controller_config
+from stepclimb_ros.nodes.common import (
+    CONTROL_SUBSCRIPTION_QOS,
+    STATE_QOS,
+    check_settings,
+    create_diagnostics_publisher,
+    current_settings,
+    declare_settings,
+    declare_vehicle,
+    publish_status,
+    run_node,
+)
 
 TWIST_TYPES = {False: "geometry_msgs/msg/Twist", True: "geometry_msgs/msg/TwistStamped"}
-LIMITS = {
-    "max_linear_velocity": ("max_linear", 0.5, "|vx| and |vy| limit (m/s)", (0.01, 5.0)),
-    "max_angular_velocity": ("max_angular", 1.0, "|wz| limit (rad/s)", (0.01, 10.0)),
-    "max_linear_acceleration": ("max_linear_acceleration", 1.0, "vx, vy acceleration limit (m/s^2)", (0.01, 50.0)),
-    "max_angular_acceleration": ("max_angular_acceleration", 2.0, "wz acceleration limit (rad/s^2)", (0.01, 100.0)),
-}
 ZERO_REPEATS = 3
 
 
@@ -43,24 +44,12 @@ class ReferenceNode(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("reference_node", **kwargs)
         self.vehicle = declare_vehicle(self)
-        mode = declare(self, "mode", Mode.CONFIGURATION.value, describe("configuration (Eqs. 13-18) or fixed (the paper's baseline); settable at run time"))
-        body_velocity = declare(
-            self, "body_velocity", BodyVelocity.ROW_MEDIAN.value,
-            describe("wheel 4's velocity for the configuration reference: row_median (estimated from the configuration) or eq13 (the paper: horizontal); settable at run time"),
-        )  # fmt: skip
-        self.stamped = declare(self, "cmd_vel_stamped", False, describe("cmd_vel is TwistStamped (true) or Twist (false)", read_only=True))
-        self.control_rate = declare(self, "control_rate", 100.0, describe("wheel_reference rate (Hz)", float_range=(1.0, 500.0), read_only=True))
-        cmd_vel_timeout = declare(self, "cmd_vel_timeout", 0.5, describe("s without cmd_vel before the references go to zero", float_range=(0.01, 10.0)))
-        joint_state_timeout = declare(self, "joint_state_timeout", 0.1, describe("s without a complete joint_states before the policy applies", float_range=(0.005, 10.0)))
-        policy = declare(self, "joint_state_policy", StalePolicy.STOP.value, describe("with stale joint states: stop (zero references) or fixed (the fixed reference)"))
-        limits = {field: declare(self, name, default, describe(text, float_range=bounds)) for name, (field, default, text, bounds) in LIMITS.items()}
-        config = ControllerConfig(
-            mode=Mode.parse(mode), body_velocity=BodyVelocity.parse(body_velocity), cmd_vel_timeout=cmd_vel_timeout, joint_state_timeout=joint_state_timeout,
-            policy=StalePolicy.parse(policy), limits=TwistLimits(**limits),
-        )  # fmt: skip
-        self.controller = ReferenceController(self.vehicle, config, time.monotonic())
+        values = declare_settings(self, SETTINGS)
+        self.stamped = bool(values["cmd_vel_stamped"])
+        self.control_rate = float(values["control_rate"])
+        self.controller = ReferenceController(self.vehicle, controller_config(values), time.monotonic())
         self._joint_index = {name: i for i, name in enumerate(self.vehicle.joint_names)}
-        self.add_on_set_parameters_callback(self._validate_parameters)
+        self.add_on_set_parameters_callback(lambda parameters: check_settings(SETTINGS, parameters))
         self.add_post_set_parameters_callback(self._apply_parameters)
 
         self._incomplete_joint_states = 0
@@ -82,38 +71,11 @@ class ReferenceNode(Node):
         return self.controller.config
 
     # -- parameters -----------------------------------------------------------------------------
-    def _validate_parameters(self, parameters: list[Any]) -> SetParametersResult:
-        for parameter in parameters:
-            try:
-                if parameter.name == "mode":
-                    Mode.parse(parameter.value)
-                elif parameter.name == "body_velocity":
-                    BodyVelocity.parse(parameter.value)
-                elif parameter.name == "joint_state_policy":
-                    StalePolicy.parse(parameter.value)
-            except ValueError as exc:
-                return SetParametersResult(successful=False, reason=str(exc))
-        return SetParametersResult(successful=True)
-
     def _apply_parameters(self, parameters: list[Any]) -> None:
-        config = self.config
-        limits = {field: getattr(config.limits, field) for field, *_ in LIMITS.values()}
-        changes: dict[str, Any] = {}
+        """Rebuild the controller's settings from every parameter's current value (checked on set)."""
+        self.controller.config = controller_config(current_settings(self, SETTINGS))
         for parameter in parameters:
-            name, value = parameter.name, parameter.value
-            if name == "mode":
-                changes["mode"] = Mode.parse(value)
-                self.get_logger().info(f"mode -> {value}")
-            elif name == "body_velocity":
-                changes["body_velocity"] = BodyVelocity.parse(value)
-                self.get_logger().info(f"body_velocity -> {value}")
-            elif name == "joint_state_policy":
-                changes["policy"] = StalePolicy.parse(value)
-            elif name in ("cmd_vel_timeout", "joint_state_timeout"):
-                changes[name] = value
-            elif name in LIMITS:
-                limits[LIMITS[name][0]] = value
-        self.controller.config = dataclasses.replace(config, **changes, limits=TwistLimits(**limits))
+            self.get_logger().info(f"{parameter.name} -> {parameter.value}")
 
     # -- callbacks ------------------------------------------------------------------------------
     def _on_cmd_vel(self, message: Twist | TwistStamped) -> None:

@@ -12,8 +12,6 @@ watchdog takes over.
 
 from __future__ import annotations
 
-import dataclasses
-import math
 import statistics
 import time
 from collections import deque
@@ -25,58 +23,47 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from stepclimb_ros.core.can_protocol import MotorProtocol, WheelCommand, WheelFeedback, default_ids
+from stepclimb_ros.core.can_protocol import MotorProtocol, WheelCommand, WheelFeedback
 from stepclimb_ros.core.errors import CommandError, FrameEncodeError, StepclimbError
-from stepclimb_ros.core.pid import PidGains
+from stepclimb_ros.core.pid import GAINS, PidGains, gains_from_settings
 from stepclimb_ros.core.vehicle import default_params_path
-from stepclimb_ros.core.wheel_control import DriverState, WheelDriverConfig, WheelDriverCore
+from stepclimb_ros.core.wheel_control import DriverState, WheelDriverConfig, WheelDriverCore, node_settings
 from stepclimb_ros.nodes.can_io import OPEN_ERRORS, BoundedListener, close_bus, open_bus
-from stepclimb_ros.nodes.common import CONTROL_SUBSCRIPTION_QOS, STATE_QOS, create_diagnostics_publisher, declare, describe, publish_status, run_node
+from stepclimb_ros.nodes.common import (
+    CONTROL_SUBSCRIPTION_QOS,
+    STATE_QOS,
+    check_settings,
+    create_diagnostics_publisher,
+    current_settings,
+    declare_settings,
+    declare_vehicle,
+    publish_status,
+    run_node,
+)
 
-DEFAULT_WHEELS = [f"wheel_{i}" for i in range(1, 8)]
-GAIN_RANGES = {
-    "kp": (0.0, 50.0, 0.4, "proportional gain (N m per rad/s)"),
-    "ki": (0.0, 500.0, 4.0, "integral gain (N m per rad)"),
-    "kd": (0.0, 5.0, 0.0, "derivative gain on the measurement (N m per rad/s^2)"),
-    "kff": (0.0, 5.0, 0.01, "feed-forward (N m per rad/s of reference)"),
-    "torque_limit": (0.01, 30.0, 8.0, "torque limit (N m)"),
-}
 BACKOFF_START, BACKOFF_MAX = 0.1, 5.0
 
 
 class WheelDriverNode(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("wheel_driver_node", **kwargs)
-        self.can_interface = declare(self, "can_interface", "socketcan", describe("python-can interface", read_only=True))
-        self.can_channel = declare(self, "can_channel", "can0", describe("python-can channel", read_only=True))
-        self.can_bitrate = declare(self, "can_bitrate", 0, describe("bit/s where the interface takes one; 0 = the interface's setting", int_range=(0, 8_000_000), read_only=True))
-        self.dbc_file = declare(self, "dbc_file", "", describe("DBC file of the motor drivers; empty = the package's config/stepclimb.dbc", read_only=True))
-        self.wheel_names = list(declare(self, "wheels", DEFAULT_WHEELS, describe("wheel joint names, in command-id order", read_only=True)))
-        command_ids = declare(self, "command_ids", list(default_ids(tuple(self.wheel_names), 0x100).values()), describe("command frame id per wheel", read_only=True))
-        feedback_ids = declare(self, "feedback_ids", list(default_ids(tuple(self.wheel_names), 0x180).values()), describe("feedback frame id per wheel", read_only=True))
-        self.control_rate = declare(self, "control_rate", 200.0, describe("control loop rate (Hz)", float_range=(1.0, 500.0), read_only=True))
-        reference_timeout = declare(self, "reference_timeout", 0.25, describe("s without wheel_reference before ramping to zero", float_range=(0.01, 5.0)))
-        feedback_timeout = declare(self, "feedback_timeout", 0.05, describe("s without a wheel's feedback before it is a fault", float_range=(0.005, 1.0)))
-        stop_deceleration = declare(self, "stop_deceleration", 20.0, describe("rad/s^2 of the ramp to zero after a reference timeout", float_range=(0.1, 1000.0)))
-        fault_stops_all = declare(self, "fault_stops_all", True, describe("a fault of one wheel stops all wheels"))
-        spread = declare(self, "max_torque_spread", 0.0, describe("N m a wheel's torque may differ from the median (traction coordination); 0 = off", float_range=(0.0, 30.0)))
-        gains: dict[str, PidGains] = {}
-        for wheel in self.wheel_names:
-            values = {}
-            for key, (low, high, default, text) in GAIN_RANGES.items():
-                values[key] = declare(self, f"gains.{wheel}.{key}", default, describe(f"{wheel}: {text}", float_range=(low, high)))
-            gains[wheel] = _gains(values)
+        vehicle = declare_vehicle(self)
+        self.wheel_names = list(vehicle.wheel_names)  # the description's wheels, in its order
+        self.schema = node_settings(self.wheel_names)
+        values = declare_settings(self, self.schema)
+        self.can_interface, self.can_channel = str(values["can_interface"]), str(values["can_channel"])
+        self.can_bitrate, self.dbc_file = int(values["can_bitrate"]), str(values["dbc_file"])
+        self.control_rate = float(values["control_rate"])
+        command_ids, feedback_ids = values["command_ids"], values["feedback_ids"]
         if len(command_ids) != len(self.wheel_names) or len(feedback_ids) != len(self.wheel_names):
             raise StepclimbError(f"command_ids {list(command_ids)} and feedback_ids {list(feedback_ids)} need one id per wheel {self.wheel_names}")
         dbc = Path(self.dbc_file) if self.dbc_file else default_params_path().parent / "stepclimb.dbc"
         self.protocol = MotorProtocol(dbc, dict(zip(self.wheel_names, command_ids)), dict(zip(self.wheel_names, feedback_ids)))
+        gains = {wheel: self._wheel_gains(wheel, values) for wheel in self.wheel_names}
         for wheel, gain in gains.items():
             if gain.output_limit > self.protocol.torque_limit:
                 raise StepclimbError(f"gains.{wheel}.torque_limit = {gain.output_limit} exceeds the frame's {self.protocol.torque_limit} N m")
-        config = WheelDriverConfig(
-            wheels=tuple(self.wheel_names), gains=gains, reference_timeout=reference_timeout, feedback_timeout=feedback_timeout,
-            stop_deceleration=stop_deceleration, fault_stops_all=fault_stops_all, max_torque_spread=spread or math.inf,
-        )  # fmt: skip
+        config = WheelDriverConfig.from_settings(self.wheel_names, gains, values)
         self.core = WheelDriverCore(config, time.monotonic())
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
@@ -111,23 +98,25 @@ class WheelDriverNode(Node):
 
     # -- parameters -----------------------------------------------------------------------------
     def _validate_parameters(self, parameters: list[Any]) -> SetParametersResult:
+        result = check_settings(self.schema, parameters)
+        if not result.successful:
+            return result
         for parameter in parameters:
             if parameter.name.endswith(".torque_limit") and parameter.value > self.protocol.torque_limit:
                 return SetParametersResult(successful=False, reason=f"{parameter.name} = {parameter.value} exceeds the frame's {self.protocol.torque_limit} N m")
         return SetParametersResult(successful=True)
 
     def _apply_parameters(self, parameters: list[Any]) -> None:
+        values = current_settings(self, self.schema)
         for parameter in parameters:
-            name = parameter.name
-            if name.startswith("gains."):
-                wheel = name.split(".")[1]
-                values = {g: self.get_parameter(f"gains.{wheel}.{g}").value for g in GAIN_RANGES}
-                self.core.set_gains(wheel, _gains(values))
-            elif name in ("reference_timeout", "feedback_timeout", "stop_deceleration", "fault_stops_all", "max_torque_spread"):
-                value = parameter.value
-                if name == "max_torque_spread":
-                    value = value or math.inf
-                self.core.config = dataclasses.replace(self.core.config, **{name: value})
+            if parameter.name.startswith("gains."):
+                wheel = parameter.name.split(".")[1]
+                self.core.set_gains(wheel, self._wheel_gains(wheel, values))
+        self.core.config = WheelDriverConfig.from_settings(self.wheel_names, self.core.config.gains, values)
+
+    @staticmethod
+    def _wheel_gains(wheel: str, values: dict[str, Any]) -> PidGains:
+        return gains_from_settings({key: values[f"gains.{wheel}.{key}"] for key in GAINS.settings})
 
     # -- bus ------------------------------------------------------------------------------------
     def _open_bus(self) -> None:
@@ -271,10 +260,6 @@ class WheelDriverNode(Node):
 def _status_message(state: str, reason: str) -> str:
     """``state: reason``, or the state alone where the reason only repeats it."""
     return state if reason in ("", state) else f"{state}: {reason}"
-
-
-def _gains(values: dict[str, float]) -> PidGains:
-    return PidGains(kp=values["kp"], ki=values["ki"], kd=values["kd"], kff=values["kff"], output_limit=values["torque_limit"])
 
 
 def main(args: list[str] | None = None) -> int:

@@ -49,8 +49,9 @@ class SimulationConfig:
     """Motor rotor inertia reflected to the wheel (kg m^2): rotor times gear ratio squared."""
     wheel_damping: float = 0.01
     """Viscous loss of drive and gear, N m per rad/s."""
-    torque_limit: float = 8.0
-    """Largest torque a motor driver applies (N m)."""
+    drive_torque_limit: float = 8.0
+    """Largest torque an emulated motor driver applies, and the world takes (N m). The wheel
+    driver's own output limit is ``wheel_driver_node``'s ``gains.<wheel>.torque_limit``."""
     steps: tuple[Step, ...] = (Step(0.3, 0.065),)
     potentiometer_noise: float = 0.001
     """Standard deviation of the potentiometer reading (rad)."""
@@ -63,7 +64,7 @@ class SimulationConfig:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        positive = ("timestep", "dynamic_friction_ratio", "slip_speed", "motor_inertia", "torque_limit", "sensor_rate")
+        positive = ("timestep", "dynamic_friction_ratio", "slip_speed", "motor_inertia", "drive_torque_limit", "sensor_rate")
         non_negative = ("floor_friction", "step_friction", "chassis_friction", "wheel_damping", "potentiometer_noise", "potentiometer_resolution", "tilt_noise", "tilt_resolution")
         for name in positive + non_negative + (("edge_friction",) if self.edge_friction is not None else ()):
             value = getattr(self, name)
@@ -118,6 +119,10 @@ class SimulationConfig:
     def from_parameters(cls, parameters: Mapping[str, Any], prefix: str = "simulation") -> SimulationConfig:
         """From flat params-file keys; keys left out keep their defaults."""
         reader = ParameterReader(parameters, prefix, SimulationConfigError)
+        known = {f.name for f in dataclasses.fields(cls)} - {"steps"} | {"step_heights", "step_distances"}
+        unknown = sorted(key for key in parameters if key.startswith(prefix + ".") and key[len(prefix) + 1 :] not in known)
+        if unknown:
+            raise SimulationConfigError(f"unknown simulation settings {unknown}; the settings are {sorted(known)}")
         values: dict[str, Any] = {}
         for field in dataclasses.fields(cls):
             if field.name == "steps" or not reader.has(field.name):

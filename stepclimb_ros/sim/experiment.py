@@ -27,6 +27,7 @@ harness (:mod:`stepclimb_ros.sim.kinematics_check`) watches a run through it.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import uuid
 from dataclasses import dataclass, field
@@ -35,33 +36,38 @@ from typing import TYPE_CHECKING, Any
 import can
 import numpy as np
 
+from stepclimb_ros.core import joint_estimation, reference_control, wheel_control
 from stepclimb_ros.core.can_protocol import WheelFeedback
-from stepclimb_ros.core.joint_estimation import DEFAULT_BANDWIDTH_HZ, JointStateEstimator, JointStatus
+from stepclimb_ros.core.joint_estimation import JointStateEstimator, JointStatus
 from stepclimb_ros.core.metrics import wheel_metrics
-from stepclimb_ros.core.pid import PidGains
+from stepclimb_ros.core.pid import GAINS, PidGains, gains_from_settings
 from stepclimb_ros.core.reference import BodyVelocity, Mode
-from stepclimb_ros.core.reference_control import ControllerConfig, ReferenceController, TwistLimits
+from stepclimb_ros.core.reference_control import ReferenceController
+from stepclimb_ros.core.vehicle import default_params_path, load_params_file
 from stepclimb_ros.core.wheel_control import WheelDriverConfig, WheelDriverCore
 from stepclimb_ros.sim.model import step_edges, terrain_surfaces
 from stepclimb_ros.sim.plant import SimulatedVehicle
 
 if TYPE_CHECKING:
-    from collections.abc import Callable, Sequence
+    from collections.abc import Callable, Mapping, Sequence
+    from pathlib import Path
 
     from numpy.typing import NDArray
 
     from stepclimb_ros.core.joint_estimation import JointEstimate
     from stepclimb_ros.core.reference_control import ControlOutput
+    from stepclimb_ros.core.settings import Schema
     from stepclimb_ros.core.vehicle import Vehicle
     from stepclimb_ros.sim.config import SimulationConfig
     from stepclimb_ros.sim.world import WheelState, World
 
 V0 = 0.25
 """m/s, Table 1."""
-DEFAULT_GAINS = PidGains(kp=0.4, ki=4.0, kd=0.0, kff=0.01, output_limit=8.0)
-"""The wheel driver's defaults (README "Wheel driver"), the same for both references."""
-REFERENCE_RATE = 100.0
-CONTROL_RATE = 200.0
+DEFAULT_GAINS = gains_from_settings({})
+"""The wheel driver's default gains (:data:`stepclimb_ros.core.pid.GAINS`), the same for both references."""
+REFERENCE_RATE = reference_control.SETTINGS.number("control_rate")
+"""Hz: reference_node's default control rate, at which the record is sampled."""
+NODES = ("reference_node", "joint_state_node", "wheel_driver_node")
 SETTLE_TIME = 0.3
 """s at rest before the command starts: the suspension settles on its wheels."""
 END_MARGIN = 0.3
@@ -76,6 +82,8 @@ STOPPED_SPEED = 0.02
 class ClimbRecord:
     """Time series of one run, rows are samples at the reference rate."""
 
+    rate: float = REFERENCE_RATE
+    """Hz at which the samples were taken (reference_node's control rate)."""
     time: list[float] = field(default_factory=list)
     omega: list[NDArray[np.float64]] = field(default_factory=list)
     omega_ref: list[NDArray[np.float64]] = field(default_factory=list)
@@ -95,7 +103,7 @@ class ClimbRecord:
     joints: list[NDArray[np.float64]] = field(default_factory=list)
 
     def arrays(self) -> dict[str, NDArray[Any]]:
-        return {name: np.array(getattr(self, name)) for name in self.__dataclass_fields__}
+        return {name: np.array(getattr(self, name)) for name in self.__dataclass_fields__ if name != "rate"}
 
 
 @dataclass(frozen=True)
@@ -147,17 +155,24 @@ def run_climb(
     config: SimulationConfig,
     mode: Mode,
     v0: float = V0,
-    gains: PidGains = DEFAULT_GAINS,
+    gains: PidGains | None = None,
     start_offset: float = 0.0,
     time_limit: float | None = None,
     dbc: str | None = None,
-    body_velocity: BodyVelocity = BodyVelocity.ROW_MEDIAN,
+    body_velocity: BodyVelocity | None = None,
     start_yaw: float = 0.0,
     observer: Callable[[float, World, Sequence[JointEstimate], ControlOutput], None] | None = None,
-    rate_filter_bandwidth: float = DEFAULT_BANDWIDTH_HZ,
+    rate_filter_bandwidth: float | None = None,
     true_joint_states: bool = False,
+    node_settings: Mapping[str, Mapping[str, Any]] | None = None,
 ) -> ClimbResult:
     """One climb over ``config``'s steps with the ``mode`` reference (see the module docstring).
+
+    The nodes' cores are built from ``node_settings`` (per node name, the values of a params file,
+    :func:`load_node_settings`; default: the package's ``config/stepclimb.yaml``), as the nodes
+    build them on the robot: the controller's limits and timeouts, the filter's bandwidth and
+    timeout, the wheel driver's gains, rates and timeouts. ``gains``, ``body_velocity`` and
+    ``rate_filter_bandwidth`` override them where given; ``mode`` is the experiment's.
 
     ``true_joint_states`` gives the controller the simulator's true joint angles and rates instead
     of the emulated sensors through the rate filter: what the reference does with perfect sensing.
@@ -174,15 +189,23 @@ def run_climb(
     try:
         plant = SimulatedVehicle(vehicle, config, bus.drivers, start_offset=start_offset, start_yaw=start_yaw, dbc=dbc)
         world, protocol = plant.world, plant.protocol
-        driver = WheelDriverCore(WheelDriverConfig(wheels=names, gains={n: gains for n in names}), now=0.0)
-        estimator = JointStateEstimator(vehicle.joints, bandwidth_hz=rate_filter_bandwidth)
+        settings = node_settings if node_settings is not None else load_node_settings(default_params_path())
+        driver_values = wheel_control.node_settings(names).values(_known(settings.get("wheel_driver_node", {}), wheel_control.node_settings(names)))
+        wheel_gains = {n: gains if gains is not None else gains_from_settings({k: driver_values[f"gains.{n}.{k}"] for k in GAINS.settings}) for n in names}
+        driver = WheelDriverCore(WheelDriverConfig.from_settings(names, wheel_gains, driver_values), now=0.0)
+        joint_values = joint_estimation.SETTINGS.values(_known(settings.get("joint_state_node", {}), joint_estimation.SETTINGS))
+        bandwidth = rate_filter_bandwidth if rate_filter_bandwidth is not None else float(joint_values["rate_filter_bandwidth"])
+        estimator = JointStateEstimator(vehicle.joints, bandwidth_hz=bandwidth, sensor_timeout=float(joint_values["sensor_timeout"]))
+        reference_values = reference_control.SETTINGS.values(_known(settings.get("reference_node", {}), reference_control.SETTINGS))
+        base = reference_control.controller_config(reference_values)
         controller = ReferenceController(
-            vehicle, ControllerConfig(mode=mode, body_velocity=body_velocity, limits=TwistLimits(max_linear=max(0.5, v0))), now=0.0
+            vehicle, dataclasses.replace(base, mode=mode, body_velocity=body_velocity if body_velocity is not None else base.body_velocity), now=0.0
         )
-        record = ClimbRecord()
+        reference_rate, control_rate = float(reference_values["control_rate"]), float(driver_values["control_rate"])
+        record = ClimbRecord(rate=reference_rate)
         plant.emulator.send_feedback_all()
         dt = config.timestep
-        steps_per = {name: max(1, round(period / dt)) for name, period in (("sensor", plant.sensors.period), ("reference", 1 / REFERENCE_RATE), ("control", 1 / CONTROL_RATE))}
+        steps_per = {name: max(1, round(period / dt)) for name, period in (("sensor", plant.sensors.period), ("reference", 1 / reference_rate), ("control", 1 / control_rate))}
         joint_names = vehicle.joint_names
         references = np.zeros(len(names))
         c = 1.0
@@ -266,7 +289,7 @@ def _record(record: ClimbRecord, now: float, state: WheelState, references: NDAr
 def _why_not(record: ClimbRecord) -> str:
     """A run that timed out either stopped moving (stalled) or was still creeping."""
     x = record.body_x
-    window = max(1, int(REFERENCE_RATE))  # the last second
+    window = max(1, int(record.rate))  # the last second
     return "stalled" if len(x) > window and abs(x[-1] - x[-window]) < 0.02 else "timed out"
 
 
@@ -307,12 +330,21 @@ def _result(vehicle: Vehicle, mode: Mode, climbed: bool, reason: str, record: Cl
         vehicle.wheel_radius, data["omega"], data["omega_ref"], data["ground_rate"], data["path_speed"], data["in_contact"], in_phase, groups,
         sliding_speed=data["sliding_speed"],
     )  # fmt: skip
-    stopped = float(np.sum(data["body_speed"][in_phase] < STOPPED_SPEED)) / REFERENCE_RATE
+    stopped = float(np.sum(data["body_speed"][in_phase] < STOPPED_SPEED)) / record.rate
     max_torque = float(np.max(np.abs(data["torque"][in_phase])))
     return ClimbResult(
         mode, climbed, reason, figures.slip.as_dict(), figures.rotation_error.as_dict(), figures.sliding_speed.as_dict(), stopped,
         max_torque, figures.samples, (start, end), duration, chassis_contact, record,
     )  # fmt: skip
+
+
+def load_node_settings(path: str | Path) -> dict[str, dict[str, Any]]:
+    """Per node name, its parameters from a ROS 2 params file (the ``/**`` section and its own)."""
+    return {node: load_params_file(path, node) for node in NODES}
+
+
+def _known(values: Mapping[str, Any], schema: Schema) -> dict[str, Any]:
+    return {name: value for name, value in values.items() if name in schema}
 
 
 def run_pair(vehicle: Vehicle, config: SimulationConfig, **kwargs: Any) -> dict[Mode, ClimbResult]:

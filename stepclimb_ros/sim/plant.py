@@ -41,7 +41,7 @@ class SimulatedVehicle:
         self.protocol = MotorProtocol(dbc or default_params_path().parent / "stepclimb.dbc", default_ids(self.names, 0x100), default_ids(self.names, 0x180))
         self.world = World(vehicle, config, start_offset=start_offset, start_yaw=start_yaw)
         self.emulator = MotorDriverEmulator(
-            bus, self.protocol, [EmulatedWheel(n, torque_limit=config.torque_limit) for n in self.names], watchdog=WATCHDOG,
+            bus, self.protocol, [EmulatedWheel(n, torque_limit=config.drive_torque_limit) for n in self.names], watchdog=WATCHDOG,
             integrate_rotors=False,
         )  # fmt: skip
         self.sensors = SensorEmulator(vehicle, config, self.protocol)

@@ -15,12 +15,12 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from stepclimb_ros.core.joint_estimation import DEFAULT_BANDWIDTH_HZ
+from stepclimb_ros.core import joint_estimation, reference_control
 from stepclimb_ros.core.reference import BodyVelocity, Mode
 from stepclimb_ros.sim.experiment import DEFAULT_GAINS, V0, run_climb
 
 if TYPE_CHECKING:
-    from collections.abc import Callable, Iterable, Sequence
+    from collections.abc import Callable, Iterable, Mapping, Sequence
 
     from stepclimb_ros.core.vehicle import Vehicle
     from stepclimb_ros.sim.config import SimulationConfig
@@ -40,20 +40,34 @@ PAPER_MAX_STEP = {"fixed": 0.072, "configuration": 0.152, "mechanical_limit": 0.
 
 @dataclass(frozen=True)
 class RunOptions:
-    """How the controller side of every run is set up, beyond the simulation's settings."""
+    """How the controller side of every run is set up: the nodes' settings from a params file,
+    and what the command line overrides."""
 
-    body_velocity: BodyVelocity = BodyVelocity.ROW_MEDIAN
-    """The configuration reference's estimate of wheel 4's velocity."""
-    rate_filter_bandwidth: float = DEFAULT_BANDWIDTH_HZ
-    """Hz of the joint-rate filter (joint_state_node's ``rate_filter_bandwidth``)."""
+    body_velocity: BodyVelocity | None = None
+    """The configuration reference's estimate of wheel 4's velocity (None: reference_node's setting)."""
+    rate_filter_bandwidth: float | None = None
+    """Hz of the joint-rate filter (None: joint_state_node's ``rate_filter_bandwidth``)."""
     true_joint_states: bool = False
     """The controller gets the simulator's true joint states instead of the sensors."""
+    node_settings: Mapping[str, Mapping[str, Any]] | None = None
+    """Per node, the params file's values (None: the package's config/stepclimb.yaml)."""
 
     def as_kwargs(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
+        return {
+            "body_velocity": self.body_velocity, "rate_filter_bandwidth": self.rate_filter_bandwidth,
+            "true_joint_states": self.true_joint_states, "node_settings": self.node_settings,
+        }  # fmt: skip
 
     def summary(self) -> dict[str, Any]:
-        return {**dataclasses.asdict(self), "body_velocity": self.body_velocity.value}
+        """The values in force, for the JSON and the table."""
+        settings = self.node_settings or {}
+        reference = reference_control.SETTINGS.values({k: v for k, v in settings.get("reference_node", {}).items() if k in reference_control.SETTINGS})
+        joints = joint_estimation.SETTINGS.values({k: v for k, v in settings.get("joint_state_node", {}).items() if k in joint_estimation.SETTINGS})
+        return {
+            "body_velocity": self.body_velocity.value if self.body_velocity is not None else reference["body_velocity"],
+            "rate_filter_bandwidth": self.rate_filter_bandwidth if self.rate_filter_bandwidth is not None else joints["rate_filter_bandwidth"],
+            "true_joint_states": self.true_joint_states,
+        }
 
 
 def table2(
@@ -147,7 +161,7 @@ def sweep_points(frictions: Sequence[float], heights: Sequence[float], torque_li
 def _run_point(arguments: tuple[Vehicle, SimulationConfig, SweepPoint, float, RunOptions, float | None]) -> dict[str, Any]:
     vehicle, config, point, v0, options, step_friction = arguments
     step = point.friction if step_friction is None else step_friction
-    setting = config.replace(floor_friction=point.friction, step_friction=step, torque_limit=point.torque_limit, seed=point.seed).with_step(height=point.height)
+    setting = config.replace(floor_friction=point.friction, step_friction=step, drive_torque_limit=point.torque_limit, seed=point.seed).with_step(height=point.height)
     # The wheel driver's PID saturates where the drive does, so its anti-windup sees the swept limit.
     gains = dataclasses.replace(DEFAULT_GAINS, output_limit=point.torque_limit)
     result = run_climb(vehicle, setting, point.mode, v0=v0, gains=gains, start_offset=point.start_offset, **options.as_kwargs())

@@ -175,12 +175,12 @@ class World:
         return float(self.data.time)
 
     def step(self, torques: Sequence[float] | NDArray[np.float64] | None = None) -> None:
-        """One physics step with ``torques`` (N m per wheel, clamped to ``torque_limit``) held."""
+        """One physics step with ``torques`` (N m per wheel, clamped to ``drive_torque_limit``) held."""
         if torques is not None:
             requested = np.asarray(torques, dtype=float)
             if not np.all(np.isfinite(requested)):
                 raise SimulationInputError(f"wheel torques {list(requested)} are not finite")
-            limit = self.config.torque_limit
+            limit = self.config.drive_torque_limit
             self.torques = np.clip(requested, -limit, limit)
         model, data = self.model, self.data
         scale = np.where(self._slipping, self.config.dynamic_friction_ratio, 1.0)[self._pair_wheel]

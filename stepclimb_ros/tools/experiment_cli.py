@@ -24,12 +24,11 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from stepclimb_ros.core.errors import StepclimbError
-from stepclimb_ros.core.joint_estimation import DEFAULT_BANDWIDTH_HZ
 from stepclimb_ros.core.metrics import GROUPS
 from stepclimb_ros.core.reference import BodyVelocity
 from stepclimb_ros.core.vehicle import Vehicle, default_params_path, load_params_file
 from stepclimb_ros.sim.config import SimulationConfig
-from stepclimb_ros.sim.experiment import DEFAULT_GAINS, V0
+from stepclimb_ros.sim.experiment import DEFAULT_GAINS, V0, load_node_settings
 from stepclimb_ros.sim.study import PAPER_MAX_STEP, RunOptions, lowest_friction_both_climb, max_step, sweep, sweep_points, table2
 
 if TYPE_CHECKING:
@@ -43,15 +42,15 @@ def _add_common(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--friction", type=float, default=None, help="static friction of wheel-floor contacts (default: simulation.floor_friction)")
     parser.add_argument("--step-friction", type=float, default=None, help="static friction on a step's top (default: as --friction)")
     parser.add_argument("--edge-friction", type=float, default=None, help="static friction at a step's edge, where the rollers catch it (default: simulation.edge_friction)")
-    parser.add_argument("--torque-limit", type=float, default=None, help="motor torque limit, N m (default: simulation.torque_limit)")
+    parser.add_argument("--torque-limit", type=float, default=None, help="torque limit, N m, of the drives (simulation.drive_torque_limit) and of every wheel's PID (gains.<wheel>.torque_limit)")
     parser.add_argument("--seed", type=int, default=None, help="sensor-noise seed (default: simulation.seed)")
     parser.add_argument("--sensor-noise", type=float, default=None, help="scale the sensors' noise and quantisation (0: ideal sensors; default 1)")
     parser.add_argument("--v0", type=float, default=V0, help=f"commanded speed, m/s (default {V0}, Table 1)")
     parser.add_argument(
-        "--body-velocity", choices=[b.value for b in BodyVelocity], default=BodyVelocity.ROW_MEDIAN.value,
-        help="wheel 4's velocity for the configuration reference: row_median (estimated, default) or eq13 (the paper)",
+        "--body-velocity", choices=[b.value for b in BodyVelocity], default=None,
+        help="wheel 4's velocity for the configuration reference: row_median (estimated) or eq13 (the paper); default: reference_node's in the params file",
     )  # fmt: skip
-    parser.add_argument("--rate-filter-bandwidth", type=float, default=DEFAULT_BANDWIDTH_HZ, help=f"Hz of the joint-rate filter (default {DEFAULT_BANDWIDTH_HZ:g}, joint_state_node's)")
+    parser.add_argument("--rate-filter-bandwidth", type=float, default=None, help="Hz of the joint-rate filter (default: joint_state_node's in the params file)")
     parser.add_argument("--true-joint-states", action="store_true", help="give the controller the simulator's true joint states instead of the sensors")
     parser.add_argument("--json", type=Path, default=None, help="write the results as JSON to this file")
     parser.add_argument("--plots", type=Path, default=None, help="write PNG figures into this directory")
@@ -72,7 +71,7 @@ def parse_args(argv: Sequence[str]) -> argparse.Namespace:
     _add_common(grid)
     grid.add_argument("--frictions", type=float, nargs="+", default=[0.6, 0.8, 1.0, 1.2])
     grid.add_argument("--heights", type=float, nargs="+", default=[0.04, 0.065, 0.09, 0.11])
-    grid.add_argument("--torque-limits", type=float, nargs="+", default=None, help="N m (default: simulation.torque_limit)")
+    grid.add_argument("--torque-limits", type=float, nargs="+", default=None, help="N m, of the drives and the PIDs (default: simulation.drive_torque_limit)")
     grid.add_argument("--repeats", type=int, default=3, help="runs per cell from varied start positions and noise seeds (default 3)")
     grid.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
     check = commands.add_parser("kinematics", help="every reference against the wheels' true no-slip rates: a step up, down and a diagonal")
@@ -96,7 +95,7 @@ def load_setting(args: argparse.Namespace) -> tuple[Vehicle, SimulationConfig]:
     config = SimulationConfig.from_parameters(parameters)
     friction = args.friction
     step_friction = args.step_friction if args.step_friction is not None else friction
-    config = config.replace(floor_friction=friction, step_friction=step_friction, edge_friction=args.edge_friction, torque_limit=args.torque_limit, seed=args.seed)
+    config = config.replace(floor_friction=friction, step_friction=step_friction, edge_friction=args.edge_friction, drive_torque_limit=args.torque_limit, seed=args.seed)
     if args.sensor_noise is not None:
         config = config.scaled_sensors(args.sensor_noise)
     if args.command == "table2":
@@ -137,7 +136,7 @@ def format_table2(result: dict[str, Any], config: SimulationConfig) -> str:
     gains = DEFAULT_GAINS
     lines = [
         f"Table 2 (simulated): step {result['step_height']:.3f} m, friction floor {config.floor_friction:g} / step {config.step_friction:g} / edge {config.edge_static:g} "
-        f"(dynamic x{config.dynamic_friction_ratio:.3f}), torque limit {config.torque_limit:g} N m",
+        f"(dynamic x{config.dynamic_friction_ratio:.3f}), drive torque limit {config.drive_torque_limit:g} N m",
         f"wheel PID, the same in both runs: kp {gains.kp:g}, ki {gains.ki:g}, kd {gains.kd:g}, kff {gains.kff:g}, limit {gains.output_limit:g} N m",
         "",
         f"{'ratio [%]':<16}{'reference':<15}{'climbed':<9}" + "".join(f"{k:>8}" for k in GROUP_KEYS) + "   | paper:" + "".join(f"{k:>8}" for k in GROUP_KEYS),
@@ -192,7 +191,12 @@ def _nan_to_none(value: Any) -> Any:
 
 
 def run_options(args: argparse.Namespace) -> RunOptions:
-    return RunOptions(BodyVelocity(args.body_velocity), args.rate_filter_bandwidth, args.true_joint_states)
+    """The nodes' settings from the same params file as the vehicle and the world, and the overrides."""
+    settings = load_node_settings(args.params or default_params_path())
+    if args.torque_limit is not None:  # the PIDs saturate where the drives do, as in the sweep
+        driver = settings["wheel_driver_node"]
+        settings["wheel_driver_node"] = {k: (args.torque_limit if k.startswith("gains.") and k.endswith(".torque_limit") else v) for k, v in driver.items()}
+    return RunOptions(BodyVelocity(args.body_velocity) if args.body_velocity else None, args.rate_filter_bandwidth, args.true_joint_states, settings)
 
 
 def run_table2(args: argparse.Namespace, vehicle: Vehicle, config: SimulationConfig) -> dict[str, Any]:
@@ -226,7 +230,7 @@ def run_max_step(args: argparse.Namespace, vehicle: Vehicle, config: SimulationC
 
 
 def run_sweep(args: argparse.Namespace, vehicle: Vehicle, config: SimulationConfig) -> dict[str, Any]:
-    torques = args.torque_limits or [config.torque_limit]
+    torques = args.torque_limits or [config.drive_torque_limit]
     points = sweep_points(args.frictions, args.heights, torques, args.repeats, config.seed)
     progress = Progress(len(points), not args.no_progress, "sweep")
     try:

@@ -146,3 +146,8 @@ def test_a_step_down_starts_on_a_platform(vehicle) -> None:
     assert world.wheel_centres()[:, 2] == pytest.approx(0.08 + vehicle.wheel_radius, abs=2e-3)
     with pytest.raises(SimulationConfigError, match=r"step_heights\[0\] = -0.6"):
         SimulationConfig(steps=(Step(0.3, -0.6),))
+
+
+def test_an_unknown_simulation_setting_is_refused_by_name() -> None:
+    with pytest.raises(SimulationConfigError, match=r"unknown simulation settings \['simulation.torque_limit'\]"):
+        SimulationConfig.from_parameters({"simulation.torque_limit": 8.0})
