@@ -48,3 +48,20 @@ def ros():
     rclpy.init()
     yield
     rclpy.shutdown()
+
+
+@pytest.fixture(autouse=True)
+def no_virtual_bus_left_open(request):
+    """Fail any test that leaves a python-can virtual channel open (a bus not shut down), as
+    python-can's own suite does: a leaked bus is a leaked thread and a motor that may still
+    listen."""
+    import can.interfaces.virtual as virtual
+
+    before = set(virtual.channels)
+    yield
+    import gc
+
+    gc.collect()  # a bus dropped on the floor closes in its finaliser; one still referenced does not
+    left = sorted(set(virtual.channels) - before)
+    if left:
+        pytest.fail(f"{request.node.nodeid} left python-can virtual channels open: {left}")

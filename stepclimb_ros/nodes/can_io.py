@@ -1,12 +1,17 @@
-"""The bus side shared by the nodes that talk CAN: opening a python-can bus and receiving without blocking.
+"""The bus side shared by the nodes that talk CAN: one link object, in the python-can style.
 
-python-can's Notifier thread appends frames to a bounded deque with their receive time; the
-node's timer drains it, so a flood of frames can never block the executor or grow memory.
+:class:`CanLink` owns a python-can bus, its Notifier and a bounded receive queue: a context
+manager with an idempotent :meth:`CanLink.close` (a ResourceWarning names a link that was never
+closed), which reopens itself with exponential back-off after the bus fails and keeps its
+counters across reopenings. python-can's Notifier thread appends frames to a bounded deque with
+their receive time; the node's timer drains it, so a flood of frames can never block the
+executor or grow memory. ROS-free: the wheel driver and the joint-state CAN source use it alike.
 """
 
 from __future__ import annotations
 
 import time
+import warnings
 from collections import deque
 from typing import TYPE_CHECKING, Any
 
@@ -15,9 +20,13 @@ import can
 from stepclimb_ros.core.errors import FrameDecodeError
 
 if TYPE_CHECKING:
+    from collections.abc import Callable
+
     from stepclimb_ros.core.can_protocol import JointSample, MotorProtocol, WheelFeedback
 
 RX_QUEUE = 4096
+BACKOFF_START, BACKOFF_MAX = 0.1, 5.0
+"""s before the first retry after a failure, doubling up to the last."""
 OPEN_ERRORS = (can.CanError, OSError, ValueError, ImportError)
 """What ``can.Bus`` raises for a missing interface, channel or driver."""
 
@@ -81,3 +90,144 @@ def close_bus(bus: can.BusABC | None, notifier: can.Notifier | None) -> None:
             bus.shutdown()
         except (can.CanError, OSError):
             pass
+
+
+class CanLink:
+    """A bus that reopens itself (module docstring). ``on_lost(reason, retry_in_s)`` and
+    ``on_restored()`` are called as the link goes down and comes back; the first open happens in
+    the constructor (so they may be called before it returns)."""
+
+    def __init__(
+        self,
+        interface: str,
+        channel: str,
+        bitrate: int = 0,
+        on_lost: Callable[[str, float], None] | None = None,
+        on_restored: Callable[[], None] | None = None,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        self.interface, self.channel, self.bitrate = interface, channel, bitrate
+        self.description = f"{interface}:{channel}"
+        self._on_lost, self._on_restored, self._clock = on_lost, on_restored, clock
+        self.bus: can.BusABC | None = None
+        self._notifier: can.Notifier | None = None
+        self._listener = BoundedListener()
+        self.error = ""
+        """Why the link is down (empty while it is up)."""
+        self.backoff = BACKOFF_START
+        self.reopen_at = 0.0
+        self.frames_sent = 0
+        self.send_errors = 0
+        self.failures = 0
+        self._decode_errors = 0
+        self._last_decode_error = ""
+        self._dropped = 0
+        self._closed = False
+        self._open()
+
+    # -- resource ---------------------------------------------------------------------------------
+    @property
+    def is_open(self) -> bool:
+        return self.bus is not None
+
+    def close(self) -> None:
+        """Notifier first, as python-can asks, then the bus; idempotent, never raises."""
+        self._closed = True
+        self._release()
+
+    def __enter__(self) -> CanLink:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def __del__(self) -> None:
+        if not getattr(self, "_closed", True):
+            warnings.warn(f"CanLink {self.description} was not closed", ResourceWarning, stacklevel=1)
+            self._release()
+
+    # -- traffic ----------------------------------------------------------------------------------
+    def poll(self, protocol: MotorProtocol) -> list[tuple[float, WheelFeedback | JointSample]]:
+        """Reopen when a retry is due, report a receive failure, then every queued frame that
+        decodes, with its receive time (a malformed frame is counted and skipped)."""
+        if self.bus is None:
+            if not self._closed and self._clock() >= self.reopen_at:
+                self._open()
+            return []
+        if self._listener.error is not None:
+            error, self._listener.error = self._listener.error, None
+            self.fail(f"receive failed: {error}")
+            return []
+        return self._listener.decode_pending(protocol)
+
+    def send(self, frame_id: int, data: bytes, timeout: float = 0.005) -> bool:
+        """One standard frame; False (and the link down, to retry later) when the send fails."""
+        if self.bus is None:
+            return False
+        try:
+            self.bus.send(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False), timeout=timeout)
+        except (can.CanError, OSError) as exc:
+            self.send_errors += 1
+            self.fail(f"send to {self.description} failed: {exc}")
+            return False
+        self.frames_sent += 1
+        return True
+
+    def fail(self, reason: str) -> None:
+        """Close the bus and retry after the back-off, which then doubles."""
+        self._release()
+        self.error = reason
+        self.failures += 1
+        retry_in = self.backoff
+        self.reopen_at = self._clock() + retry_in
+        self.backoff = min(BACKOFF_MAX, self.backoff * 2)
+        if self._on_lost is not None:
+            self._on_lost(reason, retry_in)
+
+    # -- counters ---------------------------------------------------------------------------------
+    @property
+    def decode_errors(self) -> int:
+        """Frames with one of our ids that did not decode, over every bus this link opened."""
+        return self._decode_errors + self._listener.decode_errors
+
+    @property
+    def last_decode_error(self) -> str:
+        return self._listener.last_decode_error or self._last_decode_error
+
+    @property
+    def dropped(self) -> int:
+        """Frames dropped from a full receive queue, over every bus this link opened."""
+        return self._dropped + self._listener.dropped
+
+    def health(self) -> dict[str, Any]:
+        return {
+            "bus": f"{self.description} " + ("open" if self.bus is not None else f"down ({self.error})"),
+            "frames_sent": self.frames_sent,
+            "send_errors": self.send_errors,
+            "bus_failures": self.failures,
+            "frames_rejected": self.decode_errors,
+            "last_frame_rejection": self.last_decode_error,
+            "rx_queue_dropped": self.dropped,
+        }
+
+    # -- internals ---------------------------------------------------------------------------------
+    def _open(self) -> None:
+        try:
+            bus, notifier, listener = open_bus(self.interface, self.channel, self.bitrate)
+        except OPEN_ERRORS as exc:
+            self.fail(f"cannot open {self.description}: {exc}")
+            return
+        self.bus, self._notifier, self._listener = bus, notifier, listener
+        self.error = ""
+        self.backoff = BACKOFF_START
+        if self._on_restored is not None:
+            self._on_restored()
+
+    def _release(self) -> None:
+        # Keep the counters across reopenings: each bus gets a new listener.
+        self._decode_errors += self._listener.decode_errors
+        self._last_decode_error = self._listener.last_decode_error or self._last_decode_error
+        self._dropped += self._listener.dropped
+        self._listener = BoundedListener()
+        close_bus(self.bus, self._notifier)
+        self.bus, self._notifier = None, None

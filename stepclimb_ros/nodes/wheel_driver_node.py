@@ -18,7 +18,6 @@ from collections import deque
 from pathlib import Path
 from typing import Any
 
-import can
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -28,7 +27,7 @@ from stepclimb_ros.core.errors import CommandError, FrameEncodeError, StepclimbE
 from stepclimb_ros.core.pid import GAINS, PidGains, gains_from_settings
 from stepclimb_ros.core.vehicle import default_params_path
 from stepclimb_ros.core.wheel_control import DriverState, WheelDriverConfig, WheelDriverCore, node_settings
-from stepclimb_ros.nodes.can_io import OPEN_ERRORS, BoundedListener, close_bus, open_bus
+from stepclimb_ros.nodes.can_io import CanLink
 from stepclimb_ros.nodes.common import (
     CONTROL_SUBSCRIPTION_QOS,
     STATE_QOS,
@@ -40,8 +39,6 @@ from stepclimb_ros.nodes.common import (
     publish_status,
     run_node,
 )
-
-BACKOFF_START, BACKOFF_MAX = 0.1, 5.0
 
 
 class WheelDriverNode(Node):
@@ -68,19 +65,9 @@ class WheelDriverNode(Node):
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
 
-        self.bus: can.BusABC | None = None
-        self._notifier: can.Notifier | None = None
-        self._listener = BoundedListener()
-        self._bus_error = ""
-        self._reopen_at = 0.0
-        self._backoff = BACKOFF_START
-        self._frames_sent = 0
-        self._send_errors = 0
-        self._decode_errors = 0
-        self._last_decode_error = ""
         self._cycle_cpu: deque[float] = deque(maxlen=2000)
         self._shut_down = False
-        self._open_bus()
+        self.link = CanLink(self.can_interface, self.can_channel, self.can_bitrate, on_lost=self._bus_lost, on_restored=self.core.bus_restored)
 
         self.state_publisher = self.create_publisher(JointState, "wheel_states", STATE_QOS)
         self.diagnostics_publisher = create_diagnostics_publisher(self)
@@ -119,52 +106,18 @@ class WheelDriverNode(Node):
         return gains_from_settings({key: values[f"gains.{wheel}.{key}"] for key in GAINS.settings})
 
     # -- bus ------------------------------------------------------------------------------------
-    def _open_bus(self) -> None:
-        try:
-            self.bus, self._notifier, self._listener = open_bus(self.can_interface, self.can_channel, self.can_bitrate)
-        except OPEN_ERRORS as exc:
-            self._bus_failed(f"cannot open {self.can_interface}:{self.can_channel}: {exc}")
-            return
-        self._bus_error = ""
-        self._backoff = BACKOFF_START
-        self.core.bus_restored()
-
-    @property
-    def malformed_frames(self) -> int:
-        """Frames with one of our ids that did not decode, over every bus this node opened."""
-        return self._decode_errors + self._listener.decode_errors
-
-    def _close_bus(self) -> None:
-        # Keep the rejection count across reopenings (each bus gets a new listener).
-        self._decode_errors += self._listener.decode_errors
-        self._last_decode_error = self._listener.last_decode_error or self._last_decode_error
-        self._listener.decode_errors, self._listener.last_decode_error = 0, ""
-        close_bus(self.bus, self._notifier)
-        self.bus, self._notifier = None, None
-
-    def _bus_failed(self, reason: str) -> None:
-        self._close_bus()
-        self._bus_error = reason
+    def _bus_lost(self, reason: str, retry_in: float) -> None:
         self.core.bus_lost(reason)
-        self._reopen_at = time.monotonic() + self._backoff
-        self.get_logger().error(f"{reason}; retrying in {self._backoff:.1f} s", throttle_duration_sec=5.0)
-        self._backoff = min(BACKOFF_MAX, self._backoff * 2)
+        self.get_logger().error(f"{reason}; retrying in {retry_in:.1f} s", throttle_duration_sec=5.0)
 
     def _send(self, commands: list[Any]) -> None:
-        if self.bus is None:
-            return
         for command in commands:
             try:
                 frame_id, data = self.protocol.encode_command(command)
             except FrameEncodeError as exc:  # the core never produces these; belt and braces
                 self.get_logger().error(str(exc))
                 frame_id, data = self.protocol.encode_command(WheelCommand(command.wheel, 0.0, False, command.counter))
-            try:
-                self.bus.send(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False), timeout=0.005)
-                self._frames_sent += 1
-            except (can.CanError, OSError) as exc:
-                self._send_errors += 1
-                self._bus_failed(f"send to {self.can_interface}:{self.can_channel} failed: {exc}")
+            if not self.link.send(frame_id, data):
                 return
 
     # -- callbacks ------------------------------------------------------------------------------
@@ -178,12 +131,7 @@ class WheelDriverNode(Node):
         start = time.process_time()
         try:
             now = time.monotonic()
-            if self.bus is None and now >= self._reopen_at and not self._shut_down:
-                self._open_bus()
-            if self._listener.error is not None and self.bus is not None:
-                error, self._listener.error = self._listener.error, None
-                self._bus_failed(f"receive failed: {error}")
-            for received, decoded in self._listener.decode_pending(self.protocol):
+            for received, decoded in self.link.poll(self.protocol):
                 if isinstance(decoded, WheelFeedback):
                     self.core.on_feedback(decoded, received)
             commands = self.core.step(now)
@@ -212,13 +160,9 @@ class WheelDriverNode(Node):
         values = {
             "state": core.state.value,
             "reason": core.state_reason,
-            "bus": f"{self.can_interface}:{self.can_channel} " + ("open" if self.bus is not None else f"down ({self._bus_error})"),
-            "frames_sent": self._frames_sent,
-            "send_errors": self._send_errors,
+            **self.link.health(),
             "feedback_frames": core.counters.feedback_frames,
-            "frames_rejected": self.malformed_frames + core.counters.feedback_rejected,
-            "last_frame_rejection": self._listener.last_decode_error or self._last_decode_error,
-            "rx_queue_dropped": self._listener.dropped,
+            "frames_rejected": self.link.decode_errors + core.counters.feedback_rejected,
             "references_accepted": core.counters.references_accepted,
             "references_rejected": core.counters.references_rejected,
             "last_reference_rejection": core.counters.last_rejection,
@@ -250,7 +194,7 @@ class WheelDriverNode(Node):
             return
         self._shut_down = True
         self.emergency_stop()
-        self._close_bus()
+        self.link.close()
 
     def destroy_node(self) -> None:
         self.shutdown()

@@ -142,7 +142,7 @@ def test_a_silent_motor_driver_stops_every_wheel(rig) -> None:
 def test_garbage_frames_are_counted_not_fatal(rig) -> None:
     for _ in range(5):
         rig.emulator.send_garbage("wheel_2")
-    rig.spin_until(lambda: rig.node.malformed_frames >= 5, 3.0, "five rejected frames")
+    rig.spin_until(lambda: rig.node.link.decode_errors >= 5, 3.0, "five rejected frames")
     assert rig.node.core.state is not DriverState.FAULT
 
 
@@ -150,7 +150,7 @@ def test_destroying_the_node_sends_zero_and_disable_before_the_bus_closes(rig) -
     rig.spin_until(lambda: all_at(rig.emulator, TARGET, 0.2 * TARGET), 6.0, "wheels moving", value=TARGET)
     assert any(w.torque != 0.0 for w in rig.emulator.wheels.values())
     rig.node.destroy_node()
-    assert rig.node.bus is None
+    assert rig.node.link.bus is None
     wait_for(lambda: all_stopped(rig.emulator), 1.0, "zero and disable at every emulated driver")
 
 
@@ -173,10 +173,10 @@ def test_send_failure_stops_commanding_and_reopens_with_backoff(rig, monkeypatch
     def fail(*args, **kwargs):
         raise can.CanOperationError("Network is down")
 
-    monkeypatch.setattr(rig.node.bus, "send", fail)
-    rig.spin_until(lambda: rig.node.bus is None, 2.0, "bus closed after the send error", value=TARGET)
-    assert rig.node.core.state is DriverState.FAULT and "Network is down" in rig.node._bus_error
-    reopened = rig.spin_until(lambda: rig.node.bus is not None, 3.0, "bus reopened", value=TARGET)
+    monkeypatch.setattr(rig.node.link.bus, "send", fail)
+    rig.spin_until(lambda: rig.node.link.bus is None, 2.0, "bus closed after the send error", value=TARGET)
+    assert rig.node.core.state is DriverState.FAULT and "Network is down" in rig.node.link.error
+    reopened = rig.spin_until(lambda: rig.node.link.bus is not None, 3.0, "bus reopened", value=TARGET)
     assert reopened >= 0.09  # the first back-off is 0.1 s, not a busy loop
     rig.spin_until(lambda: rig.node.core.state is DriverState.RUNNING, 5.0, "running again after a new reference", value=TARGET)
 
