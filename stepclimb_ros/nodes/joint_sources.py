@@ -59,9 +59,7 @@ class CanJointSource:
 
 
 def _sim_source(**_: Any) -> JointSource:
-    from stepclimb_ros.sim.sensors import SimJointSource  # the simulator is optional at import time
-
-    return SimJointSource.attach()
+    raise StepclimbError("source = 'sim' needs the simulation in this process: start it with stepclimb-bringup --sim")
 
 
 def _can_source(interface: str, channel: str, bitrate: int, dbc: Path) -> JointSource:
@@ -69,7 +67,9 @@ def _can_source(interface: str, channel: str, bitrate: int, dbc: Path) -> JointS
 
 
 SOURCES: dict[str, Callable[..., JointSource]] = {"can": _can_source, "sim": _sim_source}
-"""Source name (parameter ``source``) -> factory taking ``interface, channel, bitrate, dbc``."""
+"""Source name (parameter ``source``) -> factory taking ``interface, channel, bitrate, dbc``. The
+``sim`` source is an object the simulation owns and the bringup passes to the node; without it
+the factory says how to get one."""
 
 
 def make_source(name: str, **kwargs: Any) -> JointSource:

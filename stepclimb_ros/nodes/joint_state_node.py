@@ -24,11 +24,13 @@ from stepclimb_ros.core.errors import JointInputError
 from stepclimb_ros.core.joint_estimation import JointCalibration, JointStateEstimator, JointStatus, node_settings
 from stepclimb_ros.core.vehicle import default_params_path
 from stepclimb_ros.nodes.common import STATE_QOS, check_settings, create_diagnostics_publisher, current_settings, declare_settings, declare_vehicle, publish_status, run_node
-from stepclimb_ros.nodes.joint_sources import make_source
+from stepclimb_ros.nodes.joint_sources import JointSource, make_source
 
 
 class JointStateNode(Node):
-    def __init__(self, **kwargs: Any) -> None:
+    def __init__(self, source: JointSource | None = None, **kwargs: Any) -> None:
+        """``source``: a joint source object to read instead of building one from ``source`` (the
+        simulation's, handed over by ``stepclimb-bringup --sim``)."""
         super().__init__("joint_state_node", **kwargs)
         self.vehicle = declare_vehicle(self)
         self.schema = node_settings(self.vehicle.joint_names)
@@ -37,7 +39,7 @@ class JointStateNode(Node):
         calibration = {joint: _calibration(joint, values) for joint in self.vehicle.joint_names}
         self.estimator = JointStateEstimator(self.vehicle.joints, calibration, float(values["rate_filter_bandwidth"]), float(values["sensor_timeout"]))
         dbc = Path(values["dbc_file"]) if values["dbc_file"] else default_params_path().parent / "stepclimb.dbc"
-        self.source = make_source(
+        self.source = source if source is not None else make_source(
             str(values["source"]), interface=values["can_interface"], channel=values["can_channel"], bitrate=values["can_bitrate"], dbc=dbc
         )
         self.add_on_set_parameters_callback(self._validate_parameters)

@@ -6,20 +6,19 @@ the experiment see exactly what the sensor board would send (the frames quantise
 once more). Noise comes from a generator seeded by ``simulation.seed``: a run is repeatable.
 
 :class:`SimJointSource` is ``joint_state_node``'s ``sim`` source: the simulation running in this
-process (``stepclimb-bringup --sim``) hands it its frames.
+process (``stepclimb-bringup --sim``) pushes the decoded frames into it, and the bringup passes it
+to the node.
 """
 
 from __future__ import annotations
 
-import threading
 import time
 from collections import deque
-from typing import TYPE_CHECKING, Any, ClassVar
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from stepclimb_ros.core.can_protocol import JOINT_SENSOR_SIGNALS, JointSample
-from stepclimb_ros.core.errors import StepclimbError
 from stepclimb_ros.core.joint_estimation import RawSample
 
 if TYPE_CHECKING:
@@ -61,34 +60,15 @@ class SensorEmulator:
 
 
 class SimJointSource:
-    """``joint_state_node``'s ``sim`` source: decoded sensor frames from the in-process simulation."""
+    """``joint_state_node``'s ``sim`` source: decoded sensor frames from the in-process simulation.
 
-    _active: ClassVar[SimJointSource | None] = None
-    _lock: ClassVar[threading.Lock] = threading.Lock()
+    The simulation session owns one and the bringup hands it to the node it builds
+    (``JointStateNode(source=...)``); nothing is process-global."""
 
     def __init__(self) -> None:
         self.description = "sim (emulated sensor board)"
         self._queue: deque[RawSample] = deque(maxlen=1000)
         self.samples = 0
-
-    @classmethod
-    def publish(cls) -> SimJointSource:
-        """The simulation's side: make the source that a ``sim`` joint_state_node will attach to."""
-        with cls._lock:
-            cls._active = SimJointSource()
-            return cls._active
-
-    @classmethod
-    def withdraw(cls) -> None:
-        with cls._lock:
-            cls._active = None
-
-    @classmethod
-    def attach(cls) -> SimJointSource:
-        with cls._lock:
-            if cls._active is None:
-                raise StepclimbError("source = 'sim' needs the simulation in this process: start it with stepclimb-bringup --sim")
-            return cls._active
 
     def push(self, values: dict[str, float]) -> None:
         """Called by the simulation thread for every decoded sensor frame."""

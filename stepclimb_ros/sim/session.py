@@ -40,7 +40,8 @@ class SimulationSession:
         self.channel = f"stepclimb-sim-{uuid.uuid4().hex[:8]}"
         self.bus = can.Bus(interface="virtual", channel=self.channel)
         self.plant = SimulatedVehicle(vehicle, config, self.bus, dbc=dbc)
-        self.source = SimJointSource.publish()
+        self.source = SimJointSource()
+        """The joint-state node's ``sim`` source; the bringup hands it to the node."""
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._closed = False
@@ -58,13 +59,6 @@ class SimulationSession:
         if step_height is not None or step_distance is not None:
             config = config.with_step(height=step_height, distance=step_distance)
         return cls(Vehicle.from_parameters(parameters), config)
-
-    def parameter_overrides(self, node_name: str) -> dict[str, Any]:
-        """What a node needs to run against this simulation instead of the robot."""
-        return {
-            "wheel_driver_node": {"can_interface": "virtual", "can_channel": self.channel},
-            "joint_state_node": {"source": "sim"},
-        }.get(node_name, {})
 
     # -- the real-time loop ---------------------------------------------------------------------
     def start(self) -> None:
@@ -121,7 +115,6 @@ class SimulationSession:
         )
         self.plant.shutdown()
         self.bus.shutdown()
-        SimJointSource.withdraw()
 
     def __enter__(self) -> SimulationSession:
         return self

@@ -98,6 +98,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     names = [name for name in NODE_ORDER if args.only is None or name in args.only]
     rclpy_args = ["stepclimb-bringup", "--ros-args", "--params-file", str(params), *ros_args[1:]]
     overrides: dict[str, dict[str, Any]] = {name: {} for name in names}
+    handed: dict[str, dict[str, Any]] = {}
+    """Objects a node is built with (the simulation's sensor source)."""
     session = None
     if args.sim:
         from stepclimb_ros.sim.session import SimulationSession  # MuJoCo only when asked for
@@ -108,12 +110,18 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"stepclimb-bringup: error: {exc}", file=sys.stderr)
             return 2
         session.start()
-        overrides = {name: session.parameter_overrides(name) for name in names}
+        # Against the simulation instead of the robot: the drives on its virtual channel, the
+        # sensors from its board (handed to the node, not found through a global).
+        overrides.update(
+            wheel_driver_node={"can_interface": "virtual", "can_channel": session.channel},
+            joint_state_node={"source": "sim"},
+        )
+        handed["joint_state_node"] = {"source": session.source}
     from rclpy.parameter import Parameter
 
     def factory(name: str) -> Callable[[], Node]:
-        cls, extra = _node_class(name), overrides[name]
-        return lambda: cls(parameter_overrides=[Parameter(k, value=v) for k, v in extra.items()])
+        cls, extra, objects = _node_class(name), overrides.get(name, {}), handed.get(name, {})
+        return lambda: cls(parameter_overrides=[Parameter(k, value=v) for k, v in extra.items()], **objects)
 
     factories = [factory(name) for name in names]
     try:

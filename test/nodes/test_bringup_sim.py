@@ -15,16 +15,16 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from stepclimb_ros.core.errors import StepclimbError
-from stepclimb_ros.sim.sensors import SimJointSource
+from stepclimb_ros.nodes.joint_sources import make_source
 
 pytestmark = pytest.mark.graph
 V0 = 0.2
 
 
 def test_sim_source_needs_the_simulation_in_process() -> None:
-    SimJointSource.withdraw()
+    """Without the simulation's source handed to it, source sim says how to get one."""
     with pytest.raises(StepclimbError, match="stepclimb-bringup --sim"):
-        SimJointSource.attach()
+        make_source("sim", interface="virtual", channel="x", bitrate=0, dbc=None)
 
 
 def test_cmd_vel_drives_the_simulated_vehicle_and_sigint_stops_it(ros, params_path, vehicle) -> None:
