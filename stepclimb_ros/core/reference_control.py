@@ -152,6 +152,8 @@ class ReferenceController:
         self._joint_time = -math.inf
         self._applied = BodyTwist(0.0)
         self._last_step = now
+        self._joint_index = {name: i for i, name in enumerate(vehicle.joint_names)}
+        self.joint_states_incomplete = 0
         self.commands_accepted = 0
         self.commands_rejected = 0
         self.last_rejection = ""
@@ -176,6 +178,51 @@ class ReferenceController:
         if len(angles) != self._joint_count or len(rates) != self._joint_count:
             raise CommandError(f"joint state needs {self._joint_count} angles and rates, got {len(angles)} and {len(rates)}")
         self._angles, self._rates, self._joint_time = [float(a) for a in angles], [float(r) for r in rates], received
+
+    def on_joint_message(self, names: Sequence[str], positions: Sequence[float], velocities: Sequence[float], received: float) -> bool:
+        """A ``joint_states`` message as its lists: used only when it carries every joint once, with
+        a finite angle and rate (``joint_state_node`` leaves an invalid joint out). False, and
+        counted in ``joint_states_incomplete``, when it is not."""
+        index = self._joint_index
+        angles = [math.nan] * self._joint_count
+        rates = [math.nan] * self._joint_count
+        seen: set[str] = set()
+        for i, name in enumerate(names):
+            slot = index.get(name)
+            if slot is None:
+                continue
+            if name in seen or i >= len(positions):
+                self.joint_states_incomplete += 1  # a joint twice, or without its angle
+                return False
+            seen.add(name)
+            angles[slot] = positions[i]
+            rates[slot] = velocities[i] if i < len(velocities) else math.nan
+        if not all(math.isfinite(v) for v in angles + rates):
+            self.joint_states_incomplete += 1
+            return False
+        self.on_joints(angles, rates, received)
+        return True
+
+    def status(self, output: ControlOutput) -> dict[str, str]:
+        """What ``diagnostics`` reports of a control step, as strings."""
+        references = output.references
+        values = {
+            "mode": references.mode.value,
+            "configured_mode": self.config.mode.value,
+            "body_velocity": self.config.body_velocity.value,
+            "c": f"{references.c:.4f}",
+            "condition": output.condition.value,
+            "applied_twist": f"vx {output.applied.vx:.3f} m/s, vy {output.applied.vy:.3f} m/s, wz {output.applied.wz:.3f} rad/s",
+            "cmd_vel_age_s": f"{output.command_age:.3f}",
+            "joint_state_age_s": f"{output.joint_age:.3f}",
+            "joint_state_policy": self.config.policy.value,
+            "commands_accepted": str(self.commands_accepted),
+            "commands_rejected": str(self.commands_rejected),
+            "last_rejection": self.last_rejection,
+            "incomplete_joint_states": str(self.joint_states_incomplete),
+        }
+        values.update({name: f"{omega:.4f} rad/s" for name, omega in references.omega_by_name().items()})
+        return values
 
     def stop(self) -> None:
         """Forget the command and the applied twist: the next step gives zero references."""

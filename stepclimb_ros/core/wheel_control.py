@@ -121,6 +121,14 @@ class Counters:
     periods: deque[float] = field(default_factory=lambda: deque(maxlen=2000))
 
 
+def percentile_ms(samples: Sequence[float], fraction: float) -> str:
+    """The ``fraction`` quantile of ``samples`` (s) in ms to the microsecond, or n/a."""
+    if not samples:
+        return "n/a"
+    ordered = sorted(samples)
+    return f"{1e3 * ordered[int(fraction * (len(ordered) - 1))]:.3f}"
+
+
 class WheelDriverCore:
     """One instance per vehicle; not thread-safe (the node calls it from one executor thread)."""
 
@@ -243,6 +251,33 @@ class WheelDriverCore:
                     return self._zero_all()
                 return self._run(now, dt, {}, self._ramp)
         return self._run(now, dt, {}, self._target)
+
+    def status(self) -> tuple[str, str, dict[str, str]]:
+        """What ``diagnostics`` reports: level (ok, warn, error), message and values, as strings."""
+        level = {DriverState.RUNNING: "ok", DriverState.WAITING: "ok", DriverState.STOPPING: "warn", DriverState.FAULT: "error"}[self.state]
+        counters = self.counters
+        values = {
+            "state": self.state.value,
+            "reason": self.state_reason,
+            "feedback_frames": str(counters.feedback_frames),
+            "feedback_rejected": str(counters.feedback_rejected),
+            "references_accepted": str(counters.references_accepted),
+            "references_rejected": str(counters.references_rejected),
+            "last_reference_rejection": counters.last_rejection,
+            "non_finite_outputs": str(counters.non_finite_outputs),
+            "faults": str(counters.faults),
+            "loop_period_p50_ms": percentile_ms(counters.periods, 0.5),
+            "loop_period_p99_ms": percentile_ms(counters.periods, 0.99),
+        }
+        for wheel in self.config.wheels:
+            status = self.wheels[wheel]
+            values[wheel] = (
+                f"ref {status.reference:.3f} rad/s, measured {status.measured_velocity:.3f} rad/s, torque {status.torque:.3f} N m, "
+                f"{'enabled' if status.enabled else 'disabled'}{', ' + status.fault_reason if status.fault_reason else ''}"
+            )
+        # The state alone where the reason only repeats it.
+        message = self.state.value if self.state_reason in ("", self.state.value) else f"{self.state.value}: {self.state_reason}"
+        return level, message, values
 
     def zero_commands(self) -> list[WheelCommand]:
         """Zero torque, disabled, for every wheel: what goes on the bus on every way out."""

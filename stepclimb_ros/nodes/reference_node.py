@@ -13,7 +13,6 @@ once, naming the parameter to flip.
 
 from __future__ import annotations
 
-import math
 import time
 from typing import Any
 
@@ -48,11 +47,9 @@ class ReferenceNode(Node):
         self.stamped = bool(values["cmd_vel_stamped"])
         self.control_rate = float(values["control_rate"])
         self.controller = ReferenceController(self.vehicle, controller_config(values), time.monotonic())
-        self._joint_index = {name: i for i, name in enumerate(self.vehicle.joint_names)}
         self.add_on_set_parameters_callback(lambda parameters: check_settings(SETTINGS, parameters))
         self.add_post_set_parameters_callback(self._apply_parameters)
 
-        self._incomplete_joint_states = 0
         self._type_warned = False
         self._type_problem = ""
         self._last_output: Any = None
@@ -93,18 +90,7 @@ class ReferenceNode(Node):
             self.get_logger().warn(f"cmd_vel rejected: {exc}", throttle_duration_sec=2.0)
 
     def _on_joint_states(self, message: JointState) -> None:
-        angles = [math.nan] * len(self._joint_index)
-        rates = [math.nan] * len(self._joint_index)
-        for i, name in enumerate(message.name):
-            index = self._joint_index.get(name)
-            if index is not None and i < len(message.position):
-                angles[index] = message.position[i]
-                rates[index] = message.velocity[i] if i < len(message.velocity) else math.nan
-        if not all(math.isfinite(v) for v in angles + rates):
-            # joint_state_node leaves invalid joints out; an incomplete state is not used.
-            self._incomplete_joint_states += 1
-            return
-        self.controller.on_joints(angles, rates, time.monotonic())
+        self.controller.on_joint_message(message.name, message.position, message.velocity, time.monotonic())
 
     def _control_step(self) -> None:
         if self._stopped:
@@ -148,22 +134,8 @@ class ReferenceNode(Node):
         if self._type_warned and level == "ok":
             level = "warn"
         references = output.references
-        values = {
-            "mode": references.mode.value,
-            "configured_mode": self.config.mode.value,
-            "c": f"{references.c:.4f}",
-            "condition": condition.value,
-            "applied_twist": f"vx {output.applied.vx:.3f} m/s, vy {output.applied.vy:.3f} m/s, wz {output.applied.wz:.3f} rad/s",
-            "cmd_vel_age_s": f"{output.command_age:.3f}",
-            "joint_state_age_s": f"{output.joint_age:.3f}",
-            "joint_state_policy": self.config.policy.value,
-            "cmd_vel_type": TWIST_TYPES[self.stamped] + (" (a publisher of the other type is on the topic)" if self._type_warned else ""),
-            "commands_accepted": self.controller.commands_accepted,
-            "commands_rejected": self.controller.commands_rejected,
-            "last_rejection": self.controller.last_rejection,
-            "incomplete_joint_states": self._incomplete_joint_states,
-        }
-        values.update({name: f"{omega:.4f} rad/s" for name, omega in references.omega_by_name().items()})
+        values = self.controller.status(output)
+        values["cmd_vel_type"] = TWIST_TYPES[self.stamped] + (" (a publisher of the other type is on the topic)" if self._type_warned else "")
         message = f"{references.mode.value}, c = {references.c:.3f}: {state}" + (f"; {self._type_problem}" if self._type_warned else "")
         publish_status(self, self.diagnostics_publisher, level, "reference", message, "", values)
 

@@ -26,7 +26,7 @@ from stepclimb_ros.core.can_protocol import MotorProtocol, WheelCommand, WheelFe
 from stepclimb_ros.core.errors import CommandError, FrameEncodeError, StepclimbError
 from stepclimb_ros.core.pid import GAINS, PidGains, gains_from_settings
 from stepclimb_ros.core.vehicle import default_params_path
-from stepclimb_ros.core.wheel_control import DriverState, WheelDriverConfig, WheelDriverCore, node_settings
+from stepclimb_ros.core.wheel_control import WheelDriverConfig, WheelDriverCore, node_settings
 from stepclimb_ros.nodes.can_io import CanLink
 from stepclimb_ros.nodes.common import (
     CONTROL_SUBSCRIPTION_QOS,
@@ -154,33 +154,10 @@ class WheelDriverNode(Node):
         self.state_publisher.publish(message)
 
     def _publish_diagnostics(self) -> None:
-        core = self.core
-        level = {DriverState.RUNNING: "ok", DriverState.WAITING: "ok", DriverState.STOPPING: "warn", DriverState.FAULT: "error"}[core.state]
-        periods = sorted(core.counters.periods)
-        values = {
-            "state": core.state.value,
-            "reason": core.state_reason,
-            **self.link.health(),
-            "feedback_frames": core.counters.feedback_frames,
-            "frames_rejected": self.link.decode_errors + core.counters.feedback_rejected,
-            "references_accepted": core.counters.references_accepted,
-            "references_rejected": core.counters.references_rejected,
-            "last_reference_rejection": core.counters.last_rejection,
-            "non_finite_outputs": core.counters.non_finite_outputs,
-            "faults": core.counters.faults,
-            "loop_period_p50_ms": f"{1e3 * statistics.median(periods):.3f}" if periods else "n/a",
-            "loop_period_p99_ms": f"{1e3 * periods[int(0.99 * (len(periods) - 1))]:.3f}" if periods else "n/a",
-            "loop_cpu_mean_us": f"{1e6 * statistics.fmean(self._cycle_cpu):.1f}" if self._cycle_cpu else "n/a",
-        }
-        for wheel in self.wheel_names:
-            status = core.wheels[wheel]
-            values[wheel] = (
-                f"ref {status.reference:.3f} rad/s, measured {status.measured_velocity:.3f} rad/s, torque {status.torque:.3f} N m, "
-                f"{'enabled' if status.enabled else 'disabled'}{', ' + status.fault_reason if status.fault_reason else ''}"
-            )
-        publish_status(
-            self, self.diagnostics_publisher, level, "wheels", _status_message(core.state.value, core.state_reason), f"{self.can_interface}:{self.can_channel}", values
-        )
+        level, message, values = self.core.status()
+        values.update({k: str(v) for k, v in self.link.health().items()})
+        values["loop_cpu_mean_us"] = f"{1e6 * statistics.fmean(self._cycle_cpu):.1f}" if self._cycle_cpu else "n/a"
+        publish_status(self, self.diagnostics_publisher, level, "wheels", message, self.link.description, values)
 
     # -- safe stop ------------------------------------------------------------------------------
     def emergency_stop(self) -> None:
@@ -199,11 +176,6 @@ class WheelDriverNode(Node):
     def destroy_node(self) -> None:
         self.shutdown()
         super().destroy_node()
-
-
-def _status_message(state: str, reason: str) -> str:
-    """``state: reason``, or the state alone where the reason only repeats it."""
-    return state if reason in ("", state) else f"{state}: {reason}"
 
 
 def main(args: list[str] | None = None) -> int:

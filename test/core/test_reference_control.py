@@ -111,3 +111,16 @@ def test_bad_policy_and_limits_are_named() -> None:
         StalePolicy.parse("halt")
     with pytest.raises(CommandError, match="max_linear = 0"):
         TwistLimits(max_linear=0.0)
+
+
+def test_a_joint_state_message_is_used_only_when_complete_and_unambiguous(vehicle) -> None:
+    controller = ReferenceController(vehicle, ControllerConfig(), now=0.0)
+    names = list(vehicle.joint_names)
+    assert controller.on_joint_message(names, [0.1, 0.0, 0.2, 0.0], [0.0] * 4, 0.0)
+    assert not controller.on_joint_message(names[:3], [0.1, 0.0, 0.2], [0.0] * 3, 0.0)  # one missing
+    assert not controller.on_joint_message([*names, "front_pitch"], [0.1, 0.0, 0.2, 0.0, 0.5], [0.0] * 5, 0.0)  # a duplicate
+    assert not controller.on_joint_message(names, [0.1, float("nan"), 0.2, 0.0], [0.0] * 4, 0.0)
+    assert not controller.on_joint_message(names, [0.1, 0.0, 0.2], [0.0] * 4, 0.0)  # fewer angles than names
+    assert controller.joint_states_incomplete == 4
+    status = controller.status(controller.step(0.01))
+    assert status["incomplete_joint_states"] == "4" and status["body_velocity"] == "row_median"

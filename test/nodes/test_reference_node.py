@@ -132,7 +132,7 @@ def test_incomplete_joint_state_is_not_used(rig) -> None:
         rig.publish()
         rig.joints.publish(JointState(name=JOINTS[:2], position=[0.1, 0.0], velocity=[0.0, 0.0]))
 
-    spin_until(rig.executor, lambda: rig.node._incomplete_joint_states > 5, 3.0, "incomplete counted", every=partial)
+    spin_until(rig.executor, lambda: rig.node.controller.joint_states_incomplete > 5, 3.0, "incomplete counted", every=partial)
     assert not any(rig.omega())  # still stale: stopped
 
 
