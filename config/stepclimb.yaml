@@ -110,6 +110,7 @@
       seed: 0
 
 
+
 # Every node's settings with their defaults (from the schemas in stepclimb_ros/core; a test keeps
 # this file and the schemas equal, so `ros2 param dump` shows these values). Read-only ones are
 # fixed for a node's life; the others can be set at run time (`ros2 param set`).
@@ -123,6 +124,8 @@ reference_node:
     cmd_vel_timeout: 0.5                 # s; 0.01 .. 10
     joint_state_timeout: 0.1             # s; 0.005 .. 10
     joint_state_policy: stop             # stop | fixed
+    command_deadband: 0.001              # m/s or rad/s; 0 .. 0.1
+    max_joint_rate: 10.0                 # rad/s; 0.1 .. 100
     max_linear_velocity: 0.5             # m/s; 0.01 .. 5
     max_angular_velocity: 1.0            # rad/s; 0.01 .. 10
     max_linear_acceleration: 1.0         # m/s^2; 0.01 .. 50
@@ -164,14 +167,15 @@ wheel_driver_node:
     can_channel: can0                    # read-only
     can_bitrate: 0                       # bit/s; 0 .. 8000000; read-only
     dbc_file: ""                         # read-only
-    command_ids: [257, 258, 259, 260, 261, 262, 263]  # 0x101 .. 0x107; read-only
-    feedback_ids: [385, 386, 387, 388, 389, 390, 391]  # 0x181 .. 0x187; read-only
+    command_ids: [257, 258, 259, 260, 261, 262, 263] # 0x101 .. 0x107; read-only
+    feedback_ids: [385, 386, 387, 388, 389, 390, 391] # 0x181 .. 0x187; read-only
     # the wheel-driver core (core/wheel_control.py)
     control_rate: 200.0                  # Hz; 1 .. 500; read-only
     reference_timeout: 0.25              # s; 0.01 .. 5
     feedback_timeout: 0.05               # s; 0.005 .. 1
     stop_deceleration: 20.0              # rad/s^2; 0.1 .. 1000
     fault_stops_all: true
+    max_wheel_speed: 25.0                # rad/s; 1 .. 200
     max_torque_spread: 0.0               # N m; 0 .. 30
     # PID gains per wheel (core/pid.py); torque_limit is the PID's output limit
     gains:

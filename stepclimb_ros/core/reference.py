@@ -292,6 +292,8 @@ class ReferenceGenerator:
                 rows[i] = (v0, v1, v2, -alpha if backwards else alpha, drive * inverse_radius, -(sx * ex + sy * ey + sz * ez))
         # Eq. (14) and c = min c_i: only the fastest wheel can set it.
         c = math.sqrt(bound_sq / fastest_sq) if fastest_sq > bound_sq else 1.0
+        if not math.isfinite(fastest_sq):  # finite but huge input overflowed: never a wheel command
+            raise JointInputError(f"the wheel velocities overflow for the command {twist} and joint angles {angles}, rates {rates}")
         return WheelReferences(
             names=self.vehicle.wheel_names,
             mode=Mode.CONFIGURATION,

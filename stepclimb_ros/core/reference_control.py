@@ -58,6 +58,8 @@ SETTINGS = Schema(
         "joint_state_policy", StalePolicy.STOP.value, "with stale joint states: stop (zero references) or fixed (the fixed reference)",
         choices=tuple(p.value for p in StalePolicy),
     ),  # fmt: skip
+    Setting("command_deadband", 0.001, "a cmd_vel component smaller than this is zero, so sensor noise cannot turn the wheels of a stopped vehicle", "m/s or rad/s", (0.0, 0.1)),
+    Setting("max_joint_rate", 10.0, "a joint_states rate beyond this is implausible: the message is refused and the joint state is stale at once", "rad/s", (0.1, 100.0)),
     Setting("max_linear_velocity", 0.5, "limit on |vx| and |vy| each", "m/s", (0.01, 5.0)),
     Setting("max_angular_velocity", 1.0, "limit on |wz|", "rad/s", (0.01, 10.0)),
     Setting("max_linear_acceleration", 1.0, "acceleration limit on vx and vy", "m/s^2", (0.01, 50.0)),
@@ -93,6 +95,8 @@ class ControllerConfig:
     joint_state_timeout: float = SETTINGS.number("joint_state_timeout")
     policy: StalePolicy = StalePolicy.STOP
     limits: TwistLimits = field(default_factory=TwistLimits)
+    command_deadband: float = SETTINGS.number("command_deadband")
+    max_joint_rate: float = SETTINGS.number("max_joint_rate")
 
 
 def controller_config(values: Mapping[str, Any]) -> ControllerConfig:
@@ -102,6 +106,7 @@ def controller_config(values: Mapping[str, Any]) -> ControllerConfig:
         mode=Mode.parse(str(v["mode"])), body_velocity=BodyVelocity.parse(str(v["body_velocity"])),
         cmd_vel_timeout=float(v["cmd_vel_timeout"]), joint_state_timeout=float(v["joint_state_timeout"]),
         policy=StalePolicy.parse(str(v["joint_state_policy"])),
+        command_deadband=float(v["command_deadband"]), max_joint_rate=float(v["max_joint_rate"]),
         limits=TwistLimits(
             max_linear=float(v["max_linear_velocity"]), max_angular=float(v["max_angular_velocity"]),
             max_linear_acceleration=float(v["max_linear_acceleration"]), max_angular_acceleration=float(v["max_angular_acceleration"]),
@@ -153,7 +158,11 @@ class ReferenceController:
         self._applied = BodyTwist(0.0)
         self._last_step = now
         self._joint_index = {name: i for i, name in enumerate(vehicle.joint_names)}
+        self._joints = vehicle.joints
         self.joint_states_incomplete = 0
+        self.joint_states_refused = 0
+        self.joint_refusal = ""
+        """Why the last joint state was refused as implausible (empty after a good one)."""
         self.commands_accepted = 0
         self.commands_rejected = 0
         self.last_rejection = ""
@@ -163,7 +172,8 @@ class ReferenceController:
         stamp for a stamped command (s). Raises :class:`CommandError` naming the value for a
         non-finite or stale command, which is then ignored: the previous command keeps ageing."""
         try:
-            twist = BodyTwist(float(vx), float(vy), float(wz))
+            band = self.config.command_deadband
+            twist = BodyTwist(*(0.0 if abs(float(x)) < band else float(x) for x in (vx, vy, wz)))
             if not stamp_age <= self.config.cmd_vel_timeout:  # also catches a NaN age
                 raise CommandError(f"cmd_vel stamped {stamp_age:.3f} s ago is older than cmd_vel_timeout = {self.config.cmd_vel_timeout} s")
         except CommandError as exc:
@@ -200,8 +210,26 @@ class ReferenceController:
         if not all(math.isfinite(v) for v in angles + rates):
             self.joint_states_incomplete += 1
             return False
+        problem = self._implausible(angles, rates)
+        if problem:
+            # Refused, and the joint state is stale at once: the policy applies from the next step.
+            self.joint_states_refused += 1
+            self.joint_refusal = problem
+            self._joint_time = -math.inf
+            return False
+        self.joint_refusal = ""
         self.on_joints(angles, rates, received)
         return True
+
+    def _implausible(self, angles: Sequence[float], rates: Sequence[float]) -> str:
+        """Why a complete joint state cannot be the vehicle's (outside a joint's limits, faster than
+        ``max_joint_rate``), or empty."""
+        for joint, angle, rate in zip(self._joints, angles, rates):
+            if not joint.lower <= angle <= joint.upper:
+                return f"joint_states {joint.name} = {angle!r} rad is outside its limits [{joint.lower}, {joint.upper}]"
+            if abs(rate) > self.config.max_joint_rate:
+                return f"joint_states {joint.name} rate = {rate!r} rad/s is beyond max_joint_rate = {self.config.max_joint_rate:g} rad/s"
+        return ""
 
     def status(self, output: ControlOutput) -> dict[str, str]:
         """What ``diagnostics`` reports of a control step, as strings."""
@@ -220,6 +248,8 @@ class ReferenceController:
             "commands_rejected": str(self.commands_rejected),
             "last_rejection": self.last_rejection,
             "incomplete_joint_states": str(self.joint_states_incomplete),
+            "refused_joint_states": str(self.joint_states_refused),
+            "last_joint_refusal": self.joint_refusal,
         }
         values.update({name: f"{omega:.4f} rad/s" for name, omega in references.omega_by_name().items()})
         return values

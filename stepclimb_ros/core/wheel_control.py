@@ -52,6 +52,7 @@ SETTINGS = Schema(
     Setting("feedback_timeout", 0.05, "time without a wheel's feedback before it is a fault", "s", (0.005, 1.0)),
     Setting("stop_deceleration", 20.0, "deceleration of the ramp to zero after a reference timeout", "rad/s^2", (0.1, 1000.0)),
     Setting("fault_stops_all", True, "a fault of one wheel stops all wheels"),
+    Setting("max_wheel_speed", 25.0, "a wheel_reference faster than this is refused and the wheels ramp to zero", "rad/s", (1.0, 200.0)),
     Setting(
         "max_torque_spread", 0.0,
         "how far a driving wheel's torque may be from the driving wheels' median (traction coordination); 0 = off", "N m", (0.0, 30.0),
@@ -76,6 +77,8 @@ class WheelDriverConfig:
     fault_stops_all: bool = SETTINGS.flag("fault_stops_all")
     max_torque_spread: float = math.inf
     """N m; see :func:`stepclimb_ros.core.pid.coordinate_torques`."""
+    max_wheel_speed: float = SETTINGS.number("max_wheel_speed")
+    """rad/s: the plausibility bound of a reference."""
 
     @classmethod
     def from_settings(cls, wheels: Sequence[str], gains: Mapping[str, PidGains], values: Mapping[str, Any]) -> WheelDriverConfig:
@@ -86,6 +89,7 @@ class WheelDriverConfig:
             wheels=tuple(wheels), gains=dict(gains), reference_timeout=float(checked["reference_timeout"]),
             feedback_timeout=float(checked["feedback_timeout"]), stop_deceleration=float(checked["stop_deceleration"]),
             fault_stops_all=bool(checked["fault_stops_all"]), max_torque_spread=spread or math.inf,
+            max_wheel_speed=float(checked["max_wheel_speed"]),
         )  # fmt: skip
 
     def __post_init__(self) -> None:
@@ -135,6 +139,8 @@ class WheelDriverCore:
     def __init__(self, config: WheelDriverConfig, now: float) -> None:
         self.config = config
         self.state = DriverState.WAITING
+        self.refusal = ""
+        """Why the last reference was refused as implausible (empty after a good one)."""
         self.counters = Counters()
         self.wheels = {name: WheelStatus() for name in config.wheels}
         self._pids = {name: PidController(config.gains[name]) for name in config.wheels}
@@ -160,6 +166,12 @@ class WheelDriverCore:
         for name, value in omegas.items():
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
                 self._reject(f"wheel_reference {name} = {value!r}: not a finite number")
+            if abs(value) > self.config.max_wheel_speed:
+                # Implausible, not just malformed: do not keep driving on the previous reference.
+                self._reference_time = -math.inf
+                self.refusal = f"wheel_reference {name} = {value!r} rad/s is beyond max_wheel_speed = {self.config.max_wheel_speed:g} rad/s: ramping to zero"
+                self._reject(self.refusal)
+        self.refusal = ""
         self.counters.references_accepted += 1
         self._target = {name: float(omegas[name]) for name in self.config.wheels}
         self._reference_time = now
@@ -168,6 +180,8 @@ class WheelDriverCore:
         """:meth:`on_reference` from a JointState's parallel ``name`` and ``velocity`` lists."""
         if len(names) != len(velocities):
             self._reject(f"wheel_reference has {len(names)} names but {len(velocities)} velocities")
+        if len(set(names)) != len(names):
+            self._reject(f"wheel_reference names a wheel twice: {list(names)}")
         self.on_reference(dict(zip(names, velocities)), now)
 
     def _reject(self, reason: str) -> NoReturn:
@@ -199,6 +213,11 @@ class WheelDriverCore:
 
     def bus_restored(self) -> None:
         self._bus_ok = True
+
+    def fault(self, reason: str) -> None:
+        """A fault from outside the core (the node's control step failed): zero and disabled until
+        a new reference arrives, as after any fault."""
+        self._enter_fault(reason)
 
     # -- the control period ---------------------------------------------------------------------
     def step(self, now: float) -> list[WheelCommand]:
@@ -255,6 +274,8 @@ class WheelDriverCore:
     def status(self) -> tuple[str, str, dict[str, str]]:
         """What ``diagnostics`` reports: level (ok, warn, error), message and values, as strings."""
         level = {DriverState.RUNNING: "ok", DriverState.WAITING: "ok", DriverState.STOPPING: "warn", DriverState.FAULT: "error"}[self.state]
+        if self.refusal:
+            level = "error"
         counters = self.counters
         values = {
             "state": self.state.value,
@@ -277,6 +298,8 @@ class WheelDriverCore:
             )
         # The state alone where the reason only repeats it.
         message = self.state.value if self.state_reason in ("", self.state.value) else f"{self.state.value}: {self.state_reason}"
+        if self.refusal:
+            message = f"{message}; {self.refusal}"
         return level, message, values
 
     def zero_commands(self) -> list[WheelCommand]:

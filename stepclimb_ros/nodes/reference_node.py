@@ -52,6 +52,7 @@ class ReferenceNode(Node):
 
         self._type_warned = False
         self._type_problem = ""
+        self._step_error = ""
         self._last_output: Any = None
         self._stopped = False
         self.publisher = self.create_publisher(JointState, "wheel_reference", STATE_QOS)
@@ -95,7 +96,15 @@ class ReferenceNode(Node):
     def _control_step(self) -> None:
         if self._stopped:
             return
-        output = self.controller.step(time.monotonic())
+        try:
+            output = self.controller.step(time.monotonic())
+        except Exception as exc:  # no exception in the control loop may end the node: zero, report, go on
+            self.controller.stop()
+            self._step_error = f"control step failed, references zeroed: {type(exc).__name__}: {exc}"
+            self.get_logger().error(self._step_error, throttle_duration_sec=2.0)
+            self._publish_references([0.0] * len(self.vehicle.wheel_names))
+            return
+        self._step_error = ""
         self._last_output = output
         self._publish_references(list(output.references.omega))
 
@@ -133,6 +142,9 @@ class ReferenceNode(Node):
         state = f"idle (no cmd_vel for {output.command_age:.1f} s)" if condition is Condition.COMMAND_TIMEOUT else condition.value
         if self._type_warned and level == "ok":
             level = "warn"
+        problems = [p for p in (self.controller.joint_refusal, self._step_error) if p]
+        if problems:
+            level, state = "error", f"{state}; {'; '.join(problems)}"
         references = output.references
         values = self.controller.status(output)
         values["cmd_vel_type"] = TWIST_TYPES[self.stamped] + (" (a publisher of the other type is on the topic)" if self._type_warned else "")

@@ -137,10 +137,12 @@ class WheelDriverNode(Node):
             commands = self.core.step(now)
             self._send(commands)
             self._publish_states()
-        except Exception:
-            # Zero on the bus before anything else, then let the exception end the node.
+        except Exception as exc:  # no exception in the control loop may end the node
+            # Zero on the bus before anything else, then a fault until a new reference comes.
             self.emergency_stop()
-            raise
+            reason = f"control step failed: {type(exc).__name__}: {exc}"
+            self.core.fault(reason)
+            self.get_logger().error(f"{reason}; wheels zeroed and disabled", throttle_duration_sec=2.0)
         finally:
             self._cycle_cpu.append(time.process_time() - start)
 

@@ -14,6 +14,8 @@ import math
 import sys
 from typing import TYPE_CHECKING
 
+import numpy as np
+
 from stepclimb_ros.core.errors import JointInputError, StepclimbError
 from stepclimb_ros.core.kinematics import BodyTwist, JointVector
 from stepclimb_ros.core.reference import BodyVelocity, Mode, ReferenceGenerator
@@ -132,14 +134,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         vehicle = load_vehicle(args.params or default_params_path())
         angles, rates = parse_assignments(args.set, vehicle.joint_names)
+        for name, angle in angles.items():
+            joint = vehicle.joint(name)
+            if not joint.lower <= angle <= joint.upper:
+                raise JointInputError(f"--set {name}={angle!r}: outside the joint's limits [{joint.lower}, {joint.upper}] rad")
         twist = BodyTwist(args.vx, args.vy, args.wz)
         angle_array, rate_array = JointVector(vehicle).from_mapping(angles, rates)
         result = ReferenceGenerator(vehicle).compute(
             twist, angle_array, rate_array, Mode.parse(args.mode), BodyVelocity.parse(args.body_velocity)
         )
+        if not (np.isfinite(result.omega).all() and np.isfinite(result.velocity).all()):
+            raise JointInputError(f"the references overflow for --vx {args.vx} --vy {args.vy} --wz {args.wz} and {args.set}")
     except StepclimbError as exc:
         parser.exit(2, f"stepclimb-reference: error: {exc}\n")
-    print(json.dumps(as_json(result)) if args.json else as_table(result))
+    print(json.dumps(as_json(result), allow_nan=False) if args.json else as_table(result))
     return 0
 
 

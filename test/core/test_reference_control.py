@@ -124,3 +124,40 @@ def test_a_joint_state_message_is_used_only_when_complete_and_unambiguous(vehicl
     assert controller.joint_states_incomplete == 4
     status = controller.status(controller.step(0.01))
     assert status["incomplete_joint_states"] == "4" and status["body_velocity"] == "row_median"
+
+
+def test_implausible_joint_states_are_refused_and_stop_the_wheels_at_once(vehicle) -> None:
+    """A joint rate of 1e308 (finite: it used to overflow the core and end the bringup) or an angle
+    beyond a joint's limits: refused with the value, and the wheels stop at the next step."""
+    controller = ReferenceController(vehicle, ControllerConfig(), now=0.0)
+    names = list(vehicle.joint_names)
+    controller.on_command(0.25, 0.0, 0.0, 0.45)
+    assert controller.on_joint_message(names, [0.1, 0.0, 0.2, 0.0], [0.0] * 4, 0.45)
+    moving = controller.step(0.5)
+    assert any(moving.references.omega)
+    assert not controller.on_joint_message(names, [0.1, 0.0, 0.2, 0.0], [1e308, 1e308, 0.0, 0.0], 0.5)
+    assert "front_pitch rate = 1e+308 rad/s is beyond max_joint_rate = 10 rad/s" in controller.joint_refusal
+    stopped = controller.step(0.51)
+    assert stopped.condition is Condition.JOINTS_STALE_STOP and not any(stopped.references.omega)
+    assert not controller.on_joint_message(names, [5.0, 0.0, 0.2, 0.0], [0.0] * 4, 0.52)
+    assert "front_pitch = 5.0 rad is outside its limits [-1.0, 1.0]" in controller.joint_refusal
+    assert controller.joint_states_refused == 2
+    assert controller.on_joint_message(names, [0.1, 0.0, 0.2, 0.0], [0.0] * 4, 0.53) and controller.joint_refusal == ""
+
+
+def test_a_command_below_the_deadband_is_zero(vehicle) -> None:
+    """cmd_vel vx = 1e-6 must not turn the wheels from sensor noise (it drove them at 0.14 rad/s)."""
+    controller = ReferenceController(vehicle, ControllerConfig(), now=0.0)
+    controller.on_command(1e-6, -1e-6, 1e-6, 0.0)
+    controller.on_joints([0.1, 0.0, 0.2, 0.0], [0.3, 0.1, -0.2, 0.1], 0.0)
+    output = controller.step(0.1)
+    assert output.applied.is_zero and not any(output.references.omega)
+
+
+def test_the_core_never_returns_a_non_finite_reference_for_finite_input(vehicle) -> None:
+    from stepclimb_ros.core.errors import JointInputError
+    from stepclimb_ros.core.kinematics import BodyTwist
+    from stepclimb_ros.core.reference import ReferenceGenerator
+
+    with pytest.raises(JointInputError, match="overflow"):
+        ReferenceGenerator(vehicle).compute(BodyTwist(0.25), [0.1, 0.0, 0.2, 0.0], [1e308, 1e308, 0.0, 0.0])

@@ -165,3 +165,25 @@ def test_reference_lists_of_different_lengths_are_refused() -> None:
     assert core.counters.references_rejected == 1 and "2 names" in core.counters.last_rejection
     core.on_reference_lists(["wheel_1", "wheel_2"], [1.0, 2.0], 0.02)
     assert core.counters.references_accepted == 1
+
+
+def test_an_implausible_reference_is_refused_and_the_wheels_ramp_to_zero_at_once() -> None:
+    """A wheel_reference of 50 rad/s (beyond max_wheel_speed, 25) from another node: refused, the
+    previous reference is not kept, the wheels ramp down as after a timeout, ERROR with the value."""
+    core = make(reference_timeout=0.5, stop_deceleration=20.0)
+    now, _ = run_until(core, 0.0, 0.2, reference={"wheel_1": 4.0, "wheel_2": 4.0})
+    assert core.state is DriverState.RUNNING
+    with pytest.raises(CommandError, match="wheel_reference wheel_2 = 50.0 rad/s is beyond max_wheel_speed = 25 rad/s"):
+        core.on_reference({"wheel_1": 4.0, "wheel_2": 50.0}, now)
+    now += DT
+    feed(core, now)
+    core.step(now)
+    assert core.state is DriverState.STOPPING  # at once, not after reference_timeout
+    level, message, _ = core.status()
+    assert level == "error" and "50.0 rad/s" in message
+    now, commands = run_until(core, now, now + 0.3)
+    assert not enabled(commands) and max(abs(c.torque) for c in commands) == 0.0
+    with pytest.raises(CommandError, match="names a wheel twice"):
+        core.on_reference_lists(["wheel_1", "wheel_1"], [1.0, 2.0], now)
+    core.on_reference({"wheel_1": 1.0, "wheel_2": 1.0}, now)
+    assert core.status()[0] != "error"

@@ -172,3 +172,24 @@ def test_shutdown_publishes_zero(rig, vehicle) -> None:
     rig.node.shutdown()
     spin_until(rig.executor, lambda: len(rig.references) >= 1, 2.0, "zero references")
     assert all(not any(m.velocity) for m in rig.references)
+
+
+def test_a_joint_state_with_absurd_rates_stops_the_wheels_and_the_node_goes_on(rig, vehicle) -> None:
+    """Two rates of 1e308 from a foreign node used to overflow the core and end the whole bringup.
+    Now the message is refused: zero references, ERROR naming the value, and the node runs on."""
+    spin_until(rig.executor, lambda: _close(rig.omega(), _expected(vehicle, Mode.CONFIGURATION)), 5.0, "moving", every=rig.publish)
+    rig.send_joints = False
+
+    def absurd() -> None:
+        rig.publish()
+        rig.joints.publish(JointState(name=JOINTS, position=CLIMBING[0], velocity=[1e308, 1e308, 0.0, 0.0]))
+
+    spin_until(rig.executor, lambda: rig.omega() and not any(rig.omega()), 3.0, "zero references", every=absurd)
+
+    def refused() -> bool:
+        found = statuses(rig.diagnostics, DIAGNOSTICS)
+        return bool(found) and found[-1].level == DiagnosticStatus.ERROR and "rate = 1e+308 rad/s is beyond max_joint_rate" in found[-1].message
+
+    spin_until(rig.executor, refused, 3.0, "ERROR naming the rate", every=absurd)
+    rig.send_joints = True
+    spin_until(rig.executor, lambda: _close(rig.omega(), _expected(vehicle, Mode.CONFIGURATION)), 5.0, "moving again", every=rig.publish)

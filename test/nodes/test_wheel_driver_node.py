@@ -154,17 +154,23 @@ def test_destroying_the_node_sends_zero_and_disable_before_the_bus_closes(rig) -
     wait_for(lambda: all_stopped(rig.emulator), 1.0, "zero and disable at every emulated driver")
 
 
-def test_an_exception_in_the_control_callback_sends_zero_first(rig, monkeypatch) -> None:
+def test_an_exception_in_the_control_callback_sends_zero_and_the_node_goes_on(rig, monkeypatch) -> None:
     rig.spin_until(lambda: all_at(rig.emulator, TARGET, 0.2 * TARGET), 6.0, "wheels moving", value=TARGET)
+    real_step = rig.node.core.step
+    calls = {"n": 0}
 
     def broken(now: float):
-        raise RuntimeError("injected")
+        calls["n"] += 1
+        if calls["n"] <= 3:
+            raise RuntimeError("injected")
+        return real_step(now)
 
     monkeypatch.setattr(rig.node.core, "step", broken)
-    with pytest.raises(RuntimeError, match="injected"):
-        for _ in range(200):
-            rig.executor.spin_once(timeout_sec=0.01)
+    for _ in range(50):
+        rig.executor.spin_once(timeout_sec=0.01)  # the exception does not escape the callback
     wait_for(lambda: all_stopped(rig.emulator), 1.0, "zero and disable at every emulated driver")
+    assert rig.node.core.state is DriverState.FAULT and "control step failed: RuntimeError: injected" in rig.node.core.state_reason
+    rig.spin_until(lambda: rig.node.core.state is DriverState.RUNNING, 5.0, "running again after a new reference", value=TARGET)
 
 
 def test_send_failure_stops_commanding_and_reopens_with_backoff(rig, monkeypatch) -> None:

@@ -68,6 +68,9 @@ def test_table_output_lists_every_wheel(params_path) -> None:
         (["--set", "front_pitch=steep"], "'steep' is not a number"),
         (["--set", "front_pitch_rate=nan"], "'nan' is not finite"),
         (["--set", "front_pitch"], "expected JOINT=ANGLE"),
+        (["--set", "front_pitch=5"], "--set front_pitch=5.0: outside the joint's limits [-1.0, 1.0] rad"),
+        (["--set", "front_pitch_rate=1e308"], "overflow"),
+        (["--vx", "1e308", "--mode", "fixed", "--json"], "overflow"),
     ],
 )
 def test_bad_assignments_name_the_value(params_path, args, message) -> None:
