@@ -429,8 +429,13 @@ def load_params_file(path: str | Path, node_name: str | None = None) -> dict[str
         document = yaml.safe_load(path.read_text(encoding="utf-8"))
     except OSError as exc:
         raise ParamsFileError(f"cannot read params file {str(path)!r}: {exc.strerror}") from exc
+    except UnicodeDecodeError as exc:
+        raise ParamsFileError(f"params file {str(path)!r} is not UTF-8 text (byte {exc.start}: {exc.reason})") from exc
     except yaml.YAMLError as exc:
-        raise ParamsFileError(f"params file {str(path)!r} is not valid YAML: {exc}") from exc
+        where = getattr(exc, "problem_mark", None)
+        at = f" at line {where.line + 1}, column {where.column + 1}" if where is not None else ""
+        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        raise ParamsFileError(f"params file {str(path)!r} is not valid YAML{at}: {problem}") from exc
     if not isinstance(document, dict):
         raise ParamsFileError(f"params file {str(path)!r}: expected a mapping of node names, got {type(document).__name__}")
     sections = ["/**", "**"]

@@ -70,6 +70,8 @@ class SimulationConfig:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0 or (name in positive and value == 0):
                 raise SimulationConfigError(f"simulation.{name} = {value!r}: expected a {'positive' if name in positive else 'non-negative'} finite number")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise SimulationConfigError(f"simulation.seed = {self.seed!r}: expected a whole number >= 0")
         if self.timestep > 0.01:
             raise SimulationConfigError(f"simulation.timestep = {self.timestep}: at most 0.01 s (contacts go unstable above)")
         if self.dynamic_friction_ratio > 1.0:
@@ -127,7 +129,13 @@ class SimulationConfig:
         for field in dataclasses.fields(cls):
             if field.name == "steps" or not reader.has(field.name):
                 continue
-            values[field.name] = int(reader.number(field.name)) if field.name == "seed" else reader.number(field.name)
+            if field.name == "seed":
+                seed = reader.number(field.name)
+                if seed != int(seed):
+                    raise SimulationConfigError(f"{prefix}.seed = {seed!r}: expected a whole number >= 0")
+                values[field.name] = int(seed)
+            else:
+                values[field.name] = reader.number(field.name)
         if reader.has("step_heights") or reader.has("step_distances"):
             heights = _numbers(reader, "step_heights")
             distances = _numbers(reader, "step_distances")

@@ -159,3 +159,27 @@ def test_the_experiment_runs_with_the_params_files_node_settings(tmp_path, param
     assert completed.returncode == 0, completed.stderr
     document = json.loads((tmp_path / "t.json").read_text())
     assert document["body_velocity"] == "eq13" and "body_velocity eq13" in completed.stdout
+
+
+@pytest.mark.parametrize(
+    ("content", "message"),
+    [
+        (b"/**:\n  ros__parameters:\n    vehicle: [1, 2\n", "is not valid YAML at line 4, column 1"),
+        (b"\xff\xfe not text", "is not UTF-8 text"),
+        (None, "simulation.seed = -1: expected a whole number >= 0"),
+        (b"", "expected a mapping of node names"),
+    ],
+    ids=["yaml-syntax", "not-utf8", "negative-seed", "empty"],
+)
+def test_a_bad_params_file_exits_2_with_one_line(tmp_path, params_path, content, message) -> None:
+    path = tmp_path / "bad.yaml"
+    path.write_bytes(content if content is not None else params_path.read_bytes().replace(b"      seed: 0", b"      seed: -1"))
+    completed = run("table2", "--params", str(path), timeout=60)
+    assert completed.returncode == 2
+    lines = completed.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("stepclimb-experiment: error:") and message in lines[0], completed.stderr
+
+
+def test_a_negative_seed_on_the_command_line_exits_2() -> None:
+    completed = run("table2", "--seed", "-1", timeout=60)
+    assert completed.returncode == 2 and "simulation.seed = -1" in completed.stderr and "Traceback" not in completed.stderr
