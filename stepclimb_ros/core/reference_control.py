@@ -20,10 +20,10 @@ import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
-from stepclimb_ros.core.errors import CommandError
+from stepclimb_ros.core.errors import CommandError, SettingError
 from stepclimb_ros.core.kinematics import BodyTwist
 from stepclimb_ros.core.reference import BodyVelocity, Mode, ReferenceGenerator, parse_choice
-from stepclimb_ros.core.settings import Schema, Setting
+from stepclimb_ros.core.settings import FUTURE_STAMP_TOLERANCE, Schema, Setting
 
 if TYPE_CHECKING:
     from collections.abc import Mapping, Sequence
@@ -100,8 +100,17 @@ class ControllerConfig:
 
 
 def controller_config(values: Mapping[str, Any]) -> ControllerConfig:
-    """:class:`ControllerConfig` from :data:`SETTINGS` values (defaults where left out)."""
+    """:class:`ControllerConfig` from :data:`SETTINGS` values (defaults where left out). Settings
+    that contradict each other are refused: a timeout shorter than two control periods would make
+    the references flap between zero and moving at every late sample."""
     v = SETTINGS.values(values)
+    least = 2.0 / float(v["control_rate"])
+    for name in ("joint_state_timeout", "cmd_vel_timeout"):
+        if float(v[name]) < least:
+            raise SettingError(
+                f"{name} = {v[name]} s is shorter than two control periods (2 / control_rate = {least:g} s): "
+                "the references would flap between zero and moving"
+            )
     return ControllerConfig(
         mode=Mode.parse(str(v["mode"])), body_velocity=BodyVelocity.parse(str(v["body_velocity"])),
         cmd_vel_timeout=float(v["cmd_vel_timeout"]), joint_state_timeout=float(v["joint_state_timeout"]),
@@ -176,6 +185,8 @@ class ReferenceController:
             twist = BodyTwist(*(0.0 if abs(float(x)) < band else float(x) for x in (vx, vy, wz)))
             if not stamp_age <= self.config.cmd_vel_timeout:  # also catches a NaN age
                 raise CommandError(f"cmd_vel stamped {stamp_age:.3f} s ago is older than cmd_vel_timeout = {self.config.cmd_vel_timeout} s")
+            if stamp_age < -FUTURE_STAMP_TOLERANCE:
+                raise CommandError(f"cmd_vel stamped {-stamp_age:.3f} s in the future (more than {FUTURE_STAMP_TOLERANCE} s ahead of this clock)")
         except CommandError as exc:
             self.commands_rejected += 1
             self.last_rejection = str(exc)

@@ -23,6 +23,9 @@ if TYPE_CHECKING:
 
 Value = bool | int | float | str | list[int] | list[str]
 """What a ROS 2 parameter can hold here."""
+FUTURE_STAMP_TOLERANCE = 0.5
+"""s a message's stamp may lie ahead of the receiver's clock (two computers on one robot, kept
+within milliseconds by chrony or NTP, and the stamping latency); further ahead it is refused."""
 
 
 @dataclass(frozen=True)

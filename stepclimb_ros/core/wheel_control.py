@@ -28,7 +28,7 @@ from typing import TYPE_CHECKING, Any, NoReturn
 from stepclimb_ros.core.can_protocol import CAN_LINK, COUNTER_MODULO, WheelCommand, frame_id_settings
 from stepclimb_ros.core.errors import CommandError, ControlConfigError
 from stepclimb_ros.core.pid import GAINS, PidController, PidGains, coordinate_torques
-from stepclimb_ros.core.settings import Schema, Setting
+from stepclimb_ros.core.settings import FUTURE_STAMP_TOLERANCE, Schema, Setting
 
 if TYPE_CHECKING:
     from collections.abc import Mapping, Sequence
@@ -176,8 +176,15 @@ class WheelDriverCore:
         self._target = {name: float(omegas[name]) for name in self.config.wheels}
         self._reference_time = now
 
-    def on_reference_lists(self, names: Sequence[str], velocities: Sequence[float], now: float) -> None:
-        """:meth:`on_reference` from a JointState's parallel ``name`` and ``velocity`` lists."""
+    def on_reference_lists(self, names: Sequence[str], velocities: Sequence[float], now: float, stamp_age: float = 0.0) -> None:
+        """:meth:`on_reference` from a JointState's parallel ``name`` and ``velocity`` lists.
+        ``stamp_age`` is now minus the message's header stamp (0 for an unstamped one): a
+        reference older than ``reference_timeout`` (queued while this process was stopped, say)
+        or stamped ahead of this clock is refused."""
+        if not stamp_age <= self.config.reference_timeout:
+            self._reject(f"wheel_reference stamped {stamp_age:.3f} s ago is older than reference_timeout = {self.config.reference_timeout} s")
+        if stamp_age < -FUTURE_STAMP_TOLERANCE:
+            self._reject(f"wheel_reference stamped {-stamp_age:.3f} s in the future (more than {FUTURE_STAMP_TOLERANCE} s ahead of this clock)")
         if len(names) != len(velocities):
             self._reject(f"wheel_reference has {len(names)} names but {len(velocities)} velocities")
         if len(set(names)) != len(names):

@@ -17,11 +17,12 @@ import time
 from typing import Any
 
 from geometry_msgs.msg import Twist, TwistStamped
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.time import Time
 from sensor_msgs.msg import JointState
 
-from stepclimb_ros.core.errors import CommandError
+from stepclimb_ros.core.errors import CommandError, StepclimbError
 from stepclimb_ros.core.reference_control import SETTINGS, Condition, ControllerConfig, ReferenceController, controller_config
 from stepclimb_ros.nodes.common import (
     CONTROL_SUBSCRIPTION_QOS,
@@ -47,7 +48,7 @@ class ReferenceNode(Node):
         self.stamped = bool(values["cmd_vel_stamped"])
         self.control_rate = float(values["control_rate"])
         self.controller = ReferenceController(self.vehicle, controller_config(values), time.monotonic())
-        self.add_on_set_parameters_callback(lambda parameters: check_settings(SETTINGS, parameters))
+        self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
 
         self._type_warned = False
@@ -69,6 +70,16 @@ class ReferenceNode(Node):
         return self.controller.config
 
     # -- parameters -----------------------------------------------------------------------------
+    def _validate_parameters(self, parameters: list[Any]) -> SetParametersResult:
+        """Each value in its range, and the new set together with the rest consistent."""
+        result = check_settings(SETTINGS, parameters)
+        if result.successful:
+            try:
+                controller_config({**current_settings(self, SETTINGS), **{p.name: p.value for p in parameters}})
+            except StepclimbError as exc:
+                return SetParametersResult(successful=False, reason=str(exc))
+        return result
+
     def _apply_parameters(self, parameters: list[Any]) -> None:
         """Rebuild the controller's settings from every parameter's current value (checked on set)."""
         self.controller.config = controller_config(current_settings(self, SETTINGS))

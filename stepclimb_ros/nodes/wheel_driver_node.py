@@ -20,6 +20,7 @@ from typing import Any
 
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
+from rclpy.time import Time
 from sensor_msgs.msg import JointState
 
 from stepclimb_ros.core.can_protocol import MotorProtocol, WheelCommand, WheelFeedback
@@ -122,8 +123,11 @@ class WheelDriverNode(Node):
 
     # -- callbacks ------------------------------------------------------------------------------
     def _on_reference(self, message: JointState) -> None:
+        stamp = Time.from_msg(message.header.stamp)
+        # A zero stamp is "not stamped": judged by arrival alone.
+        stamp_age = (self.get_clock().now() - stamp).nanoseconds * 1e-9 if stamp.nanoseconds else 0.0
         try:
-            self.core.on_reference_lists(message.name, message.velocity, time.monotonic())
+            self.core.on_reference_lists(message.name, message.velocity, time.monotonic(), stamp_age)
         except CommandError as exc:
             self.get_logger().warn(f"rejected: {exc}", throttle_duration_sec=2.0)
 

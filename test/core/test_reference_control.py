@@ -161,3 +161,10 @@ def test_the_core_never_returns_a_non_finite_reference_for_finite_input(vehicle)
 
     with pytest.raises(JointInputError, match="overflow"):
         ReferenceGenerator(vehicle).compute(BodyTwist(0.25), [0.1, 0.0, 0.2, 0.0], [1e308, 1e308, 0.0, 0.0])
+
+
+def test_a_cmd_vel_stamped_in_the_future_is_refused(vehicle) -> None:
+    controller = ReferenceController(vehicle, ControllerConfig(), now=0.0)
+    with pytest.raises(CommandError, match="in the future"):
+        controller.on_command(0.2, 0.0, 0.0, 0.0, stamp_age=-1e6)
+    assert controller.commands_rejected == 1

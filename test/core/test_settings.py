@@ -61,3 +61,9 @@ def test_cores_build_from_settings_and_the_defaults_are_the_dataclasses() -> Non
     assert DRIVING_REFERENCE == 0.5
     with pytest.raises(SettingError, match="cmd_vel_timeout = -1"):
         reference_control.controller_config({"cmd_vel_timeout": -1})
+
+
+def test_settings_that_contradict_each_other_are_refused() -> None:
+    with pytest.raises(SettingError, match=r"joint_state_timeout = 0.005 s is shorter than two control periods \(2 / control_rate = 0.02 s\)"):
+        reference_control.controller_config({"joint_state_timeout": 0.005})
+    assert reference_control.controller_config({"joint_state_timeout": 0.005, "control_rate": 500.0}).joint_state_timeout == 0.005

@@ -187,3 +187,17 @@ def test_an_implausible_reference_is_refused_and_the_wheels_ramp_to_zero_at_once
         core.on_reference_lists(["wheel_1", "wheel_1"], [1.0, 2.0], now)
     core.on_reference({"wheel_1": 1.0, "wheel_2": 1.0}, now)
     assert core.status()[0] != "error"
+
+
+@pytest.mark.parametrize(("age", "message"), [(2.0, "stamped 2.000 s ago is older than reference_timeout"), (-1e6, "in the future")])
+def test_a_stale_or_future_stamped_reference_is_refused(age, message) -> None:
+    """References queued while the driver was stopped (SIGSTOP) carry old stamps: they must not
+    restart the wheels when it runs again. A stamp far ahead of this clock is refused too."""
+    core = make()
+    feed(core, 0.0)
+    with pytest.raises(CommandError, match=message):
+        core.on_reference_lists(list(WHEELS), [3.0, 3.0], 0.0, stamp_age=age)
+    _, commands = run_until(core, 0.0, 0.1)
+    assert not enabled(commands)
+    core.on_reference_lists(list(WHEELS), [3.0, 3.0], 0.1, stamp_age=0.01)  # fresh: taken
+    assert core.counters.references_accepted == 1

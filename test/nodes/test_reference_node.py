@@ -94,6 +94,10 @@ def test_mode_switches_at_run_time_and_bad_values_are_refused(rig, vehicle) -> N
     assert not rig.node.set_parameters([Parameter("joint_state_policy", value="halt")])[0].successful
     assert not rig.node.set_parameters([Parameter("control_rate", value=50.0)])[0].successful  # read-only
     assert not rig.node.set_parameters([Parameter("cmd_vel_timeout", value=-1.0)])[0].successful  # out of range
+    # In range, but shorter than two 100 Hz control periods: the references would flap.
+    contradiction = rig.node.set_parameters([Parameter("joint_state_timeout", value=0.005)])[0]
+    assert not contradiction.successful and "joint_state_timeout = 0.005 s is shorter than two control periods" in contradiction.reason
+    assert rig.node.config.joint_state_timeout == 0.1
     spin_until(rig.executor, lambda: any(value(s, "mode") == "fixed" for s in statuses(rig.diagnostics, DIAGNOSTICS)), 3.0, "mode on diagnostics", every=rig.publish)
     status = statuses(rig.diagnostics, DIAGNOSTICS)[-1]
     assert float(value(status, "c")) == 1.0
