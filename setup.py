@@ -1,5 +1,6 @@
 """ament_python build of stepclimb_ros: `colcon build` in a Jazzy workspace, or `pip install -e .` here."""
 
+import os
 from glob import glob
 
 from setuptools import find_packages, setup
@@ -25,7 +26,8 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
-        (f"share/{PACKAGE}/config", sorted(glob("config/*"))),
+        (f"share/{PACKAGE}/config", sorted(f for f in glob("config/*") if os.path.isfile(f))),
+        (f"share/{PACKAGE}/config/sros2", sorted(glob("config/sros2/*"))),
     ],
     install_requires=["setuptools"],
     zip_safe=True,

@@ -41,8 +41,10 @@ def test_colcon_build_installs_every_executable_and_the_share_files(tmp_path) ->
         assert executable.is_file() and os.access(executable, os.X_OK), f"missing executable {executable}"
     assert (prefix / "share" / "ament_index" / "resource_index" / "packages" / "stepclimb_ros").is_file()
     assert (prefix / "share" / "stepclimb_ros" / "package.xml").is_file()
-    for config in (REPO / "config").iterdir():
-        assert (prefix / "share" / "stepclimb_ros" / "config" / config.name).is_file(), config.name
+    for config in (REPO / "config").rglob("*"):
+        if config.is_file():
+            relative = config.relative_to(REPO / "config")
+            assert (prefix / "share" / "stepclimb_ros" / "config" / relative).is_file(), str(relative)
 
     # The installed script runs and finds its params file through the ament index, as `ros2 run` would.
     site = next(prefix.glob("lib/python3*/site-packages"))

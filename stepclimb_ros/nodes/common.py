@@ -157,6 +157,13 @@ def usage(name: str, doc: str | None, args: Sequence[str]) -> str | None:
     )
 
 
+def foreign_publishers(node: Node, topic: str, expected: str) -> list[str]:
+    """Nodes other than ``expected`` that publish on ``topic`` (relative to ``node``): anyone on
+    the domain can, and SROS2 is the real protection (config/sros2); this only reports them."""
+    resolved = node.resolve_topic_name(topic)
+    return sorted({f"{info.node_namespace.rstrip('/')}/{info.node_name}" for info in node.get_publishers_info_by_topic(resolved) if info.node_name != expected})
+
+
 def publish_status(
     node: Node, publisher: Publisher, level: str, name: str, message: str, hardware_id: str, values: Mapping[str, Any]
 ) -> None:

@@ -32,6 +32,7 @@ from stepclimb_ros.nodes.common import (
     current_settings,
     declare_settings,
     declare_vehicle,
+    foreign_publishers,
     publish_status,
     run_node,
 )
@@ -156,6 +157,10 @@ class ReferenceNode(Node):
         problems = [p for p in (self.controller.joint_refusal, self._step_error) if p]
         if problems:
             level, state = "error", f"{state}; {'; '.join(problems)}"
+        intruders = foreign_publishers(self, "joint_states", "joint_state_node")
+        if intruders:
+            state += f"; joint_states also published by {intruders}"
+            level = "warn" if level == "ok" else level
         references = output.references
         values = self.controller.status(output)
         values["cmd_vel_type"] = TWIST_TYPES[self.stamped] + (" (a publisher of the other type is on the topic)" if self._type_warned else "")

@@ -37,6 +37,7 @@ from stepclimb_ros.nodes.common import (
     current_settings,
     declare_settings,
     declare_vehicle,
+    foreign_publishers,
     publish_status,
     run_node,
 )
@@ -161,6 +162,10 @@ class WheelDriverNode(Node):
 
     def _publish_diagnostics(self) -> None:
         level, message, values = self.core.status()
+        intruders = foreign_publishers(self, "wheel_reference", "reference_node")
+        if intruders:
+            message += f"; wheel_reference also published by {intruders}"
+            level = "warn" if level == "ok" else level
         values.update({k: str(v) for k, v in self.link.health().items()})
         values["loop_cpu_mean_us"] = f"{1e6 * statistics.fmean(self._cycle_cpu):.1f}" if self._cycle_cpu else "n/a"
         publish_status(self, self.diagnostics_publisher, level, "wheels", message, self.link.description, values)

@@ -29,7 +29,8 @@ class Rig:
         self.helper = Node("teleop")
         self.stamped = self.node.stamped
         self.cmd = self.helper.create_publisher(TwistStamped if self.stamped else Twist, "cmd_vel", 10)
-        self.joints = self.helper.create_publisher(JointState, "joint_states", 10)
+        self.sensors = Node("joint_state_node")  # the expected publisher of joint_states
+        self.joints = self.sensors.create_publisher(JointState, "joint_states", 10)
         self.references: list[JointState] = []
         self.diagnostics: list[DiagnosticArray] = []
         self.helper.create_subscription(JointState, "wheel_reference", self.references.append, 50)
@@ -37,6 +38,7 @@ class Rig:
         self.executor = SingleThreadedExecutor()
         self.executor.add_node(self.node)
         self.executor.add_node(self.helper)
+        self.executor.add_node(self.sensors)
         self.vx = 0.25
         self.send_joints = True
 
@@ -60,6 +62,7 @@ class Rig:
         self.executor.shutdown()
         self.node.destroy_node()
         self.helper.destroy_node()
+        self.sensors.destroy_node()
 
 
 @pytest.fixture
@@ -197,3 +200,17 @@ def test_a_joint_state_with_absurd_rates_stops_the_wheels_and_the_node_goes_on(r
     spin_until(rig.executor, refused, 3.0, "ERROR naming the rate", every=absurd)
     rig.send_joints = True
     spin_until(rig.executor, lambda: _close(rig.omega(), _expected(vehicle, Mode.CONFIGURATION)), 5.0, "moving again", every=rig.publish)
+
+
+def test_a_foreign_joint_states_publisher_is_reported(rig) -> None:
+    """A node other than joint_state_node publishes joint_states, as a foreign node on the robot
+    could: diagnostics names it (SROS2, config/sros2, is what keeps it out on a robot)."""
+    spin_until(rig.executor, lambda: rig.omega() != [], 5.0, "references", every=rig.publish)
+    intruder = rig.helper.create_publisher(JointState, "joint_states", 10)
+    del intruder  # kept alive by the node; its existence on the graph is the point
+
+    def named() -> bool:
+        found = statuses(rig.diagnostics, DIAGNOSTICS)
+        return bool(found) and "joint_states also published by ['/teleop']" in found[-1].message and found[-1].level >= DiagnosticStatus.WARN
+
+    spin_until(rig.executor, named, 3.0, "the foreign publisher on diagnostics", every=rig.publish)
