@@ -65,3 +65,29 @@ def no_virtual_bus_left_open(request):
     left = sorted(set(virtual.channels) - before)
     if left:
         pytest.fail(f"{request.node.nodeid} left python-can virtual channels open: {left}")
+
+
+@pytest.fixture(autouse=True)
+def no_node_left_open(request, monkeypatch):
+    """Fail any test that builds an rclpy node in this process and does not destroy it."""
+    import weakref
+
+    from rclpy.node import Node
+
+    live: weakref.WeakSet[Node] = weakref.WeakSet()
+    original_init, original_destroy = Node.__init__, Node.destroy_node
+
+    def init(self, *args, **kwargs):
+        original_init(self, *args, **kwargs)
+        live.add(self)
+
+    def destroy(self):
+        live.discard(self)
+        return original_destroy(self)
+
+    monkeypatch.setattr(Node, "__init__", init)
+    monkeypatch.setattr(Node, "destroy_node", destroy)
+    yield
+    left = sorted(node.get_name() for node in live)
+    if left:
+        pytest.fail(f"{request.node.nodeid} left rclpy nodes undestroyed: {left}")

@@ -22,6 +22,7 @@ import can
 
 from stepclimb_ros.core.can_protocol import WheelFeedback
 from stepclimb_ros.core.errors import FrameDecodeError
+from stepclimb_ros.sim.config import SimulationConfig
 
 if TYPE_CHECKING:
     from collections.abc import Callable
@@ -36,7 +37,7 @@ class EmulatedWheel:
     """kg m^2 reflected to the wheel (rotor times gear ratio squared plus the wheel)."""
     damping: float = 0.01
     """N m per rad/s."""
-    torque_limit: float = 8.0
+    torque_limit: float = SimulationConfig.drive_torque_limit
     velocity: float = 0.0
     position: float = 0.0
     torque: float = 0.0
