@@ -43,6 +43,7 @@ bench: $(STAMP)
 	$(BIN)/python bench/bench_reference.py
 	$(BIN)/python bench/bench_wheel_driver.py
 	$(BIN)/python bench/bench_sim.py
+	$(BIN)/python bench/bench_latency.py
 
 clean:
 	rm -rf $(VENV) build install log .pytest_cache .hypothesis plots

@@ -13,6 +13,7 @@ once, naming the parameter to flip.
 
 from __future__ import annotations
 
+import math
 import time
 from typing import Any
 
@@ -55,13 +56,16 @@ class ReferenceNode(Node):
         self._type_warned = False
         self._type_problem = ""
         self._step_error = ""
+        self._last_step = -math.inf
         self._last_output: Any = None
         self._stopped = False
         self.publisher = self.create_publisher(JointState, "wheel_reference", STATE_QOS)
         self.diagnostics_publisher = create_diagnostics_publisher(self)
         self.create_subscription(TwistStamped if self.stamped else Twist, "cmd_vel", self._on_cmd_vel, CONTROL_SUBSCRIPTION_QOS)
         self.create_subscription(JointState, "joint_states", self._on_joint_states, CONTROL_SUBSCRIPTION_QOS)
-        self.create_timer(1.0 / self.control_rate, self._control_step)
+        # Computed when an input arrives (the latency of a timer would be half its period on
+        # average); the timer keeps timeouts and ramps going when inputs stop or are slow.
+        self.create_timer(1.0 / self.control_rate, self._on_timer)
         self.create_timer(1.0, self._publish_diagnostics)
         self.get_logger().info(f"{self.config.mode.value} references for {list(self.vehicle.wheel_names)} at {self.control_rate:g} Hz; cmd_vel is {TWIST_TYPES[self.stamped]}")
 
@@ -101,11 +105,20 @@ class ReferenceNode(Node):
             self.controller.on_command(message.linear.x, message.linear.y, message.angular.z, now, stamp_age)
         except CommandError as exc:
             self.get_logger().warn(f"cmd_vel rejected: {exc}", throttle_duration_sec=2.0)
+            return
+        self._control_step()
 
     def _on_joint_states(self, message: JointState) -> None:
-        self.controller.on_joint_message(message.name, message.position, message.velocity, time.monotonic())
+        if self.controller.on_joint_message(message.name, message.position, message.velocity, time.monotonic()):
+            self._control_step()
+
+    def _on_timer(self) -> None:
+        """A step unless an input already gave one within the last period."""
+        if time.monotonic() - self._last_step >= 0.9 / self.control_rate:
+            self._control_step()
 
     def _control_step(self) -> None:
+        self._last_step = time.monotonic()
         if self._stopped:
             return
         try:

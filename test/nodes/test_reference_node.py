@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+
 import pytest
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -177,8 +179,12 @@ def test_shutdown_publishes_zero(rig, vehicle) -> None:
     spin_until(rig.executor, lambda: _close(rig.omega(), _expected(vehicle, Mode.CONFIGURATION)), 5.0, "moving", every=rig.publish)
     rig.references.clear()
     rig.node.shutdown()
-    spin_until(rig.executor, lambda: len(rig.references) >= 1, 2.0, "zero references")
-    assert all(not any(m.velocity) for m in rig.references)
+    # References computed before the shutdown may still be in flight; the last ones are zero.
+    spin_until(rig.executor, lambda: sum(1 for m in rig.references if not any(m.velocity)) >= 3, 2.0, "three zero references")
+    end = time.monotonic() + 0.3
+    while time.monotonic() < end:
+        rig.executor.spin_once(timeout_sec=0.01)
+    assert not any(rig.references[-1].velocity)
 
 
 def test_a_joint_state_with_absurd_rates_stops_the_wheels_and_the_node_goes_on(rig, vehicle) -> None:
