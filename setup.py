@@ -13,6 +13,7 @@ CONSOLE_SCRIPTS = [
     "stepclimb-motor-emulator = stepclimb_ros.tools.motor_emulator_cli:main",
     "stepclimb-bringup = stepclimb_ros.tools.bringup:main",
     "stepclimb-experiment = stepclimb_ros.tools.experiment_cli:main",
+    "stepclimb-urdf = stepclimb_ros.tools.urdf:main",
     "joint_state_node = stepclimb_ros.nodes.joint_state_node:main",
     "reference_node = stepclimb_ros.nodes.reference_node:main",
     "wheel_driver_node = stepclimb_ros.nodes.wheel_driver_node:main",

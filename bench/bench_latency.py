@@ -24,17 +24,17 @@ from pathlib import Path
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 os.environ.setdefault("FASTDDS_BUILTIN_TRANSPORTS", "SHM")
 
-import rclpy  # noqa: E402
-from geometry_msgs.msg import Twist  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
-from rclpy.node import Node  # noqa: E402
-from rclpy.parameter import Parameter  # noqa: E402
-from sensor_msgs.msg import JointState  # noqa: E402
+import rclpy
+from geometry_msgs.msg import Twist
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
 
-from stepclimb_ros.core.kinematics import BodyTwist  # noqa: E402
-from stepclimb_ros.core.reference import ReferenceGenerator  # noqa: E402
-from stepclimb_ros.core.vehicle import load_vehicle  # noqa: E402
-from stepclimb_ros.nodes.reference_node import ReferenceNode  # noqa: E402
+from stepclimb_ros.core.kinematics import BodyTwist
+from stepclimb_ros.core.reference import ReferenceGenerator
+from stepclimb_ros.core.vehicle import load_vehicle
+from stepclimb_ros.nodes.reference_node import ReferenceNode
 
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLES = 300
