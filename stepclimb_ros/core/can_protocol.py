@@ -81,6 +81,22 @@ def default_ids(wheel_names: Sequence[str], base: int) -> dict[str, int]:
     return {name: base + 1 + index for index, name in enumerate(wheel_names)}
 
 
+def dbc_path(dbc_file: str | Path | None) -> Path:
+    """``dbc_file``, or the package's ``config/stepclimb.dbc`` when it is empty."""
+    from pathlib import Path  # at run time: the annotations import it only for typing
+
+    from stepclimb_ros.core.vehicle import default_params_path
+
+    return Path(dbc_file) if dbc_file else default_params_path().parent / "stepclimb.dbc"
+
+
+def wheel_protocol(dbc_file: str | Path | None, wheel_names: Sequence[str], command_ids: Sequence[int], feedback_ids: Sequence[int]) -> MotorProtocol:
+    """The drives' protocol with one command and one feedback id per wheel, in the description's order."""
+    if len(command_ids) != len(wheel_names) or len(feedback_ids) != len(wheel_names):
+        raise ProtocolError(f"command_ids {list(command_ids)} and feedback_ids {list(feedback_ids)} need one id per wheel {list(wheel_names)}")
+    return MotorProtocol(dbc_path(dbc_file), dict(zip(wheel_names, command_ids)), dict(zip(wheel_names, feedback_ids)))
+
+
 def frame_id_settings(wheel_names: Sequence[str]) -> Schema:
     """The wheel driver's frame ids, one per wheel in the description's order, defaults from :func:`default_ids`."""
     return Schema(

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import math
 import time
-from pathlib import Path
 from typing import Any
 
 from rcl_interfaces.msg import SetParametersResult
@@ -20,9 +19,9 @@ from rclpy.duration import Duration
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
+from stepclimb_ros.core.can_protocol import dbc_path
 from stepclimb_ros.core.errors import JointInputError
 from stepclimb_ros.core.joint_estimation import JointCalibration, JointStateEstimator, JointStatus, node_settings
-from stepclimb_ros.core.vehicle import default_params_path
 from stepclimb_ros.nodes.common import STATE_QOS, check_settings, create_diagnostics_publisher, current_settings, declare_settings, declare_vehicle, publish_status, run_node
 from stepclimb_ros.nodes.joint_sources import JointSource, make_source
 
@@ -38,7 +37,7 @@ class JointStateNode(Node):
         self.publish_rate = float(values["publish_rate"])
         calibration = {joint: _calibration(joint, values) for joint in self.vehicle.joint_names}
         self.estimator = JointStateEstimator(self.vehicle.joints, calibration, float(values["rate_filter_bandwidth"]), float(values["sensor_timeout"]))
-        dbc = Path(values["dbc_file"]) if values["dbc_file"] else default_params_path().parent / "stepclimb.dbc"
+        dbc = dbc_path(values["dbc_file"])
         self.source = source if source is not None else make_source(
             str(values["source"]), interface=values["can_interface"], channel=values["can_channel"], bitrate=values["can_bitrate"], dbc=dbc
         )

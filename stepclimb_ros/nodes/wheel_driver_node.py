@@ -15,7 +15,6 @@ from __future__ import annotations
 import statistics
 import time
 from collections import deque
-from pathlib import Path
 from typing import Any
 
 from rcl_interfaces.msg import SetParametersResult
@@ -23,10 +22,9 @@ from rclpy.node import Node
 from rclpy.time import Time
 from sensor_msgs.msg import JointState
 
-from stepclimb_ros.core.can_protocol import MotorProtocol, WheelCommand, WheelFeedback
+from stepclimb_ros.core.can_protocol import WheelCommand, WheelFeedback, wheel_protocol
 from stepclimb_ros.core.errors import CommandError, FrameEncodeError, StepclimbError
 from stepclimb_ros.core.pid import GAINS, PidGains, gains_from_settings
-from stepclimb_ros.core.vehicle import default_params_path
 from stepclimb_ros.core.wheel_control import WheelDriverConfig, WheelDriverCore, node_settings
 from stepclimb_ros.nodes.can_io import CanLink
 from stepclimb_ros.nodes.common import (
@@ -53,11 +51,7 @@ class WheelDriverNode(Node):
         self.can_interface, self.can_channel = str(values["can_interface"]), str(values["can_channel"])
         self.can_bitrate, self.dbc_file = int(values["can_bitrate"]), str(values["dbc_file"])
         self.control_rate = float(values["control_rate"])
-        command_ids, feedback_ids = values["command_ids"], values["feedback_ids"]
-        if len(command_ids) != len(self.wheel_names) or len(feedback_ids) != len(self.wheel_names):
-            raise StepclimbError(f"command_ids {list(command_ids)} and feedback_ids {list(feedback_ids)} need one id per wheel {self.wheel_names}")
-        dbc = Path(self.dbc_file) if self.dbc_file else default_params_path().parent / "stepclimb.dbc"
-        self.protocol = MotorProtocol(dbc, dict(zip(self.wheel_names, command_ids)), dict(zip(self.wheel_names, feedback_ids)))
+        self.protocol = wheel_protocol(self.dbc_file, self.wheel_names, values["command_ids"], values["feedback_ids"])
         gains = {wheel: self._wheel_gains(wheel, values) for wheel in self.wheel_names}
         for wheel, gain in gains.items():
             if gain.output_limit > self.protocol.torque_limit:

@@ -7,8 +7,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-from stepclimb_ros.core.can_protocol import MotorProtocol, default_ids
-from stepclimb_ros.core.vehicle import default_params_path
+from stepclimb_ros.core.can_protocol import MotorProtocol, dbc_path, default_ids
 from stepclimb_ros.sim.motor_emulator import EmulatedWheel, MotorDriverEmulator
 from stepclimb_ros.sim.sensors import SensorEmulator
 from stepclimb_ros.sim.world import World
@@ -38,7 +37,7 @@ class SimulatedVehicle:
         dbc: str | Path | None = None,
     ) -> None:
         self.names = vehicle.wheel_names
-        self.protocol = MotorProtocol(dbc or default_params_path().parent / "stepclimb.dbc", default_ids(self.names, 0x100), default_ids(self.names, 0x180))
+        self.protocol = MotorProtocol(dbc_path(dbc), default_ids(self.names, 0x100), default_ids(self.names, 0x180))
         self.world = World(vehicle, config, start_offset=start_offset, start_yaw=start_yaw)
         self.emulator = MotorDriverEmulator(
             bus, self.protocol, [EmulatedWheel(n, torque_limit=config.drive_torque_limit) for n in self.names], watchdog=WATCHDOG,

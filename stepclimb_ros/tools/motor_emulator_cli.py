@@ -18,9 +18,8 @@ from typing import TYPE_CHECKING
 
 import can
 
-from stepclimb_ros.core.can_protocol import MotorProtocol, default_ids
+from stepclimb_ros.core.can_protocol import MotorProtocol, dbc_path, default_ids
 from stepclimb_ros.core.errors import StepclimbError
-from stepclimb_ros.core.vehicle import default_params_path
 from stepclimb_ros.sim.motor_emulator import EmulatedWheel, MotorDriverEmulator
 
 if TYPE_CHECKING:
@@ -40,7 +39,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.exit(2, f"stepclimb-motor-emulator: error: --watchdog-ms {args.watchdog_ms} and --period-ms {args.period_ms} must be > 0\n")
     wheels = tuple(f"wheel_{i}" for i in range(1, args.wheels + 1))
     try:
-        protocol = MotorProtocol(args.dbc or default_params_path().parent / "stepclimb.dbc", default_ids(wheels, 0x100), default_ids(wheels, 0x180))
+        protocol = MotorProtocol(dbc_path(args.dbc), default_ids(wheels, 0x100), default_ids(wheels, 0x180))
         bus = can.Bus(interface=args.interface, channel=args.channel)
     except (StepclimbError, can.CanError, OSError, ValueError) as exc:
         parser.exit(2, f"stepclimb-motor-emulator: error: {exc}\n")
