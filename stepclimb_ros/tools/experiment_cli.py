@@ -25,6 +25,7 @@ from typing import TYPE_CHECKING, Any
 
 from stepclimb_ros.core.errors import StepclimbError
 from stepclimb_ros.core.metrics import GROUPS
+from stepclimb_ros.core.pid import PidGains, gains_from_settings
 from stepclimb_ros.core.reference import BodyVelocity
 from stepclimb_ros.core.vehicle import Vehicle, default_params_path, load_params_file
 from stepclimb_ros.sim.config import SimulationConfig
@@ -132,12 +133,11 @@ def _scaled(value: float, scale: float, width: int = 6) -> str:
     return "n/a".rjust(width) if math.isnan(value) else f"{scale * value:{width}.{1 if scale > 1 else 2}f}"
 
 
-def format_table2(result: dict[str, Any], config: SimulationConfig) -> str:
-    gains = DEFAULT_GAINS
+def format_table2(result: dict[str, Any], config: SimulationConfig, gains: PidGains = DEFAULT_GAINS) -> str:
     lines = [
         f"Table 2 (simulated): step {result['step_height']:.3f} m, friction floor {config.floor_friction:g} / step {config.step_friction:g} / edge {config.edge_static:g} "
         f"(dynamic x{config.dynamic_friction_ratio:.3f}), drive torque limit {config.drive_torque_limit:g} N m",
-        f"wheel PID, the same in both runs: kp {gains.kp:g}, ki {gains.ki:g}, kd {gains.kd:g}, kff {gains.kff:g}, limit {gains.output_limit:g} N m",
+        f"wheel PID (the params file's, reference wheel), the same in both runs: kp {gains.kp:g}, ki {gains.ki:g}, kd {gains.kd:g}, kff {gains.kff:g}, limit {gains.output_limit:g} N m",
         "",
         f"{'ratio [%]':<16}{'reference':<15}{'climbed':<9}" + "".join(f"{k:>8}" for k in GROUP_KEYS) + "   | paper:" + "".join(f"{k:>8}" for k in GROUP_KEYS),
     ]
@@ -201,11 +201,16 @@ def run_options(args: argparse.Namespace) -> RunOptions:
 
 def run_table2(args: argparse.Namespace, vehicle: Vehicle, config: SimulationConfig) -> dict[str, Any]:
     progress = Progress(2, not args.no_progress, "table2")
+    options = run_options(args)
     try:
-        result, results = table2(vehicle, config, v0=args.v0, progress=progress, options=run_options(args))
+        result, results = table2(vehicle, config, v0=args.v0, progress=progress, options=options)
     finally:
         progress.close()
-    print(format_table2(result, config))
+    # The gains the runs used: the params file's for the reference wheel (all wheels share them by default).
+    driver = (options.node_settings or {}).get("wheel_driver_node", {})
+    reference = f"gains.{vehicle.reference_wheel}."
+    gains = gains_from_settings({k[len(reference):]: v for k, v in driver.items() if k.startswith(reference)})
+    print(format_table2(result, config, gains))
     if args.plots is not None:
         from stepclimb_ros.sim.plots import climb_figures
 

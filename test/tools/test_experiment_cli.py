@@ -151,14 +151,15 @@ def test_kinematics_against_ground_truth(tmp_path) -> None:
 def test_the_experiment_runs_with_the_params_files_node_settings(tmp_path, params_path) -> None:
     """The robot's params file sets the experiment's cores too: reference_node's body_velocity
     eq13 in the file makes the configuration run use Eq. 13, as the node would."""
-    text = params_path.read_text().replace("    body_velocity: row_median", "    body_velocity: eq13")
-    assert "body_velocity: eq13" in text
+    text = params_path.read_text().replace("    body_velocity: row_median", "    body_velocity: eq13").replace("        kp: 0.4 ", "        kp: 0.5 ")
+    assert "body_velocity: eq13" in text and "kp: 0.5" in text
     custom = tmp_path / "robot.yaml"
     custom.write_text(text)
     completed = run("table2", "--params", str(custom), "--json", str(tmp_path / "t.json"))
     assert completed.returncode == 0, completed.stderr
     document = json.loads((tmp_path / "t.json").read_text())
     assert document["body_velocity"] == "eq13" and "body_velocity eq13" in completed.stdout
+    assert "kp 0.5, ki 4" in completed.stdout  # the wheel driver's gains from the same file
 
 
 @pytest.mark.parametrize(
