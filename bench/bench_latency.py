@@ -13,7 +13,6 @@ It asserts nothing: these machines are shared and noisy.
 
 from __future__ import annotations
 
-import json
 import os
 import random
 import statistics
@@ -29,6 +28,7 @@ from geometry_msgs.msg import Twist
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from results import entry, record  # bench/ is on sys.path when run as a script
 from sensor_msgs.msg import JointState
 
 from stepclimb_ros.core.kinematics import BodyTwist
@@ -140,15 +140,10 @@ def report(reference: list[float], relay: list[float]) -> None:
     print(f"  joint_states -> wheel_reference (reference_node)  median {ref_median:6.3f}  p99 {ref_p99:6.3f}  lost {ref_lost}")
     print(f"  bare rclpy relay, same message and transport       median {relay_median:6.3f}  p99 {relay_p99:6.3f}  lost {relay_lost}")
     print(f"  ratio (median): {ref_median / relay_median:.2f}   target: at most 1.5")
-    entries = [
-        {"name": "latency_joint_states_to_wheel_reference_median", "value": ref_median, "unit": "ms", "baseline": relay_median, "ratio": ref_median / relay_median},
-        {"name": "latency_joint_states_to_wheel_reference_p99", "value": ref_p99, "unit": "ms", "baseline": relay_p99, "ratio": ref_p99 / relay_p99},
-    ]
-    path = ROOT / "bench" / "results.json"
-    existing = json.loads(path.read_text()) if path.is_file() else []
-    names = {e["name"] for e in entries}
-    path.write_text(json.dumps([e for e in existing if e["name"] not in names] + entries, indent=2) + "\n")
-    print(f"written to {path}")
+    record([
+        entry("latency_joint_states_to_wheel_reference_median", ref_median, "ms", relay_median),
+        entry("latency_joint_states_to_wheel_reference_p99", ref_p99, "ms", relay_p99),
+    ])
 
 
 if __name__ == "__main__":

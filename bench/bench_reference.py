@@ -17,6 +17,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from results import entry, record  # bench/ is on sys.path when run as a script
 
 from stepclimb_ros.core.kinematics import BodyTwist
 from stepclimb_ros.core.reference import BodyVelocity, Mode, ReferenceGenerator
@@ -54,11 +55,17 @@ def main() -> None:
         "fixed": lambda: generator.compute(twist, angles, rates, Mode.FIXED),
     }
     print(f"reference update, 7 wheels, {SAMPLES} samples of {BATCH} calls (microseconds per call)")
+    medians = {}
     for name, call in cases.items():
         samples = sorted(measure(call))
         p99 = samples[int(0.99 * (len(samples) - 1))]
-        print(f"  {name:<30} median {statistics.median(samples):6.2f}  p99 {p99:6.2f}  min {samples[0]:6.2f}")
+        medians[name] = (statistics.median(samples), p99)
+        print(f"  {name:<30} median {medians[name][0]:6.2f}  p99 {p99:6.2f}  min {samples[0]:6.2f}")
     print("target: configuration median < 20 us")
+    # Each beside the fixed reference's update, the floor of a call through the same interface.
+    fixed = medians["fixed"][0]
+    record([entry(f"reference_update {name} median", median, "us", fixed) for name, (median, _) in medians.items() if name != "fixed"]
+           + [entry(f"reference_update {name} p99", p99, "us", medians["fixed"][1]) for name, (_, p99) in medians.items() if name != "fixed"])
 
 
 if __name__ == "__main__":

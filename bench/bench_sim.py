@@ -20,6 +20,7 @@ from pathlib import Path
 
 import mujoco
 import numpy as np
+from results import entry, record  # bench/ is on sys.path when run as a script
 
 from stepclimb_ros.core.reference import Mode
 from stepclimb_ros.core.vehicle import load_vehicle
@@ -62,9 +63,12 @@ def main() -> None:
         run_climb(vehicle, config, Mode.CONFIGURATION, time_limit=SIMULATED)
 
     print(f"real-time factor at {1000 * config.timestep:g} ms steps (median of {REPEATS} x {SIMULATED:g} s simulated):")
-    print(f"  mj_step alone                     {real_time_factor(raw):7.1f}x")
-    print(f"  World.step + wheel_state          {real_time_factor(stepped):7.1f}x")
-    print(f"  run_climb (the experiment loop)   {real_time_factor(loop):7.1f}x")
+    factors = {"mj_step": real_time_factor(raw), "world_step": real_time_factor(stepped), "experiment_loop": real_time_factor(loop)}
+    print(f"  mj_step alone                     {factors['mj_step']:7.1f}x")
+    print(f"  World.step + wheel_state          {factors['world_step']:7.1f}x")
+    print(f"  run_climb (the experiment loop)   {factors['experiment_loop']:7.1f}x   target: at least 10x")
+    # Each beside MuJoCo's own cost for the model, the floor under all of them.
+    record([entry(f"real_time_factor_{name}", value, "x", factors["mj_step"]) for name, value in factors.items()])
 
 
 if __name__ == "__main__":

@@ -24,6 +24,7 @@ import can
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
+from results import entry, record  # bench/ is on sys.path when run as a script
 from sensor_msgs.msg import JointState
 
 from stepclimb_ros.core.can_protocol import MotorProtocol, default_ids
@@ -74,13 +75,13 @@ def run(rate: float) -> None:
         if now - start < 1.0:
             node.core.counters.periods.clear()
             node._cycle_cpu.clear()
-            sent_before = node._frames_sent
+            sent_before = node.link.frames_sent
             window_start = now
     periods = sorted(node.core.counters.periods)
     cpu = list(node._cycle_cpu)
     window = time.monotonic() - window_start
     achieved = len(periods) / window
-    commands_per_s = (node._frames_sent - sent_before) / window
+    commands_per_s = (node.link.frames_sent - sent_before) / window
     p50 = 1e3 * statistics.median(periods)
     p99 = 1e3 * periods[int(0.99 * (len(periods) - 1))]
     print(f"{rate:5.0f} Hz: achieved {achieved:6.1f} Hz, period p50 {p50:.3f} ms p99 {p99:.3f} ms, "
@@ -93,6 +94,14 @@ def run(rate: float) -> None:
         print(f"        bus load at {bitrate // 1000} kbit/s: {100 * load[0]:.1f} % (worst-case stuffing {100 * load[1]:.1f} %), "
               f"{rate * len(WHEELS) * 2:.0f} frames/s")  # fmt: skip
     print(f"        command frames sent {commands_per_s:.0f}/s (expected {rate * len(WHEELS):.0f}/s)")
+    nominal = 1e3 / rate
+    record([
+        entry(f"wheel_driver_{rate:.0f}Hz achieved rate", achieved, "Hz", rate),
+        entry(f"wheel_driver_{rate:.0f}Hz period p50", p50, "ms", nominal),
+        entry(f"wheel_driver_{rate:.0f}Hz period p99 (jitter)", p99, "ms", nominal),
+        entry(f"wheel_driver_{rate:.0f}Hz CPU per cycle", 1e6 * statistics.fmean(cpu), "us", 1e6 / rate),
+        entry(f"wheel_driver_{rate:.0f}Hz CAN load at 1 Mbit/s", 100 * rate * len(WHEELS) * (command_bits[1] + feedback_bits[1]) / 1_000_000, "%", 100.0),
+    ])
     emulator.shutdown()
     executor.shutdown()
     node.destroy_node()
