@@ -242,6 +242,17 @@ class ReferenceController:
                 return f"joint_states {joint.name} rate = {rate!r} rad/s is beyond max_joint_rate = {self.config.max_joint_rate:g} rad/s"
         return ""
 
+    def summary(self, output: ControlOutput) -> tuple[str, str]:
+        """The level (ok or error) and the message ``diagnostics`` reports for a step: a timed-out
+        command is idle, not a fault; a refused joint state is an error with its value."""
+        condition = output.condition
+        level = "ok" if condition in (Condition.RUNNING, Condition.NO_COMMAND, Condition.COMMAND_TIMEOUT) else "error"
+        state = f"idle (no cmd_vel for {output.command_age:.1f} s)" if condition is Condition.COMMAND_TIMEOUT else condition.value
+        if self.joint_refusal:
+            level, state = "error", f"{state}; {self.joint_refusal}"
+        references = output.references
+        return level, f"{references.mode.value}, c = {references.c:.3f}: {state}"
+
     def status(self, output: ControlOutput) -> dict[str, str]:
         """What ``diagnostics`` reports of a control step, as strings."""
         references = output.references

@@ -17,6 +17,7 @@ from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
+from rclpy.time import Time
 
 from stepclimb_ros.core.errors import StepclimbError
 from stepclimb_ros.core.vehicle import Vehicle, default_params_path, load_params_file
@@ -155,6 +156,26 @@ def usage(name: str, doc: str | None, args: Sequence[str]) -> str | None:
         f"Parameters: README.md's table, or `ros2 param describe /{name} <name>` while it runs; "
         "every one is in config/stepclimb.yaml."
     )
+
+
+def stamp_age(node: Node, stamp: Any) -> float:
+    """Seconds from a message's header stamp to now on ``node``'s clock; 0 for a zero stamp, which
+    many tools leave (such a message is judged by its arrival alone)."""
+    time = Time.from_msg(stamp)
+    return (node.get_clock().now() - time).nanoseconds * 1e-9 if time.nanoseconds else 0.0
+
+
+def publisher_type_problem(node: Node, topic: str, expected: str, alternative: str, switch: str) -> tuple[str, str] | None:
+    """A publisher of another type on ``topic`` never matches and no message arrives from it: the
+    problem, and what to do (``switch`` where the type is ``alternative``, the other one this node
+    can take), or None."""
+    resolved = node.resolve_topic_name(topic)
+    others = sorted({info.topic_type for info in node.get_publishers_info_by_topic(resolved)} - {expected})
+    if not others:
+        return None
+    problem = f"{resolved} has a publisher of type {', '.join(others)}; this node takes {expected}"
+    advice = f"set the parameter {switch} (or make the publisher send {expected})" if alternative in others else f"make it publish {expected}"
+    return problem, advice
 
 
 def foreign_publishers(node: Node, topic: str, expected: str) -> list[str]:

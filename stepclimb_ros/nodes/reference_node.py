@@ -20,11 +20,10 @@ from typing import Any
 from geometry_msgs.msg import Twist, TwistStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
-from rclpy.time import Time
 from sensor_msgs.msg import JointState
 
 from stepclimb_ros.core.errors import CommandError, StepclimbError
-from stepclimb_ros.core.reference_control import SETTINGS, Condition, ControllerConfig, ReferenceController, controller_config
+from stepclimb_ros.core.reference_control import SETTINGS, ControllerConfig, ReferenceController, controller_config
 from stepclimb_ros.nodes.common import (
     CONTROL_SUBSCRIPTION_QOS,
     STATE_QOS,
@@ -35,7 +34,9 @@ from stepclimb_ros.nodes.common import (
     declare_vehicle,
     foreign_publishers,
     publish_status,
+    publisher_type_problem,
     run_node,
+    stamp_age,
 )
 
 TWIST_TYPES = {False: "geometry_msgs/msg/Twist", True: "geometry_msgs/msg/TwistStamped"}
@@ -93,16 +94,10 @@ class ReferenceNode(Node):
 
     # -- callbacks ------------------------------------------------------------------------------
     def _on_cmd_vel(self, message: Twist | TwistStamped) -> None:
-        now = time.monotonic()
-        stamp_age = 0.0
-        if isinstance(message, TwistStamped):
-            stamp = Time.from_msg(message.header.stamp)
-            # A zero stamp is "not stamped" (many tools leave it): judge it by arrival only.
-            if stamp.nanoseconds:
-                stamp_age = (self.get_clock().now() - stamp).nanoseconds * 1e-9
-            message = message.twist
+        age = stamp_age(self, message.header.stamp) if isinstance(message, TwistStamped) else 0.0
+        twist = message.twist if isinstance(message, TwistStamped) else message
         try:
-            self.controller.on_command(message.linear.x, message.linear.y, message.angular.z, now, stamp_age)
+            self.controller.on_command(twist.linear.x, twist.linear.y, twist.angular.z, time.monotonic(), age)
         except CommandError as exc:
             self.get_logger().warn(f"cmd_vel rejected: {exc}", throttle_duration_sec=2.0)
             return
@@ -143,17 +138,11 @@ class ReferenceNode(Node):
     def _check_cmd_vel_type(self) -> None:
         if self._type_warned:
             return
-        expected = TWIST_TYPES[self.stamped]
-        topic = self.resolve_topic_name("cmd_vel")
-        others = sorted({info.topic_type for info in self.get_publishers_info_by_topic(topic)} - {expected})
-        if others:
+        switch = f"cmd_vel_stamped:={'false' if self.stamped else 'true'}"
+        found = publisher_type_problem(self, "cmd_vel", TWIST_TYPES[self.stamped], TWIST_TYPES[not self.stamped], switch)
+        if found is not None:
             self._type_warned = True
-            self._type_problem = f"{topic} has a publisher of type {', '.join(others)}; this node takes {expected}"
-            other_twist = TWIST_TYPES[not self.stamped]
-            advice = (
-                f"set the parameter cmd_vel_stamped:={'false' if self.stamped else 'true'} (or make the publisher send {expected})"
-                if other_twist in others else f"make it publish {expected}"
-            )
+            self._type_problem, advice = found
             self.get_logger().warn(f"{self._type_problem}: no command will arrive from it; {advice}.")
 
     def _publish_diagnostics(self) -> None:
@@ -161,23 +150,18 @@ class ReferenceNode(Node):
         output = self._last_output
         if output is None:
             return
-        condition = output.condition
-        # After a teleop stops the command times out: that is idle, not a fault.
-        level = {Condition.RUNNING: "ok", Condition.NO_COMMAND: "ok", Condition.COMMAND_TIMEOUT: "ok"}.get(condition, "error")
-        state = f"idle (no cmd_vel for {output.command_age:.1f} s)" if condition is Condition.COMMAND_TIMEOUT else condition.value
-        if self._type_warned and level == "ok":
-            level = "warn"
-        problems = [p for p in (self.controller.joint_refusal, self._step_error) if p]
-        if problems:
-            level, state = "error", f"{state}; {'; '.join(problems)}"
+        level, message = self.controller.summary(output)
+        problems = [p for p in (self._step_error, self._type_problem) if p]
         intruders = foreign_publishers(self, "joint_states", "joint_state_node")
         if intruders:
-            state += f"; joint_states also published by {intruders}"
-            level = "warn" if level == "ok" else level
-        references = output.references
+            problems.append(f"joint_states also published by {intruders}")
+        if self._step_error:
+            level = "error"
+        elif problems and level == "ok":
+            level = "warn"
+        message += "".join(f"; {p}" for p in problems)
         values = self.controller.status(output)
         values["cmd_vel_type"] = TWIST_TYPES[self.stamped] + (" (a publisher of the other type is on the topic)" if self._type_warned else "")
-        message = f"{references.mode.value}, c = {references.c:.3f}: {state}" + (f"; {self._type_problem}" if self._type_warned else "")
         publish_status(self, self.diagnostics_publisher, level, "reference", message, "", values)
 
     # -- safe stop ------------------------------------------------------------------------------

@@ -19,7 +19,6 @@ from typing import Any
 
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
-from rclpy.time import Time
 from sensor_msgs.msg import JointState
 
 from stepclimb_ros.core.can_protocol import WheelCommand, WheelFeedback, wheel_protocol
@@ -38,6 +37,7 @@ from stepclimb_ros.nodes.common import (
     foreign_publishers,
     publish_status,
     run_node,
+    stamp_age,
 )
 
 
@@ -118,11 +118,8 @@ class WheelDriverNode(Node):
 
     # -- callbacks ------------------------------------------------------------------------------
     def _on_reference(self, message: JointState) -> None:
-        stamp = Time.from_msg(message.header.stamp)
-        # A zero stamp is "not stamped": judged by arrival alone.
-        stamp_age = (self.get_clock().now() - stamp).nanoseconds * 1e-9 if stamp.nanoseconds else 0.0
         try:
-            self.core.on_reference_lists(message.name, message.velocity, time.monotonic(), stamp_age)
+            self.core.on_reference_lists(message.name, message.velocity, time.monotonic(), stamp_age(self, message.header.stamp))
         except CommandError as exc:
             self.get_logger().warn(f"rejected: {exc}", throttle_duration_sec=2.0)
 
