@@ -141,6 +141,14 @@ def _apply(a: Matrix, x: float, y: float, z: float) -> Vector:
     return (a[0] * x + a[1] * y + a[2] * z, a[3] * x + a[4] * y + a[5] * z, a[6] * x + a[7] * y + a[8] * z)
 
 
+def _offset(rotation: Matrix, ct: float, st: float, joint: Vector, b: float) -> Vector:
+    """``t`` of ``y = R x + t``: where a link's rest point x sits in its parent's rest coordinates
+    is ``J + Rz(theta) h + R (x - J - h)`` with ``h = (0, b, 0)`` (module docstring)."""
+    jx, jy, jz = joint
+    kx, ky, kz = _apply(rotation, jx, jy + b, jz)
+    return jx - st * b - kx, jy + ct * b - ky, jz - kz
+
+
 def _skew_times(s: Vector, a: Matrix) -> Matrix:
     """``[s]x A``: the velocity field of a body turning at ``s`` with orientation ``A``."""
     sx, sy, sz = s
@@ -229,8 +237,7 @@ class KinematicModel:
             sigma = (s_p[0] + rx, s_p[1] + ry, s_p[2] + rz)
             jx, jy, jz = link.joint
             b = link.b
-            kx, ky, kz = _apply(rotation, jx, jy + b, jz)
-            tx, ty, tz = jx - st * b - kx, jy + ct * b - ky, jz - kz  # y = R x + t (module docstring)
+            tx, ty, tz = _offset(rotation, ct, st, link.joint, b)
             px, py, pz = _apply(m_p, tx, ty, tz)
             dx, dy, dz = tx - jx, ty - jy, tz - jz
             qx, qy, qz = _apply(a_p, wy * dz - wz * dy, wz * dx - wx * dz, wx * dy - wy * dx - gamma_dot * b)
@@ -276,10 +283,7 @@ class KinematicModel:
                 poses.append((rotation, (0.0, 0.0, 0.0)))
                 continue
             a_p, o_p = poses[link.parent]
-            jx, jy, jz = link.joint
-            b = link.b
-            kx, ky, kz = _apply(rotation, jx, jy + b, jz)
-            tx, ty, tz = _apply(a_p, jx - st * b - kx, jy + ct * b - ky, jz - kz)
+            tx, ty, tz = _apply(a_p, *_offset(rotation, ct, st, link.joint, link.b))
             poses.append((_mul(a_p, rotation), (tx + o_p[0], ty + o_p[1], tz + o_p[2])))
         return poses
 

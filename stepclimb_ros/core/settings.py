@@ -132,7 +132,8 @@ class Schema:
         return {setting.name: setting.default for setting in self}
 
     def values(self, given: Mapping[str, Any]) -> dict[str, Any]:
-        """Every setting: the checked value from ``given`` where it has one, else the default."""
+        """Every setting: the checked value from ``given`` where it has one, else the default.
+        Keys of ``given`` outside the schema (the rest of a params file) are ignored."""
         return {setting.name: setting.check(given[setting.name]) if setting.name in given else setting.default for setting in self}
 
     def prefixed(self, prefix: str) -> Schema:

@@ -56,7 +56,6 @@ if TYPE_CHECKING:
 
     from stepclimb_ros.core.joint_estimation import JointEstimate
     from stepclimb_ros.core.reference_control import ControlOutput
-    from stepclimb_ros.core.settings import Schema
     from stepclimb_ros.core.vehicle import Vehicle
     from stepclimb_ros.sim.config import SimulationConfig
     from stepclimb_ros.sim.world import WheelState, World
@@ -190,13 +189,13 @@ def run_climb(
         plant = SimulatedVehicle(vehicle, config, bus.drivers, start_offset=start_offset, start_yaw=start_yaw, dbc=dbc)
         world, protocol = plant.world, plant.protocol
         settings = node_settings if node_settings is not None else load_node_settings(default_params_path())
-        driver_values = wheel_control.node_settings(names).values(_known(settings.get("wheel_driver_node", {}), wheel_control.node_settings(names)))
+        driver_values = wheel_control.node_settings(names).values(settings.get("wheel_driver_node", {}))
         wheel_gains = {n: gains if gains is not None else gains_from_settings({k: driver_values[f"gains.{n}.{k}"] for k in GAINS.settings}) for n in names}
         driver = WheelDriverCore(WheelDriverConfig.from_settings(names, wheel_gains, driver_values), now=0.0)
-        joint_values = joint_estimation.SETTINGS.values(_known(settings.get("joint_state_node", {}), joint_estimation.SETTINGS))
+        joint_values = joint_estimation.SETTINGS.values(settings.get("joint_state_node", {}))
         bandwidth = rate_filter_bandwidth if rate_filter_bandwidth is not None else float(joint_values["rate_filter_bandwidth"])
         estimator = JointStateEstimator(vehicle.joints, bandwidth_hz=bandwidth, sensor_timeout=float(joint_values["sensor_timeout"]))
-        reference_values = reference_control.SETTINGS.values(_known(settings.get("reference_node", {}), reference_control.SETTINGS))
+        reference_values = reference_control.SETTINGS.values(settings.get("reference_node", {}))
         base = reference_control.controller_config(reference_values)
         controller = ReferenceController(
             vehicle, dataclasses.replace(base, mode=mode, body_velocity=body_velocity if body_velocity is not None else base.body_velocity), now=0.0
@@ -341,10 +340,6 @@ def _result(vehicle: Vehicle, mode: Mode, climbed: bool, reason: str, record: Cl
 def load_node_settings(path: str | Path) -> dict[str, dict[str, Any]]:
     """Per node name, its parameters from a ROS 2 params file (the ``/**`` section and its own)."""
     return {node: load_params_file(path, node) for node in NODES}
-
-
-def _known(values: Mapping[str, Any], schema: Schema) -> dict[str, Any]:
-    return {name: value for name, value in values.items() if name in schema}
 
 
 def run_pair(vehicle: Vehicle, config: SimulationConfig, **kwargs: Any) -> dict[Mode, ClimbResult]:

@@ -17,7 +17,8 @@ import numpy as np
 
 from stepclimb_ros.core import joint_estimation, reference_control
 from stepclimb_ros.core.reference import BodyVelocity, Mode
-from stepclimb_ros.sim.experiment import DEFAULT_GAINS, V0, run_climb
+from stepclimb_ros.core.vehicle import default_params_path
+from stepclimb_ros.sim.experiment import V0, load_node_settings, run_climb
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Iterable, Mapping, Sequence
@@ -52,6 +53,16 @@ class RunOptions:
     node_settings: Mapping[str, Mapping[str, Any]] | None = None
     """Per node, the params file's values (None: the package's config/stepclimb.yaml)."""
 
+    def with_torque_limit(self, limit: float | None, wheel_names: Sequence[str]) -> RunOptions:
+        """The same options with every wheel's PID output limit at ``limit`` (None: unchanged), so
+        the PIDs saturate where the drives do and their anti-windup sees the limit; the other
+        gains stay the params file's."""
+        if limit is None:
+            return self
+        settings = {node: dict(values) for node, values in (self.node_settings or load_node_settings(default_params_path())).items()}
+        settings.setdefault("wheel_driver_node", {}).update({f"gains.{wheel}.torque_limit": limit for wheel in wheel_names})
+        return dataclasses.replace(self, node_settings=settings)
+
     def as_kwargs(self) -> dict[str, Any]:
         return {
             "body_velocity": self.body_velocity, "rate_filter_bandwidth": self.rate_filter_bandwidth,
@@ -61,8 +72,8 @@ class RunOptions:
     def summary(self) -> dict[str, Any]:
         """The values in force, for the JSON and the table."""
         settings = self.node_settings or {}
-        reference = reference_control.SETTINGS.values({k: v for k, v in settings.get("reference_node", {}).items() if k in reference_control.SETTINGS})
-        joints = joint_estimation.SETTINGS.values({k: v for k, v in settings.get("joint_state_node", {}).items() if k in joint_estimation.SETTINGS})
+        reference = reference_control.SETTINGS.values(settings.get("reference_node", {}))
+        joints = joint_estimation.SETTINGS.values(settings.get("joint_state_node", {}))
         return {
             "body_velocity": self.body_velocity.value if self.body_velocity is not None else reference["body_velocity"],
             "rate_filter_bandwidth": self.rate_filter_bandwidth if self.rate_filter_bandwidth is not None else joints["rate_filter_bandwidth"],
@@ -162,9 +173,8 @@ def _run_point(arguments: tuple[Vehicle, SimulationConfig, SweepPoint, float, Ru
     vehicle, config, point, v0, options, step_friction = arguments
     step = point.friction if step_friction is None else step_friction
     setting = config.replace(floor_friction=point.friction, step_friction=step, drive_torque_limit=point.torque_limit, seed=point.seed).with_step(height=point.height)
-    # The wheel driver's PID saturates where the drive does, so its anti-windup sees the swept limit.
-    gains = dataclasses.replace(DEFAULT_GAINS, output_limit=point.torque_limit)
-    result = run_climb(vehicle, setting, point.mode, v0=v0, gains=gains, start_offset=point.start_offset, **options.as_kwargs())
+    swept = options.with_torque_limit(point.torque_limit, vehicle.wheel_names)
+    result = run_climb(vehicle, setting, point.mode, v0=v0, start_offset=point.start_offset, **swept.as_kwargs())
     return {
         "point": point, "climbed": result.climbed, "slip": result.slip["average"], "rotation_error": result.rotation_error["average"],
         "sliding_speed": result.sliding_speed["average"], "stopped_s": result.stopped,

@@ -190,18 +190,16 @@ def _nan_to_none(value: Any) -> Any:
     return value
 
 
-def run_options(args: argparse.Namespace) -> RunOptions:
+def run_options(args: argparse.Namespace, vehicle: Vehicle) -> RunOptions:
     """The nodes' settings from the same params file as the vehicle and the world, and the overrides."""
     settings = load_node_settings(args.params or default_params_path())
-    if args.torque_limit is not None:  # the PIDs saturate where the drives do, as in the sweep
-        driver = settings["wheel_driver_node"]
-        settings["wheel_driver_node"] = {k: (args.torque_limit if k.startswith("gains.") and k.endswith(".torque_limit") else v) for k, v in driver.items()}
-    return RunOptions(BodyVelocity(args.body_velocity) if args.body_velocity else None, args.rate_filter_bandwidth, args.true_joint_states, settings)
+    options = RunOptions(BodyVelocity(args.body_velocity) if args.body_velocity else None, args.rate_filter_bandwidth, args.true_joint_states, settings)
+    return options.with_torque_limit(args.torque_limit, vehicle.wheel_names)  # the PIDs saturate where the drives do, as in the sweep
 
 
 def run_table2(args: argparse.Namespace, vehicle: Vehicle, config: SimulationConfig) -> dict[str, Any]:
     progress = Progress(2, not args.no_progress, "table2")
-    options = run_options(args)
+    options = run_options(args, vehicle)
     try:
         result, results = table2(vehicle, config, v0=args.v0, progress=progress, options=options)
     finally:
@@ -223,7 +221,7 @@ def run_max_step(args: argparse.Namespace, vehicle: Vehicle, config: SimulationC
     steps = 2 * (math.ceil(math.log2(0.25 / args.tolerance)) + 1)
     progress = Progress(steps, not args.no_progress, "max-step")
     try:
-        result = max_step(vehicle, config, v0=args.v0, tolerance=args.tolerance, progress=progress, options=run_options(args))
+        result = max_step(vehicle, config, v0=args.v0, tolerance=args.tolerance, progress=progress, options=run_options(args, vehicle))
     finally:
         progress.close()
     print(f"highest step climbed (bisection to {1000 * args.tolerance:g} mm), friction {config.floor_friction:g} / {config.step_friction:g}:")
@@ -239,7 +237,7 @@ def run_sweep(args: argparse.Namespace, vehicle: Vehicle, config: SimulationConf
     points = sweep_points(args.frictions, args.heights, torques, args.repeats, config.seed)
     progress = Progress(len(points), not args.no_progress, "sweep")
     try:
-        rows = sweep(vehicle, config, points, v0=args.v0, jobs=args.jobs, progress=progress, options=run_options(args), step_friction=args.step_friction)
+        rows = sweep(vehicle, config, points, v0=args.v0, jobs=args.jobs, progress=progress, options=run_options(args, vehicle), step_friction=args.step_friction)
     finally:
         progress.close()
     print(f"{len(points)} runs: success rate, and mean +- sd over the runs that climbed of the average slip, rotation error, "
