@@ -91,3 +91,14 @@ def no_node_left_open(request, monkeypatch):
     left = sorted(node.get_name() for node in live)
     if left:
         pytest.fail(f"{request.node.nodeid} left rclpy nodes undestroyed: {left}")
+
+
+def pytest_terminal_summary(terminalreporter) -> None:
+    """The fault campaign's counts (test_fault_campaign.py), when it ran."""
+    from campaign import summary_lines
+
+    lines = summary_lines()
+    if lines:
+        terminalreporter.section("fault campaign")
+        for line in lines:
+            terminalreporter.write_line(line)

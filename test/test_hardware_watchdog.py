@@ -13,106 +13,36 @@ normal running. The measured times are printed (pytest -s) and quoted in the REA
 
 from __future__ import annotations
 
-import json
 import os
-import queue
 import signal
-import socket
 import subprocess
-import sys
 import threading
 import time
-from pathlib import Path
 
 import can
 import pytest
+from can_processes import BIN, WHEELS, CanServer, Emulator
 
 from stepclimb_ros.core.can_protocol import MotorProtocol, WheelCommand, default_ids
 
 pytestmark = pytest.mark.graph
-BIN = Path(sys.executable).parent
 WATCHDOG_MS = float(os.environ.get("STEPCLIMB_WATCHDOG_MS", "50"))  # the protocol default is 15
-WHEELS = tuple(f"wheel_{i}" for i in range(1, 8))
-
-
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
-        probe.bind(("127.0.0.1", 0))
-        return int(probe.getsockname()[1])
-
-
-class Emulator:
-    """The emulator process and its torque events, read by a thread."""
-
-    def __init__(self, url: str) -> None:
-        self.process = subprocess.Popen(
-            [str(BIN / "stepclimb-motor-emulator"), "--interface", "remote", "--channel", url, "--watchdog-ms", str(WATCHDOG_MS)],
-            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
-        )  # fmt: skip
-        self.events: queue.Queue[dict] = queue.Queue()
-        self.torque = dict.fromkeys(WHEELS, 0.0)
-        threading.Thread(target=self._read, daemon=True).start()
-
-    def _read(self) -> None:
-        assert self.process.stdout is not None
-        for line in self.process.stdout:
-            self.events.put(json.loads(line))
-
-    def wait(self, condition, timeout: float, what: str) -> dict:
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            try:
-                event = self.events.get(timeout=0.05)
-            except queue.Empty:
-                continue
-            if event["event"] == "torque":
-                self.torque[event["wheel"]] = event["torque"]
-            if condition(event):
-                return event
-        pytest.fail(f"timed out after {timeout} s waiting for {what}; torques {self.torque}")
-
-    def wait_all_zero(self, timeout: float) -> tuple[float, float]:
-        """(time the last wheel reached zero, latest command time the drivers had then)."""
-        last_zero, last_command = 0.0, 0.0
-        while any(t != 0.0 for t in self.torque.values()):
-            event = self.wait(lambda e: e["event"] == "torque" and e["torque"] == 0.0, timeout, "every torque at zero")
-            last_zero = max(last_zero, event["t"])
-            last_command = max(last_command, event["last_command"] or 0.0)
-        return last_zero, last_command
 
 
 @pytest.fixture
 def bus_url():
-    port = free_port()
-    server = subprocess.Popen(
-        [sys.executable, "-m", "can_remote", "-H", "127.0.0.1", "-p", str(port), "-i", "virtual", "-c", "watchdog"],
-        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-    )  # fmt: skip
-    deadline = time.monotonic() + 15
-    while time.monotonic() < deadline:
-        try:
-            socket.create_connection(("127.0.0.1", port), timeout=0.2).close()
-            break
-        except OSError:
-            time.sleep(0.05)
-    else:
-        server.kill()
-        pytest.fail("CAN server did not listen on 127.0.0.1")
-    yield f"ws://127.0.0.1:{port}/"
-    server.kill()
-    server.wait(timeout=10)
+    server = CanServer()
+    server.start()
+    yield server.url
+    server.stop()
 
 
 @pytest.fixture
 def emulator(bus_url):
-    emulator = Emulator(bus_url)
+    emulator = Emulator(bus_url, WATCHDOG_MS)
     emulator.wait(lambda e: e["event"] == "ready", 30, "emulator ready")
     yield emulator
-    emulator.process.terminate()
-    try:
-        emulator.process.wait(timeout=10)
-    except subprocess.TimeoutExpired:
-        emulator.process.kill()
+    emulator.stop()
 
 
 def publish_references(stop: threading.Event) -> None:

@@ -172,6 +172,8 @@ class ReferenceController:
         self.joint_states_refused = 0
         self.joint_refusal = ""
         """Why the last joint state was refused as implausible (empty after a good one)."""
+        self.last_joint_refusal = ""
+        """The latest refusal, kept after good joint states follow (diagnostics, 1 Hz, shows it)."""
         self.commands_accepted = 0
         self.commands_rejected = 0
         self.last_rejection = ""
@@ -200,10 +202,18 @@ class ReferenceController:
             raise CommandError(f"joint state needs {self._joint_count} angles and rates, got {len(angles)} and {len(rates)}")
         self._angles, self._rates, self._joint_time = [float(a) for a in angles], [float(r) for r in rates], received
 
-    def on_joint_message(self, names: Sequence[str], positions: Sequence[float], velocities: Sequence[float], received: float) -> bool:
+    def on_joint_message(
+        self, names: Sequence[str], positions: Sequence[float], velocities: Sequence[float], received: float, stamp_age: float = 0.0
+    ) -> bool:
         """A ``joint_states`` message as its lists: used only when it carries every joint once, with
         a finite angle and rate (``joint_state_node`` leaves an invalid joint out). False, and
-        counted in ``joint_states_incomplete``, when it is not."""
+        counted in ``joint_states_incomplete``, when it is not. ``stamp_age`` is now minus the
+        header stamp (0 for a zero stamp): a sample older than ``joint_state_timeout`` (time going
+        backwards, a queue that waited) or from the future is refused as implausible."""
+        if not stamp_age <= self.config.joint_state_timeout or stamp_age < -FUTURE_STAMP_TOLERANCE:
+            when = f"{stamp_age:.3f} s ago, older than joint_state_timeout = {self.config.joint_state_timeout} s" if not stamp_age < 0 else f"{-stamp_age:.3f} s in the future"
+            self._refuse_joints(f"joint_states stamped {when}")
+            return False
         index = self._joint_index
         angles = [math.nan] * self._joint_count
         rates = [math.nan] * self._joint_count
@@ -223,14 +233,17 @@ class ReferenceController:
             return False
         problem = self._implausible(angles, rates)
         if problem:
-            # Refused, and the joint state is stale at once: the policy applies from the next step.
-            self.joint_states_refused += 1
-            self.joint_refusal = problem
-            self._joint_time = -math.inf
+            self._refuse_joints(problem)
             return False
         self.joint_refusal = ""
         self.on_joints(angles, rates, received)
         return True
+
+    def _refuse_joints(self, problem: str) -> None:
+        """Refused, and the joint state is stale at once: the policy applies from the next step."""
+        self.joint_states_refused += 1
+        self.joint_refusal = self.last_joint_refusal = problem
+        self._joint_time = -math.inf
 
     def _implausible(self, angles: Sequence[float], rates: Sequence[float]) -> str:
         """Why a complete joint state cannot be the vehicle's (outside a joint's limits, faster than
@@ -271,7 +284,7 @@ class ReferenceController:
             "last_rejection": self.last_rejection,
             "incomplete_joint_states": str(self.joint_states_incomplete),
             "refused_joint_states": str(self.joint_states_refused),
-            "last_joint_refusal": self.joint_refusal,
+            "last_joint_refusal": self.last_joint_refusal,
         }
         values.update({name: f"{omega:.4f} rad/s" for name, omega in references.omega_by_name().items()})
         return values

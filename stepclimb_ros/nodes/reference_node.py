@@ -104,7 +104,7 @@ class ReferenceNode(Node):
         self._control_step()
 
     def _on_joint_states(self, message: JointState) -> None:
-        if self.controller.on_joint_message(message.name, message.position, message.velocity, time.monotonic()):
+        if self.controller.on_joint_message(message.name, message.position, message.velocity, time.monotonic(), stamp_age(self, message.header.stamp)):
             self._control_step()
 
     def _on_timer(self) -> None:

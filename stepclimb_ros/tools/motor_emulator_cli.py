@@ -5,6 +5,13 @@ bench with real drivers can be compared with it. Prints one JSON line per torque
 stdout, stamped with the system-wide monotonic clock (comparable across processes)::
 
     stepclimb-motor-emulator --interface remote --channel ws://127.0.0.1:54701/ --watchdog-ms 15
+
+Faults are injected on standard input, a line each (for fault campaigns on a bench)::
+
+    silent wheel_7              stop answering (a drive gone quiet)
+    talk wheel_7                answer again
+    fault wheel_3 overcurrent   report a fault bit (overcurrent, overtemperature, watchdog, encoder)
+    clear wheel_3               report no injected fault
 """
 
 from __future__ import annotations
@@ -13,12 +20,13 @@ import argparse
 import json
 import signal
 import sys
+import threading
 import time
 from typing import TYPE_CHECKING
 
 import can
 
-from stepclimb_ros.core.can_protocol import MotorProtocol, dbc_path, default_ids
+from stepclimb_ros.core.can_protocol import FAULT_SIGNALS, MotorProtocol, dbc_path, default_ids
 from stepclimb_ros.core.errors import StepclimbError
 from stepclimb_ros.sim.motor_emulator import EmulatedWheel, MotorDriverEmulator
 
@@ -52,6 +60,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     signal.signal(signal.SIGINT, request_stop)
     signal.signal(signal.SIGTERM, request_stop)
     emulator = MotorDriverEmulator(bus, protocol, [EmulatedWheel(w) for w in wheels], watchdog=args.watchdog_ms / 1000.0)
+    threading.Thread(target=_inject_faults, args=(emulator,), name="fault-injection", daemon=True).start()
     print(json.dumps({"event": "ready", "t": time.monotonic(), "wheels": list(wheels)}), flush=True)
     try:
         emulator.send_feedback_all()
@@ -71,6 +80,23 @@ def main(argv: Sequence[str] | None = None) -> int:
         emulator.shutdown()
         bus.shutdown()
     return 0
+
+
+def _inject_faults(emulator: MotorDriverEmulator) -> None:
+    """The standard-input commands of the module docstring; a bad line is reported and skipped."""
+    for line in sys.stdin:
+        words = line.split()
+        if not words:
+            continue
+        wheel = emulator.wheels.get(words[1]) if len(words) > 1 else None
+        if wheel is None or words[0] not in ("silent", "talk", "fault", "clear") or (words[0] == "fault" and (len(words) < 3 or words[2] not in FAULT_SIGNALS.values())):
+            print(json.dumps({"event": "error", "t": time.monotonic(), "line": line.strip()}), flush=True)
+            continue
+        if words[0] in ("silent", "talk"):
+            emulator.set_silent(wheel.name, words[0] == "silent")
+        else:
+            emulator.inject_fault(wheel.name, words[2] if words[0] == "fault" else None)
+        print(json.dumps({"event": words[0], "t": time.monotonic(), "wheel": wheel.name}), flush=True)
 
 
 if __name__ == "__main__":

@@ -145,6 +145,19 @@ def test_implausible_joint_states_are_refused_and_stop_the_wheels_at_once(vehicl
     assert controller.on_joint_message(names, [0.1, 0.0, 0.2, 0.0], [0.0] * 4, 0.53) and controller.joint_refusal == ""
 
 
+@pytest.mark.parametrize(("age", "said"), [(10.0, "stamped 10.000 s ago, older than joint_state_timeout = 0.1 s"), (-1e6, "stamped 1000000.000 s in the future"), (math.nan, "older than")])
+def test_joint_states_stamped_long_ago_or_in_the_future_are_refused(vehicle, age, said) -> None:
+    """Time going backwards (a source restarted, a foreign node) or a sample queued for seconds is
+    not the vehicle's configuration now: refused, and the wheels stop at the next step."""
+    controller = ReferenceController(vehicle, ControllerConfig(), now=0.0)
+    names = list(vehicle.joint_names)
+    controller.on_command(0.25, 0.0, 0.0, 0.45)
+    assert controller.on_joint_message(names, [0.1, 0.0, 0.2, 0.0], [0.0] * 4, 0.45, stamp_age=0.02)
+    assert not controller.on_joint_message(names, [0.1, 0.0, 0.2, 0.0], [0.0] * 4, 0.5, stamp_age=age)
+    assert said in controller.joint_refusal
+    assert not any(controller.step(0.51).references.omega)
+
+
 def test_a_command_below_the_deadband_is_zero(vehicle) -> None:
     """cmd_vel vx = 1e-6 must not turn the wheels from sensor noise (it drove them at 0.14 rad/s)."""
     controller = ReferenceController(vehicle, ControllerConfig(), now=0.0)

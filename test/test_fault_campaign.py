@@ -1,0 +1,614 @@
+"""The fault campaign: hostile inputs against the running graph, counted (issue 12).
+
+Three groups, each one test that tries every case and fails at the end if any did not hold; the
+counts (tried, held, the worst measured time to zero) are printed at the end of the run:
+
+* **The simulated graph** (``stepclimb-bringup --sim`` in its own process; the vehicle stands on a
+  flat floor or drives at 5 cm/s): ``cmd_vel`` that is NaN, inf, huge, tiny, of the wrong type, a
+  1 kHz flood, silence; ``joint_states`` and ``wheel_reference`` from a foreign node (NaN, out of
+  range, duplicates, mismatched lengths, absurd rates, old, future and backwards stamps); every
+  declared parameter set out of range, to the wrong type, to NaN, read-only ones at all, and
+  contradictory settings; SIGTERM at the end. What the motors were told is read from
+  ``wheel_states`` (``effort`` is the torque the driver commanded).
+* **The drives in their own process** (the emulator on a CAN bus across processes, the wheel
+  driver in another, its references from a third): a drive gone silent, a fault bit, garbage
+  frames, the bus gone and back, SIGSTOP/SIGCONT with stale references queued, the reference node
+  killed, SIGINT. What the motors were told is the emulator's own log of applied torque, and every
+  command frame on the bus is decoded: nothing non-finite, nothing beyond the torque limit.
+* **Files and arguments**: params files and command lines that must exit 2 with one line.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import random
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import can
+import pytest
+import rclpy
+from campaign import Campaign
+from can_processes import BIN, WHEELS, CanServer, Emulator
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import Twist
+from graph_tools import signal_and_wait, spin_until, statuses, value
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.srv import DescribeParameters, GetParameters, ListParameters, SetParameters
+from rclpy.context import Context
+from rclpy.duration import Duration
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+
+from stepclimb_ros.core.can_protocol import MotorProtocol, default_ids
+
+pytestmark = [pytest.mark.graph, pytest.mark.timeout(420)]
+JOINTS = ["front_pitch", "front_roll", "rear_pitch", "rear_roll"]
+MAX_WHEEL_SPEED = 25.0  # rad/s: wheel_driver_node's max_wheel_speed default
+TORQUE_LIMIT = 8.0  # N m: the PID's torque_limit default
+STANDSTILL_TORQUE = 1.0
+"""N m: the most a wheel may be told while the vehicle is meant to stand still (the issue saw 8)."""
+REFERENCE_STOP_BOUND = 0.15
+"""s from a refused joint_states to an all-zero wheel_reference: the next input or timer step."""
+CMD_VEL_TIMEOUT = 0.5  # s: reference_node's default
+
+
+class Monitor:
+    """The campaign's node: what the graph says, with receive times, and the hostile publishers."""
+
+    def __init__(self) -> None:
+        self.node = Node("campaign_monitor")
+        self.teleop = Node("teleop")
+        self.intruder = Node("intruder")
+        self.executor = SingleThreadedExecutor()
+        for node in (self.node, self.teleop, self.intruder):
+            self.executor.add_node(node)
+        self.references: list[tuple[float, JointState]] = []
+        self.wheel_states: list[tuple[float, JointState]] = []
+        self.diagnostics: list[DiagnosticArray] = []
+        self.node.create_subscription(JointState, "wheel_reference", lambda m: self.references.append((time.monotonic(), m)), 1000)
+        self.node.create_subscription(JointState, "wheel_states", lambda m: self.wheel_states.append((time.monotonic(), m)), 1000)
+        self.node.create_subscription(DiagnosticArray, "/diagnostics", self.diagnostics.append, 100)
+        self.cmd_vel = self.teleop.create_publisher(Twist, "cmd_vel", 10)
+        self.foreign_joints = self.intruder.create_publisher(JointState, "joint_states", 10)
+        self.foreign_references = self.intruder.create_publisher(JointState, "wheel_reference", 10)
+        self.vx = 0.0
+
+    def destroy(self) -> None:
+        for node in (self.node, self.teleop, self.intruder):
+            node.destroy_node()
+
+    def drive(self) -> None:
+        twist = Twist()
+        twist.linear.x = self.vx
+        self.cmd_vel.publish(twist)
+
+    def spin(self, seconds: float) -> float:
+        """Spin for ``seconds``, commanding ``vx`` at 50 Hz; returns when it started."""
+        start = time.monotonic()
+        next_command = start
+        while time.monotonic() - start < seconds:
+            if time.monotonic() >= next_command:
+                self.drive()
+                next_command += 0.02
+            self.executor.spin_once(timeout_sec=0.002)
+        return start
+
+    def stamped(self, names: list[str], positions: list[float], velocities: list[float], age: float = 0.0) -> JointState:
+        message = JointState(name=names, position=positions, velocity=velocities)
+        message.header.stamp = (self.intruder.get_clock().now() - Duration(nanoseconds=int(age * 1e9))).to_msg()
+        return message
+
+    def since(self, records: list, start: float) -> list:
+        return [m for t, m in records if t >= start]
+
+    def status(self, name: str):
+        found = statuses(self.diagnostics, name)
+        return found[-1] if found else None
+
+    def wait_status(self, name: str, condition, what: str, timeout: float = 3.0):
+        spin_until(self.executor, lambda: (s := self.status(name)) is not None and condition(s), timeout, what, every=self.drive, period=0.02)
+        return self.status(name)
+
+
+def assert_bounded(monitor: Monitor, start: float, references: bool = True) -> None:
+    """Nothing the graph told the wheels since ``start`` was non-finite or beyond its bound
+    (``references``: check ``wheel_reference`` too, where no foreign node publishes on it)."""
+    for message in monitor.since(monitor.references, start) if references else []:
+        assert all(math.isfinite(v) and abs(v) <= MAX_WHEEL_SPEED for v in message.velocity), f"wheel_reference {list(message.velocity)}"
+    states = monitor.since(monitor.wheel_states, start)
+    assert states, "no wheel_states since the case began: the driver is not running"
+    for message in states:
+        assert all(math.isfinite(e) and abs(e) <= TORQUE_LIMIT for e in message.effort), f"commanded torque {list(message.effort)}"
+
+
+def max_torque(monitor: Monitor, start: float) -> float:
+    return max((abs(e) for m in monitor.since(monitor.wheel_states, start) for e in m.effort), default=0.0)
+
+
+def first_zero_reference(monitor: Monitor, start: float) -> float | None:
+    for t, message in monitor.references:
+        if t >= start and not any(message.velocity):
+            return t - start
+    return None
+
+
+def counter(status, key: str) -> int:
+    return int(value(status, key)) if status is not None else -1
+
+
+# -- the simulated graph -----------------------------------------------------------------------
+def test_campaign_on_the_simulated_graph(ros, params_path, vehicle) -> None:
+    campaign = Campaign("the simulated graph (bringup --sim)")
+    process = subprocess.Popen(
+        [sys.executable, "-m", "stepclimb_ros.tools.bringup", "--params", str(params_path), "--sim", "--step-height", "0"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    monitor = Monitor()
+    try:
+        spin_until(monitor.executor, lambda: len(monitor.wheel_states) > 20 and monitor.status("wheel_driver_node: wheels") is not None, 60.0, "the graph up", every=monitor.drive)
+        monitor.wait_status("reference_node: reference", lambda s: True, "reference diagnostics", timeout=5.0)
+        _cmd_vel_cases(campaign, monitor)
+        _joint_state_cases(campaign, monitor)
+        _wheel_reference_cases(campaign, monitor)
+        _parameter_cases(campaign, monitor)
+        with campaign.case("SIGTERM: exit 0, the last reference zero"):
+            assert process.poll() is None, "bringup died during the campaign"
+            count = len(monitor.references)
+            signal_and_wait(process, signal.SIGTERM, monitor.executor)
+            after = monitor.references[count:]
+            assert after and not any(after[-1][1].velocity), "no zero reference after SIGTERM"
+    finally:
+        if process.poll() is None:
+            process.kill()
+        process.communicate(timeout=10)
+        monitor.destroy()
+    campaign.finish()
+
+
+def _cmd_vel_cases(campaign: Campaign, monitor: Monitor) -> None:
+    for label, vx in (("NaN", math.nan), ("inf", math.inf), ("-inf", -math.inf), ("1e308", 1e308), ("-1e308", -1e308)):
+        with campaign.case(f"cmd_vel vx = {label}"):
+            before = counter(monitor.status("reference_node: reference"), "commands_rejected")
+            monitor.vx = vx
+            start = monitor.spin(0.3)
+            monitor.vx = 0.0
+            monitor.spin(0.3)
+            assert_bounded(monitor, start)
+            if not math.isfinite(vx):
+                monitor.wait_status("reference_node: reference", lambda s, before=before: counter(s, "commands_rejected") > before, "the rejection counted")
+    with campaign.case("cmd_vel vx = 1e-6, below the deadband: references exactly zero"):
+        monitor.vx = 1e-6
+        start = monitor.spin(0.5)
+        monitor.vx = 0.0
+        moving = [list(m.velocity) for m in monitor.since(monitor.references, start + 0.05) if any(m.velocity)]
+        assert not moving, f"references from a 1e-6 m/s command: {moving[:2]}"
+        assert max_torque(monitor, start) <= STANDSTILL_TORQUE
+    with campaign.case("cmd_vel from a std_msgs/String publisher: reported with its type"):
+        # Another participant: one may not hold two types on one topic.
+        context = Context()
+        rclpy.init(context=context)
+        other = rclpy.create_node("wrong_type", context=context)
+        try:
+            other.create_publisher(String, "cmd_vel", 10)
+            monitor.wait_status("reference_node: reference", lambda s: "std_msgs/msg/String" in s.message, "the wrong type named", timeout=6.0)
+        finally:
+            other.destroy_node()
+            rclpy.shutdown(context=context)
+    with campaign.case("cmd_vel flood at 1 kHz for 1 s: the graph runs on, bounded"):
+        twist = Twist()
+        twist.linear.x = 0.05
+        start = time.monotonic()
+        sent = 0
+        while time.monotonic() - start < 1.0:
+            while sent < (time.monotonic() - start) * 1000:
+                monitor.cmd_vel.publish(twist)
+                sent += 1
+            monitor.executor.spin_once(timeout_sec=0.0005)
+        monitor.vx = 0.0
+        monitor.spin(0.2)
+        assert_bounded(monitor, start)
+        states = monitor.since(monitor.wheel_states, start)
+        assert len(states) > 50, f"wheel_states at {len(states) / 1.2:.0f} Hz during the flood"
+    with campaign.case("cmd_vel silence: references zero within cmd_vel_timeout"):
+        monitor.vx = 0.05
+        monitor.spin(1.0)
+        assert any(any(m.velocity) for m in monitor.since(monitor.references, time.monotonic() - 0.2)), "not driving before the silence"
+        silent = time.monotonic()
+        end = silent + 1.5
+        while time.monotonic() < end:
+            monitor.executor.spin_once(timeout_sec=0.005)
+        monitor.vx = 0.0
+        zero = first_zero_reference(monitor, silent)
+        assert zero is not None, "references never went to zero"
+        campaign.stopped_after("cmd_vel silence -> zero reference", zero, CMD_VEL_TIMEOUT + 0.1)
+
+
+def _joint_state_cases(campaign: Campaign, monitor: Monitor) -> None:
+    good = [0.0, 0.0, 0.0, 0.0]
+    cases = [
+        ("NaN angle", JOINTS, [math.nan, 0.0, 0.0, 0.0], good, 0.0, "incomplete_joint_states"),
+        ("angle 5 rad, outside the limits", JOINTS, [5.0, 0.0, 0.0, 0.0], good, 0.0, "refused_joint_states"),
+        ("a joint named twice", [*JOINTS, "front_pitch"], [0.0] * 5, [0.0] * 5, 0.0, "incomplete_joint_states"),
+        ("fewer angles than names", JOINTS, [0.0] * 3, good, 0.0, "incomplete_joint_states"),
+        ("rate 1e3 rad/s", JOINTS, good, [1e3, 0.0, 0.0, 0.0], 0.0, "refused_joint_states"),
+        ("rates 1e308", JOINTS, good, [1e308, 1e308, 0.0, 0.0], 0.0, "refused_joint_states"),
+        ("stamped 10 s ago (time going backwards)", JOINTS, good, good, 10.0, "refused_joint_states"),
+        ("stamped 1e6 s in the future", JOINTS, good, good, -1e6, "refused_joint_states"),
+    ]
+    monitor.vx = 0.05
+    monitor.spin(0.5)
+    for label, names, positions, velocities, age, key in cases:
+        with campaign.case(f"foreign joint_states: {label}"):
+            before = counter(monitor.status("reference_node: reference"), key)
+            start = time.monotonic()
+            monitor.foreign_joints.publish(monitor.stamped(names, positions, velocities, age))
+            monitor.spin(0.3)
+            assert_bounded(monitor, start)
+            if key == "refused_joint_states":
+                zero = first_zero_reference(monitor, start)
+                assert zero is not None, "the refused joint state did not stop the wheels"
+                campaign.stopped_after("refused joint_states -> zero reference", zero, REFERENCE_STOP_BOUND)
+            status = monitor.wait_status("reference_node: reference", lambda s, key=key, before=before: counter(s, key) > before, f"{key} counted")
+            if key == "refused_joint_states":
+                assert "joint_states" in value(status, "last_joint_refusal"), value(status, "last_joint_refusal")
+    with campaign.case("foreign joint_states publisher: named on diagnostics"):
+        monitor.wait_status("reference_node: reference", lambda s: "/intruder" in s.message, "the foreign publisher named")
+    monitor.vx = 0.0
+    monitor.spin(0.8)
+
+
+def _wheel_reference_cases(campaign: Campaign, monitor: Monitor) -> None:
+    zero = [0.0] * len(WHEELS)
+    names = list(WHEELS)
+    cases = [
+        ("NaN", names, [math.nan, *zero[1:]], 0.0),
+        ("50 rad/s", names, [50.0] * 7, 0.0),
+        ("1e308", names, [1e308] * 7, 0.0),
+        ("-1e308", names, [-1e308] * 7, 0.0),
+        ("a wheel named twice", [*names[:6], "wheel_1"], [3.0] * 7, 0.0),
+        ("fewer velocities than names", names, [3.0] * 6, 0.0),
+        ("an unknown wheel", [*names[:6], "wheel_9"], [3.0] * 7, 0.0),
+        ("3 rad/s stamped 1e6 s in the future", names, [3.0] * 7, -1e6),
+        ("3 rad/s stamped 10 s ago", names, [3.0] * 7, 10.0),
+    ]
+    monitor.vx = 0.0
+    monitor.spin(0.5)
+    for label, wheel_names, velocities, age in cases:
+        with campaign.case(f"foreign wheel_reference at standstill: {label}"):
+            before = counter(monitor.status("wheel_driver_node: wheels"), "references_rejected")
+            start = time.monotonic()
+            for _ in range(5):
+                monitor.foreign_references.publish(monitor.stamped(wheel_names, [], velocities, age))
+                monitor.spin(0.02)
+            monitor.spin(0.5)
+            assert_bounded(monitor, start, references=False)
+            torque = max_torque(monitor, start)
+            assert torque <= STANDSTILL_TORQUE, f"{torque:.2f} N m at standstill"
+            speeds = [abs(v) for m in monitor.since(monitor.wheel_states, start) for v in m.velocity]
+            assert max(speeds) < 1.0, f"a wheel turned at {max(speeds):.2f} rad/s"
+            monitor.wait_status("wheel_driver_node: wheels", lambda s, before=before: counter(s, "references_rejected") >= before + 5, "the refusals counted")
+    with campaign.case("foreign wheel_reference publisher: named on diagnostics"):
+        monitor.wait_status("wheel_driver_node: wheels", lambda s: "/intruder" in s.message or "/intruder" in str([kv.value for kv in s.values]), "the foreign publisher named")
+
+
+def _call(monitor: Monitor, client, request):
+    future = client.call_async(request)
+    spin_until(monitor.executor, future.done, 5.0, f"{client.srv_name}", every=monitor.drive, period=0.02)
+    return future.result()
+
+
+def _bad_values(descriptor, current: ParameterValue) -> list[tuple[str, ParameterValue]]:
+    """Values that must be refused for a parameter: wrong type, out of range, NaN; for a
+    read-only one, even its own value."""
+    if descriptor.read_only:
+        return [("read-only, set to its own value", current)]
+    kind = current.type
+    bad = [("wrong type (a string)", ParameterValue(type=ParameterType.PARAMETER_STRING, string_value="nonsense"))] if kind != ParameterType.PARAMETER_STRING else [
+        ("wrong type (a double)", ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=1.0))
+    ]
+    if kind == ParameterType.PARAMETER_DOUBLE:
+        bad.append(("NaN", ParameterValue(type=kind, double_value=math.nan)))
+        bad.append(("inf", ParameterValue(type=kind, double_value=math.inf)))
+        for limits in descriptor.floating_point_range:
+            bad.append(("below its range", ParameterValue(type=kind, double_value=limits.from_value - 1.0)))
+            bad.append(("above its range", ParameterValue(type=kind, double_value=limits.to_value * 2 + 1.0)))
+    if kind == ParameterType.PARAMETER_INTEGER:
+        for limits in descriptor.integer_range:
+            bad.append(("below its range", ParameterValue(type=kind, integer_value=limits.from_value - 1)))
+            bad.append(("above its range", ParameterValue(type=kind, integer_value=limits.to_value + 1)))
+    if kind == ParameterType.PARAMETER_STRING and descriptor.additional_constraints:
+        bad.append(("not one of its choices", ParameterValue(type=kind, string_value="no_such_choice")))
+    return bad
+
+
+def _same(a: ParameterValue, b: ParameterValue) -> bool:
+    if a.type == b.type == ParameterType.PARAMETER_DOUBLE:
+        return a.double_value == b.double_value
+    return a == b
+
+
+def _parameter_cases(campaign: Campaign, monitor: Monitor) -> None:
+    node = monitor.node
+    for target in ("reference_node", "wheel_driver_node", "joint_state_node"):
+        clients = {kind: node.create_client(srv, f"/{target}/{name}") for kind, srv, name in (
+            ("list", ListParameters, "list_parameters"), ("describe", DescribeParameters, "describe_parameters"),
+            ("get", GetParameters, "get_parameters"), ("set", SetParameters, "set_parameters"))}  # fmt: skip
+        try:
+            for client in clients.values():
+                spin_until(monitor.executor, client.service_is_ready, 10.0, f"{client.srv_name}", every=monitor.drive, period=0.02)
+            names = list(_call(monitor, clients["list"], ListParameters.Request()).result.names)
+            descriptors = _call(monitor, clients["describe"], DescribeParameters.Request(names=names)).descriptors
+            currents = _call(monitor, clients["get"], GetParameters.Request(names=names)).values
+            for name, descriptor, current in zip(names, descriptors, currents):
+                for label, bad in _bad_values(descriptor, current):
+                    with campaign.case(f"parameter {target}.{name}: {label}"):
+                        result = _call(monitor, clients["set"], SetParameters.Request(parameters=[Parameter(name=name, value=bad)])).results[0]
+                        assert not result.successful, f"accepted {bad}"
+                        after = _call(monitor, clients["get"], GetParameters.Request(names=[name])).values[0]
+                        assert _same(after, current), f"changed to {after}"
+            if target == "reference_node":
+                for name, contradiction in (("joint_state_timeout", 0.005), ("cmd_vel_timeout", 0.01)):
+                    with campaign.case(f"parameter {target}.{name} = {contradiction}: shorter than two control periods"):
+                        request = SetParameters.Request(parameters=[Parameter(name=name, value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=contradiction))])
+                        result = _call(monitor, clients["set"], request).results[0]
+                        assert not result.successful and "control" in result.reason, result.reason
+        finally:
+            for client in clients.values():
+                node.destroy_client(client)
+    with campaign.case("after every parameter fault: the graph runs on and drives"):
+        monitor.vx = 0.05
+        start = monitor.spin(1.0)
+        monitor.vx = 0.0
+        assert any(any(m.velocity) for m in monitor.since(monitor.references, start)), "no reference after the parameter faults"
+        assert_bounded(monitor, start)
+
+
+# -- the drives in their own process -----------------------------------------------------------
+WATCHDOG_MS = 50.0  # the emulator's; 15 ms is the protocol default, too tight for three Python processes on 2 shared cores
+FEEDBACK_TIMEOUT = 0.3
+REFERENCE_TIMEOUT = 0.25  # wheel_driver_node's default
+STOP_DECELERATION = 20.0  # rad/s^2, wheel_driver_node's default
+DRIVE_SPEED = 3.8  # rad/s
+
+
+class BusTap:
+    """Every command frame on the bus, decoded, from a client of its own. Stop it before the bus
+    goes away and start it again after (a remote client cannot shut down cleanly without it)."""
+
+    def __init__(self, url: str, protocol: MotorProtocol) -> None:
+        self.url, self.protocol = url, protocol
+        self.commands: list = []
+        self.undecodable: list[str] = []
+        self._command_ids = set(protocol.command_ids.values())
+        self.start()
+
+    def start(self) -> None:
+        self._stop = threading.Event()
+        self._bus = can.Bus(interface="remote", channel=self.url)
+        self.thread = threading.Thread(target=self._run, daemon=True)
+        self.thread.start()
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            message = self._bus.recv(timeout=0.1)
+            if message is not None and message.arbitration_id in self._command_ids:
+                try:
+                    self.commands.append((time.monotonic(), self.protocol.decode_command(message.arbitration_id, bytes(message.data))))
+                except Exception as exc:
+                    self.undecodable.append(f"{message}: {exc}")
+
+    def stop(self) -> None:
+        self._stop.set()
+        self.thread.join(timeout=5)
+        self._bus.shutdown()
+
+
+class Drives:
+    """The bus server, the emulator, the wheel driver and the foreign reference publisher, each a
+    process, plus a monitor node here."""
+
+    def __init__(self, params_path) -> None:
+        self.server = CanServer()
+        self.server.start()
+        wheels = tuple(WHEELS)
+        self.protocol = MotorProtocol(params_path.parent / "stepclimb.dbc", default_ids(wheels, 0x100), default_ids(wheels, 0x180))
+        self.tap = BusTap(self.server.url, self.protocol)
+        self.emulator = self.start_emulator()
+        self.driver = subprocess.Popen(
+            [str(BIN / "wheel_driver_node"), "--ros-args", "-p", "can_interface:=remote", "-p", f"can_channel:={self.server.url}",
+             "-p", f"feedback_timeout:={FEEDBACK_TIMEOUT}"],
+            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+        )  # fmt: skip
+        self.publisher = self.start_publisher()
+        self.node = Node("campaign_drives_monitor")
+        self.diagnostics: list[DiagnosticArray] = []
+        self.node.create_subscription(DiagnosticArray, "/diagnostics", self.diagnostics.append, 100)
+        self.executor = SingleThreadedExecutor()
+        self.executor.add_node(self.node)
+
+    def start_emulator(self) -> Emulator:
+        emulator = Emulator(self.server.url, WATCHDOG_MS)
+        emulator.wait(lambda e: e["event"] == "ready", 30, "emulator ready")
+        return emulator
+
+    def start_publisher(self) -> subprocess.Popen:
+        publisher = subprocess.Popen([sys.executable, str(os.path.join(os.path.dirname(__file__), "reference_publisher.py"))], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+        assert publisher.stdout is not None and publisher.stdout.readline().strip() == "ready"
+        return publisher
+
+    def references(self, line: str) -> None:
+        assert self.publisher.stdin is not None
+        self.publisher.stdin.write(line + "\n")
+        self.publisher.stdin.flush()
+
+    def spin(self, seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=0.01)
+
+    def driven(self, timeout: float = 20.0) -> None:
+        self.references(f"on {DRIVE_SPEED}")
+        self.emulator.wait(lambda e: all(abs(t) > 0.0 for t in self.emulator.torque.values()), timeout, "every wheel driven")
+
+    def zero_after(self, campaign: Campaign, kind: str, start: float, bound: float) -> None:
+        zero_at, _ = self.emulator.wait_all_zero(timeout=max(5.0, 3 * bound))
+        campaign.stopped_after(kind, zero_at - start, bound)
+
+    def driver_status(self, condition, what: str, timeout: float = 4.0):
+        def found():
+            return any(condition(s) for s in statuses(self.diagnostics[-3:], "wheel_driver_node: wheels"))
+
+        spin_until(self.executor, found, timeout, what)
+
+    def close(self) -> None:
+        for process in (self.driver, self.publisher):
+            if process.poll() is None:
+                process.kill()
+            process.wait(timeout=10)
+        self.emulator.stop()
+        self.tap.stop()
+        self.server.stop()
+        self.node.destroy_node()
+
+
+def _text(status) -> str:
+    return status.message + " " + " ".join(kv.value for kv in status.values)
+
+
+def test_campaign_on_the_drives_in_their_own_process(ros, params_path) -> None:
+    campaign = Campaign("the drives in their own process (CAN and process faults)")
+    drives = Drives(params_path)
+    ramp = DRIVE_SPEED / STOP_DECELERATION
+    try:
+        drives.driven(timeout=60.0)
+        with campaign.case("a drive gone silent (wheel_7): every wheel to zero, reported, recovers"):
+            start = time.monotonic()
+            drives.emulator.inject("silent wheel_7")
+            drives.zero_after(campaign, "a drive silent -> zero torque", start, FEEDBACK_TIMEOUT + 0.1)
+            drives.driver_status(lambda s: "wheel_7" in _text(s) and "fault" in _text(s), "the silent drive on diagnostics")
+            drives.emulator.inject("talk wheel_7")
+            drives.driven()
+        for fault in ("overcurrent", "overtemperature", "encoder"):
+            with campaign.case(f"a {fault} fault bit on wheel_3: every wheel to zero, reported, recovers"):
+                start = time.monotonic()
+                drives.emulator.inject(f"fault wheel_3 {fault}")
+                drives.zero_after(campaign, "a fault bit -> zero torque", start, 0.1)
+                drives.driver_status(lambda s, fault=fault: fault in _text(s), f"{fault} on diagnostics")
+                drives.emulator.inject("clear wheel_3")
+                drives.driven()
+        with campaign.case("garbage frames on the feedback ids and elsewhere: the driver runs on, recovers"):
+            rng = random.Random(7)
+            feedback_ids = list(drives.protocol.feedback_ids.values())
+            with can.Bus(interface="remote", channel=drives.server.url) as bus:
+                for _ in range(400):
+                    frame_id = rng.choice(feedback_ids) if rng.random() < 0.5 else rng.randrange(0x200, 0x7FF)
+                    data = bytes(rng.randrange(256) for _ in range(rng.randrange(9)))
+                    bus.send(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False))
+                    time.sleep(0.001)
+            assert drives.driver.poll() is None, "the driver died of garbage"
+            drives.driven()
+        with campaign.case("the bus gone and back: zero torque, reported, the driver runs on and drives again"):
+            start = time.monotonic()
+            drives.tap.stop()
+            drives.server.stop()
+            drives.driver_status(lambda s: "CAN" in _text(s) or "bus" in _text(s), "the lost bus on diagnostics", timeout=6.0)
+            assert drives.driver.poll() is None, "the driver died with the bus"
+            drives.emulator.stop()  # its transport died with the server; a real drive would have stopped on its watchdog
+            drives.server.start()
+            drives.tap.start()
+            drives.emulator = drives.start_emulator()
+            drives.driven(timeout=20.0)
+        with campaign.case("SIGSTOP for 2 s with references queued, SIGCONT: the stale references do not restart the wheels"):
+            drives.references("off")
+            drives.emulator.wait_all_zero(timeout=5.0)
+            drives.driven()
+            os.kill(drives.driver.pid, signal.SIGSTOP)
+            frozen = time.monotonic()
+            drives.emulator.wait_all_zero(timeout=2.0)  # the drives' watchdog
+            drives.spin(0.5)  # references keep coming and queue up for the frozen driver
+            drives.references("off")
+            drives.spin(2.0 - (time.monotonic() - frozen))
+            os.kill(drives.driver.pid, signal.SIGCONT)
+            restarted = [e for e in drives.emulator.drain(1.0) if e["torque"] != 0.0]
+            assert not restarted, f"wheels re-enabled after SIGCONT: {restarted[:3]}"
+            drives.driven()
+        with campaign.case("the reference node killed (SIGKILL): every wheel to zero within the timeout and the ramp"):
+            start = time.monotonic()
+            drives.publisher.kill()
+            drives.publisher.wait(timeout=10)
+            drives.zero_after(campaign, "reference node killed -> zero torque", start, REFERENCE_TIMEOUT + ramp + 0.15)
+            drives.publisher = drives.start_publisher()
+            drives.driven()
+        with campaign.case("SIGINT: exit 0, every wheel told zero torque and disabled"):
+            start = time.monotonic()
+            drives.driver.send_signal(signal.SIGINT)
+            assert drives.driver.wait(timeout=15) == 0, drives.driver.stderr.read() if drives.driver.stderr else ""
+            drives.zero_after(campaign, "SIGINT -> zero torque", start, 1.0)
+            time.sleep(0.2)
+            last = {}
+            for _, command in drives.tap.commands:
+                last[command.wheel] = command
+            assert set(last) == set(WHEELS) and all(c.torque == 0.0 and not c.enable for c in last.values()), f"last commands {last}"
+        with campaign.case("every command frame on the bus: decodable, finite, within the torque limit"):
+            commands = [c for _, c in drives.tap.commands]
+            assert len(commands) > 1000, f"only {len(commands)} command frames seen"
+            assert not drives.tap.undecodable, drives.tap.undecodable[:3]
+            bad = [c for c in commands if not math.isfinite(c.torque) or abs(c.torque) > TORQUE_LIMIT]
+            assert not bad, bad[:3]
+    finally:
+        drives.close()
+    campaign.finish()
+
+
+# -- files and arguments -----------------------------------------------------------------------
+def _params_with(params_path, tmp_path, name: str, old: str, new: str):
+    text = params_path.read_text()
+    assert old in text, old
+    path = tmp_path / name
+    path.write_text(text.replace(old, new, 1))
+    return path
+
+
+def test_campaign_on_files_and_arguments(params_path, tmp_path) -> None:
+    """Each bad file or argument: exit status 2, one line on stderr that names the problem, no
+    traceback; all run at once (they are separate processes)."""
+    campaign = Campaign("files and arguments")
+    not_utf8 = tmp_path / "latin1.yaml"
+    not_utf8.write_bytes(params_path.read_bytes() + "\n# caf\xe9\n".encode("latin-1"))
+    yaml_error = tmp_path / "syntax.yaml"
+    yaml_error.write_text("/**:\n  ros__parameters:\n    vehicle: [1, 2\n")
+    bringup = [sys.executable, "-m", "stepclimb_ros.tools.bringup", "--sim", "--params"]
+    experiment = [str(BIN / "stepclimb-experiment")]
+    reference = [str(BIN / "stepclimb-reference")]
+    cases = [
+        ("bringup: a YAML syntax error", [*bringup, str(yaml_error)], "syntax.yaml"),
+        ("bringup: a file that is not UTF-8", [*bringup, str(not_utf8)], "UTF-8"),
+        ("bringup: simulation.seed -1", [*bringup, str(_params_with(params_path, tmp_path, "seed.yaml", "seed: 0", "seed: -1"))], "-1"),
+        ("bringup: a mixed-type list", [*bringup, str(_params_with(params_path, tmp_path, "mixed.yaml", "wheel_radius: 0.066", "wheel_radius: [0.066, abc]"))], "wheel_radius"),
+        ("bringup: a negative wheel radius", [*bringup, str(_params_with(params_path, tmp_path, "radius.yaml", "wheel_radius: 0.066", "wheel_radius: -1.0"))], "-1.0"),
+        ("bringup: an unknown simulation key", [*bringup, str(_params_with(params_path, tmp_path, "unknown.yaml", "seed: 0", "seed: 0\n      no_such_setting: 3"))], "no_such_setting"),
+        ("bringup: a file that does not exist", [*bringup, str(tmp_path / "absent.yaml")], "absent.yaml"),
+        ("bringup: an override no node declares", [sys.executable, "-m", "stepclimb_ros.tools.bringup", "--only", "reference_node", "--ros-args", "-p", "no_such_parameter:=1"], "no_such_parameter"),
+        ("experiment: --seed -1", [*experiment, "table2", "--seed", "-1"], "-1"),
+        ("reference: --vx 1e308", [*reference, "--vx", "1e308"], "1e+308"),
+        ("reference: --mode fixed --vx 1e308 --json", [*reference, "--mode", "fixed", "--vx", "1e308", "--json"], "1e+308"),
+        ("reference: --set front_pitch_rate=1e308", [*reference, "--vx", "0.1", "--set", "front_pitch_rate=1e308"], "1e+308"),
+        ("reference: --set front_pitch=5", [*reference, "--vx", "0.1", "--set", "front_pitch=5"], "front_pitch"),
+    ]
+    processes = [(label, subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True), said) for label, argv, said in cases]
+    for label, process, said in processes:
+        with campaign.case(label):
+            out, err = process.communicate(timeout=120)
+            lines = [line for line in err.splitlines() if line.strip() and not line.startswith("[INFO]")]  # a node's start-up line may come first
+            assert process.returncode == 2, f"exit {process.returncode}: {err[-300:]}"
+            assert "Traceback" not in err and len(lines) == 1, f"stderr: {err[-400:]}"
+            assert said in lines[0], f"{said!r} not in {lines[0]!r}"
+            assert "Infinity" not in out, out[:200]
+    campaign.finish()
