@@ -96,10 +96,11 @@ class TrueMotion:
 
 
 def _cross(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Row-wise cross product of (n, 3) arrays; numpy's general ``cross`` costs more than the step."""
-    return np.stack(
-        (a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1], a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2], a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]), axis=1
-    )
+    """Row-wise cross product of (n, 3) arrays, as numpy's general ``cross`` computes it at a
+    quarter of its cost (the columns of each array repeated, then two products of shifted slices)."""
+    a2, b2 = np.concatenate((a, a), axis=1), np.concatenate((b, b), axis=1)
+    cross: NDArray[np.float64] = a2[:, 1:4] * b2[:, 2:5] - a2[:, 2:5] * b2[:, 1:4]
+    return cross
 
 
 class World:
@@ -163,6 +164,8 @@ class World:
             self._incidence[carrier, index] -= 1.0
         self._velocity_cache: tuple[NDArray[np.float64], NDArray[np.float64]] = (np.zeros((0, 3)), np.zeros((0, 3)))
         self._chassis = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "chassis")
+        self._root_of_wheel = np.array(model.body_rootid[self._wheel_bodies])
+        self._friction_state: tuple[bytes, bytes] | None = None
         if start_offset:
             self.data.qpos[0] += start_offset
         if start_yaw:  # about the vertical through frame {4}'s origin: a diagonal approach
@@ -183,9 +186,13 @@ class World:
             limit = self.config.drive_torque_limit
             self.torques = np.clip(requested, -limit, limit)
         model, data = self.model, self.data
-        scale = np.where(self._slipping, self.config.dynamic_friction_ratio, 1.0)[self._pair_wheel]
-        static = np.where(self._pair_at_edge, self._pair_edge_static, self._pair_static)
-        model.pair_friction[self._pair_ids, 0] = model.pair_friction[self._pair_ids, 1] = static * scale
+        # Friction changes only where a wheel starts or stops slipping or meets an edge.
+        friction_state = (self._slipping.tobytes(), self._pair_at_edge.tobytes())
+        if friction_state != self._friction_state:
+            self._friction_state = friction_state
+            scale = np.where(self._slipping, self.config.dynamic_friction_ratio, 1.0)[self._pair_wheel]
+            static = np.where(self._pair_at_edge, self._pair_edge_static, self._pair_static)
+            model.pair_friction[self._pair_ids, 0] = model.pair_friction[self._pair_ids, 1] = static * scale
         # Each wheel gets +torque about its axle, its carrier the reaction: one product with the
         # (bodies x wheels) incidence matrix instead of two scatter-adds.
         data.xfrc_applied[:, 3:] = self._incidence @ (self.torques[:, None] * self._axes())
@@ -225,23 +232,28 @@ class World:
         count = len(self._wheel_bodies)
         self._contact = np.zeros(count, dtype=bool)
         self._normals = np.zeros((count, 3))
-        self._pair_at_edge[:] = False
+        self._pair_at_edge = np.zeros(len(self._pair_ids), dtype=bool)
         slip = np.zeros(count)
         if data.ncon:
             contacts = data.contact
-            geoms = np.stack([contacts.geom1, contacts.geom2], axis=1)
+            geoms = contacts.geom
             wheel_of = self._wheel_of_geom[geoms]  # -1 where the geom is not a wheel
             rows, sides = np.nonzero(wheel_of >= 0)
             if rows.size:
                 wheels = wheel_of[rows, sides]
-                angular, linear = self._velocities()
                 bodies = self._wheel_bodies[wheels]
+                # Velocities of the touching wheels only, as _velocities computes them for all bodies.
+                angular = data.cvel[bodies, :3]
+                linear = data.cvel[bodies, 3:] + _cross(angular, data.xpos[bodies] - data.subtree_com[self._root_of_wheel[wheels]])
                 point = contacts.pos[rows] - data.xpos[bodies]
-                sliding = linear[bodies] + _cross(angular[bodies], point)
+                sliding = linear + _cross(angular, point)
                 normal = contacts.frame[rows, :3]
-                tangential = sliding - np.sum(sliding * normal, axis=1)[:, None] * normal
+                tangential = sliding - (sliding * normal).sum(1)[:, None] * normal
                 self._contact[wheels] = True
-                np.maximum.at(slip, wheels, np.linalg.norm(tangential, axis=1))
+                speeds = np.sqrt((tangential * tangential).sum(1))
+                # The fastest contact of a wheel is its slip: assigned last, it wins.
+                by_speed = np.argsort(speeds, kind="stable")
+                slip[wheels[by_speed]] = speeds[by_speed]
                 # The contact frame's normal points from geom1 to geom2; into the wheel it is
                 # +normal where the wheel is geom2. The deepest contact of a wheel wins.
                 into_wheel = np.where(sides[:, None] == 1, normal, -normal)
@@ -256,7 +268,7 @@ class World:
 
     # -- state ----------------------------------------------------------------------------------
     def wheel_speeds(self) -> NDArray[np.float64]:
-        angular, _ = self._velocities()
+        angular = self.data.cvel[:, :3]  # world-frame angular velocities; no linear part needed
         relative = angular[self._wheel_bodies] - angular[self._carriers]
         speeds: NDArray[np.float64] = np.sum(relative * self._axes(), axis=1)
         return speeds
