@@ -1,28 +1,43 @@
-"""Benchmark: joint_states -> wheel_reference latency through reference_node, beside a bare rclpy
-relay of the same message type on the same transport, in this process (shared memory, localhost).
+"""Benchmark: latency through the real graph, beside a bare rclpy relay of the same messages on
+the same transport (shared memory, localhost), in one process and in separate processes.
 
-Each sample publishes one joint_states with a front_pitch rate of its own and waits for the
-wheel_reference computed from it (matched by the omega it must give), then waits a random 0-10 ms
-so the samples do not lock onto the node's 100 Hz timer. The relay sample is the same round
-through a node that republishes what it receives. Prints median and p99 (ms) and the ratio, and
-merges them into bench/results.json as ``{"name", "value", "unit", "baseline", "ratio"}``.
-It asserts nothing: these machines are shared and noisy.
+Paths, each sample matched by a value of its own, then a random 0-10 ms pause so the samples do
+not lock onto a timer:
+
+* ``joint_states -> wheel_reference``: a joint_states with a front_pitch rate of its own, until
+  the wheel_reference computed from it (the omega it must give) comes back;
+* ``cmd_vel -> wheel_reference``: a cmd_vel with a vx of its own, likewise;
+* baseline for both, two hops like them: the same message through a node that republishes it;
+* ``wheel_reference -> CAN``: a wheel_reference whose sign flips each sample, until the wheel
+  driver's command frame for wheel_1 carries a torque of that sign (the driver runs at
+  ``control_rate``, 200 Hz, against emulated drives on a python-can virtual bus in the driver's
+  process); baseline: one hop to a node that only notes the arrival. Target: at most one driver
+  period plus that hop.
+
+Prints median and p99 (ms) and the ratios, and merges them into bench/results.json as
+``{"name", "value", "unit", "baseline", "ratio"}``. It asserts nothing: these machines are shared
+and noisy.
 
     make bench            # or: .venv/bin/python bench/bench_latency.py
 """
 
 from __future__ import annotations
 
+import argparse
 import os
 import random
 import statistics
+import subprocess
+import sys
 import threading
 import time
+import uuid
 from pathlib import Path
 
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 os.environ.setdefault("FASTDDS_BUILTIN_TRANSPORTS", "SHM")
 
+import can
 import rclpy
 from geometry_msgs.msg import Twist
 from rclpy.executors import SingleThreadedExecutor
@@ -34,16 +49,21 @@ from sensor_msgs.msg import JointState
 from stepclimb_ros.core.kinematics import BodyTwist
 from stepclimb_ros.core.reference import ReferenceGenerator
 from stepclimb_ros.core.vehicle import load_vehicle
-from stepclimb_ros.nodes.reference_node import ReferenceNode
 
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLES = 300
 V0 = 0.2
 JOINTS = ["front_pitch", "front_roll", "rear_pitch", "rear_roll"]
 ANGLES = [0.2, 0.0, 0.1, 0.0]
+WHEELS = [f"wheel_{i}" for i in range(1, 8)]
+DRIVER_PERIOD_MS = 5.0  # wheel_driver_node's control_rate, 200 Hz
+FAST_RAMP = [Parameter("max_linear_acceleration", value=50.0)]  # no acceleration limit between samples
 
 
 class Relay(Node):
+    """The baseline: republishes what it receives (two hops, as through reference_node), and notes
+    arrivals on ``sink`` (one hop, as into the wheel driver)."""
+
     def __init__(self) -> None:
         super().__init__("bench_relay")
         self.out = self.create_publisher(JointState, "relay_out", 10)
@@ -56,6 +76,8 @@ class Probe(Node):
         self.cmd = self.create_publisher(Twist, "cmd_vel", 10)
         self.joints = self.create_publisher(JointState, "joint_states", 10)
         self.relay_in = self.create_publisher(JointState, "relay_in", 10)
+        self.references = self.create_publisher(JointState, "bench_wheel_reference", 10)
+        self.sink = self.create_publisher(JointState, "sink", 10)
         self.wanted: tuple[str, float] | None = None
         self.arrived = threading.Event()
         self.create_subscription(JointState, "wheel_reference", lambda m: self._check("reference", m.velocity[4] if len(m.velocity) > 4 else None), 100)
@@ -67,28 +89,84 @@ class Probe(Node):
             self.arrived.set()
 
 
+class Sink(Node):
+    def __init__(self, arrived: threading.Event) -> None:
+        super().__init__("bench_sink")
+        self.create_subscription(JointState, "sink", lambda m: arrived.set(), 10)
+
+
 def _spin(executor: SingleThreadedExecutor, stop: threading.Event) -> None:
     while not stop.is_set():
         executor.spin_once(timeout_sec=0.01)
 
 
-def _round(probe: Probe, kind: str, expected: float, send) -> float:  # type: ignore[no-untyped-def]
-    probe.arrived.clear()
-    probe.wanted = (kind, expected)
+def _round(arrived: threading.Event, send, setup=None) -> float:  # type: ignore[no-untyped-def]
+    arrived.clear()
+    if setup is not None:
+        setup()
     start = time.perf_counter()
     send()
-    if not probe.arrived.wait(1.0):
+    if not arrived.wait(1.0):
         return float("nan")
     return 1e3 * (time.perf_counter() - start)
 
 
-def main() -> None:
-    rclpy.init()
+class FrameWatch:
+    """wheel_1's command frames on the driver's virtual bus: sets ``arrived`` at the first whose
+    torque has the wanted sign."""
+
+    def __init__(self, bus: can.BusABC, frame_id: int, decode) -> None:  # type: ignore[no-untyped-def]
+        self.bus, self.frame_id, self.decode = bus, frame_id, decode
+        self.sign = 0.0
+        self.arrived = threading.Event()
+        self._stop = threading.Event()
+        self.thread = threading.Thread(target=self._run, daemon=True)
+        self.thread.start()
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            message = self.bus.recv(timeout=0.05)
+            if message is not None and message.arbitration_id == self.frame_id and self.sign:
+                torque = self.decode(message.arbitration_id, bytes(message.data)).torque
+                if torque * self.sign > 0:
+                    self.arrived.set()
+
+    def stop(self) -> None:
+        self._stop.set()
+        self.thread.join(timeout=2.0)
+
+
+def _start_processes() -> list[subprocess.Popen]:
+    bin_dir = Path(sys.executable).parent
+    return [
+        subprocess.Popen([str(bin_dir / "reference_node"), "--ros-args", "-p", "max_linear_acceleration:=50.0"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL),
+        subprocess.Popen([sys.executable, __file__, "--relay"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL),
+    ]
+
+
+def measure(separate: bool) -> dict[str, list[float]]:
+    """Every path's samples, with reference_node and the relay in this process or in their own."""
+    from stepclimb_ros.nodes.reference_node import ReferenceNode
+    from stepclimb_ros.nodes.wheel_driver_node import WheelDriverNode
+    from stepclimb_ros.sim.motor_emulator import EmulatedWheel, MotorDriverEmulator
+
     vehicle = load_vehicle(ROOT / "config" / "stepclimb.yaml")
     generator = ReferenceGenerator(vehicle)
-    nodes = [ReferenceNode(parameter_overrides=[Parameter("max_linear_acceleration", value=50.0)]), Relay(), Probe()]
-    probe = nodes[2]
-    assert isinstance(probe, Probe)
+    channel = f"bench-{uuid.uuid4().hex[:8]}"
+    driver = WheelDriverNode(parameter_overrides=[Parameter("can_interface", value="virtual"), Parameter("can_channel", value=channel)],
+                             cli_args=["--ros-args", "-r", "wheel_reference:=bench_wheel_reference"])  # fmt: skip
+    drive_bus = can.Bus(interface="virtual", channel=channel)
+    watch_bus = can.Bus(interface="virtual", channel=channel)
+    emulator = MotorDriverEmulator(drive_bus, driver.protocol, [EmulatedWheel(w) for w in WHEELS], watchdog=0.05, integrate_rotors=False)
+    emulator.send_feedback_all()
+    emulator.start()
+    watch = FrameWatch(watch_bus, driver.protocol.command_ids["wheel_1"], driver.protocol.decode_command)
+    sink_arrived = threading.Event()
+    probe = Probe()
+    nodes: list[Node] = [probe, driver, Sink(sink_arrived)]
+    processes = _start_processes() if separate else []
+    if not separate:
+        nodes += [ReferenceNode(parameter_overrides=FAST_RAMP), Relay()]
     stop = threading.Event()
     executors = []
     for node in nodes:
@@ -98,23 +176,48 @@ def main() -> None:
     threads = [threading.Thread(target=_spin, args=(e, stop), daemon=True) for e in executors]
     for thread in threads:
         thread.start()
+    samples: dict[str, list[float]] = {"joint": [], "cmd": [], "relay": [], "can": [], "hop": []}
+
+    def joints(rates: list[float]) -> None:
+        probe.joints.publish(JointState(name=JOINTS, position=ANGLES, velocity=rates))
+
+    def reference(sign: float) -> None:
+        message = JointState(name=WHEELS, velocity=[2.0 * sign] * len(WHEELS))
+        message.header.stamp = probe.get_clock().now().to_msg()
+        probe.references.publish(message)
+
     try:
         twist = Twist()
         twist.linear.x = V0
-        deadline = time.monotonic() + 3.0
-        while time.monotonic() < deadline:  # discovery, and the command ramped to V0
+        deadline = time.monotonic() + (6.0 if separate else 3.0)
+        while time.monotonic() < deadline:  # discovery, the command ramped to V0, the driver running
             probe.cmd.publish(twist)
-            probe.joints.publish(JointState(name=JOINTS, position=ANGLES, velocity=[0.0] * 4))
+            joints([0.0] * 4)
+            reference(1.0)
             time.sleep(0.02)
-        reference, relay = [], []
         for k in range(SAMPLES):
             probe.cmd.publish(twist)
             rates = [0.1 + 0.001 * (k % 500), 0.0, 0.0, 0.0]
             expected = float(generator.compute(BodyTwist(V0), ANGLES, rates).omega[4])
-            reference.append(_round(probe, "reference", expected, lambda r=rates: probe.joints.publish(JointState(name=JOINTS, position=ANGLES, velocity=r))))
+            probe.wanted = ("reference", expected)
+            samples["joint"].append(_round(probe.arrived, lambda r=rates: joints(r)))  # type: ignore[misc]
+            time.sleep(random.uniform(0.0, 0.01))
+            vx = V0 + 0.0001 * (k % 50 + 1)
+            command = Twist()
+            command.linear.x = vx
+            probe.wanted = ("reference", float(generator.compute(BodyTwist(vx), ANGLES, [0.0] * 4).omega[4]))
+            samples["cmd"].append(_round(probe.arrived, lambda c=command: probe.cmd.publish(c), setup=lambda: (joints([0.0] * 4), time.sleep(0.002))))  # type: ignore[misc]
+            probe.cmd.publish(twist)
             time.sleep(random.uniform(0.0, 0.01))
             marker = 1.0 + 0.001 * k
-            relay.append(_round(probe, "relay", marker, lambda m=marker: probe.relay_in.publish(JointState(name=["x"], velocity=[m]))))
+            probe.wanted = ("relay", marker)
+            samples["relay"].append(_round(probe.arrived, lambda m=marker: probe.relay_in.publish(JointState(name=["x"], velocity=[m]))))  # type: ignore[misc]
+            time.sleep(random.uniform(0.0, 0.01))
+            sign = -1.0 if k % 2 else 1.0
+            watch.sign = sign
+            samples["can"].append(_round(watch.arrived, lambda s=sign: reference(s)))  # type: ignore[misc]
+            time.sleep(random.uniform(0.0, 0.01))
+            samples["hop"].append(_round(sink_arrived, lambda: probe.sink.publish(JointState(name=["x"]))))
             time.sleep(random.uniform(0.0, 0.01))
     finally:
         stop.set()
@@ -122,10 +225,16 @@ def main() -> None:
             thread.join(timeout=2.0)
         for executor in executors:
             executor.shutdown()
+        for process in processes:
+            process.terminate()
+            process.wait(timeout=10)
+        watch.stop()
+        emulator.shutdown()
         for node in nodes:
             node.destroy_node()
-        rclpy.shutdown()
-    report(reference, relay)
+        drive_bus.shutdown()
+        watch_bus.shutdown()
+    return samples
 
 
 def _stats(values: list[float]) -> tuple[float, float, int]:
@@ -133,17 +242,50 @@ def _stats(values: list[float]) -> tuple[float, float, int]:
     return statistics.median(good), good[int(0.99 * (len(good) - 1))], len(values) - len(good)
 
 
-def report(reference: list[float], relay: list[float]) -> None:
-    ref_median, ref_p99, ref_lost = _stats(reference)
-    relay_median, relay_p99, relay_lost = _stats(relay)
-    print(f"latency, {SAMPLES} samples, one process, shared memory (ms)")
-    print(f"  joint_states -> wheel_reference (reference_node)  median {ref_median:6.3f}  p99 {ref_p99:6.3f}  lost {ref_lost}")
-    print(f"  bare rclpy relay, same message and transport       median {relay_median:6.3f}  p99 {relay_p99:6.3f}  lost {relay_lost}")
-    print(f"  ratio (median): {ref_median / relay_median:.2f}   target: at most 1.5")
-    record([
-        entry("latency_joint_states_to_wheel_reference_median", ref_median, "ms", relay_median),
-        entry("latency_joint_states_to_wheel_reference_p99", ref_p99, "ms", relay_p99),
-    ])
+def report(where: str, samples: dict[str, list[float]]) -> list[dict[str, object]]:
+    figures = {name: _stats(values) for name, values in samples.items()}
+    print(f"latency, {SAMPLES} samples each, {where}, shared memory (ms)")
+    rows = [
+        ("joint", "joint_states -> wheel_reference (reference_node)"),
+        ("cmd", "cmd_vel -> wheel_reference (reference_node)"),
+        ("relay", "baseline: bare rclpy relay, two hops"),
+        ("can", "wheel_reference -> CAN command frame (driver)"),
+        ("hop", "baseline: one hop to a subscriber"),
+    ]
+    for name, label in rows:
+        median, p99, lost = figures[name]
+        print(f"  {label:50s} median {median:6.3f}  p99 {p99:6.3f}  lost {lost}")
+    relay, hop = figures["relay"][0], figures["hop"][0]
+    print(f"  ratios (median): joint_states {figures['joint'][0] / relay:.2f}, cmd_vel {figures['cmd'][0] / relay:.2f} (target at most 1.5); "
+          f"CAN {figures['can'][0]:.2f} ms against one period + one hop = {DRIVER_PERIOD_MS + hop:.2f} ms")  # fmt: skip
+    tag = "separate_processes" if where != "one process" else "one_process"
+    out = []
+    for name, path, baseline in (("joint", "joint_states_to_wheel_reference", "relay"), ("cmd", "cmd_vel_to_wheel_reference", "relay")):
+        out.append(entry(f"latency_{path}_{tag}_median", figures[name][0], "ms", figures[baseline][0]))
+        out.append(entry(f"latency_{path}_{tag}_p99", figures[name][1], "ms", figures[baseline][1]))
+    out.append(entry(f"latency_wheel_reference_to_can_frame_{tag}_median", figures["can"][0], "ms", DRIVER_PERIOD_MS + hop))
+    out.append(entry(f"latency_wheel_reference_to_can_frame_{tag}_p99", figures["can"][1], "ms", DRIVER_PERIOD_MS + figures["hop"][1]))
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--relay", action="store_true", help="run only the relay node (the separate-process baseline)")
+    args = parser.parse_args()
+    rclpy.init()
+    if args.relay:
+        relay = Relay()
+        try:
+            rclpy.spin(relay)
+        except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
+            pass
+        return
+    try:
+        entries = report("one process", measure(separate=False))
+        entries += report("reference_node and the relay in their own processes", measure(separate=True))
+    finally:
+        rclpy.shutdown()
+    record(entries)
 
 
 if __name__ == "__main__":

@@ -1,0 +1,105 @@
+"""Benchmark: peak memory of stepclimb-bringup with and without the simulator, and how far
+``stepclimb-bringup --sim`` falls behind real time over a long drive.
+
+* Peak memory is the process's high-water resident set (``VmHWM`` in /proc) after 10 s of
+  running, beside a bare rclpy process with one node (the floor any ROS 2 Python process pays):
+  the robot's graph (every node, CAN on a virtual channel where no drive answers) and the
+  simulated graph driving at 0.1 m/s.
+* The lag is what the simulation session reports at exit (its physics thread counts every
+  millisecond it could not keep up with), after ``--duration`` seconds (default 600) of driving
+  at 0.1 m/s on a flat floor; the target is at most 0.1 s.
+
+Prints figures, asserts nothing; merges them into bench/results.json.
+
+    .venv/bin/python bench/bench_bringup.py [--duration 600]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+os.environ.setdefault("FASTDDS_BUILTIN_TRANSPORTS", "SHM")
+
+import rclpy
+from geometry_msgs.msg import Twist
+from results import entry, record  # bench/ is on sys.path when run as a script
+
+ROOT = Path(__file__).resolve().parents[1]
+BRINGUP = [sys.executable, "-m", "stepclimb_ros.tools.bringup", "--params", str(ROOT / "config" / "stepclimb.yaml")]
+BARE = [sys.executable, "-c", "import time, rclpy; rclpy.init(); node = rclpy.create_node('bare'); time.sleep(60)"]
+V0 = 0.1
+
+
+def peak_rss_mib(pid: int) -> float:
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("VmHWM:"):
+            return int(line.split()[1]) / 1024.0
+    raise RuntimeError(f"no VmHWM for pid {pid}")
+
+
+def run(argv: list[str], seconds: float, drive: bool) -> tuple[float, str]:
+    """Start ``argv``, drive it through cmd_vel for ``seconds``, read its peak memory, SIGINT it;
+    returns (peak MiB, stderr)."""
+    process = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    node = rclpy.create_node("bench_teleop")
+    publisher = node.create_publisher(Twist, "cmd_vel", 10)
+    twist = Twist()
+    twist.linear.x = V0
+    try:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end and process.poll() is None:
+            if drive:
+                publisher.publish(twist)
+            time.sleep(0.05)
+        if process.poll() is not None:
+            raise RuntimeError(f"{argv} exited early: {process.communicate()[1][-500:]}")
+        peak = peak_rss_mib(process.pid)
+        process.send_signal(signal.SIGINT)
+        _, err = process.communicate(timeout=30)
+        return peak, err
+    finally:
+        if process.poll() is None:
+            process.kill()
+        node.destroy_node()
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--duration", type=float, default=600.0, help="seconds of simulated driving for the lag (default 600)")
+    parser.add_argument("--memory-seconds", type=float, default=10.0)
+    args = parser.parse_args()
+    rclpy.init()
+    try:
+        bare, _ = run(BARE, args.memory_seconds, drive=False)
+        robot, _ = run([*BRINGUP, "--ros-args", "-p", "can_interface:=virtual", "-p", "can_channel:=bench-bringup"], args.memory_seconds, drive=True)
+        simulated, _ = run([*BRINGUP, "--sim", "--step-height", "0"], args.memory_seconds, drive=True)
+        print(f"peak resident memory after {args.memory_seconds:g} s (MiB): bare rclpy node {bare:.1f}, bringup (robot graph) {robot:.1f}, bringup --sim {simulated:.1f}")
+        start = time.monotonic()
+        _, err = run([*BRINGUP, "--sim", "--step-height", "0"], args.duration, drive=True)
+        wall = time.monotonic() - start
+    finally:
+        rclpy.shutdown()
+    found = re.search(r"simulation: ([\d.]+) s simulated in ([\d.]+) s, ([\d.]+) s behind real time", err)
+    if found is None:
+        raise RuntimeError(f"no simulation summary in the bringup's stderr: {err[-500:]}")
+    simulated_s, session_wall, lag = (float(g) for g in found.groups())
+    print(f"bringup --sim over {args.duration:g} s of driving ({wall:.0f} s with start and stop): {simulated_s:.1f} s simulated in {session_wall:.1f} s, "
+          f"{lag:.3f} s behind real time (target at most 0.1 s)")  # fmt: skip
+    record([
+        entry("peak_memory_bringup", robot, "MiB", bare),
+        entry("peak_memory_bringup_sim", simulated, "MiB", bare),
+        entry(f"bringup_sim_lag_over_{args.duration:.0f}_s", lag, "s", 0.1),
+        entry("real_time_factor_bringup_sim", simulated_s / session_wall, "x", 1.0),
+    ])  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()
