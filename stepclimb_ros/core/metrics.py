@@ -132,3 +132,65 @@ def rms_and_max(errors: NDArray[np.float64]) -> dict[str, float]:
     if errors.size == 0:
         return {"rms": math.nan, "max": math.nan}
     return {"rms": float(np.sqrt(np.mean(errors * errors))), "max": float(np.max(np.abs(errors)))}
+
+
+# -- a whole run: the climbing phase and the figures the experiment runner and the bag analysis report --
+ON_TOP_TOLERANCE = 0.01
+"""m: a wheel centre within this of radius above the last surface is on it."""
+STOPPED_SPEED = 0.02
+"""m/s of the body's horizontal speed below which the vehicle counts as stopped (at a wall)."""
+EDGE_REACH = 0.002
+"""m: a wheel whose rim is this close to a step's edge face has reached it."""
+
+
+def wheel_phase_flags(centres: NDArray[np.float64], radius: float, first_edge: float, top: float, last_edge: float) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+    """Per sample and wheel (``centres`` samples x wheels x 3, world, m): the wheel has reached the
+    first step's edge (its rim at the edge face), and it rests on the last surface (past the last
+    edge, its centre within ``ON_TOP_TOLERANCE`` of resting there)."""
+    reached = centres[:, :, 0] >= first_edge - radius - EDGE_REACH
+    on_top = (np.abs(centres[:, :, 2] - (top + radius)) < ON_TOP_TOLERANCE) & (centres[:, :, 0] > last_edge)
+    return reached, on_top
+
+
+def climbing_phase(times: NDArray[np.float64], reached: NDArray[np.bool_], on_top: NDArray[np.bool_]) -> tuple[float, float, NDArray[np.bool_]]:
+    """The climbing phase from the wheels' flags (:func:`wheel_phase_flags`): from the first wheel
+    reaching the first edge to every wheel on the last surface (or the end of the run); NaNs and
+    no sample without a wheel reaching it."""
+    if times.size == 0 or not reached.any():
+        return math.nan, math.nan, np.zeros(times.size, dtype=bool)
+    touching = reached.any(axis=1)
+    start = float(times[np.argmax(touching)])
+    after = on_top.all(axis=1) & (times >= start)
+    end = float(times[np.argmax(after)]) if after.any() else float(times[-1])
+    return start, end, (times >= start) & (times <= end)
+
+
+@dataclass(frozen=True)
+class RunFigures:
+    """What a run scores: the wheel figures over its climbing phase, and beside them."""
+
+    wheels: WheelFigures | None
+    """None when no sample lies in a climbing phase."""
+    phase: tuple[float, float]
+    stopped: float
+    """Seconds of the climbing phase with the body slower than ``STOPPED_SPEED``."""
+    max_torque: float
+    """Largest |torque| any drive applied in the climbing phase (N m)."""
+
+
+def run_figures(
+    times: NDArray[np.float64], radius: float, groups: Sequence[str], omega: NDArray[np.float64], omega_ref: NDArray[np.float64],
+    ground_rate: NDArray[np.float64], path_speed: NDArray[np.float64], in_contact: NDArray[np.bool_], sliding_speed: NDArray[np.float64] | None,
+    torque: NDArray[np.float64], body_speed: NDArray[np.float64], reached: NDArray[np.bool_], on_top: NDArray[np.bool_], rate: float | None = None,
+) -> RunFigures:  # fmt: skip
+    """The figures of one run sampled at ``times`` (s; arrays samples x wheels, ``body_speed`` per
+    sample) at ``rate`` (Hz; default: from the median interval): Eqs. (19)-(20) over the climbing
+    phase (:func:`climbing_phase`), the time stopped and the largest torque in it."""
+    start, end, in_phase = climbing_phase(times, reached, on_top)
+    if not in_phase.any():
+        return RunFigures(None, (start, end), math.nan, math.nan)
+    figures = wheel_metrics(radius, omega, omega_ref, ground_rate, path_speed, in_contact, in_phase, groups, sliding_speed=sliding_speed)
+    if rate is None:
+        rate = 1.0 / float(np.median(np.diff(times))) if times.size > 1 else math.inf
+    stopped = float(np.sum(body_speed[in_phase] < STOPPED_SPEED)) / rate
+    return RunFigures(figures, (start, end), stopped, float(np.max(np.abs(torque[in_phase]))))

@@ -39,14 +39,14 @@ import numpy as np
 from stepclimb_ros.core import joint_estimation, reference_control, wheel_control
 from stepclimb_ros.core.can_protocol import WheelFeedback
 from stepclimb_ros.core.joint_estimation import JointStateEstimator, JointStatus
-from stepclimb_ros.core.metrics import wheel_metrics
+from stepclimb_ros.core.metrics import run_figures, wheel_phase_flags
 from stepclimb_ros.core.pid import GAINS, PidGains, gains_from_settings
 from stepclimb_ros.core.reference import BodyVelocity, Mode
 from stepclimb_ros.core.reference_control import ReferenceController
 from stepclimb_ros.core.vehicle import default_params_path, load_params_file
 from stepclimb_ros.core.wheel_control import WheelDriverConfig, WheelDriverCore
-from stepclimb_ros.sim.model import step_edges, terrain_surfaces
 from stepclimb_ros.sim.plant import SimulatedVehicle
+from stepclimb_ros.sim.world import terrain_edges
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Mapping, Sequence
@@ -71,10 +71,6 @@ SETTLE_TIME = 0.3
 """s at rest before the command starts: the suspension settles on its wheels."""
 END_MARGIN = 0.3
 """s the run continues after the last wheel is on top."""
-ON_TOP_TOLERANCE = 0.01
-"""m: a wheel centre within this of radius above the last surface is on it."""
-STOPPED_SPEED = 0.02
-"""m/s of the body's horizontal speed below which the vehicle counts as stopped (at a wall)."""
 
 
 @dataclass
@@ -100,6 +96,12 @@ class ClimbRecord:
     centre: list[NDArray[np.float64]] = field(default_factory=list)
     """Wheel centres in the world (m), wheels x 3."""
     joints: list[NDArray[np.float64]] = field(default_factory=list)
+    body_position: list[NDArray[np.float64]] = field(default_factory=list)
+    """World position of frame {4}'s origin (m)."""
+    body_orientation: list[NDArray[np.float64]] = field(default_factory=list)
+    """The body's orientation, quaternion (w, x, y, z)."""
+    body_linear: list[NDArray[np.float64]] = field(default_factory=list)
+    """World velocity of frame {4}'s origin (m/s)."""
 
     def arrays(self) -> dict[str, NDArray[Any]]:
         return {name: np.array(getattr(self, name)) for name in self.__dataclass_fields__ if name != "rate"}
@@ -177,9 +179,7 @@ def run_climb(
     of the emulated sensors through the rate filter: what the reference does with perfect sensing.
     """
     names = vehicle.wheel_names
-    top = terrain_surfaces(config)[-1].top
-    edges = step_edges(config)
-    last_edge = max(edges, default=0.0)
+    first_edge, top, last_edge = terrain_edges(config)
     wheelbase = max(w.position[0] for w in vehicle.wheels) - min(w.position[0] for w in vehicle.wheels)
     if time_limit is None:
         time_limit = SETTLE_TIME + 2.5 * (last_edge + wheelbase + 2 * vehicle.wheel_radius + 0.1) / v0
@@ -251,7 +251,7 @@ def run_climb(
             if world.body_up()[2] < 0.5:
                 reason = "tipped over"
                 break
-            if bool(_on_last_surface(centres[None], vehicle.wheel_radius, top, last_edge)[0]):
+            if bool(wheel_phase_flags(centres[None], vehicle.wheel_radius, first_edge, top, last_edge)[1].all()):
                 on_top_since = now if on_top_since is None else on_top_since
                 if now - on_top_since > END_MARGIN:
                     reason = "climbed"
@@ -261,7 +261,7 @@ def run_climb(
         climbed = reason == "climbed"
         if not climbed and reason == "timed out":
             reason = _why_not(record)
-        return _result(vehicle, mode, climbed, reason, record, world.time, chassis_contact, min(edges, default=math.inf), top, last_edge)
+        return _result(vehicle, mode, climbed, reason, record, world.time, chassis_contact, first_edge, top, last_edge)
     finally:
         if plant is not None:
             plant.shutdown()
@@ -275,7 +275,11 @@ def _record(record: ClimbRecord, now: float, state: WheelState, references: NDAr
     record.path_speed.append(state.path_speed.copy())
     record.ground_rate.append(state.ground_rate.copy())
     record.sliding_speed.append(state.sliding_speed.copy())
-    record.body_speed.append(float(np.hypot(*world.body_velocity()[:2])))
+    linear = world.body_velocity()
+    record.body_speed.append(float(np.hypot(*linear[:2])))
+    record.body_linear.append(linear)
+    record.body_position.append(world.body_pose()[0])
+    record.body_orientation.append(world.body_orientation())
     record.in_contact.append(state.in_contact.copy())
     record.torque.append(np.array([applied[n] for n in names]))
     record.c.append(float(c))
@@ -292,48 +296,22 @@ def _why_not(record: ClimbRecord) -> str:
     return "stalled" if len(x) > window and abs(x[-1] - x[-window]) < 0.02 else "timed out"
 
 
-def _on_last_surface(centres: NDArray[np.float64], radius: float, top: float, last_edge: float) -> NDArray[np.bool_]:
-    """Per sample (samples x wheels x 3 world centres): every wheel past the last edge with its
-    centre within ``ON_TOP_TOLERANCE`` of resting on the last surface."""
-    resting = np.abs(centres[:, :, 2] - (top + radius)) < ON_TOP_TOLERANCE
-    on: NDArray[np.bool_] = np.all(resting & (centres[:, :, 0] > last_edge), axis=1)
-    return on
-
-
-def _phase(record: ClimbRecord, vehicle: Vehicle, first_edge: float, top: float, last_edge: float) -> tuple[float, float, NDArray[np.bool_]]:
-    """First wheel reaching the first step's edge (its rim at the edge face) to the last wheel's
-    centre on the last surface (or the end of the run)."""
-    times = np.array(record.time)
-    centres = np.array(record.centre)
-    if times.size == 0:
-        return math.nan, math.nan, np.zeros(0, dtype=bool)
-    radius = vehicle.wheel_radius
-    touching = centres[:, :, 0].max(axis=1) >= first_edge - radius - 0.002
-    all_on_top = _on_last_surface(centres, radius, top, last_edge)
-    if not touching.any():
-        return math.nan, math.nan, np.zeros(times.size, dtype=bool)
-    start = float(times[np.argmax(touching)])
-    after = all_on_top & (times >= start)
-    end = float(times[np.argmax(after)]) if after.any() else float(times[-1])
-    return start, end, (times >= start) & (times <= end)
-
-
 def _result(vehicle: Vehicle, mode: Mode, climbed: bool, reason: str, record: ClimbRecord, duration: float, chassis_contact: bool, first_edge: float, top: float, last_edge: float) -> ClimbResult:
-    start, end, in_phase = _phase(record, vehicle, first_edge, top, last_edge)
     data = record.arrays()
-    groups = [w.group for w in vehicle.wheels]
-    if data["time"].size == 0 or not in_phase.any():
-        empty = {"front": math.nan, "middle": math.nan, "rear": math.nan, "average": math.nan}
-        return ClimbResult(mode, climbed, reason, empty, dict(empty), dict(empty), math.nan, math.nan, 0, (start, end), duration, chassis_contact, record)
-    figures = wheel_metrics(
-        vehicle.wheel_radius, data["omega"], data["omega_ref"], data["ground_rate"], data["path_speed"], data["in_contact"], in_phase, groups,
-        sliding_speed=data["sliding_speed"],
+    empty = {"front": math.nan, "middle": math.nan, "rear": math.nan, "average": math.nan}
+    if data["time"].size == 0:
+        return ClimbResult(mode, climbed, reason, empty, dict(empty), dict(empty), math.nan, math.nan, 0, (math.nan, math.nan), duration, chassis_contact, record)
+    reached, on_top = wheel_phase_flags(data["centre"], vehicle.wheel_radius, first_edge, top, last_edge)
+    run = run_figures(
+        data["time"], vehicle.wheel_radius, [w.group for w in vehicle.wheels], data["omega"], data["omega_ref"], data["ground_rate"], data["path_speed"],
+        data["in_contact"], data["sliding_speed"], data["torque"], data["body_speed"], reached, on_top, rate=record.rate,
     )  # fmt: skip
-    stopped = float(np.sum(data["body_speed"][in_phase] < STOPPED_SPEED)) / record.rate
-    max_torque = float(np.max(np.abs(data["torque"][in_phase])))
+    if run.wheels is None:
+        return ClimbResult(mode, climbed, reason, empty, dict(empty), dict(empty), math.nan, math.nan, 0, run.phase, duration, chassis_contact, record)
+    figures = run.wheels
     return ClimbResult(
-        mode, climbed, reason, figures.slip.as_dict(), figures.rotation_error.as_dict(), figures.sliding_speed.as_dict(), stopped,
-        max_torque, figures.samples, (start, end), duration, chassis_contact, record,
+        mode, climbed, reason, figures.slip.as_dict(), figures.rotation_error.as_dict(), figures.sliding_speed.as_dict(), run.stopped,
+        run.max_torque, figures.samples, run.phase, duration, chassis_contact, record,
     )  # fmt: skip
 
 

@@ -27,8 +27,10 @@ import mujoco
 import numpy as np
 
 from stepclimb_ros.core.errors import SimulationInputError
+from stepclimb_ros.core.ground_truth import WheelTruth
+from stepclimb_ros.core.metrics import wheel_phase_flags
 from stepclimb_ros.core.vehicle import BODY
-from stepclimb_ros.sim.model import UP, build_mjcf, contact_surfaces, passive_links, rigid_links, terrain_surfaces, to_world
+from stepclimb_ros.sim.model import UP, build_mjcf, contact_surfaces, passive_links, rigid_links, step_edges, terrain_surfaces, to_world
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
@@ -103,6 +105,13 @@ def _cross(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64
     return cross
 
 
+def terrain_edges(config: SimulationConfig) -> tuple[float, float, float]:
+    """The first step's edge (x, m), the last surface's height and the last edge: the climbing
+    phase's landmarks (:func:`~stepclimb_ros.core.metrics.wheel_phase_flags`)."""
+    edges = step_edges(config)
+    return min(edges, default=math.inf), terrain_surfaces(config)[-1].top, max(edges, default=0.0)
+
+
 class World:
     """The MuJoCo model of ``vehicle`` on ``config``'s terrain, stepped with wheel torques."""
 
@@ -165,6 +174,7 @@ class World:
         self._velocity_cache: tuple[NDArray[np.float64], NDArray[np.float64]] = (np.zeros((0, 3)), np.zeros((0, 3)))
         self._chassis = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "chassis")
         self._root_of_wheel = np.array(model.body_rootid[self._wheel_bodies])
+        self.edges = terrain_edges(config)
         self._friction_state: tuple[bytes, bytes] | None = None
         if start_offset:
             self.data.qpos[0] += start_offset
@@ -345,6 +355,18 @@ class World:
     def body_pose(self) -> tuple[NDArray[np.float64], float]:
         """World position of frame {4}'s origin (m) and the body's pitch (rad, nose up positive)."""
         return self.data.xpos[self._body].copy(), self.body_attitude()[0]
+
+    def body_orientation(self) -> NDArray[np.float64]:
+        """The body's orientation in the world, a unit quaternion (w, x, y, z)."""
+        return np.array(self.data.xquat[self._body], dtype=float)
+
+    def wheel_truth(self, torques: NDArray[np.float64]) -> WheelTruth:
+        """Every wheel's ground truth now, with the ``torques`` the drives apply (the
+        ``ground_truth/wheels`` topic, :mod:`stepclimb_ros.core.ground_truth`)."""
+        state = self.wheel_state()
+        first_edge, top, last_edge = self.edges
+        reached, on_top = wheel_phase_flags(state.centre[None], self.vehicle.wheel_radius, first_edge, top, last_edge)
+        return WheelTruth(state.centre, state.ground_rate, state.path_speed, state.sliding_speed, state.in_contact, np.asarray(torques, dtype=float), reached[0], on_top[0])
 
     def body_velocity(self) -> NDArray[np.float64]:
         """Linear velocity of frame {4}'s origin, world frame (m/s)."""

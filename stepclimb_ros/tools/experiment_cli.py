@@ -65,6 +65,7 @@ def parse_args(argv: Sequence[str]) -> argparse.Namespace:
     _add_common(table)
     table.add_argument("--step-height", type=float, default=0.065, help="m (default 0.065, the paper's)")
     table.add_argument("--step-distance", type=float, default=None, help="m from the front wheels to the edge at the start")
+    table.add_argument("--bag", type=Path, default=None, help="also write each run as a rosbag2 bag, BAG/fixed and BAG/configuration (stepclimb-analyze reads them)")
     highest = commands.add_parser("max-step", help="highest step each reference climbs, by bisection")
     _add_common(highest)
     highest.add_argument("--tolerance", type=float, default=0.002, help="bisection tolerance, m (default 0.002)")
@@ -214,6 +215,13 @@ def run_table2(args: argparse.Namespace, vehicle: Vehicle, config: SimulationCon
 
         written = climb_figures(results, vehicle, args.plots)
         print("plots: " + ", ".join(str(p) for p in written))
+    if args.bag is not None:
+        from stepclimb_ros.sim.run_bag import write_run_bag
+        from stepclimb_ros.sim.world import terrain_edges
+
+        for mode, run in results.items():
+            count = write_run_bag(args.bag / mode, run, vehicle, terrain_edges(config))
+            print(f"bag: {args.bag / mode} ({count} messages)")
     return result
 
 

@@ -1,0 +1,79 @@
+"""The simulator's ground truth as message data: what slip (Eq. 19) and the climbing phase need,
+carried in a bag of a simulated run beside the topics a robot publishes.
+
+``ground_truth/wheels`` is a ``sensor_msgs/PointCloud2`` in the ``world`` frame with one point
+per wheel, in the vehicle's wheel order (Foxglove and RViz draw the wheel centres), every field a
+little-endian float64:
+
+==================  =============================================================================
+``x y z``           the wheel centre (m)
+``ground_rate``     rotation about the axle relative to the ground (rad/s), Eq. (19)'s omega
+``path_speed``      wheel-centre speed along the rim at the contact (m/s), Eq. (19)'s v
+``sliding_speed``   speed of the contact point over the terrain (m/s; 0 without contact)
+``in_contact``      1 when the wheel touches the ground or a step, else 0
+``torque``          the torque the drive applies (N m)
+``reached_edge``    1 once the wheel's rim has reached the first step's edge face
+``on_last_surface`` 1 while the wheel rests on the last surface, past the last edge
+==================  =============================================================================
+
+``ground_truth/odometry`` is a ``nav_msgs/Odometry`` of frame {4}'s origin (``world`` to
+``base_link``). The layout lives here once; the simulation's node and the experiment's bag
+writer fill it, the bag analysis reads it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from numpy.typing import NDArray
+
+WHEELS_TOPIC = "ground_truth/wheels"
+ODOMETRY_TOPIC = "ground_truth/odometry"
+FRAME = "world"
+BODY_FRAME = "base_link"
+WHEEL_FIELDS = ("x", "y", "z", "ground_rate", "path_speed", "sliding_speed", "in_contact", "torque", "reached_edge", "on_last_surface")
+FLOAT64 = 8
+"""sensor_msgs/PointField's datatype code for float64."""
+POINT_STEP = 8 * len(WHEEL_FIELDS)
+
+
+def field_offsets() -> list[tuple[str, int]]:
+    """(name, byte offset) of every field of a point, as PointCloud2's ``fields`` lists them."""
+    return [(name, 8 * index) for index, name in enumerate(WHEEL_FIELDS)]
+
+
+@dataclass(frozen=True)
+class WheelTruth:
+    """One instant of every wheel (rows in the vehicle's wheel order)."""
+
+    centre: NDArray[np.float64]
+    ground_rate: NDArray[np.float64]
+    path_speed: NDArray[np.float64]
+    sliding_speed: NDArray[np.float64]
+    in_contact: NDArray[np.bool_]
+    torque: NDArray[np.float64]
+    reached_edge: NDArray[np.bool_]
+    on_last_surface: NDArray[np.bool_]
+
+    def pack(self) -> bytes:
+        """The PointCloud2 ``data``: one row of ``WHEEL_FIELDS`` per wheel."""
+        columns = [self.centre[:, 0], self.centre[:, 1], self.centre[:, 2], self.ground_rate, self.path_speed, self.sliding_speed,
+                   self.in_contact, self.torque, self.reached_edge, self.on_last_surface]  # fmt: skip
+        return np.column_stack(columns).astype("<f8").tobytes()
+
+    @classmethod
+    def unpack(cls, data: bytes, count: int, point_step: int = POINT_STEP) -> WheelTruth:
+        """From a PointCloud2's ``data`` of ``count`` points."""
+        if point_step != POINT_STEP or len(data) != count * POINT_STEP:
+            raise ValueError(f"a ground-truth point cloud has {POINT_STEP}-byte points of {WHEEL_FIELDS}; got {count} points of {point_step} bytes in {len(data)}")
+        rows = np.frombuffer(bytes(data), dtype="<f8").reshape(count, len(WHEEL_FIELDS))
+        column = {name: rows[:, i] for i, name in enumerate(WHEEL_FIELDS)}
+        return cls(
+            centre=rows[:, 0:3].copy(), ground_rate=column["ground_rate"].copy(), path_speed=column["path_speed"].copy(),
+            sliding_speed=column["sliding_speed"].copy(), in_contact=column["in_contact"] > 0.5, torque=column["torque"].copy(),
+            reached_edge=column["reached_edge"] > 0.5, on_last_surface=column["on_last_surface"] > 0.5,
+        )  # fmt: skip
