@@ -82,7 +82,7 @@ def _ordered(names: list[str], values: Any, wanted: list[str], topic: str) -> ND
 def read_bag(path: str | Path, vehicle: Vehicle, progress: Callable[[int, int], None] | None = None) -> BagData:
     """Every topic the analysis uses, from a rosbag2 bag (mcap or sqlite3) read with rosbags.
     ``progress(done, total)`` is called as messages are read."""
-    from rosbags.highlevel import AnyReader
+    from rosbags.highlevel import AnyReader, AnyReaderError
     from rosbags.rosbag2.errors import ReaderError
 
     path = Path(path)
@@ -128,7 +128,7 @@ def read_bag(path: str | Path, vehicle: Vehicle, progress: Callable[[int, int], 
                 progress(total, total)
     except BagError:
         raise
-    except (ReaderError, ValueError, KeyError, OSError, EOFError) as exc:
+    except (AnyReaderError, ReaderError, ValueError, KeyError, OSError, EOFError) as exc:
         raise BagError(f"{path} cannot be read: {type(exc).__name__}: {exc}") from exc
     series.pop("/diagnostics", None)
     for topic in NEEDED:
@@ -200,13 +200,14 @@ def analyze(data: BagData, vehicle: Vehicle) -> Analysis:
     )  # fmt: skip
     empty = {"front": math.nan, "middle": math.nan, "rear": math.nan, "average": math.nan}
     wheels = run.wheels
+    first = float(time[0]) if time.size else 0.0  # times are reported from the first sample
     summary: dict[str, Any] = {
         "bag": str(data.path), "mode": data.mode, "phase_from": "ground truth" if has_truth else "configuration",
         "slip": wheels.slip.as_dict() if wheels and has_truth else dict(empty),
         "rotation_error": wheels.rotation_error.as_dict() if wheels else dict(empty),
         "sliding_speed": wheels.sliding_speed.as_dict() if wheels and has_truth else dict(empty),
         "stopped_s": run.stopped if odometry.times else math.nan, "max_torque_nm": run.max_torque, "samples": wheels.samples if wheels else 0,
-        "phase_s": list(run.phase), "duration_s": float(time[-1] - time[0]) if time.size else 0.0, "missing": data.missing,
+        "phase_s": [t - first for t in run.phase], "start_time_s": first, "duration_s": float(time[-1] - first) if time.size else 0.0, "missing": data.missing,
     }  # fmt: skip
     start, end = run.phase
     in_phase = (time >= start) & (time <= end) if not math.isnan(start) else np.zeros(time.size, dtype=bool)

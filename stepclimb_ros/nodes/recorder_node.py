@@ -12,6 +12,7 @@ second (:meth:`BagWriter.checkpoint`). The counts per topic are on ``/diagnostic
 from __future__ import annotations
 
 import importlib
+import time
 from typing import TYPE_CHECKING, Any
 
 from rclpy.node import Node
@@ -28,6 +29,8 @@ if TYPE_CHECKING:
 
 DEFAULT_TOPICS = ("cmd_vel", "joint_states", "wheel_reference", "wheel_states", "/diagnostics", "ground_truth/wheels", "ground_truth/odometry")
 """Every topic of the package, ``cmd_vel`` and, from a simulated run, the ground truth."""
+DRAIN = 0.3
+"""s the recorder keeps taking messages at shutdown, after the other nodes sent their zeros."""
 DEPTH = 1000
 """Messages a subscription may queue while the recorder is busy (10 s of joint_states)."""
 
@@ -104,3 +107,13 @@ class RecorderNode(Node):
         waiting = {topic: "no publisher yet" for topic in self.pending}
         message = f"recording {len(self.recording)} topics into {self.bag.path}" + (f", waiting for {sorted(self.pending)}" if self.pending else "")
         publish_status(self, self.diagnostics_publisher, "ok", "bag", message, str(self.bag.path), {**counts, **waiting})
+
+    def shutdown(self) -> None:
+        """Take what the nodes shut down before this one sent on their way out (their zero
+        references and torques), then make the bag durable; the caller closes it."""
+        executor = self.executor
+        if executor is not None:
+            end = time.monotonic() + DRAIN
+            while time.monotonic() < end:
+                executor.spin_once(timeout_sec=0.02)
+        self.bag.checkpoint()

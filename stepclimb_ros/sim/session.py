@@ -17,6 +17,7 @@ import uuid
 from typing import TYPE_CHECKING, Any
 
 import can
+import numpy as np
 
 from stepclimb_ros.core.vehicle import Vehicle, load_params_file
 from stepclimb_ros.sim.config import SimulationConfig
@@ -26,6 +27,10 @@ from stepclimb_ros.sim.sensors import SimJointSource
 if TYPE_CHECKING:
     from collections.abc import Mapping
     from pathlib import Path
+
+    from numpy.typing import NDArray
+
+    from stepclimb_ros.core.ground_truth import WheelTruth
 
 MAX_CATCH_UP = 50
 """Steps the thread runs back to back before it yields; beyond that it falls behind real time
@@ -43,6 +48,9 @@ class SimulationSession:
         self.source = SimJointSource()
         """The joint-state node's ``sim`` source; the bringup hands it to the node."""
         self._stop = threading.Event()
+        self._lock = threading.Lock()
+        """Held for each physics step and each ground-truth snapshot."""
+        self._torques = np.zeros(len(vehicle.wheels))
         self._thread: threading.Thread | None = None
         self._closed = False
         self._started = time.monotonic()
@@ -80,7 +88,9 @@ class SimulationSession:
                     origin += (due - MAX_CATCH_UP) * dt
                     due = MAX_CATCH_UP
                 for _ in range(max(0, due)):
-                    self.plant.step(time.monotonic())
+                    with self._lock:
+                        applied = self.plant.step(time.monotonic())
+                        self._torques = np.array([applied[name] for name in self.plant.names])
                     if step % sensor_steps == 0:
                         for values in self.plant.sensor_samples():
                             self.source.push(values)
@@ -90,6 +100,13 @@ class SimulationSession:
             self.error = exc
         finally:
             self.plant.world.shutdown()
+
+    def ground_truth(self) -> tuple[WheelTruth, NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        """The wheels' ground truth now, and frame {4}'s world position, orientation (w, x, y, z)
+        and velocity: one consistent snapshot between two physics steps."""
+        with self._lock:
+            world = self.plant.world
+            return world.wheel_truth(self._torques), world.body_pose()[0], world.body_orientation(), world.body_velocity()
 
     def status(self) -> Mapping[str, Any]:
         position, pitch = self.plant.world.body_pose()

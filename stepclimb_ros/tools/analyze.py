@@ -43,7 +43,7 @@ def format_run(summary: dict[str, Any]) -> str:
         lines.append(f"{label:<16}" + "".join(f"{_percent(summary[metric][k]):>8}" for k in GROUP_KEYS))
     lines.append(f"{'sliding [mm/s]':<16}" + "".join(f"{_scaled(summary['sliding_speed'][k], 1000):>8}" for k in GROUP_KEYS))
     start, end = summary["phase_s"]
-    lines.append(f"climbing phase {start:.2f}-{end:.2f} s, {summary['samples']} wheel-samples, largest torque {summary['max_torque_nm']:.1f} N m"
+    lines.append(f"climbing phase {start:.2f}-{end:.2f} s from the first sample, {summary['samples']} wheel-samples, largest torque {summary['max_torque_nm']:.1f} N m"
                  + (f", stopped {summary['stopped_s']:.2f} s" if not math.isnan(summary["stopped_s"]) else ""))  # fmt: skip
     for topic, why in summary["missing"].items():
         lines.append(f"not in the bag: {topic} ({why})")

@@ -6,12 +6,17 @@ Examples::
     stepclimb-bringup --params config/stepclimb.yaml --sim           # the simulated vehicle
     stepclimb-bringup --sim --step-height 0.065 --step-distance 0.5
     stepclimb-bringup --params my.yaml --only reference_node wheel_driver_node
+    stepclimb-bringup --sim --record runs/sim1                       # and record it, ground truth included
 
 Anything after ``--ros-args`` goes to rclpy unchanged (remaps, a namespace, ``-p NAME:=VALUE`` for
 every node, ``-p NODE:NAME:=VALUE`` for one, e.g. ``-p reference_node:mode:=fixed``). An override
 that no node declares is refused with exit status 2.
 SIGINT and SIGTERM stop every node in order: reference_node publishes zero references, the wheel
 driver sends zero torque and disables the drives, then the process exits with 0.
+
+With --sim, ground_truth_node publishes the simulator's ground truth (ground_truth/wheels,
+ground_truth/odometry). With --record DIR, the recorder (as stepclimb-record) writes every topic
+of the package into a rosbag2 bag at DIR, the zeros of the shutdown included.
 """
 
 from __future__ import annotations
@@ -43,6 +48,14 @@ def _node_class(name: str) -> Callable[..., Node]:
         from stepclimb_ros.nodes.reference_node import ReferenceNode
 
         return ReferenceNode
+    if name == "ground_truth_node":
+        from stepclimb_ros.nodes.ground_truth_node import GroundTruthNode
+
+        return GroundTruthNode
+    if name == "stepclimb_recorder":
+        from stepclimb_ros.nodes.recorder_node import RecorderNode
+
+        return RecorderNode
     from stepclimb_ros.nodes.wheel_driver_node import WheelDriverNode
 
     return WheelDriverNode
@@ -75,6 +88,8 @@ def parse_args(argv: Sequence[str]) -> tuple[argparse.Namespace, list[str]]:
     parser.add_argument("--step-distance", type=float, default=None, help="with --sim: distance from the front wheels to the step edge (m)")
     parser.add_argument("--friction", type=float, default=None, help="with --sim: wheel-floor friction coefficient")
     parser.add_argument("--seed", type=int, default=None, help="with --sim: sensor-noise seed")
+    parser.add_argument("--record", type=Path, default=None, metavar="DIR", help="record every topic into a new rosbag2 bag at DIR (as stepclimb-record)")
+    parser.add_argument("--record-storage", choices=("mcap", "sqlite3"), default="mcap", help="with --record: the bag's storage (default mcap)")
     parser.add_argument(
         "--executor", choices=("events", "single"), default="events",
         help="each node's executor: rclpy's EventsExecutor (default; a third of the CPU) or SingleThreadedExecutor",
@@ -95,7 +110,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except StepclimbError as exc:
         print(f"stepclimb-bringup: error: {exc}", file=sys.stderr)
         return 2
-    names = [name for name in NODE_ORDER if args.only is None or name in args.only]
+    names = [name for name in NODE_ORDER if args.only is None or name in args.only] + (["ground_truth_node"] if args.sim else [])
     rclpy_args = ["stepclimb-bringup", "--ros-args", "--params-file", str(params), *ros_args[1:]]
     overrides: dict[str, dict[str, Any]] = {name: {} for name in names}
     handed: dict[str, dict[str, Any]] = {}
@@ -117,6 +132,20 @@ def main(argv: Sequence[str] | None = None) -> int:
             joint_state_node={"source": "sim"},
         )
         handed["joint_state_node"] = {"source": session.source}
+        handed["ground_truth_node"] = {"session": session}
+    bag = None
+    if args.record is not None:
+        from stepclimb_ros.bags.recording import BagError, BagWriter
+
+        try:
+            bag = BagWriter(args.record, args.record_storage)
+        except BagError as exc:
+            print(f"stepclimb-bringup: error: {exc}", file=sys.stderr)
+            if session is not None:
+                session.shutdown()
+            return 2
+        names.append("stepclimb_recorder")  # last: it takes the others' zeros at shutdown
+        handed["stepclimb_recorder"] = {"bag": bag}
     from rclpy.parameter import Parameter
 
     def factory(name: str) -> Callable[[], Node]:
@@ -129,6 +158,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     finally:
         if session is not None:
             session.shutdown()  # after the nodes sent their zeros and were destroyed
+        if bag is not None:
+            bag.close()
+            print(f"recorded into {bag.path}: " + ", ".join(f"{t} {n}" for t, n in sorted(bag.counts.items())), file=sys.stderr)
 
 
 if __name__ == "__main__":

@@ -27,9 +27,11 @@ def test_sim_source_needs_the_simulation_in_process() -> None:
         make_source("sim", interface="virtual", channel="x", bitrate=0, dbc=None)
 
 
-def test_cmd_vel_drives_the_simulated_vehicle_and_sigint_stops_it(ros, params_path, vehicle) -> None:
+def test_cmd_vel_drives_the_simulated_vehicle_and_sigint_stops_it(ros, params_path, vehicle, tmp_path) -> None:
+    """And --record: the bag holds every topic, the ground truth and the shutdown's zeros."""
+    bag = tmp_path / "run"
     process = subprocess.Popen(
-        [sys.executable, "-m", "stepclimb_ros.tools.bringup", "--params", str(params_path), "--sim", "--step-height", "0"],
+        [sys.executable, "-m", "stepclimb_ros.tools.bringup", "--params", str(params_path), "--sim", "--step-height", "0", "--record", str(bag)],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
     node = Node("sim_teleop")
@@ -71,3 +73,15 @@ def test_cmd_vel_drives_the_simulated_vehicle_and_sigint_stops_it(ros, params_pa
         process.communicate()
         executor.shutdown()
         node.destroy_node()
+    from rosbags.highlevel import AnyReader
+
+    with AnyReader([bag]) as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections}
+        last = None
+        for connection, _, raw in reader.messages(connections=[c for c in reader.connections if c.topic == "/wheel_reference"]):
+            last = reader.deserialize(raw, connection.msgtype)
+    expected = {"/cmd_vel", "/joint_states", "/wheel_reference", "/wheel_states", "/diagnostics", "/ground_truth/wheels", "/ground_truth/odometry"}
+    assert expected <= set(counts) and all(counts[t] > 0 for t in expected), counts
+    assert last is not None and not any(last.velocity), "the bag does not end with the shutdown's zero references"
+    analysed = subprocess.run([sys.executable, "-m", "stepclimb_ros.tools.analyze", "--no-progress", str(bag)], capture_output=True, text=True, timeout=120)
+    assert analysed.returncode == 0 and "climbing phase from the ground truth" in analysed.stdout, analysed.stderr

@@ -1,0 +1,97 @@
+"""stepclimb-analyze: the experiment runner's numbers from a bag of the same run, a bag without
+ground truth, and one clear line for every bag it cannot use."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from stepclimb_ros.bags.recording import BagWriter
+
+BIN = Path(sys.executable).parent
+ANALYZE = [str(BIN / "stepclimb-analyze"), "--no-progress"]
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    """table2's runs, their JSON and their bags."""
+    directory = tmp_path_factory.mktemp("table2")
+    completed = subprocess.run([str(BIN / "stepclimb-experiment"), "table2", "--no-progress", "--json", str(directory / "table2.json"), "--bag", str(directory / "bags")],
+                               capture_output=True, text=True, timeout=300)  # fmt: skip
+    assert completed.returncode == 0, completed.stderr
+    return json.loads((directory / "table2.json").read_text()), directory / "bags"
+
+
+def test_a_bag_of_a_table2_run_gives_the_runners_numbers(runs, tmp_path) -> None:
+    table2, bags = runs
+    completed = subprocess.run([*ANALYZE, str(bags / "fixed"), str(bags / "configuration"), "--json", str(tmp_path / "a.json"), "--plots", str(tmp_path / "plots")],
+                               capture_output=True, text=True, timeout=120)  # fmt: skip
+    assert completed.returncode == 0, completed.stderr
+    analysed = json.loads((tmp_path / "a.json").read_text())["runs"]
+    for run, mode in zip(analysed, ("fixed", "configuration")):
+        expected = table2[mode]
+        assert run["mode"] == mode and run["phase_from"] == "ground truth"
+        for metric in ("slip", "rotation_error", "sliding_speed"):
+            assert run[metric] == expected[metric], (mode, metric)
+        assert run["samples"] == expected["samples"] and run["max_torque_nm"] == expected["max_torque_nm"] and run["stopped_s"] == expected["stopped_s"]
+        assert run["phase_s"] == pytest.approx(expected["phase_s"], abs=1e-9)
+        assert f"{100 * expected['slip']['average']:.1f}" in completed.stdout
+    names = sorted(p.name for p in (tmp_path / "plots").iterdir())
+    assert names == sorted(f"{mode}_{kind}.png" for mode in ("fixed", "configuration") for kind in ("references", "speeds", "rotation_error", "slip", "link_angles"))
+
+
+def _copy(source: Path, target: Path, topics: set[str]) -> None:
+    """A bag with only ``topics`` of ``source``, the bytes unchanged."""
+    from rosbags.highlevel import AnyReader
+
+    with AnyReader([source]) as reader, BagWriter(target) as writer:
+        for connection in reader.connections:
+            if connection.topic in topics:
+                writer.add_topic(connection.topic, connection.msgtype)
+        for connection, stamp, raw in reader.messages():
+            if connection.topic in topics:
+                writer.write(connection.topic, stamp, raw)
+
+
+def test_without_ground_truth_rotation_error_from_the_configuration_phase(runs, tmp_path) -> None:
+    """A robot's bag: no ground truth, so no slip; rotation error over the phase the link angles show."""
+    table2, bags = runs
+    _copy(bags / "configuration", tmp_path / "robot", {"/wheel_reference", "/wheel_states", "/joint_states", "/diagnostics"})
+    completed = subprocess.run([*ANALYZE, str(tmp_path / "robot"), "--json", str(tmp_path / "r.json")], capture_output=True, text=True, timeout=120)
+    assert completed.returncode == 0, completed.stderr
+    run = json.loads((tmp_path / "r.json").read_text())["runs"][0]
+    assert run["phase_from"] == "configuration" and run["slip"]["average"] is None
+    assert "not in the bag: /ground_truth/wheels" in completed.stdout and "n/a" in completed.stdout
+    start, end = run["phase_s"]
+    expected_start, expected_end = table2["configuration"]["phase_s"]
+    assert expected_start - 0.5 < start < expected_end and end > start
+    assert 0.1 < run["rotation_error"]["average"] < 1.0 and not math.isnan(run["rotation_error"]["average"])
+
+
+@pytest.mark.parametrize("case", ["absent", "unclosed", "no wheel_states", "corrupt", "not a bag"])
+def test_a_bag_it_cannot_use_is_one_line_naming_it(runs, tmp_path, case) -> None:
+    _, bags = runs
+    bag = tmp_path / "bag"
+    expected = {"absent": "does not exist", "unclosed": "stepclimb-record --reindex", "no wheel_states": "has no /wheel_states topic, needed for the measured wheel speeds",
+                "corrupt": "cannot be read", "not a bag": "cannot be read"}[case]  # fmt: skip
+    if case == "unclosed":
+        bag.mkdir()
+        (bag / "bag.mcap").write_bytes(b"\x89MCAP0\r\n")
+    elif case == "no wheel_states":
+        _copy(bags / "fixed", bag, {"/wheel_reference", "/joint_states"})
+    elif case == "corrupt":
+        _copy(bags / "fixed", bag, {"/wheel_reference", "/wheel_states"})
+        storage = bag / "bag.mcap"
+        storage.write_bytes(storage.read_bytes()[: storage.stat().st_size // 2])
+    elif case == "not a bag":
+        bag = tmp_path / "notes.mcap"
+        bag.write_text("not an mcap file")
+    completed = subprocess.run([*ANALYZE, str(bag)], capture_output=True, text=True, timeout=120)
+    lines = completed.stderr.strip().splitlines()
+    assert completed.returncode == 2 and len(lines) == 1, completed.stderr
+    assert lines[0].startswith("stepclimb-analyze: error: ") and str(bag) in lines[0] and expected in lines[0], lines[0]
