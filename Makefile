@@ -44,6 +44,8 @@ bench: $(STAMP)
 	$(BIN)/python bench/bench_wheel_driver.py
 	$(BIN)/python bench/bench_sim.py
 	$(BIN)/python bench/bench_latency.py
+	$(BIN)/python bench/bench_analyze.py
+	$(BIN)/python bench/bench_bringup.py --duration 60   # the README's 10-minute figure: --duration 600
 
 clean:
 	rm -rf $(VENV) build install log .pytest_cache .hypothesis plots

@@ -144,30 +144,7 @@ def _start_processes() -> list[subprocess.Popen]:
     ]
 
 
-def measure(separate: bool) -> dict[str, list[float]]:
-    """Every path's samples, with reference_node and the relay in this process or in their own."""
-    from stepclimb_ros.nodes.reference_node import ReferenceNode
-    from stepclimb_ros.nodes.wheel_driver_node import WheelDriverNode
-    from stepclimb_ros.sim.motor_emulator import EmulatedWheel, MotorDriverEmulator
-
-    vehicle = load_vehicle(ROOT / "config" / "stepclimb.yaml")
-    generator = ReferenceGenerator(vehicle)
-    channel = f"bench-{uuid.uuid4().hex[:8]}"
-    driver = WheelDriverNode(parameter_overrides=[Parameter("can_interface", value="virtual"), Parameter("can_channel", value=channel)],
-                             cli_args=["--ros-args", "-r", "wheel_reference:=bench_wheel_reference"])  # fmt: skip
-    drive_bus = can.Bus(interface="virtual", channel=channel)
-    watch_bus = can.Bus(interface="virtual", channel=channel)
-    emulator = MotorDriverEmulator(drive_bus, driver.protocol, [EmulatedWheel(w) for w in WHEELS], watchdog=0.05, integrate_rotors=False)
-    emulator.send_feedback_all()
-    emulator.start()
-    watch = FrameWatch(watch_bus, driver.protocol.command_ids["wheel_1"], driver.protocol.decode_command)
-    sink_arrived = threading.Event()
-    probe = Probe()
-    nodes: list[Node] = [probe, driver, Sink(sink_arrived)]
-    processes = _start_processes() if separate else []
-    if not separate:
-        nodes += [ReferenceNode(parameter_overrides=FAST_RAMP), Relay()]
-    stop = threading.Event()
+def _spin_all(nodes: list[Node], stop: threading.Event) -> tuple[list[SingleThreadedExecutor], list[threading.Thread]]:
     executors = []
     for node in nodes:
         executor = SingleThreadedExecutor()
@@ -176,30 +153,48 @@ def measure(separate: bool) -> dict[str, list[float]]:
     threads = [threading.Thread(target=_spin, args=(e, stop), daemon=True) for e in executors]
     for thread in threads:
         thread.start()
-    samples: dict[str, list[float]] = {"joint": [], "cmd": [], "relay": [], "can": [], "hop": []}
+    return executors, threads
+
+
+def _stop_all(stop: threading.Event, executors: list[SingleThreadedExecutor], threads: list[threading.Thread], nodes: list[Node]) -> None:
+    stop.set()
+    for thread in threads:
+        thread.join(timeout=2.0)
+    for executor in executors:
+        executor.shutdown()
+    for node in nodes:
+        node.destroy_node()
+
+
+def measure_reference(separate: bool) -> dict[str, list[float]]:
+    """joint_states and cmd_vel -> wheel_reference and the relay, with reference_node and the relay
+    in this process or in their own."""
+    from stepclimb_ros.nodes.reference_node import ReferenceNode
+
+    generator = ReferenceGenerator(load_vehicle(ROOT / "config" / "stepclimb.yaml"))
+    probe = Probe()
+    nodes: list[Node] = [probe]
+    processes = _start_processes() if separate else []
+    if not separate:
+        nodes += [ReferenceNode(parameter_overrides=FAST_RAMP), Relay()]
+    stop = threading.Event()
+    executors, threads = _spin_all(nodes, stop)
+    samples: dict[str, list[float]] = {"joint": [], "cmd": [], "relay": []}
 
     def joints(rates: list[float]) -> None:
         probe.joints.publish(JointState(name=JOINTS, position=ANGLES, velocity=rates))
-
-    def reference(sign: float) -> None:
-        message = JointState(name=WHEELS, velocity=[2.0 * sign] * len(WHEELS))
-        message.header.stamp = probe.get_clock().now().to_msg()
-        probe.references.publish(message)
 
     try:
         twist = Twist()
         twist.linear.x = V0
         deadline = time.monotonic() + (6.0 if separate else 3.0)
-        while time.monotonic() < deadline:  # discovery, the command ramped to V0, the driver running
+        while time.monotonic() < deadline:  # discovery, and the command ramped to V0
             probe.cmd.publish(twist)
             joints([0.0] * 4)
-            reference(1.0)
             time.sleep(0.02)
         for k in range(SAMPLES):
-            probe.cmd.publish(twist)
             rates = [0.1 + 0.001 * (k % 500), 0.0, 0.0, 0.0]
-            expected = float(generator.compute(BodyTwist(V0), ANGLES, rates).omega[4])
-            probe.wanted = ("reference", expected)
+            probe.wanted = ("reference", float(generator.compute(BodyTwist(V0), ANGLES, rates).omega[4]))
             samples["joint"].append(_round(probe.arrived, lambda r=rates: joints(r)))  # type: ignore[misc]
             time.sleep(random.uniform(0.0, 0.01))
             vx = V0 + 0.0001 * (k % 50 + 1)
@@ -207,12 +202,53 @@ def measure(separate: bool) -> dict[str, list[float]]:
             command.linear.x = vx
             probe.wanted = ("reference", float(generator.compute(BodyTwist(vx), ANGLES, [0.0] * 4).omega[4]))
             samples["cmd"].append(_round(probe.arrived, lambda c=command: probe.cmd.publish(c), setup=lambda: (joints([0.0] * 4), time.sleep(0.002))))  # type: ignore[misc]
-            probe.cmd.publish(twist)
-            time.sleep(random.uniform(0.0, 0.01))
+            probe.cmd.publish(twist)  # back to V0 (the command stays fresh); the pause lets its step pass
+            time.sleep(random.uniform(0.002, 0.01))
             marker = 1.0 + 0.001 * k
             probe.wanted = ("relay", marker)
             samples["relay"].append(_round(probe.arrived, lambda m=marker: probe.relay_in.publish(JointState(name=["x"], velocity=[m]))))  # type: ignore[misc]
             time.sleep(random.uniform(0.0, 0.01))
+    finally:
+        for process in processes:
+            process.terminate()
+            process.wait(timeout=10)
+        _stop_all(stop, executors, threads, nodes)
+    return samples
+
+
+def measure_can() -> dict[str, list[float]]:
+    """wheel_reference -> the command frame, and one hop, with the wheel driver in this process and
+    emulated drives on its virtual bus (stepping every 2 ms: they stand for hardware)."""
+    from stepclimb_ros.nodes.wheel_driver_node import WheelDriverNode
+    from stepclimb_ros.sim.motor_emulator import EmulatedWheel, MotorDriverEmulator
+
+    channel = f"bench-{uuid.uuid4().hex[:8]}"
+    driver = WheelDriverNode(parameter_overrides=[Parameter("can_interface", value="virtual"), Parameter("can_channel", value=channel)],
+                             cli_args=["--ros-args", "-r", "wheel_reference:=bench_wheel_reference"])  # fmt: skip
+    drive_bus = can.Bus(interface="virtual", channel=channel)
+    watch_bus = can.Bus(interface="virtual", channel=channel)
+    emulator = MotorDriverEmulator(drive_bus, driver.protocol, [EmulatedWheel(w) for w in WHEELS], watchdog=0.05, integrate_rotors=False)
+    emulator.send_feedback_all()
+    emulator.start(period=0.002)
+    watch = FrameWatch(watch_bus, driver.protocol.command_ids["wheel_1"], driver.protocol.decode_command)
+    sink_arrived = threading.Event()
+    probe = Probe()
+    nodes: list[Node] = [probe, driver, Sink(sink_arrived)]
+    stop = threading.Event()
+    executors, threads = _spin_all(nodes, stop)
+    samples: dict[str, list[float]] = {"can": [], "hop": []}
+
+    def reference(sign: float) -> None:
+        message = JointState(name=WHEELS, velocity=[2.0 * sign] * len(WHEELS))
+        message.header.stamp = probe.get_clock().now().to_msg()
+        probe.references.publish(message)
+
+    try:
+        deadline = time.monotonic() + 3.0
+        while time.monotonic() < deadline:  # discovery, the driver running
+            reference(1.0)
+            time.sleep(0.02)
+        for k in range(SAMPLES):
             sign = -1.0 if k % 2 else 1.0
             watch.sign = sign
             samples["can"].append(_round(watch.arrived, lambda s=sign: reference(s)))  # type: ignore[misc]
@@ -220,18 +256,9 @@ def measure(separate: bool) -> dict[str, list[float]]:
             samples["hop"].append(_round(sink_arrived, lambda: probe.sink.publish(JointState(name=["x"]))))
             time.sleep(random.uniform(0.0, 0.01))
     finally:
-        stop.set()
-        for thread in threads:
-            thread.join(timeout=2.0)
-        for executor in executors:
-            executor.shutdown()
-        for process in processes:
-            process.terminate()
-            process.wait(timeout=10)
         watch.stop()
         emulator.shutdown()
-        for node in nodes:
-            node.destroy_node()
+        _stop_all(stop, executors, threads, nodes)
         drive_bus.shutdown()
         watch_bus.shutdown()
     return samples
@@ -242,29 +269,30 @@ def _stats(values: list[float]) -> tuple[float, float, int]:
     return statistics.median(good), good[int(0.99 * (len(good) - 1))], len(values) - len(good)
 
 
-def report(where: str, samples: dict[str, list[float]]) -> list[dict[str, object]]:
-    figures = {name: _stats(values) for name, values in samples.items()}
+def report(where: str, samples: dict[str, list[float]], can_samples: dict[str, list[float]] | None = None) -> list[dict[str, object]]:
+    figures = {name: _stats(values) for name, values in {**samples, **(can_samples or {})}.items()}
     print(f"latency, {SAMPLES} samples each, {where}, shared memory (ms)")
-    rows = [
-        ("joint", "joint_states -> wheel_reference (reference_node)"),
-        ("cmd", "cmd_vel -> wheel_reference (reference_node)"),
-        ("relay", "baseline: bare rclpy relay, two hops"),
-        ("can", "wheel_reference -> CAN command frame (driver)"),
-        ("hop", "baseline: one hop to a subscriber"),
-    ]
-    for name, label in rows:
-        median, p99, lost = figures[name]
-        print(f"  {label:50s} median {median:6.3f}  p99 {p99:6.3f}  lost {lost}")
-    relay, hop = figures["relay"][0], figures["hop"][0]
-    print(f"  ratios (median): joint_states {figures['joint'][0] / relay:.2f}, cmd_vel {figures['cmd'][0] / relay:.2f} (target at most 1.5); "
-          f"CAN {figures['can'][0]:.2f} ms against one period + one hop = {DRIVER_PERIOD_MS + hop:.2f} ms")  # fmt: skip
-    tag = "separate_processes" if where != "one process" else "one_process"
+    labels = {
+        "joint": "joint_states -> wheel_reference (reference_node)",
+        "cmd": "cmd_vel -> wheel_reference (reference_node)",
+        "relay": "baseline: bare rclpy relay, two hops",
+        "can": "wheel_reference -> CAN command frame (driver)",
+        "hop": "baseline: one hop to a subscriber",
+    }
+    for name, (median, p99, lost) in figures.items():
+        print(f"  {labels[name]:50s} median {median:6.3f}  p99 {p99:6.3f}  lost {lost}")
+    relay = figures["relay"][0]
+    print(f"  ratios (median): joint_states {figures['joint'][0] / relay:.2f}, cmd_vel {figures['cmd'][0] / relay:.2f} (target at most 1.5)")
+    tag = "one_process" if where == "one process" else "separate_processes"
     out = []
-    for name, path, baseline in (("joint", "joint_states_to_wheel_reference", "relay"), ("cmd", "cmd_vel_to_wheel_reference", "relay")):
-        out.append(entry(f"latency_{path}_{tag}_median", figures[name][0], "ms", figures[baseline][0]))
-        out.append(entry(f"latency_{path}_{tag}_p99", figures[name][1], "ms", figures[baseline][1]))
-    out.append(entry(f"latency_wheel_reference_to_can_frame_{tag}_median", figures["can"][0], "ms", DRIVER_PERIOD_MS + hop))
-    out.append(entry(f"latency_wheel_reference_to_can_frame_{tag}_p99", figures["can"][1], "ms", DRIVER_PERIOD_MS + figures["hop"][1]))
+    for name, path in (("joint", "joint_states_to_wheel_reference"), ("cmd", "cmd_vel_to_wheel_reference")):
+        out.append(entry(f"latency_{path}_{tag}_median", figures[name][0], "ms", figures["relay"][0]))
+        out.append(entry(f"latency_{path}_{tag}_p99", figures[name][1], "ms", figures["relay"][1]))
+    if can_samples:
+        hop = figures["hop"]
+        print(f"  CAN: median {figures['can'][0]:.2f} ms against one driver period + one hop = {DRIVER_PERIOD_MS + hop[0]:.2f} ms")
+        out.append(entry("latency_wheel_reference_to_can_frame_median", figures["can"][0], "ms", DRIVER_PERIOD_MS + hop[0]))
+        out.append(entry("latency_wheel_reference_to_can_frame_p99", figures["can"][1], "ms", DRIVER_PERIOD_MS + hop[1]))
     return out
 
 
@@ -281,8 +309,8 @@ def main() -> None:
             pass
         return
     try:
-        entries = report("one process", measure(separate=False))
-        entries += report("reference_node and the relay in their own processes", measure(separate=True))
+        entries = report("one process", measure_reference(separate=False), measure_can())
+        entries += report("reference_node and the relay in their own processes", measure_reference(separate=True))
     finally:
         rclpy.shutdown()
     record(entries)
