@@ -166,9 +166,8 @@ class MotorProtocol:
             raise FrameEncodeError(f"{command.wheel} torque = {torque!r} N m outside the frame's range [{low}, {high}]")
         if not 0 <= command.counter < COUNTER_MODULO:
             raise FrameEncodeError(f"{command.wheel} counter = {command.counter!r}: expected 0-{COUNTER_MODULO - 1}")
-        data = self._command.encode(
-            {"TorqueCommand": torque, "Enable": int(command.enable), "Counter": command.counter}, scaling=True, strict=True
-        )
+        # Every value is range-checked above; cantools' strict check would repeat it at the cost of the encoding itself.
+        data = self._command.encode({"TorqueCommand": torque, "Enable": int(command.enable), "Counter": command.counter}, scaling=True, strict=False)
         return self.command_ids[command.wheel], bytes(data)
 
     def decode_command(self, frame_id: int, data: bytes) -> WheelCommand:
@@ -190,7 +189,7 @@ class MotorProtocol:
         for signal, fault in FAULT_SIGNALS.items():
             values[signal] = int(fault in feedback.faults)
         try:
-            data = self._feedback.encode(values, scaling=True, strict=True)
+            data = self._feedback.encode(values, scaling=True, strict=False)  # every value clamped, wrapped or 0/1 above
         except (cantools.database.EncodeError, ValueError) as exc:
             raise FrameEncodeError(f"{feedback.wheel} feedback {values}: {exc}") from exc
         return self.feedback_ids[feedback.wheel], bytes(data)

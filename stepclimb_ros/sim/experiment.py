@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import uuid
+from collections import deque
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -138,13 +138,30 @@ class ClimbResult:
         }  # fmt: skip
 
 
+class _PairEnd(can.BusABC):
+    """One end of an in-process CAN link: what one end sends, the other receives, in order. The
+    experiment's frames need neither python-can's virtual channel registry nor its copy of every
+    message for every receiver (a third of the loop's CAN cost); the frames are the same bytes."""
+
+    def __init__(self, inbox: deque[can.Message], outbox: deque[can.Message]) -> None:
+        super().__init__(channel="experiment")
+        self._inbox, self._outbox = inbox, outbox
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        self._outbox.append(msg)
+
+    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        return (self._inbox.popleft() if self._inbox else None), False
+
+
 class _Bus:
-    """Two ends of one python-can virtual channel: the computer's and the motor drivers'."""
+    """The two ends of the link: the computer's and the motor drivers'."""
 
     def __init__(self) -> None:
-        channel = f"sim-{uuid.uuid4().hex[:12]}"
-        self.computer = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
-        self.drivers = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
+        to_drivers: deque[can.Message] = deque()
+        to_computer: deque[can.Message] = deque()
+        self.computer = _PairEnd(to_computer, to_drivers)
+        self.drivers = _PairEnd(to_drivers, to_computer)
 
     def shutdown(self) -> None:
         self.computer.shutdown()
