@@ -29,8 +29,12 @@ def _policy(params_path) -> dict[str, dict[str, dict[str, set[str]]]]:
     return result
 
 
-def test_the_policy_is_exactly_what_the_nodes_use(ros, params_path) -> None:
+def test_the_policy_is_exactly_what_the_nodes_use(ros, params_path, tmp_path) -> None:
+    from geometry_msgs.msg import Twist
     from rclpy.node import Node
+
+    from stepclimb_ros.bags.recording import BagWriter
+    from stepclimb_ros.nodes.recorder_node import RecorderNode
 
     from stepclimb_ros.nodes.joint_state_node import JointStateNode
     from stepclimb_ros.nodes.reference_node import ReferenceNode
@@ -38,8 +42,10 @@ def test_the_policy_is_exactly_what_the_nodes_use(ros, params_path) -> None:
     from stepclimb_ros.sim.sensors import SimJointSource
 
     policy = _policy(params_path)
-    nodes = [ReferenceNode(), JointStateNode(source=SimJointSource()), WheelDriverNode()]
+    bag = BagWriter(tmp_path / "bag")
+    nodes = [ReferenceNode(), JointStateNode(source=SimJointSource()), WheelDriverNode(), RecorderNode(bag)]
     probe = Node("policy_probe")
+    probe.create_publisher(Twist, "cmd_vel", 10)  # the teleop: the recorder subscribes to what has a publisher
     executor = SingleThreadedExecutor()
     for node in [*nodes, probe]:
         executor.add_node(node)
@@ -53,10 +59,10 @@ def test_the_policy_is_exactly_what_the_nodes_use(ros, params_path) -> None:
                     "subscribe": {t for t, _ in probe.get_subscriber_names_and_types_by_node(node_name, "/")},
                 }
 
-            expected = policy[f"/stepclimb/{name}"][name]
+            expected = policy[f"/stepclimb/{'recorder' if name == 'stepclimb_recorder' else name}"][name]
             spin_until(executor, lambda a=actual, e=expected: a() == e, 10.0, f"{name}'s graph to equal its policy profile {expected}")
             assert policy["/stepclimb/bringup"][name] == expected  # the bringup's enclave holds the same profile
-        assert set(policy) == {"/stepclimb/reference_node", "/stepclimb/joint_state_node", "/stepclimb/wheel_driver_node", "/stepclimb/bringup"}
+        assert set(policy) == {"/stepclimb/reference_node", "/stepclimb/joint_state_node", "/stepclimb/wheel_driver_node", "/stepclimb/recorder", "/stepclimb/bringup"}
     finally:
         executor.shutdown()
         for node in [*nodes, probe]:
@@ -64,3 +70,4 @@ def test_the_policy_is_exactly_what_the_nodes_use(ros, params_path) -> None:
             if shutdown:
                 shutdown()
             node.destroy_node()
+        bag.close()
