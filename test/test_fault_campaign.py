@@ -370,6 +370,91 @@ def _parameter_cases(campaign: Campaign, monitor: Monitor) -> None:
         assert_bounded(monitor, start)
 
 
+# -- stamped commands, and the sensors gone silent ------------------------------------------------
+JOINT_STATE_TIMEOUT = 0.1  # s: reference_node's default
+
+
+def test_campaign_on_stamped_commands_and_silent_sensors(ros, params_path) -> None:
+    """reference_node alone (``cmd_vel_stamped:=true``), this test its joint-state source and its
+    teleop: TwistStamped from the future, from long ago and unstamped; then the joint states stop."""
+    from geometry_msgs.msg import TwistStamped
+
+    campaign = Campaign("stamped cmd_vel and silent sensors (reference_node alone)")
+    process = subprocess.Popen(
+        [sys.executable, "-m", "stepclimb_ros.tools.bringup", "--params", str(params_path), "--only", "reference_node",
+         "--ros-args", "-p", "reference_node:cmd_vel_stamped:=true"],
+        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    node = Node("joint_state_node")  # the expected publisher of joint_states
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    references: list[tuple[float, JointState]] = []
+    diagnostics: list[DiagnosticArray] = []
+    node.create_subscription(JointState, "wheel_reference", lambda m: references.append((time.monotonic(), m)), 1000)
+    node.create_subscription(DiagnosticArray, "/diagnostics", diagnostics.append, 100)
+    cmd = node.create_publisher(TwistStamped, "cmd_vel", 10)
+    joints = node.create_publisher(JointState, "joint_states", 10)
+    state = {"joints": True, "age": 0.0, "stamped": True}
+
+    def publish() -> None:
+        if state["joints"]:
+            message = JointState(name=JOINTS, position=[0.0] * 4, velocity=[0.0] * 4)
+            message.header.stamp = node.get_clock().now().to_msg()
+            joints.publish(message)
+        command = TwistStamped()
+        command.twist.linear.x = 0.05
+        if state["stamped"]:
+            command.header.stamp = (node.get_clock().now() - Duration(nanoseconds=int(state["age"] * 1e9))).to_msg()
+        cmd.publish(command)
+
+    def moving_since(start: float) -> list:
+        return [list(m.velocity) for t, m in references if t >= start and any(m.velocity)]
+
+    def rejected() -> int:
+        found = statuses(diagnostics, "reference_node: reference")
+        return int(value(found[-1], "commands_rejected")) if found else -1
+
+    try:
+        spin_until(executor, lambda: bool(moving_since(0.0)), 60.0, "references from a fresh TwistStamped", every=publish, period=0.02)
+        for label, age in (("stamped 1e6 s in the future", -1e6), ("stamped 10 s ago", 10.0)):
+            with campaign.case(f"TwistStamped {label}: refused, counted, the wheels stop"):
+                before = rejected()
+                state["age"] = age
+                start = time.monotonic()
+                spin_until(executor, lambda start=start: any(not any(m.velocity) for t, m in references if t >= start), CMD_VEL_TIMEOUT + 1.0,
+                           "zero references once the refused commands let the last good one time out", every=publish, period=0.02)  # fmt: skip
+                settled = time.monotonic()
+                spin_until(executor, lambda: time.monotonic() - settled > 0.3, 1.0, "0.3 s more", every=publish, period=0.02)
+                assert not moving_since(settled), f"references from a refused command: {moving_since(settled)[:2]}"
+                spin_until(executor, lambda before=before: rejected() > before, 3.0, "the refusal counted", every=publish, period=0.02)
+                state["age"] = 0.0
+                spin_until(executor, lambda: bool(moving_since(time.monotonic() - 0.05)), 3.0, "references again from fresh commands", every=publish, period=0.02)
+        with campaign.case("TwistStamped with a zero stamp: taken as unstamped"):
+            state["stamped"] = False
+            start = time.monotonic()
+            spin_until(executor, lambda: time.monotonic() - start > 0.5, 1.0, "0.5 s", every=publish, period=0.02)
+            assert moving_since(start + 0.1), "a zero-stamped command was not used"
+            state["stamped"] = True
+        with campaign.case("joint_states silent: references zero within joint_state_timeout"):
+            state["joints"] = False
+            silent = time.monotonic()
+            spin_until(executor, lambda: any(t >= silent and not any(m.velocity) for t, m in references), 2.0, "zero references", every=publish, period=0.02)
+            zero = next(t for t, m in references if t >= silent and not any(m.velocity)) - silent
+            campaign.stopped_after("joint_states silent -> zero reference", zero, JOINT_STATE_TIMEOUT + 0.05)
+            spin_until(executor, lambda: time.monotonic() - silent > 0.6, 1.0, "0.6 s", every=publish, period=0.02)
+            assert not moving_since(silent + zero + 0.01), "references while the sensors are silent"
+        with campaign.case("SIGINT: exit 0, the last reference zero"):
+            count = len(references)
+            signal_and_wait(process, signal.SIGINT, executor, every=publish)
+            assert len(references) > count and not any(references[-1][1].velocity)
+    finally:
+        if process.poll() is None:
+            process.kill()
+        process.communicate(timeout=10)
+        node.destroy_node()
+    campaign.finish()
+
+
 # -- the drives in their own process -----------------------------------------------------------
 WATCHDOG_MS = 50.0  # the emulator's; 15 ms is the protocol default, too tight for three Python processes on 2 shared cores
 FEEDBACK_TIMEOUT = 0.3

@@ -34,9 +34,8 @@ def test_the_policy_is_exactly_what_the_nodes_use(ros, params_path, tmp_path) ->
     from rclpy.node import Node
 
     from stepclimb_ros.bags.recording import BagWriter
-    from stepclimb_ros.nodes.recorder_node import RecorderNode
-
     from stepclimb_ros.nodes.joint_state_node import JointStateNode
+    from stepclimb_ros.nodes.recorder_node import RecorderNode
     from stepclimb_ros.nodes.reference_node import ReferenceNode
     from stepclimb_ros.nodes.wheel_driver_node import WheelDriverNode
     from stepclimb_ros.sim.sensors import SimJointSource
