@@ -424,7 +424,7 @@ def test_campaign_on_stamped_commands_and_silent_sensors(ros, params_path) -> No
                 spin_until(executor, lambda start=start: any(not any(m.velocity) for t, m in references if t >= start), CMD_VEL_TIMEOUT + 1.0,
                            "zero references once the refused commands let the last good one time out", every=publish, period=0.02)  # fmt: skip
                 settled = time.monotonic()
-                spin_until(executor, lambda: time.monotonic() - settled > 0.3, 1.0, "0.3 s more", every=publish, period=0.02)
+                spin_until(executor, lambda settled=settled: time.monotonic() - settled > 0.3, 1.0, "0.3 s more", every=publish, period=0.02)
                 assert not moving_since(settled), f"references from a refused command: {moving_since(settled)[:2]}"
                 spin_until(executor, lambda before=before: rejected() > before, 3.0, "the refusal counted", every=publish, period=0.02)
                 state["age"] = 0.0
