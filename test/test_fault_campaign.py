@@ -139,6 +139,17 @@ def first_zero_reference(monitor: Monitor, start: float) -> float | None:
     return None
 
 
+def _signal_case(campaign: Campaign, process: subprocess.Popen, signum: int, executor, references: list, every=None) -> None:
+    """The signal ends the process with 0, and the last wheel_reference it sent is zero."""
+    name = signal.Signals(signum).name
+    with campaign.case(f"{name}: exit 0, the last reference zero"):
+        assert process.poll() is None, "the process died during the campaign"
+        count = len(references)
+        signal_and_wait(process, signum, executor, every=every)
+        after = references[count:]
+        assert after and not any(after[-1][1].velocity), f"no zero reference after {name}"
+
+
 def counter(status, key: str) -> int:
     return int(value(status, key)) if status is not None else -1
 
@@ -158,12 +169,7 @@ def test_campaign_on_the_simulated_graph(ros, params_path, vehicle) -> None:
         _joint_state_cases(campaign, monitor)
         _wheel_reference_cases(campaign, monitor)
         _parameter_cases(campaign, monitor)
-        with campaign.case("SIGTERM: exit 0, the last reference zero"):
-            assert process.poll() is None, "bringup died during the campaign"
-            count = len(monitor.references)
-            signal_and_wait(process, signal.SIGTERM, monitor.executor)
-            after = monitor.references[count:]
-            assert after and not any(after[-1][1].velocity), "no zero reference after SIGTERM"
+        _signal_case(campaign, process, signal.SIGTERM, monitor.executor, monitor.references)
     finally:
         if process.poll() is None:
             process.kill()
@@ -443,10 +449,7 @@ def test_campaign_on_stamped_commands_and_silent_sensors(ros, params_path) -> No
             campaign.stopped_after("joint_states silent -> zero reference", zero, JOINT_STATE_TIMEOUT + 0.05)
             spin_until(executor, lambda: time.monotonic() - silent > 0.6, 1.0, "0.6 s", every=publish, period=0.02)
             assert not moving_since(silent + zero + 0.01), "references while the sensors are silent"
-        with campaign.case("SIGINT: exit 0, the last reference zero"):
-            count = len(references)
-            signal_and_wait(process, signal.SIGINT, executor, every=publish)
-            assert len(references) > count and not any(references[-1][1].velocity)
+        _signal_case(campaign, process, signal.SIGINT, executor, references, every=publish)
     finally:
         if process.poll() is None:
             process.kill()
