@@ -37,7 +37,7 @@ import yaml
 from stepclimb_ros.core.errors import ParamsFileError, StepclimbError, VehicleConfigError
 
 if TYPE_CHECKING:
-    from collections.abc import Iterable, Mapping
+    from collections.abc import Iterable, Mapping, Sequence
 
     from numpy.typing import NDArray
 
@@ -424,9 +424,16 @@ def load_params_file(path: str | Path, node_name: str | None = None) -> dict[str
     The ``/**`` section applies to every node; a section named after ``node_name`` (with or without
     a leading slash) overrides it, as ``--ros-args --params-file`` does.
     """
+    return load_params_sections(path, [node_name])[node_name]
+
+
+def load_params_sections(path: str | Path, node_names: Sequence[str | None]) -> dict[str | None, dict[str, Any]]:
+    """:func:`load_params_file` for several nodes (None: the ``/**`` section alone), reading the
+    file once."""
     path = Path(path)
     try:
-        document = yaml.safe_load(path.read_text(encoding="utf-8"))
+        # libyaml's parser where PyYAML has it: a tenth of the pure-Python one's time.
+        document = yaml.load(path.read_text(encoding="utf-8"), Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))
     except OSError as exc:
         raise ParamsFileError(f"cannot read params file {str(path)!r}: {exc.strerror}") from exc
     except UnicodeDecodeError as exc:
@@ -438,6 +445,10 @@ def load_params_file(path: str | Path, node_name: str | None = None) -> dict[str
         raise ParamsFileError(f"params file {str(path)!r} is not valid YAML{at}: {problem}") from exc
     if not isinstance(document, dict):
         raise ParamsFileError(f"params file {str(path)!r}: expected a mapping of node names, got {type(document).__name__}")
+    return {node_name: _node_parameters(path, document, node_name) for node_name in node_names}
+
+
+def _node_parameters(path: Path, document: dict[str, Any], node_name: str | None) -> dict[str, Any]:
     sections = ["/**", "**"]
     if node_name:
         sections += [node_name, "/" + node_name.lstrip("/")]

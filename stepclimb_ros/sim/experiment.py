@@ -43,7 +43,7 @@ from stepclimb_ros.core.metrics import run_figures, wheel_phase_flags
 from stepclimb_ros.core.pid import GAINS, PidGains, gains_from_settings
 from stepclimb_ros.core.reference import BodyVelocity, Mode
 from stepclimb_ros.core.reference_control import ReferenceController
-from stepclimb_ros.core.vehicle import default_params_path, load_params_file
+from stepclimb_ros.core.vehicle import default_params_path, load_params_sections
 from stepclimb_ros.core.wheel_control import WheelDriverConfig, WheelDriverCore
 from stepclimb_ros.sim.plant import SimulatedVehicle
 from stepclimb_ros.sim.world import terrain_edges
@@ -261,14 +261,15 @@ def run_climb(
             state = world.wheel_state() if recording else None
             centres = world.wheel_centres()
             applied = plant.step(now)
-            chassis_contact = chassis_contact or world.chassis_contact()
+            chassis_contact = chassis_contact or world.chassis_contact()  # once true, no more look
             if state is not None:
                 _record(record, now, state, references, applied, names, c, world, joint_names)
             step += 1
             if world.body_up()[2] < 0.5:
                 reason = "tipped over"
                 break
-            if bool(wheel_phase_flags(centres[None], vehicle.wheel_radius, first_edge, top, last_edge)[1].all()):
+            # Every wheel past the last edge first (one comparison), the full test only then.
+            if float(centres[:, 0].min()) > last_edge and bool(wheel_phase_flags(centres[None], vehicle.wheel_radius, first_edge, top, last_edge)[1].all()):
                 on_top_since = now if on_top_since is None else on_top_since
                 if now - on_top_since > END_MARGIN:
                     reason = "climbed"
@@ -285,7 +286,7 @@ def run_climb(
         bus.shutdown()
 
 
-def _record(record: ClimbRecord, now: float, state: WheelState, references: NDArray[np.float64], applied: dict[str, float], names: tuple[str, ...], c: float, world: World, joint_names: tuple[str, ...]) -> None:
+def _record(record: ClimbRecord, now: float, state: WheelState, references: NDArray[np.float64], applied: list[float], names: tuple[str, ...], c: float, world: World, joint_names: tuple[str, ...]) -> None:
     record.time.append(now)
     record.omega.append(state.speed.copy())
     record.omega_ref.append(np.array(references, dtype=float))
@@ -298,7 +299,7 @@ def _record(record: ClimbRecord, now: float, state: WheelState, references: NDAr
     record.body_position.append(world.body_pose()[0])
     record.body_orientation.append(world.body_orientation())
     record.in_contact.append(state.in_contact.copy())
-    record.torque.append(np.array([applied[n] for n in names]))
+    record.torque.append(np.array(applied))
     record.c.append(float(c))
     record.body_x.append(float(world.body_pose()[0][0]))
     record.centre.append(state.centre.copy())
@@ -334,7 +335,8 @@ def _result(vehicle: Vehicle, mode: Mode, climbed: bool, reason: str, record: Cl
 
 def load_node_settings(path: str | Path) -> dict[str, dict[str, Any]]:
     """Per node name, its parameters from a ROS 2 params file (the ``/**`` section and its own)."""
-    return {node: load_params_file(path, node) for node in NODES}
+    sections = load_params_sections(path, list(NODES))
+    return {node: sections[node] for node in NODES}
 
 
 def run_pair(vehicle: Vehicle, config: SimulationConfig, **kwargs: Any) -> dict[Mode, ClimbResult]:

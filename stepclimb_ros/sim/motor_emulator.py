@@ -25,7 +25,7 @@ from stepclimb_ros.core.errors import FrameDecodeError
 from stepclimb_ros.sim.config import SimulationConfig
 
 if TYPE_CHECKING:
-    from collections.abc import Callable
+    from collections.abc import Callable, Iterable
 
     from stepclimb_ros.core.can_protocol import MotorProtocol
 
@@ -71,6 +71,7 @@ class MotorDriverEmulator:
         self.bus = bus
         self.protocol = protocol
         self.wheels = {wheel.name: wheel for wheel in wheels}
+        self._ordered = list(wheels)
         self.watchdog = watchdog
         self.clock = clock
         self.garbage_frames = 0
@@ -209,10 +210,11 @@ class MotorDriverEmulator:
         with self._lock:
             return self.wheels[wheel].torque
 
-    def exchange(self, velocities: dict[str, float], positions: dict[str, float]) -> dict[str, float]:
-        """For a physics simulation: set every wheel's measured motion, return the applied torques."""
+    def exchange(self, velocities: Iterable[float], positions: Iterable[float]) -> list[float]:
+        """For a physics simulation: set every wheel's measured motion (in the order the wheels
+        were given), return the applied torques in that order."""
         with self._lock:
-            for name, wheel in self.wheels.items():
-                wheel.velocity, wheel.position = velocities[name], positions[name]
-            return {name: wheel.torque for name, wheel in self.wheels.items()}
+            for wheel, velocity, position in zip(self._ordered, velocities, positions):
+                wheel.velocity, wheel.position = float(velocity), float(position)
+            return [wheel.torque for wheel in self._ordered]
 

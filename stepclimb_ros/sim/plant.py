@@ -45,13 +45,14 @@ class SimulatedVehicle:
         )  # fmt: skip
         self.sensors = SensorEmulator(vehicle, config, self.protocol)
 
-    def step(self, now: float) -> dict[str, float]:
+    def step(self, now: float) -> list[float]:
         """One physics step: the drives see the encoders, handle their frames at ``now`` (their
-        clock), and the torques they apply drive the world. Returns those torques (N m)."""
+        clock), and the torques they apply drive the world. Returns those torques (N m), in the
+        vehicle's wheel order."""
         speeds, angles = self.world.encoders()
-        torques = self.emulator.exchange(dict(zip(self.names, speeds)), dict(zip(self.names, angles)))
+        torques = self.emulator.exchange(speeds, angles)
         self.emulator.step(now)
-        self.world.step([torques[n] for n in self.names])
+        self.world.step(torques)
         return torques
 
     def sensor_samples(self) -> list[dict[str, float]]:

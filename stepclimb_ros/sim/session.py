@@ -89,8 +89,7 @@ class SimulationSession:
                     due = MAX_CATCH_UP
                 for _ in range(max(0, due)):
                     with self._lock:
-                        applied = self.plant.step(time.monotonic())
-                        self._torques = np.array([applied[name] for name in self.plant.names])
+                        self._torques = np.array(self.plant.step(time.monotonic()))
                     if step % sensor_steps == 0:
                         for values in self.plant.sensor_samples():
                             self.source.push(values)

@@ -174,6 +174,9 @@ class World:
         self._velocity_cache: tuple[NDArray[np.float64], NDArray[np.float64]] = (np.zeros((0, 3)), np.zeros((0, 3)))
         self._chassis = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "chassis")
         self._root_of_wheel = np.array(model.body_rootid[self._wheel_bodies])
+        roots = set(self._root_of_wheel.tolist())
+        self._root = roots.pop() if len(roots) == 1 else -1
+        """The one tree every wheel hangs in (the vehicle's free body), or -1."""
         self.edges = terrain_edges(config)
         self._friction_state: tuple[bytes, bytes] | None = None
         if start_offset:
@@ -253,9 +256,12 @@ class World:
                 wheels = wheel_of[rows, sides]
                 bodies = self._wheel_bodies[wheels]
                 # Velocities of the touching wheels only, as _velocities computes them for all bodies.
-                angular = data.cvel[bodies, :3]
-                linear = data.cvel[bodies, 3:] + _cross(angular, data.xpos[bodies] - data.subtree_com[self._root_of_wheel[wheels]])
-                point = contacts.pos[rows] - data.xpos[bodies]
+                velocity = data.cvel[bodies]
+                angular = velocity[:, :3]
+                origin = data.xpos[bodies]
+                com = data.subtree_com[self._root] if self._root >= 0 else data.subtree_com[self._root_of_wheel[wheels]]
+                linear = velocity[:, 3:] + _cross(angular, origin - com)
+                point = contacts.pos[rows] - origin
                 sliding = linear + _cross(angular, point)
                 normal = contacts.frame[rows, :3]
                 tangential = sliding - (sliding * normal).sum(1)[:, None] * normal
@@ -377,8 +383,7 @@ class World:
 
     def chassis_contact(self) -> bool:
         """The chassis box touches the terrain (a step edge)."""
-        contacts = self.data.contact
-        return bool(self.data.ncon) and bool(np.any((contacts.geom1 == self._chassis) | (contacts.geom2 == self._chassis)))
+        return bool(self.data.ncon) and bool((self.data.contact.geom == self._chassis).any())
 
     def total_mass(self) -> float:
         return float(np.sum(self.model.body_mass))
