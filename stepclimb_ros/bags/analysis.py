@@ -3,6 +3,11 @@
 ``ground_truth/wheels``; computed by :func:`stepclimb_ros.core.metrics.run_figures`, the same code
 the experiment runner scores its runs with.
 
+Without ground truth, a vehicle-speed topic (``--speed-topic``: nav_msgs/Odometry,
+geometry_msgs/TwistStamped or TwistWithCovarianceStamped, its horizontal linear speed) gives slip
+with that speed as every wheel's ``v`` and the encoder speed as ``omega``: Eq. (19) as the paper
+measured it, exact on the flat, blind to the carriers' rotation and to climbing on the step.
+
 The samples are the ground truth's (or, without it, ``wheel_states``'s), each paired with the
 latest ``wheel_reference`` and ``wheel_states`` stamped at or before it (header stamps; the bag's
 receive stamp where a header stamp is zero). The climbing phase comes from the ground truth's
@@ -63,6 +68,8 @@ class BagData:
     """The reference mode from reference_node's diagnostics in the bag, or "unknown"."""
     missing: dict[str, str]
     """Useful topics the bag lacks, and what each would have given."""
+    speed_topic: str | None = None
+    """The vehicle-speed topic read, if one was asked for."""
 
 
 def _stamp(message: Any, bag_ns: int) -> float:
@@ -79,9 +86,18 @@ def _ordered(names: list[str], values: Any, wanted: list[str], topic: str) -> ND
     return np.array([values[index[name]] for name in wanted], dtype=float)
 
 
-def read_bag(path: str | Path, vehicle: Vehicle, progress: Callable[[int, int], None] | None = None) -> BagData:
+def _speed(message: Any) -> float:
+    """The horizontal speed of an Odometry, TwistStamped or TwistWithCovarianceStamped (m/s)."""
+    twist = message.twist
+    while hasattr(twist, "twist"):
+        twist = twist.twist
+    return math.hypot(twist.linear.x, twist.linear.y)
+
+
+def read_bag(path: str | Path, vehicle: Vehicle, progress: Callable[[int, int], None] | None = None, speed_topic: str | None = None) -> BagData:
     """Every topic the analysis uses, from a rosbag2 bag (mcap or sqlite3) read with rosbags.
-    ``progress(done, total)`` is called as messages are read."""
+    ``progress(done, total)`` is called as messages are read; ``speed_topic`` names a
+    vehicle-speed topic (module docstring)."""
     from rosbags.highlevel import AnyReader, AnyReaderError
     from rosbags.rosbag2.errors import ReaderError
 
@@ -91,7 +107,8 @@ def read_bag(path: str | Path, vehicle: Vehicle, progress: Callable[[int, int], 
     if path.is_dir() and not (path / "metadata.yaml").exists():
         raise BagError(f"{path} has no metadata.yaml: it was not closed (was the recorder killed?); `stepclimb-record --reindex {path}` recovers it")
     wheels, joints = list(vehicle.wheel_names), list(vehicle.joint_names)
-    series = {topic: Series() for topic in (*NEEDED, *USEFUL)}
+    speed = "/" + speed_topic.lstrip("/") if speed_topic else None
+    series = {topic: Series() for topic in (*NEEDED, *USEFUL, *([speed] if speed else []))}
     mode = "unknown"
     try:
         with AnyReader([path]) as reader:
@@ -99,6 +116,8 @@ def read_bag(path: str | Path, vehicle: Vehicle, progress: Callable[[int, int], 
             for topic, why in NEEDED.items():
                 if topic not in topics:
                     raise BagError(f"{path} has no {topic} topic, needed for {why}; it has {sorted(topics)}")
+            if speed and speed not in topics:
+                raise BagError(f"{path} has no {speed} topic (--speed-topic), needed for slip without ground truth; it has {sorted(topics)}")
             wanted = [c for c in reader.connections if c.topic in series or c.topic == "/diagnostics"]
             total = sum(c.msgcount for c in wanted)
             for done, (connection, bag_ns, raw) in enumerate(reader.messages(connections=wanted), start=1):
@@ -119,9 +138,8 @@ def read_bag(path: str | Path, vehicle: Vehicle, progress: Callable[[int, int], 
                     rows.rows.append(_ordered(list(message.name), message.position, joints, topic))
                 elif topic == "/" + WHEELS_TOPIC:
                     rows.rows.append(WheelTruth.unpack(bytes(message.data), int(message.width) * int(message.height), int(message.point_step)))
-                else:
-                    linear = message.twist.twist.linear
-                    rows.rows.append(math.hypot(linear.x, linear.y))
+                else:  # the odometry, or the vehicle-speed topic
+                    rows.rows.append(_speed(message))
                 if progress is not None and done % 1000 == 0:
                     progress(done, total)
             if progress is not None:
@@ -135,7 +153,9 @@ def read_bag(path: str | Path, vehicle: Vehicle, progress: Callable[[int, int], 
         if not series[topic].times:
             raise BagError(f"{path}: {topic} has no message; it is needed for {NEEDED[topic]}")
     missing = {topic: why for topic, why in USEFUL.items() if not series[topic].times}
-    return BagData(path, series, mode, missing)
+    if speed and not series[speed].times:
+        raise BagError(f"{path}: {speed} (--speed-topic) has no message")
+    return BagData(path, series, mode, missing, speed)
 
 
 def _latest(times: NDArray[np.float64], at: NDArray[np.float64]) -> NDArray[np.intp]:
@@ -181,6 +201,9 @@ def analyze(data: BagData, vehicle: Vehicle) -> Analysis:
         on_top = np.array([t.on_last_surface for t in truths])
     else:
         ground_rate, path_speed = omega, np.full_like(omega, math.nan)
+        if data.speed_topic:
+            speeds = data.series[data.speed_topic]
+            path_speed = np.repeat(np.array(speeds.rows)[_latest(speeds.array(), time)][:, None], omega.shape[1], axis=1)
         in_contact = np.ones(omega.shape, dtype=bool)
         sliding = None
         torque = np.array([states.rows[i][1] for i in _latest(states.array(), time)])
@@ -201,14 +224,19 @@ def analyze(data: BagData, vehicle: Vehicle) -> Analysis:
     empty = {"front": math.nan, "middle": math.nan, "rear": math.nan, "average": math.nan}
     wheels = run.wheels
     first = float(time[0]) if time.size else 0.0  # times are reported from the first sample
+    slip_from = "ground truth" if has_truth else (f"{data.speed_topic}, the vehicle's speed for every wheel" if data.speed_topic else None)
     summary: dict[str, Any] = {
-        "bag": str(data.path), "mode": data.mode, "phase_from": "ground truth" if has_truth else "configuration",
-        "slip": wheels.slip.as_dict() if wheels and has_truth else dict(empty),
+        "bag": str(data.path), "mode": data.mode, "phase_from": "ground truth" if has_truth else "configuration", "slip_from": slip_from,
+        "slip": wheels.slip.as_dict() if wheels and slip_from else dict(empty),
         "rotation_error": wheels.rotation_error.as_dict() if wheels else dict(empty),
         "sliding_speed": wheels.sliding_speed.as_dict() if wheels and has_truth else dict(empty),
         "stopped_s": run.stopped if odometry.times else math.nan, "max_torque_nm": run.max_torque, "samples": wheels.samples if wheels else 0,
+        "per_wheel": {
+            name: {"slip": float(wheels.wheel_slip[i]) if slip_from else math.nan, "rotation_error": float(wheels.wheel_rotation_error[i])}
+            for i, name in enumerate(vehicle.wheel_names)
+        } if wheels else {},
         "phase_s": [t - first for t in run.phase], "start_time_s": first, "duration_s": float(time[-1] - first) if time.size else 0.0, "missing": data.missing,
     }  # fmt: skip
     start, end = run.phase
     in_phase = (time >= start) & (time <= end) if not math.isnan(start) else np.zeros(time.size, dtype=bool)
-    return Analysis(summary, time, omega, omega_ref, ground_rate if has_truth else None, path_speed if has_truth else None, joint_time, joints, in_phase)
+    return Analysis(summary, time, omega, omega_ref, ground_rate if slip_from else None, path_speed if slip_from else None, joint_time, joints, in_phase)

@@ -7,6 +7,7 @@ little-endian float64:
 
 ==================  =============================================================================
 ``x y z``           the wheel centre (m)
+``vx vy vz``        the wheel centre's velocity (m/s)
 ``ground_rate``     rotation about the axle relative to the ground (rad/s), Eq. (19)'s omega
 ``path_speed``      wheel-centre speed along the rim at the contact (m/s), Eq. (19)'s v
 ``sliding_speed``   speed of the contact point over the terrain (m/s; 0 without contact)
@@ -35,7 +36,7 @@ WHEELS_TOPIC = "ground_truth/wheels"
 ODOMETRY_TOPIC = "ground_truth/odometry"
 FRAME = "world"
 BODY_FRAME = "base_link"
-WHEEL_FIELDS = ("x", "y", "z", "ground_rate", "path_speed", "sliding_speed", "in_contact", "torque", "reached_edge", "on_last_surface")
+WHEEL_FIELDS = ("x", "y", "z", "vx", "vy", "vz", "ground_rate", "path_speed", "sliding_speed", "in_contact", "torque", "reached_edge", "on_last_surface")
 FLOAT64 = 8
 """sensor_msgs/PointField's datatype code for float64."""
 POINT_STEP = 8 * len(WHEEL_FIELDS)
@@ -51,6 +52,7 @@ class WheelTruth:
     """One instant of every wheel (rows in the vehicle's wheel order)."""
 
     centre: NDArray[np.float64]
+    velocity: NDArray[np.float64]
     ground_rate: NDArray[np.float64]
     path_speed: NDArray[np.float64]
     sliding_speed: NDArray[np.float64]
@@ -61,8 +63,8 @@ class WheelTruth:
 
     def pack(self) -> bytes:
         """The PointCloud2 ``data``: one row of ``WHEEL_FIELDS`` per wheel."""
-        columns = [self.centre[:, 0], self.centre[:, 1], self.centre[:, 2], self.ground_rate, self.path_speed, self.sliding_speed,
-                   self.in_contact, self.torque, self.reached_edge, self.on_last_surface]  # fmt: skip
+        columns = [*self.centre.T, *self.velocity.T, self.ground_rate, self.path_speed, self.sliding_speed, self.in_contact, self.torque,
+                   self.reached_edge, self.on_last_surface]  # fmt: skip
         return np.column_stack(columns).astype("<f8").tobytes()
 
     @classmethod
@@ -73,7 +75,7 @@ class WheelTruth:
         rows = np.frombuffer(bytes(data), dtype="<f8").reshape(count, len(WHEEL_FIELDS))
         column = {name: rows[:, i] for i, name in enumerate(WHEEL_FIELDS)}
         return cls(
-            centre=rows[:, 0:3].copy(), ground_rate=column["ground_rate"].copy(), path_speed=column["path_speed"].copy(),
+            centre=rows[:, 0:3].copy(), velocity=rows[:, 3:6].copy(), ground_rate=column["ground_rate"].copy(), path_speed=column["path_speed"].copy(),
             sliding_speed=column["sliding_speed"].copy(), in_contact=column["in_contact"] > 0.5, torque=column["torque"].copy(),
             reached_edge=column["reached_edge"] > 0.5, on_last_surface=column["on_last_surface"] > 0.5,
         )  # fmt: skip

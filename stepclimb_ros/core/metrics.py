@@ -75,6 +75,15 @@ def group_means(values: NDArray[np.float64], counted: NDArray[np.bool_], groups:
     return GroupFigures(average=float(np.mean(present)) if present else math.nan, **means)
 
 
+def wheel_means(values: NDArray[np.float64], counted: NDArray[np.bool_]) -> NDArray[np.float64]:
+    """Mean of ``|values|`` (samples x wheels) over each wheel's counted samples; NaN for a wheel
+    with none."""
+    totals = np.sum(np.where(counted, np.abs(values), 0.0), axis=0)
+    counts = np.sum(counted, axis=0)
+    means: NDArray[np.float64] = np.where(counts > 0, totals / np.maximum(counts, 1), np.nan)
+    return means
+
+
 @dataclass(frozen=True)
 class WheelFigures:
     slip: GroupFigures
@@ -85,6 +94,10 @@ class WheelFigures:
     """Mean contact-point speed over the terrain (m/s) over the slip samples; NaN without it."""
     samples: int
     """Wheel-samples counted for slip."""
+    wheel_slip: NDArray[np.float64]
+    """Eq. (19) per wheel, the vehicle's wheel order."""
+    wheel_rotation_error: NDArray[np.float64]
+    """Eq. (20) per wheel."""
 
 
 def wheel_metrics(
@@ -109,7 +122,10 @@ def wheel_metrics(
     sliding = (
         group_means(sliding_speed, slip_counted, groups) if sliding_speed is not None else GroupFigures(math.nan, math.nan, math.nan, math.nan)
     )
-    return WheelFigures(group_means(slip, slip_counted, groups), group_means(error, error_counted, groups), sliding, int(slip_counted.sum()))
+    return WheelFigures(
+        group_means(slip, slip_counted, groups), group_means(error, error_counted, groups), sliding, int(slip_counted.sum()),
+        wheel_means(slip, slip_counted), wheel_means(error, error_counted),
+    )  # fmt: skip
 
 
 def no_slip_rate(

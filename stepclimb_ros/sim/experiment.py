@@ -95,6 +95,8 @@ class ClimbRecord:
     body_x: list[float] = field(default_factory=list)
     centre: list[NDArray[np.float64]] = field(default_factory=list)
     """Wheel centres in the world (m), wheels x 3."""
+    centre_velocity: list[NDArray[np.float64]] = field(default_factory=list)
+    """Their world velocities (m/s), wheels x 3."""
     joints: list[NDArray[np.float64]] = field(default_factory=list)
     body_position: list[NDArray[np.float64]] = field(default_factory=list)
     """World position of frame {4}'s origin (m)."""
@@ -303,6 +305,7 @@ def _record(record: ClimbRecord, now: float, state: WheelState, references: NDAr
     record.c.append(float(c))
     record.body_x.append(float(world.body_pose()[0][0]))
     record.centre.append(state.centre.copy())
+    record.centre_velocity.append(state.velocity)
     angles = world.joint_angles()
     record.joints.append(np.array([angles[j] for j in joint_names]))
 

@@ -73,7 +73,10 @@ def write_run_bag(path: str | Path, result: ClimbResult, vehicle: Vehicle, edges
             write("/joint_states", ns, joint_state(header=head(), name=joints, position=data["joints"][k].astype(float), velocity=empty, effort=empty))
             write("/wheel_reference", ns, joint_state(header=head(), name=wheels, position=empty, velocity=data["omega_ref"][k].astype(float), effort=empty))
             write("/wheel_states", ns, joint_state(header=head(), name=wheels, position=empty, velocity=data["omega"][k].astype(float), effort=data["torque"][k].astype(float)))
-            truth = WheelTruth(data["centre"][k], data["ground_rate"][k], data["path_speed"][k], data["sliding_speed"][k], data["in_contact"][k], data["torque"][k], reached[k], on_top[k])
+            truth = WheelTruth(
+                data["centre"][k], data["centre_velocity"][k], data["ground_rate"][k], data["path_speed"][k], data["sliding_speed"][k], data["in_contact"][k],
+                data["torque"][k], reached[k], on_top[k],
+            )  # fmt: skip
             write("/" + WHEELS_TOPIC, ns, point_cloud(
                 header=head(FRAME), height=1, width=len(wheels), fields=fields, is_bigendian=False, point_step=POINT_STEP,
                 row_step=POINT_STEP * len(wheels), data=np.frombuffer(truth.pack(), dtype=np.uint8), is_dense=True,

@@ -68,6 +68,8 @@ class WheelState:
     carrier's rotation about the axle (Eq. 2 turned round), the ``omega`` of Eq. (19)."""
     sliding_speed: NDArray[np.float64]
     """Speed of the contact point over the terrain (m/s; 0 without contact): the simulator's slip."""
+    velocity: NDArray[np.float64]
+    """World velocity of each wheel centre (m/s), shape (wheels, 3)."""
 
 
 @dataclass(frozen=True)
@@ -306,7 +308,7 @@ class World:
         return WheelState(
             speed=speed, angle=self._angles.copy(), path_speed=np.where(norm > 1e-9, along_contact, free), centre=self.wheel_centres(),
             in_contact=self._contact.copy(), slipping=self._slipping.copy(),
-            ground_rate=speed + np.sum(angular[self._carriers] * axes, axis=1), sliding_speed=self._sliding.copy(),
+            ground_rate=speed + np.sum(angular[self._carriers] * axes, axis=1), sliding_speed=self._sliding.copy(), velocity=velocity.copy(),
         )  # fmt: skip
 
     def true_motion(self) -> TrueMotion:
@@ -372,7 +374,9 @@ class World:
         state = self.wheel_state()
         first_edge, top, last_edge = self.edges
         reached, on_top = wheel_phase_flags(state.centre[None], self.vehicle.wheel_radius, first_edge, top, last_edge)
-        return WheelTruth(state.centre, state.ground_rate, state.path_speed, state.sliding_speed, state.in_contact, np.asarray(torques, dtype=float), reached[0], on_top[0])
+        return WheelTruth(
+            state.centre, state.velocity, state.ground_rate, state.path_speed, state.sliding_speed, state.in_contact, np.asarray(torques, dtype=float), reached[0], on_top[0]
+        )
 
     def body_velocity(self) -> NDArray[np.float64]:
         """Linear velocity of frame {4}'s origin, world frame (m/s)."""

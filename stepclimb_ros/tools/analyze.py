@@ -42,6 +42,13 @@ def format_run(summary: dict[str, Any]) -> str:
     for metric, label in (("slip", "slippage"), ("rotation_error", "rotation error")):
         lines.append(f"{label:<16}" + "".join(f"{_percent(summary[metric][k]):>8}" for k in GROUP_KEYS))
     lines.append(f"{'sliding [mm/s]':<16}" + "".join(f"{_scaled(summary['sliding_speed'][k], 1000):>8}" for k in GROUP_KEYS))
+    if summary["per_wheel"]:
+        wheels = list(summary["per_wheel"])
+        lines.append(f"{'per wheel [%]':<16}" + "".join(f"{w.replace('wheel_', 'w'):>7}" for w in wheels))
+        for metric, label in (("slip", "slippage"), ("rotation_error", "rotation error")):
+            lines.append(f"{label:<16}" + "".join(f"{_scaled(summary['per_wheel'][w][metric], 100, 7):>7}" for w in wheels))
+    if summary["slip_from"] and summary["slip_from"] != "ground truth":
+        lines.append(f"slip from {summary['slip_from']}")
     start, end = summary["phase_s"]
     lines.append(f"climbing phase {start:.2f}-{end:.2f} s from the first sample, {summary['samples']} wheel-samples, largest torque {summary['max_torque_nm']:.1f} N m"
                  + (f", stopped {summary['stopped_s']:.2f} s" if not math.isnan(summary["stopped_s"]) else ""))  # fmt: skip
@@ -113,6 +120,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--params", type=Path, default=None, help="the vehicle's params file (default: the package's config/stepclimb.yaml)")
     parser.add_argument("--plots", type=Path, default=None, help="write PNG plots into this directory")
     parser.add_argument("--json", type=Path, default=None, help="write the figures as JSON")
+    parser.add_argument("--speed-topic", default=None, metavar="TOPIC",
+                        help="without ground truth: slip from this vehicle-speed topic (nav_msgs/Odometry or geometry_msgs/TwistStamped), the same speed for every wheel")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
     from stepclimb_ros.bags.analysis import analyze, read_bag
@@ -133,7 +142,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                     bar.update(done - bar.n)
 
             try:
-                analysis = analyze(read_bag(bag, vehicle, progress), vehicle)
+                analysis = analyze(read_bag(bag, vehicle, progress, args.speed_topic), vehicle)
             finally:
                 if bar is not None:
                     bar.close()

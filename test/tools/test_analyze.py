@@ -45,17 +45,42 @@ def test_a_bag_of_a_table2_run_gives_the_runners_numbers(runs, tmp_path) -> None
     assert names == sorted(f"{mode}_{kind}.png" for mode in ("fixed", "configuration") for kind in ("references", "speeds", "rotation_error", "slip", "link_angles"))
 
 
-def _copy(source: Path, target: Path, topics: set[str]) -> None:
-    """A bag with only ``topics`` of ``source``, the bytes unchanged."""
+def _copy(source: Path, target: Path, topics: set[str], storage: str = "mcap", renamed: dict[str, str] | None = None) -> None:
+    """A bag with only ``topics`` of ``source`` (some ``renamed``), the bytes unchanged."""
     from rosbags.highlevel import AnyReader
 
-    with AnyReader([source]) as reader, BagWriter(target) as writer:
+    renamed = renamed or {}
+    with AnyReader([source]) as reader, BagWriter(target, storage) as writer:
         for connection in reader.connections:
             if connection.topic in topics:
-                writer.add_topic(connection.topic, connection.msgtype)
+                writer.add_topic(renamed.get(connection.topic, connection.topic), connection.msgtype)
         for connection, stamp, raw in reader.messages():
             if connection.topic in topics:
-                writer.write(connection.topic, stamp, raw)
+                writer.write(renamed.get(connection.topic, connection.topic), stamp, raw)
+
+
+def test_a_sqlite3_bag_gives_the_same_numbers(runs, tmp_path) -> None:
+    table2, bags = runs
+    everything = {"/joint_states", "/wheel_reference", "/wheel_states", "/ground_truth/wheels", "/ground_truth/odometry", "/diagnostics"}
+    _copy(bags / "fixed", tmp_path / "fixed", everything, storage="sqlite3")
+    completed = subprocess.run([*ANALYZE, str(tmp_path / "fixed"), "--json", str(tmp_path / "f.json")], capture_output=True, text=True, timeout=120)
+    assert completed.returncode == 0, completed.stderr
+    run = json.loads((tmp_path / "f.json").read_text())["runs"][0]
+    assert run["slip"] == table2["fixed"]["slip"] and run["rotation_error"] == table2["fixed"]["rotation_error"]
+
+
+def test_slip_from_a_vehicle_speed_topic(runs, tmp_path) -> None:
+    """A robot's bag with an odometry topic: slip with the vehicle's speed for every wheel."""
+    _, bags = runs
+    _copy(bags / "configuration", tmp_path / "odom", {"/wheel_reference", "/wheel_states", "/joint_states", "/ground_truth/odometry"},
+          renamed={"/ground_truth/odometry": "/odom"})  # fmt: skip
+    completed = subprocess.run([*ANALYZE, str(tmp_path / "odom"), "--speed-topic", "odom", "--json", str(tmp_path / "o.json")], capture_output=True, text=True, timeout=120)
+    assert completed.returncode == 0, completed.stderr
+    run = json.loads((tmp_path / "o.json").read_text())["runs"][0]
+    assert run["slip_from"] == "/odom, the vehicle's speed for every wheel" and "slip from /odom" in completed.stdout
+    assert 0.0 < run["slip"]["average"] < 1.0 and run["per_wheel"]["wheel_4"]["slip"] is not None
+    absent = subprocess.run([*ANALYZE, str(tmp_path / "odom"), "--speed-topic", "speed"], capture_output=True, text=True, timeout=120)
+    assert absent.returncode == 2 and "has no /speed topic (--speed-topic)" in absent.stderr
 
 
 def test_without_ground_truth_rotation_error_from_the_configuration_phase(runs, tmp_path) -> None:
