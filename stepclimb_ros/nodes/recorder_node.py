@@ -74,6 +74,8 @@ class RecorderNode(Node):
         """Resolved topics with no publisher seen yet."""
         self.recording: dict[str, str] = {}
         """Resolved topic -> message type, for every topic subscribed to."""
+        self.failure = ""
+        """Why the bag can no longer be written (a full disk, say): recording has stopped."""
         self.diagnostics_publisher = create_diagnostics_publisher(self)
         self.create_timer(0.25, self._discover)
         self.create_timer(CHECKPOINT_PERIOD, self._checkpoint)
@@ -97,16 +99,30 @@ class RecorderNode(Node):
 
     def _writer_for(self, topic: str) -> Callable[[bytes], None]:
         def write(data: bytes) -> None:
-            self.bag.write(topic, self.get_clock().now().nanoseconds, data)
+            if self.failure:
+                return
+            try:
+                self.bag.write(topic, self.get_clock().now().nanoseconds, data)
+            except OSError as exc:
+                self._fail(exc)
 
         return write
 
+    def _fail(self, exc: OSError) -> None:
+        """The bag cannot be written: stop recording, say so, keep what is on the disk."""
+        self.failure = f"writing {self.bag.path} failed, recording stopped: {exc}"
+        self.get_logger().error(self.failure)
+
     def _checkpoint(self) -> None:
-        self.bag.checkpoint()
+        if not self.failure:
+            try:
+                self.bag.checkpoint()
+            except OSError as exc:
+                self._fail(exc)
         counts = {topic: str(self.bag.counts.get(topic, 0)) for topic in self.recording}
         waiting = {topic: "no publisher yet" for topic in self.pending}
-        message = f"recording {len(self.recording)} topics into {self.bag.path}" + (f", waiting for {sorted(self.pending)}" if self.pending else "")
-        publish_status(self, self.diagnostics_publisher, "ok", "bag", message, str(self.bag.path), {**counts, **waiting})
+        message = self.failure or f"recording {len(self.recording)} topics into {self.bag.path}" + (f", waiting for {sorted(self.pending)}" if self.pending else "")
+        publish_status(self, self.diagnostics_publisher, "error" if self.failure else "ok", "bag", message, str(self.bag.path), {**counts, **waiting})
 
     def shutdown(self) -> None:
         """Take what the nodes shut down before this one sent on their way out (their zero
@@ -116,4 +132,5 @@ class RecorderNode(Node):
             end = time.monotonic() + DRAIN
             while time.monotonic() < end:
                 executor.spin_once(timeout_sec=0.02)
-        self.bag.checkpoint()
+        if not self.failure:
+            self.bag.checkpoint()

@@ -207,3 +207,35 @@ def test_an_existing_directory_is_refused_in_one_line(tmp_path) -> None:
     assert completed.stderr.strip() == f"stepclimb-record: error: {tmp_path} exists already; a bag is written into a new directory"
     closed = subprocess.run([*RECORD, "--reindex", str(tmp_path)], capture_output=True, text=True, timeout=60)
     assert closed.returncode == 2 and "no .mcap or .db3" in closed.stderr
+
+
+def test_a_full_disk_stops_the_recording_with_an_error_and_the_node_runs_on(ros, tmp_path, monkeypatch) -> None:
+    from stepclimb_ros.bags.recording import BagWriter
+    from stepclimb_ros.nodes.recorder_node import RecorderNode
+
+    bag = BagWriter(tmp_path / "full")
+    recorder = RecorderNode(bag, ["joint_states", "/diagnostics"])
+    publisher = Publisher()
+    publisher.executor.add_node(recorder)
+    diagnostics: list[DiagnosticArray] = []
+    publisher.node.create_subscription(DiagnosticArray, "/diagnostics", diagnostics.append, 100)
+
+    def no_space(*_: object) -> None:
+        raise OSError(28, "No space left on device")
+
+    try:
+        spin_until(publisher.executor, lambda: "/joint_states" in recorder.recording, 10.0, "the recorder subscribed", every=lambda: publisher.publishers["joint_states"].publish(publisher.message("joint_states", 0)))
+        monkeypatch.setattr(bag, "write", no_space)
+
+        def reported() -> bool:
+            found = [s for a in diagnostics for s in a.status if s.name == "stepclimb_recorder: bag"]
+            return bool(found) and found[-1].level == DiagnosticStatus.ERROR and "No space left on device" in found[-1].message
+
+        spin_until(publisher.executor, reported, 5.0, "ERROR on diagnostics", every=lambda: publisher.publishers["joint_states"].publish(publisher.message("joint_states", 1)))
+        assert recorder.failure.startswith(f"writing {tmp_path / 'full'} failed, recording stopped")
+    finally:
+        publisher.executor.remove_node(recorder)
+        recorder.destroy_node()
+        publisher.destroy()
+        monkeypatch.undo()
+        bag.close()
