@@ -509,17 +509,20 @@ class Drives:
         self.protocol = MotorProtocol(params_path.parent / "stepclimb.dbc", default_ids(wheels, 0x100), default_ids(wheels, 0x180))
         self.tap = BusTap(self.server.url, self.protocol)
         self.emulator = self.start_emulator()
-        self.driver = subprocess.Popen(
-            [str(BIN / "wheel_driver_node"), "--ros-args", "-p", "can_interface:=remote", "-p", f"can_channel:={self.server.url}",
-             "-p", f"feedback_timeout:={FEEDBACK_TIMEOUT}"],
-            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-        )  # fmt: skip
+        self.driver = self.start_driver()
         self.publisher = self.start_publisher()
         self.node = Node("campaign_drives_monitor")
         self.diagnostics: list[DiagnosticArray] = []
         self.node.create_subscription(DiagnosticArray, "/diagnostics", self.diagnostics.append, 100)
         self.executor = SingleThreadedExecutor()
         self.executor.add_node(self.node)
+
+    def start_driver(self) -> subprocess.Popen:
+        return subprocess.Popen(
+            [str(BIN / "wheel_driver_node"), "--ros-args", "-p", "can_interface:=remote", "-p", f"can_channel:={self.server.url}",
+             "-p", f"feedback_timeout:={FEEDBACK_TIMEOUT}"],
+            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+        )  # fmt: skip
 
     def start_emulator(self) -> Emulator:
         emulator = Emulator(self.server.url, WATCHDOG_MS)
@@ -644,6 +647,13 @@ def test_campaign_on_the_drives_in_their_own_process(ros, params_path) -> None:
             for _, command in drives.tap.commands:
                 last[command.wheel] = command
             assert set(last) == set(WHEELS) and all(c.torque == 0.0 and not c.enable for c in last.values()), f"last commands {last}"
+        with campaign.case("SIGKILL of a driving driver: the drives' watchdog zeroes every wheel"):
+            drives.driver = drives.start_driver()
+            drives.driven(timeout=30.0)
+            start = time.monotonic()
+            drives.driver.kill()
+            drives.driver.wait(timeout=10)
+            drives.zero_after(campaign, "driver SIGKILLed -> zero torque (the drives' watchdog)", start, WATCHDOG_MS / 1000.0 + 0.03)
         with campaign.case("every command frame on the bus: decodable, finite, within the torque limit"):
             commands = [c for _, c in drives.tap.commands]
             assert len(commands) > 1000, f"only {len(commands)} command frames seen"
