@@ -61,8 +61,8 @@ FAST_RAMP = [Parameter("max_linear_acceleration", value=50.0)]  # no acceleratio
 
 
 class Relay(Node):
-    """The baseline: republishes what it receives (two hops, as through reference_node), and notes
-    arrivals on ``sink`` (one hop, as into the wheel driver)."""
+    """The baseline of the reference paths: republishes what it receives (two hops, as through
+    reference_node). :class:`Sink` is the one-hop baseline of the CAN path."""
 
     def __init__(self) -> None:
         super().__init__("bench_relay")

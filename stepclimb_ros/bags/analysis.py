@@ -148,7 +148,6 @@ def read_bag(path: str | Path, vehicle: Vehicle, progress: Callable[[int, int], 
         raise
     except (AnyReaderError, ReaderError, ValueError, KeyError, OSError, EOFError) as exc:
         raise BagError(f"{path} cannot be read: {type(exc).__name__}: {exc}") from exc
-    series.pop("/diagnostics", None)
     for topic in NEEDED:
         if not series[topic].times:
             raise BagError(f"{path}: {topic} has no message; it is needed for {NEEDED[topic]}")
@@ -185,7 +184,8 @@ def analyze(data: BagData, vehicle: Vehicle) -> Analysis:
     has_truth = bool(truth_series.times)
     time = truth_series.array() if has_truth else series["/wheel_states"].array()
     states, references = series["/wheel_states"], series["/wheel_reference"]
-    omega = np.array([states.rows[i][0] for i in _latest(states.array(), time)])
+    state_index = _latest(states.array(), time)
+    omega = np.array([states.rows[i][0] for i in state_index])
     omega_ref = np.array([references.rows[i][0] for i in _latest(references.array(), time)])
     joint_time = series["/joint_states"].array()
     joints = np.array(series["/joint_states"].rows) if joint_time.size else np.zeros((0, len(vehicle.joints)))
@@ -206,7 +206,7 @@ def analyze(data: BagData, vehicle: Vehicle) -> Analysis:
             path_speed = np.repeat(np.array(speeds.rows)[_latest(speeds.array(), time)][:, None], omega.shape[1], axis=1)
         in_contact = np.ones(omega.shape, dtype=bool)
         sliding = None
-        torque = np.array([states.rows[i][1] for i in _latest(states.array(), time)])
+        torque = np.array([states.rows[i][1] for i in state_index])
         if joint_time.size == 0:
             raise BagError(f"{data.path} has neither /{WHEELS_TOPIC} nor /joint_states: no climbing phase can be found (/joint_states is needed for {USEFUL['/joint_states']})")
         deviating = np.abs(joints[_latest(joint_time, time)]).max(axis=1) > CONFIGURATION_THRESHOLD

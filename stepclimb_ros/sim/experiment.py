@@ -265,7 +265,7 @@ def run_climb(
             applied = plant.step(now)
             chassis_contact = chassis_contact or world.chassis_contact()  # once true, no more look
             if state is not None:
-                _record(record, now, state, references, applied, names, c, world, joint_names)
+                _record(record, now, state, references, applied, c, world, joint_names)
             step += 1
             if world.body_up()[2] < 0.5:
                 reason = "tipped over"
@@ -288,7 +288,7 @@ def run_climb(
         bus.shutdown()
 
 
-def _record(record: ClimbRecord, now: float, state: WheelState, references: NDArray[np.float64], applied: list[float], names: tuple[str, ...], c: float, world: World, joint_names: tuple[str, ...]) -> None:
+def _record(record: ClimbRecord, now: float, state: WheelState, references: NDArray[np.float64], applied: list[float], c: float, world: World, joint_names: tuple[str, ...]) -> None:
     record.time.append(now)
     record.omega.append(state.speed.copy())
     record.omega_ref.append(np.array(references, dtype=float))
