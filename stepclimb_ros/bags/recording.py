@@ -83,9 +83,6 @@ class BagWriter:
             raise BagError(f"{topic}: no message definition for {msgtype!r} in the ROS 2 Jazzy type store") from exc
         self.counts[topic] = 0
 
-    def has_topic(self, topic: str) -> bool:
-        return topic in self._connections
-
     def write(self, topic: str, stamp_ns: int, data: bytes | memoryview) -> None:
         """One message as received: its CDR bytes and the receive time (ns)."""
         self._writer.write(self._connections[topic], stamp_ns, data)
@@ -94,6 +91,10 @@ class BagWriter:
     def serialize_and_write(self, topic: str, stamp_ns: int, message: Any) -> None:
         """A rosbags message object (what the experiment runner records), serialised to CDR."""
         self.write(topic, stamp_ns, typestore().serialize_cdr(message, self._connections[topic].msgtype))
+
+    def describe(self) -> str:
+        """What the bag holds: messages per topic, one line."""
+        return ", ".join(f"{topic} {count}" for topic, count in sorted(self.counts.items())) or "no topic had a publisher"
 
     def checkpoint(self) -> None:
         """Everything written so far on the disk (module docstring)."""
@@ -138,7 +139,7 @@ def _storage_file(path: Path) -> tuple[str, Path]:
 
 def _mcap_records(file: Path) -> Iterator[tuple[str, Any]]:
     """Schemas, channels and messages of an MCAP file read as a stream, up to its first
-    incomplete record; a last ("truncated", why) pair says where it stopped."""
+    incomplete record; a last ("end", why) pair says where and why it stopped."""
     from mcap.exceptions import McapError
     from mcap.records import Channel, Message, Schema
     from mcap.stream_reader import StreamReader
@@ -149,9 +150,9 @@ def _mcap_records(file: Path) -> Iterator[tuple[str, Any]]:
                 if isinstance(record, (Schema, Channel, Message)):
                     yield type(record).__name__.lower(), record
         except (McapError, EOFError, ValueError, OSError) as exc:
-            yield "truncated", f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+            yield "end", f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
             return
-    yield "truncated", "the end of the file"
+    yield "end", "the end of the file"
 
 
 def reindex(path: str | Path) -> Reindexed:
@@ -189,9 +190,10 @@ def reindex(path: str | Path) -> Reindexed:
                     note = record
         else:
             with sqlite3.connect(f"file:{file}?mode=ro", uri=True) as db:
-                for _, name, msgtype, qos_text in db.execute("SELECT id, name, type, offered_qos_profiles FROM topics"):
+                topics = {}
+                for topic_id, name, msgtype, qos_text in db.execute("SELECT id, name, type, offered_qos_profiles FROM topics"):
                     writer.add_topic(name, msgtype, parse_qos(qos_text or "[]"))
-                topics = dict(db.execute("SELECT id, name FROM topics").fetchall())
+                    topics[topic_id] = name
                 for topic_id, stamp, data in db.execute("SELECT topic_id, timestamp, data FROM messages ORDER BY timestamp"):
                     writer.write(topics[topic_id], stamp, data)
             note = "the last committed transaction"

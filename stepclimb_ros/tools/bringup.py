@@ -75,6 +75,7 @@ def _executor_factory(name: str) -> Callable[[], Any]:
 
 
 def parse_args(argv: Sequence[str]) -> tuple[argparse.Namespace, list[str]]:
+    from stepclimb_ros.bags.recording import STORAGES  # the storages the recorder offers
     argv = list(argv)
     ros_args: list[str] = []
     if "--ros-args" in argv:
@@ -89,7 +90,7 @@ def parse_args(argv: Sequence[str]) -> tuple[argparse.Namespace, list[str]]:
     parser.add_argument("--friction", type=float, default=None, help="with --sim: wheel-floor friction coefficient")
     parser.add_argument("--seed", type=int, default=None, help="with --sim: sensor-noise seed")
     parser.add_argument("--record", type=Path, default=None, metavar="DIR", help="record every topic into a new rosbag2 bag at DIR (as stepclimb-record)")
-    parser.add_argument("--record-storage", choices=("mcap", "sqlite3"), default="mcap", help="with --record: the bag's storage (default mcap)")
+    parser.add_argument("--record-storage", choices=sorted(STORAGES), default="mcap", help="with --record: the bag's storage (default mcap)")
     parser.add_argument(
         "--executor", choices=("events", "single"), default="events",
         help="each node's executor: rclpy's EventsExecutor (default; a third of the CPU) or SingleThreadedExecutor",
@@ -160,7 +161,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             session.shutdown()  # after the nodes sent their zeros and were destroyed
         if bag is not None:
             bag.close()
-            print(f"recorded into {bag.path}: " + ", ".join(f"{t} {n}" for t, n in sorted(bag.counts.items())), file=sys.stderr)
+            print(f"recorded into {bag.path}: {bag.describe()}", file=sys.stderr)
 
 
 if __name__ == "__main__":

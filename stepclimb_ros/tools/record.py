@@ -57,7 +57,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         status = run_nodes([lambda: RecorderNode(bag, args.topics)], ["stepclimb-record", *ros_args], prog="stepclimb-record")
     finally:
         bag.close()
-    print(f"stepclimb-record: {args.dir}: " + (", ".join(f"{t} {n}" for t, n in sorted(bag.counts.items())) or "no topic had a publisher"), file=sys.stderr)
+    print(f"stepclimb-record: {args.dir}: {bag.describe()}", file=sys.stderr)
     return status
 
 
