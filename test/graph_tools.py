@@ -66,3 +66,51 @@ def stop_and_expect_zero(process: subprocess.Popen, signum: int, executor: Execu
     signal_and_wait(process, signum, executor, every=every)
     after = references[count:]
     assert after and not any(after[-1].velocity), f"last reference after the signal: {list(after[-1].velocity) if after else None}"
+
+
+# -- the simulated graph: waits in simulated time ---------------------------------------------------
+SLOWEST_FACTOR = 0.05
+"""The slowest real-time factor at which a test of the simulated graph still waits for it: a wait
+of S simulated seconds fails after S / SLOWEST_FACTOR + SIM_START_MARGIN s of wall time (a graph
+that stopped or hung), never because the machine is slow. Measured here: 0.5-0.6x with the
+lockstep on a 2-core machine, so 0.05 is ten times slower than that."""
+SIM_START_MARGIN = 30.0
+"""s of wall time on top, for start-up (MuJoCo, DDS discovery) and a loaded machine."""
+
+
+def sim_seconds(node) -> float:
+    """``node``'s clock in seconds: simulated time when it runs with use_sim_time."""
+    return node.get_clock().now().nanoseconds * 1e-9
+
+
+def spin_sim_until(
+    executor: Executor, clock_node, condition: Callable[[], bool], sim_timeout: float, what: str,
+    every: Callable[[], None] | None = None, period: float = 0.02,
+) -> float:  # fmt: skip
+    """Spin until ``condition()``, calling ``every()`` each ``period`` s of simulated time. Fails after
+    ``sim_timeout`` s of simulated time (``clock_node`` runs with use_sim_time), or after the wall
+    bound of :data:`SLOWEST_FACTOR` if the simulated clock crawls or stops. Returns the simulated
+    seconds it took."""
+    start = sim_seconds(clock_node)
+    wall_end = time.monotonic() + sim_timeout / SLOWEST_FACTOR + SIM_START_MARGIN
+    next_call = start
+    while True:
+        now = sim_seconds(clock_node)
+        if now - start > sim_timeout:
+            pytest.fail(f"timed out after {sim_timeout} s of simulated time waiting for {what}")
+        if time.monotonic() > wall_end:
+            pytest.fail(f"the simulated clock advanced only {now - start:.3f} s in {sim_timeout / SLOWEST_FACTOR + SIM_START_MARGIN:.0f} s of wall time waiting for {what}")
+        if every is not None and now >= next_call:
+            every()
+            next_call = now + period
+        executor.spin_once(timeout_sec=0.002)
+        if condition():
+            return sim_seconds(clock_node) - start
+
+
+def spin_sim(executor: Executor, clock_node, seconds: float, every: Callable[[], None] | None = None, period: float = 0.02) -> float:
+    """Spin for ``seconds`` of simulated time (calling ``every`` as :func:`spin_sim_until` does);
+    returns the simulated time it started at."""
+    start = sim_seconds(clock_node)
+    spin_sim_until(executor, clock_node, lambda: sim_seconds(clock_node) - start >= seconds, seconds + 1.0, f"{seconds} s of simulated time", every, period)
+    return start

@@ -36,13 +36,14 @@ from campaign import Campaign
 from can_processes import BIN, WHEELS, CanServer, Emulator
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Twist
-from graph_tools import signal_and_wait, spin_until, statuses, value
+from graph_tools import signal_and_wait, sim_seconds, spin_sim, spin_sim_until, spin_until, statuses, value
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import DescribeParameters, GetParameters, ListParameters, SetParameters
 from rclpy.context import Context
 from rclpy.duration import Duration
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.parameter import Parameter as NodeParameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
@@ -57,23 +58,33 @@ STANDSTILL_TORQUE = 1.0
 REFERENCE_STOP_BOUND = 0.15
 """s from a refused joint_states to an all-zero wheel_reference: the next input or timer step."""
 CMD_VEL_TIMEOUT = 0.5  # s: reference_node's default
+STANDSTILL_SPEED = 0.2
+"""rad/s: every wheel slower than this on wheel_states is a vehicle standing still."""
+STANDSTILL_HOLD = 0.2
+"""s of simulated time the wheels must stay below STANDSTILL_SPEED."""
+STANDSTILL_TIMEOUT = MAX_WHEEL_SPEED / 20.0 + 2.0
+"""s of simulated time to come to rest: the longest ramp (max_wheel_speed at the default
+stop_deceleration of 20 rad/s^2, 1.25 s) plus 2 s for the vehicle to settle."""
 
 
 class Monitor:
-    """The campaign's node: what the graph says, with receive times, and the hostile publishers."""
+    """The campaign's node: what the graph says, with receive times, and the hostile publishers.
+    Every node here runs on the simulated clock (use_sim_time), as the graph does: receive times,
+    stamps, waits and bounds are simulated seconds, whatever the machine's speed."""
 
     def __init__(self) -> None:
-        self.node = Node("campaign_monitor")
-        self.teleop = Node("teleop")
-        self.intruder = Node("intruder")
+        sim_time = [NodeParameter("use_sim_time", value=True)]
+        self.node = Node("campaign_monitor", parameter_overrides=sim_time)
+        self.teleop = Node("teleop", parameter_overrides=sim_time)
+        self.intruder = Node("intruder", parameter_overrides=sim_time)
         self.executor = SingleThreadedExecutor()
         for node in (self.node, self.teleop, self.intruder):
             self.executor.add_node(node)
         self.references: list[tuple[float, JointState]] = []
         self.wheel_states: list[tuple[float, JointState]] = []
         self.diagnostics: list[DiagnosticArray] = []
-        self.node.create_subscription(JointState, "wheel_reference", lambda m: self.references.append((time.monotonic(), m)), 1000)
-        self.node.create_subscription(JointState, "wheel_states", lambda m: self.wheel_states.append((time.monotonic(), m)), 1000)
+        self.node.create_subscription(JointState, "wheel_reference", lambda m: self.references.append((self.now(), m)), 1000)
+        self.node.create_subscription(JointState, "wheel_states", lambda m: self.wheel_states.append((self.now(), m)), 1000)
         self.node.create_subscription(DiagnosticArray, "/diagnostics", self.diagnostics.append, 100)
         self.cmd_vel = self.teleop.create_publisher(Twist, "cmd_vel", 10)
         self.foreign_joints = self.intruder.create_publisher(JointState, "joint_states", 10)
@@ -89,16 +100,24 @@ class Monitor:
         twist.linear.x = self.vx
         self.cmd_vel.publish(twist)
 
+    def now(self) -> float:
+        """Simulated time (s)."""
+        return sim_seconds(self.node)
+
     def spin(self, seconds: float) -> float:
-        """Spin for ``seconds``, commanding ``vx`` at 50 Hz; returns when it started."""
-        start = time.monotonic()
-        next_command = start
-        while time.monotonic() - start < seconds:
-            if time.monotonic() >= next_command:
-                self.drive()
-                next_command += 0.02
-            self.executor.spin_once(timeout_sec=0.002)
-        return start
+        """Spin for ``seconds`` of simulated time, commanding ``vx`` at 50 Hz; returns when it started."""
+        return spin_sim(self.executor, self.node, seconds, every=self.drive)
+
+    def wait_standstill(self) -> None:
+        """Until every wheel has been slower than STANDSTILL_SPEED for STANDSTILL_HOLD s (commanding
+        ``vx``, which a case at standstill sets to zero first)."""
+
+        def standing() -> bool:
+            now = self.now()
+            recent = [m for t, m in self.wheel_states if t >= now - STANDSTILL_HOLD]
+            return bool(self.wheel_states) and self.wheel_states[0][0] <= now - STANDSTILL_HOLD and all(abs(v) < STANDSTILL_SPEED for m in recent for v in m.velocity)
+
+        spin_sim_until(self.executor, self.node, standing, STANDSTILL_TIMEOUT, f"every wheel below {STANDSTILL_SPEED} rad/s for {STANDSTILL_HOLD} s", every=self.drive)
 
     def stamped(self, names: list[str], positions: list[float], velocities: list[float], age: float = 0.0) -> JointState:
         message = JointState(name=names, position=positions, velocity=velocities)
@@ -113,7 +132,9 @@ class Monitor:
         return found[-1] if found else None
 
     def wait_status(self, name: str, condition, what: str, timeout: float = 3.0):
-        spin_until(self.executor, lambda: (s := self.status(name)) is not None and condition(s), timeout, what, every=self.drive, period=0.02)
+        """Until the latest status ``name`` meets ``condition``: ``timeout`` s of simulated time
+        (diagnostics come at 1 Hz of it)."""
+        spin_sim_until(self.executor, self.node, lambda: (s := self.status(name)) is not None and condition(s), timeout, what, every=self.drive)
         return self.status(name)
 
 
@@ -189,7 +210,8 @@ def _cmd_vel_cases(campaign: Campaign, monitor: Monitor) -> None:
             assert_bounded(monitor, start)
             if not math.isfinite(vx):
                 monitor.wait_status("reference_node: reference", lambda s, before=before: counter(s, "commands_rejected") > before, "the rejection counted")
-    with campaign.case("cmd_vel vx = 1e-6, below the deadband: references exactly zero"):
+    with campaign.case("cmd_vel vx = 1e-6, below the deadband, at standstill: references exactly zero"):
+        monitor.wait_standstill()  # the case before (-1e308, clamped to full speed) leaves the vehicle braking
         monitor.vx = 1e-6
         start = monitor.spin(0.5)
         monitor.vx = 0.0
@@ -203,33 +225,32 @@ def _cmd_vel_cases(campaign: Campaign, monitor: Monitor) -> None:
         other = rclpy.create_node("wrong_type", context=context)
         try:
             other.create_publisher(String, "cmd_vel", 10)
-            monitor.wait_status("reference_node: reference", lambda s: "std_msgs/msg/String" in s.message, "the wrong type named", timeout=6.0)
+            monitor.wait_status("reference_node: reference", lambda s: "std_msgs/msg/String" in s.message, "the wrong type named", timeout=4.0)
         finally:
             other.destroy_node()
             rclpy.shutdown(context=context)
     with campaign.case("cmd_vel flood at 1 kHz for 1 s: the graph runs on, bounded"):
         twist = Twist()
         twist.linear.x = 0.05
-        start = time.monotonic()
+        start, wall_start = monitor.now(), time.monotonic()
         sent = 0
-        while time.monotonic() - start < 1.0:
-            while sent < (time.monotonic() - start) * 1000:
+        while time.monotonic() - wall_start < 1.0:  # 1 kHz of wall time: the flood is the machine's, not the simulation's
+            while sent < (time.monotonic() - wall_start) * 1000:
                 monitor.cmd_vel.publish(twist)
                 sent += 1
             monitor.executor.spin_once(timeout_sec=0.0005)
+        flooded = monitor.now() - start
         monitor.vx = 0.0
         monitor.spin(0.2)
         assert_bounded(monitor, start)
-        states = monitor.since(monitor.wheel_states, start)
-        assert len(states) > 50, f"wheel_states at {len(states) / 1.2:.0f} Hz during the flood"
+        states = [t for t, _ in monitor.wheel_states if start <= t <= start + flooded]
+        assert flooded > 0 and len(states) / flooded > 100, f"wheel_states at {len(states) / max(flooded, 1e-9):.0f} Hz of simulated time during the flood (the driver runs at 200)"
     with campaign.case("cmd_vel silence: references zero within cmd_vel_timeout"):
         monitor.vx = 0.05
         monitor.spin(1.0)
-        assert any(any(m.velocity) for m in monitor.since(monitor.references, time.monotonic() - 0.2)), "not driving before the silence"
-        silent = time.monotonic()
-        end = silent + 1.5
-        while time.monotonic() < end:
-            monitor.executor.spin_once(timeout_sec=0.005)
+        assert any(any(m.velocity) for m in monitor.since(monitor.references, monitor.now() - 0.2)), "not driving before the silence"
+        silent = monitor.now()
+        spin_sim(monitor.executor, monitor.node, 1.5)  # no cmd_vel
         monitor.vx = 0.0
         zero = first_zero_reference(monitor, silent)
         assert zero is not None, "references never went to zero"
@@ -245,7 +266,7 @@ def _joint_state_cases(campaign: Campaign, monitor: Monitor) -> None:
         ("fewer angles than names", JOINTS, [0.0] * 3, good, 0.0, "incomplete_joint_states"),
         ("rate 1e3 rad/s", JOINTS, good, [1e3, 0.0, 0.0, 0.0], 0.0, "refused_joint_states"),
         ("rates 1e308", JOINTS, good, [1e308, 1e308, 0.0, 0.0], 0.0, "refused_joint_states"),
-        ("stamped 10 s ago (time going backwards)", JOINTS, good, good, 10.0, "refused_joint_states"),
+        ("stamped 2 s ago (time going backwards)", JOINTS, good, good, 2.0, "refused_joint_states"),
         ("stamped 1e6 s in the future", JOINTS, good, good, -1e6, "refused_joint_states"),
     ]
     monitor.vx = 0.05
@@ -253,7 +274,7 @@ def _joint_state_cases(campaign: Campaign, monitor: Monitor) -> None:
     for label, names, positions, velocities, age, key in cases:
         with campaign.case(f"foreign joint_states: {label}"):
             before = counter(monitor.status("reference_node: reference"), key)
-            start = time.monotonic()
+            start = monitor.now()
             monitor.foreign_joints.publish(monitor.stamped(names, positions, velocities, age))
             monitor.spin(0.3)
             assert_bounded(monitor, start)
@@ -282,14 +303,14 @@ def _wheel_reference_cases(campaign: Campaign, monitor: Monitor) -> None:
         ("fewer velocities than names", names, [3.0] * 6, 0.0),
         ("an unknown wheel", [*names[:6], "wheel_9"], [3.0] * 7, 0.0),
         ("3 rad/s stamped 1e6 s in the future", names, [3.0] * 7, -1e6),
-        ("3 rad/s stamped 10 s ago", names, [3.0] * 7, 10.0),
+        ("3 rad/s stamped 2 s ago", names, [3.0] * 7, 2.0),
     ]
     monitor.vx = 0.0
-    monitor.spin(0.5)
     for label, wheel_names, velocities, age in cases:
         with campaign.case(f"foreign wheel_reference at standstill: {label}"):
+            monitor.wait_standstill()
             before = counter(monitor.status("wheel_driver_node: wheels"), "references_rejected")
-            start = time.monotonic()
+            start = monitor.now()
             for _ in range(5):
                 monitor.foreign_references.publish(monitor.stamped(wheel_names, [], velocities, age))
                 monitor.spin(0.02)

@@ -79,23 +79,25 @@ class WheelDriverConfig:
     """N m; see :func:`stepclimb_ros.core.pid.coordinate_torques`."""
     max_wheel_speed: float = SETTINGS.number("max_wheel_speed")
     """rad/s: the plausibility bound of a reference."""
+    control_period: float = 1.0 / SETTINGS.number("control_rate")
+    """s: the nominal control period; a period longer than ``OVERRUN_FACTOR`` times it is an overrun."""
 
     @classmethod
     def from_settings(cls, wheels: Sequence[str], gains: Mapping[str, PidGains], values: Mapping[str, Any]) -> WheelDriverConfig:
-        """From :data:`SETTINGS` values (``control_rate`` is the node's); a spread of 0 is off."""
+        """From :data:`SETTINGS` values (the node's timer runs at ``control_rate``); a spread of 0 is off."""
         checked = SETTINGS.values(values)
         spread = float(checked["max_torque_spread"])
         return cls(
             wheels=tuple(wheels), gains=dict(gains), reference_timeout=float(checked["reference_timeout"]),
             feedback_timeout=float(checked["feedback_timeout"]), stop_deceleration=float(checked["stop_deceleration"]),
             fault_stops_all=bool(checked["fault_stops_all"]), max_torque_spread=spread or math.inf,
-            max_wheel_speed=float(checked["max_wheel_speed"]),
+            max_wheel_speed=float(checked["max_wheel_speed"]), control_period=1.0 / float(checked["control_rate"]),
         )  # fmt: skip
 
     def __post_init__(self) -> None:
         if set(self.gains) != set(self.wheels):
             raise ControlConfigError(f"gains are given for {sorted(self.gains)} but the wheels are {list(self.wheels)}")
-        for name in ("reference_timeout", "feedback_timeout", "stop_deceleration", "max_torque_spread"):
+        for name in ("reference_timeout", "feedback_timeout", "stop_deceleration", "max_torque_spread", "control_period"):
             value = getattr(self, name)
             if not value > 0 or math.isnan(value):
                 raise ControlConfigError(f"{name} = {value!r}: must be > 0")
@@ -123,6 +125,14 @@ class Counters:
     faults: int = 0
     last_rejection: str = ""
     periods: deque[float] = field(default_factory=lambda: deque(maxlen=2000))
+    overruns: int = 0
+    """Control periods longer than OVERRUN_FACTOR times the nominal one (a starved loop)."""
+    worst_period: float = 0.0
+    """s: the longest control period seen."""
+
+
+OVERRUN_FACTOR = 1.5
+"""A control period longer than this many nominal periods is an overrun (a missed tick, at least)."""
 
 
 def percentile_ms(samples: Sequence[float], fraction: float) -> str:
@@ -232,7 +242,11 @@ class WheelDriverCore:
         STOPPING)."""
         dt = (now - self._last_step) if self._last_step is not None else 0.0
         if self._last_step is not None:
-            self.counters.periods.append(dt)
+            counters = self.counters
+            counters.periods.append(dt)
+            counters.worst_period = max(counters.worst_period, dt)
+            if dt > OVERRUN_FACTOR * self.config.control_period:
+                counters.overruns += 1
         self._last_step = now
         unhealthy = self._unhealthy_wheels(now)
         reference_time = self._reference_time
@@ -296,6 +310,8 @@ class WheelDriverCore:
             "faults": str(counters.faults),
             "loop_period_p50_ms": percentile_ms(counters.periods, 0.5),
             "loop_period_p99_ms": percentile_ms(counters.periods, 0.99),
+            "loop_period_worst_ms": f"{1e3 * counters.worst_period:.3f}",
+            "loop_overruns": str(counters.overruns),
         }
         for wheel in self.config.wheels:
             status = self.wheels[wheel]

@@ -32,9 +32,11 @@ OPEN_ERRORS = (can.CanError, OSError, ValueError, ImportError)
 
 
 class BoundedListener(can.Listener):
-    """Frames from the Notifier thread into a bounded deque; overflow drops the oldest and counts."""
+    """Frames from the Notifier thread into a bounded deque, stamped on ``clock`` (the node's);
+    overflow drops the oldest and counts."""
 
-    def __init__(self) -> None:
+    def __init__(self, clock: Callable[[], float] = time.monotonic) -> None:
+        self._clock = clock
         self.frames: deque[tuple[float, can.Message]] = deque(maxlen=RX_QUEUE)
         self.dropped = 0
         self.decode_errors = 0
@@ -44,7 +46,7 @@ class BoundedListener(can.Listener):
     def on_message_received(self, msg: can.Message) -> None:
         if len(self.frames) == self.frames.maxlen:
             self.dropped += 1
-        self.frames.append((time.monotonic(), msg))
+        self.frames.append((self._clock(), msg))
 
     def on_error(self, exc: Exception) -> None:
         self.error = exc
@@ -66,13 +68,13 @@ class BoundedListener(can.Listener):
         return decoded_frames
 
 
-def open_bus(interface: str, channel: str, bitrate: int = 0) -> tuple[can.BusABC, can.Notifier, BoundedListener]:
-    """Bus, its Notifier and the listener it feeds. Raises one of :data:`OPEN_ERRORS`."""
+def open_bus(interface: str, channel: str, bitrate: int = 0, clock: Callable[[], float] = time.monotonic) -> tuple[can.BusABC, can.Notifier, BoundedListener]:
+    """Bus, its Notifier and the listener it feeds (receive times on ``clock``). Raises one of :data:`OPEN_ERRORS`."""
     kwargs: dict[str, Any] = {"interface": interface, "channel": channel}
     if bitrate:
         kwargs["bitrate"] = bitrate
     bus = can.Bus(**kwargs)
-    listener = BoundedListener()
+    listener = BoundedListener(clock)
     try:
         notifier = can.Notifier(bus, [listener], timeout=0.1)
     except Exception:
@@ -95,7 +97,8 @@ def close_bus(bus: can.BusABC | None, notifier: can.Notifier | None) -> None:
 class CanLink:
     """A bus that reopens itself (module docstring). ``on_lost(reason, retry_in_s)`` and
     ``on_restored()`` are called as the link goes down and comes back; the first open happens in
-    the constructor (so they may be called before it returns)."""
+    the constructor (so they may be called before it returns). ``clock`` stamps received frames
+    and times the retries: the node's clock."""
 
     def __init__(
         self,
@@ -111,7 +114,7 @@ class CanLink:
         self._on_lost, self._on_restored, self._clock = on_lost, on_restored, clock
         self.bus: can.BusABC | None = None
         self._notifier: can.Notifier | None = None
-        self._listener = BoundedListener()
+        self._listener = BoundedListener(clock)
         self.error = ""
         """Why the link is down (empty while it is up)."""
         self.backoff = BACKOFF_START
@@ -213,7 +216,7 @@ class CanLink:
     # -- internals ---------------------------------------------------------------------------------
     def _open(self) -> None:
         try:
-            bus, notifier, listener = open_bus(self.interface, self.channel, self.bitrate)
+            bus, notifier, listener = open_bus(self.interface, self.channel, self.bitrate, self._clock)
         except OPEN_ERRORS as exc:
             self.fail(f"cannot open {self.description}: {exc}")
             return
@@ -228,6 +231,6 @@ class CanLink:
         self._decode_errors += self._listener.decode_errors
         self._last_decode_error = self._listener.last_decode_error or self._last_decode_error
         self._dropped += self._listener.dropped
-        self._listener = BoundedListener()
+        self._listener = BoundedListener(self._clock)
         close_bus(self.bus, self._notifier)
         self.bus, self._notifier = None, None

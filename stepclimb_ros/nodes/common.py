@@ -214,13 +214,15 @@ def run_nodes(
     args: list[str] | None = None,
     executor_factory: Callable[[], Executor] = SingleThreadedExecutor,
     prog: str = "",
+    on_built: Callable[[Sequence[Node]], None] | None = None,
 ) -> int:
     """The Jazzy ``main()`` shape for one or more nodes in this process: init, build the nodes in
     order, spin, and on every way out (SIGINT, SIGTERM, external shutdown, exception) call each
     node's ``shutdown()`` in order (zero references, zero torque), linger ``LINGER`` s so the
     zeros reach other processes, then destroy the nodes.
 
-    Every node has its own executor from ``executor_factory``. One node spins in the calling
+    ``on_built(nodes)`` is called once every node is built, before they spin (the bringup starts
+    the simulation's clock there). Every node has its own executor from ``executor_factory``. One node spins in the calling
     thread; several spin on a thread each. rclpy 7.1's MultiThreadedExecutor busy-waits while a
     callback sits in its pool (rclpy issues #1452, #1223): with the three nodes it held a core at
     100 %, which starved the simulation thread; one executor per thread does not.
@@ -262,6 +264,8 @@ def run_nodes(
             executor.add_node(node)
             executors.append(executor)
         check_overrides(nodes)
+        if on_built is not None:
+            on_built(nodes)
         if len(executors) == 1:
             spin(executors[0])
         else:

@@ -1,13 +1,14 @@
 """Where ``joint_state_node`` gets raw passive-joint readings. A source is one class in :data:`SOURCES`.
 
 A source is polled by the node's timer and returns the samples received since the last poll, each
-with its receive time on ``time.monotonic()``; it never blocks and never raises for a sensor
+with its receive time on the node's clock (``clock``: ``time.monotonic()`` on the robot); it never blocks and never raises for a sensor
 problem (it reports it in :meth:`JointSource.health`). Readings are raw: calibration and range
 checks are the estimator's (:mod:`stepclimb_ros.core.joint_estimation`).
 """
 
 from __future__ import annotations
 
+import time
 from typing import TYPE_CHECKING, Any, Protocol
 
 from stepclimb_ros.core.can_protocol import JointSample, MotorProtocol
@@ -35,10 +36,10 @@ class CanJointSource:
     """Joint-sensor frames (``FrontJointSensors``, ``RearTiltSensor``) decoded with the project's DBC,
     over a :class:`~stepclimb_ros.nodes.can_io.CanLink` (reopening with back-off, as the wheel driver's)."""
 
-    def __init__(self, interface: str, channel: str, bitrate: int, dbc: Path) -> None:
+    def __init__(self, interface: str, channel: str, bitrate: int, dbc: Path, clock: Callable[[], float] = time.monotonic) -> None:
         self.protocol = MotorProtocol(dbc, {}, {})  # sensor frames only; wheel ids are the driver's
         self.description = f"can {interface}:{channel}"
-        self.link = CanLink(interface, channel, bitrate)
+        self.link = CanLink(interface, channel, bitrate, clock=clock)
         self.frames = 0
 
     def poll(self) -> list[RawSample]:
@@ -62,12 +63,12 @@ def _sim_source(**_: Any) -> JointSource:
     raise StepclimbError("source = 'sim' needs the simulation in this process: start it with stepclimb-bringup --sim")
 
 
-def _can_source(interface: str, channel: str, bitrate: int, dbc: Path) -> JointSource:
-    return CanJointSource(interface, channel, bitrate, dbc)
+def _can_source(interface: str, channel: str, bitrate: int, dbc: Path, clock: Callable[[], float] = time.monotonic) -> JointSource:
+    return CanJointSource(interface, channel, bitrate, dbc, clock)
 
 
 SOURCES: dict[str, Callable[..., JointSource]] = {"can": _can_source, "sim": _sim_source}
-"""Source name (parameter ``source``) -> factory taking ``interface, channel, bitrate, dbc``. The
+"""Source name (parameter ``source``) -> factory taking ``interface, channel, bitrate, dbc, clock``. The
 ``sim`` source is an object the simulation owns and the bringup passes to the node; without it
 the factory says how to get one."""
 

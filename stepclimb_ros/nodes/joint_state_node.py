@@ -11,7 +11,6 @@ out and reported on ``diagnostics`` as ERROR.
 from __future__ import annotations
 
 import math
-import time
 from typing import Any
 
 from rcl_interfaces.msg import SetParametersResult
@@ -22,6 +21,7 @@ from sensor_msgs.msg import JointState
 from stepclimb_ros.core.can_protocol import dbc_path
 from stepclimb_ros.core.errors import JointInputError
 from stepclimb_ros.core.joint_estimation import JointCalibration, JointStateEstimator, JointStatus, node_settings
+from stepclimb_ros.nodes.clock import ClockWatchdog, NodeTime, refuse_sim_time_change
 from stepclimb_ros.nodes.common import STATE_QOS, check_settings, create_diagnostics_publisher, current_settings, declare_settings, declare_vehicle, publish_status, run_node
 from stepclimb_ros.nodes.joint_sources import JointSource, make_source
 
@@ -38,8 +38,9 @@ class JointStateNode(Node):
         calibration = {joint: _calibration(joint, values) for joint in self.vehicle.joint_names}
         self.estimator = JointStateEstimator(self.vehicle.joints, calibration, float(values["rate_filter_bandwidth"]), float(values["sensor_timeout"]))
         dbc = dbc_path(values["dbc_file"])
+        self.time = NodeTime(self)
         self.source = source if source is not None else make_source(
-            str(values["source"]), interface=values["can_interface"], channel=values["can_channel"], bitrate=values["can_bitrate"], dbc=dbc
+            str(values["source"]), interface=values["can_interface"], channel=values["can_channel"], bitrate=values["can_bitrate"], dbc=dbc, clock=self.time.now
         )
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
@@ -50,12 +51,16 @@ class JointStateNode(Node):
         self.diagnostics_publisher = create_diagnostics_publisher(self)
         self.create_timer(1.0 / self.publish_rate, self._publish)
         self.create_timer(1.0, self._publish_diagnostics)
+        self.clock_watchdog = ClockWatchdog(self, self._on_clock_stalled, lambda: self.get_logger().info("the clock moves again"))
         self.get_logger().info(f"joints {list(self.vehicle.joint_names)} from {self.source.description} at {self.publish_rate:g} Hz")
         self._bus_state = ""
         self._log_bus_state()
 
     # -- parameters -----------------------------------------------------------------------------
     def _validate_parameters(self, parameters: list[Any]) -> SetParametersResult:
+        refused = refuse_sim_time_change(self, parameters)
+        if refused is not None:
+            return refused
         result = check_settings(self.schema, parameters)
         for parameter in parameters:
             if result.successful and parameter.name.startswith("calibration.") and parameter.name.endswith(".sign") and parameter.value not in (-1, 1):
@@ -77,7 +82,7 @@ class JointStateNode(Node):
         for sample in self.source.poll():
             for problem in self.estimator.update(sample.time, sample.values):
                 self.get_logger().error(f"not published: {problem}", throttle_duration_sec=2.0)
-        now = time.monotonic()
+        now = self.time.now()
         valid = [e for e in self.estimator.estimates(now) if e.status is JointStatus.OK]
         if not valid:
             return
@@ -93,10 +98,17 @@ class JointStateNode(Node):
         self.publisher.publish(message)
         self._published += 1
 
+    def _on_clock_stalled(self, reason: str, report: bool) -> None:
+        if report:
+            self.get_logger().error(reason)
+            self._publish_diagnostics()
+
     def _publish_diagnostics(self) -> None:
-        estimates = self.estimator.estimates(time.monotonic())
+        estimates = self.estimator.estimates(self.time.now())
         bad = [e for e in estimates if e.status is not JointStatus.OK]
-        if not bad:
+        if self.clock_watchdog.stalled:
+            level, summary = "error", self.clock_watchdog.reason
+        elif not bad:
             level, summary = "ok", "all joints valid"
         elif all(e.status is JointStatus.WAITING for e in bad):
             level, summary = "warn", f"waiting for {[e.name for e in bad]}"
@@ -107,6 +119,7 @@ class JointStateNode(Node):
             for e in estimates
         }
         values.update(self.source.health())
+        values.update(self.clock_watchdog.status())
         self._log_bus_state()
         values.update(
             samples_accepted=self.estimator.samples_accepted, samples_rejected=self.estimator.samples_rejected,

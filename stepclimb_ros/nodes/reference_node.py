@@ -14,7 +14,6 @@ once, naming the parameter to flip.
 from __future__ import annotations
 
 import math
-import time
 from typing import Any
 
 from geometry_msgs.msg import Twist, TwistStamped
@@ -24,6 +23,7 @@ from sensor_msgs.msg import JointState
 
 from stepclimb_ros.core.errors import CommandError, StepclimbError
 from stepclimb_ros.core.reference_control import SETTINGS, ControllerConfig, ReferenceController, controller_config
+from stepclimb_ros.nodes.clock import ClockWatchdog, NodeTime, refuse_sim_time_change
 from stepclimb_ros.nodes.common import (
     CONTROL_SUBSCRIPTION_QOS,
     STATE_QOS,
@@ -50,7 +50,8 @@ class ReferenceNode(Node):
         values = declare_settings(self, SETTINGS)
         self.stamped = bool(values["cmd_vel_stamped"])
         self.control_rate = float(values["control_rate"])
-        self.controller = ReferenceController(self.vehicle, controller_config(values), time.monotonic())
+        self.time = NodeTime(self)
+        self.controller = ReferenceController(self.vehicle, controller_config(values), self.time.now())
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
 
@@ -68,6 +69,7 @@ class ReferenceNode(Node):
         # average); the timer keeps timeouts and ramps going when inputs stop or are slow.
         self.create_timer(1.0 / self.control_rate, self._on_timer)
         self.create_timer(1.0, self._publish_diagnostics)
+        self.clock_watchdog = ClockWatchdog(self, self._on_clock_stalled, lambda: self.get_logger().info("the clock moves again"))
         self.get_logger().info(f"{self.config.mode.value} references for {list(self.vehicle.wheel_names)} at {self.control_rate:g} Hz; cmd_vel is {TWIST_TYPES[self.stamped]}")
 
     @property
@@ -78,6 +80,9 @@ class ReferenceNode(Node):
     # -- parameters -----------------------------------------------------------------------------
     def _validate_parameters(self, parameters: list[Any]) -> SetParametersResult:
         """Each value in its range, and the new set together with the rest consistent."""
+        refused = refuse_sim_time_change(self, parameters)
+        if refused is not None:
+            return refused
         result = check_settings(SETTINGS, parameters)
         if result.successful:
             try:
@@ -97,27 +102,27 @@ class ReferenceNode(Node):
         age = stamp_age(self, message.header.stamp) if isinstance(message, TwistStamped) else 0.0
         twist = message.twist if isinstance(message, TwistStamped) else message
         try:
-            self.controller.on_command(twist.linear.x, twist.linear.y, twist.angular.z, time.monotonic(), age)
+            self.controller.on_command(twist.linear.x, twist.linear.y, twist.angular.z, self.time.now(), age)
         except CommandError as exc:
             self.get_logger().warn(f"cmd_vel rejected: {exc}", throttle_duration_sec=2.0)
             return
         self._control_step()
 
     def _on_joint_states(self, message: JointState) -> None:
-        if self.controller.on_joint_message(message.name, message.position, message.velocity, time.monotonic(), stamp_age(self, message.header.stamp)):
+        if self.controller.on_joint_message(message.name, message.position, message.velocity, self.time.now(), stamp_age(self, message.header.stamp)):
             self._control_step()
 
     def _on_timer(self) -> None:
         """A step unless an input already gave one within the last period."""
-        if time.monotonic() - self._last_step >= 0.9 / self.control_rate:
+        if self.time.now() - self._last_step >= 0.9 / self.control_rate:
             self._control_step()
 
     def _control_step(self) -> None:
-        self._last_step = time.monotonic()
-        if self._stopped:
+        self._last_step = self.time.now()
+        if self._stopped or self.clock_watchdog.stalled:
             return
         try:
-            output = self.controller.step(time.monotonic())
+            output = self.controller.step(self.time.now())
         except Exception as exc:  # no exception in the control loop may end the node: zero, report, go on
             self.controller.stop()
             self._step_error = f"control step failed, references zeroed: {type(exc).__name__}: {exc}"
@@ -145,22 +150,31 @@ class ReferenceNode(Node):
             self._type_problem, advice = found
             self.get_logger().warn(f"{self._type_problem}: no command will arrive from it; {advice}.")
 
+    def _on_clock_stalled(self, reason: str, report: bool) -> None:
+        """The simulated clock stands: forget the command, hold zero references, and say so."""
+        self.controller.stop()
+        self._publish_references([0.0] * len(self.vehicle.wheel_names))
+        if report:
+            self.get_logger().error(reason)
+            self._publish_diagnostics()
+
     def _publish_diagnostics(self) -> None:
         self._check_cmd_vel_type()
         output = self._last_output
         if output is None:
-            return
+            output = self.controller.step(self.time.now())  # nothing computed yet (a stopped clock): report the state as it is
         level, message = self.controller.summary(output)
-        problems = [p for p in (self._step_error, self._type_problem) if p]
+        problems = [p for p in (self._step_error, self._type_problem, self.clock_watchdog.reason) if p]
         intruders = foreign_publishers(self, "joint_states", "joint_state_node")
         if intruders:
             problems.append(f"joint_states also published by {intruders}")
-        if self._step_error:
+        if self._step_error or self.clock_watchdog.stalled:
             level = "error"
         elif problems and level == "ok":
             level = "warn"
         message += "".join(f"; {p}" for p in problems)
         values = self.controller.status(output)
+        values.update(self.clock_watchdog.status())
         values["cmd_vel_type"] = TWIST_TYPES[self.stamped] + (" (a publisher of the other type is on the topic)" if self._type_warned else "")
         publish_status(self, self.diagnostics_publisher, level, "reference", message, "", values)
 

@@ -26,6 +26,7 @@ from stepclimb_ros.core.errors import CommandError, FrameEncodeError, StepclimbE
 from stepclimb_ros.core.pid import GAINS, PidGains, gains_from_settings
 from stepclimb_ros.core.wheel_control import WheelDriverConfig, WheelDriverCore, node_settings
 from stepclimb_ros.nodes.can_io import CanLink
+from stepclimb_ros.nodes.clock import ClockWatchdog, NodeTime, refuse_sim_time_change
 from stepclimb_ros.nodes.common import (
     CONTROL_SUBSCRIPTION_QOS,
     STATE_QOS,
@@ -57,19 +58,22 @@ class WheelDriverNode(Node):
             if gain.output_limit > self.protocol.torque_limit:
                 raise StepclimbError(f"gains.{wheel}.torque_limit = {gain.output_limit} exceeds the frame's {self.protocol.torque_limit} N m")
         config = WheelDriverConfig.from_settings(self.wheel_names, gains, values)
-        self.core = WheelDriverCore(config, time.monotonic())
+        self.time = NodeTime(self)
+        self.core = WheelDriverCore(config, self.time.now())
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
 
         self._cycle_cpu: deque[float] = deque(maxlen=2000)
         self._shut_down = False
-        self.link = CanLink(self.can_interface, self.can_channel, self.can_bitrate, on_lost=self._bus_lost, on_restored=self.core.bus_restored)
+        self._overruns_reported = 0
+        self.link = CanLink(self.can_interface, self.can_channel, self.can_bitrate, on_lost=self._bus_lost, on_restored=self.core.bus_restored, clock=self.time.now)
 
         self.state_publisher = self.create_publisher(JointState, "wheel_states", STATE_QOS)
         self.diagnostics_publisher = create_diagnostics_publisher(self)
         self.create_subscription(JointState, "wheel_reference", self._on_reference, CONTROL_SUBSCRIPTION_QOS)
         self.timer = self.create_timer(1.0 / self.control_rate, self._control_step)
         self.create_timer(1.0, self._publish_diagnostics)
+        self.clock_watchdog = ClockWatchdog(self, self._on_clock_stalled, lambda: self.get_logger().info("the clock moves again"))
         self.get_logger().info(
             f"{self.can_interface}:{self.can_channel} at {self.control_rate:g} Hz for {self.wheel_names}; disabled until feedback and a reference arrive"
         )
@@ -81,6 +85,9 @@ class WheelDriverNode(Node):
 
     # -- parameters -----------------------------------------------------------------------------
     def _validate_parameters(self, parameters: list[Any]) -> SetParametersResult:
+        refused = refuse_sim_time_change(self, parameters)
+        if refused is not None:
+            return refused
         result = check_settings(self.schema, parameters)
         if not result.successful:
             return result
@@ -119,14 +126,14 @@ class WheelDriverNode(Node):
     # -- callbacks ------------------------------------------------------------------------------
     def _on_reference(self, message: JointState) -> None:
         try:
-            self.core.on_reference_lists(message.name, message.velocity, time.monotonic(), stamp_age(self, message.header.stamp))
+            self.core.on_reference_lists(message.name, message.velocity, self.time.now(), stamp_age(self, message.header.stamp))
         except CommandError as exc:
             self.get_logger().warn(f"rejected: {exc}", throttle_duration_sec=2.0)
 
     def _control_step(self) -> None:
         start = time.process_time()
         try:
-            now = time.monotonic()
+            now = self.time.now()
             for received, decoded in self.link.poll(self.protocol):
                 if isinstance(decoded, WheelFeedback):
                     self.core.on_feedback(decoded, received)
@@ -151,12 +158,28 @@ class WheelDriverNode(Node):
         message.effort = [self.core.wheels[w].torque for w in self.wheel_names]
         self.state_publisher.publish(message)
 
+    def _on_clock_stalled(self, reason: str, report: bool) -> None:
+        """The simulated clock stands, and with it the control timer: a fault (a new reference is
+        needed once it moves), zero torque and disable frames on every check, and a report."""
+        if report:
+            self.core.fault(reason)
+            self.get_logger().error(reason)
+        self.emergency_stop()
+        if report:
+            self._publish_diagnostics()
+
     def _publish_diagnostics(self) -> None:
         level, message, values = self.core.status()
         intruders = foreign_publishers(self, "wheel_reference", "reference_node")
         if intruders:
             message += f"; wheel_reference also published by {intruders}"
             level = "warn" if level == "ok" else level
+        overruns = self.core.counters.overruns
+        if overruns > self._overruns_reported:
+            message += f"; {overruns - self._overruns_reported} control periods overran since the last report (worst period {values['loop_period_worst_ms']} ms)"
+            level = "warn" if level == "ok" else level
+            self._overruns_reported = overruns
+        values.update(self.clock_watchdog.status())
         values.update({k: str(v) for k, v in self.link.health().items()})
         values["loop_cpu_mean_us"] = f"{1e6 * statistics.fmean(self._cycle_cpu):.1f}" if self._cycle_cpu else "n/a"
         publish_status(self, self.diagnostics_publisher, level, "wheels", message, self.link.description, values)

@@ -12,7 +12,6 @@ to the node.
 
 from __future__ import annotations
 
-import time
 from collections import deque
 from typing import TYPE_CHECKING, Any
 
@@ -22,6 +21,8 @@ from stepclimb_ros.core.can_protocol import JOINT_SENSOR_SIGNALS, JointSample
 from stepclimb_ros.core.joint_estimation import RawSample
 
 if TYPE_CHECKING:
+    from collections.abc import Callable
+
     from stepclimb_ros.core.can_protocol import MotorProtocol
     from stepclimb_ros.core.vehicle import Vehicle
     from stepclimb_ros.sim.config import SimulationConfig
@@ -63,22 +64,28 @@ class SimJointSource:
     """``joint_state_node``'s ``sim`` source: decoded sensor frames from the in-process simulation.
 
     The simulation session owns one and the bringup hands it to the node it builds
-    (``JointStateNode(source=...)``); nothing is process-global."""
+    (``JointStateNode(source=...)``); nothing is process-global. Samples carry their simulated
+    time (the nodes run on the simulator's clock); ``on_poll(now, newest)`` is told of every poll,
+    with the simulated time and the newest sample taken (None for none): the lockstep waits on it.
+    """
 
-    def __init__(self) -> None:
+    def __init__(self, clock: Callable[[], float], on_poll: Callable[[float, float | None], None] | None = None) -> None:
         self.description = "sim (emulated sensor board)"
         self._queue: deque[RawSample] = deque(maxlen=1000)
+        self._clock, self._on_poll = clock, on_poll
         self.samples = 0
 
-    def push(self, values: dict[str, float]) -> None:
-        """Called by the simulation thread for every decoded sensor frame."""
-        self._queue.append(RawSample(time.monotonic(), values))
+    def push(self, values: dict[str, float], time: float) -> None:
+        """Called by the simulation thread for every decoded sensor frame, taken at simulated ``time``."""
+        self._queue.append(RawSample(time, values))
 
     def poll(self) -> list[RawSample]:
         samples = []
         while self._queue:
             samples.append(self._queue.popleft())
         self.samples += len(samples)
+        if self._on_poll is not None:
+            self._on_poll(self._clock(), samples[-1].time if samples else None)
         return samples
 
     def health(self) -> dict[str, Any]:

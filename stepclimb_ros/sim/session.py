@@ -1,15 +1,23 @@
-"""The simulated vehicle in real time, for ``stepclimb-bringup --sim``: the nodes cannot tell it
-from the robot except by their CAN channel and joint source.
+"""The simulated vehicle for ``stepclimb-bringup --sim``: the nodes cannot tell it from the robot
+except by their CAN channel, their joint source and their clock.
 
-A daemon thread steps the physics at 1 ms, keeping simulated time on the wall clock. Each step it
-gives the motor-driver emulator the wheels' motion and takes its torques; the emulator answers the
-wheel driver's command frames on a python-can virtual channel with the real protocol (watchdog
-included: if the wheel driver stops commanding, the emulated drives stop). The sensor board's
-frames are decoded and handed to ``joint_state_node``'s ``sim`` source.
+The simulator owns the clock, as Gazebo does: a thread steps the physics at 1 ms and, after each
+step, hands the new simulated time to ``on_step`` (the simulator node publishes it on ``/clock``,
+and every node of the simulated graph runs with ``use_sim_time``), then waits for the graph in
+lockstep (:mod:`stepclimb_ros.sim.lockstep`), then, with a real-time factor F > 0, sleeps until
+the wall clock has caught up with simulated time / F. A machine too slow for F runs the same
+experiment slower, with the same result: the achieved factor is reported, never traded for steps.
+F = 0 runs as fast as the machine and the graph can.
+
+Each step the motor-driver emulator gets the wheels' motion and gives their torques; it answers
+the wheel driver's command frames on a python-can virtual channel with the real protocol, on
+simulated time (watchdog included: if the wheel driver stops commanding, the emulated drives
+stop). The sensor board's frames are decoded and handed to ``joint_state_node``'s ``sim`` source.
 """
 
 from __future__ import annotations
 
+import math
 import sys
 import threading
 import time
@@ -21,31 +29,42 @@ import numpy as np
 
 from stepclimb_ros.core.vehicle import Vehicle, load_params_file
 from stepclimb_ros.sim.config import SimulationConfig
+from stepclimb_ros.sim.lockstep import Lockstep
 from stepclimb_ros.sim.plant import SimulatedVehicle
 from stepclimb_ros.sim.sensors import SimJointSource
 
 if TYPE_CHECKING:
-    from collections.abc import Mapping
+    from collections.abc import Callable, Mapping
     from pathlib import Path
 
     from numpy.typing import NDArray
 
     from stepclimb_ros.core.ground_truth import WheelTruth
 
-MAX_CATCH_UP = 50
-"""Steps the thread runs back to back before it yields; beyond that it falls behind real time
-(counted in ``lag``) rather than starving the nodes."""
+MAX_REAL_TIME_FACTOR = 1000.0
+"""The largest real-time factor that can be asked for (0 is "as fast as possible")."""
+
+
+def check_real_time_factor(value: float) -> float:
+    """A real-time factor: 0 (as fast as possible) or in (0, MAX_REAL_TIME_FACTOR]; ValueError naming it."""
+    if not (value == 0 or 0 < value <= MAX_REAL_TIME_FACTOR):
+        raise ValueError(f"real-time factor = {value!r}: expected 0 (as fast as possible) or a number in (0, {MAX_REAL_TIME_FACTOR:g}]")
+    return float(value)
 
 
 class SimulationSession:
-    """World, emulated motor drivers and sensor board, running in real time. A context manager."""
+    """World, emulated motor drivers and sensor board on simulated time. A context manager."""
 
-    def __init__(self, vehicle: Vehicle, config: SimulationConfig, dbc: str | Path | None = None) -> None:
+    def __init__(
+        self, vehicle: Vehicle, config: SimulationConfig, dbc: str | Path | None = None, real_time_factor: float = 1.0, lockstep_timeout: float = 0.25
+    ) -> None:
         self.vehicle, self.config = vehicle, config
+        self.real_time_factor = check_real_time_factor(real_time_factor)
         self.channel = f"stepclimb-sim-{uuid.uuid4().hex[:8]}"
         self.bus = can.Bus(interface="virtual", channel=self.channel)
         self.plant = SimulatedVehicle(vehicle, config, self.bus, dbc=dbc)
-        self.source = SimJointSource()
+        self.lockstep = Lockstep(lockstep_timeout)
+        self.source = SimJointSource(clock=lambda: self.time, on_poll=self.lockstep.sensors_polled)
         """The joint-state node's ``sim`` source; the bringup hands it to the node."""
         self._stop = threading.Event()
         self._lock = threading.Lock()
@@ -53,48 +72,68 @@ class SimulationSession:
         self._torques = np.zeros(len(vehicle.wheels))
         self._thread: threading.Thread | None = None
         self._closed = False
-        self._started = time.monotonic()
-        self.lag = 0.0
-        """s the simulation fell behind the wall clock in total."""
+        self._started: float | None = None
+        self._wall_time = 0.0
+        self.time = 0.0
+        """Simulated time (s) after the last step."""
+        self.clock_period_ns = 0
+        """How often ``on_step`` is called (ns of simulated time): 0 (the default) is every step.
+        The bringup sets the period every timer of the graph is a multiple of (see
+        :meth:`Lockstep.expect`): between two calls nothing in the graph is due."""
         self.error: BaseException | None = None
 
     @classmethod
     def from_params_file(
-        cls, path: str | Path, step_height: float | None = None, step_distance: float | None = None, friction: float | None = None, seed: int | None = None
+        cls,
+        path: str | Path,
+        step_height: float | None = None,
+        step_distance: float | None = None,
+        friction: float | None = None,
+        seed: int | None = None,
+        real_time_factor: float = 1.0,
     ) -> SimulationSession:
         parameters = load_params_file(path)
         config = SimulationConfig.from_parameters(parameters).replace(floor_friction=friction, step_friction=friction, seed=seed)
         if step_height is not None or step_distance is not None:
             config = config.with_step(height=step_height, distance=step_distance)
-        return cls(Vehicle.from_parameters(parameters), config)
+        return cls(Vehicle.from_parameters(parameters), config, real_time_factor=real_time_factor)
 
-    # -- the real-time loop ---------------------------------------------------------------------
-    def start(self) -> None:
+    # -- the loop ---------------------------------------------------------------------------------
+    def start(self, on_step: Callable[[float], None] | None = None) -> None:
+        """Start stepping. ``on_step(time)`` is called after every step with the new simulated time
+        (the simulator node publishes it on ``/clock``), before the lockstep wait."""
         self.plant.emulator.send_feedback_all()
         self._started = time.monotonic()
-        self._thread = threading.Thread(target=self._run, name="stepclimb-sim", daemon=True)
+        self._thread = threading.Thread(target=self._run, args=(on_step,), name="stepclimb-sim", daemon=True)
         self._thread.start()
 
-    def _run(self) -> None:
+    def _run(self, on_step: Callable[[float], None] | None) -> None:
         dt = self.config.timestep
         sensor_steps = max(1, round(self.plant.sensors.period / dt))
+        clock_steps = max(1, self.clock_period_ns // round(dt * 1e9))
+        factor = self.real_time_factor
         step = 0
         origin = time.monotonic()
         try:
             while not self._stop.is_set():
-                due = int((time.monotonic() - origin) / dt) - step
-                if due > MAX_CATCH_UP:
-                    self.lag += (due - MAX_CATCH_UP) * dt
-                    origin += (due - MAX_CATCH_UP) * dt
-                    due = MAX_CATCH_UP
-                for _ in range(max(0, due)):
-                    with self._lock:
-                        self._torques = np.array(self.plant.step(time.monotonic()))
-                    if step % sensor_steps == 0:
-                        for values in self.plant.sensor_samples():
-                            self.source.push(values)
+                with self._lock:
+                    self._torques = np.array(self.plant.step(self.time))
                     step += 1
-                self._stop.wait(dt)
+                    self.time = step * dt  # by count, not by sum: no drift over hours
+                    samples = self.plant.sensor_samples() if step % sensor_steps == 0 else []
+                for values in samples:
+                    self.source.push(values, self.time)
+                if step % clock_steps:
+                    continue
+                self.lockstep.advance(self.time)
+                if on_step is not None:
+                    on_step(self.time)
+                self.lockstep.wait(self.time)
+                if factor > 0:
+                    delay = origin + self.time / factor - time.monotonic()
+                    if delay > 0:
+                        self._stop.wait(delay)
+                self._wall_time = time.monotonic() - origin
         except BaseException as exc:
             self.error = exc
         finally:
@@ -107,12 +146,24 @@ class SimulationSession:
             world = self.plant.world
             return world.wheel_truth(self._torques), world.body_pose()[0], world.body_orientation(), world.body_velocity()
 
+    @property
+    def achieved_factor(self) -> float:
+        """Simulated seconds per wall second since the start (nan before the first step)."""
+        return self.time / self._wall_time if self._wall_time > 0 else math.nan
+
     def status(self) -> Mapping[str, Any]:
         position, pitch = self.plant.world.body_pose()
         return {
-            "sim_time_s": self.plant.world.time, "wall_time_s": time.monotonic() - self._started, "lag_s": self.lag,
-            "body_x_m": float(position[0]), "body_pitch_rad": pitch, "error": repr(self.error) if self.error else "",
+            "sim_time_s": self.time, "wall_time_s": self._wall_time, "real_time_factor": self.real_time_factor,
+            "achieved_factor": self.achieved_factor, "body_x_m": float(position[0]), "body_pitch_rad": pitch,
+            "error": repr(self.error) if self.error else "", **self.lockstep.status(),
         }  # fmt: skip
+
+    def summary(self) -> str:
+        """One line for the exit: simulated and wall time, the factor asked and achieved."""
+        asked = "as fast as possible" if self.real_time_factor == 0 else f"asked {self.real_time_factor:g}x"
+        line = f"simulation: {self.time:.1f} s simulated in {self._wall_time:.1f} s, {self.achieved_factor:.2f}x real time ({asked}); waited {self.lockstep.wait_time:.1f} s for the graph, {self.lockstep.late} waits late"
+        return line + (f"; stopped by {self.error!r}" if self.error else "")
 
     # -- resource -------------------------------------------------------------------------------
     def shutdown(self) -> None:
@@ -121,14 +172,10 @@ class SimulationSession:
             return
         self._closed = True
         self._stop.set()
+        self.lockstep.close()
         if self._thread is not None:
             self._thread.join(timeout=2.0)
-        status = self.status()
-        print(
-            f"simulation: {status['sim_time_s']:.1f} s simulated in {status['wall_time_s']:.1f} s, {status['lag_s']:.2f} s behind real time"
-            + (f"; stopped by {status['error']}" if status["error"] else ""),
-            file=sys.stderr,
-        )
+            print(self.summary(), file=sys.stderr)  # only for a simulation that ran
         self.plant.shutdown()
         self.bus.shutdown()
 

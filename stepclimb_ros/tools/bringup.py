@@ -14,8 +14,12 @@ that no node declares is refused with exit status 2.
 SIGINT and SIGTERM stop every node in order: reference_node publishes zero references, the wheel
 driver sends zero torque and disables the drives, then the process exits with 0.
 
-With --sim, ground_truth_node publishes the simulator's ground truth (ground_truth/wheels,
-ground_truth/odometry). With --record DIR, the recorder (as stepclimb-record) writes every topic
+With --sim, the simulator owns the clock, as under Gazebo: its node (``simulator``) publishes
+``/clock`` and every node runs with ``use_sim_time``, in lockstep with the physics, so a machine too
+slow for real time runs the same experiment slower instead of a different one. ``--real-time-factor
+F`` paces it (1 by default; 0 runs as fast as the machine can); the factor achieved is on
+``/diagnostics`` and in the exit summary. The simulator node also publishes the ground truth
+(ground_truth/wheels, ground_truth/odometry). With --record DIR, the recorder (as stepclimb-record) writes every topic
 of the package into a rosbag2 bag at DIR, the zeros of the shutdown included.
 """
 
@@ -48,10 +52,10 @@ def _node_class(name: str) -> Callable[..., Node]:
         from stepclimb_ros.nodes.reference_node import ReferenceNode
 
         return ReferenceNode
-    if name == "ground_truth_node":
-        from stepclimb_ros.nodes.ground_truth_node import GroundTruthNode
+    if name == "simulator":
+        from stepclimb_ros.nodes.simulator_node import SimulatorNode
 
-        return GroundTruthNode
+        return SimulatorNode
     if name == "stepclimb_recorder":
         from stepclimb_ros.nodes.recorder_node import RecorderNode
 
@@ -74,6 +78,15 @@ def _executor_factory(name: str) -> Callable[[], Any]:
     return SingleThreadedExecutor
 
 
+def _real_time_factor(text: str) -> float:
+    from stepclimb_ros.sim.session import check_real_time_factor
+
+    try:
+        return check_real_time_factor(float(text))
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc) if "real-time factor" in str(exc) else f"{text!r} is not a number") from None
+
+
 def parse_args(argv: Sequence[str]) -> tuple[argparse.Namespace, list[str]]:
     from stepclimb_ros.bags.recording import STORAGES  # the storages the recorder offers
     argv = list(argv)
@@ -89,6 +102,10 @@ def parse_args(argv: Sequence[str]) -> tuple[argparse.Namespace, list[str]]:
     parser.add_argument("--step-distance", type=float, default=None, help="with --sim: distance from the front wheels to the step edge (m)")
     parser.add_argument("--friction", type=float, default=None, help="with --sim: wheel-floor friction coefficient")
     parser.add_argument("--seed", type=int, default=None, help="with --sim: sensor-noise seed")
+    parser.add_argument(
+        "--real-time-factor", type=_real_time_factor, default=None, metavar="F",
+        help="with --sim: simulated seconds per wall second (default 1; 0 = as fast as the machine can)",
+    )  # fmt: skip
     parser.add_argument("--record", type=Path, default=None, metavar="DIR", help="record every topic into a new rosbag2 bag at DIR (as stepclimb-record)")
     parser.add_argument("--record-storage", choices=sorted(STORAGES), default="mcap", help="with --record: the bag's storage (default mcap)")
     parser.add_argument(
@@ -97,7 +114,7 @@ def parse_args(argv: Sequence[str]) -> tuple[argparse.Namespace, list[str]]:
     )  # fmt: skip
     args = parser.parse_args(argv)
     if not args.sim:
-        given = [f"--{name.replace('_', '-')}" for name in ("step_height", "step_distance", "friction", "seed") if getattr(args, name) is not None]
+        given = [f"--{name.replace('_', '-')}" for name in ("step_height", "step_distance", "friction", "seed", "real_time_factor") if getattr(args, name) is not None]
         if given:
             parser.error(f"{', '.join(given)} only apply with --sim")
     return args, ros_args
@@ -111,7 +128,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except StepclimbError as exc:
         print(f"stepclimb-bringup: error: {exc}", file=sys.stderr)
         return 2
-    names = [name for name in NODE_ORDER if args.only is None or name in args.only] + (["ground_truth_node"] if args.sim else [])
+    names = [name for name in NODE_ORDER if args.only is None or name in args.only] + (["simulator"] if args.sim else [])
     rclpy_args = ["stepclimb-bringup", "--ros-args", "--params-file", str(params), *ros_args[1:]]
     overrides: dict[str, dict[str, Any]] = {name: {} for name in names}
     handed: dict[str, dict[str, Any]] = {}
@@ -121,19 +138,21 @@ def main(argv: Sequence[str] | None = None) -> int:
         from stepclimb_ros.sim.session import SimulationSession  # MuJoCo only when asked for
 
         try:
-            session = SimulationSession.from_params_file(params, step_height=args.step_height, step_distance=args.step_distance, friction=args.friction, seed=args.seed)
+            session = SimulationSession.from_params_file(
+                params, step_height=args.step_height, step_distance=args.step_distance, friction=args.friction, seed=args.seed,
+                real_time_factor=1.0 if args.real_time_factor is None else args.real_time_factor,
+            )  # fmt: skip
         except StepclimbError as exc:
             print(f"stepclimb-bringup: error: {exc}", file=sys.stderr)
             return 2
-        session.start()
         # Against the simulation instead of the robot: the drives on its virtual channel, the
-        # sensors from its board (handed to the node, not found through a global).
+        # sensors from its board (handed to the node, not found through a global), its clock.
         overrides.update(
             wheel_driver_node={"can_interface": "virtual", "can_channel": session.channel},
             joint_state_node={"source": "sim"},
         )
         handed["joint_state_node"] = {"source": session.source}
-        handed["ground_truth_node"] = {"session": session}
+        handed["simulator"] = {"session": session}
     bag = None
     if args.record is not None:
         from stepclimb_ros.bags.recording import BagError, BagWriter
@@ -149,13 +168,33 @@ def main(argv: Sequence[str] | None = None) -> int:
         handed["stepclimb_recorder"] = {"bag": bag}
     from rclpy.parameter import Parameter
 
+    if args.sim:
+        for name in names:
+            overrides.setdefault(name, {})["use_sim_time"] = True
+
     def factory(name: str) -> Callable[[], Node]:
         cls, extra, objects = _node_class(name), overrides.get(name, {}), handed.get(name, {})
         return lambda: cls(parameter_overrides=[Parameter(k, value=v) for k, v in extra.items()], **objects)
 
+    def start_clock(nodes: Sequence[Node]) -> None:
+        """Every node is built at simulated time zero: now the physics, and the clock, may run."""
+        from stepclimb_ros.nodes.joint_state_node import JointStateNode
+        from stepclimb_ros.nodes.reference_node import ReferenceNode
+        from stepclimb_ros.nodes.simulator_node import GROUND_TRUTH_RATE, SimulatorNode
+        from stepclimb_ros.nodes.wheel_driver_node import WheelDriverNode
+
+        assert session is not None
+        driver = next((1.0 / n.control_rate for n in nodes if isinstance(n, WheelDriverNode)), None)
+        poll = next((1.0 / n.publish_rate for n in nodes if isinstance(n, JointStateNode)), None)
+        others = [1.0 / n.control_rate for n in nodes if isinstance(n, ReferenceNode)] + [1.0 / GROUND_TRUTH_RATE, 1.0]  # 1 s: diagnostics
+        session.clock_period_ns = session.lockstep.expect(driver_period=driver, poll_period=poll, other_periods=others)
+        for node in nodes:
+            if isinstance(node, SimulatorNode):
+                node.start()
+
     factories = [factory(name) for name in names]
     try:
-        return run_nodes(factories, rclpy_args, executor_factory=_executor_factory(args.executor), prog="stepclimb-bringup")
+        return run_nodes(factories, rclpy_args, executor_factory=_executor_factory(args.executor), prog="stepclimb-bringup", on_built=start_clock if args.sim else None)
     finally:
         if session is not None:
             session.shutdown()  # after the nodes sent their zeros and were destroyed

@@ -42,7 +42,7 @@ def test_the_policy_is_exactly_what_the_nodes_use(ros, params_path, tmp_path) ->
 
     policy = _policy(params_path)
     bag = BagWriter(tmp_path / "bag")
-    nodes = [ReferenceNode(), JointStateNode(source=SimJointSource()), WheelDriverNode(), RecorderNode(bag)]
+    nodes = [ReferenceNode(), JointStateNode(source=SimJointSource(clock=lambda: 0.0)), WheelDriverNode(), RecorderNode(bag)]
     probe = Node("policy_probe")
     probe.create_publisher(Twist, "cmd_vel", 10)  # the teleop: the recorder subscribes to what has a publisher
     executor = SingleThreadedExecutor()

@@ -1,0 +1,116 @@
+"""The nodes' time: one clock per node, the system's or the simulator's, and a watchdog for a
+simulated clock that stops.
+
+On the robot a node's cores run on ``time.monotonic()`` (immune to the system clock being
+stepped) and stamps are system time. With ``use_sim_time`` (``stepclimb-bringup --sim``, or any
+node told so) both are the ROS clock, which follows ``/clock``: timers, timeouts, ramps, stamps
+and diagnostics then advance with the simulation, however fast or slow the machine runs it.
+
+A simulated clock can stop: no ``/clock`` publisher yet, or a simulator that hangs. The node's
+ROS timers stop with it, so without a watchdog the last torque would stay on the wheels until
+the drives' own watchdog cut them, and nothing would be reported. :class:`ClockWatchdog` runs on
+the steady (wall) clock and calls the node back when the ROS clock has not advanced for
+``CLOCK_TIMEOUT`` s of wall time, again every check while it stays stopped, and once when it
+moves again.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import TYPE_CHECKING
+
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.clock import Clock, ClockType
+
+if TYPE_CHECKING:
+    from collections.abc import Callable, Sequence
+
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+
+CLOCK_TIMEOUT = 0.5
+"""s of wall time without the simulated clock advancing before the node holds the wheels at zero
+and reports it (checked every ``CLOCK_CHECK_PERIOD``: reported within 0.6 s). Longer than the
+simulator's lockstep deadline (0.25 s), so a slow step of a running simulation never trips it."""
+CLOCK_CHECK_PERIOD = 0.1
+"""s of wall time between two checks of the simulated clock."""
+REPORT_EVERY = 10
+"""Checks between two diagnostics reports while the clock stands (1 s: the nodes' diagnostics rate)."""
+
+
+def uses_sim_time(node: Node) -> bool:
+    return bool(node.get_parameter("use_sim_time").value)
+
+
+class NodeTime:
+    """Seconds on the node's clock: ``time.monotonic()`` on the system clock, the ROS clock (the
+    simulator's) under ``use_sim_time``. Fixed at construction: :func:`refuse_sim_time_change`
+    keeps ``use_sim_time`` from changing under a running node."""
+
+    def __init__(self, node: Node) -> None:
+        self.simulated = uses_sim_time(node)
+        self._clock = node.get_clock()
+
+    def now(self) -> float:
+        if self.simulated:
+            return self._clock.now().nanoseconds * 1e-9
+        return time.monotonic()
+
+
+def refuse_sim_time_change(node: Node, parameters: Sequence[Parameter]) -> SetParametersResult | None:
+    """A set-parameters answer refusing a change of ``use_sim_time`` on a running node (its
+    timeouts and the times its cores hold would jump between two clocks), or None."""
+    for parameter in parameters:
+        if parameter.name == "use_sim_time" and bool(parameter.value) != uses_sim_time(node):
+            return SetParametersResult(successful=False, reason=f"use_sim_time = {parameter.value!r}: the clock cannot change while the node runs; restart it with the value")
+    return None
+
+
+class ClockWatchdog:
+    """Under ``use_sim_time``, a wall-clock timer that notices the ROS clock standing still
+    (module docstring). ``on_stalled(reason, report)`` is called on every check while the clock
+    stands (the node holds its outputs at zero), with ``report`` true on the first and then once a
+    second (the node publishes its diagnostics: its own diagnostics timer runs on the stopped
+    clock); ``on_resumed()`` once when it moves again. On the system clock it does nothing."""
+
+    def __init__(self, node: Node, on_stalled: Callable[[str, bool], None], on_resumed: Callable[[], None], timeout: float = CLOCK_TIMEOUT) -> None:
+        self.enabled = uses_sim_time(node)
+        self.timeout = timeout
+        self.stalls = 0
+        """Times the clock was found stopped."""
+        self.stalled = False
+        self.reason = ""
+        self._node, self._on_stalled, self._on_resumed = node, on_stalled, on_resumed
+        self._last_time = node.get_clock().now().nanoseconds
+        self._last_change = time.monotonic()
+        self._checks_stalled = 0
+        if self.enabled:
+            node.create_timer(CLOCK_CHECK_PERIOD, self._check, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def _check(self) -> None:
+        now = self._node.get_clock().now().nanoseconds
+        wall = time.monotonic()
+        if now != self._last_time:
+            self._last_time, self._last_change = now, wall
+            if self.stalled:
+                self.stalled, self.reason = False, ""
+                self._on_resumed()
+            return
+        standing = wall - self._last_change
+        if standing < self.timeout:
+            return
+        if not self.stalled:
+            self.stalled = True
+            self.stalls += 1
+            self._checks_stalled = 0
+        self.reason = (
+            f"the simulated clock stopped at {now * 1e-9:.3f} s: use_sim_time is true and /clock has not advanced for {standing:.1f} s of wall time"
+            " (is the simulator running?); wheels held at zero"
+        )
+        self._on_stalled(self.reason, self._checks_stalled % REPORT_EVERY == 0)
+        self._checks_stalled += 1
+
+    def status(self) -> dict[str, str]:
+        if not self.enabled:
+            return {"clock": "system"}
+        return {"clock": "simulated (/clock)" + (" STOPPED" if self.stalled else ""), "clock_stalls": str(self.stalls)}

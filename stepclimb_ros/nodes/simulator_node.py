@@ -1,0 +1,123 @@
+"""``simulator``: the simulated vehicle's node under ``stepclimb-bringup --sim``. It owns the clock.
+
+* ``/clock`` (rosgraph_msgs/Clock): simulated time after every 1 ms physics step, as Gazebo
+  publishes it; every node of the simulated graph runs with ``use_sim_time``.
+* ``ground_truth/wheels`` and ``ground_truth/odometry`` (:mod:`stepclimb_ros.core.ground_truth`)
+  at 100 Hz of simulated time, stamped with the instant of the physics state they carry: what a
+  bag of a simulated run needs for slip (Eq. 19), and the wheel centres for RViz or Foxglove.
+* ``/diagnostics`` once a second of wall time: simulated and wall time, the real-time factor asked
+  for and achieved, and the lockstep's waits (see :mod:`stepclimb_ros.sim.lockstep`).
+
+It watches ``wheel_states``, ``joint_states`` and ``wheel_reference`` and tells the simulation's
+lockstep what the graph has done, so the physics waits for the nodes and not for the wall clock.
+Built with the running simulation handed to it (anything that has the :class:`Simulation`
+shape); it imports nothing of the simulator.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any, Protocol
+
+from nav_msgs.msg import Odometry
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock as ClockMessage
+from sensor_msgs.msg import JointState, PointCloud2, PointField
+
+from stepclimb_ros.core.ground_truth import BODY_FRAME, FLOAT64, FRAME, ODOMETRY_TOPIC, POINT_STEP, WHEELS_TOPIC, field_offsets
+from stepclimb_ros.nodes.common import CONTROL_SUBSCRIPTION_QOS, STATE_QOS, create_diagnostics_publisher, publish_status
+
+if TYPE_CHECKING:
+    from collections.abc import Callable, Mapping
+
+    import numpy as np
+    from numpy.typing import NDArray
+
+    from stepclimb_ros.core.ground_truth import WheelTruth
+
+GROUND_TRUTH_RATE = 100.0
+"""Hz of simulated time: the joint_states rate, and the experiment runner's sample rate."""
+CLOCK_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
+"""What rclpy's TimeSource subscribes with; a reliable publisher matches it."""
+
+
+class Lockstep(Protocol):
+    def driver_ran(self, stamp: float) -> None: ...
+    def joint_states_published(self, stamp: float) -> None: ...
+    def reference_published(self, stamp: float) -> None: ...
+
+
+class Simulation(Protocol):
+    """What this node needs of the simulation (:class:`stepclimb_ros.sim.session.SimulationSession`)."""
+
+    lockstep: Lockstep
+    real_time_factor: float
+
+    def start(self, on_step: Callable[[float], None] | None = None) -> None: ...
+    def ground_truth(self) -> tuple[WheelTruth, NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]: ...
+    def status(self) -> Mapping[str, Any]: ...
+
+
+def _stamp_to(observe: Callable[[float], None]) -> Callable[[JointState], None]:
+    """A subscription callback handing the message's header stamp (s) to ``observe``."""
+    return lambda message: observe(float(message.header.stamp.sec) + 1e-9 * float(message.header.stamp.nanosec))
+
+
+class SimulatorNode(Node):
+    def __init__(self, session: Simulation, **kwargs: Any) -> None:
+        super().__init__("simulator", **kwargs)
+        self.session = session
+        self.clock_publisher = self.create_publisher(ClockMessage, "/clock", CLOCK_QOS)
+        self.wheels = self.create_publisher(PointCloud2, WHEELS_TOPIC, STATE_QOS)
+        self.odometry = self.create_publisher(Odometry, ODOMETRY_TOPIC, STATE_QOS)
+        self.diagnostics_publisher = create_diagnostics_publisher(self)
+        self._fields = [PointField(name=name, offset=offset, datatype=FLOAT64, count=1) for name, offset in field_offsets()]
+        self._truth_period_ns = round(1e9 / GROUND_TRUTH_RATE)
+        self._next_truth_ns = 0
+        lockstep = session.lockstep
+        for topic, observe in (("wheel_states", lockstep.driver_ran), ("joint_states", lockstep.joint_states_published), ("wheel_reference", lockstep.reference_published)):
+            self.create_subscription(JointState, topic, _stamp_to(observe), CONTROL_SUBSCRIPTION_QOS)
+        # Wall time: a slow or stalled simulation is exactly what this must still report.
+        self.create_timer(1.0, self._publish_diagnostics, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def start(self) -> None:
+        """Start the physics (the bringup calls it once every node of the graph is built, so every
+        node's timers count from simulated time zero)."""
+        self.session.start(on_step=self._on_step)
+
+    def _on_step(self, time: float) -> None:
+        """From the simulation thread, between two physics steps: the clock, and the ground truth
+        when due (a consistent snapshot: nothing steps meanwhile)."""
+        nanoseconds = round(time * 1e9)
+        message = ClockMessage()
+        message.clock.sec, message.clock.nanosec = divmod(nanoseconds, 1_000_000_000)
+        self.clock_publisher.publish(message)
+        if nanoseconds >= self._next_truth_ns:
+            self._next_truth_ns = nanoseconds - nanoseconds % self._truth_period_ns + self._truth_period_ns
+            self._publish_ground_truth(message.clock)
+
+    def _publish_ground_truth(self, stamp: Any) -> None:
+        truth, position, orientation, linear = self.session.ground_truth()
+        cloud = PointCloud2(height=1, width=len(truth.torque), fields=self._fields, is_bigendian=False, point_step=POINT_STEP,
+                            row_step=POINT_STEP * len(truth.torque), is_dense=True)  # fmt: skip
+        cloud.header.stamp, cloud.header.frame_id = stamp, FRAME
+        cloud.data = truth.pack()
+        self.wheels.publish(cloud)
+        odometry = Odometry(child_frame_id=BODY_FRAME)
+        odometry.header.stamp, odometry.header.frame_id = stamp, FRAME
+        pose, twist = odometry.pose.pose, odometry.twist.twist
+        pose.position.x, pose.position.y, pose.position.z = (float(v) for v in position)
+        pose.orientation.w, pose.orientation.x, pose.orientation.y, pose.orientation.z = (float(v) for v in orientation)
+        twist.linear.x, twist.linear.y, twist.linear.z = (float(v) for v in linear)
+        self.odometry.publish(odometry)
+
+    def _publish_diagnostics(self) -> None:
+        status = dict(self.session.status())
+        factor, asked = status["achieved_factor"], status["real_time_factor"]
+        target = "as fast as possible" if asked == 0 else f"{asked:g}x asked"
+        level = "error" if status["error"] else "ok"
+        message = f"{status['sim_time_s']:.1f} s simulated, {factor:.2f}x real time ({target})"
+        if status["error"]:
+            message += f"; stopped by {status['error']}"
+        publish_status(self, self.diagnostics_publisher, level, "simulation", message, "mujoco", status)

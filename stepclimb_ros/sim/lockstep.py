@@ -1,0 +1,203 @@
+"""Lockstep between the simulated physics and the graph that controls it, ROS-free.
+
+Under ``stepclimb-bringup --sim`` the simulator owns the clock (``/clock``) and every node runs on
+it. Publishing the clock is not enough on its own: a node's timer fires when the clock passes its
+period, but the node needs wall time to run its callback, and the physics must not run on while
+it does, or a slow machine would see late commands and a fast one early ones. So after each
+physics step the simulation thread waits (bounded in wall time) until the graph has done what
+that simulated instant asked of it:
+
+* **the wheel driver's control period**: its ``wheel_states`` carry the stamp of the period that
+  produced them; when a period is due (the last stamp plus the driver's period), the simulation
+  waits for that stamp. The command frames of that period are on the bus by then (the driver
+  sends them before it publishes its states).
+* **the joint-state chain**: when the joint-state node's poll of the simulated sensor board is due,
+  the simulation waits for the poll; after a poll that took samples, for the ``joint_states`` that
+  carries them and then for the ``wheel_reference`` that answers it.
+
+A stamp ahead of the simulated time cannot come from the graph (a foreign publisher, say) and is
+ignored. Every node of the simulated graph is built at simulated time zero, so its timers fire at exact
+multiples of their periods (rclpy counts a timer from its creation): :meth:`Lockstep.expect` is
+told the wheel driver's and the joint-state node's periods, and a tick of either is due at the
+first step that reaches a multiple. A wait that times out is counted in
+``late`` and that participant is not waited for again until it is seen again: a node that is not
+running (``--only``) or has stopped costs one timeout, not one per step. Every wait of one step
+shares one deadline, so the simulated clock never stands still for more than ``timeout`` of wall
+time because of the lockstep (the nodes' clock watchdogs see a stop of more than that as a
+stalled simulator).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import threading
+import time
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from collections.abc import Callable, Sequence
+
+EPSILON = 1e-6
+"""s: stamps and clock times are compared with this slack (the clock is published in ns)."""
+
+
+def _nanoseconds(period: float | None) -> int:
+    """A timer period as rclpy counts it (``int(seconds * 1e9)``); 0 for None."""
+    return int(period * 1e9) if period else 0
+
+
+class Participant:
+    """One output of the graph that the simulation waits for."""
+
+    def __init__(self, name: str) -> None:
+        self.name = name
+        self.last = -math.inf
+        """Simulated time of the last observation."""
+        self.period_ns = 0
+        """Its timer's period (ns, as rclpy counts it); 0: not a timer the lockstep knows."""
+        self.expected = False
+        """Seen since the last timeout: worth waiting for."""
+        self.late = 0
+
+    def observe(self, stamp: float) -> None:
+        self.last = max(self.last, stamp)
+        self.expected = True
+
+    def due(self, now_ns: int, previous_ns: int) -> bool:
+        """A tick of this participant's timer falls in (previous, now] and it is worth waiting for."""
+        return self.expected and self.period_ns > 0 and now_ns // self.period_ns > previous_ns // self.period_ns
+
+
+class Lockstep:
+    """What the simulation thread waits for after each step (module docstring). Thread-safe: the
+    observations come from the nodes' threads, the waits from the simulation thread."""
+
+    def __init__(self, timeout: float = 0.25) -> None:
+        if not timeout > 0:
+            raise ValueError(f"lockstep timeout = {timeout!r} s: expected > 0")
+        self.timeout = timeout
+        self.driver = Participant("wheel driver (wheel_states)")
+        self.poll = Participant("joint-state node (sensor poll)")
+        self.joint_states = Participant("joint_states")
+        self.reference = Participant("reference (wheel_reference)")
+        self._condition = threading.Condition()
+        self._polled_sample = -math.inf
+        """Newest sample time the last poll took (-inf: that poll took none)."""
+        self._reference_after_joints = True
+        self._now = 0.0
+        """Simulated time of the latest step: no stamp of the graph can be later."""
+        self._previous_ns = 0
+        self.waits = 0
+        self.wait_time = 0.0
+        """Wall seconds spent waiting, in total."""
+        self._closed = False
+
+    def expect(self, driver_period: float | None, poll_period: float | None, other_periods: Sequence[float] = ()) -> int:
+        """The wheel driver's control period and the joint-state node's poll period (s; None for a
+        node that is not in the graph), and the graph's other timer periods. Returns the clock
+        period (ns): the largest that every one of those periods is a multiple of, so the clock
+        needs publishing only that often for every timer to fire at its exact tick."""
+        with self._condition:
+            self.driver.period_ns = _nanoseconds(driver_period)
+            self.poll.period_ns = _nanoseconds(poll_period)
+            periods = [self.driver.period_ns, self.poll.period_ns, *(_nanoseconds(p) for p in other_periods)]
+            return functools.reduce(math.gcd, [p for p in periods if p > 0], 0)
+
+    # -- observations (any thread) ----------------------------------------------------------------
+    def driver_ran(self, stamp: float) -> None:
+        """The wheel driver published ``wheel_states`` stamped ``stamp`` (its control period)."""
+        with self._condition:
+            if stamp <= self._now + EPSILON:
+                self.driver.observe(stamp)
+                self._condition.notify_all()
+
+    def sensors_polled(self, now: float, newest_sample: float | None) -> None:
+        """The joint-state node polled the sensor board at ``now``; ``newest_sample`` is the time of
+        the newest sample it took, None if it took none."""
+        with self._condition:
+            self.poll.observe(now)
+            self._polled_sample = newest_sample if newest_sample is not None else -math.inf
+            self._condition.notify_all()
+
+    def joint_states_published(self, stamp: float) -> None:
+        with self._condition:
+            if stamp > self._now + EPSILON:
+                return
+            if stamp > self.joint_states.last + EPSILON:
+                self._reference_after_joints = False
+            self.joint_states.observe(stamp)
+            self._condition.notify_all()
+
+    def reference_published(self, stamp: float) -> None:
+        with self._condition:
+            if stamp <= self._now + EPSILON:
+                self._reference_after_joints = True
+                self.reference.observe(stamp)
+                self._condition.notify_all()
+
+    def close(self) -> None:
+        """End every wait now (the simulation is shutting down); idempotent."""
+        with self._condition:
+            self._closed = True
+            self._condition.notify_all()
+
+    # -- the simulation thread ----------------------------------------------------------------------
+    def advance(self, now: float) -> None:
+        """The physics reached simulated time ``now``: called before the clock says so, since the
+        graph may answer the new time before :meth:`wait` runs."""
+        with self._condition:
+            self._now = now
+
+    def wait(self, now: float) -> None:
+        """Block until the graph has done what simulated time ``now`` (given to :meth:`advance`
+        before the clock was published) asked of it, or the step's deadline (``timeout`` of wall
+        time) passed."""
+        now_ns = round(now * 1e9)
+        with self._condition:
+            previous_ns, self._previous_ns = self._previous_ns, now_ns
+            driver_due, poll_due = self.driver.due(now_ns, previous_ns), self.poll.due(now_ns, previous_ns)
+            if not (driver_due or poll_due):
+                return
+            start = time.monotonic()
+            deadline = start + self.timeout
+            self.waits += 1
+            try:
+                if poll_due:
+                    if not self._wait_for(self.poll, lambda: self.poll.last >= now - EPSILON, deadline):
+                        return
+                    newest = self._polled_sample
+                    if newest > -math.inf and self.joint_states.expected:
+                        if not self._wait_for(self.joint_states, lambda: self.joint_states.last >= newest - EPSILON, deadline):
+                            return
+                        if self.reference.expected:
+                            self._wait_for(self.reference, lambda: self._reference_after_joints, deadline)
+                if driver_due:
+                    self._wait_for(self.driver, lambda: self.driver.last >= now - EPSILON, deadline)
+            finally:
+                self.wait_time += time.monotonic() - start
+
+    def _wait_for(self, participant: Participant, condition: Callable[[], bool], deadline: float) -> bool:
+        """Wait (the condition's lock held) until ``condition()``; on the deadline count the
+        participant late and stop expecting it until it is seen again."""
+        while not condition():
+            remaining = deadline - time.monotonic()
+            if self._closed or remaining <= 0:
+                if not self._closed:
+                    participant.late += 1
+                    participant.expected = False
+                return False
+            self._condition.wait(remaining)
+        return True
+
+    @property
+    def late(self) -> int:
+        """Waits that ended on the deadline, over every participant."""
+        return sum(p.late for p in (self.driver, self.poll, self.joint_states, self.reference))
+
+    def status(self) -> dict[str, str]:
+        values = {"lockstep_waits": str(self.waits), "lockstep_wait_s": f"{self.wait_time:.2f}", "lockstep_late": str(self.late)}
+        for participant in (self.driver, self.poll, self.joint_states, self.reference):
+            seen = f"last {participant.last:.3f} s" if math.isfinite(participant.last) else "not seen"
+            values[f"lockstep {participant.name}"] = f"{seen}, late {participant.late}"
+        return values
