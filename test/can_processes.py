@@ -72,16 +72,23 @@ class Emulator:
         self.torque = dict.fromkeys(WHEELS[:wheels], 0.0)
         self.log: list[dict] = []
         """Every torque event handled by :meth:`wait`, oldest first."""
+        self.unreadable: list[str] = []
+        """Lines of its output that were not one JSON object (the emulator writes one per line)."""
         threading.Thread(target=self._read, daemon=True).start()
 
     def _read(self) -> None:
         assert self.process.stdout is not None
         for line in self.process.stdout:
-            self.events.put(json.loads(line))
+            try:
+                self.events.put(json.loads(line))
+            except json.JSONDecodeError:
+                self.unreadable.append(line)
 
     def wait(self, condition, timeout: float, what: str) -> dict:
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
+            if self.unreadable:
+                pytest.fail(f"the emulator wrote {len(self.unreadable)} lines that are not one JSON object, e.g. {self.unreadable[0][:200]!r}")
             try:
                 event = self.events.get(timeout=0.05)
             except queue.Empty:

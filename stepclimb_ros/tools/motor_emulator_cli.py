@@ -1,8 +1,9 @@
 """``stepclimb-motor-emulator``: the emulated motor drivers on any python-can bus, standing alone.
 
 Answers the wheel driver exactly as ``config/PROTOCOL.md`` specifies (watchdog included), so a
-bench with real drivers can be compared with it. Prints one JSON line per torque change on
-stdout, stamped with the system-wide monotonic clock (comparable across processes)::
+bench with real drivers can be compared with it. Prints one JSON object per line on stdout (a
+torque change, or the answer to an injected fault), each line written whole under one lock,
+stamped with the system-wide monotonic clock (comparable across processes)::
 
     stepclimb-motor-emulator --interface remote --channel ws://127.0.0.1:54701/ --watchdog-ms 15
 
@@ -32,6 +33,20 @@ from stepclimb_ros.sim.motor_emulator import EmulatedWheel, MotorDriverEmulator
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
+    from typing import Any, TextIO
+
+_OUTPUT_LOCK = threading.Lock()
+
+
+def emit(event: dict[str, Any], stream: TextIO | None = None) -> None:
+    """One JSON line, written in one call under a lock: the emulation loop and the fault-injection
+    thread both report, and ``print`` writes the text and the newline separately, so two threads
+    could share a line."""
+    line = json.dumps(event) + "\n"
+    out = sys.stdout if stream is None else stream
+    with _OUTPUT_LOCK:
+        out.write(line)
+        out.flush()
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -61,7 +76,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, request_stop)
     emulator = MotorDriverEmulator(bus, protocol, [EmulatedWheel(w) for w in wheels], watchdog=args.watchdog_ms / 1000.0)
     threading.Thread(target=_inject_faults, args=(emulator,), name="fault-injection", daemon=True).start()
-    print(json.dumps({"event": "ready", "t": time.monotonic(), "wheels": list(wheels)}), flush=True)
+    emit({"event": "ready", "t": time.monotonic(), "wheels": list(wheels)})
     try:
         emulator.send_feedback_all()
         last = {w: 0.0 for w in wheels}
@@ -71,10 +86,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             for name, wheel in emulator.wheels.items():
                 if wheel.torque != last[name]:
                     last[name] = wheel.torque
-                    print(json.dumps({
+                    emit({
                         "event": "torque", "t": now, "wheel": name, "torque": wheel.torque,
                         "last_command": wheel.last_command_time, "faults": sorted(wheel.latched_faults),
-                    }), flush=True)  # fmt: skip
+                    })  # fmt: skip
             time.sleep(max(0.0, args.period_ms / 1000.0 - (time.monotonic() - now)))
     finally:
         emulator.shutdown()
@@ -90,13 +105,13 @@ def _inject_faults(emulator: MotorDriverEmulator) -> None:
             continue
         wheel = emulator.wheels.get(words[1]) if len(words) > 1 else None
         if wheel is None or words[0] not in ("silent", "talk", "fault", "clear") or (words[0] == "fault" and (len(words) < 3 or words[2] not in FAULT_SIGNALS.values())):
-            print(json.dumps({"event": "error", "t": time.monotonic(), "line": line.strip()}), flush=True)
+            emit({"event": "error", "t": time.monotonic(), "line": line.strip()})
             continue
         if words[0] in ("silent", "talk"):
             emulator.set_silent(wheel.name, words[0] == "silent")
         else:
             emulator.inject_fault(wheel.name, words[2] if words[0] == "fault" else None)
-        print(json.dumps({"event": words[0], "t": time.monotonic(), "wheel": wheel.name}), flush=True)
+        emit({"event": words[0], "t": time.monotonic(), "wheel": wheel.name})
 
 
 if __name__ == "__main__":

@@ -181,6 +181,7 @@ def test_a_killed_recorder_loses_at_most_the_last_second_and_its_bag_is_recovere
     sent = publisher.sent["joint_states"]
     before_kill = [m for t, m in sent if t <= killed_at - 1_000_000_000 - 200_000_000]  # a second, and the checkpoint's own time
     # Read as it was left, with no footer: the mcap stream reader.
+    from mcap.exceptions import EndOfFile
     from mcap.stream_reader import StreamReader
 
     with (bag / "killed.mcap").open("rb") as stream:
@@ -189,7 +190,7 @@ def test_a_killed_recorder_loses_at_most_the_last_second_and_its_bag_is_recovere
             for record in StreamReader(stream).records:
                 if type(record).__name__ == "Message":
                     raw.append(record)
-        except Exception:  # the end of an unclosed file
+        except EndOfFile:  # a killed recorder leaves no footer: the stream ends inside a record
             pass
     assert len(raw) > 0
     completed = subprocess.run([*RECORD, "--reindex", str(bag)], capture_output=True, text=True, timeout=60)

@@ -1,0 +1,161 @@
+"""Nodes on a simulated clock (use_sim_time): when /clock stops, the wheels are held at zero and
+/diagnostics says so within a second of wall time; when it moves again, the nodes run again."""
+
+from __future__ import annotations
+
+import time
+import uuid
+
+import can
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import Twist
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+
+from stepclimb_ros.core.can_protocol import MotorProtocol, default_ids
+from stepclimb_ros.nodes.clock import CLOCK_CHECK_PERIOD, CLOCK_TIMEOUT
+from stepclimb_ros.nodes.reference_node import ReferenceNode
+from stepclimb_ros.nodes.wheel_driver_node import WheelDriverNode
+from stepclimb_ros.sim.motor_emulator import EmulatedWheel, MotorDriverEmulator
+
+pytestmark = pytest.mark.graph
+WHEELS = [f"wheel_{i}" for i in range(1, 8)]
+JOINTS = ["front_pitch", "front_roll", "rear_pitch", "rear_roll"]
+REPORT_BOUND = CLOCK_TIMEOUT + CLOCK_CHECK_PERIOD + 0.3
+"""s of wall time from the last /clock to zero and ERROR: the watchdog's timeout, one check
+period, and 0.3 s for the frames and the status to arrive (the issue asks for a second)."""
+SIM_TIME = [Parameter("use_sim_time", value=True)]
+
+
+class ClockedRig:
+    """The test's node: it publishes /clock (simulated time = wall time since start while ``running``),
+    commands and references, and collects what comes back."""
+
+    def __init__(self, *nodes: Node) -> None:
+        self.node = Node("clock_test")
+        self.clock = self.node.create_publisher(Clock, "/clock", 10)
+        self.references = self.node.create_publisher(JointState, "wheel_reference", 10)
+        self.cmd_vel = self.node.create_publisher(Twist, "cmd_vel", 10)
+        self.joint_states = self.node.create_publisher(JointState, "joint_states", 10)
+        self.diagnostics: list[DiagnosticArray] = []
+        self.received: list[tuple[float, JointState]] = []
+        self.node.create_subscription(DiagnosticArray, "/diagnostics", self.diagnostics.append, 100)
+        self.node.create_subscription(JointState, "wheel_reference", lambda m: self.received.append((time.monotonic(), m)), 100)
+        self.executor = SingleThreadedExecutor()
+        for node in (self.node, *nodes):
+            self.executor.add_node(node)
+        self.running = True
+        self.sim_time = 0.0
+        self._last_wall = time.monotonic()
+
+    def tick(self) -> None:
+        """Advance and publish the clock (while running), and the inputs the nodes need."""
+        wall = time.monotonic()
+        if self.running:
+            self.sim_time += wall - self._last_wall
+            message = Clock()
+            nanoseconds = round(self.sim_time * 1e9)
+            message.clock.sec, message.clock.nanosec = divmod(nanoseconds, 1_000_000_000)
+            self.clock.publish(message)
+        self._last_wall = wall
+
+    def spin_until(self, condition, timeout: float, what: str, every=None) -> float:
+        start = time.monotonic()
+        while time.monotonic() - start < timeout:
+            self.tick()
+            if every is not None:
+                every()
+            self.executor.spin_once(timeout_sec=0.005)
+            if condition():
+                return time.monotonic() - start
+        pytest.fail(f"timed out after {timeout} s of wall time waiting for {what}")
+
+    def latest(self, name: str) -> DiagnosticStatus | None:
+        found = [s for a in self.diagnostics for s in a.status if s.name == name]
+        return found[-1] if found else None
+
+    def destroy(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+
+
+def _stopped(status: DiagnosticStatus | None) -> bool:
+    return status is not None and status.level == DiagnosticStatus.ERROR and "simulated clock stopped" in status.message
+
+
+def test_the_wheel_driver_holds_zero_while_the_clock_stands_and_runs_again_after(ros, params_path) -> None:
+    channel = f"clock-{uuid.uuid4().hex[:8]}"
+    protocol = MotorProtocol(params_path.parent / "stepclimb.dbc", default_ids(tuple(WHEELS), 0x100), default_ids(tuple(WHEELS), 0x180))
+    bus = can.Bus(interface="virtual", channel=channel)
+    # The drives' own watchdog far beyond the test: what stops the wheels must be the node itself.
+    emulator = MotorDriverEmulator(bus, protocol, [EmulatedWheel(w) for w in WHEELS], watchdog=30.0)
+    emulator.send_feedback_all()
+    emulator.start(period=0.001)
+    driver = WheelDriverNode(parameter_overrides=[*SIM_TIME, Parameter("can_interface", value="virtual"), Parameter("can_channel", value=channel)])
+    rig = ClockedRig(driver)
+
+    def reference() -> None:
+        message = JointState(name=WHEELS, velocity=[3.0] * len(WHEELS))
+        message.header.stamp = driver.get_clock().now().to_msg()
+        rig.references.publish(message)
+
+    def driving() -> bool:
+        return all(emulator.wheels[w].enabled and emulator.wheels[w].torque != 0.0 for w in WHEELS)
+
+    try:
+        rig.spin_until(driving, 15.0, "the drives enabled and driven", every=reference)
+        rig.running = False
+        stalled = time.monotonic()
+        took = rig.spin_until(
+            lambda: not any(emulator.wheels[w].enabled or emulator.wheels[w].torque for w in WHEELS) and _stopped(rig.latest("wheel_driver_node: wheels")),
+            REPORT_BOUND + 2.0, "zero torque, disabled drives and the ERROR", every=reference,
+        )  # fmt: skip
+        assert took <= REPORT_BOUND, f"zero and reported {took:.2f} s after the clock stopped (bound {REPORT_BOUND:.2f} s)"
+        assert not any("watchdog" in emulator.wheels[w].latched_faults for w in WHEELS), "the drives' watchdog stopped them, not the node"
+        rig.spin_until(lambda: time.monotonic() - stalled > 1.5, 3.0, "the wheels held while the clock stands", every=reference)
+        assert not any(emulator.wheels[w].enabled for w in WHEELS), "a wheel was enabled while the clock stood"
+        rig.running = True
+        rig.spin_until(driving, 3.0, "the drives driven again once the clock moves", every=reference)
+        rig.spin_until(lambda: (s := rig.latest("wheel_driver_node: wheels")) is not None and not _stopped(s), 3.0, "the ERROR cleared", every=reference)
+    finally:
+        rig.destroy()
+        driver.destroy_node()
+        emulator.shutdown()
+        bus.shutdown()
+
+
+def test_the_reference_node_publishes_zero_while_no_clock_has_ever_come(ros) -> None:
+    """use_sim_time:=true and no /clock at all: zero references and ERROR within a second."""
+    reference = ReferenceNode(parameter_overrides=SIM_TIME)
+    rig = ClockedRig(reference)
+    rig.running = False
+
+    def inputs() -> None:
+        twist = Twist()
+        twist.linear.x = 0.2
+        rig.cmd_vel.publish(twist)
+        rig.joint_states.publish(JointState(name=JOINTS, position=[0.0] * 4, velocity=[0.0] * 4))
+
+    start = time.monotonic()
+    try:
+        took = rig.spin_until(lambda: _stopped(rig.latest("reference_node: reference")), REPORT_BOUND + 2.0, "the ERROR", every=inputs)
+        assert took <= REPORT_BOUND, f"reported {took:.2f} s after start (bound {REPORT_BOUND:.2f} s)"
+        rig.spin_until(lambda: time.monotonic() - start > 1.5, 3.0, "zero references meanwhile", every=inputs)
+        assert rig.received and not any(any(m.velocity) for _, m in rig.received), "a non-zero reference without a clock"
+    finally:
+        rig.destroy()
+        reference.destroy_node()
+
+
+def test_use_sim_time_cannot_change_under_a_running_node(ros) -> None:
+    reference = ReferenceNode()
+    try:
+        result = reference.set_parameters([Parameter("use_sim_time", value=True)])[0]
+        assert not result.successful and "restart" in result.reason
+        assert reference.get_parameter("use_sim_time").value is False
+    finally:
+        reference.destroy_node()
