@@ -1,13 +1,14 @@
-"""Benchmark: peak memory of stepclimb-bringup with and without the simulator, and how far
-``stepclimb-bringup --sim`` falls behind real time over a long drive.
+"""Benchmark: peak memory of stepclimb-bringup with and without the simulator, and the real-time
+factor ``stepclimb-bringup --sim`` achieves over a long drive (simulated time, in lockstep with the graph).
 
 * Peak memory is the process's high-water resident set (``VmHWM`` in /proc) after 10 s of
   running, beside a bare rclpy process with one node (the floor any ROS 2 Python process pays):
   the robot's graph (every node, CAN on a virtual channel where no drive answers) and the
   simulated graph driving at 0.1 m/s.
-* The lag is what the simulation session reports at exit (its physics thread counts every
-  millisecond it could not keep up with), after ``--duration`` seconds (default 600) of driving
-  at 0.1 m/s on a flat floor; the target is at most 0.1 s.
+* The factor is what the simulation reports at exit (simulated over wall seconds, asked for 1),
+  with the share of wall time it spent waiting for the graph in lockstep, after ``--duration``
+  seconds of wall time (default 600) of driving at 0.1 m/s on a flat floor. A factor below 1 is
+  a slower run, not a different one (the nodes run on the simulated clock).
 
 Prints figures, asserts nothing; merges them into bench/results.json.
 
@@ -73,7 +74,7 @@ def run(argv: list[str], seconds: float, drive: bool) -> tuple[float, str]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--duration", type=float, default=600.0, help="seconds of simulated driving for the lag (default 600)")
+    parser.add_argument("--duration", type=float, default=600.0, help="seconds of wall time driving (default 600)")
     parser.add_argument("--memory-seconds", type=float, default=10.0)
     args = parser.parse_args()
     rclpy.init()
@@ -87,17 +88,17 @@ def main() -> None:
         wall = time.monotonic() - start
     finally:
         rclpy.shutdown()
-    found = re.search(r"simulation: ([\d.]+) s simulated in ([\d.]+) s, ([\d.]+) s behind real time", err)
+    found = re.search(r"simulation: ([\d.]+) s simulated in ([\d.]+) s, ([\d.]+)x real time .*waited ([\d.]+) s for the graph, (\d+) waits late", err)
     if found is None:
         raise RuntimeError(f"no simulation summary in the bringup's stderr: {err[-500:]}")
-    simulated_s, session_wall, lag = (float(g) for g in found.groups())
-    print(f"bringup --sim over {args.duration:g} s of driving ({wall:.0f} s with start and stop): {simulated_s:.1f} s simulated in {session_wall:.1f} s, "
-          f"{lag:.3f} s behind real time (target at most 0.1 s)")  # fmt: skip
+    simulated_s, session_wall, factor, waited, late = (float(g) for g in found.groups())
+    print(f"bringup --sim over {args.duration:g} s of wall time driving ({wall:.0f} s with start and stop): {simulated_s:.1f} s simulated in {session_wall:.1f} s, "
+          f"{factor:.2f}x real time (asked 1x); {waited:.1f} s of it waiting for the graph in lockstep, {late:.0f} waits late")  # fmt: skip
     record([
         entry("peak_memory_bringup", robot, "MiB", bare),
         entry("peak_memory_bringup_sim", simulated, "MiB", bare),
-        entry(f"bringup_sim_lag_over_{args.duration:.0f}_s", lag, "s", 0.1),
-        entry("real_time_factor_bringup_sim", simulated_s / session_wall, "x", 1.0),
+        entry("real_time_factor_bringup_sim", factor, "x", 1.0),
+        entry("bringup_sim_lockstep_wait_fraction", waited / session_wall, "", 1.0),
     ])  # fmt: skip
 
 

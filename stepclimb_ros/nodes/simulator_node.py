@@ -55,6 +55,7 @@ class Simulation(Protocol):
     real_time_factor: float
 
     def start(self, on_step: Callable[[float], None] | None = None) -> None: ...
+    def shutdown(self) -> None: ...
     def ground_truth(self) -> tuple[WheelTruth, NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]: ...
     def status(self) -> Mapping[str, Any]: ...
 
@@ -85,6 +86,14 @@ class SimulatorNode(Node):
         """Start the physics (the bringup calls it once every node of the graph is built, so every
         node's timers count from simulated time zero)."""
         self.session.start(on_step=self._on_step)
+
+    def shutdown(self) -> None:
+        """Stop the physics (and with it the clock) before this node's publishers go; idempotent."""
+        self.session.shutdown()
+
+    def destroy_node(self) -> None:
+        self.shutdown()
+        super().destroy_node()
 
     def _on_step(self, time: float) -> None:
         """From the simulation thread, between two physics steps: the clock, and the ground truth

@@ -1,0 +1,110 @@
+"""One Table-2-like drive through the real simulated graph: ``stepclimb-bringup --sim --record``
+over a step (65 mm unless told), cmd_vel from a teleop on the simulated clock, the bag analysed by the
+package's own analysis (what ``stepclimb-analyze`` prints).
+
+The teleop runs in a private rclpy context on a domain of its own, so two drives can run side by
+side. Also a script, for the ensembles in the README::
+
+    .venv/bin/python test/sim_drive.py --real-time-factor 0 --seed 3
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+REPO = Path(__file__).resolve().parents[1]
+V0 = 0.25
+"""m/s: the paper's Table 2 speed."""
+SETTLE = 1.0
+"""s of simulated time standing before cmd_vel starts (the experiment runner's settle time)."""
+DRIVE = 10.0
+"""s of simulated time driving at V0."""
+STEP_HEIGHT = 0.065
+WALL_LIMIT = 600.0
+"""s of wall time after which a drive has failed (0.02x real time: far slower than any machine)."""
+
+
+def drive(bag: Path, real_time_factor: float, seed: int, domain_id: int, step_height: float = STEP_HEIGHT) -> dict[str, Any]:
+    """Run the drive, record it into ``bag``, return the analysis summary with the simulation's
+    exit line under ``simulation``."""
+    import rclpy
+    from geometry_msgs.msg import Twist
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+
+    from stepclimb_ros.bags.analysis import analyze, read_bag
+    from stepclimb_ros.core.vehicle import load_vehicle
+
+    environment = {**os.environ, "ROS_DOMAIN_ID": str(domain_id)}
+    params = REPO / "config" / "stepclimb.yaml"
+    process = subprocess.Popen(
+        [sys.executable, "-m", "stepclimb_ros.tools.bringup", "--params", str(params), "--sim", "--step-height", str(step_height), "--seed", str(seed),
+         "--real-time-factor", str(real_time_factor), "--record", str(bag)],
+        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=environment,
+    )  # fmt: skip
+    context = Context()
+    rclpy.init(context=context, domain_id=domain_id)
+    node = Node("sim_drive_teleop", context=context, parameter_overrides=[Parameter("use_sim_time", value=True)])
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    publisher = node.create_publisher(Twist, "cmd_vel", 10)
+
+    def now() -> float:
+        return node.get_clock().now().nanoseconds * 1e-9
+
+    def command() -> None:
+        twist = Twist()
+        twist.linear.x = V0 if SETTLE <= now() < SETTLE + DRIVE else 0.0
+        publisher.publish(twist)
+
+    node.create_timer(0.02, command)  # 50 Hz of simulated time, as a teleop would on this clock
+    try:
+        deadline = time.monotonic() + WALL_LIMIT
+        while now() < SETTLE + DRIVE + 0.5:
+            if process.poll() is not None or time.monotonic() > deadline:
+                raise RuntimeError(f"the drive did not reach {SETTLE + DRIVE + 0.5} s of simulated time (at {now():.2f} s): {process.communicate()[1][-2000:]}")
+            executor.spin_once(timeout_sec=0.01)
+        process.send_signal(signal.SIGINT)
+        _, err = process.communicate(timeout=60)
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.communicate()
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.shutdown(context=context)
+    if process.returncode != 0:
+        raise RuntimeError(f"stepclimb-bringup exited {process.returncode}: {err[-2000:]}")
+    vehicle = load_vehicle(params)
+    summary = analyze(read_bag(bag, vehicle), vehicle).summary
+    summary["simulation"] = next((line for line in err.splitlines() if line.startswith("simulation:")), "")
+    return summary
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--real-time-factor", type=float, default=1.0)
+    parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--step-height", type=float, default=STEP_HEIGHT)
+    parser.add_argument("--bag", type=Path, default=None, help="default: a new directory under /tmp")
+    args = parser.parse_args()
+    bag = args.bag or Path(f"/tmp/sim_drive_{os.getpid()}_{args.seed}_{args.real_time_factor:g}")
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    os.environ.setdefault("FASTDDS_BUILTIN_TRANSPORTS", "SHM")
+    summary = drive(bag, args.real_time_factor, args.seed, domain_id=100 + os.getpid() % 100, step_height=args.step_height)
+    print(json.dumps({k: summary[k] for k in ("slip", "rotation_error", "phase_s", "max_torque_nm", "simulation")}))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
