@@ -71,16 +71,16 @@ class ClockWatchdog:
     (module docstring). ``on_stalled(reason, report)`` is called on every check while the clock
     stands (the node holds its outputs at zero), with ``report`` true on the first and then once a
     second (the node publishes its diagnostics: its own diagnostics timer runs on the stopped
-    clock); ``on_resumed()`` once when it moves again. On the system clock it does nothing."""
+    clock); when it moves again it logs so once. On the system clock it does nothing."""
 
-    def __init__(self, node: Node, on_stalled: Callable[[str, bool], None], on_resumed: Callable[[], None], timeout: float = CLOCK_TIMEOUT) -> None:
+    def __init__(self, node: Node, on_stalled: Callable[[str, bool], None], timeout: float = CLOCK_TIMEOUT) -> None:
         self.enabled = uses_sim_time(node)
         self.timeout = timeout
         self.stalls = 0
         """Times the clock was found stopped."""
         self.stalled = False
         self.reason = ""
-        self._node, self._on_stalled, self._on_resumed = node, on_stalled, on_resumed
+        self._node, self._on_stalled = node, on_stalled
         self._last_time = node.get_clock().now().nanoseconds
         self._last_change = time.monotonic()
         self._checks_stalled = 0
@@ -94,7 +94,7 @@ class ClockWatchdog:
             self._last_time, self._last_change = now, wall
             if self.stalled:
                 self.stalled, self.reason = False, ""
-                self._on_resumed()
+                self._node.get_logger().info("the simulated clock moves again")
             return
         standing = wall - self._last_change
         if standing < self.timeout:

@@ -51,7 +51,7 @@ class JointStateNode(Node):
         self.diagnostics_publisher = create_diagnostics_publisher(self)
         self.create_timer(1.0 / self.publish_rate, self._publish)
         self.create_timer(1.0, self._publish_diagnostics)
-        self.clock_watchdog = ClockWatchdog(self, self._on_clock_stalled, lambda: self.get_logger().info("the clock moves again"))
+        self.clock_watchdog = ClockWatchdog(self, self._on_clock_stalled)
         self.get_logger().info(f"joints {list(self.vehicle.joint_names)} from {self.source.description} at {self.publish_rate:g} Hz")
         self._bus_state = ""
         self._log_bus_state()

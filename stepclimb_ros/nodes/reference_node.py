@@ -69,7 +69,7 @@ class ReferenceNode(Node):
         # average); the timer keeps timeouts and ramps going when inputs stop or are slow.
         self.create_timer(1.0 / self.control_rate, self._on_timer)
         self.create_timer(1.0, self._publish_diagnostics)
-        self.clock_watchdog = ClockWatchdog(self, self._on_clock_stalled, lambda: self.get_logger().info("the clock moves again"))
+        self.clock_watchdog = ClockWatchdog(self, self._on_clock_stalled)
         self.get_logger().info(f"{self.config.mode.value} references for {list(self.vehicle.wheel_names)} at {self.control_rate:g} Hz; cmd_vel is {TWIST_TYPES[self.stamped]}")
 
     @property

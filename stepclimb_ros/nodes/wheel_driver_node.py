@@ -73,7 +73,7 @@ class WheelDriverNode(Node):
         self.create_subscription(JointState, "wheel_reference", self._on_reference, CONTROL_SUBSCRIPTION_QOS)
         self.timer = self.create_timer(1.0 / self.control_rate, self._control_step)
         self.create_timer(1.0, self._publish_diagnostics)
-        self.clock_watchdog = ClockWatchdog(self, self._on_clock_stalled, lambda: self.get_logger().info("the clock moves again"))
+        self.clock_watchdog = ClockWatchdog(self, self._on_clock_stalled)
         self.get_logger().info(
             f"{self.can_interface}:{self.can_channel} at {self.control_rate:g} Hz for {self.wheel_names}; disabled until feedback and a reference arrive"
         )
