@@ -109,8 +109,11 @@ class ReferenceNode(Node):
         self._control_step()
 
     def _on_joint_states(self, message: JointState) -> None:
-        if self.controller.on_joint_message(message.name, message.position, message.velocity, self.time.now(), stamp_age(self, message.header.stamp)):
-            self._control_step()
+        """A step for every joint state, used or not: a refused one makes the joint state stale at
+        once, so its zero references go out now, not at whatever input comes next (the next good
+        sample would hide them)."""
+        self.controller.on_joint_message(message.name, message.position, message.velocity, self.time.now(), stamp_age(self, message.header.stamp))
+        self._control_step()
 
     def _on_timer(self) -> None:
         """A step unless an input already gave one within the last period."""

@@ -220,3 +220,23 @@ def test_a_foreign_joint_states_publisher_is_reported(rig) -> None:
         return bool(found) and "joint_states also published by ['/teleop']" in found[-1].message and found[-1].level >= DiagnosticStatus.WARN
 
     spin_until(rig.executor, named, 3.0, "the foreign publisher on diagnostics", every=rig.publish)
+
+
+def test_a_refused_joint_state_gives_zero_references_at_once(rig, vehicle) -> None:
+    """A joint state refused as implausible makes the joint state stale at once: its zero
+    references go out before the next good sample, even when that sample follows immediately
+    (before, the zero waited for a timer step or a command that might never come between)."""
+    expected = _expected(vehicle, Mode.CONFIGURATION)
+    spin_until(rig.executor, lambda: _close(rig.omega(), expected), 5.0, "moving references", every=rig.publish)
+    for label, message in (
+        ("1e6 s in the future", JointState(name=JOINTS, position=CLIMBING[0], velocity=CLIMBING[1])),
+        ("rate 1e3 rad/s", JointState(name=JOINTS, position=CLIMBING[0], velocity=[1e3, 0.0, 0.0, 0.0])),
+    ):
+        if label.endswith("future"):
+            message.header.stamp.sec = rig.node.get_clock().now().to_msg().sec + 1_000_000
+        count = len(rig.references)
+        rig.joints.publish(message)
+        rig.joints.publish(JointState(name=JOINTS, position=CLIMBING[0], velocity=CLIMBING[1]))  # the good sample right after
+        spin_until(rig.executor, lambda count=count: len(rig.references) >= count + 2, 2.0, f"the answers to the refused ({label}) and the good joint state")
+        answers = [list(m.velocity) for m in rig.references[count:]]
+        assert any(not any(v) for v in answers), f"{label}: no zero reference between the refused and the good joint state: {answers[:3]}"
