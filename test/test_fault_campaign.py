@@ -12,7 +12,8 @@ counts (tried, held, the worst measured time to zero) are printed at the end of 
   ``wheel_states`` (``effort`` is the torque the driver commanded).
 * **The drives in their own process** (the emulator on a CAN bus across processes, the wheel
   driver in another, its references from a third): a drive gone silent, a fault bit, garbage
-  frames, the bus gone and back, SIGSTOP/SIGCONT with stale references queued, the reference node
+  frames, the bus gone and back, SIGSTOP/SIGCONT with stale references queued, the driver starved
+  (stopped 30 ms in every 50) while driving and when its references stop, the reference node
   killed, SIGINT. What the motors were told is the emulator's own log of applied torque, and every
   command frame on the bus is decoded: nothing non-finite, nothing beyond the torque limit.
 * **Files and arguments**: params files and command lines that must exit 2 with one line.
@@ -594,6 +595,40 @@ def _text(status) -> str:
     return status.message + " " + " ".join(kv.value for kv in status.values)
 
 
+STARVED_FOR, STARVE_PERIOD = 0.03, 0.05
+"""s: the driver's process is stopped for 30 ms in every 50 (the issue's starved robot computer)."""
+
+
+class Starver:
+    """Stops a process for STARVED_FOR s in every STARVE_PERIOD s from a thread, while in the
+    ``with`` block; always leaves it running."""
+
+    def __init__(self, pid: int) -> None:
+        self.pid = pid
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self.cycles = 0
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            os.kill(self.pid, signal.SIGSTOP)
+            try:
+                self._stop.wait(STARVED_FOR)
+            finally:
+                os.kill(self.pid, signal.SIGCONT)
+            self.cycles += 1
+            self._stop.wait(STARVE_PERIOD - STARVED_FOR)
+
+    def __enter__(self) -> Starver:
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._stop.set()
+        self._thread.join(timeout=5)
+        os.kill(self.pid, signal.SIGCONT)
+
+
 def test_campaign_on_the_drives_in_their_own_process(ros, params_path) -> None:
     campaign = Campaign("the drives in their own process (CAN and process faults)")
     drives = Drives(params_path)
@@ -650,6 +685,27 @@ def test_campaign_on_the_drives_in_their_own_process(ros, params_path) -> None:
             os.kill(drives.driver.pid, signal.SIGCONT)
             restarted = [e for e in drives.emulator.drain(1.0) if e["torque"] != 0.0]
             assert not restarted, f"wheels re-enabled after SIGCONT: {restarted[:3]}"
+            drives.driven()
+        with campaign.case("the driver starved (stopped 30 ms in every 50 for 3 s) while driving: within the limit, never against the reference at full torque, the overruns on diagnostics"):
+            first = len(drives.emulator.log)
+            with Starver(drives.driver.pid) as starver:
+                drives.emulator.drain(3.0)
+            assert starver.cycles >= 40, f"only {starver.cycles} starvation cycles"
+            torques = [e["torque"] for e in drives.emulator.log[first:]]
+            assert all(math.isfinite(t) and abs(t) <= TORQUE_LIMIT for t in torques), f"torque beyond the limit: {max(map(abs, torques))}"
+            against = [t for t in torques if t <= -0.9 * TORQUE_LIMIT]  # every reference is +DRIVE_SPEED
+            assert not against, f"{len(against)} torques of {min(against):.2f} N m against the reference"
+            drives.driver_status(
+                lambda s: int(value(s, "loop_overruns")) > 0 and float(value(s, "loop_period_worst_ms")) >= 1e3 * STARVED_FOR * 0.8,
+                "the overruns and the worst period on diagnostics",
+            )  # fmt: skip
+            drives.driven()
+        with campaign.case("the driver starved when its references stop: zero within the timeout and the ramp, or by the drives' watchdog"):
+            with Starver(drives.driver.pid):
+                drives.spin(0.5)
+                start = time.monotonic()
+                drives.references("off")
+                drives.zero_after(campaign, "starved driver, references stop -> zero torque", start, REFERENCE_TIMEOUT + ramp + STARVED_FOR + 0.15)
             drives.driven()
         with campaign.case("the reference node killed (SIGKILL): every wheel to zero within the timeout and the ramp"):
             start = time.monotonic()

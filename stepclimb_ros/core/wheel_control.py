@@ -332,11 +332,15 @@ class WheelDriverCore:
     # -- internals ------------------------------------------------------------------------------
     def _run(self, now: float, dt: float, disabled: Mapping[str, str], targets: Mapping[str, float]) -> list[WheelCommand]:
         active = [w for w in self.config.wheels if w not in disabled]
+        # A starved loop (a period far longer than nominal: a frozen or CPU-starved process) must
+        # not integrate the whole gap: one step of a 1 s gap at 3 rad/s of error would add 12 N m
+        # (ki 4) to the integral, full torque on resume. The PID advances at most one overrun.
+        loop_dt = min(dt, OVERRUN_FACTOR * self.config.control_period)
         raw = []
         for name in active:
             status = self.wheels[name]
             status.reference = targets[name]
-            raw.append(self._pids[name].update(status.reference, status.measured_velocity, dt) if dt > 0 else 0.0)
+            raw.append(self._pids[name].update(status.reference, status.measured_velocity, loop_dt) if dt > 0 else 0.0)
         references = [self.wheels[name].reference for name in active]
         torques = dict(zip(active, coordinate_torques(raw, self.config.max_torque_spread, references)))
         commands = []

@@ -201,3 +201,25 @@ def test_a_stale_or_future_stamped_reference_is_refused(age, message) -> None:
     assert not enabled(commands)
     core.on_reference_lists(list(WHEELS), [3.0, 3.0], 0.1, stamp_age=0.01)  # fresh: taken
     assert core.counters.references_accepted == 1
+
+
+def test_a_starved_period_is_counted_and_does_not_wind_the_integrator_up() -> None:
+    """A control period of 40 ms at 200 Hz (a frozen or starved process) is an overrun, counted
+    with the worst period; the PID integrates at most OVERRUN_FACTOR nominal periods of it."""
+    from stepclimb_ros.core.wheel_control import OVERRUN_FACTOR
+
+    core = make(reference_timeout=0.25, feedback_timeout=0.1)
+    reference = {"wheel_1": 3.0, "wheel_2": 3.0}
+    now, commands = run_until(core, 0.0, 0.1, reference)  # a stalled wheel: measured 0, the integral grows each period
+    assert core.state is DriverState.RUNNING and core.counters.overruns == 0
+    _, before = run_until(core, now, now + DT, reference)
+    step_torque = before[0].torque - commands[0].torque  # what one nominal period adds
+    now += DT
+    gap = 0.04
+    feed(core, now + gap)
+    core.on_reference(reference, now + gap)
+    after = core.step(now + gap)
+    assert core.counters.overruns == 1 and core.counters.worst_period == pytest.approx(gap)
+    added = after[0].torque - before[0].torque
+    assert added == pytest.approx(GAINS.ki * 3.0 * OVERRUN_FACTOR * DT), f"the gap added {added:.3f} N m (one period adds {step_torque:.3f})"
+    assert core.status()[2]["loop_overruns"] == "1" and core.status()[2]["loop_period_worst_ms"] == "40.000"
