@@ -66,6 +66,14 @@ def test_cmd_vel_drives_the_simulated_vehicle_and_sigint_stops_it(ros, params_pa
         assert set(joints.name) == set(vehicle.joint_names)  # joint_state_node's sim source is live
         assert all(abs(a) < 0.05 for a in joints.position)  # flat floor: links level
         spin_until(executor, lambda: bool(statuses(diagnostics, "wheel_driver_node: wheels")), 3.0, "wheel driver diagnostics", every=drive, period=0.05)
+        # The recorder subscribes to a topic once it sees its publisher (every 0.25 s of simulated
+        # time): drive until it takes cmd_vel, then a little more, so the bag holds some.
+        def recording() -> bool:
+            return any(info.node_name == "stepclimb_recorder" for info in node.get_subscriptions_info_by_topic("/cmd_vel"))
+
+        spin_until(executor, recording, 10.0, "the recorder subscribed to cmd_vel", every=drive, period=0.05)
+        subscribed = len(references)
+        spin_until(executor, lambda: len(references) >= subscribed + 20, 10.0, "20 more references while driving", every=drive, period=0.05)
         assert statuses(diagnostics, "wheel_driver_node: wheels")[-1].message.startswith("running")
         stop_and_expect_zero(process, signal.SIGINT, executor, references)
     finally:
