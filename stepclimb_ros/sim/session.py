@@ -72,7 +72,6 @@ class SimulationSession:
         self._torques = np.zeros(len(vehicle.wheels))
         self._thread: threading.Thread | None = None
         self._closed = False
-        self._started: float | None = None
         self._wall_time = 0.0
         self.time = 0.0
         """Simulated time (s) after the last step."""
@@ -100,10 +99,10 @@ class SimulationSession:
 
     # -- the loop ---------------------------------------------------------------------------------
     def start(self, on_step: Callable[[float], None] | None = None) -> None:
-        """Start stepping. ``on_step(time)`` is called after every step with the new simulated time
-        (the simulator node publishes it on ``/clock``), before the lockstep wait."""
+        """Start stepping. ``on_step(time)`` is called with the new simulated time after every step
+        that ends a clock period (:attr:`clock_period_ns`; the simulator node publishes it on
+        ``/clock``), before the lockstep wait."""
         self.plant.emulator.send_feedback_all()
-        self._started = time.monotonic()
         self._thread = threading.Thread(target=self._run, args=(on_step,), name="stepclimb-sim", daemon=True)
         self._thread.start()
 

@@ -1,0 +1,118 @@
+"""The lockstep's rules, ROS-free: what is due when, what a wait waits for, what a timeout costs."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import pytest
+
+from stepclimb_ros.sim.lockstep import Lockstep
+
+DRIVER, POLL = 0.005, 0.01  # s: the wheel driver's and the joint-state node's default periods
+
+
+def stepped(lockstep: Lockstep, now: float) -> float:
+    """One clock tick as the session makes it; returns the wall seconds the wait took."""
+    lockstep.advance(now)
+    start = time.monotonic()
+    lockstep.wait(now)
+    return time.monotonic() - start
+
+
+def answer_later(delay: float, action) -> threading.Thread:
+    thread = threading.Thread(target=lambda: (time.sleep(delay), action()))
+    thread.start()
+    return thread
+
+
+def test_the_clock_period_is_the_common_divisor_of_every_timer() -> None:
+    assert Lockstep().expect(DRIVER, POLL, other_periods=(0.01, 1.0)) == 5_000_000
+    assert Lockstep().expect(1 / 300, POLL) == 1  # 3333333 ns and 10 ms share only 1 ns: every step
+    assert Lockstep().expect(None, None) == 0
+
+
+def test_nothing_is_waited_for_before_a_participant_is_seen() -> None:
+    lockstep = Lockstep(timeout=0.2)
+    lockstep.expect(DRIVER, POLL)
+    assert stepped(lockstep, 0.005) < 0.05 and stepped(lockstep, 0.010) < 0.05
+    assert lockstep.late == 0 and lockstep.waits == 0
+
+
+def test_a_due_driver_period_is_waited_for_until_its_stamp_comes() -> None:
+    lockstep = Lockstep(timeout=2.0)
+    lockstep.expect(DRIVER, None)
+    assert stepped(lockstep, 0.005) < 0.05  # the driver not seen yet
+    lockstep.driver_ran(0.005)
+    assert stepped(lockstep, 0.006) < 0.05  # a clock of 1 ms: no driver period ends at 6 ms
+    thread = answer_later(0.1, lambda: lockstep.driver_ran(0.010))
+    took = stepped(lockstep, 0.010)
+    thread.join()
+    assert 0.09 <= took < 1.0 and lockstep.late == 0
+
+
+def test_a_participant_that_does_not_answer_costs_one_timeout_then_is_not_expected() -> None:
+    lockstep = Lockstep(timeout=0.1)
+    lockstep.expect(DRIVER, None)
+    stepped(lockstep, 0.005)
+    lockstep.driver_ran(0.005)
+    assert stepped(lockstep, 0.010) == pytest.approx(0.1, abs=0.08)
+    assert lockstep.late == 1 and lockstep.driver.late == 1
+    assert stepped(lockstep, 0.015) < 0.05  # not waited for again until it is seen
+    lockstep.driver_ran(0.015)
+    thread = answer_later(0.05, lambda: lockstep.driver_ran(0.020))
+    assert stepped(lockstep, 0.020) >= 0.04
+    thread.join()
+
+
+def test_a_stamp_ahead_of_simulated_time_is_ignored() -> None:
+    """A foreign publisher's future stamp would satisfy every wait that follows: it counts as nothing."""
+    lockstep = Lockstep(timeout=0.1)
+    lockstep.expect(DRIVER, None)
+    lockstep.advance(0.005)
+    lockstep.driver_ran(1e6)
+    assert not lockstep.driver.expected
+
+
+def test_the_joint_chain_waits_for_the_poll_the_joint_states_and_the_reference_in_turn() -> None:
+    lockstep = Lockstep(timeout=2.0)
+    lockstep.expect(None, POLL)
+    lockstep.advance(0.010)
+    lockstep.sensors_polled(0.010, 0.010)  # the first poll, and its answers: every participant now seen
+    lockstep.joint_states_published(0.010)
+    lockstep.reference_published(0.010)
+    stepped(lockstep, 0.010)
+    events = []
+
+    def graph() -> None:
+        time.sleep(0.05)
+        lockstep.sensors_polled(0.020, 0.020)
+        events.append("polled")
+        time.sleep(0.05)
+        lockstep.joint_states_published(0.020)
+        events.append("joint_states")
+        time.sleep(0.05)
+        events.append("reference")
+        lockstep.reference_published(0.020)
+
+    thread = threading.Thread(target=graph)
+    thread.start()
+    took = stepped(lockstep, 0.020)
+    thread.join()
+    assert events == ["polled", "joint_states", "reference"] and 0.14 <= took < 1.5 and lockstep.late == 0
+
+
+def test_close_ends_a_wait_at_once() -> None:
+    lockstep = Lockstep(timeout=5.0)
+    lockstep.expect(DRIVER, None)
+    stepped(lockstep, 0.005)
+    lockstep.driver_ran(0.005)
+    thread = answer_later(0.05, lockstep.close)
+    assert stepped(lockstep, 0.010) < 1.0
+    thread.join()
+    assert lockstep.late == 0  # closing is not lateness
+
+
+def test_a_timeout_must_be_positive() -> None:
+    with pytest.raises(ValueError, match="lockstep timeout = 0"):
+        Lockstep(timeout=0)
