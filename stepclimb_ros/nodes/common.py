@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import signal
 import sys
 import threading
@@ -17,7 +18,6 @@ from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
-from rclpy.time import Time
 
 from stepclimb_ros.core.errors import StepclimbError
 from stepclimb_ros.core.vehicle import Vehicle, default_params_path, load_params_file
@@ -160,9 +160,15 @@ def usage(name: str, doc: str | None, args: Sequence[str]) -> str | None:
 
 def stamp_age(node: Node, stamp: Any) -> float:
     """Seconds from a message's header stamp to now on ``node``'s clock; 0 for a zero stamp, which
-    many tools leave (such a message is judged by its arrival alone)."""
-    time = Time.from_msg(stamp)
-    return (node.get_clock().now() - time).nanoseconds * 1e-9 if time.nanoseconds else 0.0
+    many tools leave (such a message is judged by its arrival alone). Never raises: a stamp before
+    the epoch (``sec < 0``, which ``rclpy.time.Time`` refuses with an exception) is infinitely
+    old, so every freshness check refuses and counts it like any stale message."""
+    nanoseconds = int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+    if nanoseconds == 0:
+        return 0.0
+    if nanoseconds < 0:
+        return math.inf
+    return (node.get_clock().now().nanoseconds - nanoseconds) * 1e-9
 
 
 def publisher_type_problem(node: Node, topic: str, expected: str, alternative: str, switch: str) -> tuple[str, str] | None:
@@ -179,10 +185,13 @@ def publisher_type_problem(node: Node, topic: str, expected: str, alternative: s
 
 
 def foreign_publishers(node: Node, topic: str, expected: str) -> list[str]:
-    """Nodes other than ``expected`` that publish on ``topic`` (relative to ``node``): anyone on
-    the domain can, and SROS2 is the real protection (config/sros2); this only reports them."""
+    """Fully qualified names of the nodes other than ``expected`` (a node name in ``node``'s own
+    namespace) that publish on ``topic`` (relative to ``node``): anyone on the domain can, and
+    SROS2 is the real lock (config/sros2); this is the belt without it."""
     resolved = node.resolve_topic_name(topic)
-    return sorted({f"{info.node_namespace.rstrip('/')}/{info.node_name}" for info in node.get_publishers_info_by_topic(resolved) if info.node_name != expected})
+    own = f"{node.get_namespace().rstrip('/')}/{expected}"
+    names = {f"{info.node_namespace.rstrip('/')}/{info.node_name}" for info in node.get_publishers_info_by_topic(resolved)}
+    return sorted(names - {own})
 
 
 def publish_status(
@@ -198,6 +207,25 @@ def publish_status(
         )  # fmt: skip
     ]
     publisher.publish(array)
+
+
+STOPPING_SIGNALS = ("SIGINT", "SIGTERM", "SIGHUP", "SIGQUIT", "SIGUSR1", "SIGUSR2", "SIGALRM", "SIGVTALRM", "SIGPROF", "SIGXCPU", "SIGIO", "SIGPWR")
+"""Every catchable signal whose default action ends the process (signal(7)), but for the errors a
+program raises itself (SIGSEGV, SIGFPE, ...) and SIGPIPE and SIGXFSZ, which Python ignores."""
+
+
+ALWAYS_STOPPING = (signal.SIGINT, signal.SIGTERM)
+"""Taken even when the process inherited them ignored: a shell starts a background job (``cmd &``)
+with SIGINT ignored, and a robot's process must still stop the safe way when asked."""
+
+
+def stopping_signals() -> list[signal.Signals]:
+    """The signals of :data:`STOPPING_SIGNALS` this platform has, each of which then ends the nodes
+    the safe way (zero references, zero torque, disable frames) instead of killing the process with
+    the last torque on the wheels. Beyond :data:`ALWAYS_STOPPING`, one the process inherited ignored
+    stays ignored (``nohup`` ignores SIGHUP so that the job outlives the terminal)."""
+    found = [getattr(signal, name) for name in STOPPING_SIGNALS if hasattr(signal, name)]
+    return [signum for signum in found if signum in ALWAYS_STOPPING or signal.getsignal(signum) is not signal.SIG_IGN]
 
 
 def run_node(factory: Callable[[], Node], args: list[str] | None = None, name: str = "", doc: str | None = None) -> int:
@@ -231,7 +259,8 @@ def run_nodes(
     line ``PROG: error: ...`` naming the value, an override that no node declares included), 1 for
     any other exception (traceback printed).
 
-    SIGINT and SIGTERM only set a flag that the spin loops check between bounded ``spin_once``
+    SIGINT, SIGTERM and every other signal that would end the process (:func:`stopping_signals`:
+    SIGHUP, SIGUSR1, ...) only set a flag that the spin loops check between bounded ``spin_once``
     calls (at most 50 ms apart). Neither rclpy's handler (it shuts the context down mid-spin, and
     the shutdown needs a live context to publish zeros) nor an exception raised from a Python
     handler (it can land inside a pybind call in the executor and surface as a RuntimeError) is
@@ -239,7 +268,7 @@ def run_nodes(
     """
     rclpy.init(args=args if args is not None else sys.argv, signal_handler_options=SignalHandlerOptions.NO)
     stop = threading.Event()
-    previous = {signum: signal.signal(signum, lambda *_: stop.set()) for signum in (signal.SIGINT, signal.SIGTERM)}
+    previous = {signum: signal.signal(signum, lambda *_: stop.set()) for signum in stopping_signals()}
     nodes: list[Node] = []
     executors: list[Executor] = []
     failures: list[BaseException] = []

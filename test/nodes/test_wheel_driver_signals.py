@@ -1,4 +1,6 @@
-"""SIGINT and SIGTERM to a running wheel driver: zero torque and disabled at every motor driver, exit 0."""
+"""A signal that would end a running wheel driver (SIGINT, SIGTERM, and SIGHUP, SIGUSR1, SIGUSR2,
+SIGQUIT, SIGALRM, which killed it with the last torque on the wheels before): zero torque and
+disabled at every motor driver, exit 0."""
 
 from __future__ import annotations
 
@@ -16,10 +18,19 @@ pytestmark = pytest.mark.graph
 HARNESS = Path(__file__).with_name("wheel_driver_harness.py")
 
 
-@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
-def test_signal_zeroes_every_wheel_and_exits_cleanly(signum) -> None:
+def _ignore_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # as a shell starts a background job (cmd &)
+
+
+@pytest.mark.parametrize(
+    ("signum", "inherited"),
+    [(s, None) for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP, signal.SIGUSR1, signal.SIGUSR2, signal.SIGQUIT, signal.SIGALRM)]
+    + [(signal.SIGINT, _ignore_sigint)],
+    ids=lambda v: signal.Signals(v).name if isinstance(v, int) else ("SIGINT inherited ignored" if v else "default"),
+)
+def test_signal_zeroes_every_wheel_and_exits_cleanly(signum, inherited) -> None:
     process = subprocess.Popen(
-        [sys.executable, str(HARNESS), f"sig-{uuid.uuid4().hex[:8]}"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+        [sys.executable, str(HARNESS), f"sig-{uuid.uuid4().hex[:8]}"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=inherited
     )
     try:
         deadline = time.monotonic() + 30
