@@ -223,7 +223,8 @@ def measure_can() -> dict[str, list[float]]:
     from stepclimb_ros.sim.motor_emulator import EmulatedWheel, MotorDriverEmulator
 
     channel = f"bench-{uuid.uuid4().hex[:8]}"
-    driver = WheelDriverNode(parameter_overrides=[Parameter("can_interface", value="virtual"), Parameter("can_channel", value=channel)],
+    driver = WheelDriverNode(parameter_overrides=[Parameter("can_interface", value="virtual"), Parameter("can_channel", value=channel),
+                                                  Parameter("reference_source", value="joint_state_node")],  # the probe sends the references here
                              cli_args=["--ros-args", "-r", "wheel_reference:=bench_wheel_reference"])  # fmt: skip
     drive_bus = can.Bus(interface="virtual", channel=channel)
     watch_bus = can.Bus(interface="virtual", channel=channel)

@@ -55,7 +55,7 @@ def run(rate: float) -> None:
     node = WheelDriverNode(parameter_overrides=[
         Parameter("can_interface", value="virtual"), Parameter("can_channel", value=channel), Parameter("control_rate", value=rate),
     ])  # fmt: skip
-    source = rclpy.create_node("bench_reference")
+    source = rclpy.create_node("reference_node")  # the driver's reference_source
     publisher = source.create_publisher(JointState, "wheel_reference", 10)
     executor = SingleThreadedExecutor()
     executor.add_node(node)

@@ -130,6 +130,8 @@ reference_node:
     max_angular_velocity: 1.0            # rad/s; 0.01 .. 10
     max_linear_acceleration: 1.0         # m/s^2; 0.01 .. 50
     max_angular_acceleration: 2.0        # rad/s^2; 0.01 .. 100
+    joint_state_source: joint_state_node # the node whose joint_states are used
+    accept_foreign_joint_states: false   # true: use other publishers of joint_states too
 joint_state_node:
   ros__parameters:
     # joint-state estimation (core/joint_estimation.py)
@@ -177,6 +179,8 @@ wheel_driver_node:
     fault_stops_all: true
     max_wheel_speed: 25.0                # rad/s; 1 .. 200
     max_torque_spread: 0.0               # N m; 0 .. 30
+    reference_source: reference_node     # the node whose wheel_reference is obeyed
+    accept_foreign_references: false     # true: obey other publishers of wheel_reference too
     # PID gains per wheel (core/pid.py); torque_limit is the PID's output limit
     gains:
       wheel_1:

@@ -24,7 +24,7 @@ WHEELS = [f"wheel_{i}" for i in range(1, 8)]
 
 def main() -> None:
     rclpy.init()
-    node = rclpy.create_node("campaign_reference")
+    node = rclpy.create_node("reference_node")  # the wheel driver's reference_source: it stands in for the reference node
     publisher = node.create_publisher(JointState, "wheel_reference", 10)
     state = {"velocity": None}
 

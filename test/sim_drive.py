@@ -97,11 +97,13 @@ def main() -> int:
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--step-height", type=float, default=STEP_HEIGHT)
     parser.add_argument("--bag", type=Path, default=None, help="default: a new directory under /tmp")
+    parser.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID of this drive (default: 100 + pid % 100); drives side by side need different ones")
     args = parser.parse_args()
     bag = args.bag or Path(f"/tmp/sim_drive_{os.getpid()}_{args.seed}_{args.real_time_factor:g}")
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     os.environ.setdefault("FASTDDS_BUILTIN_TRANSPORTS", "SHM")
-    summary = drive(bag, args.real_time_factor, args.seed, domain_id=100 + os.getpid() % 100, step_height=args.step_height)
+    domain = args.domain_id if args.domain_id is not None else 100 + os.getpid() % 100
+    summary = drive(bag, args.real_time_factor, args.seed, domain_id=domain, step_height=args.step_height)
     print(json.dumps({k: summary[k] for k in ("slip", "rotation_error", "phase_s", "max_torque_nm", "simulation")}))
     return 0
 

@@ -29,13 +29,14 @@ import subprocess
 import sys
 import threading
 import time
+from typing import TYPE_CHECKING
 
 import can
 import pytest
 import rclpy
 from campaign import Campaign
 from can_processes import BIN, WHEELS, CanServer, Emulator
-from diagnostic_msgs.msg import DiagnosticArray
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Twist
 from graph_tools import signal_and_wait, sim_seconds, spin_sim, spin_sim_until, spin_until, statuses, value
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
@@ -49,6 +50,9 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from stepclimb_ros.core.can_protocol import MotorProtocol, default_ids
+
+if TYPE_CHECKING:
+    from rclpy.publisher import Publisher
 
 pytestmark = [pytest.mark.graph, pytest.mark.timeout(420)]
 JOINTS = ["front_pitch", "front_roll", "rear_pitch", "rear_roll"]
@@ -88,8 +92,10 @@ class Monitor:
         self.node.create_subscription(JointState, "wheel_states", lambda m: self.wheel_states.append((self.now(), m)), 1000)
         self.node.create_subscription(DiagnosticArray, "/diagnostics", self.diagnostics.append, 100)
         self.cmd_vel = self.teleop.create_publisher(Twist, "cmd_vel", 10)
-        self.foreign_joints = self.intruder.create_publisher(JointState, "joint_states", 10)
-        self.foreign_references = self.intruder.create_publisher(JointState, "wheel_reference", 10)
+        self.foreign_joints: Publisher | None = None
+        """Made by the joint_states group: while it exists, reference_node holds every reference at zero."""
+        self.foreign_references: Publisher | None = None
+        """Made by the wheel_reference group: while it exists, the wheel driver holds every wheel."""
         self.vx = 0.0
 
     def destroy(self) -> None:
@@ -120,9 +126,14 @@ class Monitor:
 
         spin_sim_until(self.executor, self.node, standing, STANDSTILL_TIMEOUT, f"every wheel below {STANDSTILL_SPEED} rad/s for {STANDSTILL_HOLD} s", every=self.drive)
 
-    def stamped(self, names: list[str], positions: list[float], velocities: list[float], age: float = 0.0) -> JointState:
+    def stamped(self, names: list[str], positions: list[float], velocities: list[float], age: float | None = 0.0) -> JointState:
+        """A message stamped ``age`` s ago on the simulated clock; None: at sec = -1, before the epoch
+        (rclpy's Time refuses it with an exception, which once ended the bringup)."""
         message = JointState(name=names, position=positions, velocity=velocities)
-        message.header.stamp = (self.intruder.get_clock().now() - Duration(nanoseconds=int(age * 1e9))).to_msg()
+        if age is None:
+            message.header.stamp.sec, message.header.stamp.nanosec = -1, 0
+        else:
+            message.header.stamp = (self.intruder.get_clock().now() - Duration(nanoseconds=int(age * 1e9))).to_msg()
         return message
 
     def since(self, records: list, start: float) -> list:
@@ -269,9 +280,11 @@ def _joint_state_cases(campaign: Campaign, monitor: Monitor) -> None:
         ("rates 1e308", JOINTS, good, [1e308, 1e308, 0.0, 0.0], 0.0, "refused_joint_states"),
         ("stamped 2 s ago (time going backwards)", JOINTS, good, good, 2.0, "refused_joint_states"),
         ("stamped 1e6 s in the future", JOINTS, good, good, -1e6, "refused_joint_states"),
+        ("stamped sec = -1, before the epoch", JOINTS, good, good, None, "refused_joint_states"),
     ]
     monitor.vx = 0.05
     monitor.spin(0.5)
+    monitor.foreign_joints = monitor.intruder.create_publisher(JointState, "joint_states", 10)
     for label, names, positions, velocities, age, key in cases:
         with campaign.case(f"foreign joint_states: {label}"):
             before = counter(monitor.status("reference_node: reference"), key)
@@ -286,8 +299,16 @@ def _joint_state_cases(campaign: Campaign, monitor: Monitor) -> None:
             status = monitor.wait_status("reference_node: reference", lambda s, key=key, before=before: counter(s, key) > before, f"{key} counted")
             if key == "refused_joint_states":
                 assert "joint_states" in value(status, "last_joint_refusal"), value(status, "last_joint_refusal")
-    with campaign.case("foreign joint_states publisher: named on diagnostics"):
-        monitor.wait_status("reference_node: reference", lambda s: "/intruder" in s.message, "the foreign publisher named")
+    with campaign.case("foreign joint_states publisher: named on diagnostics, every reference held at zero"):
+        status = monitor.wait_status("reference_node: reference", lambda s: "/intruder" in s.message, "the foreign publisher named")
+        assert status.level == DiagnosticStatus.ERROR and "held at zero" in status.message, status.message
+        start = monitor.spin(0.3)
+        assert not any(any(m.velocity) for m in monitor.since(monitor.references, start)), "a non-zero reference while a stranger publishes joint_states"
+    with campaign.case("the joint_states stranger gone: references again"):
+        monitor.intruder.destroy_publisher(monitor.foreign_joints)
+        start = monitor.now()
+        spin_sim_until(monitor.executor, monitor.node, lambda: any(any(m.velocity) for m in monitor.since(monitor.references, start)), 3.0,
+                       "a moving reference once the stranger is gone", every=monitor.drive)  # fmt: skip
     monitor.vx = 0.0
     monitor.spin(0.8)
 
@@ -305,8 +326,10 @@ def _wheel_reference_cases(campaign: Campaign, monitor: Monitor) -> None:
         ("an unknown wheel", [*names[:6], "wheel_9"], [3.0] * 7, 0.0),
         ("3 rad/s stamped 1e6 s in the future", names, [3.0] * 7, -1e6),
         ("3 rad/s stamped 2 s ago", names, [3.0] * 7, 2.0),
+        ("3 rad/s stamped sec = -1, before the epoch", names, [3.0] * 7, None),
     ]
     monitor.vx = 0.0
+    monitor.foreign_references = monitor.intruder.create_publisher(JointState, "wheel_reference", 10)
     for label, wheel_names, velocities, age in cases:
         with campaign.case(f"foreign wheel_reference at standstill: {label}"):
             monitor.wait_standstill()
@@ -324,6 +347,26 @@ def _wheel_reference_cases(campaign: Campaign, monitor: Monitor) -> None:
             monitor.wait_status("wheel_driver_node: wheels", lambda s, before=before: counter(s, "references_rejected") >= before + 5, "the refusals counted")
     with campaign.case("foreign wheel_reference publisher: named on diagnostics"):
         monitor.wait_status("wheel_driver_node: wheels", lambda s: "/intruder" in s.message or "/intruder" in str([kv.value for kv in s.values]), "the foreign publisher named")
+    for label, speed in (("20 rad/s", 20.0), ("3 rad/s", 3.0)):
+        with campaign.case(f"a stranger publishing plausible references ({label}, fresh stamps, 200 Hz for 1 s) at standstill: every wheel held at zero, ERROR"):
+            monitor.wait_standstill()
+            start, wall_start = monitor.now(), time.monotonic()
+            while time.monotonic() - wall_start < 1.0:
+                monitor.foreign_references.publish(monitor.stamped(names, [], [speed] * 7))
+                monitor.executor.spin_once(timeout_sec=0.005)
+            monitor.spin(0.3)
+            torque = max_torque(monitor, start)
+            assert torque <= STANDSTILL_TORQUE, f"{torque:.2f} N m from a stranger's references"
+            speeds = [abs(v) for m in monitor.since(monitor.wheel_states, start) for v in m.velocity]
+            assert max(speeds) < 1.0, f"a wheel turned at {max(speeds):.2f} rad/s"
+            status = monitor.wait_status("wheel_driver_node: wheels", lambda s: "/intruder" in s.message, "the stranger named")
+            assert status.level == DiagnosticStatus.ERROR and "held at zero" in status.message, status.message
+    with campaign.case("the stranger gone: the driver obeys reference_node again and the wheels drive"):
+        monitor.intruder.destroy_publisher(monitor.foreign_references)
+        monitor.vx = 0.05
+        start = monitor.now()
+        spin_sim_until(monitor.executor, monitor.node, lambda: max_torque(monitor, start) > 0.0, 5.0, "torque on the wheels again", every=monitor.drive)
+        monitor.vx = 0.0
 
 
 def _call(monitor: Monitor, client, request):
@@ -422,7 +465,7 @@ def test_campaign_on_stamped_commands_and_silent_sensors(ros, params_path) -> No
     node.create_subscription(DiagnosticArray, "/diagnostics", diagnostics.append, 100)
     cmd = node.create_publisher(TwistStamped, "cmd_vel", 10)
     joints = node.create_publisher(JointState, "joint_states", 10)
-    state = {"joints": True, "age": 0.0, "stamped": True}
+    state: dict = {"joints": True, "age": 0.0, "stamped": True}
 
     def publish() -> None:
         if state["joints"]:
@@ -431,7 +474,9 @@ def test_campaign_on_stamped_commands_and_silent_sensors(ros, params_path) -> No
             joints.publish(message)
         command = TwistStamped()
         command.twist.linear.x = 0.05
-        if state["stamped"]:
+        if state["stamped"] and state["age"] is None:
+            command.header.stamp.sec = -1
+        elif state["stamped"]:
             command.header.stamp = (node.get_clock().now() - Duration(nanoseconds=int(state["age"] * 1e9))).to_msg()
         cmd.publish(command)
 
@@ -444,7 +489,7 @@ def test_campaign_on_stamped_commands_and_silent_sensors(ros, params_path) -> No
 
     try:
         spin_until(executor, lambda: bool(moving_since(0.0)), 60.0, "references from a fresh TwistStamped", every=publish, period=0.02)
-        for label, age in (("stamped 1e6 s in the future", -1e6), ("stamped 10 s ago", 10.0)):
+        for label, age in (("stamped 1e6 s in the future", -1e6), ("stamped 10 s ago", 10.0), ("stamped sec = -1, before the epoch", None)):
             with campaign.case(f"TwistStamped {label}: refused, counted, the wheels stop"):
                 before = rejected()
                 state["age"] = age

@@ -52,7 +52,7 @@ def publish_references(stop: threading.Event) -> None:
 
     context = Context()
     rclpy.init(context=context)
-    node = rclpy.create_node("watchdog_test_reference", context=context)
+    node = rclpy.create_node("reference_node", context=context)  # the driver's reference_source
     publisher = node.create_publisher(JointState, "wheel_reference", 10)
     while not stop.is_set():
         publisher.publish(JointState(name=list(WHEELS), velocity=[3.8] * len(WHEELS)))

@@ -64,6 +64,11 @@ SETTINGS = Schema(
     Setting("max_angular_velocity", 1.0, "limit on |wz|", "rad/s", (0.01, 10.0)),
     Setting("max_linear_acceleration", 1.0, "acceleration limit on vx and vy", "m/s^2", (0.01, 50.0)),
     Setting("max_angular_acceleration", 2.0, "acceleration limit on wz", "rad/s^2", (0.01, 100.0)),
+    Setting("joint_state_source", "joint_state_node", "the node, in this node's namespace, whose joint_states are used"),
+    Setting(
+        "accept_foreign_joint_states", False,
+        "use joint_states from other publishers too; off: while any other node publishes on it, every reference is zero with ERROR",
+    ),  # fmt: skip
 )
 """The reference controller's settings (``reference_node``'s parameters)."""
 
@@ -131,6 +136,7 @@ class Condition(str, enum.Enum):
     COMMAND_TIMEOUT = "command timed out"
     JOINTS_STALE_STOP = "joint state stale: stopped"
     JOINTS_STALE_FIXED = "joint state stale: fixed reference"
+    HELD = "held at zero"
 
 
 @dataclass(frozen=True)
@@ -177,6 +183,8 @@ class ReferenceController:
         self.commands_accepted = 0
         self.commands_rejected = 0
         self.last_rejection = ""
+        self.held = ""
+        """Why every reference is held at zero (a stranger on joint_states); empty when not."""
 
     def on_command(self, vx: float, vy: float, wz: float, received: float, stamp_age: float = 0.0) -> None:
         """A ``cmd_vel``: REP-103 vx, vy (m/s), wz (rad/s). ``stamp_age`` is now minus the header
@@ -263,6 +271,8 @@ class ReferenceController:
         state = f"idle (no cmd_vel for {output.command_age:.1f} s)" if condition is Condition.COMMAND_TIMEOUT else condition.value
         if self.joint_refusal:
             level, state = "error", f"{state}; {self.joint_refusal}"
+        if self.held:
+            level, state = "error", f"{state}: {self.held}"
         references = output.references
         return level, f"{references.mode.value}, c = {references.c:.3f}: {state}"
 
@@ -288,6 +298,14 @@ class ReferenceController:
         }
         values.update({name: f"{omega:.4f} rad/s" for name, omega in references.omega_by_name().items()})
         return values
+
+    def hold(self, reason: str) -> None:
+        """Every reference zero, whatever the inputs, until :meth:`release`; the twist restarts
+        from rest after it."""
+        self.held = reason
+
+    def release(self) -> None:
+        self.held = ""
 
     def stop(self) -> None:
         """Forget the command and the applied twist: the next step gives zero references."""
@@ -317,7 +335,10 @@ class ReferenceController:
         joint_age = now - self._joint_time
         mode = config.mode
         twist = applied
-        if mode is Mode.CONFIGURATION and joint_age > config.joint_state_timeout:
+        if self.held:
+            twist, condition = BodyTwist(0.0), Condition.HELD
+            self._applied = twist
+        elif mode is Mode.CONFIGURATION and joint_age > config.joint_state_timeout:
             if config.policy is StalePolicy.STOP:
                 twist, condition = BodyTwist(0.0), Condition.JOINTS_STALE_STOP
                 self._applied = twist  # restart from rest when the joints come back

@@ -12,7 +12,8 @@ directly. The rules:
 * **A wheel's feedback older than** ``feedback_timeout``, **or a fault bit:** that wheel is
   disabled; with ``fault_stops_all`` (default) every wheel goes to zero torque, disabled. Recovery
   only after the fault clears and a new reference arrives.
-* **Bus lost:** like a fault of every wheel.
+* **Bus lost, or a stranger on ``wheel_reference``** (:meth:`WheelDriverCore.block`): like a
+  fault of every wheel, for as long as it lasts; then a new reference is needed.
 * **A non-finite value** (reference, feedback or controller output) is refused and counted; it
   never becomes a command.
 """
@@ -56,6 +57,11 @@ SETTINGS = Schema(
     Setting(
         "max_torque_spread", 0.0,
         "how far a driving wheel's torque may be from the driving wheels' median (traction coordination); 0 = off", "N m", (0.0, 30.0),
+    ),  # fmt: skip
+    Setting("reference_source", "reference_node", "the node, in this node's namespace, whose wheel_reference is obeyed"),
+    Setting(
+        "accept_foreign_references", False,
+        "obey wheel_reference from other publishers too (a mux, a test rig); off: while any other node publishes on it, every wheel is held at zero with ERROR",
     ),  # fmt: skip
 )
 """The wheel-driver core's settings (``wheel_driver_node``'s parameters, with the gains and the CAN link)."""
@@ -158,7 +164,9 @@ class WheelDriverCore:
         self._reference_time: float | None = None
         self._stopped_at = now
         self._counter = dict.fromkeys(config.wheels, 0)
-        self._bus_ok = True
+        self._blocks: dict[str, str] = {}
+        """What holds every wheel at zero for as long as it lasts (the lost bus, a stranger on
+        wheel_reference), by kind."""
         self._last_step: float | None = None
         self.state_reason = "starting: waiting for feedback from every wheel and a reference"
 
@@ -225,11 +233,25 @@ class WheelDriverCore:
         self._pids[wheel].gains = gains
 
     def bus_lost(self, reason: str) -> None:
-        self._bus_ok = False
-        self._enter_fault(f"CAN bus: {reason}")
+        self.block("bus", f"CAN bus: {reason}")
 
     def bus_restored(self) -> None:
-        self._bus_ok = True
+        self.unblock("bus")
+
+    def block(self, kind: str, reason: str) -> None:
+        """Hold every wheel at zero, disabled, until :meth:`unblock` of ``kind`` (a fault of every
+        wheel that lasts; after it, only a new reference starts them)."""
+        if self._blocks.get(kind) != reason:
+            self._blocks[kind] = reason
+            self._enter_fault(reason)
+
+    def unblock(self, kind: str) -> None:
+        self._blocks.pop(kind, None)
+
+    @property
+    def blocked(self) -> str:
+        """Why the wheels are held (empty when nothing holds them)."""
+        return "; ".join(self._blocks.values())
 
     def fault(self, reason: str) -> None:
         """A fault from outside the core (the node's control step failed): zero and disabled until
@@ -257,18 +279,18 @@ class WheelDriverCore:
             reasons = "; ".join(f"{w}: {r}" for w, r in unhealthy.items())
             self._enter_fault(reasons, unhealthy)
         if self.state in (DriverState.WAITING, DriverState.FAULT):
-            if unhealthy or not self._bus_ok:
+            if unhealthy or self._blocks:
                 # Only a reference that arrives after every wheel is healthy again may restart them.
                 self._stopped_at = max(self._stopped_at, now)
                 new_reference = False
-            if not unhealthy and self._bus_ok and new_reference:
+            if not unhealthy and not self._blocks and new_reference:
                 self.state = DriverState.RUNNING
                 self.state_reason = "running"
                 for pid in self._pids.values():
                     pid.reset()
                 for status in self.wheels.values():
                     status.fault_reason = ""
-            elif self.state is DriverState.FAULT and not self.config.fault_stops_all and self._bus_ok and reference_fresh:
+            elif self.state is DriverState.FAULT and not self.config.fault_stops_all and not self._blocks and reference_fresh:
                 # fault_stops_all off: only the faulty wheels stay disabled; the rest run on.
                 return self._run(now, dt, unhealthy, self._target)
             else:

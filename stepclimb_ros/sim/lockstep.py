@@ -23,7 +23,7 @@ first step that reaches a multiple. A wait that times out is counted in
 ``late`` and that participant is not waited for again until it is seen again: a node that is not
 running (``--only``) or has stopped costs one timeout, not one per step. Every wait of one step
 shares one deadline, so the simulated clock never stands still for more than ``timeout`` of wall
-time because of the lockstep (the nodes' clock watchdogs see a stop of more than that as a
+time (:data:`LOCKSTEP_TIMEOUT`) because of the lockstep (the nodes' clock watchdogs see a stop of more than that as a
 stalled simulator).
 """
 
@@ -38,6 +38,13 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:
     from collections.abc import Callable, Sequence
 
+LOCKSTEP_TIMEOUT = 0.45
+"""s of wall time one step may wait for the graph. One DDS hop and a callback take about a
+millisecond on an idle machine, but a wait that reaches the deadline breaks the lock (the run then
+depends on the machine), and with three simulation-heavy processes on two cores the factor 0
+against 1 comparison drifted apart once at 0.25 s; so the deadline leaves room. Shorter than the
+nodes' clock watchdog (0.7 s: stepclimb_ros.nodes.clock.CLOCK_TIMEOUT), which must never take a
+slow step for a stopped simulator."""
 EPSILON = 1e-6
 """s: stamps and clock times are compared with this slack (the clock is published in ns)."""
 
@@ -73,7 +80,7 @@ class Lockstep:
     """What the simulation thread waits for after each step (module docstring). Thread-safe: the
     observations come from the nodes' threads, the waits from the simulation thread."""
 
-    def __init__(self, timeout: float = 0.25) -> None:
+    def __init__(self, timeout: float = LOCKSTEP_TIMEOUT) -> None:
         if not timeout > 0:
             raise ValueError(f"lockstep timeout = {timeout!r} s: expected > 0")
         self.timeout = timeout

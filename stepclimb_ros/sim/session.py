@@ -29,7 +29,7 @@ import numpy as np
 
 from stepclimb_ros.core.vehicle import Vehicle, load_params_file
 from stepclimb_ros.sim.config import SimulationConfig
-from stepclimb_ros.sim.lockstep import Lockstep
+from stepclimb_ros.sim.lockstep import LOCKSTEP_TIMEOUT, Lockstep
 from stepclimb_ros.sim.plant import SimulatedVehicle
 from stepclimb_ros.sim.sensors import SimJointSource
 
@@ -56,7 +56,7 @@ class SimulationSession:
     """World, emulated motor drivers and sensor board on simulated time. A context manager."""
 
     def __init__(
-        self, vehicle: Vehicle, config: SimulationConfig, dbc: str | Path | None = None, real_time_factor: float = 1.0, lockstep_timeout: float = 0.25
+        self, vehicle: Vehicle, config: SimulationConfig, dbc: str | Path | None = None, real_time_factor: float = 1.0, lockstep_timeout: float = LOCKSTEP_TIMEOUT
     ) -> None:
         self.vehicle, self.config = vehicle, config
         self.real_time_factor = check_real_time_factor(real_time_factor)

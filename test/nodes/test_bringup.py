@@ -28,7 +28,8 @@ def _start(params_path, *extra: str) -> subprocess.Popen:
 
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
 def test_cmd_vel_in_wheel_reference_out_timeout_and_signal(ros, params_path, vehicle, signum) -> None:
-    process = _start(params_path, "--only", "reference_node", "--ros-args", "-p", "max_linear_acceleration:=20.0")
+    # This test is reference_node's joint-state source: named so, or the node holds every reference at zero.
+    process = _start(params_path, "--only", "reference_node", "--ros-args", "-p", "max_linear_acceleration:=20.0", "-p", "reference_node:joint_state_source:=bringup_test")
     node = Node("bringup_test")
     cmd = node.create_publisher(Twist, "cmd_vel", 10)
     joints = node.create_publisher(JointState, "joint_states", 10)

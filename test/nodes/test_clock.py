@@ -25,9 +25,9 @@ from stepclimb_ros.sim.motor_emulator import EmulatedWheel, MotorDriverEmulator
 pytestmark = pytest.mark.graph
 WHEELS = [f"wheel_{i}" for i in range(1, 8)]
 JOINTS = ["front_pitch", "front_roll", "rear_pitch", "rear_roll"]
-REPORT_BOUND = CLOCK_TIMEOUT + CLOCK_CHECK_PERIOD + 0.3
+REPORT_BOUND = CLOCK_TIMEOUT + CLOCK_CHECK_PERIOD + 0.2
 """s of wall time from the last /clock to zero and ERROR: the watchdog's timeout, one check
-period, and 0.3 s for the frames and the status to arrive (the issue asks for a second)."""
+period, and 0.2 s for the frames and the status to arrive: the second the issue asks for."""
 SIM_TIME = [Parameter("use_sim_time", value=True)]
 
 
@@ -95,7 +95,9 @@ def test_the_wheel_driver_holds_zero_while_the_clock_stands_and_runs_again_after
     emulator = MotorDriverEmulator(bus, protocol, [EmulatedWheel(w) for w in WHEELS], watchdog=30.0)
     emulator.send_feedback_all()
     emulator.start(period=0.001)
-    driver = WheelDriverNode(parameter_overrides=[*SIM_TIME, Parameter("can_interface", value="virtual"), Parameter("can_channel", value=channel)])
+    driver = WheelDriverNode(parameter_overrides=[
+        *SIM_TIME, Parameter("can_interface", value="virtual"), Parameter("can_channel", value=channel), Parameter("reference_source", value="clock_test"),
+    ])  # fmt: skip
     rig = ClockedRig(driver)
 
     def reference() -> None:
@@ -130,7 +132,7 @@ def test_the_wheel_driver_holds_zero_while_the_clock_stands_and_runs_again_after
 
 def test_the_reference_node_publishes_zero_while_no_clock_has_ever_come(ros) -> None:
     """use_sim_time:=true and no /clock at all: zero references and ERROR within a second."""
-    reference = ReferenceNode(parameter_overrides=SIM_TIME)
+    reference = ReferenceNode(parameter_overrides=[*SIM_TIME, Parameter("joint_state_source", value="clock_test")])
     rig = ClockedRig(reference)
     rig.running = False
 

@@ -208,18 +208,41 @@ def test_a_joint_state_with_absurd_rates_stops_the_wheels_and_the_node_goes_on(r
     spin_until(rig.executor, lambda: _close(rig.omega(), _expected(vehicle, Mode.CONFIGURATION)), 5.0, "moving again", every=rig.publish)
 
 
-def test_a_foreign_joint_states_publisher_is_reported(rig) -> None:
-    """A node other than joint_state_node publishes joint_states, as a foreign node on the robot
-    could: diagnostics names it (SROS2, config/sros2, is what keeps it out on a robot)."""
-    spin_until(rig.executor, lambda: rig.omega() != [], 5.0, "references", every=rig.publish)
+def test_a_foreign_joint_states_publisher_holds_every_reference_at_zero_until_it_leaves(rig, vehicle) -> None:
+    """A node other than joint_state_source publishes joint_states, as a foreign node on the robot
+    could: every reference is zero, ERROR names it (SROS2, config/sros2, is the lock on a robot;
+    this is the belt), and once it is gone the references come back."""
+    expected = _expected(vehicle, Mode.CONFIGURATION)
+    spin_until(rig.executor, lambda: _close(rig.omega(), expected), 5.0, "moving references", every=rig.publish)
     intruder = rig.helper.create_publisher(JointState, "joint_states", 10)
-    del intruder  # kept alive by the node; its existence on the graph is the point
+
+    def intruder_publishes() -> None:
+        rig.publish()
+        intruder.publish(JointState(name=JOINTS, position=CLIMBING[0], velocity=CLIMBING[1]))  # plausible, and not its to send
 
     def named() -> bool:
         found = statuses(rig.diagnostics, DIAGNOSTICS)
-        return bool(found) and "joint_states also published by ['/teleop']" in found[-1].message and found[-1].level >= DiagnosticStatus.WARN
+        return bool(found) and "joint_states also published by ['/teleop']" in found[-1].message and found[-1].level == DiagnosticStatus.ERROR
 
-    spin_until(rig.executor, named, 3.0, "the foreign publisher on diagnostics", every=rig.publish)
+    spin_until(rig.executor, named, 3.0, "ERROR naming the foreign publisher", every=intruder_publishes)
+    count = len(rig.references)
+    spin_until(rig.executor, lambda: len(rig.references) > count + 10, 3.0, "references meanwhile", every=intruder_publishes)
+    assert all(not any(m.velocity) for m in rig.references[count:]), "a non-zero reference while a stranger publishes joint_states"
+    rig.helper.destroy_publisher(intruder)
+    spin_until(rig.executor, lambda: _close(rig.omega(), expected), 5.0, "moving references once the stranger is gone", every=rig.publish)
+
+
+def test_accept_foreign_joint_states_lets_a_second_publisher_through_with_a_warning(rig, vehicle) -> None:
+    assert rig.node.set_parameters([Parameter("accept_foreign_joint_states", value=True)])[0].successful
+    intruder = rig.helper.create_publisher(JointState, "joint_states", 10)
+    del intruder  # kept alive by the node; its existence on the graph is the point
+
+    def warned() -> bool:
+        found = statuses(rig.diagnostics, DIAGNOSTICS)
+        return bool(found) and "(accepted: accept_foreign_joint_states is true)" in found[-1].message and found[-1].level == DiagnosticStatus.WARN
+
+    spin_until(rig.executor, warned, 3.0, "WARN naming the accepted publisher", every=rig.publish)
+    spin_until(rig.executor, lambda: _close(rig.omega(), _expected(vehicle, Mode.CONFIGURATION)), 5.0, "moving references", every=rig.publish)
 
 
 def test_a_refused_joint_state_gives_zero_references_at_once(rig, vehicle) -> None:

@@ -49,10 +49,11 @@ def test_a_drive_as_fast_as_possible_matches_the_same_drive_at_real_time(tmp_pat
         raise errors[0]
     fast, real = results[0.0], results[1.0]
     assert "as fast as possible" in fast["simulation"] and "asked 1x" in real["simulation"], (fast["simulation"], real["simulation"])
+    runs = f"(factor 0: {fast['simulation']}; factor 1: {real['simulation']})"  # late waits would say the lock broke
     for row in ("front", "middle", "rear", "average"):
-        assert abs(fast["slip"][row] - real["slip"][row]) <= SLIP_TOLERANCE, f"{row} slip {fast['slip'][row]:.4f} at factor 0, {real['slip'][row]:.4f} at 1"
+        assert abs(fast["slip"][row] - real["slip"][row]) <= SLIP_TOLERANCE, f"{row} slip {fast['slip'][row]:.4f} at factor 0, {real['slip'][row]:.4f} at 1 {runs}"
         assert abs(fast["rotation_error"][row] - real["rotation_error"][row]) <= ROTATION_TOLERANCE, (
-            f"{row} rotation error {fast['rotation_error'][row]:.4f} at factor 0, {real['rotation_error'][row]:.4f} at 1"
+            f"{row} rotation error {fast['rotation_error'][row]:.4f} at factor 0, {real['rotation_error'][row]:.4f} at 1 {runs}"
         )
     length = {factor: result["phase_s"][1] - result["phase_s"][0] for factor, result in results.items()}
     assert abs(length[0.0] - length[1.0]) <= PHASE_TOLERANCE, f"climbing phase {length[0.0]:.3f} s at factor 0, {length[1.0]:.3f} s at 1"

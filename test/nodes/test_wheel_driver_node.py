@@ -41,7 +41,7 @@ def rig(ros, params_path):
             Parameter("feedback_timeout", value=0.1),
         ]
     )
-    helper = Node("reference_publisher")
+    helper = Node("reference_node")  # the driver obeys its reference_source, reference_node
     publisher = helper.create_publisher(JointState, "wheel_reference", 10)
     states: list[JointState] = []
     diagnostics: list[DiagnosticArray] = []

@@ -41,7 +41,7 @@ def main() -> int:
 
         context = Context()
         rclpy.init(context=context)
-        node = rclpy.create_node("reference_source", context=context)
+        node = rclpy.create_node("reference_node", context=context)  # the driver's reference_source
         publisher = node.create_publisher(JointState, "wheel_reference", 10)
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(node)
