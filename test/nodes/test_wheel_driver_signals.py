@@ -14,19 +14,30 @@ from pathlib import Path
 
 import pytest
 
+from stepclimb_ros.nodes.common import STOPPING_SIGNALS
+
 pytestmark = pytest.mark.graph
 HARNESS = Path(__file__).with_name("wheel_driver_harness.py")
 
 
-def _ignore_sigint() -> None:
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # as a shell starts a background job (cmd &)
+def _as_in_a_terminal() -> None:
+    """Every stopping signal at its default, as a process started in a terminal has them: the
+    suite itself may run under nohup or as a background job, which ignore SIGHUP, SIGINT, SIGQUIT."""
+    for name in STOPPING_SIGNALS:
+        if hasattr(signal, name):
+            signal.signal(getattr(signal, name), signal.SIG_DFL)
+
+
+def _as_a_background_job() -> None:
+    _as_in_a_terminal()
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # as a shell starts `cmd &`
 
 
 @pytest.mark.parametrize(
     ("signum", "inherited"),
-    [(s, None) for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP, signal.SIGUSR1, signal.SIGUSR2, signal.SIGQUIT, signal.SIGALRM)]
-    + [(signal.SIGINT, _ignore_sigint)],
-    ids=lambda v: signal.Signals(v).name if isinstance(v, int) else ("SIGINT inherited ignored" if v else "default"),
+    [(s, _as_in_a_terminal) for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP, signal.SIGUSR1, signal.SIGUSR2, signal.SIGQUIT, signal.SIGALRM)]
+    + [(signal.SIGINT, _as_a_background_job)],
+    ids=lambda v: signal.Signals(v).name if isinstance(v, int) else ("SIGINT inherited ignored" if v is _as_a_background_job else "default"),
 )
 def test_signal_zeroes_every_wheel_and_exits_cleanly(signum, inherited) -> None:
     process = subprocess.Popen(
