@@ -43,7 +43,7 @@ LOCKSTEP_TIMEOUT = 0.45
 millisecond on an idle machine, but a wait that reaches the deadline breaks the lock (the run then
 depends on the machine), and with three simulation-heavy processes on two cores the factor 0
 against 1 comparison drifted apart once at 0.25 s; so the deadline leaves room. Shorter than the
-nodes' clock watchdog (0.7 s: stepclimb_ros.nodes.clock.CLOCK_TIMEOUT), which must never take a
+nodes' clock watchdog (0.6 s: stepclimb_ros.nodes.clock.CLOCK_TIMEOUT), which must never take a
 slow step for a stopped simulator."""
 EPSILON = 1e-6
 """s: stamps and clock times are compared with this slack (the clock is published in ns)."""

@@ -20,8 +20,13 @@ SLIP_TOLERANCE = 0.015
 0: front 2.86 / 2.73 / 1.63 %, middle 1.45 / 0.62 / 0.87 %, rear 1.16 / 0.75 / 0.84 %, average
 1.83 / 1.37 / 1.11 %: the seed's spread is up to 1.2 points a row, and the factor may not move a
 row more than that plus a little; seed 1 at factor 1 gave 2.43 / 1.08 / 1.18 / 1.57 %."""
-ROTATION_TOLERANCE = 0.03
-"""rad/s of RMS rotation error per row: the seeds spread 0.014-0.031 (average 0.301-0.322)."""
+ROTATION_TOLERANCE = 0.12
+"""rad/s of RMS rotation error per row. The seeds 1-3 at factor 0 spread 0.014-0.031 a row, but
+seed 1 alone, run again, spreads as wide: on the middle row 0.431, 0.400, 0.408 at factor 0 and
+0.449, 0.465, 0.500, 0.456 at 1 (quiet, in fresh clones, beside a burner), with no lockstep wait
+late. Within one tick the driver's period and the reference answering the same sample race, as do
+a teleop's commands and the clock, and the climb amplifies it; the largest difference of a pair
+was 0.093. A graph off simulated time (timeouts judged on the wall clock) moves them far more."""
 PHASE_TOLERANCE = 0.1
 """s: the climbing phase's length (2.43-2.45 s in those runs). Its start is not compared: it
 follows the first cmd_vel, and a teleop that finds /clock late starts late (0.43 s once)."""
