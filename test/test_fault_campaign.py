@@ -612,7 +612,12 @@ class Drives:
             self.executor.spin_once(timeout_sec=0.01)
 
     def driven(self, timeout: float = 20.0) -> None:
+        """References on, until every wheel has torque: now, or at a later torque event (the
+        emulator reports changes only, and rotors at a steady speed hold a steady torque)."""
         self.references(f"on {DRIVE_SPEED}")
+        self.emulator.drain(0.2)  # the events already queued, so the torques are current
+        if all(abs(t) > 0.0 for t in self.emulator.torque.values()):
+            return
         self.emulator.wait(lambda e: all(abs(t) > 0.0 for t in self.emulator.torque.values()), timeout, "every wheel driven")
 
     def zero_after(self, campaign: Campaign, kind: str, start: float, bound: float) -> None:
