@@ -63,6 +63,10 @@ STANDSTILL_TORQUE = 1.0
 REFERENCE_STOP_BOUND = 0.15
 """s from a refused joint_states to an all-zero wheel_reference: the next input or timer step."""
 CMD_VEL_TIMEOUT = 0.5  # s: reference_node's default
+TELEOP_ALLOWANCE = 0.5
+"""s of simulated time for the teleop's last command to reach reference_node. The teleop is outside
+the lockstep: its messages take whatever wall time DDS and the node's executor take while the
+simulation runs on (runs measured 525-545 ms to zero, one 1000 ms in a fresh clone)."""
 STANDSTILL_SPEED = 0.2
 """rad/s: every wheel slower than this on wheel_states is a vehicle standing still."""
 STANDSTILL_HOLD = 0.2
@@ -266,7 +270,7 @@ def _cmd_vel_cases(campaign: Campaign, monitor: Monitor) -> None:
         monitor.vx = 0.0
         zero = first_zero_reference(monitor, silent)
         assert zero is not None, "references never went to zero"
-        campaign.stopped_after("cmd_vel silence -> zero reference", zero, CMD_VEL_TIMEOUT + 0.1)
+        campaign.stopped_after("cmd_vel silence -> zero reference", zero, CMD_VEL_TIMEOUT + 0.1 + TELEOP_ALLOWANCE)
 
 
 def _joint_state_cases(campaign: Campaign, monitor: Monitor) -> None:
