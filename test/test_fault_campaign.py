@@ -111,6 +111,15 @@ class Monitor:
         twist.linear.x = self.vx
         self.cmd_vel.publish(twist)
 
+    def wait_matched(self, publisher: Publisher) -> None:
+        """Until a new publisher has matched the graph's subscription: a message sent before
+        discovery matched it is lost (volatile), and a case would wait for its refusal in vain."""
+        def matched() -> bool:
+            known = self.node.count_subscribers(publisher.topic_name)
+            return known > 0 and publisher.get_subscription_count() >= known
+
+        spin_until(self.executor, matched, 10.0, f"{publisher.topic_name} matched by every subscriber", every=self.drive, period=0.02)
+
     def now(self) -> float:
         """Simulated time (s)."""
         return sim_seconds(self.node)
@@ -289,6 +298,7 @@ def _joint_state_cases(campaign: Campaign, monitor: Monitor) -> None:
     monitor.vx = 0.05
     monitor.spin(0.5)
     monitor.foreign_joints = monitor.intruder.create_publisher(JointState, "joint_states", 10)
+    monitor.wait_matched(monitor.foreign_joints)
     for label, names, positions, velocities, age, key in cases:
         with campaign.case(f"foreign joint_states: {label}"):
             before = counter(monitor.status("reference_node: reference"), key)
@@ -334,6 +344,7 @@ def _wheel_reference_cases(campaign: Campaign, monitor: Monitor) -> None:
     ]
     monitor.vx = 0.0
     monitor.foreign_references = monitor.intruder.create_publisher(JointState, "wheel_reference", 10)
+    monitor.wait_matched(monitor.foreign_references)
     for label, wheel_names, velocities, age in cases:
         with campaign.case(f"foreign wheel_reference at standstill: {label}"):
             monitor.wait_standstill()
