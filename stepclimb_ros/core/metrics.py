@@ -88,6 +88,9 @@ def wheel_means(values: NDArray[np.float64], counted: NDArray[np.bool_]) -> NDAr
 class WheelFigures:
     slip: GroupFigures
     """Eq. (19) on the ground-relative rotation."""
+    encoder_slip: GroupFigures
+    """Eq. (19) on the encoder speed (relative to the carrier, Eq. 2), as a prototype's encoders
+    most likely measured it: it also counts a carrier's pitching as slip."""
     rotation_error: GroupFigures
     """Eq. (20) on the encoder speed."""
     sliding_speed: GroupFigures
@@ -118,12 +121,13 @@ def wheel_metrics(
     slip_counted = touching & (np.abs(ground_rate) > omega_floor)
     error_counted = touching & (np.abs(omega) > omega_floor)
     slip = slip_ratio(radius, np.where(slip_counted, ground_rate, 1.0), path_speed)
+    encoder_slip = slip_ratio(radius, np.where(error_counted, omega, 1.0), path_speed)
     error = rotation_error_ratio(omega_ref, np.where(error_counted, omega, 1.0))
     sliding = (
         group_means(sliding_speed, slip_counted, groups) if sliding_speed is not None else GroupFigures(math.nan, math.nan, math.nan, math.nan)
     )
     return WheelFigures(
-        group_means(slip, slip_counted, groups), group_means(error, error_counted, groups), sliding, int(slip_counted.sum()),
+        group_means(slip, slip_counted, groups), group_means(encoder_slip, error_counted, groups), group_means(error, error_counted, groups), sliding, int(slip_counted.sum()),
         wheel_means(slip, slip_counted), wheel_means(error, error_counted),
     )  # fmt: skip
 

@@ -185,6 +185,8 @@ class ReferenceController:
         self.last_rejection = ""
         self.held = ""
         """Why every reference is held at zero (a stranger on joint_states); empty when not."""
+        self._measured_velocity: tuple[float, float, float] | None = None
+        self._measured_time = -math.inf
 
     def on_command(self, vx: float, vy: float, wz: float, received: float, stamp_age: float = 0.0) -> None:
         """A ``cmd_vel``: REP-103 vx, vy (m/s), wz (rad/s). ``stamp_age`` is now minus the header
@@ -209,6 +211,15 @@ class ReferenceController:
         if len(angles) != self._joint_count or len(rates) != self._joint_count:
             raise CommandError(f"joint state needs {self._joint_count} angles and rates, got {len(angles)} and {len(rates)}")
         self._angles, self._rates, self._joint_time = [float(a) for a in angles], [float(r) for r in rates], received
+
+    def on_body_velocity(self, velocity: Sequence[float], received: float) -> None:
+        """A measurement of wheel 4's velocity ``^4 v_4`` (m/s, frame {4}): while it is younger
+        than ``joint_state_timeout``, the configuration reference starts from it (Eq. 13 turned
+        into a measurement) instead of the ``body_velocity`` estimate."""
+        values = tuple(float(v) for v in velocity)
+        if len(values) != 3 or not all(math.isfinite(v) for v in values):
+            raise CommandError(f"body velocity {list(velocity)}: expected three finite numbers (m/s, frame {{4}})")
+        self._measured_velocity, self._measured_time = (values[0], values[1], values[2]), received
 
     def on_joint_message(
         self, names: Sequence[str], positions: Sequence[float], velocities: Sequence[float], received: float, stamp_age: float = 0.0
@@ -344,5 +355,6 @@ class ReferenceController:
                 self._applied = twist  # restart from rest when the joints come back
             else:
                 mode, condition = Mode.FIXED, Condition.JOINTS_STALE_FIXED
-        references = self.generator.compute(twist, self._angles, self._rates, mode, config.body_velocity)
+        measured = self._measured_velocity if now - self._measured_time <= config.joint_state_timeout else None
+        references = self.generator.compute(twist, self._angles, self._rates, mode, config.body_velocity, measured)
         return ControlOutput(references, twist, condition, command_age, joint_age)

@@ -66,10 +66,7 @@ class SimulationConfig:
     def __post_init__(self) -> None:
         positive = ("timestep", "dynamic_friction_ratio", "slip_speed", "motor_inertia", "drive_torque_limit", "sensor_rate")
         non_negative = ("floor_friction", "step_friction", "chassis_friction", "wheel_damping", "potentiometer_noise", "potentiometer_resolution", "tilt_noise", "tilt_resolution")
-        for name in positive + non_negative + (("edge_friction",) if self.edge_friction is not None else ()):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0 or (name in positive and value == 0):
-                raise SimulationConfigError(f"simulation.{name} = {value!r}: expected a {'positive' if name in positive else 'non-negative'} finite number")
+        check_numbers(self, "simulation.", positive, non_negative + (("edge_friction",) if self.edge_friction is not None else ()))
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise SimulationConfigError(f"simulation.seed = {self.seed!r}: expected a whole number >= 0")
         if self.timestep > 0.01:
@@ -143,6 +140,15 @@ class SimulationConfig:
                 raise SimulationConfigError(f"{prefix}.step_heights {heights} and {prefix}.step_distances {distances}: need one distance per height")
             values["steps"] = tuple(Step(d, h) for d, h in zip(distances, heights))
         return cls(**values)
+
+
+def check_numbers(owner: object, prefix: str, positive: tuple[str, ...], non_negative: tuple[str, ...]) -> None:
+    """Each named attribute of ``owner`` is a finite number, above zero or at least zero: a
+    :class:`SimulationConfigError` names the first that is not (``prefix`` + name)."""
+    for name in positive + non_negative:
+        value = getattr(owner, name)
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0 or (name in positive and value == 0):
+            raise SimulationConfigError(f"{prefix}{name} = {value!r}: expected a {'positive' if name in positive else 'non-negative'} finite number")
 
 
 def _numbers(reader: ParameterReader, name: str) -> list[float]:

@@ -45,6 +45,7 @@ from stepclimb_ros.core.reference import BodyVelocity, Mode
 from stepclimb_ros.core.reference_control import ReferenceController
 from stepclimb_ros.core.vehicle import default_params_path, load_params_sections
 from stepclimb_ros.core.wheel_control import WheelDriverConfig, WheelDriverCore
+from stepclimb_ros.sim.oracle import OracleVelocity, oracle_body_velocity
 from stepclimb_ros.sim.plant import SimulatedVehicle
 from stepclimb_ros.sim.world import terrain_edges
 
@@ -58,6 +59,7 @@ if TYPE_CHECKING:
     from stepclimb_ros.core.reference_control import ControlOutput
     from stepclimb_ros.core.vehicle import Vehicle
     from stepclimb_ros.sim.config import SimulationConfig
+    from stepclimb_ros.sim.perturbation import Perturbation
     from stepclimb_ros.sim.world import WheelState, World
 
 V0 = 0.25
@@ -116,6 +118,9 @@ class ClimbResult:
     reason: str
     """Why the run ended: climbed, stalled, timed out, tipped over."""
     slip: dict[str, float]
+    """Eq. (19) on the ground-relative rotation, per group and their average."""
+    encoder_slip: dict[str, float]
+    """Eq. (19) on the encoder speed, as a prototype's encoders measure it (:class:`~stepclimb_ros.core.metrics.WheelFigures`)."""
     rotation_error: dict[str, float]
     sliding_speed: dict[str, float]
     """Mean contact-point speed over the terrain per group (m/s): the simulator's slip."""
@@ -135,7 +140,7 @@ class ClimbResult:
     def summary(self) -> dict[str, Any]:
         """The JSON RUN object: ``{"climbed", "slip", "rotation_error"}`` as fractions, and more."""
         return {
-            "climbed": self.climbed, "reason": self.reason, "slip": self.slip, "rotation_error": self.rotation_error,
+            "climbed": self.climbed, "reason": self.reason, "slip": self.slip, "encoder_slip": self.encoder_slip, "rotation_error": self.rotation_error,
             "sliding_speed": self.sliding_speed, "stopped_s": self.stopped, "max_torque_nm": self.max_torque, "samples": self.samples, "phase_s": list(self.phase), "simulated_s": self.duration, "chassis_contact": self.chassis_contact,
         }  # fmt: skip
 
@@ -185,6 +190,8 @@ def run_climb(
     rate_filter_bandwidth: float | None = None,
     true_joint_states: bool = False,
     node_settings: Mapping[str, Mapping[str, Any]] | None = None,
+    perturbation: Perturbation | None = None,
+    oracle: OracleVelocity | None = None,
 ) -> ClimbResult:
     """One climb over ``config``'s steps with the ``mode`` reference (see the module docstring).
 
@@ -196,6 +203,9 @@ def run_climb(
 
     ``true_joint_states`` gives the controller the simulator's true joint angles and rates instead
     of the emulated sensors through the rate filter: what the reference does with perfect sensing.
+    ``oracle`` (:mod:`stepclimb_ros.sim.oracle`) gives it the true joint states and wheel 4's true
+    velocity: the method's bound. ``perturbation`` is what a real run never controls
+    (:mod:`stepclimb_ros.sim.perturbation`; None: the exactly symmetric run).
     """
     names = vehicle.wheel_names
     first_edge, top, last_edge = terrain_edges(config)
@@ -205,7 +215,7 @@ def run_climb(
     bus = _Bus()
     plant: SimulatedVehicle | None = None
     try:
-        plant = SimulatedVehicle(vehicle, config, bus.drivers, start_offset=start_offset, start_yaw=start_yaw, dbc=dbc)
+        plant = SimulatedVehicle(vehicle, config, bus.drivers, start_offset=start_offset, start_yaw=start_yaw, dbc=dbc, perturbation=perturbation)
         world, protocol = plant.world, plant.protocol
         settings = node_settings if node_settings is not None else load_node_settings(default_params_path())
         driver_values = wheel_control.node_settings(names).values(settings.get("wheel_driver_node", {}))
@@ -225,6 +235,8 @@ def run_climb(
         dt = config.timestep
         steps_per = {name: max(1, round(period / dt)) for name, period in (("sensor", plant.sensors.period), ("reference", 1 / reference_rate), ("control", 1 / control_rate))}
         joint_names = vehicle.joint_names
+        reference_index = names.index(vehicle.reference_wheel)
+        applied_speed = 0.0
         references = np.zeros(len(names))
         c = 1.0
         reason = "timed out"
@@ -241,12 +253,16 @@ def run_climb(
                 if now >= SETTLE_TIME:
                     controller.on_command(v0, 0.0, 0.0, now)
                 estimates = estimator.estimates(now)
-                if true_joint_states:
+                if true_joint_states or oracle:
                     true = world.true_motion()
                     controller.on_joints(true.joint_angles.tolist(), true.joint_rates.tolist(), now)
+                    velocity = oracle_body_velocity(true, reference_index, applied_speed, oracle) if oracle is not None else None
+                    if velocity is not None:
+                        controller.on_body_velocity(velocity.tolist(), now)
                 elif all(e.status is JointStatus.OK for e in estimates):
                     controller.on_joints([e.angle for e in estimates], [e.rate for e in estimates], now)
                 output = controller.step(now)
+                applied_speed = output.applied.vx  # the oracle's speed in the next period: forward runs only
                 references, c = output.references.omega, output.references.c
                 if observer is not None:
                     observer(now, world, estimates, output)
@@ -321,17 +337,17 @@ def _result(vehicle: Vehicle, mode: Mode, climbed: bool, reason: str, record: Cl
     data = record.arrays()
     empty = {"front": math.nan, "middle": math.nan, "rear": math.nan, "average": math.nan}
     if data["time"].size == 0:
-        return ClimbResult(mode, climbed, reason, empty, dict(empty), dict(empty), math.nan, math.nan, 0, (math.nan, math.nan), duration, chassis_contact, record)
+        return ClimbResult(mode, climbed, reason, empty, dict(empty), dict(empty), dict(empty), math.nan, math.nan, 0, (math.nan, math.nan), duration, chassis_contact, record)
     reached, on_top = wheel_phase_flags(data["centre"], vehicle.wheel_radius, first_edge, top, last_edge)
     run = run_figures(
         data["time"], vehicle.wheel_radius, [w.group for w in vehicle.wheels], data["omega"], data["omega_ref"], data["ground_rate"], data["path_speed"],
         data["in_contact"], data["sliding_speed"], data["torque"], data["body_speed"], reached, on_top, rate=record.rate,
     )  # fmt: skip
     if run.wheels is None:
-        return ClimbResult(mode, climbed, reason, empty, dict(empty), dict(empty), math.nan, math.nan, 0, run.phase, duration, chassis_contact, record)
+        return ClimbResult(mode, climbed, reason, empty, dict(empty), dict(empty), dict(empty), math.nan, math.nan, 0, run.phase, duration, chassis_contact, record)
     figures = run.wheels
     return ClimbResult(
-        mode, climbed, reason, figures.slip.as_dict(), figures.rotation_error.as_dict(), figures.sliding_speed.as_dict(), run.stopped,
+        mode, climbed, reason, figures.slip.as_dict(), figures.encoder_slip.as_dict(), figures.rotation_error.as_dict(), figures.sliding_speed.as_dict(), run.stopped,
         run.max_torque, figures.samples, run.phase, duration, chassis_contact, record,
     )  # fmt: skip
 

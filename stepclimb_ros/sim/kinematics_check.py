@@ -14,6 +14,9 @@ phase; the sideways wheels 2 and 6 are left out):
 * ``fixed``: the paper's baseline, V0 / r for every forward wheel.
 * ``exact``: the configuration reference fed the true joint states and wheel 4's true velocity
   vector: the kinematics alone. Eq. (17) before Eq. (15)'s scaling (c = 1).
+* ``oracle``: what the oracle arm commands (:mod:`stepclimb_ros.sim.oracle`): true joint states,
+  the true ground direction under wheel 4 at V0, after Eq. (15). It differs from ``exact`` only by
+  wheel 4's speed: V0 where the vehicle is slower (at a wall).
 * ``NAME/true_speed``: true joint states, wheel 4's true speed, the direction the ``NAME``
   estimate of :class:`~stepclimb_ros.core.reference.BodyVelocity` gives. Unscaled.
 * ``NAME/sensors``: the emulated sensors through the joint-state filter and V0, as the controller
@@ -33,6 +36,8 @@ from stepclimb_ros.core.kinematics import BodyTwist
 from stepclimb_ros.core.metrics import GROUPS, no_slip_rate, rms_and_max
 from stepclimb_ros.core.reference import BodyVelocity, Mode, ReferenceGenerator
 from stepclimb_ros.sim.experiment import V0, run_climb
+from stepclimb_ros.sim.oracle import OracleVelocity, oracle_body_velocity
+from stepclimb_ros.sim.perturbation import SYMMETRIC
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Sequence
@@ -43,6 +48,8 @@ if TYPE_CHECKING:
     from stepclimb_ros.core.reference_control import ControlOutput
     from stepclimb_ros.core.vehicle import Vehicle
     from stepclimb_ros.sim.config import SimulationConfig
+    from stepclimb_ros.sim.perturbation import Perturbation
+    from stepclimb_ros.sim.study import Draw
     from stepclimb_ros.sim.world import World
 
 DIAGONAL_YAW = math.radians(10.0)
@@ -67,7 +74,7 @@ def scenarios(height: float) -> tuple[Scenario, ...]:
 
 
 def case_names() -> list[str]:
-    names = ["fixed", "exact"]
+    names = ["fixed", "exact", "oracle"]
     for method in BodyVelocity:
         names += [f"{method.value}/true_speed", f"{method.value}/sensors", f"{method.value}/sensors/scaled"]
     return names
@@ -105,6 +112,8 @@ class _Observer:
         cases = self.trace.cases
         cases["fixed"].append(compute(command, angles, rates, Mode.FIXED).omega)
         cases["exact"].append(compute(turning, angles, rates, reference_velocity=v4.tolist()).omega_unscaled)
+        ground = oracle_body_velocity(true, self.reference, self.v0, OracleVelocity.GROUND)
+        cases["oracle"].append(compute(command, angles, rates, reference_velocity=None if ground is None else ground.tolist()).omega)
         sensed = all(e.status is JointStatus.OK for e in estimates)
         for method in BodyVelocity:
             direction = np.array(compute(turning, angles, rates, body_velocity=method).body_velocity)
@@ -129,6 +138,8 @@ class ScenarioResult:
     errors: dict[str, dict[str, NDArray[np.float64]]]
     """case -> row -> errors (rad/s) of every counted wheel-sample."""
     trace: Trace
+    draw: int = 0
+    """Which draw of the ensemble (:func:`~stepclimb_ros.sim.study.ensemble_draws`) the run had."""
 
 
 def forward_wheels(vehicle: Vehicle) -> list[int]:
@@ -136,12 +147,13 @@ def forward_wheels(vehicle: Vehicle) -> list[int]:
     return [i for i, wheel in enumerate(vehicle.wheels) if abs(wheel.drive_direction[0]) > 0.5]
 
 
-def run_scenario(vehicle: Vehicle, config: SimulationConfig, scenario: Scenario, v0: float = V0) -> ScenarioResult:
+def run_scenario(vehicle: Vehicle, config: SimulationConfig, scenario: Scenario, v0: float = V0, perturbation: Perturbation | None = None, draw: int = 0) -> ScenarioResult:
+    """One run of ``scenario`` with the fixed reference, on ``perturbation`` (None: symmetric)."""
     observer = _Observer(vehicle, v0)
     setting = config.with_step(height=scenario.height).replace(
         floor_friction=max(config.floor_friction, scenario.min_friction), step_friction=max(config.step_friction, scenario.min_friction)
     )
-    result = run_climb(vehicle, setting, Mode.FIXED, v0=v0, start_yaw=scenario.yaw, observer=observer)
+    result = run_climb(vehicle, setting, Mode.FIXED, v0=v0, start_yaw=scenario.yaw, observer=observer, perturbation=perturbation)
     trace = observer.trace
     time = np.array(trace.time)
     start, end = result.phase
@@ -153,7 +165,7 @@ def run_scenario(vehicle: Vehicle, config: SimulationConfig, scenario: Scenario,
     for name, rows in trace.cases.items():
         difference = (np.array(rows) - truth)[in_phase][:, forward]
         errors[name] = {group: _finite(difference[:, groups == group]) for group in GROUPS}
-    return ScenarioResult(scenario, result.climbed, (start, end), errors, trace)
+    return ScenarioResult(scenario, result.climbed, (start, end), errors, trace, draw)
 
 
 def _finite(values: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -163,24 +175,34 @@ def _finite(values: NDArray[np.float64]) -> NDArray[np.float64]:
 
 def summarise(results: Sequence[ScenarioResult]) -> dict[str, Any]:
     """``{CASE: {"front"|"middle"|"rear": {"rms", "max"}, "scenarios": {NAME: {row: {...}}}}}`` over all
-    scenarios together, and each scenario's figures under ``scenarios``."""
+    runs together, and each scenario's (its draws pooled) under ``scenarios``."""
     document: dict[str, Any] = {}
+    names = list(dict.fromkeys(r.scenario.name for r in results))
     for name in case_names():
         entry: dict[str, Any] = {}
         for group in GROUPS:
             entry[group] = rms_and_max(np.concatenate([r.errors[name][group] for r in results]))
-        entry["scenarios"] = {r.scenario.name: {group: rms_and_max(r.errors[name][group]) for group in GROUPS} for r in results}
+        entry["scenarios"] = {
+            scenario: {group: rms_and_max(np.concatenate([r.errors[name][group] for r in results if r.scenario.name == scenario])) for group in GROUPS}
+            for scenario in names
+        }
         document[name] = entry
     return document
 
 
+def _run(arguments: tuple[Vehicle, SimulationConfig, Scenario, float, Draw]) -> ScenarioResult:
+    vehicle, config, scenario, v0, draw = arguments
+    return run_scenario(vehicle, config.replace(seed=draw.seed), scenario, v0, draw.perturbation, draw.index)
+
+
 def kinematics_check(
-    vehicle: Vehicle, config: SimulationConfig, height: float = 0.065, v0: float = V0, progress: Callable[[], None] | None = None
+    vehicle: Vehicle, config: SimulationConfig, height: float = 0.065, v0: float = V0, progress: Callable[[], None] | None = None,
+    draws: Sequence[Draw] | None = None, jobs: int = 1,
 ) -> tuple[dict[str, Any], list[ScenarioResult]]:
-    """Every scenario (:func:`scenarios`), the JSON document and the runs (for the figures)."""
-    results = []
-    for scenario in scenarios(height):
-        results.append(run_scenario(vehicle, config, scenario, v0))
-        if progress:
-            progress()
+    """Every scenario (:func:`scenarios`) on every draw (None: one symmetric run each), the JSON
+    document and the runs (for the figures)."""
+    from stepclimb_ros.sim.study import Draw, parallel_map
+
+    draws = draws if draws is not None else [Draw(0, config.seed, SYMMETRIC)]
+    results = parallel_map(_run, [(vehicle, config, scenario, v0, draw) for scenario in scenarios(height) for draw in draws], jobs, progress)
     return summarise(results), results

@@ -19,6 +19,7 @@ if TYPE_CHECKING:
 
     from stepclimb_ros.core.vehicle import Vehicle
     from stepclimb_ros.sim.config import SimulationConfig
+    from stepclimb_ros.sim.perturbation import Perturbation
 
 WATCHDOG = 0.05
 """s: the emulated drives' command watchdog, as config/PROTOCOL.md recommends for 200 Hz."""
@@ -35,10 +36,11 @@ class SimulatedVehicle:
         start_offset: float = 0.0,
         start_yaw: float = 0.0,
         dbc: str | Path | None = None,
+        perturbation: Perturbation | None = None,
     ) -> None:
         self.names = vehicle.wheel_names
         self.protocol = MotorProtocol(dbc_path(dbc), default_ids(self.names, 0x100), default_ids(self.names, 0x180))
-        self.world = World(vehicle, config, start_offset=start_offset, start_yaw=start_yaw)
+        self.world = World(vehicle, config, start_offset=start_offset, start_yaw=start_yaw, perturbation=perturbation)
         self.emulator = MotorDriverEmulator(
             bus, self.protocol, [EmulatedWheel(n, torque_limit=config.drive_torque_limit) for n in self.names], watchdog=WATCHDOG,
             integrate_rotors=False,

@@ -1,24 +1,35 @@
 """The experiments built on :func:`~stepclimb_ros.sim.experiment.run_climb`: Table 2, the highest
-step (bisection) and the sweep over friction, step height and torque limit.
+step (bisection) and the sweep over friction, step height and torque limit, each as an ensemble.
 
-Runs are independent, so the sweep spreads them over worker processes (``jobs``); each run is
-deterministic for its seed and start offset, so the results do not depend on the number of jobs.
+Every repeated experiment runs each reference (:class:`Arm`) on the same :class:`Draw` s: a start
+pose, per-wheel grip and load drawn from
+:class:`~stepclimb_ros.sim.perturbation.PerturbationRanges`, and a sensor-noise seed. Results are
+summarised with :mod:`stepclimb_ros.core.statistics`: per arm the success rate with its Wilson
+interval and the mean, sd and t interval of each figure over the runs that climbed; between arms
+the paired difference, draw by draw, over the draws both climbed.
+
+Runs are independent, so they are spread over worker processes (``jobs``); each run is
+deterministic for its draw, so the results do not depend on the number of jobs.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import enum
 import math
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
-
-import numpy as np
+from typing import TYPE_CHECKING, Any, TypeVar
 
 from stepclimb_ros.core import joint_estimation, reference_control
+from stepclimb_ros.core.errors import SimulationConfigError
+from stepclimb_ros.core.metrics import GROUPS
 from stepclimb_ros.core.reference import BodyVelocity, Mode
+from stepclimb_ros.core.statistics import mean_interval, paired_difference, success_rate
 from stepclimb_ros.core.vehicle import default_params_path
 from stepclimb_ros.sim.experiment import V0, load_node_settings, run_climb
+from stepclimb_ros.sim.oracle import OracleVelocity
+from stepclimb_ros.sim.perturbation import SYMMETRIC, PerturbationRanges, draw_perturbations
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Iterable, Mapping, Sequence
@@ -26,8 +37,52 @@ if TYPE_CHECKING:
     from stepclimb_ros.core.vehicle import Vehicle
     from stepclimb_ros.sim.config import SimulationConfig
     from stepclimb_ros.sim.experiment import ClimbResult
+    from stepclimb_ros.sim.perturbation import Perturbation
 
-MODES = (Mode.FIXED, Mode.CONFIGURATION)
+ArgumentT = TypeVar("ArgumentT")
+ResultT = TypeVar("ResultT")
+
+class Arm(str, enum.Enum):
+    """One reference as an experiment runs it."""
+
+    FIXED = "fixed"
+    """The paper's baseline."""
+    CONFIGURATION = "configuration"
+    """Eqs. (13)-(18) from what the controller senses (or the true joint states with ``--true-joint-states``)."""
+    ORACLE = "oracle"
+    """Eqs. (13)-(18) fed the simulator's truth (:mod:`stepclimb_ros.sim.oracle`): the method's bound."""
+
+    @property
+    def mode(self) -> Mode:
+        return Mode.FIXED if self is Arm.FIXED else Mode.CONFIGURATION
+
+
+ARMS = tuple(Arm)
+COMPARISONS = ((Arm.CONFIGURATION, Arm.FIXED), (Arm.ORACLE, Arm.FIXED), (Arm.CONFIGURATION, Arm.ORACLE))
+"""The paired differences an ensemble reports, ``first - second``."""
+METRICS = ("slip", "encoder_slip", "rotation_error", "sliding_speed")
+"""Per-group figures of a run that an ensemble summarises."""
+
+
+@dataclass(frozen=True)
+class Draw:
+    """What one run of an ensemble is given: its perturbation and its sensor-noise seed. Every arm
+    runs on the same draws, so results pair up by ``index``."""
+
+    index: int
+    seed: int
+    perturbation: Perturbation
+
+
+def ensemble_draws(seed: int, repeats: int, wheels: int, symmetric: bool = False, ranges: PerturbationRanges | None = None) -> list[Draw]:
+    """``repeats`` draws: draw k has sensor seed ``seed + k`` and the k-th perturbation of ``seed``
+    (:func:`~stepclimb_ros.sim.perturbation.draw_perturbations`), or none with ``symmetric``."""
+    if repeats < 1:
+        raise SimulationConfigError(f"repeats = {repeats}: expected at least 1")
+    perturbations = [SYMMETRIC] * repeats if symmetric else draw_perturbations(seed, repeats, wheels, ranges)
+    return [Draw(k, seed + k, perturbation) for k, perturbation in enumerate(perturbations)]
+
+
 PAPER_TABLE2 = {
     "fixed": {"slip": {"front": 0.267, "middle": 0.259, "rear": 0.244, "average": 0.257},
               "rotation_error": {"front": 0.325, "middle": 0.298, "rear": 0.307, "average": 0.310}},
@@ -37,6 +92,8 @@ PAPER_TABLE2 = {
 """Table 2 of the paper, as fractions."""
 PAPER_MAX_STEP = {"fixed": 0.072, "configuration": 0.152, "mechanical_limit": 0.180}
 """Sec. 3.3, m."""
+
+
 
 
 @dataclass(frozen=True)
@@ -49,9 +106,11 @@ class RunOptions:
     rate_filter_bandwidth: float | None = None
     """Hz of the joint-rate filter (None: joint_state_node's ``rate_filter_bandwidth``)."""
     true_joint_states: bool = False
-    """The controller gets the simulator's true joint states instead of the sensors."""
+    """The configuration arm gets the simulator's true joint states instead of the sensors."""
     node_settings: Mapping[str, Mapping[str, Any]] | None = None
     """Per node, the params file's values (None: the package's config/stepclimb.yaml)."""
+    oracle_velocity: OracleVelocity = OracleVelocity.GROUND
+    """What the oracle arm gives as wheel 4's velocity (:mod:`stepclimb_ros.sim.oracle`)."""
 
     def with_torque_limit(self, limit: float | None, wheel_names: Sequence[str]) -> RunOptions:
         """The same options with every wheel's PID output limit at ``limit`` (None: unchanged), so
@@ -63,10 +122,12 @@ class RunOptions:
         settings.setdefault("wheel_driver_node", {}).update({f"gains.{wheel}.torque_limit": limit for wheel in wheel_names})
         return dataclasses.replace(self, node_settings=settings)
 
-    def as_kwargs(self) -> dict[str, Any]:
+    def climb_kwargs(self, arm: Arm) -> dict[str, Any]:
+        """:func:`run_climb`'s keywords for ``arm``."""
         return {
             "body_velocity": self.body_velocity, "rate_filter_bandwidth": self.rate_filter_bandwidth,
-            "true_joint_states": self.true_joint_states, "node_settings": self.node_settings,
+            "true_joint_states": self.true_joint_states and arm is Arm.CONFIGURATION, "node_settings": self.node_settings,
+            "oracle": self.oracle_velocity if arm is Arm.ORACLE else None,
         }  # fmt: skip
 
     def summary(self) -> dict[str, Any]:
@@ -78,7 +139,77 @@ class RunOptions:
             "body_velocity": self.body_velocity.value if self.body_velocity is not None else reference["body_velocity"],
             "rate_filter_bandwidth": self.rate_filter_bandwidth if self.rate_filter_bandwidth is not None else joints["rate_filter_bandwidth"],
             "true_joint_states": self.true_joint_states,
+            "oracle_velocity": self.oracle_velocity.value,
         }
+
+
+def run_arm(vehicle: Vehicle, config: SimulationConfig, arm: Arm, draw: Draw, v0: float = V0, options: RunOptions | None = None, start_offset: float = 0.0) -> ClimbResult:
+    """One run of ``arm`` on ``draw`` over ``config``'s terrain."""
+    options = options or RunOptions()
+    return run_climb(vehicle, config.replace(seed=draw.seed), arm.mode, v0=v0, start_offset=start_offset, perturbation=draw.perturbation, **options.climb_kwargs(arm))
+
+
+def parallel_map(function: Callable[[ArgumentT], ResultT], arguments: Sequence[ArgumentT], jobs: int = 1, progress: Callable[[], None] | None = None) -> list[ResultT]:
+    """``function`` over ``arguments`` in order, on ``jobs`` worker processes (1: in this one)."""
+    results: list[ResultT] = []
+    if jobs > 1 and len(arguments) > 1:
+        with ProcessPoolExecutor(max_workers=min(jobs, len(arguments))) as pool:
+            for result in pool.map(function, arguments):
+                results.append(result)
+                if progress:
+                    progress()
+    else:
+        for argument in arguments:
+            results.append(function(argument))
+            if progress:
+                progress()
+    return results
+
+
+def _run_summary(arguments: tuple[Vehicle, SimulationConfig, Arm, Draw, float, RunOptions, bool]) -> tuple[dict[str, Any], ClimbResult | None]:
+    vehicle, config, arm, draw, v0, options, keep = arguments
+    result = run_arm(vehicle, config, arm, draw, v0, options)
+    summary = {"arm": arm.value, "draw": draw.index, "seed": draw.seed, "perturbation": draw.perturbation.summary(), **result.summary()}
+    return summary, (result if keep else None)
+
+
+def arm_summary(runs: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+    """One arm's ensemble: the success rate, and per metric and group the mean, sd and interval
+    over the runs that climbed; also the time stopped and the largest torque."""
+    climbed = [run for run in runs if run["climbed"]]
+    document: dict[str, Any] = {"success": success_rate(len(climbed), len(runs)).as_dict()}
+    for metric in METRICS:
+        document[metric] = {group: mean_interval(run[metric][group] for run in climbed).as_dict() for group in (*GROUPS, "average")}
+    document["stopped_s"] = mean_interval(run["stopped_s"] for run in climbed).as_dict()
+    document["max_torque_nm"] = mean_interval(run["max_torque_nm"] for run in climbed).as_dict()
+    return document
+
+
+def arm_differences(runs: Mapping[str, Sequence[Mapping[str, Any]]]) -> dict[str, Any]:
+    """``{"FIRST-SECOND": {metric: {group: estimate}, "both_climbed": n}}`` for each of
+    :data:`COMPARISONS` whose arms both ran: paired by draw over the draws both climbed."""
+    document: dict[str, Any] = {}
+    for first, second in COMPARISONS:
+        if first.value not in runs or second.value not in runs:
+            continue
+        a = {run["draw"]: run for run in runs[first.value] if run["climbed"]}
+        b = {run["draw"]: run for run in runs[second.value] if run["climbed"]}
+        entry: dict[str, Any] = {"both_climbed": len(a.keys() & b.keys())}
+        for metric in METRICS:
+            entry[metric] = {
+                group: paired_difference({k: r[metric][group] for k, r in a.items()}, {k: r[metric][group] for k, r in b.items()}).as_dict()
+                for group in (*GROUPS, "average")
+            }
+        document[f"{first.value}-{second.value}"] = entry
+    return document
+
+
+def ensemble_summary(vehicle: Vehicle, draws: Sequence[Draw], ranges: PerturbationRanges | None, symmetric: bool) -> dict[str, Any]:
+    """What the ensemble drew, for the JSON."""
+    return {
+        "repeats": len(draws), "symmetric": symmetric, "seeds": [draw.seed for draw in draws],
+        "perturbation_ranges": None if symmetric else dataclasses.asdict(ranges or PerturbationRanges()), "wheels": list(vehicle.wheel_names),
+    }  # fmt: skip
 
 
 def table2(
@@ -87,25 +218,38 @@ def table2(
     v0: float = V0,
     progress: Callable[[], None] | None = None,
     options: RunOptions | None = None,
+    repeats: int = 1,
+    symmetric: bool = False,
+    arms: Sequence[Arm] = ARMS,
+    jobs: int = 1,
+    ranges: PerturbationRanges | None = None,
 ) -> tuple[dict[str, Any], dict[str, ClimbResult]]:
-    """Both references over ``config``'s step: the JSON of ``stepclimb-experiment table2``, and
-    the runs themselves (for the figures)."""
+    """Every arm over ``config``'s step on ``repeats`` draws: the JSON of ``stepclimb-experiment
+    table2`` (per arm its ensemble and its runs, and the paired differences), and draw 0's runs
+    (for the figures and the bags)."""
     options = options or RunOptions()
-    results: dict[str, ClimbResult] = {}
-    for mode in MODES:
-        results[mode.value] = run_climb(vehicle, config, mode, v0=v0, **options.as_kwargs())
-        if progress:
-            progress()
+    draws = ensemble_draws(config.seed, repeats, len(vehicle.wheels), symmetric, ranges)
+    work = [(vehicle, config, arm, draw, v0, options, draw.index == 0) for arm in arms for draw in draws]
+    outcomes = parallel_map(_run_summary, work, jobs, progress)
+    runs: dict[str, list[dict[str, Any]]] = {arm.value: [] for arm in arms}
+    first: dict[str, ClimbResult] = {}
+    for summary, result in outcomes:
+        runs[summary["arm"]].append(summary)
+        if result is not None:
+            first[summary["arm"]] = result
     document = {
         "step_height": config.total_height,
         "friction": config.floor_friction,
         "step_friction": config.step_friction,
         "edge_friction": config.edge_static,
         **options.summary(),
+        **ensemble_summary(vehicle, draws, ranges, symmetric),
+        "arms": [arm.value for arm in arms],
         "paper": PAPER_TABLE2,
-        **{name: result.summary() for name, result in results.items()},
+        **{name: {**arm_summary(arm_runs), "runs": arm_runs} for name, arm_runs in runs.items()},
+        "differences": arm_differences(runs),
     }
-    return document, results
+    return document, first
 
 
 def bisect_max_step(
@@ -128,6 +272,16 @@ def bisect_max_step(
     return low
 
 
+def _bisect_arm(arguments: tuple[Vehicle, SimulationConfig, Arm, Draw, float, float, RunOptions]) -> tuple[str, int, float]:
+    vehicle, config, arm, draw, v0, tolerance, options = arguments
+    limit = vehicle.wheel_radius + vehicle.chassis.clearance
+
+    def climbs(height: float) -> bool:
+        return run_arm(vehicle, config.with_step(height=height), arm, draw, v0, options).climbed
+
+    return arm.value, draw.index, bisect_max_step(climbs, 0.0, min(0.25, limit + 0.02), tolerance)
+
+
 def max_step(
     vehicle: Vehicle,
     config: SimulationConfig,
@@ -135,15 +289,30 @@ def max_step(
     tolerance: float = 0.002,
     progress: Callable[[], None] | None = None,
     options: RunOptions | None = None,
+    repeats: int = 1,
+    symmetric: bool = False,
+    arms: Sequence[Arm] = ARMS,
+    jobs: int = 1,
+    ranges: PerturbationRanges | None = None,
 ) -> dict[str, Any]:
-    """The JSON of ``stepclimb-experiment max-step``."""
+    """The JSON of ``stepclimb-experiment max-step``: per arm and draw the highest step by
+    bisection, their mean and interval, and the paired differences."""
     limit = vehicle.wheel_radius + vehicle.chassis.clearance  # the chassis underside above ground
-    result: dict[str, Any] = {"mechanical_limit_m": limit, "paper": PAPER_MAX_STEP, "friction": config.floor_friction, "tolerance_m": tolerance}
-    for mode in MODES:
-        def climbs(height: float, mode: Mode = mode) -> bool:
-            return run_climb(vehicle, config.with_step(height=height), mode, v0=v0, **(options or RunOptions()).as_kwargs()).climbed
-
-        result[mode.value] = {"max_step_m": bisect_max_step(climbs, 0.0, min(0.25, limit + 0.02), tolerance, progress)}
+    options = options or RunOptions()
+    draws = ensemble_draws(config.seed, repeats, len(vehicle.wheels), symmetric, ranges)
+    work = [(vehicle, config, arm, draw, v0, tolerance, options) for arm in arms for draw in draws]
+    heights: dict[str, dict[int, float]] = {arm.value: {} for arm in arms}
+    for arm_name, index, height in parallel_map(_bisect_arm, work, jobs, progress):
+        heights[arm_name][index] = height
+    result: dict[str, Any] = {
+        "mechanical_limit_m": limit, "paper": PAPER_MAX_STEP, "friction": config.floor_friction, "tolerance_m": tolerance,
+        **ensemble_summary(vehicle, draws, ranges, symmetric), "arms": [arm.value for arm in arms],
+    }  # fmt: skip
+    for name, by_draw in heights.items():
+        result[name] = {"max_step_m": mean_interval(by_draw.values()).as_dict(), "by_draw_m": [by_draw[d.index] for d in draws]}
+    result["differences"] = {
+        f"{a.value}-{b.value}": paired_difference(heights[a.value], heights[b.value]).as_dict() for a, b in COMPARISONS if a.value in heights and b.value in heights
+    }
     return result
 
 
@@ -152,33 +321,21 @@ class SweepPoint:
     friction: float
     height: float
     torque_limit: float
-    mode: Mode
-    repeat: int
-    start_offset: float
-    seed: int
+    arm: Arm
+    draw: Draw
 
 
-def sweep_points(frictions: Sequence[float], heights: Sequence[float], torque_limits: Sequence[float], repeats: int, seed: int, jitter: float = 0.05) -> list[SweepPoint]:
-    """Every run of the grid; repeat k starts ``start_offset`` m off (uniform in +-``jitter``, from
-    ``seed``) with sensor-noise seed ``seed + k``. Both references share the offsets."""
-    offsets = np.random.default_rng(seed).uniform(-jitter, jitter, repeats)
-    offsets[0] = 0.0
-    return [
-        SweepPoint(f, h, t, mode, k, float(offsets[k]), seed + k)
-        for f in frictions for h in heights for t in torque_limits for mode in MODES for k in range(repeats)
-    ]  # fmt: skip
+def sweep_points(frictions: Sequence[float], heights: Sequence[float], torque_limits: Sequence[float], draws: Sequence[Draw], arms: Sequence[Arm] = ARMS) -> list[SweepPoint]:
+    """Every run of the grid: each cell runs every arm on the same ``draws``."""
+    return [SweepPoint(f, h, t, arm, draw) for f in frictions for h in heights for t in torque_limits for arm in arms for draw in draws]
 
 
 def _run_point(arguments: tuple[Vehicle, SimulationConfig, SweepPoint, float, RunOptions, float | None]) -> dict[str, Any]:
     vehicle, config, point, v0, options, step_friction = arguments
     step = point.friction if step_friction is None else step_friction
-    setting = config.replace(floor_friction=point.friction, step_friction=step, drive_torque_limit=point.torque_limit, seed=point.seed).with_step(height=point.height)
-    swept = options.with_torque_limit(point.torque_limit, vehicle.wheel_names)
-    result = run_climb(vehicle, setting, point.mode, v0=v0, start_offset=point.start_offset, **swept.as_kwargs())
-    return {
-        "point": point, "climbed": result.climbed, "slip": result.slip["average"], "rotation_error": result.rotation_error["average"],
-        "sliding_speed": result.sliding_speed["average"], "stopped_s": result.stopped,
-    }  # fmt: skip
+    setting = config.replace(floor_friction=point.friction, step_friction=step, drive_torque_limit=point.torque_limit).with_step(height=point.height)
+    result = run_arm(vehicle, setting, point.arm, point.draw, v0, options.with_torque_limit(point.torque_limit, vehicle.wheel_names))
+    return {"point": point, "draw": point.draw.index, **result.summary()}
 
 
 def sweep(
@@ -191,49 +348,42 @@ def sweep(
     options: RunOptions | None = None,
     step_friction: float | None = None,
 ) -> list[dict[str, Any]]:
-    """Run every point; one row per (friction, height, torque limit, mode) with the success rate
-    and the mean and standard deviation of the average slip, rotation error, sliding speed and
-    time stopped over the runs that climbed. A point's friction is the floor's and, unless
-    ``step_friction`` is given, the step's too."""
+    """Run every point; one row per (friction, height, torque limit, arm) (:func:`summarise`). A
+    point's friction is the floor's and, unless ``step_friction`` is given, the step's too."""
     arguments = [(vehicle, config, point, v0, options or RunOptions(), step_friction) for point in points]
-    outcomes: list[dict[str, Any]] = []
-    if jobs > 1:
-        with ProcessPoolExecutor(max_workers=jobs) as pool:
-            for outcome in pool.map(_run_point, arguments):
-                outcomes.append(outcome)
-                if progress:
-                    progress()
-    else:
-        for argument in arguments:
-            outcomes.append(_run_point(argument))
-            if progress:
-                progress()
-    return summarise(outcomes)
+    return summarise(parallel_map(_run_point, arguments, jobs, progress))
 
 
 def summarise(outcomes: Iterable[dict[str, Any]]) -> list[dict[str, Any]]:
-    cells: dict[tuple[float, float, float, str], list[dict[str, Any]]] = {}
+    """Per (friction, height, torque limit, arm): the runs, the success rate with its interval, the
+    ensemble of every metric (:func:`arm_summary`; ``slip_mean`` and friends are its averages), and
+    for the configuration and oracle arms the paired difference from fixed in the same cell."""
+    cells: dict[tuple[float, float, float], dict[str, list[dict[str, Any]]]] = {}
     for outcome in outcomes:
         point = outcome["point"]
-        cells.setdefault((point.friction, point.height, point.torque_limit, point.mode.value), []).append(outcome)
+        cells.setdefault((point.friction, point.height, point.torque_limit), {}).setdefault(point.arm.value, []).append(outcome)
     rows = []
-    for (friction, height, torque, mode), runs in sorted(cells.items()):
-        climbed = [r for r in runs if r["climbed"]]
-        row: dict[str, Any] = {"friction": friction, "step_height": height, "torque_limit": torque, "mode": mode, "runs": len(runs), "success_rate": len(climbed) / len(runs)}
-        for metric in ("slip", "rotation_error", "sliding_speed", "stopped_s"):
-            values = [r[metric] for r in climbed if not math.isnan(r[metric])]
-            row[f"{metric}_mean"] = float(np.mean(values)) if values else math.nan
-            row[f"{metric}_std"] = float(np.std(values)) if values else math.nan
-        rows.append(row)
+    for (friction, height, torque), by_arm in sorted(cells.items()):
+        differences = arm_differences(by_arm)
+        for arm in [a for a in ARMS if a.value in by_arm]:
+            runs = by_arm[arm.value]
+            ensemble = arm_summary(runs)
+            row: dict[str, Any] = {"friction": friction, "step_height": height, "torque_limit": torque, "mode": arm.value, "runs": len(runs), "success_rate": ensemble["success"]["rate"]}
+            for metric in (*METRICS, "stopped_s"):
+                figure = ensemble[metric]["average"] if metric in METRICS else ensemble[metric]
+                row[f"{metric}_mean"], row[f"{metric}_std"] = figure["mean"], figure["sd"]
+            row["ensemble"] = ensemble
+            row["difference_from_fixed"] = differences.get(f"{arm.value}-fixed")
+            rows.append(row)
     return rows
 
 
-def lowest_friction_both_climb(rows: Sequence[dict[str, Any]], height: float) -> float | None:
-    """The lowest friction at which both references climbed ``height`` in every run."""
+def lowest_friction_both_climb(rows: Sequence[dict[str, Any]], height: float, arms: Sequence[Arm] = (Arm.FIXED, Arm.CONFIGURATION)) -> float | None:
+    """The lowest friction at which every one of ``arms`` climbed ``height`` in every run."""
     by_friction: dict[float, list[dict[str, Any]]] = {}
     for row in rows:
         if math.isclose(row["step_height"], height):
             by_friction.setdefault(row["friction"], []).append(row)
-    candidates = [f for f, cell in by_friction.items() if {r["mode"] for r in cell} == {m.value for m in MODES} and all(r["success_rate"] == 1.0 for r in cell)]
+    wanted = {arm.value for arm in arms}
+    candidates = [f for f, cell in by_friction.items() if wanted <= {r["mode"] for r in cell} and all(r["success_rate"] == 1.0 for r in cell if r["mode"] in wanted)]
     return min(candidates) if candidates else None
-

@@ -31,6 +31,7 @@ from stepclimb_ros.core.ground_truth import WheelTruth
 from stepclimb_ros.core.metrics import wheel_phase_flags
 from stepclimb_ros.core.vehicle import BODY
 from stepclimb_ros.sim.model import UP, build_mjcf, contact_surfaces, passive_links, rigid_links, step_edges, terrain_surfaces, to_world
+from stepclimb_ros.sim.perturbation import SYMMETRIC
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
@@ -39,6 +40,7 @@ if TYPE_CHECKING:
 
     from stepclimb_ros.core.vehicle import Vehicle
     from stepclimb_ros.sim.config import SimulationConfig
+    from stepclimb_ros.sim.perturbation import Perturbation
 
 
 EDGE_TILT = math.radians(20.0)
@@ -117,7 +119,11 @@ def terrain_edges(config: SimulationConfig) -> tuple[float, float, float]:
 class World:
     """The MuJoCo model of ``vehicle`` on ``config``'s terrain, stepped with wheel torques."""
 
-    def __init__(self, vehicle: Vehicle, config: SimulationConfig, start_offset: float = 0.0, start_yaw: float = 0.0) -> None:
+    def __init__(self, vehicle: Vehicle, config: SimulationConfig, start_offset: float = 0.0, start_yaw: float = 0.0, perturbation: Perturbation | None = None) -> None:
+        perturbation = perturbation or SYMMETRIC
+        if perturbation.friction_scale and len(perturbation.friction_scale) != len(vehicle.wheels):
+            raise SimulationInputError(f"perturbation friction_scale {list(perturbation.friction_scale)}: expected one factor per wheel {list(vehicle.wheel_names)}")
+        self.perturbation = perturbation
         self.vehicle = vehicle
         self.config = config
         self.mjcf = build_mjcf(vehicle, config)
@@ -150,9 +156,10 @@ class World:
             for surface in surfaces.values():
                 pair = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_PAIR, f"{wheel.name}:{surface.name}")
                 self._pair_row[index, mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, surface.name)] = len(pairs)
-                top = config.floor_friction if surface.kind == "floor" else config.step_friction
+                grip = perturbation.friction_scale[index] if perturbation.friction_scale else 1.0
+                top = grip * (config.floor_friction if surface.kind == "floor" else config.step_friction)
                 # A box has edges; the floor plane has none.
-                pairs.append((pair, index, top, config.edge_static if surface.name != "floor" else top))
+                pairs.append((pair, index, top, grip * config.edge_static if surface.name != "floor" else top))
         self._pair_ids = np.array([p for p, _, _, _ in pairs])
         self._pair_wheel = np.array([w for _, w, _, _ in pairs])
         self._pair_static = np.array([f for _, _, f, _ in pairs])
@@ -181,8 +188,19 @@ class World:
         """The one tree every wheel hangs in (the vehicle's free body), or -1."""
         self.edges = terrain_edges(config)
         self._friction_state: tuple[bytes, bytes] | None = None
+        if perturbation.mass_scale != 1.0 or any(perturbation.centre_of_mass):
+            # The body's own mass (not its links') scaled, its centre moved in its frame (world
+            # axes at the start); mj_setConst recomputes what the compiler derived from them.
+            model.body_mass[body_id] *= perturbation.mass_scale
+            model.body_inertia[body_id] *= perturbation.mass_scale
+            model.body_ipos[body_id, :2] += perturbation.centre_of_mass
+            mujoco.mj_setConst(model, self.data)
+        start_offset += perturbation.longitudinal
+        start_yaw += perturbation.yaw
         if start_offset:
             self.data.qpos[0] += start_offset
+        if perturbation.lateral:
+            self.data.qpos[1] += perturbation.lateral
         if start_yaw:  # about the vertical through frame {4}'s origin: a diagonal approach
             self.data.qpos[3:7] = [math.cos(start_yaw / 2.0), 0.0, 0.0, math.sin(start_yaw / 2.0)]
         mujoco.mj_forward(model, self.data)

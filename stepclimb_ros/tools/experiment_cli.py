@@ -30,12 +30,16 @@ from stepclimb_ros.core.reference import BodyVelocity
 from stepclimb_ros.core.vehicle import Vehicle, default_params_path, load_params_file
 from stepclimb_ros.sim.config import SimulationConfig
 from stepclimb_ros.sim.experiment import DEFAULT_GAINS, V0, load_node_settings
-from stepclimb_ros.sim.study import PAPER_MAX_STEP, RunOptions, lowest_friction_both_climb, max_step, sweep, sweep_points, table2
+from stepclimb_ros.sim.oracle import OracleVelocity
+from stepclimb_ros.sim.study import ARMS, PAPER_MAX_STEP, Arm, RunOptions, ensemble_draws, lowest_friction_both_climb, max_step, sweep, sweep_points, table2
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Sequence
 
 GROUP_KEYS = ("front", "middle", "rear", "average")
+TABLE2_REPEATS = 8
+"""table2's default draws: 24 runs, under a minute on two cores (``make demo``); the README's
+figures use more (README "The honest comparison" says how many and why)."""
 
 
 def _add_common(parser: argparse.ArgumentParser) -> None:
@@ -52,7 +56,14 @@ def _add_common(parser: argparse.ArgumentParser) -> None:
         help="wheel 4's velocity for the configuration reference: row_median (estimated) or eq13 (the paper); default: reference_node's in the params file",
     )  # fmt: skip
     parser.add_argument("--rate-filter-bandwidth", type=float, default=None, help="Hz of the joint-rate filter (default: joint_state_node's in the params file)")
-    parser.add_argument("--true-joint-states", action="store_true", help="give the controller the simulator's true joint states instead of the sensors")
+    parser.add_argument("--true-joint-states", action="store_true", help="give the configuration reference the simulator's true joint states instead of the sensors")
+    parser.add_argument("--symmetric", action="store_true", help="no perturbation: every run square to the edge, every wheel alike, the load centred (default: drawn per run)")
+    parser.add_argument("--arms", nargs="+", choices=[a.value for a in ARMS], default=[a.value for a in ARMS], help="references to run (default: all: fixed, configuration, oracle)")
+    parser.add_argument(
+        "--oracle-velocity", choices=[o.value for o in OracleVelocity], default=OracleVelocity.GROUND.value,
+        help="wheel 4's velocity for the oracle: ground (the true ground direction at the commanded speed, default) or true (the true vector)",
+    )  # fmt: skip
+    parser.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
     parser.add_argument("--json", type=Path, default=None, help="write the results as JSON to this file")
     parser.add_argument("--plots", type=Path, default=None, help="write PNG figures into this directory")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
@@ -65,20 +76,22 @@ def parse_args(argv: Sequence[str]) -> argparse.Namespace:
     _add_common(table)
     table.add_argument("--step-height", type=float, default=0.065, help="m (default 0.065, the paper's)")
     table.add_argument("--step-distance", type=float, default=None, help="m from the front wheels to the edge at the start")
-    table.add_argument("--bag", type=Path, default=None, help="also write each run as a rosbag2 bag, BAG/fixed and BAG/configuration (stepclimb-analyze reads them)")
+    table.add_argument("--repeats", type=int, default=TABLE2_REPEATS, help=f"draws, each run by every reference (default {TABLE2_REPEATS})")
+    table.add_argument("--bag", type=Path, default=None, help="also write draw 0's runs as rosbag2 bags, BAG/<reference> (stepclimb-analyze reads them)")
     highest = commands.add_parser("max-step", help="highest step each reference climbs, by bisection")
     _add_common(highest)
     highest.add_argument("--tolerance", type=float, default=0.002, help="bisection tolerance, m (default 0.002)")
+    highest.add_argument("--repeats", type=int, default=3, help="draws, a bisection for each reference on each (default 3)")
     grid = commands.add_parser("sweep", help="success and metrics over friction x step height x torque limit")
     _add_common(grid)
     grid.add_argument("--frictions", type=float, nargs="+", default=[0.6, 0.8, 1.0, 1.2])
     grid.add_argument("--heights", type=float, nargs="+", default=[0.04, 0.065, 0.09, 0.11])
     grid.add_argument("--torque-limits", type=float, nargs="+", default=None, help="N m, of the drives and the PIDs (default: simulation.drive_torque_limit)")
-    grid.add_argument("--repeats", type=int, default=3, help="runs per cell from varied start positions and noise seeds (default 3)")
-    grid.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
+    grid.add_argument("--repeats", type=int, default=3, help="draws per cell, each run by every reference (default 3)")
     check = commands.add_parser("kinematics", help="every reference against the wheels' true no-slip rates: a step up, down and a diagonal")
     _add_common(check)
     check.add_argument("--step-height", type=float, default=0.065, help="m (default 0.065); the down scenario uses the same drop")
+    check.add_argument("--repeats", type=int, default=1, help="draws per scenario, their errors pooled (default 1)")
     args = parser.parse_args(argv)
     if args.sensor_noise is not None and not (math.isfinite(args.sensor_noise) and args.sensor_noise >= 0):
         parser.error(f"--sensor-noise {args.sensor_noise}: expected a number >= 0")
@@ -86,7 +99,7 @@ def parse_args(argv: Sequence[str]) -> argparse.Namespace:
         value = getattr(args, name)
         if value is not None and not (math.isfinite(value) and value > 0):
             parser.error(f"--{name.replace('_', '-')} {value}: expected a positive number")
-    if args.command == "sweep" and (args.repeats < 1 or args.jobs < 1):
+    if args.repeats < 1 or args.jobs < 1:
         parser.error(f"--repeats {args.repeats} and --jobs {args.jobs} must be at least 1")
     return args
 
@@ -134,35 +147,82 @@ def _scaled(value: float, scale: float, width: int = 6) -> str:
     return "n/a".rjust(width) if math.isnan(value) else f"{scale * value:{width}.{1 if scale > 1 else 2}f}"
 
 
+def _estimate(entry: dict[str, Any], scale: float = 100.0, signed: bool = False) -> str:
+    """``mean ± sd`` of an ensemble figure (``n/a`` without values)."""
+    mean, sd = entry["mean"], entry["sd"]
+    if mean is None or math.isnan(mean):
+        return "n/a"
+    sign = "+" if signed else ""
+    return f"{scale * mean:{sign}.1f}" + ("" if sd is None or math.isnan(sd) else f" ± {scale * sd:.1f}")
+
+
+def _interval(entry: dict[str, Any], scale: float = 100.0) -> str:
+    """``mean [low, high]`` of a paired difference, ``*`` where the interval excludes zero."""
+    mean, low, high = entry["mean"], entry["low"], entry["high"]
+    if mean is None or math.isnan(mean):
+        return "n/a"
+    if low is None or math.isnan(low):
+        return f"{scale * mean:+.1f}"
+    mark = "*" if low > 0 or high < 0 else " "
+    return f"{scale * mean:+.1f} [{scale * low:+.1f}, {scale * high:+.1f}]{mark}"
+
+
+def _success(entry: dict[str, Any]) -> str:
+    return f"{entry['successes']}/{entry['runs']} [{100 * entry['low']:.0f}-{100 * entry['high']:.0f} %]"
+
+
+def describe_draws(result: dict[str, Any]) -> str:
+    """One line: how many draws, from which ranges."""
+    seeds = result["seeds"]
+    what = f"{result['repeats']} draw{'s' if result['repeats'] > 1 else ''} (sensor seeds {seeds[0]}-{seeds[-1]})"
+    ranges = result["perturbation_ranges"]
+    if ranges is None:
+        return what + ", symmetric: square to the edge, every wheel alike, the load centred"
+    return what + (
+        f", each: start yaw ±{math.degrees(ranges['yaw']):.2f}°, position ±{1000 * ranges['longitudinal']:.0f} mm along / ±{1000 * ranges['lateral']:.0f} mm across, "
+        f"grip ±{100 * ranges['friction']:.0f} % per wheel, body mass ±{100 * ranges['mass']:.0f} %, centre of mass ±{1000 * ranges['centre_of_mass']:.0f} mm"
+    )
+
+
 def format_table2(result: dict[str, Any], config: SimulationConfig, gains: PidGains = DEFAULT_GAINS) -> str:
+    arms = result["arms"]
     lines = [
         f"Table 2 (simulated): step {result['step_height']:.3f} m, friction floor {config.floor_friction:g} / step {config.step_friction:g} / edge {config.edge_static:g} "
         f"(dynamic x{config.dynamic_friction_ratio:.3f}), drive torque limit {config.drive_torque_limit:g} N m",
-        f"wheel PID (the params file's, reference wheel), the same in both runs: kp {gains.kp:g}, ki {gains.ki:g}, kd {gains.kd:g}, kff {gains.kff:g}, limit {gains.output_limit:g} N m",
+        describe_draws(result) + "; every reference runs on the same draws",
+        f"wheel PID (the params file's, reference wheel), the same in every run: kp {gains.kp:g}, ki {gains.ki:g}, kd {gains.kd:g}, kff {gains.kff:g}, limit {gains.output_limit:g} N m",
         "",
-        f"{'ratio [%]':<16}{'reference':<15}{'climbed':<9}" + "".join(f"{k:>8}" for k in GROUP_KEYS) + "   | paper:" + "".join(f"{k:>8}" for k in GROUP_KEYS),
+        f"{'mean ± sd [%]':<16}{'reference':<15}{'climbed':<18}" + "".join(f"{k:>13}" for k in GROUP_KEYS) + "   | paper:" + "".join(f"{k:>7}" for k in GROUP_KEYS),
     ]
-    for metric, label in (("slip", "slippage"), ("rotation_error", "rotation error")):
-        for mode in ("fixed", "configuration"):
-            run = result[mode]
-            paper = result["paper"][mode][metric]
+    for metric, label in (("slip", "slippage"), ("encoder_slip", "slip, encoders"), ("rotation_error", "rotation error")):
+        for arm in arms:
+            ensemble = result[arm]
+            paper = result["paper"].get(arm, {}).get("slip" if metric == "encoder_slip" else metric)
             lines.append(
-                f"{label:<16}{mode:<15}{'yes' if run['climbed'] else 'no':<9}" + "".join(f"{_percent(run[metric][k]):>8}" for k in GROUP_KEYS)
-                + "   |       " + "".join(f"{_percent(paper[k]):>8}" for k in GROUP_KEYS)
+                f"{label:<16}{arm:<15}{_success(ensemble['success']):<18}" + "".join(f"{_estimate(ensemble[metric][k]):>13}" for k in GROUP_KEYS)
+                + "   |       " + ("".join(f"{_percent(paper[k]):>7}" for k in GROUP_KEYS) if paper else "")
             )  # fmt: skip
-    for mode in ("fixed", "configuration"):
-        run = result[mode]
-        lines.append(f"{'sliding [mm/s]':<16}{mode:<15}{'yes' if run['climbed'] else 'no':<9}"
-                     + "".join(f"{_scaled(run['sliding_speed'][k], 1000):>8}" for k in GROUP_KEYS) + "   | contact-point speed over the terrain")  # fmt: skip
+    for arm in arms:
+        ensemble = result[arm]
+        lines.append(f"{'sliding [mm/s]':<16}{arm:<15}{_success(ensemble['success']):<18}"
+                     + "".join(f"{_estimate(ensemble['sliding_speed'][k], 1000):>13}" for k in GROUP_KEYS) + "   | contact-point speed over the terrain")  # fmt: skip
+    if result["differences"]:
+        lines += ["", "paired differences, first - second, over the draws both climbed: mean [95 % interval], * where it excludes zero"]
+        for name, entry in result["differences"].items():
+            for metric, label, scale in (("slip", "slip [points]", 100.0), ("encoder_slip", "enc. slip [pts]", 100.0), ("rotation_error", "rot. error [pts]", 100.0), ("sliding_speed", "sliding [mm/s]", 1000.0)):
+                lines.append(f"{label:<17}{name:<22}{entry['both_climbed']:>2} draws " + "".join(f"{_interval(entry[metric][k], scale):>24}" for k in GROUP_KEYS))
     lines.append(f"configuration reference: body_velocity {result['body_velocity']}, rate filter {result['rate_filter_bandwidth']:g} Hz"
-                 + (", true joint states" if result["true_joint_states"] else "") + "; time stopped in the climbing phase: "
-                 + ", ".join(f"{mode} {result[mode]['stopped_s']:.2f} s" for mode in ("fixed", "configuration")))  # fmt: skip
-    for mode in ("fixed", "configuration"):
-        run = result[mode]
-        start, end = run["phase_s"]
-        lines.append(f"{mode}: {run['reason']} after {run['simulated_s']:.1f} s simulated; climbing phase {start:.2f}-{end:.2f} s, {run['samples']} wheel-samples, "
-                     f"largest torque {run['max_torque_nm']:.1f} N m"
-                     + (", the chassis touched the step" if run["chassis_contact"] else ""))  # fmt: skip
+                 + (", true joint states" if result["true_joint_states"] else "")
+                 + (f"; oracle: true joint states, wheel 4's velocity {result['oracle_velocity']}" if "oracle" in arms else ""))  # fmt: skip
+    for arm in arms:
+        runs = result[arm]["runs"]
+        reasons: dict[str, int] = {}
+        for run in runs:
+            reasons[run["reason"]] = reasons.get(run["reason"], 0) + 1
+        torque, stopped = result[arm]["max_torque_nm"], result[arm]["stopped_s"]
+        lines.append(f"{arm}: " + ", ".join(f"{reason} {count}" for reason, count in sorted(reasons.items()))
+                     + f"; over the climbs, largest torque {_estimate(torque, 1.0)} N m, time stopped {_estimate(stopped, 1.0)} s"
+                     + (f"; the chassis touched the step in {sum(r['chassis_contact'] for r in runs)}" if any(r["chassis_contact"] for r in runs) else ""))  # fmt: skip
     return "\n".join(lines)
 
 
@@ -194,15 +254,21 @@ def _nan_to_none(value: Any) -> Any:
 def run_options(args: argparse.Namespace, vehicle: Vehicle) -> RunOptions:
     """The nodes' settings from the same params file as the vehicle and the world, and the overrides."""
     settings = load_node_settings(args.params or default_params_path())
-    options = RunOptions(BodyVelocity(args.body_velocity) if args.body_velocity else None, args.rate_filter_bandwidth, args.true_joint_states, settings)
+    options = RunOptions(
+        BodyVelocity(args.body_velocity) if args.body_velocity else None, args.rate_filter_bandwidth, args.true_joint_states, settings, OracleVelocity(args.oracle_velocity)
+    )
     return options.with_torque_limit(args.torque_limit, vehicle.wheel_names)  # the PIDs saturate where the drives do, as in the sweep
 
 
+def arms(args: argparse.Namespace) -> list[Arm]:
+    return [Arm(name) for name in dict.fromkeys(args.arms)]
+
+
 def run_table2(args: argparse.Namespace, vehicle: Vehicle, config: SimulationConfig) -> dict[str, Any]:
-    progress = Progress(2, not args.no_progress, "table2")
+    progress = Progress(args.repeats * len(arms(args)), not args.no_progress, "table2")
     options = run_options(args, vehicle)
     try:
-        result, results = table2(vehicle, config, v0=args.v0, progress=progress, options=options)
+        result, results = table2(vehicle, config, v0=args.v0, progress=progress, options=options, repeats=args.repeats, symmetric=args.symmetric, arms=arms(args), jobs=args.jobs)
     finally:
         progress.close()
     # The gains the runs used: the params file's for the reference wheel (all wheels share them by default).
@@ -214,7 +280,7 @@ def run_table2(args: argparse.Namespace, vehicle: Vehicle, config: SimulationCon
         from stepclimb_ros.sim.plots import climb_figures
 
         written = climb_figures(results, vehicle, args.plots)
-        print("plots: " + ", ".join(str(p) for p in written))
+        print("plots (draw 0): " + ", ".join(str(p) for p in written))
     if args.bag is not None:
         from stepclimb_ros.sim.run_bag import write_run_bag
         from stepclimb_ros.sim.world import terrain_edges
@@ -226,35 +292,45 @@ def run_table2(args: argparse.Namespace, vehicle: Vehicle, config: SimulationCon
 
 
 def run_max_step(args: argparse.Namespace, vehicle: Vehicle, config: SimulationConfig) -> dict[str, Any]:
-    steps = 2 * (math.ceil(math.log2(0.25 / args.tolerance)) + 1)
-    progress = Progress(steps, not args.no_progress, "max-step")
+    progress = Progress(args.repeats * len(arms(args)), not args.no_progress, "max-step")
     try:
-        result = max_step(vehicle, config, v0=args.v0, tolerance=args.tolerance, progress=progress, options=run_options(args, vehicle))
+        result = max_step(
+            vehicle, config, v0=args.v0, tolerance=args.tolerance, progress=progress, options=run_options(args, vehicle),
+            repeats=args.repeats, symmetric=args.symmetric, arms=arms(args), jobs=args.jobs,
+        )  # fmt: skip
     finally:
         progress.close()
-    print(f"highest step climbed (bisection to {1000 * args.tolerance:g} mm), friction {config.floor_friction:g} / {config.step_friction:g}:")
-    print(f"{'reference':<16}{'simulated':>10}{'paper':>10}")
-    for mode in ("fixed", "configuration"):
-        print(f"{mode:<16}{1000 * result[mode]['max_step_m']:>8.0f}mm{1000 * PAPER_MAX_STEP[mode]:>8.0f}mm")
-    print(f"{'mechanical limit':<16}{1000 * result['mechanical_limit_m']:>8.0f}mm{1000 * PAPER_MAX_STEP['mechanical_limit']:>8.0f}mm  (chassis underside above ground)")
+    print(f"highest step climbed (bisection to {1000 * args.tolerance:g} mm), friction {config.floor_friction:g} / {config.step_friction:g}, {describe_draws(result)}:")
+    print(f"{'reference':<16}{'mean ± sd':>14}{'95 % interval':>18}   {'per draw':<30}{'paper':>8}")
+    for arm in result["arms"]:
+        entry = result[arm]["max_step_m"]
+        interval = "" if entry["low"] is None or math.isnan(entry["low"]) else f"{1000 * entry['low']:.0f}-{1000 * entry['high']:.0f} mm"
+        paper = f"{1000 * PAPER_MAX_STEP[arm]:.0f}mm" if arm in PAPER_MAX_STEP else ""
+        print(f"{arm:<16}{_estimate(entry, 1000):>11} mm{interval:>18}   {' '.join(f'{1000 * h:.0f}' for h in result[arm]['by_draw_m']):<30}{paper:>8}")
+    for name, entry in result["differences"].items():
+        print(f"paired difference {name}: {_interval(entry, 1000)} mm over {entry['count']} draws")
+    print(f"{'mechanical limit':<16}{1000 * result['mechanical_limit_m']:>11.0f} mm   (chassis underside above ground; paper {1000 * PAPER_MAX_STEP['mechanical_limit']:.0f}mm)")
     return result
 
 
 def run_sweep(args: argparse.Namespace, vehicle: Vehicle, config: SimulationConfig) -> dict[str, Any]:
     torques = args.torque_limits or [config.drive_torque_limit]
-    points = sweep_points(args.frictions, args.heights, torques, args.repeats, config.seed)
+    draws = ensemble_draws(config.seed, args.repeats, len(vehicle.wheels), args.symmetric)
+    points = sweep_points(args.frictions, args.heights, torques, draws, arms(args))
     progress = Progress(len(points), not args.no_progress, "sweep")
     try:
         rows = sweep(vehicle, config, points, v0=args.v0, jobs=args.jobs, progress=progress, options=run_options(args, vehicle), step_friction=args.step_friction)
     finally:
         progress.close()
-    print(f"{len(points)} runs: success rate, and mean +- sd over the runs that climbed of the average slip, rotation error, "
-          "contact sliding speed and time stopped")  # fmt: skip
-    print(f"{'friction':>8}{'step mm':>8}{'torque':>7}  {'reference':<14}{'success':>8}{'slip %':>15}{'rot. err. %':>15}{'slide mm/s':>15}{'stopped s':>13}")
+    print(f"{len(points)} runs, {args.repeats} draws per cell{' (symmetric)' if args.symmetric else ''}: success rate, and mean +- sd over the runs that climbed of the average slip, "
+          "rotation error, contact sliding speed and time stopped; the paired slip difference from fixed, mean [95 % interval]")  # fmt: skip
+    print(f"{'friction':>8}{'step mm':>8}{'torque':>7}  {'reference':<14}{'success':>8}{'slip %':>15}{'rot. err. %':>15}{'slide mm/s':>15}{'stopped s':>13}  {'slip - fixed, points':<22}")
     for row in rows:
+        difference = row["difference_from_fixed"]
         print(f"{row['friction']:>8g}{1000 * row['step_height']:>8.0f}{row['torque_limit']:>7g}  {row['mode']:<14}{row['success_rate']:>8.0%}"
               f"{_percent(row['slip_mean'])} +-{_percent(row['slip_std'])}{_percent(row['rotation_error_mean'])} +-{_percent(row['rotation_error_std'])}"
-              f"{_scaled(row['sliding_speed_mean'], 1000)} +-{_scaled(row['sliding_speed_std'], 1000)}{_scaled(row['stopped_s_mean'], 1, 5)} +-{_scaled(row['stopped_s_std'], 1, 4)}")  # fmt: skip
+              f"{_scaled(row['sliding_speed_mean'], 1000)} +-{_scaled(row['sliding_speed_std'], 1000)}{_scaled(row['stopped_s_mean'], 1, 5)} +-{_scaled(row['stopped_s_std'], 1, 4)}"
+              f"  {_interval(difference['slip']['average']) if difference else '':<22}")  # fmt: skip
     for height in args.heights:
         lowest = lowest_friction_both_climb(rows, height)
         print(f"lowest friction at which both references climbed {1000 * height:.0f} mm in every run: {lowest if lowest is not None else 'none in the grid'}")
@@ -262,27 +338,31 @@ def run_sweep(args: argparse.Namespace, vehicle: Vehicle, config: SimulationConf
         from stepclimb_ros.sim.plots import sweep_heatmaps
 
         print("plots: " + ", ".join(str(p) for p in sweep_heatmaps(rows, args.plots)))
-    return {"rows": rows, "repeats": args.repeats, "lowest_friction_both_climb": {str(h): lowest_friction_both_climb(rows, h) for h in args.heights}}
+    return {
+        "rows": rows, "repeats": args.repeats, "symmetric": args.symmetric,
+        "lowest_friction_both_climb": {str(h): lowest_friction_both_climb(rows, h) for h in args.heights},
+    }  # fmt: skip
 
 
 def run_kinematics(args: argparse.Namespace, vehicle: Vehicle, config: SimulationConfig) -> dict[str, Any]:
     from stepclimb_ros.sim.kinematics_check import kinematics_check, scenarios
 
-    progress = Progress(len(scenarios(args.step_height)), not args.no_progress, "kinematics")
+    progress = Progress(len(scenarios(args.step_height)) * args.repeats, not args.no_progress, "kinematics")
+    draws = ensemble_draws(config.seed, args.repeats, len(vehicle.wheels), args.symmetric)
     try:
-        document, results = kinematics_check(vehicle, config, height=args.step_height, v0=args.v0, progress=progress)
+        document, results = kinematics_check(vehicle, config, height=args.step_height, v0=args.v0, progress=progress, draws=draws, jobs=args.jobs)
     finally:
         progress.close()
-    print(format_kinematics(document, [(r.scenario.name, r.climbed) for r in results]))
+    print(format_kinematics(document, [(f"{r.scenario.name}" + (f" #{r.draw}" if args.repeats > 1 else ""), r.climbed) for r in results]))
     if args.plots is not None:
         from stepclimb_ros.sim.plots import kinematics_figures
 
-        print("plots: " + ", ".join(str(p) for p in kinematics_figures(results, vehicle, args.plots)))
+        print("plots (draw 0): " + ", ".join(str(p) for p in kinematics_figures([r for r in results if r.draw == 0], vehicle, args.plots)))
     return document
 
 
 def format_kinematics(document: dict[str, Any], runs: Sequence[tuple[str, bool]]) -> str:
-    names = [name for name, _ in runs]
+    names = list(next(iter(document.values()))["scenarios"])
     lines = [
         "reference minus the true no-slip rate (rad/s), RMS / max, forward-driving wheels in contact, climbing phase",
         "runs (driven by the fixed reference): " + ", ".join(f"{name} {'climbed' if climbed else 'did not climb'}" for name, climbed in runs),

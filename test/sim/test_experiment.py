@@ -5,11 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from stepclimb_ros.core.errors import SimulationConfigError
 from stepclimb_ros.core.metrics import slip_ratio
 from stepclimb_ros.core.reference import Mode
 from stepclimb_ros.sim.config import SimulationConfig, Step
 from stepclimb_ros.sim.experiment import V0, run_climb, run_pair
-from stepclimb_ros.sim.study import bisect_max_step, lowest_friction_both_climb, summarise, sweep_points
+from stepclimb_ros.sim.study import ARMS, Arm, bisect_max_step, ensemble_draws, lowest_friction_both_climb, summarise, sweep_points
 
 FLAT = SimulationConfig(steps=(Step(0.3, 0.0),))
 
@@ -98,26 +99,48 @@ def test_bisection_finds_the_threshold() -> None:
     assert bisect_max_step(lambda h: True, 0.0, 0.25) == 0.25
 
 
-def test_sweep_points_share_offsets_between_references() -> None:
-    points = sweep_points([0.8, 1.0], [0.05], [8.0], repeats=3, seed=4)
-    assert len(points) == 2 * 2 * 3
-    offsets = {(p.friction, p.repeat): set() for p in points}
+def test_sweep_points_run_every_arm_on_the_same_draws() -> None:
+    draws = ensemble_draws(4, 3, wheels=7)
+    points = sweep_points([0.8, 1.0], [0.05], [8.0], draws)
+    assert len(points) == 2 * len(ARMS) * 3
+    by_cell: dict[tuple[float, int], set[object]] = {}
     for point in points:
-        offsets[(point.friction, point.repeat)].add(point.start_offset)
-    assert all(len(values) == 1 for values in offsets.values())
-    assert points[0].start_offset == 0.0 and max(abs(p.start_offset) for p in points) <= 0.05
+        by_cell.setdefault((point.friction, point.draw.index), set()).add(point.draw)
+    assert all(len(cell) == 1 for cell in by_cell.values())  # one draw, whatever the arm
+    assert [d.seed for d in draws] == [4, 5, 6] and len({d.perturbation for d in draws}) == 3
 
 
-def test_summary_and_lowest_friction() -> None:
-    points = sweep_points([0.8, 1.0], [0.05], [8.0], repeats=2, seed=0)
+def test_symmetric_draws_have_no_perturbation() -> None:
+    draws = ensemble_draws(2, 3, wheels=7, symmetric=True)
+    assert all(d.perturbation.symmetric for d in draws) and [d.seed for d in draws] == [2, 3, 4]
+    with pytest.raises(SimulationConfigError, match="repeats = 0"):
+        ensemble_draws(2, 0, wheels=7)
+
+
+def _outcome(point, climbed: bool, slip: float) -> dict:
+    figures = {group: slip for group in ("front", "middle", "rear", "average")}
+    return {
+        "point": point, "draw": point.draw.index, "climbed": climbed, "slip": figures, "encoder_slip": dict(figures), "rotation_error": dict(figures),
+        "sliding_speed": dict(figures), "stopped_s": 0.5, "max_torque_nm": 3.0,
+    }  # fmt: skip
+
+
+def test_summary_pairs_the_draws_and_finds_the_lowest_friction() -> None:
+    points = sweep_points([0.8, 1.0], [0.05], [8.0], ensemble_draws(0, 3, wheels=7), (Arm.FIXED, Arm.CONFIGURATION))
+    # Fixed slips 0.10, 0.20, 0.30 on draws 0-2; configuration 0.02 less on each: a paired
+    # difference of exactly -0.02 although the unpaired spreads overlap.
     outcomes = [
-        {"point": p, "climbed": p.friction > 0.9 or p.mode is Mode.FIXED, "slip": 0.1, "rotation_error": 0.2, "sliding_speed": 0.01, "stopped_s": 0.5}
+        _outcome(p, p.friction > 0.9 or p.arm is Arm.FIXED, 0.1 * (p.draw.index + 1) - (0.02 if p.arm is Arm.CONFIGURATION else 0.0))
         for p in points
     ]
     rows = summarise(outcomes)
     by_key = {(r["friction"], r["mode"]): r for r in rows}
     assert by_key[(0.8, "configuration")]["success_rate"] == 0.0 and by_key[(0.8, "fixed")]["success_rate"] == 1.0
-    assert by_key[(1.0, "fixed")]["slip_mean"] == pytest.approx(0.1)
-    assert by_key[(1.0, "fixed")]["sliding_speed_mean"] == pytest.approx(0.01) and by_key[(1.0, "fixed")]["stopped_s_mean"] == pytest.approx(0.5)
+    assert by_key[(1.0, "fixed")]["slip_mean"] == pytest.approx(0.2) and by_key[(1.0, "fixed")]["slip_std"] == pytest.approx(0.1)
+    difference = by_key[(1.0, "configuration")]["difference_from_fixed"]["slip"]["average"]
+    assert difference["mean"] == pytest.approx(-0.02) and difference["count"] == 3
+    assert difference["high"] == pytest.approx(-0.02)  # no spread: the interval is the point
+    assert by_key[(0.8, "configuration")]["difference_from_fixed"]["slip"]["average"]["count"] == 0  # nothing climbed both
+    assert by_key[(1.0, "fixed")]["difference_from_fixed"] is None
     assert lowest_friction_both_climb(rows, 0.05) == 1.0
     assert lowest_friction_both_climb(rows, 0.09) is None

@@ -21,7 +21,8 @@ ANALYZE = [str(BIN / "stepclimb-analyze"), "--no-progress"]
 def runs(tmp_path_factory):
     """table2's runs, their JSON and their bags."""
     directory = tmp_path_factory.mktemp("table2")
-    completed = subprocess.run([str(BIN / "stepclimb-experiment"), "table2", "--no-progress", "--json", str(directory / "table2.json"), "--bag", str(directory / "bags")],
+    completed = subprocess.run([str(BIN / "stepclimb-experiment"), "table2", "--no-progress", "--repeats", "1", "--arms", "fixed", "configuration",
+                                "--json", str(directory / "table2.json"), "--bag", str(directory / "bags")],
                                capture_output=True, text=True, timeout=300)  # fmt: skip
     assert completed.returncode == 0, completed.stderr
     return json.loads((directory / "table2.json").read_text()), directory / "bags"
@@ -34,7 +35,7 @@ def test_a_bag_of_a_table2_run_gives_the_runners_numbers(runs, tmp_path) -> None
     assert completed.returncode == 0, completed.stderr
     analysed = json.loads((tmp_path / "a.json").read_text())["runs"]
     for run, mode in zip(analysed, ("fixed", "configuration")):
-        expected = table2[mode]
+        expected = table2[mode]["runs"][0]  # draw 0, the one --bag writes
         assert run["mode"] == mode and run["phase_from"] == "ground truth"
         for metric in ("slip", "rotation_error", "sliding_speed"):
             assert run[metric] == expected[metric], (mode, metric)
@@ -66,7 +67,7 @@ def test_a_sqlite3_bag_gives_the_same_numbers(runs, tmp_path) -> None:
     completed = subprocess.run([*ANALYZE, str(tmp_path / "fixed"), "--json", str(tmp_path / "f.json")], capture_output=True, text=True, timeout=120)
     assert completed.returncode == 0, completed.stderr
     run = json.loads((tmp_path / "f.json").read_text())["runs"][0]
-    assert run["slip"] == table2["fixed"]["slip"] and run["rotation_error"] == table2["fixed"]["rotation_error"]
+    assert run["slip"] == table2["fixed"]["runs"][0]["slip"] and run["rotation_error"] == table2["fixed"]["runs"][0]["rotation_error"]
 
 
 def test_slip_from_a_vehicle_speed_topic(runs, tmp_path) -> None:
@@ -93,7 +94,7 @@ def test_without_ground_truth_rotation_error_from_the_configuration_phase(runs, 
     assert run["phase_from"] == "configuration" and run["slip"]["average"] is None
     assert "not in the bag: /ground_truth/wheels" in completed.stdout and "n/a" in completed.stdout
     start, end = run["phase_s"]
-    expected_start, expected_end = table2["configuration"]["phase_s"]
+    expected_start, expected_end = table2["configuration"]["runs"][0]["phase_s"]
     assert expected_start - 0.5 < start < expected_end and end > start
     assert 0.1 < run["rotation_error"]["average"] < 1.0 and not math.isnan(run["rotation_error"]["average"])
 

@@ -19,61 +19,86 @@ def run(*args: str, timeout: float = 240) -> subprocess.CompletedProcess[str]:
     return subprocess.run([script, *args, "--no-progress"], capture_output=True, text=True, timeout=timeout)
 
 
+ARM_NAMES = ("fixed", "configuration", "oracle")
+
+
 @pytest.fixture(scope="module")
 def table2(tmp_path_factory):
     directory = tmp_path_factory.mktemp("table2")
-    completed = run("table2", "--json", str(directory / "table2.json"), "--plots", str(directory / "plots"))
+    completed = run("table2", "--repeats", "2", "--json", str(directory / "table2.json"), "--plots", str(directory / "plots"))
     assert completed.returncode == 0, completed.stderr
     return completed, json.loads((directory / "table2.json").read_text()), directory / "plots"
 
 
-def test_table2_prints_the_table_beside_the_papers(table2) -> None:
+def test_table2_prints_the_ensembles_beside_the_papers(table2) -> None:
     completed, _, plots = table2
-    assert "slippage        fixed" in completed.stdout and "rotation error  configuration" in completed.stdout
+    for line in ("slippage        fixed", "rotation error  configuration", "slippage        oracle", "paired differences, first - second"):
+        assert line in completed.stdout
+    assert "2 draws (sensor seeds 0-1), each: start yaw ±0.50°" in completed.stdout
     assert "25.7" in completed.stdout and "13.4" in completed.stdout  # the paper's averages
-    assert "kp 0.4, ki 4" in completed.stdout  # the PID, the same in both runs
-    assert f"plots: {plots / 'fig8_references.png'}" in completed.stdout
+    assert "kp 0.4, ki 4" in completed.stdout  # the PID, the same in every run
+    assert f"plots (draw 0): {plots / 'fig8_references.png'}" in completed.stdout
 
 
 def test_table2_json_has_the_documented_shape(table2) -> None:
     _, document, _ = table2
-    assert {"step_height", "friction", "paper", "fixed", "configuration"} <= set(document)
-    assert document["step_height"] == pytest.approx(0.065)
-    for mode in ("fixed", "configuration"):
-        run_ = document[mode]
-        assert isinstance(run_["climbed"], bool)
-        assert set(run_["slip"]) == GROUP_KEYS and set(run_["rotation_error"]) == GROUP_KEYS
-        assert set(document["paper"][mode]["slip"]) == GROUP_KEYS
+    assert {"step_height", "friction", "paper", "differences", "perturbation_ranges", *ARM_NAMES} <= set(document)
+    assert document["step_height"] == pytest.approx(0.065) and document["repeats"] == 2 and document["seeds"] == [0, 1]
+    assert document["arms"] == list(ARM_NAMES) and document["symmetric"] is False
+    for arm in ARM_NAMES:
+        ensemble = document[arm]
+        assert set(ensemble["success"]) == {"successes", "runs", "rate", "low", "high"} and ensemble["success"]["runs"] == 2
+        assert set(ensemble["slip"]) == GROUP_KEYS and set(ensemble["slip"]["average"]) == {"mean", "sd", "low", "high", "count"}
+        assert [run_["draw"] for run_ in ensemble["runs"]] == [0, 1]
+        assert all(isinstance(run_["climbed"], bool) and set(run_["slip"]) == GROUP_KEYS for run_ in ensemble["runs"])
+    # Every arm ran on the same draws: the same perturbation and seed, draw by draw.
+    for index in (0, 1):
+        draws = [document[arm]["runs"][index] for arm in ARM_NAMES]
+        assert all(d["perturbation"] == draws[0]["perturbation"] and d["seed"] == draws[0]["seed"] for d in draws)
+    assert document["fixed"]["runs"][0]["perturbation"] != document["fixed"]["runs"][1]["perturbation"]
+    assert set(document["differences"]) == {"configuration-fixed", "oracle-fixed", "configuration-oracle"}
     assert document["paper"]["fixed"]["slip"]["average"] == pytest.approx(0.257)
 
 
-def test_table2_default_setting_measured_truth(table2) -> None:
-    """At the default friction (1.1) both climb. With the emulated sensors the configuration
-    reference (row median) slips a little MORE than the fixed one on Eq. 19, 6.9 % against 6.5 %
-    when this was written, while its contact points slide less (13.1 against 15.3 mm/s). The paper
-    reports 11.7 % against 25.7 %. README "What the physics gives": the sensors' noise decides it;
-    with the true joint states it slips less (the next test)."""
+def test_table2_differences_are_paired_by_draw(table2) -> None:
+    """Each difference is the mean over the draws both arms climbed of the per-draw difference."""
     _, document, _ = table2
-    fixed, configuration = document["fixed"], document["configuration"]
-    assert fixed["climbed"] and configuration["climbed"]
-    assert configuration["slip"]["average"] > fixed["slip"]["average"]
-    assert configuration["sliding_speed"]["average"] < fixed["sliding_speed"]["average"]
-    assert 0.03 < fixed["slip"]["average"] < 0.3
-    assert max(fixed["max_torque_nm"], configuration["max_torque_nm"]) < 7.0  # the wall is traction, not torque
-    assert document["body_velocity"] == "row_median"
+    for name, entry in document["differences"].items():
+        first, second = name.split("-")
+        a = {r["draw"]: r for r in document[first]["runs"] if r["climbed"]}
+        b = {r["draw"]: r for r in document[second]["runs"] if r["climbed"]}
+        both = sorted(a.keys() & b.keys())
+        assert entry["both_climbed"] == len(both) == entry["slip"]["average"]["count"]
+        if both:
+            expected = sum(a[k]["slip"]["average"] - b[k]["slip"]["average"] for k in both) / len(both)
+            assert entry["slip"]["average"]["mean"] == pytest.approx(expected)
 
 
-def test_table2_with_the_true_joint_states_the_configuration_reference_slips_less(tmp_path) -> None:
-    """The method with perfect sensing: 5.6 % against 6.5 % slip and 11.7 against 15.3 mm/s of
-    sliding when this was written."""
-    completed = run("table2", "--true-joint-states", "--json", str(tmp_path / "t.json"))
+def test_table2_runs_are_physical(table2) -> None:
+    """A run either climbs with a slip between that of a clean climb and a stall, or it stalls; no
+    drive passes the 8 N m limit (the wall is traction, not torque: 5.2-5.3 N m over 8 draws at
+    65 mm when this was written)."""
+    _, document, _ = table2
+    for arm in ARM_NAMES:
+        for run_ in document[arm]["runs"]:
+            assert run_["reason"] in ("climbed", "stalled", "timed out")
+            if run_["climbed"]:
+                assert 0.02 < run_["slip"]["average"] < 0.6 and run_["max_torque_nm"] < 8.0
+    assert document["body_velocity"] == "row_median" and document["oracle_velocity"] == "ground"
+
+
+def test_symmetric_without_noise_every_draw_is_the_same_run(tmp_path) -> None:
+    """``--symmetric``: no perturbation. With ideal sensors and the true joint states nothing else
+    varies between draws, so both runs agree to the last digit; and they differ from a perturbed draw."""
+    completed = run("table2", "--symmetric", "--sensor-noise", "0", "--true-joint-states", "--arms", "configuration", "--repeats", "2", "--json", str(tmp_path / "t.json"))
     assert completed.returncode == 0, completed.stderr
     document = json.loads((tmp_path / "t.json").read_text())
-    fixed, configuration = document["fixed"], document["configuration"]
-    assert fixed["climbed"] and configuration["climbed"] and document["true_joint_states"] is True
-    assert configuration["slip"]["average"] < fixed["slip"]["average"]
-    assert configuration["sliding_speed"]["average"] < fixed["sliding_speed"]["average"]
-    assert "true joint states" in completed.stdout
+    first, second = document["configuration"]["runs"]
+    assert document["symmetric"] is True and document["perturbation_ranges"] is None and document["true_joint_states"] is True
+    assert first["slip"] == second["slip"] and first["phase_s"] == second["phase_s"]
+    assert first["perturbation"]["yaw_rad"] == 0.0 and first["perturbation"]["friction_scale"] == []
+    assert "symmetric: square to the edge" in completed.stdout and "true joint states" in completed.stdout
+    assert set(document["arms"]) == {"configuration"} and document["differences"] == {}
 
 
 def test_table2_writes_figures_like_8_to_10(table2) -> None:
@@ -89,7 +114,12 @@ def test_sweep_table_json_and_heat_map(tmp_path) -> None:
     assert completed.returncode == 0, completed.stderr
     document = json.loads((tmp_path / "sweep.json").read_text())
     rows = document["rows"]
-    assert {r["mode"] for r in rows} == {"fixed", "configuration"} and all(r["runs"] == 2 for r in rows)
+    assert {r["mode"] for r in rows} == set(ARM_NAMES) and all(r["runs"] == 2 for r in rows)
+    for row in rows:
+        difference = row["difference_from_fixed"]
+        assert (difference is None) == (row["mode"] == "fixed")
+        if difference is not None:
+            assert difference["both_climbed"] == 2 and set(difference["slip"]["average"]) == {"mean", "sd", "low", "high", "count"}
     assert all(r["success_rate"] == 1.0 for r in rows)  # 20 mm is well within reach
     assert document["lowest_friction_both_climb"] == {"0.02": 1.1}
     assert (tmp_path / "sweep_success_8Nm.png").stat().st_size > 10_000
@@ -97,12 +127,15 @@ def test_sweep_table_json_and_heat_map(tmp_path) -> None:
 
 
 def test_max_step_json_shape(tmp_path) -> None:
-    completed = run("max-step", "--tolerance", "0.05", "--json", str(tmp_path / "max.json"))
+    completed = run("max-step", "--tolerance", "0.05", "--repeats", "2", "--json", str(tmp_path / "max.json"))
     assert completed.returncode == 0, completed.stderr
     document = json.loads((tmp_path / "max.json").read_text())
-    assert document["mechanical_limit_m"] == pytest.approx(0.180)
-    for mode in ("fixed", "configuration"):
-        assert 0.0 <= document[mode]["max_step_m"] <= 0.2
+    assert document["mechanical_limit_m"] == pytest.approx(0.180) and document["repeats"] == 2
+    for arm in ARM_NAMES:
+        heights = document[arm]["by_draw_m"]
+        assert len(heights) == 2 and all(0.0 <= h <= 0.2 for h in heights)
+        assert document[arm]["max_step_m"]["mean"] == pytest.approx(sum(heights) / 2)
+    assert set(document["differences"]) == {"configuration-fixed", "oracle-fixed", "configuration-oracle"}
     assert "mechanical limit" in completed.stdout and "152mm" in completed.stdout
 
 
@@ -112,6 +145,9 @@ def test_max_step_json_shape(tmp_path) -> None:
         (["table2", "--friction", "-1"], "--friction -1.0: expected a positive number"),
         (["table2", "--step-height", "0.9"], "simulation.step_heights[0] = 0.9"),
         (["sweep", "--repeats", "0"], "--repeats 0"),
+        (["table2", "--repeats", "0"], "--repeats 0"),
+        (["table2", "--arms", "best"], "invalid choice: 'best'"),
+        (["max-step", "--jobs", "0"], "--jobs 0"),
         (["table2", "--edge-friction", "nan"], "--edge-friction nan: expected a positive number"),
         (["kinematics", "--step-height", "-0.1"], "--step-height -0.1: expected 0 < height <= 0.5 m"),
         (["table2", "--body-velocity", "guess"], "invalid choice: 'guess'"),
@@ -133,7 +169,7 @@ def test_kinematics_against_ground_truth(tmp_path) -> None:
     completed = run("kinematics", "--json", str(tmp_path / "k.json"), "--plots", str(tmp_path))
     assert completed.returncode == 0, completed.stderr
     document = json.loads((tmp_path / "k.json").read_text())
-    cases = {"fixed", "exact"} | {f"{m}/{k}" for m in ("eq13", "row_median") for k in ("true_speed", "sensors", "sensors/scaled")}
+    cases = {"fixed", "exact", "oracle"} | {f"{m}/{k}" for m in ("eq13", "row_median") for k in ("true_speed", "sensors", "sensors/scaled")}
     assert set(document) == cases
     for entry in document.values():
         assert {"front", "middle", "rear"} <= set(entry) and set(entry["scenarios"]) == {"up", "down", "diagonal"}
@@ -155,7 +191,7 @@ def test_the_experiment_runs_with_the_params_files_node_settings(tmp_path, param
     assert "body_velocity: eq13" in text and "kp: 0.5" in text
     custom = tmp_path / "robot.yaml"
     custom.write_text(text)
-    completed = run("table2", "--params", str(custom), "--json", str(tmp_path / "t.json"))
+    completed = run("table2", "--params", str(custom), "--repeats", "1", "--arms", "configuration", "--json", str(tmp_path / "t.json"))
     assert completed.returncode == 0, completed.stderr
     document = json.loads((tmp_path / "t.json").read_text())
     assert document["body_velocity"] == "eq13" and "body_velocity eq13" in completed.stdout

@@ -1,0 +1,72 @@
+"""The configuration method's bound in this physics: the reference fed the simulator's truth.
+
+Eqs. (13)-(18) need two things the robot estimates: the joint angles and rates, and wheel 4's
+velocity ``^4 v_4``. The oracle gives the controller both from the simulator's true state at every
+reference period, so what it achieves is what the method can give at best here; a sensed
+reference can only approach it (issue 18, ``stepclimb-experiment table2``'s ``oracle`` row).
+
+Wheel 4's velocity comes in one of two forms (:class:`OracleVelocity`):
+
+* ``ground`` (the oracle): Eq. (13) made exact. The paper sets ``^4 v_4 = (V0, 0, 0)``: wheel 4
+  moves at the commanded speed along flat ground. The oracle keeps the commanded speed and takes
+  the direction of the true ground under wheel 4: perpendicular to its true contact normal, in the
+  vertical plane of the heading, forward or up (up a wall, along a slope). Without contact it
+  gives nothing, and the controller keeps its own estimate.
+* ``true``: wheel 4's true velocity vector, magnitude included. Then every reference equals the
+  wheel's true no-slip rate (the kinematics harness's ``exact`` case), which is no controller: the
+  references follow the vehicle's own deceleration at a wall and nothing asks for more
+  (``stepclimb-experiment table2 --oracle-velocity true`` stalls, README "The method's bound").
+"""
+
+from __future__ import annotations
+
+import enum
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from stepclimb_ros.core.reference import parse_choice
+
+if TYPE_CHECKING:
+    from numpy.typing import NDArray
+
+    from stepclimb_ros.sim.world import TrueMotion
+
+
+class OracleVelocity(str, enum.Enum):
+    """What the oracle gives as wheel 4's velocity (module docstring)."""
+
+    GROUND = "ground"
+    TRUE = "true"
+
+    @classmethod
+    def parse(cls, value: str) -> OracleVelocity:
+        return parse_choice(cls, "oracle_velocity", value)
+
+
+def ground_direction(normal: NDArray[np.float64], heading: NDArray[np.float64]) -> NDArray[np.float64] | None:
+    """The unit direction along the ground whose contact normal (into the wheel) is ``normal``, in
+    the vertical plane of the horizontal unit ``heading``, forward or up; frame {4} (y up). None
+    without contact (a zero normal)."""
+    up = np.array([0.0, 1.0, 0.0])
+    across, lift = float(normal @ heading), float(normal @ up)
+    if across == 0.0 and lift == 0.0:
+        return None
+    # Perpendicular to the normal's part in that plane: flat ground (0, 1) gives the heading, a
+    # wall ahead (-1, 0) gives up, a rising slope (-sin, cos) gives (cos, sin).
+    direction = lift * heading - across * up
+    if lift < 0.0:  # a normal pointing down (a ceiling) would reverse it: never backwards
+        direction = -direction
+    norm = float(np.linalg.norm(direction))
+    return direction / norm if norm > 1e-9 else None
+
+
+def oracle_body_velocity(true: TrueMotion, reference: int, speed: float, kind: OracleVelocity) -> NDArray[np.float64] | None:
+    """Wheel 4's velocity for the oracle at the applied forward ``speed`` (m/s): see the module
+    docstring; ``reference`` is wheel 4's index."""
+    if kind is OracleVelocity.TRUE:
+        velocity: NDArray[np.float64] = true.velocity[reference].copy()
+        return velocity
+    heading = np.array([1.0 if speed >= 0.0 else -1.0, 0.0, 0.0])
+    direction = ground_direction(true.normal[reference], heading)
+    return None if direction is None else abs(speed) * direction

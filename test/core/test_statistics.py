@@ -1,0 +1,45 @@
+"""Ensemble statistics against values worked out by hand and against scipy's own references."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from stepclimb_ros.core.statistics import mean_interval, paired_difference, success_rate
+
+
+def test_the_mean_interval_is_students_t() -> None:
+    # [1, 2, 3]: mean 2, sd 1, t(0.975, 2) = 4.3027: half-width 4.3027 / sqrt(3) = 2.4841.
+    estimate = mean_interval([1.0, 2.0, 3.0])
+    assert (estimate.mean, estimate.sd, estimate.count) == (2.0, 1.0, 3)
+    assert estimate.low == pytest.approx(2.0 - 2.4841, abs=1e-4) and estimate.high == pytest.approx(2.0 + 2.4841, abs=1e-4)
+    assert not estimate.excludes_zero
+    assert mean_interval([1.0, 1.1, 0.9, 1.0]).excludes_zero
+
+
+def test_too_few_values_give_nan_not_a_made_up_interval() -> None:
+    empty, one = mean_interval([]), mean_interval([0.3, math.nan])
+    assert empty.count == 0 and math.isnan(empty.mean)
+    assert one.count == 1 and one.mean == 0.3 and math.isnan(one.sd) and math.isnan(one.low) and not one.excludes_zero
+
+
+def test_the_success_interval_is_wilsons() -> None:
+    # Wilson at 95 %: 0/10 -> [0, 0.2775], 10/10 -> [0.7225, 1], 5/10 -> [0.2366, 0.7634].
+    none, every, half = success_rate(0, 10), success_rate(10, 10), success_rate(5, 10)
+    assert none.rate == 0.0 and none.low == pytest.approx(0.0, abs=1e-9) and none.high == pytest.approx(0.2775, abs=1e-4)
+    assert every.low == pytest.approx(0.7225, abs=1e-4) and every.high == pytest.approx(1.0)
+    assert (half.low, half.high) == pytest.approx((0.2366, 0.7634), abs=1e-4)
+    assert math.isnan(success_rate(0, 0).rate)
+    with pytest.raises(ValueError, match="11 successes of 10 runs"):
+        success_rate(11, 10)
+
+
+def test_the_paired_difference_pairs_by_draw_and_skips_the_unpaired() -> None:
+    first = {0: 0.30, 1: 0.10, 2: 0.20, 3: 0.5}
+    second = {0: 0.28, 1: 0.082, 2: 0.178, 4: 0.1}
+    difference = paired_difference(first, second)
+    assert difference.count == 3 and difference.mean == pytest.approx(0.02)
+    # Unpaired, the spreads (sd 0.1) swamp a 0.02 difference; paired, its interval excludes zero.
+    assert difference.excludes_zero and difference.low > 0.0
+    assert paired_difference({0: math.nan}, {0: 1.0}).count == 0
