@@ -97,6 +97,8 @@
       dynamic_friction_ratio: 0.8333 # Table 1: dynamic 0.25 / static 0.3
       slip_speed: 0.005              # m/s of contact sliding above which the dynamic coefficient applies
       chassis_friction: 0.3          # chassis on a step edge
+      contact_time_constant: 0.004   # s, wheel contact softness (MuJoCo solref; larger is softer). ASSUMPTION
+      contact_damping_ratio: 1.0     # wheel contact damping ratio (1: no bounce)
       motor_inertia: 0.002           # kg m^2 reflected to the wheel. ASSUMPTION: 2e-6 kg m^2 rotor through a 1:32 gear
       wheel_damping: 0.01            # N m s, drive and gear losses. ASSUMPTION
       drive_torque_limit: 8.0        # N m: the most an emulated motor driver applies (the wheel driver's PID limit is wheel_driver_node's gains.<wheel>.torque_limit)

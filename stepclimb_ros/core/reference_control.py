@@ -212,10 +212,14 @@ class ReferenceController:
             raise CommandError(f"joint state needs {self._joint_count} angles and rates, got {len(angles)} and {len(rates)}")
         self._angles, self._rates, self._joint_time = [float(a) for a in angles], [float(r) for r in rates], received
 
-    def on_body_velocity(self, velocity: Sequence[float], received: float) -> None:
+    def on_body_velocity(self, velocity: Sequence[float] | None, received: float) -> None:
         """A measurement of wheel 4's velocity ``^4 v_4`` (m/s, frame {4}): while it is younger
         than ``joint_state_timeout``, the configuration reference starts from it (Eq. 13 turned
-        into a measurement) instead of the ``body_velocity`` estimate."""
+        into a measurement) instead of the ``body_velocity`` estimate. None: no measurement now,
+        the estimate from the next step on."""
+        if velocity is None:
+            self._measured_velocity, self._measured_time = None, -math.inf
+            return
         values = tuple(float(v) for v in velocity)
         if len(values) != 3 or not all(math.isfinite(v) for v in values):
             raise CommandError(f"body velocity {list(velocity)}: expected three finite numbers (m/s, frame {{4}})")
@@ -323,6 +327,15 @@ class ReferenceController:
         self._command = None
         self._command_time = -math.inf
         self._applied = BodyTwist(0.0)
+
+    def preview(self, now: float) -> ControlOutput:
+        """What :meth:`step` would give at ``now``, the controller left as it was (the ramp's
+        twist and its clock): a report must not advance the control."""
+        saved = (self._last_step, self._applied)
+        try:
+            return self.step(now)
+        finally:
+            self._last_step, self._applied = saved
 
     def step(self, now: float) -> ControlOutput:
         config = self.config

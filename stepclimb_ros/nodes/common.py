@@ -194,6 +194,55 @@ def foreign_publishers(node: Node, topic: str, expected: str) -> list[str]:
     return sorted(names - {own})
 
 
+class SourceGuard:
+    """Who may publish on ``topic``: the node named by the parameter ``source_parameter`` only,
+    unless ``accept_parameter`` is true. While a stranger publishes, ``on_strangers(reason)`` is
+    called (the node holds its output at zero), and ``on_clear()`` once none is left; a stranger's
+    plausible messages would drive the robot otherwise.
+
+    A new publisher is known to the graph before its first message arrives (discovery matches it
+    first): :meth:`on_message` counts the publishers on every message and looks at who they are
+    only on a change; :meth:`check` looks now (on a parameter change, at diagnostics time, when a
+    stranger that left sends nothing to say so)."""
+
+    def __init__(self, node: Node, topic: str, source_parameter: str, accept_parameter: str, consequence: str, on_strangers: Callable[[str], None], on_clear: Callable[[], None]) -> None:
+        self.node, self.topic = node, topic
+        self.source_parameter, self.accept_parameter = source_parameter, accept_parameter
+        self.consequence = consequence
+        """What the node does while a stranger publishes, for the reason it gives."""
+        self.on_strangers, self.on_clear = on_strangers, on_clear
+        self._count = -1
+        """The topic's publisher count at the last check of who they are."""
+
+    @property
+    def source(self) -> str:
+        return str(self.node.get_parameter(self.source_parameter).value)
+
+    @property
+    def accepting(self) -> bool:
+        return bool(self.node.get_parameter(self.accept_parameter).value)
+
+    def strangers(self) -> list[str]:
+        return foreign_publishers(self.node, self.topic, self.source)
+
+    def check(self) -> None:
+        self._count = self.node.count_publishers(self.topic)
+        strangers = self.strangers()
+        if strangers and not self.accepting:
+            self.on_strangers(f"{self.topic} also published by {strangers}, not only {self.source}{self.consequence} ({self.accept_parameter} is false)")
+        else:
+            self.on_clear()
+
+    def on_message(self) -> None:
+        if self.node.count_publishers(self.topic) != self._count:
+            self.check()
+
+    def accepted_report(self) -> str:
+        """For diagnostics: the strangers let through by ``accept_parameter``, or empty."""
+        strangers = self.strangers() if self.accepting else []
+        return f"{self.topic} also published by {strangers} (accepted: {self.accept_parameter} is true)" if strangers else ""
+
+
 def publish_status(
     node: Node, publisher: Publisher, level: str, name: str, message: str, hardware_id: str, values: Mapping[str, Any]
 ) -> None:

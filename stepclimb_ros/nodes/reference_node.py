@@ -27,12 +27,12 @@ from stepclimb_ros.nodes.clock import ClockWatchdog, NodeTime, refuse_sim_time_c
 from stepclimb_ros.nodes.common import (
     CONTROL_SUBSCRIPTION_QOS,
     STATE_QOS,
+    SourceGuard,
     check_settings,
     create_diagnostics_publisher,
     current_settings,
     declare_settings,
     declare_vehicle,
-    foreign_publishers,
     publish_status,
     publisher_type_problem,
     run_node,
@@ -61,8 +61,10 @@ class ReferenceNode(Node):
         self._last_step = -math.inf
         self._last_output: Any = None
         self._stopped = False
-        self._joint_publishers = -1
-        """joint_states' publisher count at the last check of who they are."""
+        self.sources = SourceGuard(
+            self, "joint_states", "joint_state_source", "accept_foreign_joint_states", "",
+            on_strangers=self.controller.hold, on_clear=self.controller.release,
+        )  # fmt: skip
         self.publisher = self.create_publisher(JointState, "wheel_reference", STATE_QOS)
         self.diagnostics_publisher = create_diagnostics_publisher(self)
         self.create_subscription(TwistStamped if self.stamped else Twist, "cmd_vel", self._on_cmd_vel, CONTROL_SUBSCRIPTION_QOS)
@@ -96,7 +98,7 @@ class ReferenceNode(Node):
     def _apply_parameters(self, parameters: list[Any]) -> None:
         """Rebuild the controller's settings from every parameter's current value (checked on set)."""
         self.controller.config = controller_config(current_settings(self, SETTINGS))
-        self._check_joint_sources()
+        self.sources.check()
         for parameter in parameters:
             self.get_logger().info(f"{parameter.name} -> {parameter.value}")
 
@@ -111,25 +113,11 @@ class ReferenceNode(Node):
             return
         self._control_step()
 
-    def _check_joint_sources(self) -> None:
-        """Hold every reference at zero while a node other than ``joint_state_source`` publishes
-        on ``joint_states`` (unless ``accept_foreign_joint_states``): a stranger's plausible joint
-        states would shape the references otherwise."""
-        self._joint_publishers = self.count_publishers("joint_states")
-        source = str(self.get_parameter("joint_state_source").value)
-        strangers = foreign_publishers(self, "joint_states", source)
-        if strangers and not self.get_parameter("accept_foreign_joint_states").value:
-            self.controller.hold(f"joint_states also published by {strangers}, not only {source} (accept_foreign_joint_states is false)")
-        else:
-            self.controller.release()
-
     def _on_joint_states(self, message: JointState) -> None:
         """A step for every joint state, used or not: a refused one makes the joint state stale at
         once, so its zero references go out now, not at whatever input comes next (the next good
-        sample would hide them). A new publisher on the topic is known to the graph before its
-        first message arrives: the count on every message, who they are only on a change."""
-        if self.count_publishers("joint_states") != self._joint_publishers:
-            self._check_joint_sources()
+        sample would hide them). A stranger on joint_states holds every reference at zero."""
+        self.sources.on_message()
         self.controller.on_joint_message(message.name, message.position, message.velocity, self.time.now(), stamp_age(self, message.header.stamp))
         self._control_step()
 
@@ -181,15 +169,12 @@ class ReferenceNode(Node):
 
     def _publish_diagnostics(self) -> None:
         self._check_cmd_vel_type()
-        self._check_joint_sources()  # a stranger gone is noticed here (no message says so)
+        self.sources.check()  # a stranger gone is noticed here (no message says so)
         output = self._last_output
         if output is None:
-            output = self.controller.step(self.time.now())  # nothing computed yet (a stopped clock): report the state as it is
+            output = self.controller.preview(self.time.now())  # nothing computed yet (a stopped clock): the state as it is, the controller untouched
         level, message = self.controller.summary(output)
-        problems = [p for p in (self._step_error, self._type_problem, self.clock_watchdog.reason) if p]
-        intruders = foreign_publishers(self, "joint_states", str(self.get_parameter("joint_state_source").value))
-        if intruders and self.get_parameter("accept_foreign_joint_states").value:
-            problems.append(f"joint_states also published by {intruders} (accepted: accept_foreign_joint_states is true)")
+        problems = [p for p in (self._step_error, self._type_problem, self.clock_watchdog.reason, self.sources.accepted_report()) if p]
         if self._step_error or self.clock_watchdog.stalled:
             level = "error"
         elif problems and level == "ok":

@@ -30,12 +30,12 @@ from stepclimb_ros.nodes.clock import ClockWatchdog, NodeTime, refuse_sim_time_c
 from stepclimb_ros.nodes.common import (
     CONTROL_SUBSCRIPTION_QOS,
     STATE_QOS,
+    SourceGuard,
     check_settings,
     create_diagnostics_publisher,
     current_settings,
     declare_settings,
     declare_vehicle,
-    foreign_publishers,
     publish_status,
     run_node,
     stamp_age,
@@ -66,9 +66,10 @@ class WheelDriverNode(Node):
         self._cycle_cpu: deque[float] = deque(maxlen=2000)
         self._shut_down = False
         self._overruns_reported = 0
-        self.reference_source, self.accept_foreign_references = str(values["reference_source"]), bool(values["accept_foreign_references"])
-        self._reference_publishers = -1
-        """wheel_reference's publisher count at the last check of who they are."""
+        self.sources = SourceGuard(
+            self, "wheel_reference", "reference_source", "accept_foreign_references", ": every wheel held at zero",
+            on_strangers=lambda reason: self.core.block("strangers", reason), on_clear=lambda: self.core.unblock("strangers"),
+        )  # fmt: skip
         self.link = CanLink(self.can_interface, self.can_channel, self.can_bitrate, on_lost=self._bus_lost, on_restored=self.core.bus_restored, clock=self.time.now)
 
         self.state_publisher = self.create_publisher(JointState, "wheel_states", STATE_QOS)
@@ -106,8 +107,7 @@ class WheelDriverNode(Node):
                 wheel = parameter.name.split(".")[1]
                 self.core.set_gains(wheel, self._wheel_gains(wheel, values))
         self.core.config = WheelDriverConfig.from_settings(self.wheel_names, self.core.config.gains, values)
-        self.reference_source, self.accept_foreign_references = str(values["reference_source"]), bool(values["accept_foreign_references"])
-        self._check_reference_sources()
+        self.sources.check()
 
     @staticmethod
     def _wheel_gains(wheel: str, values: dict[str, Any]) -> PidGains:
@@ -129,22 +129,8 @@ class WheelDriverNode(Node):
                 return
 
     # -- callbacks ------------------------------------------------------------------------------
-    def _check_reference_sources(self) -> None:
-        """Hold every wheel at zero while a node other than ``reference_source`` publishes on
-        ``wheel_reference`` (unless ``accept_foreign_references``): a stranger's plausible
-        references would drive the wheels otherwise."""
-        self._reference_publishers = self.count_publishers("wheel_reference")
-        strangers = foreign_publishers(self, "wheel_reference", self.reference_source)
-        if strangers and not self.accept_foreign_references:
-            self.core.block("strangers", f"wheel_reference also published by {strangers}, not only {self.reference_source}: every wheel held at zero (accept_foreign_references is false)")
-        else:
-            self.core.unblock("strangers")
-
     def _on_reference(self, message: JointState) -> None:
-        # A new publisher on the topic is known to the graph before its first message arrives
-        # (discovery matches it first): count on every message, look at who only on a change.
-        if self.count_publishers("wheel_reference") != self._reference_publishers:
-            self._check_reference_sources()
+        self.sources.on_message()  # a stranger on wheel_reference holds every wheel at zero
         try:
             self.core.on_reference_lists(message.name, message.velocity, self.time.now(), stamp_age(self, message.header.stamp))
         except CommandError as exc:
@@ -189,11 +175,11 @@ class WheelDriverNode(Node):
             self._publish_diagnostics()
 
     def _publish_diagnostics(self) -> None:
-        self._check_reference_sources()  # a stranger gone is noticed here (no message says so)
+        self.sources.check()  # a stranger gone is noticed here (no message says so)
         level, message, values = self.core.status()
-        intruders = foreign_publishers(self, "wheel_reference", self.reference_source)
-        if intruders and self.accept_foreign_references:
-            message += f"; wheel_reference also published by {intruders} (accepted: accept_foreign_references is true)"
+        accepted = self.sources.accepted_report()
+        if accepted:
+            message += f"; {accepted}"
             level = "warn" if level == "ok" else level
         overruns = self.core.counters.overruns
         if overruns > self._overruns_reported:

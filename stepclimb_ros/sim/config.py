@@ -45,6 +45,11 @@ class SimulationConfig:
     """Contact-point sliding speed (m/s) above which a contact uses the dynamic coefficient."""
     chassis_friction: float = 0.3
     """Chassis-terrain contacts (the chassis scraping a step edge)."""
+    contact_time_constant: float = 0.004
+    """s: the wheel contacts' softness, MuJoCo's ``solref`` time constant (at least two time steps).
+    A rubber tyre on a hard floor is softer than a rigid sphere: larger is softer."""
+    contact_damping_ratio: float = 1.0
+    """The wheel contacts' ``solref`` damping ratio (1: critically damped, no bounce)."""
     motor_inertia: float = 0.002
     """Motor rotor inertia reflected to the wheel (kg m^2): rotor times gear ratio squared."""
     wheel_damping: float = 0.01
@@ -64,13 +69,15 @@ class SimulationConfig:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        positive = ("timestep", "dynamic_friction_ratio", "slip_speed", "motor_inertia", "drive_torque_limit", "sensor_rate")
+        positive = ("timestep", "dynamic_friction_ratio", "slip_speed", "motor_inertia", "drive_torque_limit", "sensor_rate", "contact_time_constant", "contact_damping_ratio")
         non_negative = ("floor_friction", "step_friction", "chassis_friction", "wheel_damping", "potentiometer_noise", "potentiometer_resolution", "tilt_noise", "tilt_resolution")
         check_numbers(self, "simulation.", positive, non_negative + (("edge_friction",) if self.edge_friction is not None else ()))
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise SimulationConfigError(f"simulation.seed = {self.seed!r}: expected a whole number >= 0")
         if self.timestep > 0.01:
             raise SimulationConfigError(f"simulation.timestep = {self.timestep}: at most 0.01 s (contacts go unstable above)")
+        if self.contact_time_constant < 2.0 * self.timestep:
+            raise SimulationConfigError(f"simulation.contact_time_constant = {self.contact_time_constant}: at least two time steps ({2.0 * self.timestep} s), or the contacts go unstable")
         if self.dynamic_friction_ratio > 1.0:
             raise SimulationConfigError(f"simulation.dynamic_friction_ratio = {self.dynamic_friction_ratio}: dynamic friction cannot exceed static")
         if not self.steps:
@@ -140,6 +147,30 @@ class SimulationConfig:
                 raise SimulationConfigError(f"{prefix}.step_heights {heights} and {prefix}.step_distances {distances}: need one distance per height")
             values["steps"] = tuple(Step(d, h) for d, h in zip(distances, heights))
         return cls(**values)
+
+
+@dataclass(frozen=True)
+class Profile:
+    """A named set of simulation settings, applied over the params file's ``simulation.*``."""
+
+    name: str
+    summary: str
+    settings: Mapping[str, Any]
+    """SimulationConfig field -> value."""
+
+
+PROFILES: dict[str, Profile] = {
+    "nominal": Profile("nominal", "the params file's simulation.* as they are (config/stepclimb.yaml: friction 1.1, contacts 4 ms)", {}),
+}
+"""The simulator's settings by name (``--profile``); README "Profiles" says where each comes from."""
+DEFAULT_PROFILE = "nominal"
+
+
+def with_profile(config: SimulationConfig, name: str) -> SimulationConfig:
+    """``config`` with profile ``name``'s settings; a :class:`SimulationConfigError` names an unknown one."""
+    if name not in PROFILES:
+        raise SimulationConfigError(f"profile {name!r}: expected one of {sorted(PROFILES)}")
+    return dataclasses.replace(config, **PROFILES[name].settings)
 
 
 def check_numbers(owner: object, prefix: str, positive: tuple[str, ...], non_negative: tuple[str, ...]) -> None:

@@ -256,9 +256,9 @@ def run_climb(
                 if true_joint_states or oracle:
                     true = world.true_motion()
                     controller.on_joints(true.joint_angles.tolist(), true.joint_rates.tolist(), now)
-                    velocity = oracle_body_velocity(true, reference_index, applied_speed, oracle) if oracle is not None else None
-                    if velocity is not None:
-                        controller.on_body_velocity(velocity.tolist(), now)
+                    if oracle is not None:
+                        velocity = oracle_body_velocity(true, reference_index, applied_speed, oracle)
+                        controller.on_body_velocity(None if velocity is None else velocity.tolist(), now)
                 elif all(e.status is JointStatus.OK for e in estimates):
                     controller.on_joints([e.angle for e in estimates], [e.rate for e in estimates], now)
                 output = controller.step(now)

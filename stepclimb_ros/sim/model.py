@@ -59,8 +59,6 @@ PLATFORM_LENGTH_BEFORE = 3.0
 """m of start platform behind the first edge, when the terrain starts high (a step down)."""
 PASSIVE_JOINT_DAMPING = 0.05
 """N m s on the passive joints: bearing friction, and it keeps the links from ringing."""
-SOLREF = "0.004 1"
-"""Contact stiffness: time constant 4 ms (at least two 1 ms steps), critically damped."""
 WORLD_FROM_4 = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
 """Rotation taking frame {4} coordinates to world coordinates."""
 UP = np.array([0.0, 0.0, 1.0])
@@ -195,7 +193,7 @@ def build_mjcf(vehicle: Vehicle, config: SimulationConfig) -> str:
     for wheel in vehicle.wheels:
         for surface in contact_surfaces(surfaces):
             friction = config.floor_friction if surface.kind == "floor" else config.step_friction
-            lines.append(f'    <pair name="{wheel.name}:{surface.name}" geom1="{wheel.name}" geom2="{surface.name}" condim="3" friction="{friction:.6g} {friction:.6g} 0.005 0.0001 0.0001" solref="{SOLREF}"/>')
+            lines.append(f'    <pair name="{wheel.name}:{surface.name}" geom1="{wheel.name}" geom2="{surface.name}" condim="3" friction="{friction:.6g} {friction:.6g} 0.005 0.0001 0.0001" solref="{config.contact_time_constant:.6g} {config.contact_damping_ratio:.6g}"/>')
     lines += ["  </contact>", "</mujoco>"]
     return "\n".join(lines)
 

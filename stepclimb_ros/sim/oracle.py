@@ -9,9 +9,15 @@ Wheel 4's velocity comes in one of two forms (:class:`OracleVelocity`):
 
 * ``ground`` (the oracle): Eq. (13) made exact. The paper sets ``^4 v_4 = (V0, 0, 0)``: wheel 4
   moves at the commanded speed along flat ground. The oracle keeps the commanded speed and takes
-  the direction of the true ground under wheel 4: perpendicular to its true contact normal, in the
-  vertical plane of the heading, forward or up (up a wall, along a slope). Without contact it
-  gives nothing, and the controller keeps its own estimate.
+  the true direction wheel 4 can go while it climbs: against rising ground (its true contact
+  normal leaning back: a wall, an up-slope, a step's corner) that is along the ground:
+  perpendicular to the normal, in the vertical plane of the heading, forward or up. That is where
+  Eq. 13's assumption fails and an estimate is weakest. Elsewhere (flat ground, over a convex
+  edge, in the air) the oracle gives nothing, and the controller uses its ``body_velocity``
+  estimate on the true joint states, which is exact on flat ground. Measured: with the flat
+  ground's horizontal direction at V0 also given on a step down (draw 1 of ``table2 --step-height
+  -0.065``), the back, still pitching off the edge, was driven 40 degrees nose-down and the run
+  never finished; with the estimate there it descends.
 * ``true``: wheel 4's true velocity vector, magnitude included. Then every reference equals the
   wheel's true no-slip rate (the kinematics harness's ``exact`` case), which is no controller: the
   references follow the vehicle's own deceleration at a wall and nothing asks for more
@@ -64,9 +70,12 @@ def ground_direction(normal: NDArray[np.float64], heading: NDArray[np.float64]) 
 def oracle_body_velocity(true: TrueMotion, reference: int, speed: float, kind: OracleVelocity) -> NDArray[np.float64] | None:
     """Wheel 4's velocity for the oracle at the applied forward ``speed`` (m/s): see the module
     docstring; ``reference`` is wheel 4's index."""
+    velocity: NDArray[np.float64] = true.velocity[reference].copy()
     if kind is OracleVelocity.TRUE:
-        velocity: NDArray[np.float64] = true.velocity[reference].copy()
         return velocity
     heading = np.array([1.0 if speed >= 0.0 else -1.0, 0.0, 0.0])
-    direction = ground_direction(true.normal[reference], heading)
+    normal = true.normal[reference]
+    if not bool(true.in_contact[reference]) or float(normal @ heading) >= 0.0:
+        return None  # flat, over a convex edge or in the air: the estimate (module docstring)
+    direction = ground_direction(normal, heading)
     return None if direction is None else abs(speed) * direction

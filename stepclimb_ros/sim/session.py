@@ -28,7 +28,7 @@ import can
 import numpy as np
 
 from stepclimb_ros.core.vehicle import Vehicle, load_params_file
-from stepclimb_ros.sim.config import SimulationConfig
+from stepclimb_ros.sim.config import DEFAULT_PROFILE, SimulationConfig, with_profile
 from stepclimb_ros.sim.lockstep import LOCKSTEP_TIMEOUT, Lockstep
 from stepclimb_ros.sim.plant import SimulatedVehicle
 from stepclimb_ros.sim.sensors import SimJointSource
@@ -90,9 +90,12 @@ class SimulationSession:
         friction: float | None = None,
         seed: int | None = None,
         real_time_factor: float = 1.0,
+        profile: str = DEFAULT_PROFILE,
     ) -> SimulationSession:
+        """The simulation the params file describes, with ``profile``'s settings (sim.config.PROFILES)
+        and the given values over them."""
         parameters = load_params_file(path)
-        config = SimulationConfig.from_parameters(parameters).replace(floor_friction=friction, step_friction=friction, seed=seed)
+        config = with_profile(SimulationConfig.from_parameters(parameters), profile).replace(floor_friction=friction, step_friction=friction, seed=seed)
         if step_height is not None or step_distance is not None:
             config = config.with_step(height=step_height, distance=step_distance)
         return cls(Vehicle.from_parameters(parameters), config, real_time_factor=real_time_factor)

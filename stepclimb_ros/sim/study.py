@@ -323,17 +323,27 @@ class SweepPoint:
     torque_limit: float
     arm: Arm
     draw: Draw
+    settings: tuple[tuple[str, float], ...] = ()
+    """Further simulation settings of the cell (:class:`~stepclimb_ros.sim.config.SimulationConfig`
+    field names), such as the contacts' softness."""
 
 
-def sweep_points(frictions: Sequence[float], heights: Sequence[float], torque_limits: Sequence[float], draws: Sequence[Draw], arms: Sequence[Arm] = ARMS) -> list[SweepPoint]:
-    """Every run of the grid: each cell runs every arm on the same ``draws``."""
-    return [SweepPoint(f, h, t, arm, draw) for f in frictions for h in heights for t in torque_limits for arm in arms for draw in draws]
+def sweep_points(
+    frictions: Sequence[float], heights: Sequence[float], torque_limits: Sequence[float], draws: Sequence[Draw], arms: Sequence[Arm] = ARMS,
+    settings: Sequence[tuple[tuple[str, float], ...]] = ((),),
+) -> list[SweepPoint]:  # fmt: skip
+    """Every run of the grid: each cell runs every arm on the same ``draws``; ``settings`` are
+    further axes of the grid, one tuple of (name, value) pairs per value."""
+    return [
+        SweepPoint(f, h, t, arm, draw, extra)
+        for f in frictions for h in heights for t in torque_limits for extra in settings for arm in arms for draw in draws
+    ]  # fmt: skip
 
 
 def _run_point(arguments: tuple[Vehicle, SimulationConfig, SweepPoint, float, RunOptions, float | None]) -> dict[str, Any]:
     vehicle, config, point, v0, options, step_friction = arguments
     step = point.friction if step_friction is None else step_friction
-    setting = config.replace(floor_friction=point.friction, step_friction=step, drive_torque_limit=point.torque_limit).with_step(height=point.height)
+    setting = config.replace(floor_friction=point.friction, step_friction=step, drive_torque_limit=point.torque_limit, **dict(point.settings)).with_step(height=point.height)
     result = run_arm(vehicle, setting, point.arm, point.draw, v0, options.with_torque_limit(point.torque_limit, vehicle.wheel_names))
     return {"point": point, "draw": point.draw.index, **result.summary()}
 
@@ -355,25 +365,31 @@ def sweep(
 
 
 def summarise(outcomes: Iterable[dict[str, Any]]) -> list[dict[str, Any]]:
-    """Per (friction, height, torque limit, arm): the runs, the success rate with its interval, the
-    ensemble of every metric (:func:`arm_summary`; ``slip_mean`` and friends are its averages), and
-    for the configuration and oracle arms the paired difference from fixed in the same cell."""
-    cells: dict[tuple[float, float, float], dict[str, list[dict[str, Any]]]] = {}
+    """Per (friction, height, torque limit, further settings, arm): the runs (``runs_by_draw``), the
+    success rate with its interval, the ensemble of every metric (:func:`arm_summary`; ``slip_mean``
+    and friends are its averages), and the paired differences in the same cell where this arm is
+    the first of :data:`COMPARISONS` (``difference_from_fixed`` the one from fixed)."""
+    cells: dict[tuple[float, float, float, tuple[tuple[str, float], ...]], dict[str, list[dict[str, Any]]]] = {}
     for outcome in outcomes:
         point = outcome["point"]
-        cells.setdefault((point.friction, point.height, point.torque_limit), {}).setdefault(point.arm.value, []).append(outcome)
+        cells.setdefault((point.friction, point.height, point.torque_limit, point.settings), {}).setdefault(point.arm.value, []).append(outcome)
     rows = []
-    for (friction, height, torque), by_arm in sorted(cells.items()):
+    for (friction, height, torque, extra), by_arm in sorted(cells.items()):
         differences = arm_differences(by_arm)
         for arm in [a for a in ARMS if a.value in by_arm]:
             runs = by_arm[arm.value]
             ensemble = arm_summary(runs)
-            row: dict[str, Any] = {"friction": friction, "step_height": height, "torque_limit": torque, "mode": arm.value, "runs": len(runs), "success_rate": ensemble["success"]["rate"]}
+            row: dict[str, Any] = {
+                "friction": friction, "step_height": height, "torque_limit": torque, **dict(extra), "settings": dict(extra),
+                "mode": arm.value, "runs": len(runs), "success_rate": ensemble["success"]["rate"],
+            }  # fmt: skip
             for metric in (*METRICS, "stopped_s"):
                 figure = ensemble[metric]["average"] if metric in METRICS else ensemble[metric]
                 row[f"{metric}_mean"], row[f"{metric}_std"] = figure["mean"], figure["sd"]
             row["ensemble"] = ensemble
             row["difference_from_fixed"] = differences.get(f"{arm.value}-fixed")
+            row["differences"] = {name: entry for name, entry in differences.items() if name.startswith(f"{arm.value}-")}
+            row["runs_by_draw"] = [{k: v for k, v in run.items() if k != "point"} for run in runs]
             rows.append(row)
     return rows
 

@@ -102,6 +102,7 @@ def parse_args(argv: Sequence[str]) -> tuple[argparse.Namespace, list[str]]:
     parser.add_argument("--step-distance", type=float, default=None, help="with --sim: distance from the front wheels to the step edge (m)")
     parser.add_argument("--friction", type=float, default=None, help="with --sim: wheel-floor friction coefficient")
     parser.add_argument("--seed", type=int, default=None, help="with --sim: sensor-noise seed")
+    parser.add_argument("--profile", default=None, help="with --sim: named simulation settings over the params file's (stepclimb-experiment --help lists them)")
     parser.add_argument(
         "--real-time-factor", type=_real_time_factor, default=None, metavar="F",
         help="with --sim: simulated seconds per wall second (default 1; 0 = as fast as the machine can)",
@@ -114,7 +115,7 @@ def parse_args(argv: Sequence[str]) -> tuple[argparse.Namespace, list[str]]:
     )  # fmt: skip
     args = parser.parse_args(argv)
     if not args.sim:
-        given = [f"--{name.replace('_', '-')}" for name in ("step_height", "step_distance", "friction", "seed", "real_time_factor") if getattr(args, name) is not None]
+        given = [f"--{name.replace('_', '-')}" for name in ("step_height", "step_distance", "friction", "seed", "real_time_factor", "profile") if getattr(args, name) is not None]
         if given:
             parser.error(f"{', '.join(given)} only apply with --sim")
     return args, ros_args
@@ -140,7 +141,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         try:
             session = SimulationSession.from_params_file(
                 params, step_height=args.step_height, step_distance=args.step_distance, friction=args.friction, seed=args.seed,
-                real_time_factor=1.0 if args.real_time_factor is None else args.real_time_factor,
+                real_time_factor=1.0 if args.real_time_factor is None else args.real_time_factor, **({"profile": args.profile} if args.profile else {}),
             )  # fmt: skip
         except StepclimbError as exc:
             print(f"stepclimb-bringup: error: {exc}", file=sys.stderr)

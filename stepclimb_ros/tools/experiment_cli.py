@@ -16,6 +16,8 @@ after a run (whatever it measured), 2 for bad options or settings, with a messag
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import itertools
 import json
 import math
 import sys
@@ -28,22 +30,28 @@ from stepclimb_ros.core.metrics import GROUPS
 from stepclimb_ros.core.pid import PidGains, gains_from_settings
 from stepclimb_ros.core.reference import BodyVelocity
 from stepclimb_ros.core.vehicle import Vehicle, default_params_path, load_params_file
-from stepclimb_ros.sim.config import SimulationConfig
+from stepclimb_ros.sim.calibration import CalibrationTarget
+from stepclimb_ros.sim.config import DEFAULT_PROFILE, PROFILES, SimulationConfig, with_profile
 from stepclimb_ros.sim.experiment import DEFAULT_GAINS, V0, load_node_settings
 from stepclimb_ros.sim.oracle import OracleVelocity
+from stepclimb_ros.sim.perturbation import PerturbationRanges
 from stepclimb_ros.sim.study import ARMS, PAPER_MAX_STEP, Arm, RunOptions, ensemble_draws, lowest_friction_both_climb, max_step, sweep, sweep_points, table2
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Sequence
 
 GROUP_KEYS = ("front", "middle", "rear", "average")
-TABLE2_REPEATS = 8
-"""table2's default draws: 24 runs, under a minute on two cores (``make demo``); the README's
+TABLE2_REPEATS = 6
+"""table2's default draws: 18 runs, under a minute on two cores (``make demo``); the README's
 figures use more (README "The honest comparison" says how many and why)."""
 
 
 def _add_common(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--params", type=Path, default=None, help="ROS 2 params file with vehicle.* and simulation.* (default: the package's)")
+    parser.add_argument(
+        "--profile", choices=sorted(PROFILES), default=DEFAULT_PROFILE,
+        help=f"named simulation settings over the params file's (default {DEFAULT_PROFILE}; README \"Profiles\")",
+    )  # fmt: skip
     parser.add_argument("--friction", type=float, default=None, help="static friction of wheel-floor contacts (default: simulation.floor_friction)")
     parser.add_argument("--step-friction", type=float, default=None, help="static friction on a step's top (default: as --friction)")
     parser.add_argument("--edge-friction", type=float, default=None, help="static friction at a step's edge, where the rollers catch it (default: simulation.edge_friction)")
@@ -88,6 +96,17 @@ def parse_args(argv: Sequence[str]) -> argparse.Namespace:
     grid.add_argument("--heights", type=float, nargs="+", default=[0.04, 0.065, 0.09, 0.11])
     grid.add_argument("--torque-limits", type=float, nargs="+", default=None, help="N m, of the drives and the PIDs (default: simulation.drive_torque_limit)")
     grid.add_argument("--repeats", type=int, default=3, help="draws per cell, each run by every reference (default 3)")
+    fit = commands.add_parser("calibrate", help="fit the simulator's unknowns to the paper's fixed-reference baseline (25.7 %% slip, 72 mm)")
+    _add_common(fit)
+    fit.add_argument("--frictions", type=float, nargs="+", default=[0.9, 1.0, 1.1], help="static friction of floor and step (default 0.9 1.0 1.1)")
+    fit.add_argument(
+        "--grid", nargs="+", default=[], metavar="NAME=V1,V2",
+        help="further axes of the grid: a simulation setting and its values, e.g. contact_time_constant=0.004,0.01 dynamic_friction_ratio=0.6,0.83",
+    )  # fmt: skip
+    fit.add_argument("--torque-limits", type=float, nargs="+", default=None, help="N m, of the drives and the PIDs (default: simulation.drive_torque_limit)")
+    fit.add_argument("--repeats", type=int, default=6, help="draws per cell and height (default 6)")
+    fit.add_argument("--slip-tolerance", type=float, default=CalibrationTarget.slip_tolerance, help=f"fraction (default {CalibrationTarget.slip_tolerance})")
+    fit.add_argument("--omega", choices=("encoder_slip", "slip"), default=CalibrationTarget.omega, help="which Eq. 19 the slip criterion reads: the encoders' (default) or ground-relative")
     check = commands.add_parser("kinematics", help="every reference against the wheels' true no-slip rates: a step up, down and a diagonal")
     _add_common(check)
     check.add_argument("--step-height", type=float, default=0.065, help="m (default 0.065); the down scenario uses the same drop")
@@ -99,15 +118,45 @@ def parse_args(argv: Sequence[str]) -> argparse.Namespace:
         value = getattr(args, name)
         if value is not None and not (math.isfinite(value) and value > 0):
             parser.error(f"--{name.replace('_', '-')} {value}: expected a positive number")
+    if args.command == "calibrate" and not (math.isfinite(args.slip_tolerance) and args.slip_tolerance > 0):
+        parser.error(f"--slip-tolerance {args.slip_tolerance}: expected a positive number")
+    if args.command == "calibrate":
+        try:
+            args.grid = grid_axes(args.grid)
+        except ValueError as exc:
+            parser.error(str(exc))
     if args.repeats < 1 or args.jobs < 1:
         parser.error(f"--repeats {args.repeats} and --jobs {args.jobs} must be at least 1")
     return args
 
 
+GRID_EXCLUDED = {"steps", "seed", "floor_friction", "step_friction", "drive_torque_limit"}
+"""Settings calibrate's ``--grid`` does not take: the terrain and seed are the experiment's, and
+friction and torque limit have their own options."""
+
+
+def grid_axes(items: Sequence[str]) -> list[tuple[str, tuple[float, ...]]]:
+    """``NAME=V1,V2`` items as (name, values); a :class:`ValueError` names a bad one."""
+    names = {f.name for f in dataclasses.fields(SimulationConfig)} - GRID_EXCLUDED
+    axes = []
+    for item in items:
+        name, _, text = item.partition("=")
+        if name not in names:
+            raise ValueError(f"--grid {item!r}: {name!r} is not one of {sorted(names)}")
+        try:
+            values = tuple(float(v) for v in text.split(","))
+        except ValueError:
+            values = ()
+        if not values or not all(math.isfinite(v) for v in values):
+            raise ValueError(f"--grid {item!r}: expected {name}=V1,V2,... with finite numbers")
+        axes.append((name, values))
+    return axes
+
+
 def load_setting(args: argparse.Namespace) -> tuple[Vehicle, SimulationConfig]:
     parameters = load_params_file(args.params or default_params_path())
     vehicle = Vehicle.from_parameters(parameters)
-    config = SimulationConfig.from_parameters(parameters)
+    config = with_profile(SimulationConfig.from_parameters(parameters), args.profile)
     friction = args.friction
     step_friction = args.step_friction if args.step_friction is not None else friction
     config = config.replace(floor_friction=friction, step_friction=step_friction, edge_friction=args.edge_friction, drive_torque_limit=args.torque_limit, seed=args.seed)
@@ -174,7 +223,7 @@ def _success(entry: dict[str, Any]) -> str:
 def describe_draws(result: dict[str, Any]) -> str:
     """One line: how many draws, from which ranges."""
     seeds = result["seeds"]
-    what = f"{result['repeats']} draw{'s' if result['repeats'] > 1 else ''} (sensor seeds {seeds[0]}-{seeds[-1]})"
+    what = f"{result['repeats']} draws (sensor seeds {seeds[0]}-{seeds[-1]})" if len(seeds) > 1 else f"1 draw (sensor seed {seeds[0]})"
     ranges = result["perturbation_ranges"]
     if ranges is None:
         return what + ", symmetric: square to the edge, every wheel alike, the load centred"
@@ -344,6 +393,33 @@ def run_sweep(args: argparse.Namespace, vehicle: Vehicle, config: SimulationConf
     }  # fmt: skip
 
 
+def run_calibrate(args: argparse.Namespace, vehicle: Vehicle, config: SimulationConfig) -> dict[str, Any]:
+    from stepclimb_ros.sim.calibration import candidates
+
+    target = CalibrationTarget(slip_tolerance=args.slip_tolerance, omega=args.omega)
+    torques = args.torque_limits or [config.drive_torque_limit]
+    settings = [tuple(zip([name for name, _ in args.grid], values)) for values in itertools.product(*[values for _, values in args.grid])]
+    for extra in settings:
+        config.replace(**dict(extra))  # a bad value fails here, before any run
+    draws = ensemble_draws(config.seed, args.repeats, len(vehicle.wheels), args.symmetric)
+    points = sweep_points(args.frictions, target.heights, torques, draws, (Arm.FIXED,), settings)
+    progress = Progress(len(points), not args.no_progress, "calibrate")
+    try:
+        rows = sweep(vehicle, config, points, v0=args.v0, jobs=args.jobs, progress=progress, options=run_options(args, vehicle))
+    finally:
+        progress.close()
+    found = candidates(rows, target)
+    print(f"calibration of the fixed reference: {len(points)} runs, {describe_draws({'repeats': args.repeats, 'seeds': [d.seed for d in draws], 'perturbation_ranges': None if args.symmetric else dataclasses.asdict(PerturbationRanges())})}")
+    print(f"target: slip ({args.omega}) {100 * target.slip:.1f} ± {100 * target.slip_tolerance:.1f} % at 65 mm; climbs {1000 * target.climbs:.0f} mm and not {1000 * target.fails:.0f} mm in at least half the draws")
+    print(f"{'friction':>8}{'torque':>7}  {'settings':<28}{'slip % (ground)':>17}{'slip % (encoders)':>19}  {'climbed 65 / 72 / 80 mm':<25}{'meets':>6}{'score':>7}")
+    for entry in found:
+        success = " / ".join(f"{rate:.0%}" for rate in entry["success"].values())
+        described = ", ".join(f"{k} {v:g}" for k, v in entry["settings"].items()) or "-"
+        print(f"{entry['friction']:>8g}{entry['torque_limit']:>7g}  {described:<28}{_estimate(entry['slip']) if entry['slip'] else 'n/a':>17}"
+              f"{_estimate(entry['encoder_slip']) if entry['encoder_slip'] else 'n/a':>19}  {success:<25}{'yes' if entry['meets'] else 'no':>6}{entry['score']:>7.2f}")  # fmt: skip
+    return {"target": dataclasses.asdict(target), "candidates": found, "rows": rows, "repeats": args.repeats, "symmetric": args.symmetric}
+
+
 def run_kinematics(args: argparse.Namespace, vehicle: Vehicle, config: SimulationConfig) -> dict[str, Any]:
     from stepclimb_ros.sim.kinematics_check import kinematics_check, scenarios
 
@@ -383,14 +459,20 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"stepclimb-experiment: error: {exc}", file=sys.stderr)
         return 2
     runners: dict[str, Callable[[argparse.Namespace, Vehicle, SimulationConfig], dict[str, Any]]] = {
-        "table2": run_table2, "max-step": run_max_step, "sweep": run_sweep, "kinematics": run_kinematics,
+        "table2": run_table2, "max-step": run_max_step, "sweep": run_sweep, "kinematics": run_kinematics, "calibrate": run_calibrate,
     }  # fmt: skip
     start = time.perf_counter()
-    result = runners[args.command](args, vehicle, config)
+    print(f"profile {args.profile}: {PROFILES[args.profile].summary}")
+    try:
+        result = runners[args.command](args, vehicle, config)
+    except StepclimbError as exc:  # a setting only a run checks (calibrate's --grid values)
+        print(f"stepclimb-experiment: error: {exc}", file=sys.stderr)
+        return 2
     wall = time.perf_counter() - start
     print(f"wall time {wall:.1f} s")
     if args.command != "kinematics":  # its JSON is {CASE: ...} alone
         result["wall_time_s"] = wall
+        result["profile"] = args.profile
     _write_json(args.json, _nan_to_none(result))
     return 0
 

@@ -181,3 +181,17 @@ def test_a_cmd_vel_stamped_in_the_future_is_refused(vehicle) -> None:
     with pytest.raises(CommandError, match="in the future"):
         controller.on_command(0.2, 0.0, 0.0, 0.0, stamp_age=-1e6)
     assert controller.commands_rejected == 1
+
+
+def test_a_preview_leaves_the_ramp_where_it_was(vehicle) -> None:
+    """Diagnostics preview the output; the next step ramps from where the last step left it."""
+    from stepclimb_ros.core.reference_control import SETTINGS, ReferenceController, controller_config
+
+    previewed = ReferenceController(vehicle, controller_config(SETTINGS.values({})), now=0.0)
+    plain = ReferenceController(vehicle, controller_config(SETTINGS.values({})), now=0.0)
+    for controller in (previewed, plain):
+        controller.on_command(0.25, 0.0, 0.0, 0.0)
+        controller.on_joints([0.0] * len(vehicle.joints), [0.0] * len(vehicle.joints), 0.0)
+    first = previewed.preview(0.1)
+    assert first.applied.vx > 0.0
+    assert previewed.step(0.05).applied.vx == plain.step(0.05).applied.vx  # as if no preview had run

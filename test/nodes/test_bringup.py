@@ -79,9 +79,15 @@ def test_bad_params_file_is_one_clear_line(tmp_path) -> None:
 
 
 def test_sim_options_need_sim(params_path) -> None:
-    process = _start(params_path, "--step-height", "0.05")
+    process = _start(params_path, "--step-height", "0.05", "--profile", "nominal")
     out, err = process.communicate(timeout=30)
-    assert process.returncode == 2 and "--step-height only apply with --sim" in err
+    assert process.returncode == 2 and "--step-height, --profile only apply with --sim" in err
+
+
+def test_an_unknown_profile_exits_2_naming_the_profiles(params_path) -> None:
+    process = _start(params_path, "--sim", "--profile", "moon")
+    out, err = process.communicate(timeout=60)
+    assert process.returncode == 2 and "profile 'moon': expected one of ['nominal'" in err and "Traceback" not in err
 
 
 def test_help_and_an_override_no_node_declares(params_path) -> None:

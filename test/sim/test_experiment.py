@@ -144,3 +144,24 @@ def test_summary_pairs_the_draws_and_finds_the_lowest_friction() -> None:
     assert by_key[(1.0, "fixed")]["difference_from_fixed"] is None
     assert lowest_friction_both_climb(rows, 0.05) == 1.0
     assert lowest_friction_both_climb(rows, 0.09) is None
+
+
+def test_calibration_keeps_the_settings_that_reproduce_the_fixed_baseline() -> None:
+    """Three frictions of the fixed reference alone: only the middle one slips 25.7 +- 4 % at
+    65 mm, climbs 72 mm and not 80 mm in at least half the draws."""
+    from stepclimb_ros.sim.calibration import CalibrationTarget, candidates
+
+    target = CalibrationTarget()
+    climbs = {0.9: (0.4, 0.0, 0.0), 1.0: (1.0, 0.6, 0.2), 1.1: (1.0, 1.0, 1.0)}  # success at 65, 72, 80 mm
+    slips = {0.9: 0.40, 1.0: 0.27, 1.1: 0.08}
+    points = sweep_points(list(climbs), list(target.heights), [8.0], ensemble_draws(0, 5, wheels=7), (Arm.FIXED,))
+    outcomes = [
+        _outcome(p, p.draw.index < round(5 * climbs[p.friction][target.heights.index(p.height)]), slips[p.friction] + 0.01 * p.draw.index)
+        for p in points
+    ]
+    found = candidates(summarise(outcomes), target)
+    assert [entry["friction"] for entry in found][0] == 1.0 and found[0]["meets"]
+    assert found[0]["success"] == {0.065: 1.0, 0.072: 0.6, 0.08: 0.2}
+    assert found[0]["encoder_slip"]["mean"] == pytest.approx(0.29)  # 0.27 + 0.01 k over draws k = 0-4
+    assert not any(entry["meets"] for entry in found[1:])
+    assert {entry["friction"]: entry["meets_max_step"] for entry in found} == {0.9: False, 1.0: True, 1.1: False}

@@ -94,3 +94,34 @@ def test_fed_the_true_velocity_the_references_follow_the_wheels(vehicle) -> None
     moving = data["time"] > 0.6
     forward = [i for i, w in enumerate(vehicle.wheels) if w.drive_direction[0] > 0.5]
     assert np.abs(data["omega_ref"][moving][:, forward] - data["omega"][moving][:, forward]).mean() < 0.05
+
+
+def _truth(normal, velocity, contact=True):
+    from stepclimb_ros.sim.world import TrueMotion
+
+    one = np.zeros((1, 3))
+    return TrueMotion(np.zeros(2), np.zeros(2), 0.0, np.array([velocity]), one, one, np.array([normal]), np.array([contact]), np.zeros(1), np.zeros(1))
+
+
+def test_over_a_convex_edge_or_in_the_air_the_oracle_gives_nothing() -> None:
+    """A normal leaning forward (wheel 4 rolling off an edge), level, or no contact: the
+    controller keeps its estimate; at a wall wheel 4 goes up at V0, on a rising slope along it."""
+    from stepclimb_ros.sim.oracle import oracle_body_velocity
+
+    assert oracle_body_velocity(_truth((0.6, 0.8, 0.0), (0.2, -0.1, 0.05)), 0, V0, OracleVelocity.GROUND) is None
+    assert oracle_body_velocity(_truth((0.0, 0.0, 0.0), (0.2, -0.1, 0.0), contact=False), 0, V0, OracleVelocity.GROUND) is None
+    up_the_wall = oracle_body_velocity(_truth((-1.0, 0.0, 0.0), (0.0, 0.0, 0.0)), 0, V0, OracleVelocity.GROUND)
+    assert up_the_wall == pytest.approx([0.0, V0, 0.0])  # stalled at a wall: up it, at V0
+    assert oracle_body_velocity(_truth((-0.6, 0.8, 0.0), (0.0, 0.0, 0.0)), 0, V0, OracleVelocity.GROUND) == pytest.approx([0.8 * V0, 0.6 * V0, 0.0])
+    assert oracle_body_velocity(_truth((0.0, 1.0, 0.0), (0.25, 0.0, 0.0)), 0, V0, OracleVelocity.GROUND) is None
+    assert oracle_body_velocity(_truth((0.6, 0.8, 0.0), (0.2, -0.1, 0.05)), 0, V0, OracleVelocity.TRUE) == pytest.approx([0.2, -0.1, 0.05])
+
+
+def test_the_oracle_descends_a_step(vehicle) -> None:
+    """Draw 1 down a 0.065 m step: with the ground's direction given on the flat and at the edge,
+    the back, pitching off the edge, was driven 40 degrees nose-down and never finished; with the
+    estimate there it descends."""
+    from stepclimb_ros.sim.study import Arm, ensemble_draws, run_arm
+
+    result = run_arm(vehicle, SimulationConfig(steps=(Step(0.3, -0.065),)), Arm.ORACLE, ensemble_draws(0, 2, len(vehicle.wheels))[1])
+    assert result.climbed and not result.chassis_contact

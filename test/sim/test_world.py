@@ -91,6 +91,20 @@ def test_mjcf_has_explicit_pairs_with_separate_step_friction(vehicle) -> None:
     text = build_mjcf(vehicle, SimulationConfig(floor_friction=0.5, step_friction=0.9))
     assert 'name="wheel_4:floor" geom1="wheel_4" geom2="floor" condim="3" friction="0.5 0.5' in text
     assert 'name="wheel_4:step_1" geom1="wheel_4" geom2="step_1" condim="3" friction="0.9 0.9' in text
+    assert 'solref="0.004 1"/>' in text  # contact_time_constant and contact_damping_ratio
+    assert 'solref="0.01 0.8"/>' in build_mjcf(vehicle, SimulationConfig(contact_time_constant=0.01, contact_damping_ratio=0.8))
+
+
+def test_a_profile_sets_its_settings_over_the_params_files() -> None:
+    from stepclimb_ros.sim.config import DEFAULT_PROFILE, PROFILES, with_profile
+
+    base = SimulationConfig(floor_friction=0.7)
+    assert with_profile(base, DEFAULT_PROFILE) == base  # the default profile is the params file as it is
+    for name, profile in PROFILES.items():
+        configured = with_profile(base, name)
+        assert all(getattr(configured, key) == value for key, value in profile.settings.items())
+    with pytest.raises(SimulationConfigError, match=r"profile 'moon': expected one of \['nominal'"):
+        with_profile(base, "moon")
 
 
 @pytest.mark.parametrize(
@@ -101,6 +115,8 @@ def test_mjcf_has_explicit_pairs_with_separate_step_friction(vehicle) -> None:
         ({"dynamic_friction_ratio": 1.5}, "simulation.dynamic_friction_ratio = 1.5"),
         ({"steps": (Step(0.3, 0.9),)}, r"simulation.step_heights\[0\] = 0.9"),
         ({"motor_inertia": math.nan}, "simulation.motor_inertia = nan"),
+        ({"contact_time_constant": 0.001}, r"simulation.contact_time_constant = 0.001: at least two time steps"),
+        ({"contact_damping_ratio": 0.0}, "simulation.contact_damping_ratio = 0.0"),
     ],
 )
 def test_bad_settings_are_named(changes, message) -> None:
