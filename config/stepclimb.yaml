@@ -92,7 +92,7 @@
     # The simulated world (stepclimb-bringup --sim, stepclimb-experiment). Nodes ignore it.
     simulation:
       timestep: 0.001                # s, physics step
-      floor_friction: 1.1            # static, wheel-floor: the lowest at which both references climb 0.065 m in every sweep run (README "Simulation")
+      floor_friction: 1.1            # static, wheel-floor: about the middle row's traction limit; 15-17 of 20 perturbed draws climb 0.065 m (README "What the physics gives")
       step_friction: 1.1             # static, wheel-step (real steps are often another material)
       dynamic_friction_ratio: 0.8333 # Table 1: dynamic 0.25 / static 0.3
       slip_speed: 0.005              # m/s of contact sliding above which the dynamic coefficient applies

@@ -343,7 +343,7 @@ def sweep_points(
 def _run_point(arguments: tuple[Vehicle, SimulationConfig, SweepPoint, float, RunOptions, float | None]) -> dict[str, Any]:
     vehicle, config, point, v0, options, step_friction = arguments
     step = point.friction if step_friction is None else step_friction
-    setting = config.replace(floor_friction=point.friction, step_friction=step, drive_torque_limit=point.torque_limit, **dict(point.settings)).with_step(height=point.height)
+    setting = config.replace(**{"floor_friction": point.friction, "step_friction": step, "drive_torque_limit": point.torque_limit, **dict(point.settings)}).with_step(height=point.height)
     result = run_arm(vehicle, setting, point.arm, point.draw, v0, options.with_torque_limit(point.torque_limit, vehicle.wheel_names))
     return {"point": point, "draw": point.draw.index, **result.summary()}
 

@@ -130,9 +130,10 @@ def parse_args(argv: Sequence[str]) -> argparse.Namespace:
     return args
 
 
-GRID_EXCLUDED = {"steps", "seed", "floor_friction", "step_friction", "drive_torque_limit"}
+GRID_EXCLUDED = {"steps", "seed", "floor_friction", "drive_torque_limit"}
 """Settings calibrate's ``--grid`` does not take: the terrain and seed are the experiment's, and
-friction and torque limit have their own options."""
+the floor's friction and the torque limit have their own options (``step_friction`` in the grid
+overrides ``--frictions`` on the step)."""
 
 
 def grid_axes(items: Sequence[str]) -> list[tuple[str, tuple[float, ...]]]:
@@ -405,7 +406,7 @@ def run_calibrate(args: argparse.Namespace, vehicle: Vehicle, config: Simulation
     points = sweep_points(args.frictions, target.heights, torques, draws, (Arm.FIXED,), settings)
     progress = Progress(len(points), not args.no_progress, "calibrate")
     try:
-        rows = sweep(vehicle, config, points, v0=args.v0, jobs=args.jobs, progress=progress, options=run_options(args, vehicle))
+        rows = sweep(vehicle, config, points, v0=args.v0, jobs=args.jobs, progress=progress, options=run_options(args, vehicle), step_friction=args.step_friction)
     finally:
         progress.close()
     found = candidates(rows, target)

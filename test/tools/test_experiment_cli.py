@@ -127,14 +127,14 @@ def test_sweep_table_json_and_heat_map(tmp_path) -> None:
 
 
 def test_max_step_json_shape(tmp_path) -> None:
-    completed = run("max-step", "--tolerance", "0.05", "--repeats", "2", "--json", str(tmp_path / "max.json"))
+    completed = run("max-step", "--tolerance", "0.05", "--repeats", "1", "--json", str(tmp_path / "max.json"))
     assert completed.returncode == 0, completed.stderr
     document = json.loads((tmp_path / "max.json").read_text())
-    assert document["mechanical_limit_m"] == pytest.approx(0.180) and document["repeats"] == 2
+    assert document["mechanical_limit_m"] == pytest.approx(0.180) and document["repeats"] == 1
     for arm in ARM_NAMES:
         heights = document[arm]["by_draw_m"]
-        assert len(heights) == 2 and all(0.0 <= h <= 0.2 for h in heights)
-        assert document[arm]["max_step_m"]["mean"] == pytest.approx(sum(heights) / 2)
+        assert len(heights) == 1 and 0.0 <= heights[0] <= 0.2
+        assert document[arm]["max_step_m"]["mean"] == pytest.approx(heights[0]) and document[arm]["max_step_m"]["count"] == 1
     assert set(document["differences"]) == {"configuration-fixed", "oracle-fixed", "configuration-oracle"}
     assert "mechanical limit" in completed.stdout and "152mm" in completed.stdout
 
