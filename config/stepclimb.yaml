@@ -108,6 +108,7 @@
       potentiometer_resolution: 0.0015  # rad: 12 bits over 2 pi
       tilt_noise: 0.002              # rad. ASSUMPTION
       tilt_resolution: 0.001         # rad
+      tilt_bandwidth: 0.0            # Hz; 0: the tilt sensor reads the true attitude; 18: an SCA100T-like inclinometer (gravity plus the back's acceleration)
       sensor_rate: 100.0             # Hz, the sensor board
       seed: 0
 

@@ -64,13 +64,19 @@ class SimulationConfig:
     """Quantisation step of the potentiometer reading (rad): 12 bits over 2 pi."""
     tilt_noise: float = 0.002
     tilt_resolution: float = 0.001
+    tilt_bandwidth: float = 0.0
+    """Hz. 0: the tilt sensor reads the back's true attitude (plus noise). Above 0: it is an
+    accelerometer-based inclinometer, as real ones are: the angles of the specific force (gravity
+    and the back's own acceleration) at the back's centre of mass, through a first-order low-pass
+    of this bandwidth; Murata's SCA100T dual-axis inclinometer has an over-damped sensing element
+    with its -3 dB point at 18 Hz (data sheet, "Features")."""
     sensor_rate: float = 100.0
     """Hz of the emulated sensor board."""
     seed: int = 0
 
     def __post_init__(self) -> None:
         positive = ("timestep", "dynamic_friction_ratio", "slip_speed", "motor_inertia", "drive_torque_limit", "sensor_rate", "contact_time_constant", "contact_damping_ratio")
-        non_negative = ("floor_friction", "step_friction", "chassis_friction", "wheel_damping", "potentiometer_noise", "potentiometer_resolution", "tilt_noise", "tilt_resolution")
+        non_negative = ("floor_friction", "step_friction", "chassis_friction", "wheel_damping", "potentiometer_noise", "potentiometer_resolution", "tilt_noise", "tilt_resolution", "tilt_bandwidth")
         check_numbers(self, "simulation.", positive, non_negative + (("edge_friction",) if self.edge_friction is not None else ()))
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise SimulationConfigError(f"simulation.seed = {self.seed!r}: expected a whole number >= 0")

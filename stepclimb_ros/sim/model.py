@@ -59,6 +59,8 @@ PLATFORM_LENGTH_BEFORE = 3.0
 """m of start platform behind the first edge, when the terrain starts high (a step down)."""
 PASSIVE_JOINT_DAMPING = 0.05
 """N m s on the passive joints: bearing friction, and it keeps the links from ringing."""
+TILT_SITE = "tilt_sensor"
+"""The site, at the body's centre, and the accelerometer sensor on it that an inclinometer reads."""
 WORLD_FROM_4 = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
 """Rotation taking frame {4} coordinates to world coordinates."""
 UP = np.array([0.0, 0.0, 1.0])
@@ -151,6 +153,7 @@ def build_mjcf(vehicle: Vehicle, config: SimulationConfig) -> str:
         f'      <inertial pos="{_fmt(centre)}" mass="{body_mass:.6g}" diaginertia="{_fmt(_box_inertia(body_mass, chassis.length, chassis.width, chassis.height))}"/>',
         f'      <geom name="chassis" type="box" pos="{_fmt(centre)}" size="{chassis.length / 2:.6g} {chassis.width / 2:.6g} {chassis.height / 2:.6g}" '
         f'rgba="0.2 0.35 0.6 1" friction="{config.chassis_friction:.6g}"/>',
+        f'      <site name="{TILT_SITE}" pos="{_fmt(centre)}"/>',
     ]
     for wheel in body_wheels:
         lines += _wheel_lines(vehicle, wheel.name, to_world(wheel.position), config, indent="      ")
@@ -194,7 +197,7 @@ def build_mjcf(vehicle: Vehicle, config: SimulationConfig) -> str:
         for surface in contact_surfaces(surfaces):
             friction = config.floor_friction if surface.kind == "floor" else config.step_friction
             lines.append(f'    <pair name="{wheel.name}:{surface.name}" geom1="{wheel.name}" geom2="{surface.name}" condim="3" friction="{friction:.6g} {friction:.6g} 0.005 0.0001 0.0001" solref="{config.contact_time_constant:.6g} {config.contact_damping_ratio:.6g}"/>')
-    lines += ["  </contact>", "</mujoco>"]
+    lines += ["  </contact>", f'  <sensor><accelerometer name="{TILT_SITE}" site="{TILT_SITE}"/></sensor>', "</mujoco>"]
     return "\n".join(lines)
 
 

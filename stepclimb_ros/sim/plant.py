@@ -59,7 +59,7 @@ class SimulatedVehicle:
 
     def sensor_samples(self) -> list[dict[str, float]]:
         """One reading of the sensor board, through its CAN frames and back."""
-        return self.sensors.samples(self.world.joint_angles())
+        return self.sensors.samples(self.world.sensed_angles())
 
     def shutdown(self) -> None:
         """Stop the emulator's thread if any and zero the world's torques; idempotent. The bus

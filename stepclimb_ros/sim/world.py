@@ -30,7 +30,7 @@ from stepclimb_ros.core.errors import SimulationInputError
 from stepclimb_ros.core.ground_truth import WheelTruth
 from stepclimb_ros.core.metrics import wheel_phase_flags
 from stepclimb_ros.core.vehicle import BODY
-from stepclimb_ros.sim.model import UP, build_mjcf, contact_surfaces, passive_links, rigid_links, step_edges, terrain_surfaces, to_world
+from stepclimb_ros.sim.model import TILT_SITE, UP, build_mjcf, contact_surfaces, passive_links, rigid_links, step_edges, terrain_surfaces, to_world
 from stepclimb_ros.sim.perturbation import SYMMETRIC
 
 if TYPE_CHECKING:
@@ -187,6 +187,12 @@ class World:
         self._root = roots.pop() if len(roots) == 1 else -1
         """The one tree every wheel hangs in (the vehicle's free body), or -1."""
         self.edges = terrain_edges(config)
+        accelerometer = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, TILT_SITE)
+        self._accelerometer = slice(int(model.sensor_adr[accelerometer]), int(model.sensor_adr[accelerometer]) + 3)
+        # The inclinometer's sensing element: a first-order low-pass of the specific force.
+        bandwidth = config.tilt_bandwidth
+        self._tilt_smoothing = 1.0 - math.exp(-2.0 * math.pi * bandwidth * config.timestep) if bandwidth > 0.0 else 1.0
+        self._specific_force: NDArray[np.float64] | None = None
         self._friction_state: tuple[bytes, bytes] | None = None
         if perturbation.mass_scale != 1.0 or any(perturbation.centre_of_mass):
             # The body's own mass (not its links') scaled, its centre moved in its frame (world
@@ -230,6 +236,12 @@ class World:
         # (bodies x wheels) incidence matrix instead of two scatter-adds.
         data.xfrc_applied[:, 3:] = self._incidence @ (self.torques[:, None] * self._axes())
         mujoco.mj_step(model, data)
+        if self.config.tilt_bandwidth > 0.0:
+            force = data.sensordata[self._accelerometer]
+            if self._specific_force is None:
+                self._specific_force = np.array(force, dtype=float)
+            else:
+                self._specific_force += self._tilt_smoothing * (force - self._specific_force)
         self._speeds = self.wheel_speeds()
         self._angles += self._speeds * model.opt.timestep
         self._update_contacts()
@@ -369,6 +381,19 @@ class World:
         pitch, roll = self.body_attitude()
         for pitch_joint, roll_joint in self._tilt_joints:
             angles[pitch_joint], angles[roll_joint] = pitch, roll
+        return angles
+
+    def sensed_angles(self) -> dict[str, float]:
+        """What the joint sensors read before their noise: :meth:`joint_angles`, but for the
+        tilt-sensed joints an inclinometer's angles where ``tilt_bandwidth`` is set (the angles of
+        the low-passed specific force at the back's centre, in the body's frame), so the back's
+        own acceleration shows in them as it does on a real one."""
+        angles = self.joint_angles()
+        if self.config.tilt_bandwidth > 0.0 and self._specific_force is not None:
+            fx, fy, fz = (float(v) for v in self._specific_force)
+            pitch, roll = math.atan2(fx, math.hypot(fy, fz)), math.atan2(fy, fz)
+            for pitch_joint, roll_joint in self._tilt_joints:
+                angles[pitch_joint], angles[roll_joint] = pitch, roll
         return angles
 
     def body_attitude(self) -> tuple[float, float]:

@@ -167,3 +167,26 @@ def test_a_step_down_starts_on_a_platform(vehicle) -> None:
 def test_an_unknown_simulation_setting_is_refused_by_name() -> None:
     with pytest.raises(SimulationConfigError, match=r"unknown simulation settings \['simulation.torque_limit'\]"):
         SimulationConfig.from_parameters({"simulation.torque_limit": 8.0})
+
+
+def test_an_inclinometer_reads_gravity_and_the_backs_acceleration(vehicle) -> None:
+    """``tilt_bandwidth`` > 0: the tilt joints read the angles of the specific force at the back.
+    At rest that is the true attitude; accelerating forward at a, the pitch reads about atan(a / g)
+    nose up (an accelerometer cannot tell the two apart), what a real inclinometer does at a wall."""
+    world = World(vehicle, SimulationConfig(steps=(Step(0.3, 0.0),), tilt_bandwidth=18.0))
+    ideal = World(vehicle, SimulationConfig(steps=(Step(0.3, 0.0),)))
+    for _ in range(400):
+        world.step(np.zeros(len(vehicle.wheels)))
+        ideal.step(np.zeros(len(vehicle.wheels)))
+    pitch_joint = next(j.name for j in vehicle.joints if j.sensor == "tilt" and "pitch" in j.name)
+    assert world.sensed_angles()[pitch_joint] == pytest.approx(world.joint_angles()[pitch_joint], abs=1e-3)
+    assert ideal.sensed_angles() == ideal.joint_angles()  # without a bandwidth: the true attitude
+    forward = np.array([2.0 if w.drive_direction[0] > 0.5 else 0.0 for w in vehicle.wheels])
+    speeds = []
+    for _ in range(150):
+        world.step(forward)
+        speeds.append(float(world.body_velocity()[0]))
+    acceleration = (speeds[-1] - speeds[-51]) / (50 * world.config.timestep)
+    assert acceleration > 0.5  # m/s^2: the reading below is not noise
+    error = world.sensed_angles()[pitch_joint] - world.joint_angles()[pitch_joint]
+    assert error == pytest.approx(math.atan2(acceleration, 9.81), rel=0.3)
