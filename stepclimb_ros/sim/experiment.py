@@ -38,6 +38,7 @@ import numpy as np
 
 from stepclimb_ros.core import joint_estimation, reference_control, wheel_control
 from stepclimb_ros.core.can_protocol import WheelFeedback
+from stepclimb_ros.core.errors import CommandError
 from stepclimb_ros.core.joint_estimation import JointStateEstimator, JointStatus
 from stepclimb_ros.core.metrics import run_figures, wheel_phase_flags
 from stepclimb_ros.core.pid import GAINS, PidGains, gains_from_settings
@@ -136,12 +137,17 @@ class ClimbResult:
     """Simulated seconds."""
     chassis_contact: bool
     record: ClimbRecord
+    rejected_references: int = 0
+    """References the wheel driver refused (beyond ``max_wheel_speed``, say), as the node would: it
+    then ramps the wheels to zero until a good one comes."""
+    last_rejection: str = ""
 
     def summary(self) -> dict[str, Any]:
         """The JSON RUN object: ``{"climbed", "slip", "rotation_error"}`` as fractions, and more."""
         return {
             "climbed": self.climbed, "reason": self.reason, "slip": self.slip, "encoder_slip": self.encoder_slip, "rotation_error": self.rotation_error,
             "sliding_speed": self.sliding_speed, "stopped_s": self.stopped, "max_torque_nm": self.max_torque, "samples": self.samples, "phase_s": list(self.phase), "simulated_s": self.duration, "chassis_contact": self.chassis_contact,
+            "rejected_references": self.rejected_references, "last_rejection": self.last_rejection,
         }  # fmt: skip
 
 
@@ -237,6 +243,7 @@ def run_climb(
         joint_names = vehicle.joint_names
         reference_index = names.index(vehicle.reference_wheel)
         applied_speed = 0.0
+        rejected, last_rejection = 0, ""
         references = np.zeros(len(names))
         c = 1.0
         reason = "timed out"
@@ -266,7 +273,11 @@ def run_climb(
                 references, c = output.references.omega, output.references.c
                 if observer is not None:
                     observer(now, world, estimates, output)
-                driver.on_reference_lists(names, list(references), now)
+                try:
+                    driver.on_reference_lists(names, list(references), now)
+                except CommandError as exc:  # as wheel_driver_node does: refused, the wheels ramp to zero
+                    rejected += 1
+                    last_rejection = str(exc)
             if step % steps_per["control"] == 0:
                 while (message := bus.computer.recv(timeout=0.0)) is not None:
                     decoded = protocol.decode(message.arbitration_id, bytes(message.data))
@@ -297,7 +308,9 @@ def run_climb(
         climbed = reason == "climbed"
         if not climbed and reason == "timed out":
             reason = _why_not(record)
-        return _result(vehicle, mode, climbed, reason, record, world.time, chassis_contact, first_edge, top, last_edge)
+        return dataclasses.replace(
+            _result(vehicle, mode, climbed, reason, record, world.time, chassis_contact, first_edge, top, last_edge), rejected_references=rejected, last_rejection=last_rejection
+        )
     finally:
         if plant is not None:
             plant.shutdown()

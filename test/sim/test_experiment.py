@@ -165,3 +165,18 @@ def test_calibration_keeps_the_settings_that_reproduce_the_fixed_baseline() -> N
     assert found[0]["encoder_slip"]["mean"] == pytest.approx(0.29)  # 0.27 + 0.01 k over draws k = 0-4
     assert not any(entry["meets"] for entry in found[1:])
     assert {entry["friction"]: entry["meets_max_step"] for entry in found} == {0.9: False, 1.0: True, 1.1: False}
+
+
+def test_a_reference_the_driver_refuses_ramps_the_wheels_down_as_on_the_robot(vehicle) -> None:
+    """The wheel driver refuses references beyond its max_wheel_speed (3 rad/s here, below V0 / r):
+    the run goes on and counts them; the wheels follow the command's ramp up to 3 rad/s (accepted),
+    then ramp to zero, as wheel_driver_node does."""
+    from stepclimb_ros.core.vehicle import default_params_path
+    from stepclimb_ros.sim.experiment import load_node_settings
+
+    settings = load_node_settings(default_params_path())
+    settings["wheel_driver_node"] = {**settings["wheel_driver_node"], "max_wheel_speed": 3.0}
+    result = run_climb(vehicle, FLAT, Mode.FIXED, time_limit=1.5, node_settings=settings)
+    assert result.rejected_references > 50 and "max_wheel_speed = 3" in result.last_rejection
+    omega = np.abs(result.record.arrays()["omega"])
+    assert omega.max() < 3.5 and omega[-1].max() < 1.0
