@@ -187,7 +187,7 @@ class WheelDriverCore:
             if abs(value) > self.config.max_wheel_speed:
                 # Implausible, not just malformed: do not keep driving on the previous reference.
                 self._reference_time = -math.inf
-                self.refusal = f"wheel_reference {name} = {value!r} rad/s is beyond max_wheel_speed = {self.config.max_wheel_speed:g} rad/s: ramping to zero"
+                self.refusal = f"wheel_reference {name} = {float(value)!r} rad/s is beyond max_wheel_speed = {self.config.max_wheel_speed:g} rad/s: ramping to zero"
                 self._reject(self.refusal)
         self.refusal = ""
         self.counters.references_accepted += 1

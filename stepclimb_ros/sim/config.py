@@ -167,8 +167,14 @@ class Profile:
 
 PROFILES: dict[str, Profile] = {
     "nominal": Profile("nominal", "the params file's simulation.* as they are (config/stepclimb.yaml: friction 1.1, contacts 4 ms)", {}),
+    "paper": Profile(
+        "paper",
+        "floor friction 0.3 (Table 1) and 1.7 on the step, where the rollers meet it: the fixed reference slips 23.8 +- 2.7 % (encoders) "
+        "at 65 mm, within 4 points of the paper's 25.7 %; its highest step (72 mm) is not reproduced (README \"Calibrating on the paper's baseline\")",
+        {"floor_friction": 0.3, "step_friction": 1.7},
+    ),
 }
-"""The simulator's settings by name (``--profile``); README "Profiles" says where each comes from."""
+"""The simulator's settings by name (``--profile``); README "Calibrating on the paper's baseline" says where each comes from."""
 DEFAULT_PROFILE = "nominal"
 
 

@@ -274,7 +274,7 @@ def run_climb(
                 if observer is not None:
                     observer(now, world, estimates, output)
                 try:
-                    driver.on_reference_lists(names, list(references), now)
+                    driver.on_reference_lists(names, references.tolist(), now)
                 except CommandError as exc:  # as wheel_driver_node does: refused, the wheels ramp to zero
                     rejected += 1
                     last_rejection = str(exc)

@@ -7,9 +7,15 @@ Examples::
     stepclimb-experiment max-step --json max.json      # highest step per reference, by bisection
     stepclimb-experiment sweep --frictions 0.8 1.0 1.2 --heights 0.05 0.065 0.08 --repeats 3 --plots plots
     stepclimb-experiment kinematics --json kinematics.json --plots plots   # references against the true no-slip rates
+    stepclimb-experiment table2 --repeats 20 --arms fixed configuration    # a larger ensemble, two references
+    stepclimb-experiment table2 --symmetric --repeats 1                    # the exactly symmetric run, an anecdote
+    stepclimb-experiment calibrate --frictions 0.3 --grid step_friction=1.6,1.7   # fit the fixed reference to the paper's
+    stepclimb-experiment table2 --profile paper                            # in the calibrated settings
 
 Each run uses the core objects the nodes use: the rate filter, the reference controller, the PID
-and fail-safe core of the wheel driver, and the DBC codec on a virtual CAN bus. Exit status: 0
+and fail-safe core of the wheel driver, and the DBC codec on a virtual CAN bus. Every reference
+runs on the same draws of start pose, grip and load (--symmetric: none), and the results are
+ensembles with 95 % intervals. Exit status: 0
 after a run (whatever it measured), 2 for bad options or settings, with a message that names them.
 """
 
@@ -50,7 +56,7 @@ def _add_common(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--params", type=Path, default=None, help="ROS 2 params file with vehicle.* and simulation.* (default: the package's)")
     parser.add_argument(
         "--profile", choices=sorted(PROFILES), default=DEFAULT_PROFILE,
-        help=f"named simulation settings over the params file's (default {DEFAULT_PROFILE}; README \"Profiles\")",
+        help=f"named simulation settings over the params file's (default {DEFAULT_PROFILE}; README \"Calibrating on the paper's baseline\")",
     )  # fmt: skip
     parser.add_argument("--friction", type=float, default=None, help="static friction of wheel-floor contacts (default: simulation.floor_friction)")
     parser.add_argument("--step-friction", type=float, default=None, help="static friction on a step's top (default: as --friction)")
@@ -272,7 +278,9 @@ def format_table2(result: dict[str, Any], config: SimulationConfig, gains: PidGa
         torque, stopped = result[arm]["max_torque_nm"], result[arm]["stopped_s"]
         lines.append(f"{arm}: " + ", ".join(f"{reason} {count}" for reason, count in sorted(reasons.items()))
                      + f"; over the climbs, largest torque {_estimate(torque, 1.0)} N m, time stopped {_estimate(stopped, 1.0)} s"
-                     + (f"; the chassis touched the step in {sum(r['chassis_contact'] for r in runs)}" if any(r["chassis_contact"] for r in runs) else ""))  # fmt: skip
+                     + (f"; the chassis touched the step in {sum(r['chassis_contact'] for r in runs)}" if any(r["chassis_contact"] for r in runs) else "")
+                     + (f"; the wheel driver refused {sum(r['rejected_references'] for r in runs)} references in {sum(r['rejected_references'] > 0 for r in runs)} runs"
+                        if any(r["rejected_references"] for r in runs) else ""))  # fmt: skip
     return "\n".join(lines)
 
 
