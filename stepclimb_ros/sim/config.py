@@ -169,8 +169,9 @@ PROFILES: dict[str, Profile] = {
     "nominal": Profile("nominal", "the params file's simulation.* as they are (config/stepclimb.yaml: friction 1.1, contacts 4 ms)", {}),
     "paper": Profile(
         "paper",
-        "floor friction 0.3 (Table 1) and 1.7 on the step, where the rollers meet it: the fixed reference slips 23.8 +- 2.7 % (encoders) "
-        "at 65 mm, within 4 points of the paper's 25.7 %; its highest step (72 mm) is not reproduced (README \"Calibrating on the paper's baseline\")",
+        "floor friction 0.3 (Table 1) and 1.7 on the step, where the rollers meet it: over 20 draws at 65 mm the fixed reference slips "
+        "29.3 +- 8.3 % on its encoders (25.1 +- 9.0 % ground-relative), within 4 points of the paper's 25.7 %; its highest step (72 mm) "
+        "is not reproduced (README \"Calibrating on the paper's baseline\")",
         {"floor_friction": 0.3, "step_friction": 1.7},
     ),
 }

@@ -362,7 +362,7 @@ def run_max_step(args: argparse.Namespace, vehicle: Vehicle, config: SimulationC
     print(f"{'reference':<16}{'mean ± sd':>14}{'95 % interval':>18}   {'per draw':<30}{'paper':>8}")
     for arm in result["arms"]:
         entry = result[arm]["max_step_m"]
-        interval = "" if entry["low"] is None or math.isnan(entry["low"]) else f"{1000 * entry['low']:.0f}-{1000 * entry['high']:.0f} mm"
+        interval = "" if entry["low"] is None or math.isnan(entry["low"]) else f"[{1000 * entry['low']:.0f}, {1000 * entry['high']:.0f}] mm"
         paper = f"{1000 * PAPER_MAX_STEP[arm]:.0f}mm" if arm in PAPER_MAX_STEP else ""
         print(f"{arm:<16}{_estimate(entry, 1000):>11} mm{interval:>18}   {' '.join(f'{1000 * h:.0f}' for h in result[arm]['by_draw_m']):<30}{paper:>8}")
     for name, entry in result["differences"].items():
