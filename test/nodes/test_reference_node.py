@@ -245,6 +245,11 @@ def test_accept_foreign_joint_states_lets_a_second_publisher_through_with_a_warn
     spin_until(rig.executor, lambda: _close(rig.omega(), _expected(vehicle, Mode.CONFIGURATION)), 5.0, "moving references", every=rig.publish)
 
 
+def _zero_then_moving(references: list[JointState]) -> bool:
+    moving = [any(m.velocity) for m in references]
+    return False in moving and True in moving[moving.index(False) :]
+
+
 def test_a_refused_joint_state_gives_zero_references_at_once(rig, vehicle) -> None:
     """A joint state refused as implausible makes the joint state stale at once: its zero
     references go out before the next good sample, even when that sample follows immediately
@@ -257,9 +262,22 @@ def test_a_refused_joint_state_gives_zero_references_at_once(rig, vehicle) -> No
     ):
         if label.endswith("future"):
             message.header.stamp.sec = rig.node.get_clock().now().to_msg().sec + 1_000_000
-        count = len(rig.references)
-        rig.joints.publish(message)
-        rig.joints.publish(JointState(name=JOINTS, position=CLIMBING[0], velocity=CLIMBING[1]))  # the good sample right after
-        spin_until(rig.executor, lambda count=count: len(rig.references) >= count + 2, 2.0, f"the answers to the refused ({label}) and the good joint state")
-        answers = [list(m.velocity) for m in rig.references[count:]]
-        assert any(not any(v) for v in answers), f"{label}: no zero reference between the refused and the good joint state: {answers[:3]}"
+        # The node's 100 Hz timer answers in between, in any order with the two messages, and the
+        # subscription is best effort: look for a zero followed by a moving reference (without the
+        # fix the first zero would come only when the state went stale, 0.1 s after the good
+        # sample, and nothing would move after it), up to three tries.
+        for _ in range(3):
+            good = JointState(name=JOINTS, position=CLIMBING[0], velocity=CLIMBING[1])
+            rig.joints.publish(good)
+            spin_until(rig.executor, lambda: _close(rig.omega(), expected), 2.0, "moving references before the refused joint state", every=rig.publish)
+            count = len(rig.references)
+            rig.joints.publish(message)
+            rig.joints.publish(good)  # the good sample right after
+            deadline = time.monotonic() + 0.5
+            while time.monotonic() < deadline and not _zero_then_moving(rig.references[count:]):
+                rig.publish()
+                rig.executor.spin_once(timeout_sec=0.005)
+            if _zero_then_moving(rig.references[count:]):
+                break
+        else:
+            pytest.fail(f"{label}: no zero reference between the refused and the good joint state in three tries")
