@@ -213,6 +213,8 @@ class SourceGuard:
         self.on_strangers, self.on_clear = on_strangers, on_clear
         self._count = -1
         """The topic's publisher count at the last check of who they are."""
+        self._strangers: list[str] = []
+        """Who they were then, other than the source."""
 
     @property
     def source(self) -> str:
@@ -227,7 +229,7 @@ class SourceGuard:
 
     def check(self) -> None:
         self._count = self.node.count_publishers(self.topic)
-        strangers = self.strangers()
+        self._strangers = strangers = self.strangers()
         if strangers and not self.accepting:
             self.on_strangers(f"{self.topic} also published by {strangers}, not only {self.source}{self.consequence} ({self.accept_parameter} is false)")
         else:
@@ -238,8 +240,9 @@ class SourceGuard:
             self.check()
 
     def accepted_report(self) -> str:
-        """For diagnostics: the strangers let through by ``accept_parameter``, or empty."""
-        strangers = self.strangers() if self.accepting else []
+        """For diagnostics, after :meth:`check`: the strangers it found that ``accept_parameter``
+        lets through, or empty."""
+        strangers = self._strangers if self.accepting else []
         return f"{self.topic} also published by {strangers} (accepted: {self.accept_parameter} is true)" if strangers else ""
 
 

@@ -33,8 +33,6 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from stepclimb_ros.core.reference import parse_choice
-
 if TYPE_CHECKING:
     from numpy.typing import NDArray
 
@@ -46,10 +44,6 @@ class OracleVelocity(str, enum.Enum):
 
     GROUND = "ground"
     TRUE = "true"
-
-    @classmethod
-    def parse(cls, value: str) -> OracleVelocity:
-        return parse_choice(cls, "oracle_velocity", value)
 
 
 def ground_direction(normal: NDArray[np.float64], heading: NDArray[np.float64]) -> NDArray[np.float64] | None:
@@ -72,8 +66,8 @@ def ground_direction(normal: NDArray[np.float64], heading: NDArray[np.float64]) 
 def oracle_body_velocity(true: TrueMotion, reference: int, speed: float, kind: OracleVelocity) -> NDArray[np.float64] | None:
     """Wheel 4's velocity for the oracle at the applied forward ``speed`` (m/s): see the module
     docstring; ``reference`` is wheel 4's index."""
-    velocity: NDArray[np.float64] = true.velocity[reference].copy()
     if kind is OracleVelocity.TRUE:
+        velocity: NDArray[np.float64] = true.velocity[reference].copy()
         return velocity
     heading = np.array([1.0 if speed >= 0.0 else -1.0, 0.0, 0.0])
     normal = true.normal[reference]

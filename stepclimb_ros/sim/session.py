@@ -90,12 +90,12 @@ class SimulationSession:
         friction: float | None = None,
         seed: int | None = None,
         real_time_factor: float = 1.0,
-        profile: str = DEFAULT_PROFILE,
+        profile: str | None = None,
     ) -> SimulationSession:
-        """The simulation the params file describes, with ``profile``'s settings (sim.config.PROFILES)
-        and the given values over them."""
+        """The simulation the params file describes, with ``profile``'s settings (sim.config.PROFILES;
+        None: the default profile) and the given values over them."""
         parameters = load_params_file(path)
-        config = with_profile(SimulationConfig.from_parameters(parameters), profile).replace(floor_friction=friction, step_friction=friction, seed=seed)
+        config = with_profile(SimulationConfig.from_parameters(parameters), profile or DEFAULT_PROFILE).replace(floor_friction=friction, step_friction=friction, seed=seed)
         if step_height is not None or step_distance is not None:
             config = config.with_step(height=step_height, distance=step_distance)
         return cls(Vehicle.from_parameters(parameters), config, real_time_factor=real_time_factor)

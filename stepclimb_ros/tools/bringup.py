@@ -141,7 +141,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         try:
             session = SimulationSession.from_params_file(
                 params, step_height=args.step_height, step_distance=args.step_distance, friction=args.friction, seed=args.seed,
-                real_time_factor=1.0 if args.real_time_factor is None else args.real_time_factor, **({"profile": args.profile} if args.profile else {}),
+                real_time_factor=1.0 if args.real_time_factor is None else args.real_time_factor, profile=args.profile,
             )  # fmt: skip
         except StepclimbError as exc:
             print(f"stepclimb-bringup: error: {exc}", file=sys.stderr)

@@ -40,8 +40,7 @@ from stepclimb_ros.sim.calibration import CalibrationTarget
 from stepclimb_ros.sim.config import DEFAULT_PROFILE, PROFILES, SimulationConfig, with_profile
 from stepclimb_ros.sim.experiment import DEFAULT_GAINS, V0, load_node_settings
 from stepclimb_ros.sim.oracle import OracleVelocity
-from stepclimb_ros.sim.perturbation import PerturbationRanges
-from stepclimb_ros.sim.study import ARMS, PAPER_MAX_STEP, Arm, RunOptions, ensemble_draws, lowest_friction_both_climb, max_step, sweep, sweep_points, table2
+from stepclimb_ros.sim.study import ARMS, PAPER_MAX_STEP, Arm, RunOptions, ensemble_draws, ensemble_summary, lowest_friction_both_climb, max_step, sweep, sweep_points, table2
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Sequence
@@ -203,13 +202,12 @@ def _scaled(value: float, scale: float, width: int = 6) -> str:
     return "n/a".rjust(width) if math.isnan(value) else f"{scale * value:{width}.{1 if scale > 1 else 2}f}"
 
 
-def _estimate(entry: dict[str, Any], scale: float = 100.0, signed: bool = False) -> str:
+def _estimate(entry: dict[str, Any], scale: float = 100.0) -> str:
     """``mean ± sd`` of an ensemble figure (``n/a`` without values)."""
     mean, sd = entry["mean"], entry["sd"]
     if mean is None or math.isnan(mean):
         return "n/a"
-    sign = "+" if signed else ""
-    return f"{scale * mean:{sign}.1f}" + ("" if sd is None or math.isnan(sd) else f" ± {scale * sd:.1f}")
+    return f"{scale * mean:.1f}" + ("" if sd is None or math.isnan(sd) else f" ± {scale * sd:.1f}")
 
 
 def _interval(entry: dict[str, Any], scale: float = 100.0) -> str:
@@ -418,7 +416,8 @@ def run_calibrate(args: argparse.Namespace, vehicle: Vehicle, config: Simulation
     finally:
         progress.close()
     found = candidates(rows, target)
-    print(f"calibration of the fixed reference: {len(points)} runs, {describe_draws({'repeats': args.repeats, 'seeds': [d.seed for d in draws], 'perturbation_ranges': None if args.symmetric else dataclasses.asdict(PerturbationRanges())})}")
+    drawn = ensemble_summary(vehicle, draws, None, args.symmetric)
+    print(f"calibration of the fixed reference: {len(points)} runs, {describe_draws(drawn)}")
     print(f"target: slip ({args.omega}) {100 * target.slip:.1f} ± {100 * target.slip_tolerance:.1f} % at 65 mm; climbs {1000 * target.climbs:.0f} mm and not {1000 * target.fails:.0f} mm in at least half the draws")
     print(f"{'friction':>8}{'torque':>7}  {'settings':<28}{'slip % (ground)':>17}{'slip % (encoders)':>19}  {'climbed 65 / 72 / 80 mm':<25}{'meets':>6}{'score':>7}")
     for entry in found:
@@ -426,7 +425,7 @@ def run_calibrate(args: argparse.Namespace, vehicle: Vehicle, config: Simulation
         described = ", ".join(f"{k} {v:g}" for k, v in entry["settings"].items()) or "-"
         print(f"{entry['friction']:>8g}{entry['torque_limit']:>7g}  {described:<28}{_estimate(entry['slip']) if entry['slip'] else 'n/a':>17}"
               f"{_estimate(entry['encoder_slip']) if entry['encoder_slip'] else 'n/a':>19}  {success:<25}{'yes' if entry['meets'] else 'no':>6}{entry['score']:>7.2f}")  # fmt: skip
-    return {"target": dataclasses.asdict(target), "candidates": found, "rows": rows, "repeats": args.repeats, "symmetric": args.symmetric}
+    return {"target": dataclasses.asdict(target), "candidates": found, "rows": rows, **drawn}
 
 
 def run_kinematics(args: argparse.Namespace, vehicle: Vehicle, config: SimulationConfig) -> dict[str, Any]:
