@@ -1,6 +1,6 @@
 # Two commands do all the set-up on a fresh machine: `make demo` and `make test`.
 # Both create or reuse .venv, install requirements.txt and the package, then run.
-.PHONY: all venv demo test lint test-core test-graph bench clean
+.PHONY: all venv demo test lint docs test-core test-graph bench clean
 
 PYTHON ?= python3.11
 VENV := .venv
@@ -28,9 +28,14 @@ demo: $(STAMP)
 	$(BIN)/stepclimb-experiment table2 --plots plots --json plots/table2.json
 	@echo "# figures like the paper's Figs. 8-10 are in $(CURDIR)/plots/"
 
-# ruff (ruff.toml) and mypy (mypy.ini: strict on core/ and sim/) first, then the suite.
-test: lint
+# ruff (ruff.toml) and mypy (mypy.ini: strict on core/ and sim/), the docs with warnings as
+# errors (a broken link or a docstring Sphinx cannot read fails), then the suite.
+test: lint docs
 	$(BIN)/python -m pytest
+
+# The docs tree (doc/: Sphinx, Markdown pages, the core's API from its docstrings).
+docs: $(STAMP)
+	$(BIN)/sphinx-build -W --keep-going -q -b html doc doc/_build/html
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
@@ -46,7 +51,7 @@ bench: $(STAMP)
 	$(BIN)/python bench/bench_sim.py
 	$(BIN)/python bench/bench_latency.py
 	$(BIN)/python bench/bench_analyze.py
-	$(BIN)/python bench/bench_bringup.py --duration 60   # the README's 10-minute figure: --duration 600
+	$(BIN)/python bench/bench_bringup.py --duration 60   # doc/benchmarks.md's 10-minute figure: --duration 600
 
 clean:
-	rm -rf $(VENV) build install log .pytest_cache .hypothesis plots
+	rm -rf $(VENV) build install log .pytest_cache .hypothesis plots doc/_build

@@ -92,7 +92,7 @@
     # The simulated world (stepclimb-bringup --sim, stepclimb-experiment). Nodes ignore it.
     simulation:
       timestep: 0.001                # s, physics step
-      floor_friction: 1.1            # static, wheel-floor: about the middle row's traction limit; 15-17 of 20 perturbed draws climb 0.065 m (README "What the physics gives")
+      floor_friction: 1.1            # static, wheel-floor: about the middle row's traction limit; 15-17 of 20 perturbed draws climb 0.065 m (doc/results.md)
       step_friction: 1.1             # static, wheel-step (real steps are often another material)
       dynamic_friction_ratio: 0.8333 # Table 1: dynamic 0.25 / static 0.3
       slip_speed: 0.005              # m/s of contact sliding above which the dynamic coefficient applies
@@ -104,17 +104,20 @@
       drive_torque_limit: 8.0        # N m: the most an emulated motor driver applies (the wheel driver's PID limit is wheel_driver_node's gains.<wheel>.torque_limit)
       step_heights: [0.065]          # m, one entry per step (a staircase: several)
       step_distances: [0.3]          # m, front wheels' ground contact at the start to the first edge, then edge to edge
-      potentiometer_noise: 0.001     # rad, standard deviation. ASSUMPTION
-      potentiometer_resolution: 0.0015  # rad: 12 bits over 2 pi
+      potentiometer_noise: 0.001     # rad, standard deviation: the board's ADC. ASSUMPTION
+      potentiometer_span: 5.760      # rad: 330 deg, the Bourns 3382 rotary position sensor's electrical travel (data sheet)
+      potentiometer_resolution: 0.001406  # rad: a 12-bit ADC over the span
+      potentiometer_linearity: 0.02  # of the span: +-2 %, Bourns 3382 (data sheet); each track's curve drawn per run
       tilt_noise: 0.002              # rad. ASSUMPTION
       tilt_resolution: 0.001         # rad
-      tilt_bandwidth: 0.0            # Hz; 0: the tilt sensor reads the true attitude; 18: an SCA100T-like inclinometer (gravity plus the back's acceleration)
+      tilt_bandwidth: 18.0           # Hz: a Murata SCA100T inclinometer (gravity plus the back's acceleration, -3 dB at 18 Hz); 0: the true attitude
       sensor_rate: 100.0             # Hz, the sensor board
-      imu_rate: 0.0                  # Hz of the back's IMU; 0: none (the paper's vehicle)
+      sensor_latency: 0.002          # s, reading to delivery (ADC, board loop, CAN frames). ASSUMPTION
+      imu_rate: 100.0                # Hz of the back's IMU (MuJoCo's gyro and accelerometer); 0: none (the paper's vehicle)
       gyro_noise_density: 2.44e-4    # rad/s/sqrt(Hz): 0.014 deg/s/sqrt(Hz), Bosch BMG160 (CISS manual 4.11)
       gyro_offset: 0.01745           # rad/s: zero-rate offset 1 deg/s (BMG160), each axis drawn within +- this
       accelerometer_noise_density: 1.18e-3  # m/s^2/sqrt(Hz): 120 ug/sqrt(Hz), Bosch BMA280
-      imu_latency: 0.0               # s, measurement to delivery
+      imu_latency: 0.005             # s, measurement to delivery: a 32 Hz filter's group delay (BMG160 at 100 Hz). ASSUMPTION
       seed: 0
 
 

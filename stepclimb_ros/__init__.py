@@ -31,7 +31,7 @@ def _interrupted(error: "BaseException | None") -> bool:
 def _quiet_interrupts() -> None:
     """A SIGINT while one of this package's programs starts (importing rclpy or MuJoCo, building a
     world) ends it with one line and exit status 130, not a KeyboardInterrupt traceback. Nothing
-    runs a motor yet then; once the nodes run, ``nodes.common.run_nodes`` owns the signals and
+    runs a motor yet then; once the nodes run, ``nodes.process.run_nodes`` owns the signals and
     stops them the safe way. Only for this package's own programs: a program that imports the
     package keeps its own ``sys.excepthook``. The interpreter's own start-up, before this package
     is imported (``site``, the console script's first line), is Python's and keeps its traceback."""

@@ -3,7 +3,7 @@ over a step (65 mm unless told), cmd_vel from a teleop on the simulated clock, t
 package's own analysis (what ``stepclimb-analyze`` prints).
 
 The teleop runs in a private rclpy context on a domain of its own, so two drives can run side by
-side. Also a script, for the ensembles in the README::
+side. Also a script, for the ensembles in doc/simulated_time.md::
 
     .venv/bin/python test/sim_drive.py --real-time-factor 0 --seed 3
 """
@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import signal
 import subprocess
@@ -35,7 +36,7 @@ WALL_LIMIT = 600.0
 """s of wall time after which a drive has failed (0.02x real time: far slower than any machine)."""
 
 
-def drive(bag: Path, real_time_factor: float, seed: int, domain_id: int, step_height: float = STEP_HEIGHT) -> dict[str, Any]:
+def drive(bag: Path, real_time_factor: float, seed: int, domain_id: int, step_height: float = STEP_HEIGHT, params: Path | None = None) -> dict[str, Any]:
     """Run the drive, record it into ``bag``, return the analysis summary with the simulation's
     exit line under ``simulation``."""
     import rclpy
@@ -49,7 +50,7 @@ def drive(bag: Path, real_time_factor: float, seed: int, domain_id: int, step_he
     from stepclimb_ros.core.vehicle import load_vehicle
 
     environment = {**os.environ, "ROS_DOMAIN_ID": str(domain_id)}
-    params = REPO / "config" / "stepclimb.yaml"
+    params = params or REPO / "config" / "stepclimb.yaml"
     process = subprocess.Popen(
         [sys.executable, "-m", "stepclimb_ros.tools.bringup", "--params", str(params), "--sim", "--step-height", str(step_height), "--seed", str(seed),
          "--real-time-factor", str(real_time_factor), "--record", str(bag)],
@@ -97,15 +98,19 @@ def drive(bag: Path, real_time_factor: float, seed: int, domain_id: int, step_he
     data = read_bag(bag, vehicle)
     summary = analyze(data, vehicle).summary
     summary["simulation"] = next((line for line in err.splitlines() if line.startswith("simulation:")), "")
-    summary["ticks"] = tick_accounting(data.series["/wheel_states"].times, data.series["/joint_states"].times, data.series["/wheel_reference"].times)
+    from stepclimb_ros.core.vehicle import load_params_file
+    from stepclimb_ros.sim.config import SimulationConfig
+
+    latency = SimulationConfig.from_parameters(load_params_file(params)).sensor_latency
+    summary["ticks"] = tick_accounting(data.series["/wheel_states"].times, data.series["/joint_states"].times, data.series["/wheel_reference"].times, sample_latency=latency)
     return summary
 
 
-def _grid(stamps: list[float], period: float) -> dict[str, int]:
-    """Stamps on a timer's grid: how many periods between the first and the last have no stamp,
-    or more than one, and how many stamps are off the grid."""
-    ticks = [round(stamp / period) for stamp in stamps]
-    off = sum(abs(stamp - tick * period) > 1e-6 for stamp, tick in zip(stamps, ticks))
+def _grid(stamps: list[float], period: float, offset: float = 0.0) -> dict[str, int]:
+    """Stamps on a timer's grid (shifted by ``offset``): how many periods between the first and
+    the last have no stamp, or more than one, and how many stamps are off the grid."""
+    ticks = [round((stamp - offset) / period) for stamp in stamps]
+    off = sum(abs(stamp - offset - tick * period) > 1e-6 for stamp, tick in zip(stamps, ticks))
     counts: dict[int, int] = {}
     for tick in ticks:
         counts[tick] = counts.get(tick, 0) + 1
@@ -114,7 +119,7 @@ def _grid(stamps: list[float], period: float) -> dict[str, int]:
 
 
 def tick_accounting(wheel_states: list[float], joint_states: list[float], references: list[float],
-                    driver_period: float = 0.005, poll_period: float = 0.01) -> dict[str, int]:
+                    driver_period: float = 0.005, poll_period: float = 0.01, sample_latency: float = 0.0) -> dict[str, int]:
     """What the lockstep promises, read back from the bag's header stamps (simulated time): the
     wheel driver ran every control period once (``wheel_states``), the joint-state node polled every
     period once (``joint_states``), and a ``wheel_reference`` answered every ``joint_states`` at its
@@ -124,13 +129,19 @@ def tick_accounting(wheel_states: list[float], joint_states: list[float], refere
     recorder shares the executor and a reliable publisher keeps 10): of 39 drives with no wait late
     (the bags under /tmp on 2026-12-17 and one from a fresh clone's suite), 4 lacked one or two
     messages (one driver period or one answer, of 2,900 and 1,450), none held a period twice. The
-    two drives with a wait late at the old 0.45 s deadline held one period twice each."""
+    two drives with a wait late at the old 0.45 s deadline held one period twice each.
+
+    ``joint_states`` carries its newest sample's stamp: the sensor board's reading arrives
+    ``sample_latency`` after it is taken (``simulation.sensor_latency``) and is stamped then, so
+    the polls' stamps lie on the grid shifted by it, and the reference node's timer answers a
+    ``joint_states`` at the first period at or after its stamp."""
     answered = {round(stamp, 6) for stamp in references}
-    driver, poll = _grid(wheel_states, driver_period), _grid(joint_states, poll_period)
+    driver, poll = _grid(wheel_states, driver_period), _grid(joint_states, poll_period, sample_latency % poll_period)
+    answer = [round(math.ceil(stamp / poll_period - 1e-6) * poll_period, 6) for stamp in joint_states]
     return {
         **{f"driver_{k}": v for k, v in driver.items()},
         **{f"poll_{k}": v for k, v in poll.items()},
-        "unanswered_joint_states": sum(round(stamp, 6) not in answered for stamp in joint_states),
+        "unanswered_joint_states": sum(stamp not in answered for stamp in answer),
     }
 
 
@@ -140,13 +151,14 @@ def main() -> int:
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--step-height", type=float, default=STEP_HEIGHT)
     parser.add_argument("--bag", type=Path, default=None, help="default: a new directory under /tmp")
+    parser.add_argument("--params", type=Path, default=None, help="params file (default: the package's)")
     parser.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID of this drive (default: 100 + pid % 100); drives side by side need different ones")
     args = parser.parse_args()
     bag = args.bag or Path(f"/tmp/sim_drive_{os.getpid()}_{args.seed}_{args.real_time_factor:g}")
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     os.environ.setdefault("FASTDDS_BUILTIN_TRANSPORTS", "SHM")
     domain = args.domain_id if args.domain_id is not None else 100 + os.getpid() % 100
-    summary = drive(bag, args.real_time_factor, args.seed, domain_id=domain, step_height=args.step_height)
+    summary = drive(bag, args.real_time_factor, args.seed, domain_id=domain, step_height=args.step_height, params=args.params)
     print(json.dumps({k: summary[k] for k in ("slip", "rotation_error", "phase_s", "max_torque_nm", "simulation", "ticks")}))
     return 0
 

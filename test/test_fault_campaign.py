@@ -500,8 +500,8 @@ def _diagnostics_spoof_case(campaign: Campaign, monitor: Monitor) -> None:
 
 def _optional_input_cases(campaign: Campaign, monitor: Monitor) -> None:
     """Strangers on the joint-state node's optional inputs: a plausible IMU would tilt the back's
-    joints and with them every reference; plausible wheel speeds would drive odom. The simulated
-    vehicle has no IMU here (imu_rate 0): any imu publisher is a stranger."""
+    joints and with them every reference; plausible wheel speeds would drive odom. The bringup
+    names the simulator as the imu's source: any other imu publisher is a stranger."""
     from nav_msgs.msg import Odometry
     from sensor_msgs.msg import Imu
 
@@ -844,7 +844,7 @@ class Drives:
 
         spin_until(self.executor, found, timeout, what)
 
-    def close(self) -> None:
+    def shutdown(self) -> None:
         for process in (self.driver, self.publisher):
             if process.poll() is None:
                 process.kill()
@@ -1004,7 +1004,7 @@ def test_campaign_on_the_drives_in_their_own_process(ros, params_path) -> None:
             bad = [c for c in commands if not math.isfinite(c.torque) or abs(c.torque) > TORQUE_LIMIT]
             assert not bad, bad[:3]
     finally:
-        drives.close()
+        drives.shutdown()
     campaign.finish()
 
 
@@ -1103,7 +1103,7 @@ def test_campaign_on_files_and_arguments(params_path, tmp_path) -> None:
             interrupted.append((f"SIGINT {delay} s after rclpy loaded in {Path(program[0]).name}: exit 130 or 0, no traceback", delay, process))
     for label, _, process in interrupted:
         with campaign.case(label):
-            _, err = process.communicate(timeout=60)
+            _, err = _communicate_or_explain(process, 60.0)
             assert "Traceback" not in err, err[-400:]
             if process.returncode == 130:
                 assert [line for line in err.splitlines() if line.strip()] == [f"{Path(process.args[0]).name}: interrupted (SIGINT) before it ran"], err[-400:]
@@ -1124,6 +1124,26 @@ def test_campaign_on_files_and_arguments(params_path, tmp_path) -> None:
             assert len(found) >= 100 * int(cut * 10 - 1), f"{len(found)} of {len(sent)} recovered from a file cut at {cut:.0%}"
             assert (bag / "metadata.yaml.damaged").exists() and next(bag.glob("*.unclosed"), None) is not None, "the damaged files were not kept"
     campaign.finish()
+
+
+def _communicate_or_explain(process: subprocess.Popen, timeout: float) -> tuple[str, str]:
+    """``process.communicate``; if it has not ended within ``timeout`` s, fail with what it was
+    doing (its threads and their kernel wait channels) and whether a second SIGINT ends it: a
+    first one that did not end it was lost somewhere."""
+    try:
+        return process.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        tasks = Path(f"/proc/{process.pid}/task")
+        threads = sorted(f"{(t / 'comm').read_text().strip()}@{(t / 'wchan').read_text().strip() or '-'}" for t in tasks.iterdir()) if tasks.exists() else []
+        process.send_signal(signal.SIGINT)
+        try:
+            _, err = process.communicate(timeout=20)
+            second = f"a second SIGINT ended it: exit {process.returncode}, stderr {err[-300:]!r}"
+        except subprocess.TimeoutExpired:
+            process.kill()
+            process.communicate()
+            second = "a second SIGINT did not end it either (killed)"
+        pytest.fail(f"still running {timeout:g} s after the SIGINT; threads {threads[:12]} ({len(threads)}); {second}")
 
 
 def _wait_for_library(process: subprocess.Popen, library: str, timeout: float) -> None:

@@ -8,7 +8,7 @@ counter, and measures when every emulated wheel's torque reaches zero.
 
 The watchdog here is 50 ms rather than the protocol's 15 ms default: three Python processes on a
 shared 2-core machine jitter by more than 15 ms now and then, which would trip the watchdog in
-normal running. The measured times are printed (pytest -s) and quoted in the README.
+normal running. The measured times are printed (pytest -s) and quoted in doc/wheel_driver.md.
 """
 
 from __future__ import annotations

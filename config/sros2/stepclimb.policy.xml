@@ -3,7 +3,7 @@
      publishes and subscribes (test/nodes/test_security_policy.py compares them with the running
      nodes), for the root namespace. One enclave per process: each node alone (ros2 run) and
      the three together (stepclimb-bringup, with the recorder when it records), and stepclimb-record. Every node
-     subscribes diagnostics too: it watches for statuses sent in its name. README "Security" has the keystore set-up. -->
+     subscribes diagnostics too: it watches for statuses sent in its name. doc/security.md has the keystore set-up. -->
 <policy version="0.2.0">
   <enclaves>
     <enclave path="/stepclimb/reference_node">

@@ -107,7 +107,7 @@ class BagWriter:
         else:
             storage.conn.commit()
 
-    def close(self) -> None:
+    def shutdown(self) -> None:
         """Write the index, the summary and metadata.yaml; idempotent."""
         if not self._closed:
             self._closed = True
@@ -117,7 +117,7 @@ class BagWriter:
         return self
 
     def __exit__(self, kind: type[BaseException] | None, value: BaseException | None, traceback: TracebackType | None) -> None:
-        self.close()
+        self.shutdown()
 
 
 @dataclass(frozen=True)

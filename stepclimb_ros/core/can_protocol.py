@@ -147,7 +147,7 @@ class MotorProtocol:
 
     @property
     def torque_limit(self) -> float:
-        """The largest |torque| the command frame can carry (N m)."""
+        """The largest absolute torque the command frame can carry (N m)."""
         return min(-self._torque_range[0], self._torque_range[1])
 
     @property

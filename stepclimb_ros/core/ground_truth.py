@@ -1,21 +1,21 @@
 """The simulator's ground truth as message data: what slip (Eq. 19) and the climbing phase need,
 carried in a bag of a simulated run beside the topics a robot publishes.
 
-``ground_truth/wheels`` is a ``sensor_msgs/PointCloud2`` in the ``world`` frame with one point
+``ground_truth/wheels``  is a ``sensor_msgs/PointCloud2`` in the ``world`` frame with one point
 per wheel, in the vehicle's wheel order (Foxglove and RViz draw the wheel centres), every field a
 little-endian float64:
 
-==================  =============================================================================
-``x y z``           the wheel centre (m)
-``vx vy vz``        the wheel centre's velocity (m/s)
-``ground_rate``     rotation about the axle relative to the ground (rad/s), Eq. (19)'s omega
-``path_speed``      wheel-centre speed along the rim at the contact (m/s), Eq. (19)'s v
-``sliding_speed``   speed of the contact point over the terrain (m/s; 0 without contact)
-``in_contact``      1 when the wheel touches the ground or a step, else 0
-``torque``          the torque the drive applies (N m)
-``reached_edge``    1 once the wheel's rim has reached the first step's edge face
-``on_last_surface`` 1 while the wheel rests on the last surface, past the last edge
-==================  =============================================================================
+===================  =============================================================================
+``x y z``            the wheel centre (m)
+``vx vy vz``         the wheel centre's velocity (m/s)
+``ground_rate``      rotation about the axle relative to the ground (rad/s), Eq. (19)'s omega
+``path_speed``       wheel-centre speed along the rim at the contact (m/s), Eq. (19)'s v
+``sliding_speed``    speed of the contact point over the terrain (m/s; 0 without contact)
+``in_contact``       1 when the wheel touches the ground or a step, else 0
+``torque``           the torque the drive applies (N m)
+``reached_edge``     1 once the wheel's rim has reached the first step's edge face
+``on_last_surface``  1 while the wheel rests on the last surface, past the last edge
+===================  =============================================================================
 
 ``ground_truth/odometry`` is a ``nav_msgs/Odometry`` of frame {4}'s origin (``world`` to
 ``base_link``). The layout lives here once; the simulation's node and the experiment's bag

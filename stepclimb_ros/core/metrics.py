@@ -195,7 +195,7 @@ class RunFigures:
     stopped: float
     """Seconds of the climbing phase with the body slower than ``STOPPED_SPEED``."""
     max_torque: float
-    """Largest |torque| any drive applied in the climbing phase (N m)."""
+    """Largest absolute torque any drive applied in the climbing phase (N m)."""
 
 
 def run_figures(

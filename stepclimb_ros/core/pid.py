@@ -105,11 +105,11 @@ class PidController:
 
 
 DRIVING_REFERENCE = 0.5
-"""rad/s: a wheel whose |reference| is above this drives along the motion (about 3 cm/s at the rim)."""
+"""rad/s: a wheel whose reference's magnitude is above this drives along the motion (about 3 cm/s at the rim)."""
 
 
 def coordinate_torques(torques: Sequence[float], max_spread: float, references: Sequence[float] | None = None) -> list[float]:
-    """Clamp the torques of the driving wheels (``|reference| > DRIVING_REFERENCE``; all wheels
+    """Clamp the torques of the driving wheels (``abs(reference) > DRIVING_REFERENCE``; all wheels
     without ``references``) into their ``median ± max_spread``; ``max_spread = inf`` leaves them alone."""
     if not torques or math.isinf(max_spread):
         return list(torques)

@@ -76,9 +76,9 @@ SETTINGS = Schema(
 @dataclass(frozen=True)
 class TwistLimits:
     max_linear: float = SETTINGS.number("max_linear_velocity")
-    """|vx| and |vy| each, m/s."""
+    """``abs(vx)`` and ``abs(vy)`` each, m/s."""
     max_angular: float = SETTINGS.number("max_angular_velocity")
-    """|wz|, rad/s."""
+    """``abs(wz)``, rad/s."""
     max_linear_acceleration: float = SETTINGS.number("max_linear_acceleration")
     """m/s^2 on vx and vy each."""
     max_angular_acceleration: float = SETTINGS.number("max_angular_acceleration")
@@ -159,7 +159,7 @@ def _at_least(velocity: tuple[float, float, float], command: float) -> tuple[flo
     faster than the command ``vx``, else the command's speed in the measured direction; None (the
     ``row_median`` estimate) where the measurement has no direction or goes against the command.
     Following a measured stop would never start again (at rest the measured speed is 0, and so
-    would every reference be), and following a measured reversal would drive it (README "The
+    would every reference be), and following a measured reversal would drive it (doc/results.md, "The
     method's bound")."""
     norm = math.sqrt(sum(v * v for v in velocity))
     speed = abs(command)

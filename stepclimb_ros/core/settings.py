@@ -137,7 +137,7 @@ class Setting:
 
 
 def input_source(source: str, accept: str, default: str, used: str, otherwise: str) -> tuple[Setting, Setting]:
-    """The two settings of a guarded input (``nodes.common.SourceGuard``): ``source``, the node
+    """The two settings of a guarded input (``nodes.inputs.SourceGuard``): ``source``, the node
     whose messages are ``used`` (default ``default``), and ``accept``, off by default: while any
     other node publishes on it, ``otherwise`` happens."""
     return (

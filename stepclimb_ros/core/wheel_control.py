@@ -142,7 +142,7 @@ OSCILLATION_WINDOW = 1.0
 """s over which a wheel's torque sign flips are counted."""
 OSCILLATION_FLIPS = 45
 """Flips within the window at which a wheel's loop is reported as oscillating (WARN). Measured in
-the experiment loop (README "Wheel driver"): at the default gains the most in any 1 s of 24
+the experiment loop (doc/wheel_driver.md): at the default gains the most in any 1 s of 24
 runs (fixed and configuration, 65 and 90 mm, six draws) was 34, in a stall's chatter at a wall;
 kp 50 with ki 500 on flat ground flipped 68-69 times. 45 lies between, with a third of margin
 each way."""

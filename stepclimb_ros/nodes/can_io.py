@@ -1,7 +1,7 @@
 """The bus side shared by the nodes that talk CAN: one link object, in the python-can style.
 
 :class:`CanLink` owns a python-can bus, its Notifier and a bounded receive queue: a context
-manager with an idempotent :meth:`CanLink.close` (a ResourceWarning names a link that was never
+manager with an idempotent :meth:`CanLink.shutdown` (a ResourceWarning names a link that was never
 closed), which reopens itself with exponential back-off after the bus fails and keeps its
 counters across reopenings. python-can's Notifier thread appends frames to a bounded deque with
 their receive time; the node's timer drains it, so a flood of frames can never block the
@@ -83,7 +83,7 @@ def open_bus(interface: str, channel: str, bitrate: int = 0, clock: Callable[[],
     return bus, notifier, listener
 
 
-def close_bus(bus: can.BusABC | None, notifier: can.Notifier | None) -> None:
+def shutdown_bus(bus: can.BusABC | None, notifier: can.Notifier | None) -> None:
     """Notifier first, as python-can asks, then the bus; never raises."""
     if notifier is not None:
         notifier.stop()
@@ -133,7 +133,7 @@ class CanLink:
     def is_open(self) -> bool:
         return self.bus is not None
 
-    def close(self) -> None:
+    def shutdown(self) -> None:
         """Notifier first, as python-can asks, then the bus; idempotent, never raises."""
         self._closed = True
         self._release()
@@ -142,11 +142,11 @@ class CanLink:
         return self
 
     def __exit__(self, *exc: object) -> None:
-        self.close()
+        self.shutdown()
 
     def __del__(self) -> None:
         if not getattr(self, "_closed", True):
-            warnings.warn(f"CanLink {self.description} was not closed", ResourceWarning, stacklevel=1)
+            warnings.warn(f"CanLink {self.description} was not shut down", ResourceWarning, stacklevel=1)
             self._release()
 
     # -- traffic ----------------------------------------------------------------------------------
@@ -232,5 +232,5 @@ class CanLink:
         self._last_decode_error = self._listener.last_decode_error or self._last_decode_error
         self._dropped += self._listener.dropped
         self._listener = BoundedListener(self._clock)
-        close_bus(self.bus, self._notifier)
+        shutdown_bus(self.bus, self._notifier)
         self.bus, self._notifier = None, None

@@ -56,7 +56,7 @@ class CanJointSource:
         }  # fmt: skip
 
     def shutdown(self) -> None:
-        self.link.close()
+        self.link.shutdown()
 
 
 def _sim_source(**_: Any) -> JointSource:

@@ -40,21 +40,11 @@ from stepclimb_ros.core.joint_estimation import JointCalibration, JointStatus, e
 from stepclimb_ros.core.odometry import WheelOdometry, rep103
 from stepclimb_ros.core.settings import MAX_MESSAGE_ENTRIES
 from stepclimb_ros.nodes.clock import ClockWatchdog, NodeTime, PeriodTimer, refuse_sim_time_change
-from stepclimb_ros.nodes.common import (
-    CONTROL_SUBSCRIPTION_QOS,
-    STATE_QOS,
-    SourceGuard,
-    check_settings,
-    create_diagnostics_publisher,
-    current_settings,
-    declare_settings,
-    declare_vehicle,
-    publish_status,
-    run_node,
-    stamp_age,
-    stamp_fresh,
-)
+from stepclimb_ros.nodes.diagnostics import create_diagnostics_publisher, publish_status
+from stepclimb_ros.nodes.inputs import CONTROL_SUBSCRIPTION_QOS, STATE_QOS, SourceGuard, stamp_age, stamp_fresh
 from stepclimb_ros.nodes.joint_sources import JointSource, make_source
+from stepclimb_ros.nodes.parameters import check_settings, current_settings, declare_settings, declare_vehicle
+from stepclimb_ros.nodes.process import run_node
 
 
 class JointStateNode(Node):
@@ -130,6 +120,14 @@ class JointStateNode(Node):
 
     # -- the IMU -------------------------------------------------------------------------------
     def _on_imu(self, message: Imu) -> None:
+        try:
+            self._take_imu(message)
+        finally:  # the simulator's lockstep waits until every sample it sent is taken
+            taken = getattr(self.source, "imu_taken", None)
+            if taken is not None:
+                taken(message.header.stamp.sec + message.header.stamp.nanosec * 1e-9)
+
+    def _take_imu(self, message: Imu) -> None:
         self.input_sources["imu"].on_message()
         if self.input_sources["imu"].reason:
             self._refuse_imu(self.input_sources["imu"].reason)

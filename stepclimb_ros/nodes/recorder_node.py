@@ -20,7 +20,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 
 from stepclimb_ros.bags.recording import CHECKPOINT_PERIOD
-from stepclimb_ros.nodes.common import create_diagnostics_publisher, publish_status
+from stepclimb_ros.nodes.diagnostics import create_diagnostics_publisher, publish_status
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Sequence

@@ -31,23 +31,10 @@ from stepclimb_ros.core.errors import CommandError, StepclimbError
 from stepclimb_ros.core.reference import BodyVelocity
 from stepclimb_ros.core.reference_control import SETTINGS, ControllerConfig, ReferenceController, controller_config
 from stepclimb_ros.nodes.clock import ClockWatchdog, NodeTime, refuse_sim_time_change
-from stepclimb_ros.nodes.common import (
-    CONTROL_SUBSCRIPTION_QOS,
-    STATE_QOS,
-    SourceGuard,
-    StallWatch,
-    check_settings,
-    create_diagnostics_publisher,
-    current_settings,
-    declare_settings,
-    declare_vehicle,
-    publish_status,
-    publisher_type_problem,
-    run_node,
-    stamp_age,
-    stamp_fresh,
-    unstamped,
-)
+from stepclimb_ros.nodes.diagnostics import create_diagnostics_publisher, publish_status
+from stepclimb_ros.nodes.inputs import CONTROL_SUBSCRIPTION_QOS, STATE_QOS, SourceGuard, StallWatch, publisher_type_problem, stamp_age, stamp_fresh, unstamped
+from stepclimb_ros.nodes.parameters import check_settings, current_settings, declare_settings, declare_vehicle
+from stepclimb_ros.nodes.process import run_node
 
 TWIST_TYPES = {False: "geometry_msgs/msg/Twist", True: "geometry_msgs/msg/TwistStamped"}
 ZERO_REPEATS = 3

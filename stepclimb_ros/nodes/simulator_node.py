@@ -29,7 +29,8 @@ from rosgraph_msgs.msg import Clock as ClockMessage
 from sensor_msgs.msg import Imu, JointState, PointCloud2, PointField
 
 from stepclimb_ros.core.ground_truth import BODY_FRAME, FLOAT64, FRAME, ODOMETRY_TOPIC, POINT_STEP, WHEELS_TOPIC, field_offsets
-from stepclimb_ros.nodes.common import CONTROL_SUBSCRIPTION_QOS, STATE_QOS, create_diagnostics_publisher, publish_status
+from stepclimb_ros.nodes.diagnostics import create_diagnostics_publisher, publish_status
+from stepclimb_ros.nodes.inputs import CONTROL_SUBSCRIPTION_QOS, STATE_QOS
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Mapping

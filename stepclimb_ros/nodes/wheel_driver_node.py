@@ -27,21 +27,10 @@ from stepclimb_ros.core.pid import GAINS, PidGains, gains_from_settings
 from stepclimb_ros.core.wheel_control import WheelDriverConfig, WheelDriverCore, node_settings
 from stepclimb_ros.nodes.can_io import CanLink
 from stepclimb_ros.nodes.clock import ClockWatchdog, NodeTime, PeriodTimer, refuse_sim_time_change
-from stepclimb_ros.nodes.common import (
-    CONTROL_SUBSCRIPTION_QOS,
-    STATE_QOS,
-    SourceGuard,
-    StallWatch,
-    check_settings,
-    create_diagnostics_publisher,
-    current_settings,
-    declare_settings,
-    declare_vehicle,
-    publish_status,
-    run_node,
-    stamp_age,
-    unstamped,
-)
+from stepclimb_ros.nodes.diagnostics import create_diagnostics_publisher, publish_status
+from stepclimb_ros.nodes.inputs import CONTROL_SUBSCRIPTION_QOS, STATE_QOS, SourceGuard, StallWatch, stamp_age, unstamped
+from stepclimb_ros.nodes.parameters import check_settings, current_settings, declare_settings, declare_vehicle
+from stepclimb_ros.nodes.process import run_node
 
 
 class WheelDriverNode(Node):
@@ -213,7 +202,7 @@ class WheelDriverNode(Node):
             return
         self._shut_down = True
         self.emergency_stop()
-        self.link.close()
+        self.link.shutdown()
 
     def destroy_node(self) -> None:
         self.shutdown()

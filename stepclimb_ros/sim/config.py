@@ -42,7 +42,7 @@ class SimulationConfig:
     """Static coefficient of wheel contacts with a step's top (and a start platform's)."""
     edge_friction: float | None = None
     """Static coefficient while a wheel touches a step's edge (contact normal more than
-    ``EDGE_TILT`` from vertical): an omni wheel's rollers catch an edge (README "Simulation").
+    ``EDGE_TILT`` from vertical): an omni wheel's rollers catch an edge (doc/simulator.md).
     None: as ``step_friction``."""
     dynamic_friction_ratio: float = 0.25 / 0.3
     """Dynamic / static coefficient; Table 1 gives 0.3 static and 0.25 dynamic."""
@@ -64,12 +64,19 @@ class SimulationConfig:
     driver's own output limit is ``wheel_driver_node``'s ``gains.<wheel>.torque_limit``."""
     steps: tuple[Step, ...] = (Step(0.3, 0.065),)
     potentiometer_noise: float = 0.001
-    """Standard deviation of the potentiometer reading (rad)."""
-    potentiometer_resolution: float = 0.0015
-    """Quantisation step of the potentiometer reading (rad): 12 bits over 2 pi."""
+    """Standard deviation of the potentiometer reading (rad): the board's ADC, 0.7 of its step
+    (ASSUMPTION; the Bourns 3382's own resolution is "essentially infinite", data sheet)."""
+    potentiometer_span: float = 5.760
+    """rad of electrical travel: 330 degrees, the Bourns 3382 rotary position sensor's nominal
+    adjustment angle (data sheet, "Electrical Characteristics")."""
+    potentiometer_resolution: float = 0.001406
+    """Quantisation step of the potentiometer reading (rad): a 12-bit ADC over the span."""
+    potentiometer_linearity: float = 0.02
+    """Fraction of the span: the track's deviation from a straight line, +-2 % for the Bourns
+    3382 (data sheet); each potentiometer's curve is drawn per run (:class:`SensorEmulator`)."""
     tilt_noise: float = 0.002
     tilt_resolution: float = 0.001
-    tilt_bandwidth: float = 0.0
+    tilt_bandwidth: float = 18.0
     """Hz. 0: the tilt sensor reads the back's true attitude (plus noise). Above 0: it is an
     accelerometer-based inclinometer, as real ones are: the angles of the specific force (gravity
     and the back's own acceleration) at the back's centre of mass, through a first-order low-pass
@@ -77,7 +84,11 @@ class SimulationConfig:
     with its -3 dB point at 18 Hz (data sheet, "Features")."""
     sensor_rate: float = 100.0
     """Hz of the emulated sensor board."""
-    imu_rate: float = 0.0
+    sensor_latency: float = 0.002
+    """s from a sensor-board reading to its delivery to the estimator, which stamps it on arrival:
+    the ADC, the board's loop and its CAN frames (ASSUMPTION: 1 ms loop, 3 frames of 0.13 ms at
+    1 Mbit/s, rounded up)."""
+    imu_rate: float = 100.0
     """Hz of the back's IMU (MuJoCo's gyro and accelerometer at the body's centre; 0: the vehicle
     has none, as the paper's). Its noise and offset below are a Bosch BMG160 gyro's and BMA280
     accelerometer's, typical values of Bosch's CISS sensor manual, section 4.11."""
@@ -89,14 +100,16 @@ class SimulationConfig:
     accelerometer_noise_density: float = 1.18e-3
     """m/s^2 per sqrt(Hz): 120 ug/sqrt(Hz) (BMA280). Its zero-g offset (50 mg) is taken as
     calibrated out on level ground, as the tilt sensor's offset is."""
-    imu_latency: float = 0.0
+    imu_latency: float = 0.005
     """s from the IMU's measurement to its delivery to the estimator (the sensor board's bus and
-    filter): each sample is held this long."""
+    filter): each sample is held this long, and keeps the time it was taken. 5 ms: the group
+    delay of a first-order 32 Hz filter, the BMG160's bandwidth at 100 Hz output (ASSUMPTION: the
+    data sheet gives the bandwidth, not the delay)."""
     seed: int = 0
 
     def __post_init__(self) -> None:
-        positive = ("timestep", "dynamic_friction_ratio", "slip_speed", "motor_inertia", "drive_torque_limit", "sensor_rate", "contact_time_constant", "contact_damping_ratio")
-        non_negative = ("floor_friction", "step_friction", "chassis_friction", "wheel_damping", "potentiometer_noise", "potentiometer_resolution", "tilt_noise", "tilt_resolution", "tilt_bandwidth", "imu_rate", "gyro_noise_density", "gyro_offset", "accelerometer_noise_density", "imu_latency")
+        positive = ("timestep", "potentiometer_span", "dynamic_friction_ratio", "slip_speed", "motor_inertia", "drive_torque_limit", "sensor_rate", "contact_time_constant", "contact_damping_ratio")
+        non_negative = ("floor_friction", "step_friction", "chassis_friction", "wheel_damping", "potentiometer_noise", "potentiometer_resolution", "potentiometer_linearity", "sensor_latency", "tilt_noise", "tilt_resolution", "tilt_bandwidth", "imu_rate", "gyro_noise_density", "gyro_offset", "accelerometer_noise_density", "imu_latency")
         check_numbers(self, "simulation.", positive, non_negative + (("edge_friction",) if self.edge_friction is not None else ()))
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise SimulationConfigError(f"simulation.seed = {self.seed!r}: expected a whole number >= 0")
@@ -141,7 +154,7 @@ class SimulationConfig:
 
     def scaled_sensors(self, scale: float) -> SimulationConfig:
         """Sensor noise and quantisation times ``scale`` (0: ideal sensors)."""
-        names = ("potentiometer_noise", "potentiometer_resolution", "tilt_noise", "tilt_resolution", "gyro_noise_density", "gyro_offset", "accelerometer_noise_density")
+        names = ("potentiometer_noise", "potentiometer_resolution", "potentiometer_linearity", "tilt_noise", "tilt_resolution", "gyro_noise_density", "gyro_offset", "accelerometer_noise_density")
         return dataclasses.replace(self, **{name: getattr(self, name) * scale for name in names})
 
     def with_step(self, height: float | None = None, distance: float | None = None) -> SimulationConfig:
@@ -193,11 +206,11 @@ PROFILES: dict[str, Profile] = {
         "paper",
         "floor friction 0.3 (Table 1) and 1.7 on the step, where the rollers meet it: over 20 draws at 65 mm the fixed reference slips "
         "29.3 +- 8.3 % on its encoders (25.1 +- 9.0 % ground-relative), within 4 points of the paper's 25.7 %; its highest step (72 mm) "
-        "is not reproduced (README \"Calibrating on the paper's baseline\")",
+        "is not reproduced (doc/results.md, \"Calibrating on the paper's baseline\")",
         {"floor_friction": 0.3, "step_friction": 1.7},
     ),
 }
-"""The simulator's settings by name (``--profile``); README "Calibrating on the paper's baseline" says where each comes from."""
+"""The simulator's settings by name (``--profile``); doc/results.md, "Calibrating on the paper's baseline", says where each comes from."""
 DEFAULT_PROFILE = "nominal"
 
 

@@ -129,7 +129,7 @@ class ClimbResult:
     stopped: float
     """Seconds of the climbing phase with the body slower than ``STOPPED_SPEED``."""
     max_torque: float
-    """Largest |torque| any drive applied in the climbing phase (N m)."""
+    """Largest absolute torque any drive applied in the climbing phase (N m)."""
     samples: int
     """Wheel-samples counted by the metrics."""
     phase: tuple[float, float]
@@ -257,11 +257,12 @@ def run_climb(
         step = 0
         while world.time < time_limit:
             now = world.time
-            if step % steps_per["sensor"] == 0:
-                for values in plant.sensor_samples():
+            sensing, imu_sensing = step % steps_per["sensor"] == 0, bool(imu_steps) and step % imu_steps == 0
+            if sensing or plant.sensors.pending:
+                for values in plant.sensor_samples(now, sensing):
                     estimator.update(now, values)
-            if imu_steps and step % imu_steps == 0:
-                for sample in plant.imu_samples(now):
+            if imu_sensing or plant.imu.pending:
+                for sample in plant.imu_samples(now, imu_sensing):
                     estimator.update_imu(sample)
             recording = step % steps_per["reference"] == 0
             if recording:

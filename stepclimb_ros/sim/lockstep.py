@@ -11,6 +11,9 @@ that simulated instant asked of it:
   produced them; when a period is due (the last stamp plus the driver's period), the simulation
   waits for that stamp. The command frames of that period are on the bus by then (the driver
   sends them before it publishes its states).
+* **the IMU**: when the simulator has published IMU samples (``imu``), the simulation waits until
+  the joint-state node's callback has taken the newest, so the poll that follows sees every one
+  (without it, which samples the estimator had seen varied from run to run, and so did the climb).
 * **the joint-state chain**: when the joint-state node's poll of the simulated sensor board is due,
   the simulation waits for the poll; after a poll that took samples, for the ``joint_states`` that
   carries them and then for the ``wheel_reference`` that answers it.
@@ -89,6 +92,9 @@ class Lockstep:
         self.poll = Participant("joint-state node (sensor poll)")
         self.joint_states = Participant("joint_states")
         self.reference = Participant("reference (wheel_reference)")
+        self.imu = Participant("joint-state node (imu)")
+        self._imu_sent = -math.inf
+        """Stamp of the newest IMU sample the simulator published."""
         self._condition = threading.Condition()
         self._polled_sample = -math.inf
         """Newest sample time the last poll took (-inf: that poll took none)."""
@@ -128,6 +134,19 @@ class Lockstep:
             self._polled_sample = newest_sample if newest_sample is not None else -math.inf
             self._condition.notify_all()
 
+    def imu_sent(self, stamp: float) -> None:
+        """The simulator published an IMU sample stamped ``stamp`` (from the simulation thread,
+        before this step's :meth:`wait`)."""
+        with self._condition:
+            self._imu_sent = max(self._imu_sent, stamp)
+
+    def imu_taken(self, stamp: float) -> None:
+        """The joint-state node's callback took an IMU message stamped ``stamp`` (used or refused)."""
+        with self._condition:
+            if stamp <= self._now + EPSILON:
+                self.imu.observe(stamp)
+                self._condition.notify_all()
+
     def joint_states_published(self, stamp: float) -> None:
         with self._condition:
             if stamp > self._now + EPSILON:
@@ -144,7 +163,7 @@ class Lockstep:
                 self.reference.observe(stamp)
                 self._condition.notify_all()
 
-    def close(self) -> None:
+    def shutdown(self) -> None:
         """End every wait now (the simulation is shutting down); idempotent."""
         with self._condition:
             self._closed = True
@@ -165,12 +184,16 @@ class Lockstep:
         with self._condition:
             previous_ns, self._previous_ns = self._previous_ns, now_ns
             driver_due, poll_due = self.driver.due(now_ns, previous_ns), self.poll.due(now_ns, previous_ns)
-            if not (driver_due or poll_due):
+            sent = self._imu_sent
+            imu_due = self.imu.expected and sent > self.imu.last + EPSILON
+            if not (driver_due or poll_due or imu_due):
                 return
             start = time.monotonic()
             deadline = start + self.timeout
             self.waits += 1
             try:
+                if imu_due and not self._wait_for(self.imu, lambda: self.imu.last >= sent - EPSILON, deadline):
+                    return
                 if poll_due:
                     if not self._wait_for(self.poll, lambda: self.poll.last >= now - EPSILON, deadline):
                         return
@@ -201,11 +224,11 @@ class Lockstep:
     @property
     def late(self) -> int:
         """Waits that ended on the deadline, over every participant."""
-        return sum(p.late for p in (self.driver, self.poll, self.joint_states, self.reference))
+        return sum(p.late for p in (self.driver, self.poll, self.joint_states, self.reference, self.imu))
 
     def status(self) -> dict[str, str]:
         values = {"lockstep_waits": str(self.waits), "lockstep_wait_s": f"{self.wait_time:.2f}", "lockstep_late": str(self.late)}
-        for participant in (self.driver, self.poll, self.joint_states, self.reference):
+        for participant in (self.driver, self.poll, self.joint_states, self.reference, self.imu):
             seen = f"last {participant.last:.3f} s" if math.isfinite(participant.last) else "not seen"
             values[f"lockstep {participant.name}"] = f"{seen}, late {participant.late}"
         return values

@@ -7,7 +7,7 @@ World frame: ``x`` forward, ``y`` left, ``z`` up. The vehicle's frame {4} (x for
 z right) maps to it as ``(x, y, z)_4 -> (x, -z, y)``, a proper rotation, so cross products carry
 over.
 
-Modelling choices (each is a parameter or stated in the README):
+Modelling choices (each is a parameter or stated in doc/simulator.md):
 
 * **Body** on a free joint, with the chassis box as a collision geometry (it is what meets a
   step edge when the step is higher than the clearance). Its mass is ``body_mass`` less the
@@ -30,7 +30,7 @@ Modelling choices (each is a parameter or stated in the README):
   gives traction along the drive direction only, whatever the carrier's attitude. The ball
   joint's armature is the motor's reflected inertia; MuJoCo applies it to all three rotations,
   so the free rolling direction has it too (0.46 kg of apparent mass along the free direction per
-  wheel at the defaults, stated in the README).
+  wheel at the defaults, stated in doc/simulator.md).
 * **Contacts** between wheels and terrain are explicit pairs, one per wheel and surface, so the
   floor and the step have their own friction and the simulation can switch each between static
   and dynamic friction (:mod:`stepclimb_ros.sim.world`). MuJoCo's rule of taking the larger

@@ -19,11 +19,11 @@ Wheel 4's velocity comes in one of two forms (:class:`OracleVelocity`):
   -0.065``), the back, still pitching off the edge, was driven 40 degrees nose-down and the run
   never finished; with the estimate there it descends. On a step down the oracle still fails in 3
   of 6 draws, as the configuration reference with the true joint states does: the back's
-  unfiltered pitch rate feeds Eq. 17's sigma term (README "What the physics gives").
+  unfiltered pitch rate feeds Eq. 17's sigma term (doc/results.md).
 * ``true``: wheel 4's true velocity vector, magnitude included. Then every reference equals the
   wheel's true no-slip rate (the kinematics harness's ``exact`` case), which is no controller: the
   references follow the vehicle's own deceleration at a wall and nothing asks for more
-  (``stepclimb-experiment table2 --oracle-velocity true`` stalls, README "The method's bound").
+  (``stepclimb-experiment table2 --oracle-velocity true`` stalls, doc/results.md, "The oracle: the method's bound").
 """
 
 from __future__ import annotations

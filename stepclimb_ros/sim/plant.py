@@ -57,15 +57,23 @@ class SimulatedVehicle:
         torques = self.emulator.exchange(speeds, angles)
         self.emulator.step(now)
         self.world.step(torques)
+        if self.imu.active:
+            self.imu.accumulate(self.world.imu_reading())
         return torques
 
-    def sensor_samples(self) -> list[dict[str, float]]:
-        """One reading of the sensor board, through its CAN frames and back."""
-        return self.sensors.samples(self.world.sensed_angles())
+    def sensor_samples(self, now: float, measure: bool = True) -> list[dict[str, float]]:
+        """A reading of the sensor board at ``now`` if ``measure``, through its CAN frames and
+        back; returns the readings delivered by ``now`` (``simulation.sensor_latency``). Call it
+        on every step where ``sensors.pending``, so that no delivery is held over."""
+        return self.sensors.measure(now, self.world.sensed_angles() if measure else None)
 
-    def imu_samples(self, now: float) -> list[ImuSample]:
-        """One measurement of the back's IMU at ``now`` and the samples delivered by then."""
-        return self.imu.measure(now, *self.world.imu_reading())
+    def imu_samples(self, now: float, measure: bool = True) -> list[ImuSample]:
+        """A measurement of the back's IMU at ``now`` if ``measure`` (the mean over the steps since
+        the last, as a MEMS IMU filters); returns the samples delivered by then
+        (``simulation.imu_latency``)."""
+        if not measure:
+            return self.imu.measure(now, None)
+        return self.imu.measure(now, self.imu.period_mean() or self.world.imu_reading())
 
     def shutdown(self) -> None:
         """Stop the emulator's thread if any and zero the world's torques; idempotent. The bus

@@ -34,25 +34,67 @@ if TYPE_CHECKING:
 
 
 class SensorEmulator:
-    """Noisy, quantised readings of every joint, as sensor-board frames."""
+    """Noisy, quantised readings of every joint, as sensor-board frames, delivered
+    ``sensor_latency`` after they are taken.
+
+    The potentiometers read their joint through a track whose deviation from a straight line is
+    within ``potentiometer_linearity`` of the electrical travel (``potentiometer_span``): per run,
+    each gets the curve ``L S (a1 sin(pi u) + a2 sin(2 pi u)) / 2`` over its travel ``u`` in
+    [0, 1] (zero at both terminals, as a terminal-based linearity is; a1, a2 uniform in [-1, 1],
+    from a generator of its own), mounted at mid-travel and zeroed there at commissioning.
+    """
 
     def __init__(self, vehicle: Vehicle, config: SimulationConfig, protocol: MotorProtocol) -> None:
         self.protocol = protocol
         self.rng = np.random.default_rng(config.seed)
         self._noise = {}
+        self._track: dict[str, tuple[float, float]] = {}
+        track_rng = np.random.default_rng([config.seed, 2])  # the noise stream stays as it was
         for joint in vehicle.joints:
             tilt = joint.sensor == "tilt"
             self._noise[joint.name] = (config.tilt_noise, config.tilt_resolution) if tilt else (config.potentiometer_noise, config.potentiometer_resolution)
+            if not tilt and config.potentiometer_linearity > 0.0:
+                a1, a2 = track_rng.uniform(-1.0, 1.0, 2)
+                self._track[joint.name] = (float(a1), float(a2))
+        self._track_scale = config.potentiometer_linearity * config.potentiometer_span / 2.0
+        self._span = config.potentiometer_span
         self.period = 1.0 / config.sensor_rate
+        self.latency = config.sensor_latency
+        self._held: deque[tuple[float, list[dict[str, float]]]] = deque()
+
+    def track_error(self, name: str, angle: float) -> float:
+        """The potentiometer's linearity error at joint angle ``angle`` (rad), zero at 0."""
+        if name not in self._track:
+            return 0.0
+        a1, a2 = self._track[name]
+        u = 0.5 + angle / self._span
+        curve = a1 * math.sin(math.pi * u) + a2 * math.sin(2.0 * math.pi * u)
+        return self._track_scale * (curve - a1)  # a1 sin(pi / 2) + a2 sin(pi): the zero reading
 
     def read(self, angles: dict[str, float]) -> dict[str, float]:
         """One noisy, quantised reading per joint (rad)."""
         readings = {}
         for name, angle in angles.items():
             sigma, resolution = self._noise[name]
-            value = angle + (self.rng.normal(0.0, sigma) if sigma else 0.0)
+            value = angle + self.track_error(name, angle) + (self.rng.normal(0.0, sigma) if sigma else 0.0)
             readings[name] = round(value / resolution) * resolution if resolution else value
         return readings
+
+    @property
+    def pending(self) -> bool:
+        """Readings taken and not yet delivered."""
+        return bool(self._held)
+
+    def measure(self, time: float, angles: dict[str, float] | None) -> list[dict[str, float]]:
+        """Take a reading at ``time`` (None: none now); returns the decoded readings delivered
+        by then: those taken at least ``sensor_latency`` ago. The receiver stamps them on arrival,
+        as a board that sends no time of its own is stamped."""
+        if angles is not None:
+            self._held.append((time, self.samples(angles)))
+        delivered: list[dict[str, float]] = []
+        while self._held and self._held[0][0] <= time - self.latency + 1e-12:
+            delivered += self._held.popleft()[1]
+        return delivered
 
     def frames(self, angles: dict[str, float]) -> list[tuple[int, bytes]]:
         """The sensor board's frames for one reading."""
@@ -66,9 +108,9 @@ class SensorEmulator:
 
 
 class ImuEmulator:
-    """The back's IMU: MuJoCo's gyro and accelerometer plus white noise of the configured
-    densities, the gyro's zero-rate offset (drawn per run, each axis uniform within
-    +- ``gyro_offset``) and the delivery latency. Its own generator (seeded by ``[seed, 1]``), so
+    """The back's IMU: MuJoCo's gyro and accelerometer averaged over each sample period
+    (:meth:`period_mean`), plus white noise of the configured densities, the gyro's zero-rate
+    offset (drawn per run, each axis uniform within +- ``gyro_offset``) and the delivery latency. Its own generator (seeded by ``[seed, 1]``), so
     adding an IMU leaves the joint sensors' noise as it was."""
 
     def __init__(self, config: SimulationConfig) -> None:
@@ -79,16 +121,52 @@ class ImuEmulator:
         self.gyro_sigma, self.force_sigma = config.gyro_noise_density * band, config.accelerometer_noise_density * band
         self.latency = config.imu_latency
         self._held: deque[ImuSample] = deque()
+        self._sum = np.zeros(6)
+        self._count = 0
+
+    @property
+    def active(self) -> bool:
+        """The vehicle has an IMU (``imu_rate`` above 0)."""
+        return math.isfinite(self.period)
+
+    def accumulate(self, reading: tuple[NDArray[np.float64], NDArray[np.float64]]) -> None:
+        """One physics step's angular velocity and specific force, toward the next sample's mean."""
+        self._sum[:3] += reading[0]
+        self._sum[3:] += reading[1]
+        self._count += 1
+
+    def period_mean(self) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
+        """The mean of what :meth:`accumulate` was given since the last call (None: nothing), and
+        a fresh start. A MEMS IMU filters before it decimates to its output rate (the BMG160 and
+        BMA280 at 100 Hz: 32 and 62.5 Hz bandwidth), so a sample is not one instant: taken at one
+        physics step, the 1-2 ms spikes of a wheel's impact alias into it (over a 1.5 s drive of
+        1 ms steps, samples every 10 ms averaged 4.2 m/s^2 forward where the velocity changed at
+        1.8; the period's mean gives 1.794 against 1.794)."""
+        if not self._count:
+            return None
+        mean = self._sum / self._count
+        self._sum = np.zeros(6)
+        self._count = 0
+        return mean[:3], mean[3:]
 
     def steps(self, timestep: float) -> int:
         """Physics steps of ``timestep`` between two measurements; 0 without an IMU."""
         return max(1, round(self.period / timestep)) if math.isfinite(self.period) else 0
 
-    def measure(self, time: float, angular_velocity: NDArray[np.float64], specific_force: NDArray[np.float64]) -> list[ImuSample]:
-        """Take a measurement at ``time``; returns the samples delivered by then (latency)."""
-        gyro = angular_velocity + self.offset + (self.rng.normal(0.0, self.gyro_sigma, 3) if self.gyro_sigma else 0.0)
-        force = specific_force + (self.rng.normal(0.0, self.force_sigma, 3) if self.force_sigma else 0.0)
-        self._held.append(ImuSample(time, (float(gyro[0]), float(gyro[1]), float(gyro[2])), (float(force[0]), float(force[1]), float(force[2]))))
+    @property
+    def pending(self) -> bool:
+        """Samples taken and not yet delivered."""
+        return bool(self._held)
+
+    def measure(self, time: float, reading: tuple[NDArray[np.float64], NDArray[np.float64]] | None) -> list[ImuSample]:
+        """Take a measurement at ``time`` of ``reading`` (angular velocity, specific force; None:
+        none now); returns the samples delivered by then (latency). Each keeps the time it was
+        taken."""
+        if reading is not None:
+            angular_velocity, specific_force = reading
+            gyro = angular_velocity + self.offset + (self.rng.normal(0.0, self.gyro_sigma, 3) if self.gyro_sigma else 0.0)
+            force = specific_force + (self.rng.normal(0.0, self.force_sigma, 3) if self.force_sigma else 0.0)
+            self._held.append(ImuSample(time, (float(gyro[0]), float(gyro[1]), float(gyro[2])), (float(force[0]), float(force[1]), float(force[2]))))
         delivered = []
         while self._held and self._held[0].time <= time - self.latency + 1e-12:
             delivered.append(self._held.popleft())
@@ -101,14 +179,22 @@ class SimJointSource:
     The simulation session owns one and the bringup hands it to the node it builds
     (``JointStateNode(source=...)``); nothing is process-global. Samples carry their simulated
     time (the nodes run on the simulator's clock); ``on_poll(now, newest)`` is told of every poll,
-    with the simulated time and the newest sample taken (None for none): the lockstep waits on it.
+    with the simulated time and the newest sample taken (None for none), and ``on_imu(stamp)`` of
+    every ``imu`` message the node took: the lockstep waits on both.
     """
 
-    def __init__(self, clock: Callable[[], float], on_poll: Callable[[float, float | None], None] | None = None) -> None:
+    def __init__(
+        self, clock: Callable[[], float], on_poll: Callable[[float, float | None], None] | None = None, on_imu: Callable[[float], None] | None = None
+    ) -> None:
         self.description = "sim (emulated sensor board)"
         self._queue: deque[RawSample] = deque(maxlen=1000)
-        self._clock, self._on_poll = clock, on_poll
+        self._clock, self._on_poll, self._on_imu = clock, on_poll, on_imu
         self.samples = 0
+
+    def imu_taken(self, stamp: float) -> None:
+        """The node's ``imu`` callback took a message stamped ``stamp`` (s): the lockstep waits on it."""
+        if self._on_imu is not None:
+            self._on_imu(stamp)
 
     def push(self, values: dict[str, float], time: float) -> None:
         """Called by the simulation thread for every decoded sensor frame, taken at simulated ``time``."""

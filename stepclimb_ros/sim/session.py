@@ -65,7 +65,7 @@ class SimulationSession:
         self.bus = can.Bus(interface="virtual", channel=self.channel)
         self.plant = SimulatedVehicle(vehicle, config, self.bus, dbc=dbc)
         self.lockstep = Lockstep(lockstep_timeout)
-        self.source = SimJointSource(clock=lambda: self.time, on_poll=self.lockstep.sensors_polled)
+        self.source = SimJointSource(clock=lambda: self.time, on_poll=self.lockstep.sensors_polled, on_imu=self.lockstep.imu_taken)
         """The joint-state node's ``sim`` source; the bringup hands it to the node."""
         self._stop = threading.Event()
         self._lock = threading.Lock()
@@ -125,9 +125,10 @@ class SimulationSession:
                     self._torques = np.array(self.plant.step(self.time))
                     step += 1
                     self.time = step * dt  # by count, not by sum: no drift over hours
-                    samples = self.plant.sensor_samples() if step % sensor_steps == 0 else []
-                    if imu_steps and step % imu_steps == 0:
-                        self._imu_samples += self.plant.imu_samples(self.time)
+                    sensing, imu_sensing = step % sensor_steps == 0, bool(imu_steps) and step % imu_steps == 0
+                    samples = self.plant.sensor_samples(self.time, sensing) if sensing or self.plant.sensors.pending else []
+                    if imu_sensing or self.plant.imu.pending:
+                        self._imu_samples += self.plant.imu_samples(self.time, imu_sensing)
                 for values in samples:
                     self.source.push(values, self.time)
                 if step % clock_steps:
@@ -155,9 +156,12 @@ class SimulationSession:
 
     def take_imu_samples(self) -> list[ImuSample]:
         """The back's IMU samples measured since the last call (none without ``imu_rate``): the
-        simulator node publishes them on ``imu``, as an IMU driver would."""
+        simulator node publishes them on ``imu``, as an IMU driver would, from the simulation thread
+        (``on_step``), and the lockstep waits until the joint-state node has taken them."""
         with self._lock:
             samples, self._imu_samples = self._imu_samples, []
+        if samples:  # published before this step's wait, which then waits for the node to take them
+            self.lockstep.imu_sent(max(sample.time for sample in samples))
         return samples
 
     @property
@@ -186,7 +190,7 @@ class SimulationSession:
             return
         self._closed = True
         self._stop.set()
-        self.lockstep.close()
+        self.lockstep.shutdown()
         if self._thread is not None:
             self._thread.join(timeout=2.0)
             print(self.summary(), file=sys.stderr)  # only for a simulation that ran

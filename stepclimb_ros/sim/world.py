@@ -13,7 +13,7 @@ MuJoCo's soft contacts always creep a little.
 
 **Step edges.** While a wheel touches a step's box with a contact normal leaning more than
 ``EDGE_TILT`` from vertical (on the corner or the face), its pair gets ``edge_friction`` instead of
-the top's coefficient: an omni wheel's rollers catch an edge (README "Simulation", where the
+the top's coefficient: an omni wheel's rollers catch an edge (doc/simulator.md, where the
 value is derived from the rim's geometry).
 """
 

@@ -33,7 +33,7 @@ from typing import TYPE_CHECKING, Any
 from stepclimb_ros.core.errors import StepclimbError
 from stepclimb_ros.core.settings import error_line, plain_text
 from stepclimb_ros.core.vehicle import default_params_path, load_params_file
-from stepclimb_ros.nodes.common import run_nodes
+from stepclimb_ros.nodes.process import run_nodes
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Sequence
@@ -223,7 +223,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if session is not None:
             session.shutdown()  # after the nodes sent their zeros and were destroyed
         if bag is not None:
-            bag.close()
+            bag.shutdown()
             print(f"recorded into {bag.path}: {bag.describe()}", file=sys.stderr)
 
 

@@ -49,15 +49,15 @@ if TYPE_CHECKING:
 
 GROUP_KEYS = ("front", "middle", "rear", "average")
 TABLE2_REPEATS = 6
-"""table2's default draws: 18 runs, under a minute on two cores (``make demo``); the README's
-figures use more (README "The honest comparison" says how many and why)."""
+"""table2's default draws: 18 runs, under a minute on two cores (``make demo``); doc/results.md's
+figures use more (its "How many draws" says how many and why)."""
 
 
 def _add_common(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--params", type=Path, default=None, help="ROS 2 params file with vehicle.* and simulation.* (default: the package's)")
     parser.add_argument(
         "--profile", choices=sorted(PROFILES), default=DEFAULT_PROFILE,
-        help=f"named simulation settings over the params file's (default {DEFAULT_PROFILE}; README \"Calibrating on the paper's baseline\")",
+        help=f"named simulation settings over the params file's (default {DEFAULT_PROFILE}; doc/results.md, \"Calibrating on the paper's baseline\")",
     )  # fmt: skip
     parser.add_argument("--friction", type=float, default=None, help="static friction of wheel-floor contacts (default: simulation.floor_friction)")
     parser.add_argument("--step-friction", type=float, default=None, help="static friction on a step's top (default: as --friction)")
@@ -191,7 +191,7 @@ class Progress:
         if self.bar is not None:
             self.bar.update(1)
 
-    def close(self) -> None:
+    def shutdown(self) -> None:
         if self.bar is not None:
             self.bar.close()
 
@@ -328,7 +328,7 @@ def run_table2(args: argparse.Namespace, vehicle: Vehicle, config: SimulationCon
     try:
         result, results = table2(vehicle, config, v0=args.v0, progress=progress, options=options, repeats=args.repeats, symmetric=args.symmetric, arms=arms(args), jobs=args.jobs)
     finally:
-        progress.close()
+        progress.shutdown()
     # The gains the runs used: the params file's for the reference wheel (all wheels share them by default).
     driver = (options.node_settings or {}).get("wheel_driver_node", {})
     reference = f"gains.{vehicle.reference_wheel}."
@@ -357,7 +357,7 @@ def run_max_step(args: argparse.Namespace, vehicle: Vehicle, config: SimulationC
             repeats=args.repeats, symmetric=args.symmetric, arms=arms(args), jobs=args.jobs,
         )  # fmt: skip
     finally:
-        progress.close()
+        progress.shutdown()
     print(f"highest step climbed (bisection to {1000 * args.tolerance:g} mm), friction {config.floor_friction:g} / {config.step_friction:g}, {describe_draws(result)}:")
     print(f"{'reference':<16}{'mean ± sd':>14}{'95 % interval':>18}   {'per draw':<30}{'paper':>8}")
     for arm in result["arms"]:
@@ -379,7 +379,7 @@ def run_sweep(args: argparse.Namespace, vehicle: Vehicle, config: SimulationConf
     try:
         rows = sweep(vehicle, config, points, v0=args.v0, jobs=args.jobs, progress=progress, options=run_options(args, vehicle), step_friction=args.step_friction)
     finally:
-        progress.close()
+        progress.shutdown()
     print(f"{len(points)} runs, {args.repeats} draws per cell{' (symmetric)' if args.symmetric else ''}: success rate, and mean +- sd over the runs that climbed of the average slip, "
           "rotation error, contact sliding speed and time stopped; the paired slip difference from fixed, mean [95 % interval]")  # fmt: skip
     print(f"{'friction':>8}{'step mm':>8}{'torque':>7}  {'reference':<14}{'success':>8}{'slip %':>15}{'rot. err. %':>15}{'slide mm/s':>15}{'stopped s':>13}  {'slip - fixed, points':<22}")
@@ -416,7 +416,7 @@ def run_calibrate(args: argparse.Namespace, vehicle: Vehicle, config: Simulation
     try:
         rows = sweep(vehicle, config, points, v0=args.v0, jobs=args.jobs, progress=progress, options=run_options(args, vehicle), step_friction=args.step_friction)
     finally:
-        progress.close()
+        progress.shutdown()
     found = candidates(rows, target)
     drawn = ensemble_summary(vehicle, draws, None, args.symmetric)
     print(f"calibration of the fixed reference: {len(points)} runs, {describe_draws(drawn)}")
@@ -438,7 +438,7 @@ def run_kinematics(args: argparse.Namespace, vehicle: Vehicle, config: Simulatio
     try:
         document, results = kinematics_check(vehicle, config, height=args.step_height, v0=args.v0, progress=progress, draws=draws, jobs=args.jobs)
     finally:
-        progress.close()
+        progress.shutdown()
     print(format_kinematics(document, [(f"{r.scenario.name}" + (f" #{r.draw}" if args.repeats > 1 else ""), r.climbed) for r in results]))
     speed = {"all": odometry_speed_error(results)} | {name: odometry_speed_error([r for r in results if r.scenario.name == name]) for name in dict.fromkeys(r.scenario.name for r in results)}
     print("odometry: wheel 4's speed from the encoders minus its true speed (m/s), RMS / max, climbing phase: "

@@ -51,13 +51,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (BagError, OSError) as exc:
         print(error_line("stepclimb-record", exc), file=sys.stderr)
         return 2
-    from stepclimb_ros.nodes.common import run_nodes
+    from stepclimb_ros.nodes.process import run_nodes
     from stepclimb_ros.nodes.recorder_node import RecorderNode
 
     try:
         status = run_nodes([lambda: RecorderNode(bag, args.topics)], ["stepclimb-record", *ros_args], prog="stepclimb-record")
     finally:
-        bag.close()
+        bag.shutdown()
     print(f"stepclimb-record: {args.dir}: {bag.describe()}", file=sys.stderr)
     return status
 

@@ -29,14 +29,12 @@ def test_sim_source_needs_the_simulation_in_process() -> None:
 
 
 def test_cmd_vel_drives_the_simulated_vehicle_and_sigint_stops_it(ros, params_path, vehicle, tmp_path) -> None:
-    """With the simulator's IMU on (``imu_rate``), and --record: joint_state_node takes the back's
-    attitude from ``imu`` and publishes ``odom``; the bag holds every topic, the ground truth and
-    the shutdown's zeros."""
+    """With the simulator's IMU on (``imu_rate``, the package's default), and --record:
+    joint_state_node takes the back's attitude from ``imu`` and publishes ``odom``; the bag holds
+    every topic, the ground truth and the shutdown's zeros."""
     bag = tmp_path / "run"
-    text = params_path.read_text()
-    assert "      imu_rate: 0.0" in text
-    params = tmp_path / "imu.yaml"
-    params.write_text(text.replace("      imu_rate: 0.0", "      imu_rate: 100.0"))
+    params = params_path
+    assert "      imu_rate: 100.0" in params.read_text()
     process = subprocess.Popen(
         [sys.executable, "-m", "stepclimb_ros.tools.bringup", "--params", str(params), "--sim", "--step-height", "0", "--record", str(bag)],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,

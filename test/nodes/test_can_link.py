@@ -75,7 +75,7 @@ def test_a_missing_bus_is_retried_with_doubling_backoff_and_reported(protocol) -
         link.poll(protocol)
         assert len(lost) == before  # not before the back-off
     finally:
-        link.close()
+        link.shutdown()
 
 
 def test_a_send_failure_closes_the_bus_and_it_comes_back(protocol, monkeypatch) -> None:
@@ -97,10 +97,10 @@ def test_a_send_failure_closes_the_bus_and_it_comes_back(protocol, monkeypatch) 
 
 def test_close_is_idempotent_and_a_link_left_open_warns() -> None:
     link = CanLink("virtual", f"link-{uuid.uuid4().hex[:8]}")
-    link.close()
-    link.close()
+    link.shutdown()
+    link.shutdown()
     assert not link.is_open
     forgotten = CanLink("virtual", f"link-{uuid.uuid4().hex[:8]}")
-    with pytest.warns(ResourceWarning, match="was not closed"):
+    with pytest.warns(ResourceWarning, match="was not shut down"):
         del forgotten
         gc.collect()

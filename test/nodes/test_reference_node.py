@@ -61,7 +61,7 @@ class Rig:
     def omega(self) -> list[float]:
         return list(self.references[-1].velocity) if self.references else []
 
-    def close(self) -> None:
+    def shutdown(self) -> None:
         self.executor.shutdown()
         self.node.destroy_node()
         self.helper.destroy_node()
@@ -72,7 +72,7 @@ class Rig:
 def rig(ros, request):
     rig = Rig(getattr(request, "param", []) + [Parameter("max_linear_acceleration", value=10.0)])
     yield rig
-    rig.close()
+    rig.shutdown()
 
 
 def _expected(vehicle, mode: Mode) -> list[float]:

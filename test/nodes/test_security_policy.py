@@ -73,4 +73,4 @@ def test_the_policy_is_exactly_what_the_nodes_use(ros, params_path, tmp_path) ->
             if shutdown:
                 shutdown()
             node.destroy_node()
-        bag.close()
+        bag.shutdown()

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from stepclimb_ros.nodes.common import STOPPING_SIGNALS
+from stepclimb_ros.nodes.process import STOPPING_SIGNALS
 
 pytestmark = pytest.mark.graph
 HARNESS = Path(__file__).with_name("wheel_driver_harness.py")

@@ -107,7 +107,7 @@ def test_close_ends_a_wait_at_once() -> None:
     lockstep.expect(DRIVER, None)
     stepped(lockstep, 0.005)
     lockstep.driver_ran(0.005)
-    thread = answer_later(0.05, lockstep.close)
+    thread = answer_later(0.05, lockstep.shutdown)
     assert stepped(lockstep, 0.010) < 1.0
     thread.join()
     assert lockstep.late == 0  # closing is not lateness
@@ -116,3 +116,24 @@ def test_close_ends_a_wait_at_once() -> None:
 def test_a_timeout_must_be_positive() -> None:
     with pytest.raises(ValueError, match="lockstep timeout = 0"):
         Lockstep(timeout=0)
+
+
+def test_published_imu_samples_are_waited_for_until_the_node_takes_the_newest() -> None:
+    """Which IMU samples the estimator had seen at a poll once varied from run to run (they go
+    over DDS, outside the lock), and with them the climb: now a step that published samples waits
+    until the joint-state node's callback has taken the newest."""
+    lockstep = Lockstep(timeout=2.0)
+    lockstep.expect(None, None)
+    lockstep.advance(0.010)
+    lockstep.imu_sent(0.005)
+    assert stepped(lockstep, 0.010) < 0.05  # the node has taken none yet: not expected
+    lockstep.imu_taken(0.005)
+    lockstep.advance(0.020)
+    lockstep.imu_sent(0.015)
+    thread = answer_later(0.1, lambda: lockstep.imu_taken(0.015))
+    took = stepped(lockstep, 0.020)
+    thread.join()
+    assert 0.09 <= took < 1.0 and lockstep.late == 0
+    assert stepped(lockstep, 0.021) < 0.05  # nothing new published: no wait
+    lockstep.imu_taken(0.5)  # a stamp ahead of the simulation (a stranger's) is not the node's answer
+    assert lockstep.imu.last == 0.015

@@ -174,7 +174,7 @@ def test_an_inclinometer_reads_gravity_and_the_backs_acceleration(vehicle) -> No
     At rest that is the true attitude; accelerating forward at a, the pitch reads about atan(a / g)
     nose up (an accelerometer cannot tell the two apart), what a real inclinometer does at a wall."""
     world = World(vehicle, SimulationConfig(steps=(Step(0.3, 0.0),), tilt_bandwidth=18.0))
-    ideal = World(vehicle, SimulationConfig(steps=(Step(0.3, 0.0),)))
+    ideal = World(vehicle, SimulationConfig(steps=(Step(0.3, 0.0),), tilt_bandwidth=0.0))
     for _ in range(400):
         world.step(np.zeros(len(vehicle.wheels)))
         ideal.step(np.zeros(len(vehicle.wheels)))

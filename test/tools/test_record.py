@@ -239,7 +239,7 @@ def test_a_full_disk_stops_the_recording_with_an_error_and_the_node_runs_on(ros,
         recorder.destroy_node()
         publisher.destroy()
         monkeypatch.undo()
-        bag.close()
+        bag.shutdown()
 
 
 def test_an_unclosed_sqlite3_bag_is_recovered_up_to_its_last_checkpoint(tmp_path) -> None:

@@ -1,0 +1,177 @@
+"""What a node checks on its inputs: the QoS of state and control streams, stamps (fresh, not
+from the future), the type and the publishers of a topic, a backlog after a stand-still, and
+who may publish an input (:class:`SourceGuard`)."""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import TYPE_CHECKING, Any
+
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from stepclimb_ros.core.settings import FUTURE_STAMP_TOLERANCE
+
+if TYPE_CHECKING:
+    from collections.abc import Callable
+
+    from rclpy.node import Node
+
+
+# Topic QoS (doc/nodes.md, "Topics and QoS"). Publishers are reliable/volatile: `ros2 bag record` and
+# best-effort or reliable subscribers all match. Control-stream subscribers are best effort with a
+# short queue: the newest sample is the only one that matters, and they match any publisher.
+STATE_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+CONTROL_SUBSCRIPTION_QOS = QoSProfile(
+    depth=5, reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE, history=HistoryPolicy.KEEP_LAST
+)
+
+
+def stamp_fresh(age: float, timeout: float) -> bool:
+    """A message stamped ``age`` s ago (:func:`stamp_age`) may be used: no older than ``timeout``,
+    and not further ahead of this clock than FUTURE_STAMP_TOLERANCE."""
+    return -FUTURE_STAMP_TOLERANCE <= age <= timeout
+
+
+def stamp_age(node: Node, stamp: Any) -> float:
+    """Seconds from a message's header stamp to now on ``node``'s clock; 0 for a zero stamp, which
+    many tools leave (such a message is judged by its arrival alone). Never raises: a stamp before
+    the epoch (``sec < 0``, which ``rclpy.time.Time`` refuses with an exception) is infinitely
+    old, so every freshness check refuses and counts it like any stale message."""
+    nanoseconds = int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+    if nanoseconds == 0:
+        return 0.0
+    if nanoseconds < 0:
+        return math.inf
+    return (node.get_clock().now().nanoseconds - nanoseconds) * 1e-9
+
+
+def publisher_type_problem(node: Node, topic: str, expected: str, alternative: str, switch: str) -> tuple[str, str] | None:
+    """A publisher of another type on ``topic`` never matches and no message arrives from it: the
+    problem, and what to do (``switch`` where the type is ``alternative``, the other one this node
+    can take), or None."""
+    resolved = node.resolve_topic_name(topic)
+    others = sorted({info.topic_type for info in node.get_publishers_info_by_topic(resolved)} - {expected})
+    if not others:
+        return None
+    problem = f"{resolved} has a publisher of type {', '.join(others)}; this node takes {expected}"
+    advice = f"set the parameter {switch} (or make the publisher send {expected})" if alternative in others else f"make it publish {expected}"
+    return problem, advice
+
+
+def foreign_publishers(node: Node, topic: str, expected: str) -> list[str]:
+    """Fully qualified names of the nodes other than ``expected`` (a node name in ``node``'s own
+    namespace) that publish on ``topic`` (relative to ``node``): anyone on the domain can, and
+    SROS2 is the real lock (config/sros2); this is the belt without it."""
+    resolved = node.resolve_topic_name(topic)
+    own = f"{node.get_namespace().rstrip('/')}/{expected}"
+    names = {f"{info.node_namespace.rstrip('/')}/{info.node_name}" for info in node.get_publishers_info_by_topic(resolved)}
+    return sorted(names - {own})
+
+
+BACKLOG_DRAIN = 0.25
+"""s from the first message without a stamp that a node takes after standing still during which
+every such message is taken as backlog: a queue (5 deep, CONTROL_SUBSCRIPTION_QOS) empties in a
+burst; a publisher that goes on is obeyed again a quarter second later."""
+BACKLOG_WAIT = 2.0
+"""s of wall time after a stand-still within which the first message without a stamp opens that
+window. Not the stand-still's end itself: beside a CPU burner, the timer events that piled up
+during a 1 s SIGSTOP ran first, and the queued commands came more than 0.25 s after it."""
+
+
+class StallWatch:
+    """Whether a message without a stamp that a callback takes now is backlog. :meth:`ran` is
+    called first in every callback of the node; a gap of more than ``timeout`` of wall time since
+    the last (a node's control timer keeps them far closer while it runs) means the node stood
+    still (SIGSTOP, a starved process) while its publishers went on, and what queued meanwhile
+    comes out of the queue in a burst: the first unstamped message within ``BACKLOG_WAIT`` of it,
+    and every one for ``BACKLOG_DRAIN`` s from that one, are that backlog (:meth:`backlog`).
+    Rclpy's EventsExecutor gives no message info, so no DDS source timestamp judges them one by
+    one (doc/nodes.md, "stale commands without a stamp")."""
+
+    def __init__(self) -> None:
+        self.last = time.monotonic()
+        self.stall = 0.0
+        """Wall seconds the node last stood still."""
+        self._waiting_until = -math.inf
+        self._draining_until = -math.inf
+
+    def ran(self, timeout: float) -> None:
+        now = time.monotonic()
+        gap, self.last = now - self.last, now
+        if gap > timeout:
+            self.stall, self._waiting_until = gap, now + BACKLOG_WAIT
+
+    def backlog(self) -> bool:
+        """For a message without a stamp taken now (after :meth:`ran`): whether it is backlog."""
+        now = time.monotonic()
+        if now < self._draining_until:
+            return True
+        if now < self._waiting_until:
+            self._waiting_until, self._draining_until = -math.inf, now + BACKLOG_DRAIN
+            return True
+        return False
+
+
+def unstamped(stamp: Any) -> bool:
+    return not (int(stamp.sec) or int(stamp.nanosec))
+
+
+class SourceGuard:
+    """Who may publish on ``topic``: the node named by the parameter ``source_parameter`` only,
+    unless ``accept_parameter`` is true. While a stranger publishes, ``on_strangers(reason)`` is
+    called (the node holds its output at zero), and ``on_clear()`` once none is left; a stranger's
+    plausible messages would drive the robot otherwise.
+
+    A new publisher is known to the graph before its first message arrives (discovery matches it
+    first): :meth:`on_message` counts the publishers on every message and looks at who they are
+    only on a change; :meth:`check` looks now (on a parameter change, at diagnostics time, when a
+    stranger that left sends nothing to say so)."""
+
+    def __init__(
+        self, node: Node, topic: str, source_parameter: str, accept_parameter: str, consequence: str,
+        on_strangers: Callable[[str], None] = lambda reason: None, on_clear: Callable[[], None] = lambda: None,
+    ) -> None:  # fmt: skip
+        self.node, self.topic = node, topic
+        self.source_parameter, self.accept_parameter = source_parameter, accept_parameter
+        self.consequence = consequence
+        """What the node does while a stranger publishes, for the reason it gives."""
+        self.on_strangers, self.on_clear = on_strangers, on_clear
+        self._count = -1
+        """The topic's publisher count at the last check of who they are."""
+        self._strangers: list[str] = []
+        """Who they were then, other than the source."""
+        self.reason = ""
+        """Why the topic is refused now (a stranger publishes and accepting is off), or empty."""
+
+    @property
+    def source(self) -> str:
+        return str(self.node.get_parameter(self.source_parameter).value)
+
+    @property
+    def accepting(self) -> bool:
+        return bool(self.node.get_parameter(self.accept_parameter).value)
+
+    def strangers(self) -> list[str]:
+        return foreign_publishers(self.node, self.topic, self.source)
+
+    def check(self) -> None:
+        self._count = self.node.count_publishers(self.topic)
+        self._strangers = strangers = self.strangers()
+        if strangers and not self.accepting:
+            expected = f"not only {self.source}" if self.source else f"and {self.source_parameter} names no node"
+            self.reason = f"{self.topic} also published by {strangers}, {expected}{self.consequence} ({self.accept_parameter} is false)"
+            self.on_strangers(self.reason)
+        else:
+            self.reason = ""
+            self.on_clear()
+
+    def on_message(self) -> None:
+        if self.node.count_publishers(self.topic) != self._count:
+            self.check()
+
+    def accepted_report(self) -> str:
+        """For diagnostics, after :meth:`check`: the strangers it found that ``accept_parameter``
+        lets through, or empty."""
+        strangers = self._strangers if self.accepting else []
+        return f"{self.topic} also published by {strangers} (accepted: {self.accept_parameter} is true)" if strangers else ""
