@@ -2,6 +2,7 @@
 
 # First, before any other import: a SIGINT can arrive while the rest of the package loads.
 import os
+import signal
 import sys
 
 __version__ = "0.1.0"
@@ -47,6 +48,20 @@ def _quiet_interrupts() -> None:
         os._exit(INTERRUPTED)  # not sys.exit: an interpreter ending on KeyboardInterrupt re-raises SIGINT
 
     sys.excepthook = hook
+    signal.signal(signal.SIGINT, _remember_and_interrupt)
+
+
+INTERRUPTS_BEFORE_RUN: list[int] = []
+"""Every SIGINT this package's program received before its nodes took the signals over. The
+KeyboardInterrupt such a signal raises can be swallowed: one that lands in a C extension's import
+surfaces as an ImportError, and a library's ``try: import ... except ImportError`` then goes on
+without it (once, beside a CPU burner, a reference_node interrupted 0.1 s after rclpy loaded ran on
+for an hour). ``nodes.process.run_nodes`` looks here before it starts anything."""
+
+
+def _remember_and_interrupt(signum: int, frame: object) -> None:
+    INTERRUPTS_BEFORE_RUN.append(signum)
+    raise KeyboardInterrupt
 
 
 if _ours(sys.argv[0] if getattr(sys, "argv", None) else ""):

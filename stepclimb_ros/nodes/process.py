@@ -18,6 +18,7 @@ from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 
+from stepclimb_ros import INTERRUPTED, INTERRUPTS_BEFORE_RUN
 from stepclimb_ros.core.errors import StepclimbError
 from stepclimb_ros.core.settings import error_line, plain_text
 from stepclimb_ros.core.vehicle import check_rcl_lists, read_params_document
@@ -119,11 +120,18 @@ def run_nodes(
     """
     argv = list(args if args is not None else sys.argv)
     name = prog or Path(sys.argv[0]).name
+    if _interrupted_before_run(name):
+        return INTERRUPTED
     refused = _init(argv, name)
     if refused is not None:
         return refused
     stop = threading.Event()
     previous = {signum: signal.signal(signum, lambda *_: stop.set()) for signum in stopping_signals()}
+    if _interrupted_before_run(name):  # one that came during rclpy's init
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+        rclpy.try_shutdown()
+        return INTERRUPTED
     graph = _Graph(executor_factory, stop)
     status = 0
     try:
@@ -145,6 +153,15 @@ def run_nodes(
                 signal.signal(signum, handler)
             rclpy.try_shutdown()
     return status
+
+
+def _interrupted_before_run(name: str) -> bool:
+    """A SIGINT came before the nodes took the signals over, and its KeyboardInterrupt was lost
+    (``stepclimb_ros.INTERRUPTS_BEFORE_RUN``): the one line the package's excepthook prints."""
+    if not INTERRUPTS_BEFORE_RUN:
+        return False
+    print(f"{name}: interrupted (SIGINT) before it ran", file=sys.stderr)
+    return True
 
 
 def _init(argv: list[str], name: str) -> int | None:

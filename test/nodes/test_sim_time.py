@@ -18,12 +18,16 @@ alone moves the average slip from 6.2 % to 28 %. At 40 mm every run climbs witho
 SLIP_TOLERANCE = {"front": 0.046, "middle": 0.018, "rear": 0.018, "average": 0.018}
 """Slip is a fraction; per row, 1.3 times the range that 28 drives of seed 1 spanned (factors 0,
 0.5, 1 and 5, each beside a second drive, 2026-12-17; no factor set apart from another): front
-1.04-4.58 %, middle 0.44-1.84 %, rear 0.41-1.75 %, average 0.85-2.26 %. Two runs of one seed do
+1.04-4.58 %, middle 0.44-1.84 %, rear 0.41-1.75 %, average 0.85-2.26 %, with the ideal tilt
+sensor then the default. 8 drives with the sensors as modelled now (the inclinometer, the IMU, the
+potentiometers' linearity, the latencies; factors 0 and 1) fell inside that: front 2.25-3.45 %,
+middle 0.86-1.75 %, rear 0.69-1.60 %, average 1.30-2.11 %. Two runs of one seed do
 not repeat: within a tick, a teleop's cmd_vel races the clock (the command takes effect one tick
 earlier or later) and the climb amplifies it. So slip only says the two drives climbed alike; what
 the factor could break, the lock, is checked period by period (``tick_accounting``)."""
 ROTATION_TOLERANCE = 0.06
-"""rad/s of RMS rotation error, average of the rows: the same 28 drives spanned 0.291-0.337."""
+"""rad/s of RMS rotation error, average of the rows: the same 28 drives spanned 0.291-0.337, the
+8 since 0.283-0.337."""
 RECORDER_LOSSES = 5
 """Driver periods, polls and answers a bag may lack while the lockstep saw them all (no wait late):
 the recorder's losses: 1 or 2 in 4 of 39 drives measured (``sim_drive.tick_accounting``). A graph

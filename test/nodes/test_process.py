@@ -1,0 +1,24 @@
+"""The Jazzy main() of the package's programs (nodes/process.py), without a graph."""
+
+from __future__ import annotations
+
+import signal
+
+import rclpy
+
+from stepclimb_ros import INTERRUPTED, INTERRUPTS_BEFORE_RUN
+from stepclimb_ros.nodes.process import run_nodes
+
+
+def test_a_sigint_whose_interrupt_was_lost_before_the_nodes_ran_still_ends_the_program(capsys) -> None:
+    """A KeyboardInterrupt raised in a C extension's import can surface as an ImportError that a
+    library's optional import swallows; the program then went on and ran its node for an hour. The
+    SIGINT is remembered, and run_nodes ends the program before it builds anything."""
+    built = []
+    INTERRUPTS_BEFORE_RUN.append(signal.SIGINT)
+    try:
+        status = run_nodes([lambda: built.append(1)], ["reference_node"], prog="reference_node")
+    finally:
+        INTERRUPTS_BEFORE_RUN.clear()
+    assert status == INTERRUPTED and not built and not rclpy.ok()
+    assert capsys.readouterr().err.splitlines() == ["reference_node: interrupted (SIGINT) before it ran"]
