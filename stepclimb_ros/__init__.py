@@ -52,11 +52,12 @@ def _quiet_interrupts() -> None:
 
 
 INTERRUPTS_BEFORE_RUN: list[int] = []
-"""Every SIGINT this package's program received before its nodes took the signals over. The
-KeyboardInterrupt such a signal raises can be swallowed: one that lands in a C extension's import
-surfaces as an ImportError, and a library's ``try: import ... except ImportError`` then goes on
-without it (once, beside a CPU burner, a reference_node interrupted 0.1 s after rclpy loaded ran on
-for an hour). ``nodes.process.run_nodes`` looks here before it starts anything."""
+"""Every SIGINT this package's program received before its nodes took the signals over. Once,
+beside a CPU burner, a reference_node interrupted 0.1 s after rclpy loaded ran on for an hour,
+spinning normally: the KeyboardInterrupt was lost. The likely way (not reproduced): one that lands
+in a C extension's import surfaces as an ImportError, and a library's ``try: import ... except
+ImportError`` goes on without it. ``nodes.process.run_nodes`` looks here before it starts
+anything."""
 
 
 def _remember_and_interrupt(signum: int, frame: object) -> None:
