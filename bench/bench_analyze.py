@@ -49,7 +49,7 @@ def long_record(record: ClimbRecord, duration: float) -> ClimbRecord:
 
 
 def main() -> None:
-    from stepclimb_ros.core.vehicle import load_params_file
+    from stepclimb_ros.core.params_file import load_params_file
 
     params = ROOT / "config" / "stepclimb.yaml"
     vehicle = load_vehicle(params)

@@ -98,7 +98,7 @@ def drive(bag: Path, real_time_factor: float, seed: int, domain_id: int, step_he
     data = read_bag(bag, vehicle)
     summary = analyze(data, vehicle).summary
     summary["simulation"] = next((line for line in err.splitlines() if line.startswith("simulation:")), "")
-    from stepclimb_ros.core.vehicle import load_params_file
+    from stepclimb_ros.core.params_file import load_params_file
     from stepclimb_ros.sim.config import SimulationConfig
 
     latency = SimulationConfig.from_parameters(load_params_file(params)).sensor_latency

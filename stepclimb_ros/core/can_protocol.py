@@ -85,9 +85,9 @@ def dbc_path(dbc_file: str | Path | None) -> Path:
     """``dbc_file``, or the package's ``config/stepclimb.dbc`` when it is empty."""
     from pathlib import Path  # at run time: the annotations import it only for typing
 
-    from stepclimb_ros.core.vehicle import default_params_path
+    from stepclimb_ros.share import default_dbc_path  # the package's files are found outside the core
 
-    return Path(dbc_file) if dbc_file else default_params_path().parent / "stepclimb.dbc"
+    return Path(dbc_file) if dbc_file else default_dbc_path()
 
 
 def wheel_protocol(dbc_file: str | Path | None, wheel_names: Sequence[str], command_ids: Sequence[int], feedback_ids: Sequence[int]) -> MotorProtocol:

@@ -251,14 +251,11 @@ class JointStateNode(Node):
         else:
             level, summary = "error", "; ".join(e.detail for e in bad)
         imu = self.estimator.imu_attitude(self.time.now())
-        if imu is not None and imu.status in (AttitudeStatus.SILENT, AttitudeStatus.REJECTED) and level == "ok":
-            level, summary = "warn", f"{imu.detail}; the back's joints from the tilt sensor"
-        strangers = [guard.reason for guard in self.input_sources.values() if guard.reason]
-        if strangers and level == "ok":
-            level, summary = "warn", "; ".join(strangers)
-        accepted = [report for report in (guard.accepted_report() for guard in self.input_sources.values()) if report]
-        if accepted and level == "ok":
-            level, summary = "warn", "; ".join(accepted)
+        warnings = [f"{imu.detail}; the back's joints from the tilt sensor"] if imu is not None and imu.status in (AttitudeStatus.SILENT, AttitudeStatus.REJECTED) else []
+        warnings += [guard.reason for guard in self.input_sources.values() if guard.reason]  # a stranger is named even when it is why the IMU is silent
+        warnings += [report for report in (guard.accepted_report() for guard in self.input_sources.values()) if report]
+        if warnings and level == "ok":
+            level, summary = "warn", "; ".join(warnings)
         values: dict[str, Any] = {
             e.name: f"{e.status.value}: {e.angle:.4f} rad, {e.rate:.4f} rad/s" if e.status is JointStatus.OK else f"{e.status.value}: {e.detail}"
             for e in estimates

@@ -11,7 +11,9 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.parameter import Parameter
 
 from stepclimb_ros.core.errors import StepclimbError
-from stepclimb_ros.core.vehicle import Vehicle, default_params_path, load_params_file
+from stepclimb_ros.core.params_file import load_params_file
+from stepclimb_ros.core.vehicle import Vehicle
+from stepclimb_ros.share import default_params_path
 
 if TYPE_CHECKING:
     from stepclimb_ros.core.settings import Schema, Setting

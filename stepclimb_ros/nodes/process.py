@@ -20,8 +20,8 @@ from rclpy.signals import SignalHandlerOptions
 
 from stepclimb_ros import INTERRUPTED, INTERRUPTS_BEFORE_RUN
 from stepclimb_ros.core.errors import StepclimbError
+from stepclimb_ros.core.params_file import check_rcl_lists, read_params_document
 from stepclimb_ros.core.settings import error_line, plain_text
-from stepclimb_ros.core.vehicle import check_rcl_lists, read_params_document
 from stepclimb_ros.nodes.parameters import check_overrides
 
 if TYPE_CHECKING:

@@ -42,11 +42,12 @@ from stepclimb_ros.core.errors import CommandError
 from stepclimb_ros.core.joint_estimation import JointStatus, estimator_from_settings
 from stepclimb_ros.core.metrics import run_figures, wheel_phase_flags
 from stepclimb_ros.core.odometry import WheelOdometry
+from stepclimb_ros.core.params_file import load_params_sections
 from stepclimb_ros.core.pid import GAINS, PidGains, gains_from_settings
 from stepclimb_ros.core.reference import BodyVelocity, Mode
 from stepclimb_ros.core.reference_control import ReferenceController
-from stepclimb_ros.core.vehicle import default_params_path, load_params_sections
 from stepclimb_ros.core.wheel_control import WheelDriverConfig, WheelDriverCore
+from stepclimb_ros.share import default_params_path
 from stepclimb_ros.sim.oracle import OracleVelocity, oracle_body_velocity
 from stepclimb_ros.sim.plant import SimulatedVehicle
 from stepclimb_ros.sim.world import terrain_edges

@@ -27,7 +27,8 @@ from typing import TYPE_CHECKING, Any
 import can
 import numpy as np
 
-from stepclimb_ros.core.vehicle import Vehicle, load_params_file
+from stepclimb_ros.core.params_file import load_params_file
+from stepclimb_ros.core.vehicle import Vehicle
 from stepclimb_ros.sim.config import DEFAULT_PROFILE, SimulationConfig, with_profile
 from stepclimb_ros.sim.lockstep import LOCKSTEP_TIMEOUT, Lockstep
 from stepclimb_ros.sim.plant import SimulatedVehicle

@@ -26,7 +26,7 @@ from stepclimb_ros.core.errors import SimulationConfigError
 from stepclimb_ros.core.metrics import GROUPS
 from stepclimb_ros.core.reference import BodyVelocity, Mode
 from stepclimb_ros.core.statistics import mean_interval, paired_difference, success_rate
-from stepclimb_ros.core.vehicle import default_params_path
+from stepclimb_ros.share import default_params_path
 from stepclimb_ros.sim.experiment import V0, load_node_settings, run_climb
 from stepclimb_ros.sim.oracle import OracleVelocity
 from stepclimb_ros.sim.perturbation import SYMMETRIC, PerturbationRanges, draw_perturbations

@@ -26,7 +26,8 @@ from stepclimb_ros.bags.recording import BagError
 from stepclimb_ros.core.errors import StepclimbError
 from stepclimb_ros.core.metrics import OMEGA_FLOOR, rotation_error_ratio, slip_ratio
 from stepclimb_ros.core.settings import error_line, plain_text
-from stepclimb_ros.core.vehicle import default_params_path, load_vehicle
+from stepclimb_ros.core.vehicle import load_vehicle
+from stepclimb_ros.share import default_params_path
 from stepclimb_ros.tools.experiment_cli import GROUP_KEYS, _nan_to_none, _percent, _scaled
 
 if TYPE_CHECKING:

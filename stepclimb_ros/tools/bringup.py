@@ -31,9 +31,10 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from stepclimb_ros.core.errors import StepclimbError
+from stepclimb_ros.core.params_file import load_params_file
 from stepclimb_ros.core.settings import error_line, plain_text
-from stepclimb_ros.core.vehicle import default_params_path, load_params_file
 from stepclimb_ros.nodes.process import run_nodes
+from stepclimb_ros.share import default_params_path
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Sequence

@@ -33,10 +33,12 @@ from typing import TYPE_CHECKING, Any
 
 from stepclimb_ros.core.errors import StepclimbError
 from stepclimb_ros.core.metrics import GROUPS
+from stepclimb_ros.core.params_file import load_params_file
 from stepclimb_ros.core.pid import PidGains, gains_from_settings
 from stepclimb_ros.core.reference import BodyVelocity
 from stepclimb_ros.core.settings import error_line, plain_text
-from stepclimb_ros.core.vehicle import Vehicle, default_params_path, load_params_file
+from stepclimb_ros.core.vehicle import Vehicle
+from stepclimb_ros.share import default_params_path
 from stepclimb_ros.sim.calibration import CalibrationTarget
 from stepclimb_ros.sim.config import DEFAULT_PROFILE, PROFILES, SimulationConfig, with_profile
 from stepclimb_ros.sim.experiment import DEFAULT_GAINS, V0, load_node_settings

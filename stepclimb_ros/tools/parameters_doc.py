@@ -14,7 +14,8 @@ from typing import TYPE_CHECKING
 
 from stepclimb_ros.core import joint_estimation, reference_control, wheel_control
 from stepclimb_ros.core.settings import plain_text
-from stepclimb_ros.core.vehicle import default_params_path, load_vehicle
+from stepclimb_ros.core.vehicle import load_vehicle
+from stepclimb_ros.share import default_params_path
 from stepclimb_ros.tools import command_line
 
 if TYPE_CHECKING:

@@ -20,7 +20,8 @@ from stepclimb_ros.core.errors import JointInputError, StepclimbError
 from stepclimb_ros.core.kinematics import BodyTwist, JointVector
 from stepclimb_ros.core.reference import BodyVelocity, Mode, ReferenceGenerator
 from stepclimb_ros.core.settings import error_line, plain_text
-from stepclimb_ros.core.vehicle import default_params_path, load_vehicle
+from stepclimb_ros.core.vehicle import load_vehicle
+from stepclimb_ros.share import default_params_path
 from stepclimb_ros.tools import command_line
 
 if TYPE_CHECKING:

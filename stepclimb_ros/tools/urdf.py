@@ -31,7 +31,8 @@ import numpy as np
 
 from stepclimb_ros.core.errors import StepclimbError
 from stepclimb_ros.core.settings import error_line, plain_text
-from stepclimb_ros.core.vehicle import BODY, GROUND, Vehicle, default_params_path, load_vehicle
+from stepclimb_ros.core.vehicle import BODY, GROUND, Vehicle, load_vehicle
+from stepclimb_ros.share import default_params_path
 
 if TYPE_CHECKING:
     from collections.abc import Sequence

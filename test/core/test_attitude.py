@@ -9,7 +9,9 @@ import pytest
 
 from stepclimb_ros.core.attitude import GRAVITY, AttitudeEstimator, AttitudeStatus, ImuSample, frame4_rates, pitch_and_roll
 from stepclimb_ros.core.joint_estimation import JointStateEstimator, JointStatus
-from stepclimb_ros.core.vehicle import Vehicle, default_params_path, load_params_file
+from stepclimb_ros.core.params_file import load_params_file
+from stepclimb_ros.core.vehicle import Vehicle
+from stepclimb_ros.share import default_params_path
 
 DT = 0.01  # 100 Hz
 

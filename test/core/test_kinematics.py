@@ -11,7 +11,8 @@ from hypothesis import strategies as st
 
 from stepclimb_ros.core.errors import CommandError, JointInputError
 from stepclimb_ros.core.kinematics import BodyTwist, JointVector, KinematicModel
-from stepclimb_ros.core.vehicle import Vehicle, load_params_file
+from stepclimb_ros.core.params_file import load_params_file
+from stepclimb_ros.core.vehicle import Vehicle
 
 angles_st = st.lists(st.floats(-0.8, 0.8), min_size=4, max_size=4)
 rates_st = st.lists(st.floats(-3.0, 3.0), min_size=4, max_size=4)

@@ -11,10 +11,12 @@ import pytest
 from stepclimb_ros.core.errors import JointInputError
 from stepclimb_ros.core.kinematics import BodyTwist
 from stepclimb_ros.core.odometry import WheelOdometry, rep103
+from stepclimb_ros.core.params_file import load_params_file
 from stepclimb_ros.core.reference import BodyVelocity, ReferenceGenerator
 from stepclimb_ros.core.reference_control import SETTINGS as CONTROLLER
 from stepclimb_ros.core.reference_control import ReferenceController, controller_config
-from stepclimb_ros.core.vehicle import Vehicle, default_params_path, load_params_file
+from stepclimb_ros.core.vehicle import Vehicle
+from stepclimb_ros.share import default_params_path
 
 
 @pytest.fixture(scope="module")

@@ -22,7 +22,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from stepclimb_ros.core.kinematics import KinematicModel
-from stepclimb_ros.core.vehicle import Vehicle, load_params_file
+from stepclimb_ros.core.params_file import load_params_file
+from stepclimb_ros.core.vehicle import Vehicle
 
 R2 = 0.15
 V0 = 0.25

@@ -6,10 +6,10 @@ import pytest
 
 from stepclimb_ros.core import joint_estimation, reference_control, wheel_control
 from stepclimb_ros.core.errors import SettingError
+from stepclimb_ros.core.params_file import load_params_file
 from stepclimb_ros.core.pid import DRIVING_REFERENCE, GAINS, gains_from_settings
 from stepclimb_ros.core.reference import BodyVelocity, Mode
 from stepclimb_ros.core.settings import Schema, Setting
-from stepclimb_ros.core.vehicle import load_params_file
 
 
 def node_schemas(vehicle) -> dict[str, Schema]:

@@ -7,7 +7,8 @@ import copy
 import pytest
 
 from stepclimb_ros.core.errors import ParamsFileError, VehicleConfigError
-from stepclimb_ros.core.vehicle import Vehicle, load_params_file
+from stepclimb_ros.core.params_file import load_params_file
+from stepclimb_ros.core.vehicle import Vehicle
 
 
 @pytest.fixture

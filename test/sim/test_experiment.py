@@ -171,7 +171,7 @@ def test_a_reference_the_driver_refuses_ramps_the_wheels_down_as_on_the_robot(ve
     """The wheel driver refuses references beyond its max_wheel_speed (3 rad/s here, below V0 / r):
     the run goes on and counts them; the wheels follow the command's ramp up to 3 rad/s (accepted),
     then ramp to zero, as wheel_driver_node does."""
-    from stepclimb_ros.core.vehicle import default_params_path
+    from stepclimb_ros.share import default_params_path
     from stepclimb_ros.sim.experiment import load_node_settings
 
     settings = load_node_settings(default_params_path())

@@ -10,7 +10,7 @@ import pytest
 
 from stepclimb_ros.core.errors import SimulationConfigError
 from stepclimb_ros.core.kinematics import KinematicModel
-from stepclimb_ros.core.vehicle import load_params_file
+from stepclimb_ros.core.params_file import load_params_file
 from stepclimb_ros.sim.config import SimulationConfig, Step
 from stepclimb_ros.sim.model import WORLD_FROM_4, build_mjcf
 from stepclimb_ros.sim.world import World

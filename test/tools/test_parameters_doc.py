@@ -18,7 +18,8 @@ def test_the_committed_parameter_reference_is_the_generated_one() -> None:
 
 def test_every_parameter_a_node_declares_is_in_the_reference() -> None:
     from stepclimb_ros.core import joint_estimation, reference_control, wheel_control
-    from stepclimb_ros.core.vehicle import default_params_path, load_vehicle
+    from stepclimb_ros.core.vehicle import load_vehicle
+    from stepclimb_ros.share import default_params_path
 
     vehicle = load_vehicle(default_params_path())
     text = (REPO / "doc" / "parameters.md").read_text()
