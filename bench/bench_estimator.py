@@ -21,7 +21,7 @@ from bench_reference import PARAMS, measure
 from results import entry, record  # bench/ is on sys.path when run as a script
 
 from stepclimb_ros.core.attitude import GRAVITY, ImuSample
-from stepclimb_ros.core.joint_estimation import SETTINGS, estimator_from_settings, node_settings
+from stepclimb_ros.core.joint_estimation import SETTINGS, JointStateEstimator, node_settings
 from stepclimb_ros.core.kinematics import BodyTwist
 from stepclimb_ros.core.odometry import WheelOdometry
 from stepclimb_ros.core.reference import Mode, ReferenceGenerator
@@ -30,7 +30,7 @@ from stepclimb_ros.core.vehicle import load_vehicle
 
 def main() -> None:
     vehicle = load_vehicle(PARAMS)
-    estimator = estimator_from_settings(vehicle, node_settings(vehicle.joint_names).defaults())
+    estimator = JointStateEstimator.from_settings(vehicle, node_settings(vehicle.joint_names).defaults())
     odometry = WheelOdometry(vehicle)
     fixed = ReferenceGenerator(vehicle)
     clock = itertools.count()

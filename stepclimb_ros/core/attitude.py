@@ -46,6 +46,8 @@ import numpy as np
 from stepclimb_ros.core.settings import Schema, Setting
 
 if TYPE_CHECKING:
+    from collections.abc import Mapping
+
     from numpy.typing import NDArray
 
 SETTINGS = Schema(
@@ -140,6 +142,14 @@ class Attitude:
 
 class AttitudeEstimator:
     """imufusion's AHRS on the back's IMU (module docstring); ``update`` per sample, ``attitude`` now."""
+
+    @classmethod
+    def from_settings(cls, values: Mapping[str, Any]) -> AttitudeEstimator:
+        """The IMU fusion from ``joint_state_node``'s settings (:data:`SETTINGS`)."""
+        return cls(
+            gain=float(values["attitude_gain"]), acceleration_rejection=float(values["acceleration_rejection"]),
+            rejection_timeout=float(values["rejection_timeout"]), gyro_bias_period=float(values["gyro_bias_period"]), timeout=float(values["imu_timeout"]),
+        )  # fmt: skip
 
     def __init__(
         self,

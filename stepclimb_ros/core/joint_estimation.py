@@ -168,33 +168,25 @@ class JointEstimate:
     detail: str = ""
 
 
-def attitude_from_settings(values: Mapping[str, Any]) -> AttitudeEstimator:
-    """The IMU fusion from ``joint_state_node``'s settings (:data:`stepclimb_ros.core.attitude.SETTINGS`)."""
-    return AttitudeEstimator(
-        gain=float(values["attitude_gain"]), acceleration_rejection=float(values["acceleration_rejection"]),
-        rejection_timeout=float(values["rejection_timeout"]), gyro_bias_period=float(values["gyro_bias_period"]), timeout=float(values["imu_timeout"]),
-    )  # fmt: skip
-
-
-def estimator_from_settings(
-    vehicle: Vehicle, values: Mapping[str, Any], calibration: Mapping[str, JointCalibration] | None = None, bandwidth_hz: float | None = None
-) -> JointStateEstimator:
-    """``joint_state_node``'s estimator from its settings (:func:`node_settings`'s names), as the
-    node and the experiment loop build it: the joint filters, and the IMU fusion on the back's
-    joints, which is used once IMU samples come."""
-    back = vehicle.root_link
-    return JointStateEstimator(
-        vehicle.joints, calibration, float(values["rate_filter_bandwidth"]) if bandwidth_hz is None else bandwidth_hz, float(values["sensor_timeout"]),
-        attitude_from_settings(values), (back.pitch_joint, back.roll_joint),
-    )  # fmt: skip
-
-
 class JointStateEstimator:
     """Every passive joint: calibrate, validate against the joint's range, filter.
 
     ``update`` takes raw samples as they come (any subset of the joints), ``estimates`` says what
     is valid now. Nothing invalid reaches the filter, so one bad reading cannot corrupt the rate.
     """
+
+    @classmethod
+    def from_settings(
+        cls, vehicle: Vehicle, values: Mapping[str, Any], calibration: Mapping[str, JointCalibration] | None = None, bandwidth_hz: float | None = None
+    ) -> JointStateEstimator:
+        """``joint_state_node``'s estimator from its settings (:func:`node_settings`'s names), as the
+        node and the experiment loop build it: the joint filters, and the IMU fusion on the back's
+        joints, which is used once IMU samples come."""
+        back = vehicle.root_link
+        return cls(
+            vehicle.joints, calibration, float(values["rate_filter_bandwidth"]) if bandwidth_hz is None else bandwidth_hz, float(values["sensor_timeout"]),
+            AttitudeEstimator.from_settings(values), (back.pitch_joint, back.roll_joint),
+        )  # fmt: skip
 
     def __init__(
         self,

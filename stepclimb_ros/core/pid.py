@@ -20,7 +20,7 @@ from __future__ import annotations
 import math
 import statistics
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from stepclimb_ros.core.errors import ControlConfigError
 from stepclimb_ros.core.settings import Schema, Setting
@@ -52,6 +52,20 @@ class PidGains:
         if self.output_limit <= 0:
             raise ControlConfigError(f"PID output_limit = {self.output_limit!r}: must be > 0")
 
+    @classmethod
+    def from_settings(cls, values: Mapping[str, Any]) -> PidGains:
+        """From :data:`GAINS` values (``torque_limit`` is the output limit; defaults where left out)."""
+        checked = GAINS.values(values)
+        return cls(
+            kp=float(checked["kp"]), ki=float(checked["ki"]), kd=float(checked["kd"]), kff=float(checked["kff"]), output_limit=float(checked["torque_limit"])
+        )
+
+    @classmethod
+    def of_wheel(cls, values: Mapping[str, Any], wheel: str) -> PidGains:
+        """One wheel's, from the wheel driver's settings (``gains.<wheel>.<name>``; defaults where left out)."""
+        prefix = f"gains.{wheel}."
+        return cls.from_settings({key[len(prefix):]: value for key, value in values.items() if key.startswith(prefix)})
+
 
 GAINS = Schema(
     Setting("kp", 0.4, "proportional gain", "N m per rad/s", (0.0, 50.0)),
@@ -61,14 +75,6 @@ GAINS = Schema(
     Setting("torque_limit", 8.0, "the PID's output limit: the most torque the wheel driver commands", "N m", (0.01, 30.0)),
 )
 """One wheel's gains; the wheel driver has them under ``gains.<wheel>.``, the experiment runner reads the same."""
-
-
-def gains_from_settings(values: Mapping[str, float]) -> PidGains:
-    """:class:`PidGains` from :data:`GAINS` values (``torque_limit`` is the output limit)."""
-    checked = GAINS.values(values)
-    return PidGains(
-        kp=float(checked["kp"]), ki=float(checked["ki"]), kd=float(checked["kd"]), kff=float(checked["kff"]), output_limit=float(checked["torque_limit"])
-    )
 
 
 class PidController:

@@ -103,29 +103,29 @@ class ControllerConfig:
     command_deadband: float = SETTINGS.number("command_deadband")
     max_joint_rate: float = SETTINGS.number("max_joint_rate")
 
-
-def controller_config(values: Mapping[str, Any]) -> ControllerConfig:
-    """:class:`ControllerConfig` from :data:`SETTINGS` values (defaults where left out). Settings
-    that contradict each other are refused: a timeout shorter than two control periods would make
-    the references flap between zero and moving at every late sample."""
-    v = SETTINGS.values(values)
-    least = 2.0 / float(v["control_rate"])
-    for name in ("joint_state_timeout", "cmd_vel_timeout"):
-        if float(v[name]) < least:
-            raise SettingError(
-                f"{name} = {v[name]} s is shorter than two control periods (2 / control_rate = {least:g} s): "
-                "the references would flap between zero and moving"
-            )
-    return ControllerConfig(
-        mode=Mode.parse(str(v["mode"])), body_velocity=BodyVelocity.parse(str(v["body_velocity"])),
-        cmd_vel_timeout=float(v["cmd_vel_timeout"]), joint_state_timeout=float(v["joint_state_timeout"]),
-        policy=StalePolicy.parse(str(v["joint_state_policy"])),
-        command_deadband=float(v["command_deadband"]), max_joint_rate=float(v["max_joint_rate"]),
-        limits=TwistLimits(
-            max_linear=float(v["max_linear_velocity"]), max_angular=float(v["max_angular_velocity"]),
-            max_linear_acceleration=float(v["max_linear_acceleration"]), max_angular_acceleration=float(v["max_angular_acceleration"]),
-        ),
-    )  # fmt: skip
+    @classmethod
+    def from_settings(cls, values: Mapping[str, Any]) -> ControllerConfig:
+        """:class:`ControllerConfig` from :data:`SETTINGS` values (defaults where left out). Settings
+        that contradict each other are refused: a timeout shorter than two control periods would make
+        the references flap between zero and moving at every late sample."""
+        v = SETTINGS.values(values)
+        least = 2.0 / float(v["control_rate"])
+        for name in ("joint_state_timeout", "cmd_vel_timeout"):
+            if float(v[name]) < least:
+                raise SettingError(
+                    f"{name} = {v[name]} s is shorter than two control periods (2 / control_rate = {least:g} s): "
+                    "the references would flap between zero and moving"
+                )
+        return cls(
+            mode=Mode.parse(str(v["mode"])), body_velocity=BodyVelocity.parse(str(v["body_velocity"])),
+            cmd_vel_timeout=float(v["cmd_vel_timeout"]), joint_state_timeout=float(v["joint_state_timeout"]),
+            policy=StalePolicy.parse(str(v["joint_state_policy"])),
+            command_deadband=float(v["command_deadband"]), max_joint_rate=float(v["max_joint_rate"]),
+            limits=TwistLimits(
+                max_linear=float(v["max_linear_velocity"]), max_angular=float(v["max_angular_velocity"]),
+                max_linear_acceleration=float(v["max_linear_acceleration"]), max_angular_acceleration=float(v["max_angular_acceleration"]),
+            ),
+        )  # fmt: skip
 
 
 class Condition(str, enum.Enum):

@@ -36,7 +36,7 @@ from stepclimb_ros.core import attitude
 from stepclimb_ros.core.attitude import AttitudeStatus, ImuSample
 from stepclimb_ros.core.can_protocol import dbc_path
 from stepclimb_ros.core.errors import JointInputError
-from stepclimb_ros.core.joint_estimation import JointCalibration, JointStatus, estimator_from_settings, node_settings
+from stepclimb_ros.core.joint_estimation import JointCalibration, JointStateEstimator, JointStatus, node_settings
 from stepclimb_ros.core.odometry import WheelOdometry, rep103
 from stepclimb_ros.core.settings import MAX_MESSAGE_ENTRIES
 from stepclimb_ros.nodes.clock import ClockWatchdog, NodeTime, PeriodTimer, refuse_sim_time_change
@@ -57,7 +57,7 @@ class JointStateNode(Node):
         values = declare_settings(self, self.schema)
         self.publish_rate = float(values["publish_rate"])
         calibration = {joint: _calibration(joint, values) for joint in self.vehicle.joint_names}
-        self.estimator = estimator_from_settings(self.vehicle, values, calibration)
+        self.estimator = JointStateEstimator.from_settings(self.vehicle, values, calibration)
         dbc = dbc_path(values["dbc_file"])
         self.time = NodeTime(self)
         self.source = source if source is not None else make_source(

@@ -29,7 +29,7 @@ from sensor_msgs.msg import JointState
 
 from stepclimb_ros.core.errors import CommandError, StepclimbError
 from stepclimb_ros.core.reference import BodyVelocity
-from stepclimb_ros.core.reference_control import SETTINGS, ControllerConfig, ReferenceController, controller_config
+from stepclimb_ros.core.reference_control import SETTINGS, ControllerConfig, ReferenceController
 from stepclimb_ros.nodes.clock import ClockWatchdog, NodeTime, refuse_sim_time_change
 from stepclimb_ros.nodes.diagnostics import create_diagnostics_publisher, publish_status
 from stepclimb_ros.nodes.inputs import CONTROL_SUBSCRIPTION_QOS, STATE_QOS, SourceGuard, StallWatch, publisher_type_problem, stamp_age, stamp_fresh, unstamped
@@ -48,7 +48,7 @@ class ReferenceNode(Node):
         self.stamped = bool(values["cmd_vel_stamped"])
         self.control_rate = float(values["control_rate"])
         self.time = NodeTime(self)
-        self.controller = ReferenceController(self.vehicle, controller_config(values), self.time.now())
+        self.controller = ReferenceController(self.vehicle, ControllerConfig.from_settings(values), self.time.now())
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
 
@@ -92,14 +92,14 @@ class ReferenceNode(Node):
         result = check_settings(SETTINGS, parameters)
         if result.successful:
             try:
-                controller_config({**current_settings(self, SETTINGS), **{p.name: p.value for p in parameters}})
+                ControllerConfig.from_settings({**current_settings(self, SETTINGS), **{p.name: p.value for p in parameters}})
             except StepclimbError as exc:
                 return SetParametersResult(successful=False, reason=str(exc))
         return result
 
     def _apply_parameters(self, parameters: list[Any]) -> None:
         """Rebuild the controller's settings from every parameter's current value (checked on set)."""
-        self.controller.config = controller_config(current_settings(self, SETTINGS))
+        self.controller.config = ControllerConfig.from_settings(current_settings(self, SETTINGS))
         self._follow_odometry()
         self.sources.check()
         for parameter in parameters:

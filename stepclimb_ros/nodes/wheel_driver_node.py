@@ -23,7 +23,7 @@ from sensor_msgs.msg import JointState
 
 from stepclimb_ros.core.can_protocol import WheelCommand, WheelFeedback, wheel_protocol
 from stepclimb_ros.core.errors import CommandError, FrameEncodeError, StepclimbError
-from stepclimb_ros.core.pid import GAINS, PidGains, gains_from_settings
+from stepclimb_ros.core.pid import PidGains
 from stepclimb_ros.core.wheel_control import WheelDriverConfig, WheelDriverCore, node_settings
 from stepclimb_ros.nodes.can_io import CanLink
 from stepclimb_ros.nodes.clock import ClockWatchdog, NodeTime, PeriodTimer, refuse_sim_time_change
@@ -44,7 +44,7 @@ class WheelDriverNode(Node):
         self.can_bitrate, self.dbc_file = int(values["can_bitrate"]), str(values["dbc_file"])
         self.control_rate = float(values["control_rate"])
         self.protocol = wheel_protocol(self.dbc_file, self.wheel_names, values["command_ids"], values["feedback_ids"])
-        gains = {wheel: self._wheel_gains(wheel, values) for wheel in self.wheel_names}
+        gains = {wheel: PidGains.of_wheel(values, wheel) for wheel in self.wheel_names}
         for wheel, gain in gains.items():
             if gain.output_limit > self.protocol.torque_limit:
                 raise StepclimbError(f"gains.{wheel}.torque_limit = {gain.output_limit} exceeds the frame's {self.protocol.torque_limit} N m")
@@ -97,13 +97,9 @@ class WheelDriverNode(Node):
         for parameter in parameters:
             if parameter.name.startswith("gains."):
                 wheel = parameter.name.split(".")[1]
-                self.core.set_gains(wheel, self._wheel_gains(wheel, values))
+                self.core.set_gains(wheel, PidGains.of_wheel(values, wheel))
         self.core.config = WheelDriverConfig.from_settings(self.wheel_names, self.core.config.gains, values)
         self.sources.check()
-
-    @staticmethod
-    def _wheel_gains(wheel: str, values: dict[str, Any]) -> PidGains:
-        return gains_from_settings({key: values[f"gains.{wheel}.{key}"] for key in GAINS.settings})
 
     # -- bus ------------------------------------------------------------------------------------
     def _bus_lost(self, reason: str, retry_in: float) -> None:

@@ -39,13 +39,13 @@ import numpy as np
 from stepclimb_ros.core import attitude, joint_estimation, reference_control, wheel_control
 from stepclimb_ros.core.can_protocol import WheelFeedback
 from stepclimb_ros.core.errors import CommandError
-from stepclimb_ros.core.joint_estimation import JointStatus, estimator_from_settings
+from stepclimb_ros.core.joint_estimation import JointStateEstimator, JointStatus
 from stepclimb_ros.core.metrics import run_figures, wheel_phase_flags
 from stepclimb_ros.core.odometry import WheelOdometry
 from stepclimb_ros.core.params_file import load_params_sections
-from stepclimb_ros.core.pid import GAINS, PidGains, gains_from_settings
+from stepclimb_ros.core.pid import PidGains
 from stepclimb_ros.core.reference import BodyVelocity, Mode
-from stepclimb_ros.core.reference_control import ReferenceController
+from stepclimb_ros.core.reference_control import ControllerConfig, ReferenceController
 from stepclimb_ros.core.wheel_control import WheelDriverConfig, WheelDriverCore
 from stepclimb_ros.share import default_params_path
 from stepclimb_ros.sim.oracle import OracleVelocity, oracle_body_velocity
@@ -67,7 +67,7 @@ if TYPE_CHECKING:
 
 V0 = 0.25
 """m/s, Table 1."""
-DEFAULT_GAINS = gains_from_settings({})
+DEFAULT_GAINS = PidGains.from_settings({})
 """The wheel driver's default gains (:data:`stepclimb_ros.core.pid.GAINS`), the same for both references."""
 REFERENCE_RATE = reference_control.SETTINGS.number("control_rate")
 """Hz: reference_node's default control rate, at which the record is sampled."""
@@ -230,12 +230,12 @@ def run_climb(
         world, protocol = plant.world, plant.protocol
         settings = node_settings if node_settings is not None else load_node_settings(default_params_path())
         driver_values = wheel_control.node_settings(names).values(settings.get("wheel_driver_node", {}))
-        wheel_gains = {n: gains if gains is not None else gains_from_settings({k: driver_values[f"gains.{n}.{k}"] for k in GAINS.settings}) for n in names}
+        wheel_gains = {n: gains if gains is not None else PidGains.of_wheel(driver_values, n) for n in names}
         driver = WheelDriverCore(WheelDriverConfig.from_settings(names, wheel_gains, driver_values), now=0.0)
         joint_values = (joint_estimation.SETTINGS + attitude.SETTINGS).values(settings.get("joint_state_node", {}))
-        estimator = estimator_from_settings(vehicle, joint_values, bandwidth_hz=rate_filter_bandwidth)
+        estimator = JointStateEstimator.from_settings(vehicle, joint_values, bandwidth_hz=rate_filter_bandwidth)
         reference_values = reference_control.SETTINGS.values(settings.get("reference_node", {}))
-        base = reference_control.controller_config(reference_values)
+        base = ControllerConfig.from_settings(reference_values)
         controller = ReferenceController(
             vehicle, dataclasses.replace(base, mode=mode, body_velocity=body_velocity if body_velocity is not None else base.body_velocity), now=0.0
         )

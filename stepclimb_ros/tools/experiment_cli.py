@@ -34,7 +34,7 @@ from typing import TYPE_CHECKING, Any
 from stepclimb_ros.core.errors import StepclimbError
 from stepclimb_ros.core.metrics import GROUPS
 from stepclimb_ros.core.params_file import load_params_file
-from stepclimb_ros.core.pid import PidGains, gains_from_settings
+from stepclimb_ros.core.pid import PidGains
 from stepclimb_ros.core.reference import BodyVelocity
 from stepclimb_ros.core.settings import error_line, plain_text
 from stepclimb_ros.core.vehicle import Vehicle
@@ -333,8 +333,7 @@ def run_table2(args: argparse.Namespace, vehicle: Vehicle, config: SimulationCon
         progress.shutdown()
     # The gains the runs used: the params file's for the reference wheel (all wheels share them by default).
     driver = (options.node_settings or {}).get("wheel_driver_node", {})
-    reference = f"gains.{vehicle.reference_wheel}."
-    gains = gains_from_settings({k[len(reference):]: v for k, v in driver.items() if k.startswith(reference)})
+    gains = PidGains.of_wheel(driver, vehicle.reference_wheel)
     print(format_table2(result, config, gains))
     if args.plots is not None:
         from stepclimb_ros.sim.plots import climb_figures

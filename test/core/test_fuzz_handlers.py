@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 
 from stepclimb_ros.core.can_protocol import MotorProtocol, default_ids
 from stepclimb_ros.core.errors import CommandError, FrameDecodeError
-from stepclimb_ros.core.pid import gains_from_settings
+from stepclimb_ros.core.pid import PidGains
 from stepclimb_ros.core.reference_control import ControllerConfig, ReferenceController
 from stepclimb_ros.core.wheel_control import WheelDriverConfig, WheelDriverCore
 
@@ -59,7 +59,7 @@ def test_joint_states_and_commands_never_make_a_non_finite_reference(vehicle, na
     stamp_age=st.one_of(st.floats(-1e9, 1e9), st.just(0.0)),
 )
 def test_wheel_references_only_ever_give_finite_torques_within_the_limit(names, velocities, stamp_age) -> None:
-    gains = gains_from_settings({})
+    gains = PidGains.from_settings({})
     core = WheelDriverCore(WheelDriverConfig.from_settings(WHEELS, dict.fromkeys(WHEELS, gains), {}), now=0.0)
     from stepclimb_ros.core.can_protocol import WheelFeedback
 

@@ -14,7 +14,7 @@ from stepclimb_ros.core.odometry import WheelOdometry, rep103
 from stepclimb_ros.core.params_file import load_params_file
 from stepclimb_ros.core.reference import BodyVelocity, ReferenceGenerator
 from stepclimb_ros.core.reference_control import SETTINGS as CONTROLLER
-from stepclimb_ros.core.reference_control import ReferenceController, controller_config
+from stepclimb_ros.core.reference_control import ControllerConfig, ReferenceController
 from stepclimb_ros.core.vehicle import Vehicle
 from stepclimb_ros.share import default_params_path
 
@@ -97,7 +97,7 @@ def test_rep103_axes() -> None:
     ids=["slower: the command's speed", "faster: the measurement", "reversed: the estimate"],
 )
 def test_controller_takes_odometry_as_a_lower_bound(vehicle, measured, expected_speed) -> None:
-    config = dataclasses.replace(controller_config(CONTROLLER.defaults()), body_velocity=BodyVelocity.ODOMETRY)
+    config = dataclasses.replace(ControllerConfig.from_settings(CONTROLLER.defaults()), body_velocity=BodyVelocity.ODOMETRY)
     controller = ReferenceController(vehicle, config, now=0.0)
     zeros = [0.0] * len(vehicle.joints)
     for i in range(200):  # ramp to the command first

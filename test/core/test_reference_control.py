@@ -185,10 +185,10 @@ def test_a_cmd_vel_stamped_in_the_future_is_refused(vehicle) -> None:
 
 def test_a_preview_leaves_the_ramp_where_it_was(vehicle) -> None:
     """Diagnostics preview the output; the next step ramps from where the last step left it."""
-    from stepclimb_ros.core.reference_control import SETTINGS, ReferenceController, controller_config
+    from stepclimb_ros.core.reference_control import SETTINGS, ControllerConfig, ReferenceController
 
-    previewed = ReferenceController(vehicle, controller_config(SETTINGS.values({})), now=0.0)
-    plain = ReferenceController(vehicle, controller_config(SETTINGS.values({})), now=0.0)
+    previewed = ReferenceController(vehicle, ControllerConfig.from_settings(SETTINGS.values({})), now=0.0)
+    plain = ReferenceController(vehicle, ControllerConfig.from_settings(SETTINGS.values({})), now=0.0)
     for controller in (previewed, plain):
         controller.on_command(0.25, 0.0, 0.0, 0.0)
         controller.on_joints([0.0] * len(vehicle.joints), [0.0] * len(vehicle.joints), 0.0)

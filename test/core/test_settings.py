@@ -7,7 +7,7 @@ import pytest
 from stepclimb_ros.core import joint_estimation, reference_control, wheel_control
 from stepclimb_ros.core.errors import SettingError
 from stepclimb_ros.core.params_file import load_params_file
-from stepclimb_ros.core.pid import DRIVING_REFERENCE, GAINS, gains_from_settings
+from stepclimb_ros.core.pid import DRIVING_REFERENCE, GAINS, PidGains
 from stepclimb_ros.core.reference import BodyVelocity, Mode
 from stepclimb_ros.core.settings import Schema, Setting
 
@@ -51,19 +51,19 @@ def test_a_value_that_does_not_fit_is_refused_by_name_and_value(setting, value, 
 
 
 def test_cores_build_from_settings_and_the_defaults_are_the_dataclasses() -> None:
-    assert reference_control.controller_config({}) == reference_control.ControllerConfig()
-    config = reference_control.controller_config({"mode": "fixed", "body_velocity": "eq13", "cmd_vel_timeout": 2})
+    assert reference_control.ControllerConfig.from_settings({}) == reference_control.ControllerConfig()
+    config = reference_control.ControllerConfig.from_settings({"mode": "fixed", "body_velocity": "eq13", "cmd_vel_timeout": 2})
     assert config.mode is Mode.FIXED and config.body_velocity is BodyVelocity.EQ13 and config.cmd_vel_timeout == 2.0
-    gains = gains_from_settings({"torque_limit": 5.0})
+    gains = PidGains.from_settings({"torque_limit": 5.0})
     assert gains.output_limit == 5.0 and gains.kp == GAINS["kp"].default
     core = wheel_control.WheelDriverConfig.from_settings(["w"], {"w": gains}, {"max_torque_spread": 0.0})
     assert core.max_torque_spread == float("inf") and core.reference_timeout == wheel_control.SETTINGS["reference_timeout"].default
     assert DRIVING_REFERENCE == 0.5
     with pytest.raises(SettingError, match="cmd_vel_timeout = -1"):
-        reference_control.controller_config({"cmd_vel_timeout": -1})
+        reference_control.ControllerConfig.from_settings({"cmd_vel_timeout": -1})
 
 
 def test_settings_that_contradict_each_other_are_refused() -> None:
     with pytest.raises(SettingError, match=r"joint_state_timeout = 0.005 s is shorter than two control periods \(2 / control_rate = 0.02 s\)"):
-        reference_control.controller_config({"joint_state_timeout": 0.005})
-    assert reference_control.controller_config({"joint_state_timeout": 0.005, "control_rate": 500.0}).joint_state_timeout == 0.005
+        reference_control.ControllerConfig.from_settings({"joint_state_timeout": 0.005})
+    assert reference_control.ControllerConfig.from_settings({"joint_state_timeout": 0.005, "control_rate": 500.0}).joint_state_timeout == 0.005
