@@ -218,119 +218,162 @@ def run_climb(
     velocity: the method's bound. ``perturbation`` is what a real run never controls
     (:mod:`stepclimb_ros.sim.perturbation`; None: the exactly symmetric run).
     """
-    names = vehicle.wheel_names
-    first_edge, top, last_edge = terrain_edges(config)
-    wheelbase = max(w.position[0] for w in vehicle.wheels) - min(w.position[0] for w in vehicle.wheels)
     if time_limit is None:
+        first_edge, _, last_edge = terrain_edges(config)
+        wheelbase = max(w.position[0] for w in vehicle.wheels) - min(w.position[0] for w in vehicle.wheels)
         time_limit = SETTLE_TIME + 2.5 * (last_edge + wheelbase + 2 * vehicle.wheel_radius + 0.1) / v0
     bus = _Bus()
     plant: SimulatedVehicle | None = None
     try:
         plant = SimulatedVehicle(vehicle, config, bus.drivers, start_offset=start_offset, start_yaw=start_yaw, dbc=dbc, perturbation=perturbation)
-        world, protocol = plant.world, plant.protocol
-        settings = node_settings if node_settings is not None else load_node_settings(default_params_path())
-        driver_values = wheel_control.node_settings(names).values(settings.get("wheel_driver_node", {}))
-        wheel_gains = {n: gains if gains is not None else PidGains.of_wheel(driver_values, n) for n in names}
-        driver = WheelDriverCore(WheelDriverConfig.from_settings(names, wheel_gains, driver_values), now=0.0)
-        joint_values = (joint_estimation.SETTINGS + attitude.SETTINGS).values(settings.get("joint_state_node", {}))
-        estimator = JointStateEstimator.from_settings(vehicle, joint_values, bandwidth_hz=rate_filter_bandwidth)
-        reference_values = reference_control.SETTINGS.values(settings.get("reference_node", {}))
-        base = ControllerConfig.from_settings(reference_values)
-        controller = ReferenceController(
-            vehicle, dataclasses.replace(base, mode=mode, body_velocity=body_velocity if body_velocity is not None else base.body_velocity), now=0.0
-        )
-        reference_rate, control_rate = float(reference_values["control_rate"]), float(driver_values["control_rate"])
-        odometry = WheelOdometry(vehicle) if controller.config.body_velocity is BodyVelocity.ODOMETRY else None
-        record = ClimbRecord(rate=reference_rate)
-        plant.emulator.send_feedback_all()
-        dt = config.timestep
-        steps_per = {name: max(1, round(period / dt)) for name, period in (("sensor", plant.sensors.period), ("reference", 1 / reference_rate), ("control", 1 / control_rate))}
-        imu_steps = plant.imu.steps(dt)
-        joint_names = vehicle.joint_names
-        reference_index = names.index(vehicle.reference_wheel)
-        applied_speed = 0.0
-        rejected, last_rejection = 0, ""
-        references = np.zeros(len(names))
-        c = 1.0
-        reason = "timed out"
-        on_top_since: float | None = None
-        chassis_contact = False
-        step = 0
-        while world.time < time_limit:
-            now = world.time
-            sensing, imu_sensing = step % steps_per["sensor"] == 0, bool(imu_steps) and step % imu_steps == 0
-            if sensing or plant.sensors.pending:
-                for values in plant.sensor_samples(now, sensing):
-                    estimator.update(now, values)
-            if imu_sensing or plant.imu.pending:
-                for sample in plant.imu_samples(now, imu_sensing):
-                    estimator.update_imu(sample)
-            recording = step % steps_per["reference"] == 0
-            if recording:
-                if now >= SETTLE_TIME:
-                    controller.on_command(v0, 0.0, 0.0, now)
-                estimates = estimator.estimates(now)
-                if true_joint_states or oracle:
-                    true = world.true_motion()
-                    controller.on_joints(true.joint_angles.tolist(), true.joint_rates.tolist(), now)
-                    if oracle is not None:
-                        velocity = oracle_body_velocity(true, reference_index, applied_speed, oracle)
-                        controller.on_body_velocity(None if velocity is None else velocity.tolist(), now)
-                elif all(e.status is JointStatus.OK for e in estimates):
-                    angles, rates = [e.angle for e in estimates], [e.rate for e in estimates]
-                    controller.on_joints(angles, rates, now)
-                    if odometry is not None:  # as joint_state_node publishes odom from wheel_states
-                        speeds = [driver.wheels[n].measured_velocity for n in names]
-                        if all(math.isfinite(v) for v in speeds):  # feedback from every drive yet
-                            controller.on_body_velocity(odometry.update(now, speeds, angles, rates).velocity, now)
-                output = controller.step(now)
-                applied_speed = output.applied.vx  # the oracle's speed in the next period: forward runs only
-                references, c = output.references.omega, output.references.c
-                if observer is not None:
-                    observer(now, world, estimates, output)
-                try:
-                    driver.on_reference_lists(names, references.tolist(), now)
-                except CommandError as exc:  # as wheel_driver_node does: refused, the wheels ramp to zero
-                    rejected += 1
-                    last_rejection = str(exc)
-            if step % steps_per["control"] == 0:
-                while (message := bus.computer.recv(timeout=0.0)) is not None:
-                    decoded = protocol.decode(message.arbitration_id, bytes(message.data))
-                    if isinstance(decoded, WheelFeedback):
-                        driver.on_feedback(decoded, now)
-                for command in driver.step(now):
-                    frame_id, data = protocol.encode_command(command)
-                    bus.computer.send(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False))
-            # The full wheel state is for the record only; the centres decide the end every step.
-            state = world.wheel_state() if recording else None
-            centres = world.wheel_centres()
-            applied = plant.step(now)
-            chassis_contact = chassis_contact or world.chassis_contact()  # once true, no more look
-            if state is not None:
-                _record(record, now, state, references, applied, c, world, joint_names)
-            step += 1
-            if world.body_up()[2] < 0.5:
-                reason = "tipped over"
-                break
-            # Every wheel past the last edge first (one comparison), the full test only then.
-            if float(centres[:, 0].min()) > last_edge and bool(wheel_phase_flags(centres[None], vehicle.wheel_radius, first_edge, top, last_edge)[1].all()):
-                on_top_since = now if on_top_since is None else on_top_since
-                if now - on_top_since > END_MARGIN:
-                    reason = "climbed"
-                    break
-            else:
-                on_top_since = None
-        climbed = reason == "climbed"
-        if not climbed and reason == "timed out":
-            reason = _why_not(record)
-        return dataclasses.replace(
-            _result(vehicle, mode, climbed, reason, record, world.time, chassis_contact, first_edge, top, last_edge), rejected_references=rejected, last_rejection=last_rejection,
-            most_torque_flips=max(driver.most_flips.values()),
-        )
+        climb = _Climb(vehicle, config, plant, bus, mode, node_settings, gains, body_velocity, rate_filter_bandwidth)
+        reason = climb.run(v0, time_limit, observer, true_joint_states, oracle)
+        return climb.finish(reason)
     finally:
         if plant is not None:
             plant.shutdown()
         bus.shutdown()
+
+
+class _Climb:
+    """One run of :func:`run_climb`: the nodes' cores built from the settings, the loop that steps
+    the physics and runs each core at its rate, and the result."""
+
+    def __init__(
+        self, vehicle: Vehicle, config: SimulationConfig, plant: SimulatedVehicle, bus: _Bus, mode: Mode,
+        node_settings: Mapping[str, Mapping[str, Any]] | None, gains: PidGains | None, body_velocity: BodyVelocity | None, rate_filter_bandwidth: float | None,
+    ) -> None:  # fmt: skip
+        self.vehicle, self.config, self.plant, self.bus, self.mode = vehicle, config, plant, bus, mode
+        self.names = names = vehicle.wheel_names
+        self.edges = terrain_edges(config)
+        settings = node_settings if node_settings is not None else load_node_settings(default_params_path())
+        driver_values = wheel_control.node_settings(names).values(settings.get("wheel_driver_node", {}))
+        wheel_gains = {n: gains if gains is not None else PidGains.of_wheel(driver_values, n) for n in names}
+        self.driver = WheelDriverCore(WheelDriverConfig.from_settings(names, wheel_gains, driver_values), now=0.0)
+        joint_values = (joint_estimation.SETTINGS + attitude.SETTINGS).values(settings.get("joint_state_node", {}))
+        self.estimator = JointStateEstimator.from_settings(vehicle, joint_values, bandwidth_hz=rate_filter_bandwidth)
+        reference_values = reference_control.SETTINGS.values(settings.get("reference_node", {}))
+        base = ControllerConfig.from_settings(reference_values)
+        self.controller = ReferenceController(
+            vehicle, dataclasses.replace(base, mode=mode, body_velocity=body_velocity if body_velocity is not None else base.body_velocity), now=0.0
+        )
+        reference_rate, control_rate = float(reference_values["control_rate"]), float(driver_values["control_rate"])
+        self.odometry = WheelOdometry(vehicle) if self.controller.config.body_velocity is BodyVelocity.ODOMETRY else None
+        self.record = ClimbRecord(rate=reference_rate)
+        dt = config.timestep
+        self.steps_per = {name: max(1, round(period / dt)) for name, period in (("sensor", plant.sensors.period), ("reference", 1 / reference_rate), ("control", 1 / control_rate))}
+        self.imu_steps = plant.imu.steps(dt)
+        self.reference_index = names.index(vehicle.reference_wheel)
+        self.applied_speed = 0.0
+        """Wheel 4's commanded speed in the last reference period (the oracle's speed in the next)."""
+        self.rejected, self.last_rejection = 0, ""
+        self.references = np.zeros(len(names))
+        self.c = 1.0
+        self.chassis_contact = False
+
+    def run(
+        self, v0: float, time_limit: float, observer: Callable[[float, World, Sequence[JointEstimate], ControlOutput], None] | None,
+        true_joint_states: bool, oracle: OracleVelocity | None,
+    ) -> str:  # fmt: skip
+        """Step until the vehicle has climbed, tipped over or run out of time; returns which."""
+        plant, world = self.plant, self.plant.world
+        first_edge, top, last_edge = self.edges
+        plant.emulator.send_feedback_all()
+        on_top_since: float | None = None
+        step = 0
+        while world.time < time_limit:
+            now = world.time
+            self._sense(step, now)
+            recording = step % self.steps_per["reference"] == 0
+            if recording:
+                self._reference_period(now, v0, observer, true_joint_states, oracle)
+            if step % self.steps_per["control"] == 0:
+                self._control_period(now)
+            # The full wheel state is for the record only; the centres decide the end every step.
+            state = world.wheel_state() if recording else None
+            centres = world.wheel_centres()
+            applied = plant.step(now)
+            self.chassis_contact = self.chassis_contact or world.chassis_contact()  # once true, no more look
+            if state is not None:
+                _record(self.record, now, state, self.references, applied, self.c, world, self.vehicle.joint_names)
+            step += 1
+            if world.body_up()[2] < 0.5:
+                return "tipped over"
+            # Every wheel past the last edge first (one comparison), the full test only then.
+            if float(centres[:, 0].min()) > last_edge and bool(wheel_phase_flags(centres[None], self.vehicle.wheel_radius, first_edge, top, last_edge)[1].all()):
+                on_top_since = now if on_top_since is None else on_top_since
+                if now - on_top_since > END_MARGIN:
+                    return "climbed"
+            else:
+                on_top_since = None
+        return "timed out"
+
+    def _sense(self, step: int, now: float) -> None:
+        """The sensor board's and the IMU's readings due at ``step``, into the estimator."""
+        plant, estimator = self.plant, self.estimator
+        sensing, imu_sensing = step % self.steps_per["sensor"] == 0, bool(self.imu_steps) and step % self.imu_steps == 0
+        if sensing or plant.sensors.pending:
+            for values in plant.sensor_samples(now, sensing):
+                estimator.update(now, values)
+        if imu_sensing or plant.imu.pending:
+            for sample in plant.imu_samples(now, imu_sensing):
+                estimator.update_imu(sample)
+
+    def _reference_period(
+        self, now: float, v0: float, observer: Callable[[float, World, Sequence[JointEstimate], ControlOutput], None] | None,
+        true_joint_states: bool, oracle: OracleVelocity | None,
+    ) -> None:  # fmt: skip
+        """``reference_node``'s control step: the command, the joint state (sensed, or the truth),
+        the references, and the wheel driver told them."""
+        controller, world = self.controller, self.plant.world
+        if now >= SETTLE_TIME:
+            controller.on_command(v0, 0.0, 0.0, now)
+        estimates = self.estimator.estimates(now)
+        if true_joint_states or oracle:
+            true = world.true_motion()
+            controller.on_joints(true.joint_angles.tolist(), true.joint_rates.tolist(), now)
+            if oracle is not None:
+                velocity = oracle_body_velocity(true, self.reference_index, self.applied_speed, oracle)
+                controller.on_body_velocity(None if velocity is None else velocity.tolist(), now)
+        elif all(e.status is JointStatus.OK for e in estimates):
+            angles, rates = [e.angle for e in estimates], [e.rate for e in estimates]
+            controller.on_joints(angles, rates, now)
+            if self.odometry is not None:  # as joint_state_node publishes odom from wheel_states
+                speeds = [self.driver.wheels[n].measured_velocity for n in self.names]
+                if all(math.isfinite(v) for v in speeds):  # feedback from every drive yet
+                    controller.on_body_velocity(self.odometry.update(now, speeds, angles, rates).velocity, now)
+        output = controller.step(now)
+        self.applied_speed = output.applied.vx  # the oracle's speed in the next period: forward runs only
+        self.references, self.c = output.references.omega, output.references.c
+        if observer is not None:
+            observer(now, world, estimates, output)
+        try:
+            self.driver.on_reference_lists(self.names, self.references.tolist(), now)
+        except CommandError as exc:  # as wheel_driver_node does: refused, the wheels ramp to zero
+            self.rejected += 1
+            self.last_rejection = str(exc)
+
+    def _control_period(self, now: float) -> None:
+        """``wheel_driver_node``'s control step: the drives' feedback in, the commands out."""
+        protocol, driver, computer = self.plant.protocol, self.driver, self.bus.computer
+        while (message := computer.recv(timeout=0.0)) is not None:
+            decoded = protocol.decode(message.arbitration_id, bytes(message.data))
+            if isinstance(decoded, WheelFeedback):
+                driver.on_feedback(decoded, now)
+        for command in driver.step(now):
+            frame_id, data = protocol.encode_command(command)
+            computer.send(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False))
+
+    def finish(self, reason: str) -> ClimbResult:
+        """The result: the metrics of the record, and why a run that did not climb ended."""
+        climbed = reason == "climbed"
+        if not climbed and reason == "timed out":
+            reason = _why_not(self.record)
+        first_edge, top, last_edge = self.edges
+        return dataclasses.replace(
+            _result(self.vehicle, self.mode, climbed, reason, self.record, self.plant.world.time, self.chassis_contact, first_edge, top, last_edge),
+            rejected_references=self.rejected, last_rejection=self.last_rejection, most_torque_flips=max(self.driver.most_flips.values()),
+        )
 
 
 def _record(record: ClimbRecord, now: float, state: WheelState, references: NDArray[np.float64], applied: list[float], c: float, world: World, joint_names: tuple[str, ...]) -> None:
