@@ -243,7 +243,7 @@ class _Climb:
         self, vehicle: Vehicle, config: SimulationConfig, plant: SimulatedVehicle, bus: _Bus, mode: Mode,
         node_settings: Mapping[str, Mapping[str, Any]] | None, gains: PidGains | None, body_velocity: BodyVelocity | None, rate_filter_bandwidth: float | None,
     ) -> None:  # fmt: skip
-        self.vehicle, self.config, self.plant, self.bus, self.mode = vehicle, config, plant, bus, mode
+        self.vehicle, self.plant, self.bus, self.mode = vehicle, plant, bus, mode
         self.names = names = vehicle.wheel_names
         self.edges = terrain_edges(config)
         settings = node_settings if node_settings is not None else load_node_settings(default_params_path())
@@ -261,8 +261,7 @@ class _Climb:
         self.odometry = WheelOdometry(vehicle) if self.controller.config.body_velocity is BodyVelocity.ODOMETRY else None
         self.record = ClimbRecord(rate=reference_rate)
         dt = config.timestep
-        self.steps_per = {name: max(1, round(period / dt)) for name, period in (("sensor", plant.sensors.period), ("reference", 1 / reference_rate), ("control", 1 / control_rate))}
-        self.imu_steps = plant.imu.steps(dt)
+        self.steps_per = {name: max(1, round(period / dt)) for name, period in (("reference", 1 / reference_rate), ("control", 1 / control_rate))}
         self.reference_index = names.index(vehicle.reference_wheel)
         self.applied_speed = 0.0
         """Wheel 4's commanded speed in the last reference period (the oracle's speed in the next)."""
@@ -309,15 +308,12 @@ class _Climb:
         return "timed out"
 
     def _sense(self, step: int, now: float) -> None:
-        """The sensor board's and the IMU's readings due at ``step``, into the estimator."""
-        plant, estimator = self.plant, self.estimator
-        sensing, imu_sensing = step % self.steps_per["sensor"] == 0, bool(self.imu_steps) and step % self.imu_steps == 0
-        if sensing or plant.sensors.pending:
-            for values in plant.sensor_samples(now, sensing):
-                estimator.update(now, values)
-        if imu_sensing or plant.imu.pending:
-            for sample in plant.imu_samples(now, imu_sensing):
-                estimator.update_imu(sample)
+        """The sensor board's and the IMU's readings delivered at ``step``, into the estimator."""
+        readings, samples = self.plant.sense(now, step)
+        for values in readings:
+            self.estimator.update(now, values)
+        for sample in samples:
+            self.estimator.update_imu(sample)
 
     def _reference_period(
         self, now: float, v0: float, observer: Callable[[float, World, Sequence[JointEstimate], ControlOutput], None] | None,

@@ -48,6 +48,8 @@ class SimulatedVehicle:
         )  # fmt: skip
         self.sensors = SensorEmulator(vehicle, config, self.protocol)
         self.imu = ImuEmulator(config)
+        self._sensor_steps = max(1, round(self.sensors.period / config.timestep))
+        self._imu_steps = self.imu.steps(config.timestep)
 
     def step(self, now: float) -> list[float]:
         """One physics step: the drives see the encoders, handle their frames at ``now`` (their
@@ -61,19 +63,22 @@ class SimulatedVehicle:
             self.imu.accumulate(self.world.imu_reading())
         return torques
 
-    def sensor_samples(self, now: float, measure: bool = True) -> list[dict[str, float]]:
-        """A reading of the sensor board at ``now`` if ``measure``, through its CAN frames and
-        back; returns the readings delivered by ``now`` (``simulation.sensor_latency``). Call it
-        on every step where ``sensors.pending``, so that no delivery is held over."""
-        return self.sensors.measure(now, self.world.sensed_angles() if measure else None)
-
-    def imu_samples(self, now: float, measure: bool = True) -> list[ImuSample]:
-        """A measurement of the back's IMU at ``now`` if ``measure`` (the mean over the steps since
-        the last, as a MEMS IMU filters); returns the samples delivered by then
-        (``simulation.imu_latency``)."""
-        if not measure:
-            return self.imu.measure(now, None)
-        return self.imu.measure(now, self.imu.period_mean() or self.world.imu_reading())
+    def sense(self, now: float, step: int) -> tuple[list[dict[str, float]], list[ImuSample]]:
+        """The sensor board's readings and the IMU's samples delivered at physics step ``step``
+        (simulated time ``now``), with a reading or a measurement taken where one is due
+        (``sensor_rate``, ``imu_rate``; each delivered its latency later). Call it on every step,
+        so that no delivery is held over."""
+        readings: list[dict[str, float]] = []
+        samples: list[ImuSample] = []
+        sensing = step % self._sensor_steps == 0
+        if sensing or self.sensors.pending:
+            readings = self.sensors.measure(now, self.world.sensed_angles() if sensing else None)
+        imu_sensing = bool(self._imu_steps) and step % self._imu_steps == 0
+        if imu_sensing or self.imu.pending:
+            # The mean over the steps since the last measurement, as a MEMS IMU filters; an
+            # instant's reading at the first step, before any was accumulated.
+            samples = self.imu.measure(now, (self.imu.period_mean() or self.world.imu_reading()) if imu_sensing else None)
+        return readings, samples
 
     def shutdown(self) -> None:
         """Stop the emulator's thread if any and zero the world's torques; idempotent. The bus

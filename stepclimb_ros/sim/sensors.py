@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Generic, TypeVar
 
 import numpy as np
 
@@ -31,6 +31,31 @@ if TYPE_CHECKING:
     from stepclimb_ros.core.can_protocol import MotorProtocol
     from stepclimb_ros.core.vehicle import Vehicle
     from stepclimb_ros.sim.config import SimulationConfig
+
+
+T = TypeVar("T")
+
+
+class _Delivery(Generic[T]):
+    """What a sensor took and has not delivered yet: each item is due ``latency`` after the time
+    it was taken."""
+
+    def __init__(self, latency: float) -> None:
+        self.latency = latency
+        self._held: deque[tuple[float, T]] = deque()
+
+    def __bool__(self) -> bool:
+        return bool(self._held)
+
+    def put(self, time: float, item: T) -> None:
+        self._held.append((time, item))
+
+    def due(self, time: float) -> list[T]:
+        """The items taken at least ``latency`` before ``time``, in order, each once."""
+        delivered = []
+        while self._held and self._held[0][0] <= time - self.latency + 1e-12:
+            delivered.append(self._held.popleft()[1])
+        return delivered
 
 
 class SensorEmulator:
@@ -59,8 +84,7 @@ class SensorEmulator:
         self._track_scale = config.potentiometer_linearity * config.potentiometer_span / 2.0
         self._span = config.potentiometer_span
         self.period = 1.0 / config.sensor_rate
-        self.latency = config.sensor_latency
-        self._held: deque[tuple[float, list[dict[str, float]]]] = deque()
+        self._held: _Delivery[list[dict[str, float]]] = _Delivery(config.sensor_latency)
 
     def track_error(self, name: str, angle: float) -> float:
         """The potentiometer's linearity error at joint angle ``angle`` (rad), zero at 0."""
@@ -90,11 +114,8 @@ class SensorEmulator:
         by then: those taken at least ``sensor_latency`` ago. The receiver stamps them on arrival,
         as a board that sends no time of its own is stamped."""
         if angles is not None:
-            self._held.append((time, self.samples(angles)))
-        delivered: list[dict[str, float]] = []
-        while self._held and self._held[0][0] <= time - self.latency + 1e-12:
-            delivered += self._held.popleft()[1]
-        return delivered
+            self._held.put(time, self.samples(angles))
+        return [sample for reading in self._held.due(time) for sample in reading]
 
     def frames(self, angles: dict[str, float]) -> list[tuple[int, bytes]]:
         """The sensor board's frames for one reading."""
@@ -119,8 +140,7 @@ class ImuEmulator:
         self.offset = self.rng.uniform(-config.gyro_offset, config.gyro_offset, 3) if config.gyro_offset else np.zeros(3)
         band = math.sqrt(config.imu_rate / 2.0) if config.imu_rate > 0.0 else 0.0
         self.gyro_sigma, self.force_sigma = config.gyro_noise_density * band, config.accelerometer_noise_density * band
-        self.latency = config.imu_latency
-        self._held: deque[ImuSample] = deque()
+        self._held: _Delivery[ImuSample] = _Delivery(config.imu_latency)
         self._sum = np.zeros(6)
         self._count = 0
 
@@ -166,11 +186,8 @@ class ImuEmulator:
             angular_velocity, specific_force = reading
             gyro = angular_velocity + self.offset + (self.rng.normal(0.0, self.gyro_sigma, 3) if self.gyro_sigma else 0.0)
             force = specific_force + (self.rng.normal(0.0, self.force_sigma, 3) if self.force_sigma else 0.0)
-            self._held.append(ImuSample(time, (float(gyro[0]), float(gyro[1]), float(gyro[2])), (float(force[0]), float(force[1]), float(force[2]))))
-        delivered = []
-        while self._held and self._held[0].time <= time - self.latency + 1e-12:
-            delivered.append(self._held.popleft())
-        return delivered
+            self._held.put(time, ImuSample(time, (float(gyro[0]), float(gyro[1]), float(gyro[2])), (float(force[0]), float(force[1]), float(force[2]))))
+        return self._held.due(time)
 
 
 class SimJointSource:

@@ -114,8 +114,6 @@ class SimulationSession:
 
     def _run(self, on_step: Callable[[float], None] | None) -> None:
         dt = self.config.timestep
-        sensor_steps = max(1, round(self.plant.sensors.period / dt))
-        imu_steps = self.plant.imu.steps(dt)
         clock_steps = max(1, self.clock_period_ns // round(dt * 1e9))
         factor = self.real_time_factor
         step = 0
@@ -126,10 +124,8 @@ class SimulationSession:
                     self._torques = np.array(self.plant.step(self.time))
                     step += 1
                     self.time = step * dt  # by count, not by sum: no drift over hours
-                    sensing, imu_sensing = step % sensor_steps == 0, bool(imu_steps) and step % imu_steps == 0
-                    samples = self.plant.sensor_samples(self.time, sensing) if sensing or self.plant.sensors.pending else []
-                    if imu_sensing or self.plant.imu.pending:
-                        self._imu_samples += self.plant.imu_samples(self.time, imu_sensing)
+                    samples, imu_samples = self.plant.sense(self.time, step)
+                    self._imu_samples += imu_samples
                 for values in samples:
                     self.source.push(values, self.time)
                 if step % clock_steps:
