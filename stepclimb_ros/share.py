@@ -21,9 +21,7 @@ def _share_config() -> Path | None:
         return None
     try:
         return Path(get_package_share_directory(PACKAGE)) / "config"
-    except PackageNotFoundError:  # not installed in any prefix on AMENT_PREFIX_PATH
-        return None
-    except OSError:  # AMENT_PREFIX_PATH not set: no ROS environment sourced
+    except (PackageNotFoundError, OSError):  # not installed on AMENT_PREFIX_PATH, or no ROS environment sourced (it is unset)
         return None
 
 

@@ -127,14 +127,11 @@ def run_nodes(
         return refused
     stop = threading.Event()
     previous = {signum: signal.signal(signum, lambda *_: stop.set()) for signum in stopping_signals()}
-    if _interrupted_before_run(name):  # one that came during rclpy's init
-        for signum, handler in previous.items():
-            signal.signal(signum, handler)
-        rclpy.try_shutdown()
-        return INTERRUPTED
     graph = _Graph(executor_factory, stop)
     status = 0
     try:
+        if _interrupted_before_run(name):  # one that came during rclpy's init
+            return INTERRUPTED
         graph.build(factories, on_built)
         graph.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
