@@ -18,6 +18,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from results import entry, record  # bench/ is on sys.path when run as a script
@@ -28,6 +29,9 @@ from stepclimb_ros.sim.config import SimulationConfig
 from stepclimb_ros.sim.experiment import ClimbRecord, run_climb
 from stepclimb_ros.sim.run_bag import write_run_bag
 from stepclimb_ros.sim.world import terrain_edges
+
+if TYPE_CHECKING:
+    from collections.abc import Callable
 
 ROOT = Path(__file__).resolve().parents[1]
 DURATION = 600.0
@@ -67,15 +71,20 @@ def main() -> None:
                 for connection, _, raw in reader.messages():
                     reader.deserialize(raw, connection.msgtype)
 
-        def timed(run) -> float:  # type: ignore[no-untyped-def]
+        def timed(run: Callable[[], object]) -> float:
             start = time.perf_counter()
             run()
             return time.perf_counter() - start
 
         reading = statistics.median(timed(read_all) for _ in range(REPEATS))
         command = [str(Path(sys.executable).parent / "stepclimb-analyze"), "--no-progress", str(bag)]
-        analysing = statistics.median(timed(lambda: subprocess.run(command, check=True, capture_output=True)) for _ in range(REPEATS))
-    print(f"a {DURATION / 60:.0f}-minute bag of every topic of a simulated run: {messages} messages, {size:.1f} MiB (mcap)")
+        analysing = statistics.median(
+            timed(lambda: subprocess.run(command, check=True, capture_output=True)) for _ in range(REPEATS)
+        )
+    print(
+        f"a {DURATION / 60:.0f}-minute bag of every topic of a simulated run: {messages} messages, {size:.1f} MiB "
+        "(mcap)"
+    )
     print(f"  stepclimb-analyze, the whole command       {analysing:6.2f} s (median of {REPEATS})")
     print(f"  rosbags alone, reading every message       {reading:6.2f} s")
     record([entry("analyze_ten_minute_bag", analysing, "s", reading)])

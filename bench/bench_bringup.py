@@ -80,26 +80,43 @@ def main() -> None:
     rclpy.init()
     try:
         bare, _ = run(BARE, args.memory_seconds, drive=False)
-        robot, _ = run([*BRINGUP, "--ros-args", "-p", "can_interface:=virtual", "-p", "can_channel:=bench-bringup"], args.memory_seconds, drive=True)
+        robot, _ = run(
+            [*BRINGUP, "--ros-args", "-p", "can_interface:=virtual", "-p", "can_channel:=bench-bringup"],
+            args.memory_seconds,
+            drive=True,
+        )
         simulated, _ = run([*BRINGUP, "--sim", "--step-height", "0"], args.memory_seconds, drive=True)
-        print(f"peak resident memory after {args.memory_seconds:g} s (MiB): bare rclpy node {bare:.1f}, bringup (robot graph) {robot:.1f}, bringup --sim {simulated:.1f}")
+        print(
+            f"peak resident memory after {args.memory_seconds:g} s (MiB): bare rclpy node {bare:.1f}, bringup (robot "
+            f"graph) {robot:.1f}, bringup --sim {simulated:.1f}"
+        )
         start = time.monotonic()
         _, err = run([*BRINGUP, "--sim", "--step-height", "0"], args.duration, drive=True)
         wall = time.monotonic() - start
     finally:
         rclpy.shutdown()
-    found = re.search(r"simulation: ([\d.]+) s simulated in ([\d.]+) s, ([\d.]+)x real time .*waited ([\d.]+) s for the graph, (\d+) waits late", err)
+    found = re.search(
+        r"simulation: ([\d.]+) s simulated in ([\d.]+) s, ([\d.]+)x real time .*waited ([\d.]+) s for the graph, (\d+) "
+        r"waits late",
+        err,
+    )
     if found is None:
         raise RuntimeError(f"no simulation summary in the bringup's stderr: {err[-500:]}")
     simulated_s, session_wall, factor, waited, late = (float(g) for g in found.groups())
-    print(f"bringup --sim over {args.duration:g} s of wall time driving ({wall:.0f} s with start and stop): {simulated_s:.1f} s simulated in {session_wall:.1f} s, "
-          f"{factor:.2f}x real time (asked 1x); {waited:.1f} s of it waiting for the graph in lockstep, {late:.0f} waits late")  # fmt: skip
-    record([
-        entry("peak_memory_bringup", robot, "MiB", bare),
-        entry("peak_memory_bringup_sim", simulated, "MiB", bare),
-        entry("real_time_factor_bringup_sim", factor, "x", 1.0),
-        entry("bringup_sim_lockstep_wait_fraction", waited / session_wall, "", 1.0),
-    ])  # fmt: skip
+    print(
+        f"bringup --sim over {args.duration:g} s of wall time driving ({wall:.0f} s with start and stop): "
+        f"{simulated_s:.1f} s simulated in {session_wall:.1f} s, "
+        f"{factor:.2f}x real time (asked 1x); {waited:.1f} s of it waiting for the graph in lockstep, {late:.0f} waits "
+        "late"
+    )
+    record(
+        [
+            entry("peak_memory_bringup", robot, "MiB", bare),
+            entry("peak_memory_bringup_sim", simulated, "MiB", bare),
+            entry("real_time_factor_bringup_sim", factor, "x", 1.0),
+            entry("bringup_sim_lockstep_wait_fraction", waited / session_wall, "", 1.0),
+        ]
+    )
 
 
 if __name__ == "__main__":

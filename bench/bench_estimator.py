@@ -57,8 +57,17 @@ def main() -> None:
         valid = estimator.estimates(now)
         odometry.update(now, speeds, [e.angle for e in valid], [e.rate for e in valid])
 
-    cases = {"sensor-board sample": joints, "imu sample (imufusion)": imu, "joint estimates": estimates, "odometry": wheel_odometry, "whole update": whole}
-    print(f"state estimator, 7 wheels, {SETTINGS.number('publish_rate'):g} Hz node (microseconds per call, medians of batches)")
+    cases = {
+        "sensor-board sample": joints,
+        "imu sample (imufusion)": imu,
+        "joint estimates": estimates,
+        "odometry": wheel_odometry,
+        "whole update": whole,
+    }
+    print(
+        f"state estimator, 7 wheels, {SETTINGS.number('publish_rate'):g} Hz node (microseconds per call, medians of "
+        "batches)"
+    )
     floor = statistics.median(measure(lambda: fixed.compute(BodyTwist(0.25), [0.0] * 4, [0.0] * 4, Mode.FIXED)))
     medians = {}
     for name, call in cases.items():

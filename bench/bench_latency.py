@@ -33,6 +33,7 @@ import threading
 import time
 import uuid
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 os.environ.setdefault("FASTDDS_BUILTIN_TRANSPORTS", "SHM")
@@ -49,6 +50,9 @@ from sensor_msgs.msg import JointState
 from stepclimb_ros.core.kinematics import BodyTwist
 from stepclimb_ros.core.reference import ReferenceGenerator
 from stepclimb_ros.core.vehicle import load_vehicle
+
+if TYPE_CHECKING:
+    from collections.abc import Callable
 
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLES = 300
@@ -80,8 +84,14 @@ class Probe(Node):
         self.sink = self.create_publisher(JointState, "sink", 10)
         self.wanted: tuple[str, float] | None = None
         self.arrived = threading.Event()
-        self.create_subscription(JointState, "wheel_reference", lambda m: self._check("reference", m.velocity[4] if len(m.velocity) > 4 else None), 100)
-        self.create_subscription(JointState, "relay_out", lambda m: self._check("relay", m.velocity[0]), 100)
+        self.create_subscription(JointState, "wheel_reference", self._on_reference, 100)
+        self.create_subscription(JointState, "relay_out", self._on_relay, 100)
+
+    def _on_reference(self, message: JointState) -> None:
+        self._check("reference", message.velocity[4] if len(message.velocity) > 4 else None)
+
+    def _on_relay(self, message: JointState) -> None:
+        self._check("relay", message.velocity[0])
 
     def _check(self, kind: str, value: float | None) -> None:
         wanted = self.wanted
@@ -100,7 +110,7 @@ def _spin(executor: SingleThreadedExecutor, stop: threading.Event) -> None:
         executor.spin_once(timeout_sec=0.01)
 
 
-def _round(arrived: threading.Event, send, setup=None) -> float:  # type: ignore[no-untyped-def]
+def _round(arrived: threading.Event, send: Callable[..., object], setup: Callable[[], object] | None = None) -> float:
     arrived.clear()
     if setup is not None:
         setup()
@@ -115,7 +125,7 @@ class FrameWatch:
     """wheel_1's command frames on the driver's virtual bus: sets ``arrived`` at the first whose
     torque has the wanted sign."""
 
-    def __init__(self, bus: can.BusABC, frame_id: int, decode) -> None:  # type: ignore[no-untyped-def]
+    def __init__(self, bus: can.BusABC, frame_id: int, decode: Callable[[int, bytes], Any]) -> None:
         self.bus, self.frame_id, self.decode = bus, frame_id, decode
         self.sign = 0.0
         self.arrived = threading.Event()
@@ -139,7 +149,11 @@ class FrameWatch:
 def _start_processes() -> list[subprocess.Popen]:
     bin_dir = Path(sys.executable).parent
     return [
-        subprocess.Popen([str(bin_dir / "reference_node"), "--ros-args", "-p", "max_linear_acceleration:=50.0"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL),
+        subprocess.Popen(
+            [str(bin_dir / "reference_node"), "--ros-args", "-p", "max_linear_acceleration:=50.0"],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        ),
         subprocess.Popen([sys.executable, __file__, "--relay"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL),
     ]
 
@@ -156,7 +170,9 @@ def _spin_all(nodes: list[Node], stop: threading.Event) -> tuple[list[SingleThre
     return executors, threads
 
 
-def _stop_all(stop: threading.Event, executors: list[SingleThreadedExecutor], threads: list[threading.Thread], nodes: list[Node]) -> None:
+def _stop_all(
+    stop: threading.Event, executors: list[SingleThreadedExecutor], threads: list[threading.Thread], nodes: list[Node]
+) -> None:
     stop.set()
     for thread in threads:
         thread.join(timeout=2.0)
@@ -184,6 +200,10 @@ def measure_reference(separate: bool) -> dict[str, list[float]]:
     def joints(rates: list[float]) -> None:
         probe.joints.publish(JointState(name=JOINTS, position=ANGLES, velocity=rates))
 
+    def settle() -> None:  # joints at rest, and a pause for them to pass
+        joints([0.0] * 4)
+        time.sleep(0.002)
+
     try:
         twist = Twist()
         twist.linear.x = V0
@@ -195,18 +215,26 @@ def measure_reference(separate: bool) -> dict[str, list[float]]:
         for k in range(SAMPLES):
             rates = [0.1 + 0.001 * (k % 500), 0.0, 0.0, 0.0]
             probe.wanted = ("reference", float(generator.compute(BodyTwist(V0), ANGLES, rates).omega[4]))
-            samples["joint"].append(_round(probe.arrived, lambda r=rates: joints(r)))  # type: ignore[misc]
+            samples["joint"].append(_round(probe.arrived, lambda r=rates: joints(r)))
             time.sleep(random.uniform(0.0, 0.01))
             vx = V0 + 0.0001 * (k % 50 + 1)
             command = Twist()
             command.linear.x = vx
             probe.wanted = ("reference", float(generator.compute(BodyTwist(vx), ANGLES, [0.0] * 4).omega[4]))
-            samples["cmd"].append(_round(probe.arrived, lambda c=command: probe.cmd.publish(c), setup=lambda: (joints([0.0] * 4), time.sleep(0.002))))  # type: ignore[misc]
+            samples["cmd"].append(
+                _round(
+                    probe.arrived,
+                    lambda c=command: probe.cmd.publish(c),
+                    setup=settle,
+                )
+            )
             probe.cmd.publish(twist)  # back to V0 (the command stays fresh); the pause lets its step pass
             time.sleep(random.uniform(0.002, 0.01))
             marker = 1.0 + 0.001 * k
             probe.wanted = ("relay", marker)
-            samples["relay"].append(_round(probe.arrived, lambda m=marker: probe.relay_in.publish(JointState(name=["x"], velocity=[m]))))  # type: ignore[misc]
+            samples["relay"].append(
+                _round(probe.arrived, lambda m=marker: probe.relay_in.publish(JointState(name=["x"], velocity=[m])))
+            )
             time.sleep(random.uniform(0.0, 0.01))
     finally:
         for process in processes:
@@ -223,12 +251,19 @@ def measure_can() -> dict[str, list[float]]:
     from stepclimb_ros.sim.motor_emulator import EmulatedWheel, MotorDriverEmulator
 
     channel = f"bench-{uuid.uuid4().hex[:8]}"
-    driver = WheelDriverNode(parameter_overrides=[Parameter("can_interface", value="virtual"), Parameter("can_channel", value=channel),
-                                                  Parameter("reference_source", value="joint_state_node")],  # the probe sends the references here
-                             cli_args=["--ros-args", "-r", "wheel_reference:=bench_wheel_reference"])  # fmt: skip
+    driver = WheelDriverNode(
+        parameter_overrides=[
+            Parameter("can_interface", value="virtual"),
+            Parameter("can_channel", value=channel),
+            Parameter("reference_source", value="joint_state_node"),
+        ],  # the probe sends the references here
+        cli_args=["--ros-args", "-r", "wheel_reference:=bench_wheel_reference"],
+    )
     drive_bus = can.Bus(interface="virtual", channel=channel)
     watch_bus = can.Bus(interface="virtual", channel=channel)
-    emulator = MotorDriverEmulator(drive_bus, driver.protocol, [EmulatedWheel(w) for w in WHEELS], watchdog=0.05, integrate_rotors=False)
+    emulator = MotorDriverEmulator(
+        drive_bus, driver.protocol, [EmulatedWheel(w) for w in WHEELS], watchdog=0.05, integrate_rotors=False
+    )
     emulator.send_feedback_all()
     emulator.start(period=0.002)
     watch = FrameWatch(watch_bus, driver.protocol.command_ids["wheel_1"], driver.protocol.decode_command)
@@ -252,7 +287,7 @@ def measure_can() -> dict[str, list[float]]:
         for k in range(SAMPLES):
             sign = -1.0 if k % 2 else 1.0
             watch.sign = sign
-            samples["can"].append(_round(watch.arrived, lambda s=sign: reference(s)))  # type: ignore[misc]
+            samples["can"].append(_round(watch.arrived, lambda s=sign: reference(s)))
             time.sleep(random.uniform(0.0, 0.01))
             samples["hop"].append(_round(sink_arrived, lambda: probe.sink.publish(JointState(name=["x"]))))
             time.sleep(random.uniform(0.0, 0.01))
@@ -270,7 +305,9 @@ def _stats(values: list[float]) -> tuple[float, float, int]:
     return statistics.median(good), good[int(0.99 * (len(good) - 1))], len(values) - len(good)
 
 
-def report(where: str, samples: dict[str, list[float]], can_samples: dict[str, list[float]] | None = None) -> list[dict[str, object]]:
+def report(
+    where: str, samples: dict[str, list[float]], can_samples: dict[str, list[float]] | None = None
+) -> list[dict[str, object]]:
     figures = {name: _stats(values) for name, values in {**samples, **(can_samples or {})}.items()}
     print(f"latency, {SAMPLES} samples each, {where}, shared memory (ms)")
     labels = {
@@ -283,7 +320,10 @@ def report(where: str, samples: dict[str, list[float]], can_samples: dict[str, l
     for name, (median, p99, lost) in figures.items():
         print(f"  {labels[name]:50s} median {median:6.3f}  p99 {p99:6.3f}  lost {lost}")
     relay = figures["relay"][0]
-    print(f"  ratios (median): joint_states {figures['joint'][0] / relay:.2f}, cmd_vel {figures['cmd'][0] / relay:.2f} (target at most 1.5)")
+    print(
+        f"  ratios (median): joint_states {figures['joint'][0] / relay:.2f}, cmd_vel {figures['cmd'][0] / relay:.2f} "
+        "(target at most 1.5)"
+    )
     tag = "one_process" if where == "one process" else "separate_processes"
     out = []
     for name, path in (("joint", "joint_states_to_wheel_reference"), ("cmd", "cmd_vel_to_wheel_reference")):
@@ -291,9 +331,16 @@ def report(where: str, samples: dict[str, list[float]], can_samples: dict[str, l
         out.append(entry(f"latency_{path}_{tag}_p99", figures[name][1], "ms", figures["relay"][1]))
     if can_samples:
         hop = figures["hop"]
-        print(f"  CAN: median {figures['can'][0]:.2f} ms against one driver period + one hop = {DRIVER_PERIOD_MS + hop[0]:.2f} ms")
-        out.append(entry("latency_wheel_reference_to_can_frame_median", figures["can"][0], "ms", DRIVER_PERIOD_MS + hop[0]))
-        out.append(entry("latency_wheel_reference_to_can_frame_p99", figures["can"][1], "ms", DRIVER_PERIOD_MS + hop[1]))
+        print(
+            f"  CAN: median {figures['can'][0]:.2f} ms against one driver period + one hop = "
+            f"{DRIVER_PERIOD_MS + hop[0]:.2f} ms"
+        )
+        out.append(
+            entry("latency_wheel_reference_to_can_frame_median", figures["can"][0], "ms", DRIVER_PERIOD_MS + hop[0])
+        )
+        out.append(
+            entry("latency_wheel_reference_to_can_frame_p99", figures["can"][1], "ms", DRIVER_PERIOD_MS + hop[1])
+        )
     return out
 
 

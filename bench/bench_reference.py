@@ -64,8 +64,18 @@ def main() -> None:
     print("target: configuration median < 20 us")
     # Each beside the fixed reference's update, the floor of a call through the same interface.
     fixed = medians["fixed"][0]
-    record([entry(f"reference_update {name} median", median, "us", fixed) for name, (median, _) in medians.items() if name != "fixed"]
-           + [entry(f"reference_update {name} p99", p99, "us", medians["fixed"][1]) for name, (_, p99) in medians.items() if name != "fixed"])
+    record(
+        [
+            entry(f"reference_update {name} median", median, "us", fixed)
+            for name, (median, _) in medians.items()
+            if name != "fixed"
+        ]
+        + [
+            entry(f"reference_update {name} p99", p99, "us", medians["fixed"][1])
+            for name, (_, p99) in medians.items()
+            if name != "fixed"
+        ]
+    )
 
 
 if __name__ == "__main__":

@@ -63,7 +63,11 @@ def main() -> None:
         run_climb(vehicle, config, Mode.CONFIGURATION, time_limit=SIMULATED)
 
     print(f"real-time factor at {1000 * config.timestep:g} ms steps (median of {REPEATS} x {SIMULATED:g} s simulated):")
-    factors = {"mj_step": real_time_factor(raw), "world_step": real_time_factor(stepped), "experiment_loop": real_time_factor(loop)}
+    factors = {
+        "mj_step": real_time_factor(raw),
+        "world_step": real_time_factor(stepped),
+        "experiment_loop": real_time_factor(loop),
+    }
     print(f"  mj_step alone                     {factors['mj_step']:7.1f}x")
     print(f"  World.step + wheel_state          {factors['world_step']:7.1f}x")
     print(f"  run_climb (the experiment loop)   {factors['experiment_loop']:7.1f}x   target: at least 10x")

@@ -52,9 +52,13 @@ def run(rate: float) -> None:
     emulator.send_feedback_all()
     emulator.start(0.001)
     rclpy.init()
-    node = WheelDriverNode(parameter_overrides=[
-        Parameter("can_interface", value="virtual"), Parameter("can_channel", value=channel), Parameter("control_rate", value=rate),
-    ])  # fmt: skip
+    node = WheelDriverNode(
+        parameter_overrides=[
+            Parameter("can_interface", value="virtual"),
+            Parameter("can_channel", value=channel),
+            Parameter("control_rate", value=rate),
+        ]
+    )
     source = rclpy.create_node("reference_node")  # the driver's reference_source
     publisher = source.create_publisher(JointState, "wheel_reference", 10)
     executor = SingleThreadedExecutor()
@@ -84,24 +88,37 @@ def run(rate: float) -> None:
     commands_per_s = (node.link.frames_sent - sent_before) / window
     p50 = 1e3 * statistics.median(periods)
     p99 = 1e3 * periods[int(0.99 * (len(periods) - 1))]
-    print(f"{rate:5.0f} Hz: achieved {achieved:6.1f} Hz, period p50 {p50:.3f} ms p99 {p99:.3f} ms, "
-          f"CPU per cycle {1e6 * statistics.fmean(cpu):.0f} us (p99 {1e6 * sorted(cpu)[int(0.99 * (len(cpu) - 1))]:.0f} us), "
-          f"settled to 2 % of omega_ref in {settled_at if settled_at is not None else float('nan'):.3f} s")  # fmt: skip
+    print(
+        f"{rate:5.0f} Hz: achieved {achieved:6.1f} Hz, period p50 {p50:.3f} ms p99 {p99:.3f} ms, "
+        f"CPU per cycle {1e6 * statistics.fmean(cpu):.0f} us (p99 {1e6 * sorted(cpu)[int(0.99 * (len(cpu) - 1))]:.0f} "
+        "us), "
+        f"settled to 2 % of omega_ref in {settled_at if settled_at is not None else float('nan'):.3f} s"
+    )
     command_bits = frame_bits(protocol.command_dlc)
     feedback_bits = frame_bits(8)
     for bitrate in (500_000, 1_000_000):
         load = [rate * len(WHEELS) * (command_bits[k] + feedback_bits[k]) / bitrate for k in (0, 1)]
-        print(f"        bus load at {bitrate // 1000} kbit/s: {100 * load[0]:.1f} % (worst-case stuffing {100 * load[1]:.1f} %), "
-              f"{rate * len(WHEELS) * 2:.0f} frames/s")  # fmt: skip
+        print(
+            f"        bus load at {bitrate // 1000} kbit/s: {100 * load[0]:.1f} % (worst-case stuffing "
+            f"{100 * load[1]:.1f} %), "
+            f"{rate * len(WHEELS) * 2:.0f} frames/s"
+        )
     print(f"        command frames sent {commands_per_s:.0f}/s (expected {rate * len(WHEELS):.0f}/s)")
     nominal = 1e3 / rate
-    record([
-        entry(f"wheel_driver_{rate:.0f}Hz achieved rate", achieved, "Hz", rate),
-        entry(f"wheel_driver_{rate:.0f}Hz period p50", p50, "ms", nominal),
-        entry(f"wheel_driver_{rate:.0f}Hz period p99 (jitter)", p99, "ms", nominal),
-        entry(f"wheel_driver_{rate:.0f}Hz CPU per cycle", 1e6 * statistics.fmean(cpu), "us", 1e6 / rate),
-        entry(f"wheel_driver_{rate:.0f}Hz CAN load at 1 Mbit/s", 100 * rate * len(WHEELS) * (command_bits[1] + feedback_bits[1]) / 1_000_000, "%", 100.0),
-    ])
+    record(
+        [
+            entry(f"wheel_driver_{rate:.0f}Hz achieved rate", achieved, "Hz", rate),
+            entry(f"wheel_driver_{rate:.0f}Hz period p50", p50, "ms", nominal),
+            entry(f"wheel_driver_{rate:.0f}Hz period p99 (jitter)", p99, "ms", nominal),
+            entry(f"wheel_driver_{rate:.0f}Hz CPU per cycle", 1e6 * statistics.fmean(cpu), "us", 1e6 / rate),
+            entry(
+                f"wheel_driver_{rate:.0f}Hz CAN load at 1 Mbit/s",
+                100 * rate * len(WHEELS) * (command_bits[1] + feedback_bits[1]) / 1_000_000,
+                "%",
+                100.0,
+            ),
+        ]
+    )
     emulator.shutdown()
     executor.shutdown()
     node.destroy_node()

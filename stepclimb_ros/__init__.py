@@ -4,6 +4,7 @@
 import os
 import signal
 import sys
+from types import TracebackType
 
 __version__ = "0.1.0"
 
@@ -15,7 +16,11 @@ def _ours(program: str) -> bool:
     """A console script or node of this package (``ros2 run`` finds them by these names), or a
     module of it run with ``python -m`` (argv[0] is ``-m`` while the module is being found)."""
     name = os.path.basename(program)
-    return program == "-m" or name.startswith("stepclimb-") or name in ("joint_state_node", "reference_node", "wheel_driver_node")
+    return (
+        program == "-m"
+        or name.startswith("stepclimb-")
+        or name in ("joint_state_node", "reference_node", "wheel_driver_node")
+    )
 
 
 def _interrupted(error: "BaseException | None") -> bool:
@@ -38,7 +43,7 @@ def _quiet_interrupts() -> None:
     is imported (``site``, the console script's first line), is Python's and keeps its traceback."""
     previous = sys.excepthook
 
-    def hook(kind, error, trace):  # type: ignore[no-untyped-def]  # sys.excepthook's signature
+    def hook(kind: type[BaseException], error: BaseException, trace: TracebackType | None) -> None:
         if not _interrupted(error):
             previous(kind, error, trace)
             return

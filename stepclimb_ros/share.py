@@ -21,7 +21,10 @@ def _share_config() -> Path | None:
         return None
     try:
         return Path(get_package_share_directory(PACKAGE)) / "config"
-    except (PackageNotFoundError, OSError):  # not installed on AMENT_PREFIX_PATH, or no ROS environment sourced (it is unset)
+    except (
+        PackageNotFoundError,
+        OSError,
+    ):  # not installed on AMENT_PREFIX_PATH, or no ROS environment sourced (it is unset)
         return None
 
 

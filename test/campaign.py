@@ -29,7 +29,9 @@ class Campaign:
     def stopped_after(self, kind: str, seconds: float, bound: float) -> None:
         """A measured time to zero, asserted against its stated bound and kept if it is the worst."""
         self.worst_stop_s[kind] = max(self.worst_stop_s.get(kind, 0.0), seconds)
-        assert seconds <= bound, f"{kind}: motors told zero {seconds * 1e3:.0f} ms after the fault, bound {bound * 1e3:.0f} ms"
+        assert seconds <= bound, (
+            f"{kind}: motors told zero {seconds * 1e3:.0f} ms after the fault, bound {bound * 1e3:.0f} ms"
+        )
 
     @property
     def held(self) -> int:
@@ -38,7 +40,9 @@ class Campaign:
     def finish(self) -> None:
         RESULTS.append(self)
         if self.failures:
-            pytest.fail(f"{self.group}: {len(self.failures)} of {self.tried} cases did not hold:\n" + "\n".join(self.failures))
+            pytest.fail(
+                f"{self.group}: {len(self.failures)} of {self.tried} cases did not hold:\n" + "\n".join(self.failures)
+            )
 
 
 RESULTS: list[Campaign] = []
@@ -48,7 +52,12 @@ def summary_lines() -> list[str]:
     lines = []
     for campaign in RESULTS:
         worst = ", ".join(f"{kind} {seconds * 1e3:.0f} ms" for kind, seconds in sorted(campaign.worst_stop_s.items()))
-        lines.append(f"{campaign.group}: {campaign.tried} cases tried, {campaign.held} held" + (f"; worst time to zero: {worst}" if worst else ""))
+        lines.append(
+            f"{campaign.group}: {campaign.tried} cases tried, {campaign.held} held"
+            + (f"; worst time to zero: {worst}" if worst else "")
+        )
     if len(RESULTS) > 1:
-        lines.append(f"fault campaign: {sum(c.tried for c in RESULTS)} cases tried, {sum(c.held for c in RESULTS)} held")
+        lines.append(
+            f"fault campaign: {sum(c.tried for c in RESULTS)} cases tried, {sum(c.held for c in RESULTS)} held"
+        )
     return lines

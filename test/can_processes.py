@@ -40,9 +40,22 @@ class CanServer:
 
     def start(self, timeout: float = 15.0) -> None:
         self.process = subprocess.Popen(
-            [sys.executable, "-m", "can_remote", "-H", "127.0.0.1", "-p", str(self.port), "-i", "virtual", "-c", f"bus{self.port}"],
-            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-        )  # fmt: skip
+            [
+                sys.executable,
+                "-m",
+                "can_remote",
+                "-H",
+                "127.0.0.1",
+                "-p",
+                str(self.port),
+                "-i",
+                "virtual",
+                "-c",
+                f"bus{self.port}",
+            ],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             try:
@@ -65,9 +78,22 @@ class Emulator:
 
     def __init__(self, url: str, watchdog_ms: float, wheels: int = len(WHEELS)) -> None:
         self.process = subprocess.Popen(
-            [str(BIN / "stepclimb-motor-emulator"), "--interface", "remote", "--channel", url, "--watchdog-ms", str(watchdog_ms), "--wheels", str(wheels)],
-            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
-        )  # fmt: skip
+            [
+                str(BIN / "stepclimb-motor-emulator"),
+                "--interface",
+                "remote",
+                "--channel",
+                url,
+                "--watchdog-ms",
+                str(watchdog_ms),
+                "--wheels",
+                str(wheels),
+            ],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.DEVNULL,
+            text=True,
+        )
         self.events: queue.Queue[dict] = queue.Queue()
         self.torque = dict.fromkeys(WHEELS[:wheels], 0.0)
         self.log: list[dict] = []
@@ -88,7 +114,10 @@ class Emulator:
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             if self.unreadable:
-                pytest.fail(f"the emulator wrote {len(self.unreadable)} lines that are not one JSON object, e.g. {self.unreadable[0][:200]!r}")
+                pytest.fail(
+                    f"the emulator wrote {len(self.unreadable)} lines that are not one JSON object, e.g. "
+                    f"{self.unreadable[0][:200]!r}"
+                )
             try:
                 event = self.events.get(timeout=0.05)
             except queue.Empty:

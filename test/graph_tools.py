@@ -15,7 +15,12 @@ if TYPE_CHECKING:
 
 
 def spin_until(
-    executor: Executor, condition: Callable[[], bool], timeout: float, what: str, every: Callable[[], None] | None = None, period: float = 0.01
+    executor: Executor,
+    condition: Callable[..., object],  # called with no arguments; `...` lets a lambda bind a loop's value as a default
+    timeout: float,
+    what: str,
+    every: Callable[..., object] | None = None,
+    period: float = 0.01,
 ) -> float:
     """Spin until ``condition()``; call ``every()`` each ``period`` s meanwhile (a publisher).
     Returns the seconds it took."""
@@ -40,7 +45,13 @@ def value(status, key: str) -> str:
     return {kv.key: kv.value for kv in status.values}[key]
 
 
-def signal_and_wait(process: subprocess.Popen, signum: int, executor: Executor, every: Callable[[], None] | None = None, timeout: float = 15.0) -> str:
+def signal_and_wait(
+    process: subprocess.Popen,
+    signum: int,
+    executor: Executor,
+    every: Callable[[], None] | None = None,
+    timeout: float = 15.0,
+) -> str:
     """Send ``signum``, keep spinning (and calling ``every``) until the process exits, then spin
     0.5 s more for its last messages. Fails the test if it does not exit in ``timeout`` s or exits
     non-zero; returns its stderr."""
@@ -60,12 +71,20 @@ def signal_and_wait(process: subprocess.Popen, signum: int, executor: Executor, 
     return err
 
 
-def stop_and_expect_zero(process: subprocess.Popen, signum: int, executor: Executor, references: list, every: Callable[[], None] | None = None) -> None:
+def stop_and_expect_zero(
+    process: subprocess.Popen,
+    signum: int,
+    executor: Executor,
+    references: list,
+    every: Callable[[], None] | None = None,
+) -> None:
     """Signal the process; it must exit with 0 and the last wheel_reference it sent must be zero."""
     count = len(references)
     signal_and_wait(process, signum, executor, every=every)
     after = references[count:]
-    assert after and not any(after[-1].velocity), f"last reference after the signal: {list(after[-1].velocity) if after else None}"
+    assert after and not any(after[-1].velocity), (
+        f"last reference after the signal: {list(after[-1].velocity) if after else None}"
+    )
 
 
 # -- the simulated graph: waits in simulated time ---------------------------------------------------
@@ -84,9 +103,14 @@ def sim_seconds(node) -> float:
 
 
 def spin_sim_until(
-    executor: Executor, clock_node, condition: Callable[[], bool], sim_timeout: float, what: str,
-    every: Callable[[], None] | None = None, period: float = 0.02,
-) -> float:  # fmt: skip
+    executor: Executor,
+    clock_node,
+    condition: Callable[[], bool],
+    sim_timeout: float,
+    what: str,
+    every: Callable[[], None] | None = None,
+    period: float = 0.02,
+) -> float:
     """Spin until ``condition()``, calling ``every()`` each ``period`` s of simulated time. Fails after
     ``sim_timeout`` s of simulated time (``clock_node`` runs with use_sim_time), or after the wall
     bound of :data:`SLOWEST_FACTOR` if the simulated clock crawls or stops. Returns the simulated
@@ -99,7 +123,10 @@ def spin_sim_until(
         if now - start > sim_timeout:
             pytest.fail(f"timed out after {sim_timeout} s of simulated time waiting for {what}")
         if time.monotonic() > wall_end:
-            pytest.fail(f"the simulated clock advanced only {now - start:.3f} s in {sim_timeout / SLOWEST_FACTOR + SIM_START_MARGIN:.0f} s of wall time waiting for {what}")
+            pytest.fail(
+                f"the simulated clock advanced only {now - start:.3f} s in "
+                f"{sim_timeout / SLOWEST_FACTOR + SIM_START_MARGIN:.0f} s of wall time waiting for {what}"
+            )
         if every is not None and now >= next_call:
             every()
             next_call = now + period
@@ -108,9 +135,19 @@ def spin_sim_until(
             return sim_seconds(clock_node) - start
 
 
-def spin_sim(executor: Executor, clock_node, seconds: float, every: Callable[[], None] | None = None, period: float = 0.02) -> float:
+def spin_sim(
+    executor: Executor, clock_node, seconds: float, every: Callable[[], None] | None = None, period: float = 0.02
+) -> float:
     """Spin for ``seconds`` of simulated time (calling ``every`` as :func:`spin_sim_until` does);
     returns the simulated time it started at."""
     start = sim_seconds(clock_node)
-    spin_sim_until(executor, clock_node, lambda: sim_seconds(clock_node) - start >= seconds, seconds + 1.0, f"{seconds} s of simulated time", every, period)
+    spin_sim_until(
+        executor,
+        clock_node,
+        lambda: sim_seconds(clock_node) - start >= seconds,
+        seconds + 1.0,
+        f"{seconds} s of simulated time",
+        every,
+        period,
+    )
     return start

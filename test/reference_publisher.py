@@ -15,6 +15,7 @@ from __future__ import annotations
 import sys
 import threading
 import time
+from typing import Any
 
 import rclpy
 from rclpy.duration import Duration
@@ -25,9 +26,11 @@ WHEELS = [f"wheel_{i}" for i in range(1, 8)]
 
 def main() -> None:
     rclpy.init()
-    node = rclpy.create_node("reference_node")  # the wheel driver's reference_source: it stands in for the reference node
+    node = rclpy.create_node(
+        "reference_node"
+    )  # the wheel driver's reference_source: it stands in for the reference node
     publisher = node.create_publisher(JointState, "wheel_reference", 10)
-    state = {"velocity": None, "stamped": True}
+    state: dict[str, Any] = {"velocity": None, "stamped": True}
 
     def message(names: list[str], velocities: list[float], age: float = 0.0) -> JointState:
         out = JointState(name=names, velocity=velocities)

@@ -36,7 +36,14 @@ WALL_LIMIT = 600.0
 """s of wall time after which a drive has failed (0.02x real time: far slower than any machine)."""
 
 
-def drive(bag: Path, real_time_factor: float, seed: int, domain_id: int, step_height: float = STEP_HEIGHT, params: Path | None = None) -> dict[str, Any]:
+def drive(
+    bag: Path,
+    real_time_factor: float,
+    seed: int,
+    domain_id: int,
+    step_height: float = STEP_HEIGHT,
+    params: Path | None = None,
+) -> dict[str, Any]:
     """Run the drive, record it into ``bag``, return the analysis summary with the simulation's
     exit line under ``simulation``."""
     import rclpy
@@ -52,10 +59,27 @@ def drive(bag: Path, real_time_factor: float, seed: int, domain_id: int, step_he
     environment = {**os.environ, "ROS_DOMAIN_ID": str(domain_id)}
     params = params or REPO / "config" / "stepclimb.yaml"
     process = subprocess.Popen(
-        [sys.executable, "-m", "stepclimb_ros.tools.bringup", "--params", str(params), "--sim", "--step-height", str(step_height), "--seed", str(seed),
-         "--real-time-factor", str(real_time_factor), "--record", str(bag)],
-        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=environment,
-    )  # fmt: skip
+        [
+            sys.executable,
+            "-m",
+            "stepclimb_ros.tools.bringup",
+            "--params",
+            str(params),
+            "--sim",
+            "--step-height",
+            str(step_height),
+            "--seed",
+            str(seed),
+            "--real-time-factor",
+            str(real_time_factor),
+            "--record",
+            str(bag),
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=environment,
+    )
     context = Context()
     rclpy.init(context=context, domain_id=domain_id)
     node = Node("sim_drive_teleop", context=context, parameter_overrides=[Parameter("use_sim_time", value=True)])
@@ -77,12 +101,18 @@ def drive(bag: Path, real_time_factor: float, seed: int, domain_id: int, step_he
         found = None
         while now() < SETTLE + DRIVE + 0.5:
             if process.poll() is not None or time.monotonic() > deadline:
-                raise RuntimeError(f"the drive did not reach {SETTLE + DRIVE + 0.5} s of simulated time (at {now():.2f} s): {process.communicate()[1][-2000:]}")
+                raise RuntimeError(
+                    f"the drive did not reach {SETTLE + DRIVE + 0.5} s of simulated time (at {now():.2f} s): "
+                    f"{process.communicate()[1][-2000:]}"
+                )
             executor.spin_once(timeout_sec=0.01)
             if found is None and publisher.get_subscription_count() > 0:
                 found = now()
                 if found >= SETTLE:
-                    raise RuntimeError(f"the teleop found a cmd_vel subscriber only at {found:.2f} s of simulated time, after the drive's start ({SETTLE} s)")
+                    raise RuntimeError(
+                        f"the teleop found a cmd_vel subscriber only at {found:.2f} s of simulated time, after the "
+                        f"drive's start ({SETTLE} s)"
+                    )
         process.send_signal(signal.SIGINT)
         _, err = process.communicate(timeout=60)
     finally:
@@ -102,7 +132,12 @@ def drive(bag: Path, real_time_factor: float, seed: int, domain_id: int, step_he
     from stepclimb_ros.sim.config import SimulationConfig
 
     latency = SimulationConfig.from_parameters(load_params_file(params)).sensor_latency
-    summary["ticks"] = tick_accounting(data.series["/wheel_states"].times, data.series["/joint_states"].times, data.series["/wheel_reference"].times, sample_latency=latency)
+    summary["ticks"] = tick_accounting(
+        data.series["/wheel_states"].times,
+        data.series["/joint_states"].times,
+        data.series["/wheel_reference"].times,
+        sample_latency=latency,
+    )
     return summary
 
 
@@ -118,8 +153,14 @@ def _grid(stamps: list[float], period: float, offset: float = 0.0) -> dict[str, 
     return {"missing": missing, "repeated": sum(n > 1 for n in counts.values()), "off_grid": off}
 
 
-def tick_accounting(wheel_states: list[float], joint_states: list[float], references: list[float],
-                    driver_period: float = 0.005, poll_period: float = 0.01, sample_latency: float = 0.0) -> dict[str, int]:
+def tick_accounting(
+    wheel_states: list[float],
+    joint_states: list[float],
+    references: list[float],
+    driver_period: float = 0.005,
+    poll_period: float = 0.01,
+    sample_latency: float = 0.0,
+) -> dict[str, int]:
     """What the lockstep promises, read back from the bag's header stamps (simulated time): the
     wheel driver ran every control period once (``wheel_states``), the joint-state node polled every
     period once (``joint_states``), and a ``wheel_reference`` answered every ``joint_states`` at its
@@ -152,14 +193,25 @@ def main() -> int:
     parser.add_argument("--step-height", type=float, default=STEP_HEIGHT)
     parser.add_argument("--bag", type=Path, default=None, help="default: a new directory under /tmp")
     parser.add_argument("--params", type=Path, default=None, help="params file (default: the package's)")
-    parser.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID of this drive (default: 100 + pid % 100); drives side by side need different ones")
+    parser.add_argument(
+        "--domain-id",
+        type=int,
+        default=None,
+        help="ROS_DOMAIN_ID of this drive (default: 100 + pid % 100); drives side by side need different ones",
+    )
     args = parser.parse_args()
     bag = args.bag or Path(f"/tmp/sim_drive_{os.getpid()}_{args.seed}_{args.real_time_factor:g}")
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     os.environ.setdefault("FASTDDS_BUILTIN_TRANSPORTS", "SHM")
     domain = args.domain_id if args.domain_id is not None else 100 + os.getpid() % 100
-    summary = drive(bag, args.real_time_factor, args.seed, domain_id=domain, step_height=args.step_height, params=args.params)
-    print(json.dumps({k: summary[k] for k in ("slip", "rotation_error", "phase_s", "max_torque_nm", "simulation", "ticks")}))
+    summary = drive(
+        bag, args.real_time_factor, args.seed, domain_id=domain, step_height=args.step_height, params=args.params
+    )
+    print(
+        json.dumps(
+            {k: summary[k] for k in ("slip", "rotation_error", "phase_s", "max_torque_nm", "simulation", "ticks")}
+        )
+    )
     return 0
 
 

@@ -28,12 +28,31 @@ def test_colcon_build_installs_every_executable_and_the_share_files(tmp_path) ->
     colcon = Path(sys.executable).parent / "colcon"
     assert colcon.exists(), "colcon-core and colcon-ros come from requirements.txt"
     source = tmp_path / "src" / "stepclimb_ros"
-    shutil.copytree(REPO, source, ignore=shutil.ignore_patterns(".venv", ".git", "build", "install", "log", "*.egg-info",
-                                                                  "__pycache__", ".pytest_cache", ".hypothesis"))  # fmt: skip
+    shutil.copytree(
+        REPO,
+        source,
+        ignore=shutil.ignore_patterns(
+            ".venv", ".git", "build", "install", "log", "*.egg-info", "__pycache__", ".pytest_cache", ".hypothesis"
+        ),
+    )
     completed = subprocess.run(
-        [str(colcon), "--log-base", "log", "build", "--base-paths", "src", "--build-base", "build", "--install-base", "install"],
-        cwd=tmp_path, capture_output=True, text=True, timeout=240,
-    )  # fmt: skip
+        [
+            str(colcon),
+            "--log-base",
+            "log",
+            "build",
+            "--base-paths",
+            "src",
+            "--build-base",
+            "build",
+            "--install-base",
+            "install",
+        ],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=240,
+    )
     assert completed.returncode == 0, completed.stdout + completed.stderr
     prefix = tmp_path / "install" / "stepclimb_ros"
     for name in console_scripts():

@@ -31,7 +31,7 @@ import sys
 import threading
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any, cast
 
 import can
 import pytest
@@ -94,8 +94,12 @@ class Monitor:
         self.references: list[tuple[float, JointState]] = []
         self.wheel_states: list[tuple[float, JointState]] = []
         self.diagnostics: list[DiagnosticArray] = []
-        self.node.create_subscription(JointState, "wheel_reference", lambda m: self.references.append((self.now(), m)), 1000)
-        self.node.create_subscription(JointState, "wheel_states", lambda m: self.wheel_states.append((self.now(), m)), 1000)
+        self.node.create_subscription(
+            JointState, "wheel_reference", lambda m: self.references.append((self.now(), m)), 1000
+        )
+        self.node.create_subscription(
+            JointState, "wheel_states", lambda m: self.wheel_states.append((self.now(), m)), 1000
+        )
         self.node.create_subscription(DiagnosticArray, "/diagnostics", self.diagnostics.append, 100)
         self.cmd_vel = self.teleop.create_publisher(Twist, "cmd_vel", 10)
         self.foreign_joints: Publisher | None = None
@@ -116,11 +120,19 @@ class Monitor:
     def wait_matched(self, publisher: Publisher) -> None:
         """Until a new publisher has matched the graph's subscription: a message sent before
         discovery matched it is lost (volatile), and a case would wait for its refusal in vain."""
+
         def matched() -> bool:
             known = self.node.count_subscribers(publisher.topic_name)
             return known > 0 and publisher.get_subscription_count() >= known
 
-        spin_until(self.executor, matched, 10.0, f"{publisher.topic_name} matched by every subscriber", every=self.drive, period=0.02)
+        spin_until(
+            self.executor,
+            matched,
+            10.0,
+            f"{publisher.topic_name} matched by every subscriber",
+            every=self.drive,
+            period=0.02,
+        )
 
     def now(self) -> float:
         """Simulated time (s)."""
@@ -137,11 +149,24 @@ class Monitor:
         def standing() -> bool:
             now = self.now()
             recent = [m for t, m in self.wheel_states if t >= now - STANDSTILL_HOLD]
-            return bool(self.wheel_states) and self.wheel_states[0][0] <= now - STANDSTILL_HOLD and all(abs(v) < STANDSTILL_SPEED for m in recent for v in m.velocity)
+            return (
+                bool(self.wheel_states)
+                and self.wheel_states[0][0] <= now - STANDSTILL_HOLD
+                and all(abs(v) < STANDSTILL_SPEED for m in recent for v in m.velocity)
+            )
 
-        spin_sim_until(self.executor, self.node, standing, STANDSTILL_TIMEOUT, f"every wheel below {STANDSTILL_SPEED} rad/s for {STANDSTILL_HOLD} s", every=self.drive)
+        spin_sim_until(
+            self.executor,
+            self.node,
+            standing,
+            STANDSTILL_TIMEOUT,
+            f"every wheel below {STANDSTILL_SPEED} rad/s for {STANDSTILL_HOLD} s",
+            every=self.drive,
+        )
 
-    def stamped(self, names: list[str], positions: list[float], velocities: list[float], age: float | None = 0.0) -> JointState:
+    def stamped(
+        self, names: list[str], positions: list[float], velocities: list[float], age: float | None = 0.0
+    ) -> JointState:
         """A message stamped ``age`` s ago on the simulated clock; None: at sec = -1, before the epoch
         (rclpy's Time refuses it with an exception, which once ended the bringup)."""
         message = JointState(name=names, position=positions, velocity=velocities)
@@ -161,7 +186,14 @@ class Monitor:
     def wait_status(self, name: str, condition, what: str, timeout: float = 3.0):
         """Until the latest status ``name`` meets ``condition``: ``timeout`` s of simulated time
         (diagnostics come at 1 Hz of it)."""
-        spin_sim_until(self.executor, self.node, lambda: (s := self.status(name)) is not None and condition(s), timeout, what, every=self.drive)
+        spin_sim_until(
+            self.executor,
+            self.node,
+            lambda: (s := self.status(name)) is not None and condition(s),
+            timeout,
+            what,
+            every=self.drive,
+        )
         return self.status(name)
 
 
@@ -169,11 +201,15 @@ def assert_bounded(monitor: Monitor, start: float, references: bool = True) -> N
     """Nothing the graph told the wheels since ``start`` was non-finite or beyond its bound
     (``references``: check ``wheel_reference`` too, where no foreign node publishes on it)."""
     for message in monitor.since(monitor.references, start) if references else []:
-        assert all(math.isfinite(v) and abs(v) <= MAX_WHEEL_SPEED for v in message.velocity), f"wheel_reference {list(message.velocity)}"
+        assert all(math.isfinite(v) and abs(v) <= MAX_WHEEL_SPEED for v in message.velocity), (
+            f"wheel_reference {list(message.velocity)}"
+        )
     states = monitor.since(monitor.wheel_states, start)
     assert states, "no wheel_states since the case began: the driver is not running"
     for message in states:
-        assert all(math.isfinite(e) and abs(e) <= TORQUE_LIMIT for e in message.effort), f"commanded torque {list(message.effort)}"
+        assert all(math.isfinite(e) and abs(e) <= TORQUE_LIMIT for e in message.effort), (
+            f"commanded torque {list(message.effort)}"
+        )
 
 
 def max_torque(monitor: Monitor, start: float) -> float:
@@ -187,7 +223,9 @@ def first_zero_reference(monitor: Monitor, start: float) -> float | None:
     return None
 
 
-def _signal_case(campaign: Campaign, process: subprocess.Popen, signum: int, executor, references: list, every=None) -> None:
+def _signal_case(
+    campaign: Campaign, process: subprocess.Popen, signum: int, executor, references: list, every=None
+) -> None:
     """The signal ends the process with 0, and the last wheel_reference it sent is zero."""
     name = signal.Signals(signum).name
     with campaign.case(f"{name}: exit 0, the last reference zero"):
@@ -206,12 +244,29 @@ def counter(status, key: str) -> int:
 def test_campaign_on_the_simulated_graph(ros, params_path, vehicle) -> None:
     campaign = Campaign("the simulated graph (bringup --sim)")
     process = subprocess.Popen(
-        [sys.executable, "-m", "stepclimb_ros.tools.bringup", "--params", str(params_path), "--sim", "--step-height", "0"],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-    )  # fmt: skip
+        [
+            sys.executable,
+            "-m",
+            "stepclimb_ros.tools.bringup",
+            "--params",
+            str(params_path),
+            "--sim",
+            "--step-height",
+            "0",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     monitor = Monitor()
     try:
-        spin_until(monitor.executor, lambda: len(monitor.wheel_states) > 20 and monitor.status("wheel_driver_node: wheels") is not None, 60.0, "the graph up", every=monitor.drive)
+        spin_until(
+            monitor.executor,
+            lambda: len(monitor.wheel_states) > 20 and monitor.status("wheel_driver_node: wheels") is not None,
+            60.0,
+            "the graph up",
+            every=monitor.drive,
+        )
         monitor.wait_status("reference_node: reference", lambda s: True, "reference diagnostics", timeout=5.0)
         _cmd_vel_cases(campaign, monitor)
         _joint_state_cases(campaign, monitor)
@@ -239,7 +294,11 @@ def _cmd_vel_cases(campaign: Campaign, monitor: Monitor) -> None:
             monitor.spin(0.3)
             assert_bounded(monitor, start)
             if not math.isfinite(vx):
-                monitor.wait_status("reference_node: reference", lambda s, before=before: counter(s, "commands_rejected") > before, "the rejection counted")
+                monitor.wait_status(
+                    "reference_node: reference",
+                    lambda s, before=before: counter(s, "commands_rejected") > before,
+                    "the rejection counted",
+                )
     with campaign.case("cmd_vel vx = 1e-6, below the deadband, at standstill: references exactly zero"):
         monitor.wait_standstill()  # the case before (-1e308, clamped to full speed) leaves the vehicle braking
         monitor.vx = 1e-6
@@ -255,7 +314,12 @@ def _cmd_vel_cases(campaign: Campaign, monitor: Monitor) -> None:
         other = rclpy.create_node("wrong_type", context=context)
         try:
             other.create_publisher(String, "cmd_vel", 10)
-            monitor.wait_status("reference_node: reference", lambda s: "std_msgs/msg/String" in s.message, "the wrong type named", timeout=4.0)
+            monitor.wait_status(
+                "reference_node: reference",
+                lambda s: "std_msgs/msg/String" in s.message,
+                "the wrong type named",
+                timeout=4.0,
+            )
         finally:
             other.destroy_node()
             rclpy.shutdown(context=context)
@@ -264,7 +328,9 @@ def _cmd_vel_cases(campaign: Campaign, monitor: Monitor) -> None:
         twist.linear.x = 0.05
         start, wall_start = monitor.now(), time.monotonic()
         sent = 0
-        while time.monotonic() - wall_start < 1.0:  # 1 kHz of wall time: the flood is the machine's, not the simulation's
+        while (
+            time.monotonic() - wall_start < 1.0
+        ):  # 1 kHz of wall time: the flood is the machine's, not the simulation's
             while sent < (time.monotonic() - wall_start) * 1000:
                 monitor.cmd_vel.publish(twist)
                 sent += 1
@@ -274,11 +340,16 @@ def _cmd_vel_cases(campaign: Campaign, monitor: Monitor) -> None:
         monitor.spin(0.2)
         assert_bounded(monitor, start)
         states = [t for t, _ in monitor.wheel_states if start <= t <= start + flooded]
-        assert flooded > 0 and len(states) / flooded > 100, f"wheel_states at {len(states) / max(flooded, 1e-9):.0f} Hz of simulated time during the flood (the driver runs at 200)"
+        assert flooded > 0 and len(states) / flooded > 100, (
+            f"wheel_states at {len(states) / max(flooded, 1e-9):.0f} Hz of simulated time during the flood (the driver "
+            "runs at 200)"
+        )
     with campaign.case("cmd_vel silence: references zero within cmd_vel_timeout"):
         monitor.vx = 0.05
         monitor.spin(1.0)
-        assert any(any(m.velocity) for m in monitor.since(monitor.references, monitor.now() - 0.2)), "not driving before the silence"
+        assert any(any(m.velocity) for m in monitor.since(monitor.references, monitor.now() - 0.2)), (
+            "not driving before the silence"
+        )
         silent = monitor.now()
         spin_sim(monitor.executor, monitor.node, 1.5)  # no cmd_vel
         monitor.vx = 0.0
@@ -315,19 +386,33 @@ def _joint_state_cases(campaign: Campaign, monitor: Monitor) -> None:
                 zero = first_zero_reference(monitor, start)
                 assert zero is not None, "the refused joint state did not stop the wheels"
                 campaign.stopped_after("refused joint_states -> zero reference", zero, REFERENCE_STOP_BOUND)
-            status = monitor.wait_status("reference_node: reference", lambda s, key=key, before=before: counter(s, key) > before, f"{key} counted")
+            status = monitor.wait_status(
+                "reference_node: reference",
+                lambda s, key=key, before=before: counter(s, key) > before,
+                f"{key} counted",
+            )
             if key == "refused_joint_states":
                 assert "joint_states" in value(status, "last_joint_refusal"), value(status, "last_joint_refusal")
     with campaign.case("foreign joint_states publisher: named on diagnostics, every reference held at zero"):
-        status = monitor.wait_status("reference_node: reference", lambda s: "/intruder" in s.message, "the foreign publisher named")
+        status = monitor.wait_status(
+            "reference_node: reference", lambda s: "/intruder" in s.message, "the foreign publisher named"
+        )
         assert status.level == DiagnosticStatus.ERROR and "held at zero" in status.message, status.message
         start = monitor.spin(0.3)
-        assert not any(any(m.velocity) for m in monitor.since(monitor.references, start)), "a non-zero reference while a stranger publishes joint_states"
+        assert not any(any(m.velocity) for m in monitor.since(monitor.references, start)), (
+            "a non-zero reference while a stranger publishes joint_states"
+        )
     with campaign.case("the joint_states stranger gone: references again"):
         monitor.intruder.destroy_publisher(monitor.foreign_joints)
         start = monitor.now()
-        spin_sim_until(monitor.executor, monitor.node, lambda: any(any(m.velocity) for m in monitor.since(monitor.references, start)), 3.0,
-                       "a moving reference once the stranger is gone", every=monitor.drive)  # fmt: skip
+        spin_sim_until(
+            monitor.executor,
+            monitor.node,
+            lambda: any(any(m.velocity) for m in monitor.since(monitor.references, start)),
+            3.0,
+            "a moving reference once the stranger is gone",
+            every=monitor.drive,
+        )
     monitor.vx = 0.0
     monitor.spin(0.8)
 
@@ -368,15 +453,30 @@ def _wheel_reference_cases(campaign: Campaign, monitor: Monitor) -> None:
             assert torque <= STANDSTILL_TORQUE, f"{torque:.2f} N m at standstill"
             speeds = [abs(v) for m in monitor.since(monitor.wheel_states, start) for v in m.velocity]
             assert max(speeds) < 1.0, f"a wheel turned at {max(speeds):.2f} rad/s"
-            monitor.wait_status("wheel_driver_node: wheels", lambda s, before=before: counter(s, "references_rejected") >= before + 5, "the refusals counted")
+            monitor.wait_status(
+                "wheel_driver_node: wheels",
+                lambda s, before=before: counter(s, "references_rejected") >= before + 5,
+                "the refusals counted",
+            )
     with campaign.case("after the 10,000-name references: the driver's status stays under 4 kB"):
-        status = monitor.wait_status("wheel_driver_node: wheels", lambda s: "refused unread" in value(s, "last_reference_rejection"), "the refusal on diagnostics")
+        status = monitor.wait_status(
+            "wheel_driver_node: wheels",
+            lambda s: "refused unread" in value(s, "last_reference_rejection"),
+            "the refusal on diagnostics",
+        )
         size = len(status.message) + sum(len(kv.key) + len(kv.value) for kv in status.values)
         assert size < 4096, f"a status of {size} characters"
     with campaign.case("foreign wheel_reference publisher: named on diagnostics"):
-        monitor.wait_status("wheel_driver_node: wheels", lambda s: "/intruder" in s.message or "/intruder" in str([kv.value for kv in s.values]), "the foreign publisher named")
+        monitor.wait_status(
+            "wheel_driver_node: wheels",
+            lambda s: "/intruder" in s.message or "/intruder" in str([kv.value for kv in s.values]),
+            "the foreign publisher named",
+        )
     for label, speed in (("20 rad/s", 20.0), ("3 rad/s", 3.0)):
-        with campaign.case(f"a stranger publishing plausible references ({label}, fresh stamps, 200 Hz for 1 s) at standstill: every wheel held at zero, ERROR"):
+        with campaign.case(
+            f"a stranger publishing plausible references ({label}, fresh stamps, 200 Hz for 1 s) at standstill: every "
+            "wheel held at zero, ERROR"
+        ):
             monitor.wait_standstill()
             start, wall_start = monitor.now(), time.monotonic()
             while time.monotonic() - wall_start < 1.0:
@@ -387,13 +487,22 @@ def _wheel_reference_cases(campaign: Campaign, monitor: Monitor) -> None:
             assert torque <= STANDSTILL_TORQUE, f"{torque:.2f} N m from a stranger's references"
             speeds = [abs(v) for m in monitor.since(monitor.wheel_states, start) for v in m.velocity]
             assert max(speeds) < 1.0, f"a wheel turned at {max(speeds):.2f} rad/s"
-            status = monitor.wait_status("wheel_driver_node: wheels", lambda s: "/intruder" in s.message, "the stranger named")
+            status = monitor.wait_status(
+                "wheel_driver_node: wheels", lambda s: "/intruder" in s.message, "the stranger named"
+            )
             assert status.level == DiagnosticStatus.ERROR and "held at zero" in status.message, status.message
     with campaign.case("the stranger gone: the driver obeys reference_node again and the wheels drive"):
         monitor.intruder.destroy_publisher(monitor.foreign_references)
         monitor.vx = 0.05
         start = monitor.now()
-        spin_sim_until(monitor.executor, monitor.node, lambda: max_torque(monitor, start) > 0.0, 5.0, "torque on the wheels again", every=monitor.drive)
+        spin_sim_until(
+            monitor.executor,
+            monitor.node,
+            lambda: max_torque(monitor, start) > 0.0,
+            5.0,
+            "torque on the wheels again",
+            every=monitor.drive,
+        )
         monitor.vx = 0.0
 
 
@@ -409,9 +518,11 @@ def _bad_values(descriptor, current: ParameterValue) -> list[tuple[str, Paramete
     if descriptor.read_only:
         return [("read-only, set to its own value", current)]
     kind = current.type
-    bad = [("wrong type (a string)", ParameterValue(type=ParameterType.PARAMETER_STRING, string_value="nonsense"))] if kind != ParameterType.PARAMETER_STRING else [
-        ("wrong type (a double)", ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=1.0))
-    ]
+    bad = (
+        [("wrong type (a string)", ParameterValue(type=ParameterType.PARAMETER_STRING, string_value="nonsense"))]
+        if kind != ParameterType.PARAMETER_STRING
+        else [("wrong type (a double)", ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=1.0))]
+    )
     if kind == ParameterType.PARAMETER_DOUBLE:
         bad.append(("NaN", ParameterValue(type=kind, double_value=math.nan)))
         bad.append(("inf", ParameterValue(type=kind, double_value=math.inf)))
@@ -441,14 +552,23 @@ def _parameter_cases(campaign: Campaign, monitor: Monitor) -> None:
             ("get", GetParameters, "get_parameters"), ("set", SetParameters, "set_parameters"))}  # fmt: skip
         try:
             for client in clients.values():
-                spin_until(monitor.executor, client.service_is_ready, 10.0, f"{client.srv_name}", every=monitor.drive, period=0.02)
+                spin_until(
+                    monitor.executor,
+                    client.service_is_ready,
+                    10.0,
+                    f"{client.srv_name}",
+                    every=monitor.drive,
+                    period=0.02,
+                )
             names = list(_call(monitor, clients["list"], ListParameters.Request()).result.names)
             descriptors = _call(monitor, clients["describe"], DescribeParameters.Request(names=names)).descriptors
             currents = _call(monitor, clients["get"], GetParameters.Request(names=names)).values
             for name, descriptor, current in zip(names, descriptors, currents):
                 for label, bad in _bad_values(descriptor, current):
                     with campaign.case(f"parameter {target}.{name}: {label}"):
-                        result = _call(monitor, clients["set"], SetParameters.Request(parameters=[Parameter(name=name, value=bad)])).results[0]
+                        result = _call(
+                            monitor, clients["set"], SetParameters.Request(parameters=[Parameter(name=name, value=bad)])
+                        ).results[0]
                         assert not result.successful, f"accepted {bad}"
                         after = _call(monitor, clients["get"], GetParameters.Request(names=[name])).values[0]
                         assert _same(after, current), f"changed to {after}"
@@ -457,11 +577,26 @@ def _parameter_cases(campaign: Campaign, monitor: Monitor) -> None:
                 # executor) every result would be a success, so all refused shows the request unread.
                 flood = SetParameters.Request(parameters=[Parameter(name=names[0], value=currents[0])] * 10_000)
                 results = _call(monitor, clients["set"], flood).results
-                assert len(results) == 10_000 and not any(r.successful for r in results) and "refused unread" in results[0].reason, results[0].reason
+                assert (
+                    len(results) == 10_000
+                    and not any(r.successful for r in results)
+                    and "refused unread" in results[0].reason
+                ), results[0].reason
             if target == "reference_node":
                 for name, contradiction in (("joint_state_timeout", 0.005), ("cmd_vel_timeout", 0.01)):
-                    with campaign.case(f"parameter {target}.{name} = {contradiction}: shorter than two control periods"):
-                        request = SetParameters.Request(parameters=[Parameter(name=name, value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=contradiction))])
+                    with campaign.case(
+                        f"parameter {target}.{name} = {contradiction}: shorter than two control periods"
+                    ):
+                        request = SetParameters.Request(
+                            parameters=[
+                                Parameter(
+                                    name=name,
+                                    value=ParameterValue(
+                                        type=ParameterType.PARAMETER_DOUBLE, double_value=contradiction
+                                    ),
+                                )
+                            ]
+                        )
                         result = _call(monitor, clients["set"], request).results[0]
                         assert not result.successful and "control" in result.reason, result.reason
         finally:
@@ -471,7 +606,9 @@ def _parameter_cases(campaign: Campaign, monitor: Monitor) -> None:
         monitor.vx = 0.05
         start = monitor.spin(1.0)
         monitor.vx = 0.0
-        assert any(any(m.velocity) for m in monitor.since(monitor.references, start)), "no reference after the parameter faults"
+        assert any(any(m.velocity) for m in monitor.since(monitor.references, start)), (
+            "no reference after the parameter faults"
+        )
         assert_bounded(monitor, start)
 
 
@@ -481,13 +618,22 @@ def _diagnostics_spoof_case(campaign: Campaign, monitor: Monitor) -> None:
 
     spoof = monitor.intruder.create_publisher(DiagnosticArray, "/diagnostics", 10)
     try:
-        with campaign.case("a spoofed OK on /diagnostics in reference_node's name at 20 Hz: the real status says another publisher uses its name"):
-            fake = DiagnosticArray(status=[Status(level=Status.OK, name="reference_node: reference", message="all fine")])
+        with campaign.case(
+            "a spoofed OK on /diagnostics in reference_node's name at 20 Hz: the real status says another publisher "
+            "uses its name"
+        ):
+            fake = DiagnosticArray(
+                status=[Status(level=Status.OK, name="reference_node: reference", message="all fine")]
+            )
             start = time.monotonic()
 
             def flagged() -> bool:
                 status = monitor.status("reference_node: reference")
-                return status is not None and status.level >= Status.WARN and "another publisher uses its name" in status.message
+                return (
+                    status is not None
+                    and status.level >= Status.WARN
+                    and "another publisher uses its name" in status.message
+                )
 
             while time.monotonic() - start < 15.0 and not flagged():
                 spoof.publish(fake)
@@ -507,9 +653,16 @@ def _optional_input_cases(campaign: Campaign, monitor: Monitor) -> None:
 
     joints: list[tuple[float, list[float]]] = []
     odometry: list[tuple[float, float]] = []
+
+    def on_joints(message: JointState) -> None:
+        joints.append((monitor.now(), list(message.position)))
+
+    def on_odometry(message: Odometry) -> None:
+        odometry.append((monitor.now(), message.twist.twist.linear.x))
+
     listening = [
-        monitor.node.create_subscription(JointState, "joint_states", lambda m: joints.append((monitor.now(), list(m.position))), 1000),
-        monitor.node.create_subscription(Odometry, "odom", lambda m: odometry.append((monitor.now(), m.twist.twist.linear.x)), 1000),
+        monitor.node.create_subscription(JointState, "joint_states", on_joints, 1000),
+        monitor.node.create_subscription(Odometry, "odom", on_odometry, 1000),
     ]
     status = "joint_state_node: joints"
     monitor.vx = 0.0
@@ -517,7 +670,10 @@ def _optional_input_cases(campaign: Campaign, monitor: Monitor) -> None:
     for degrees in (20.0, 60.0):
         imu = monitor.intruder.create_publisher(Imu, "imu", 10)
         try:
-            with campaign.case(f"a stranger's imu (tilted {degrees:g} deg, fresh stamps, 50 Hz): the back's joints unmoved, WARN naming it"):
+            with campaign.case(
+                f"a stranger's imu (tilted {degrees:g} deg, fresh stamps, 50 Hz): the back's joints unmoved, WARN "
+                "naming it"
+            ):
                 monitor.wait_matched(imu)
                 before = monitor.now()
                 monitor.spin(0.3)
@@ -528,22 +684,32 @@ def _optional_input_cases(campaign: Campaign, monitor: Monitor) -> None:
                     message = Imu()
                     message.header.stamp = monitor.intruder.get_clock().now().to_msg()
                     message.orientation.w = 1.0
-                    message.linear_acceleration.x, message.linear_acceleration.z = -9.80665 * math.sin(tilt), 9.80665 * math.cos(tilt)
+                    message.linear_acceleration.x, message.linear_acceleration.z = (
+                        -9.80665 * math.sin(tilt),
+                        9.80665 * math.cos(tilt),
+                    )
                     imu.publish(message)
                     monitor.drive()
 
                 start = spin_sim(monitor.executor, monitor.node, 1.0, every=tilted)
                 moved = max(abs(p - b) for t, positions in joints if t >= start for p, b in zip(positions, baseline))
                 assert moved < 0.02, f"a joint moved {moved:.3f} rad under the stranger's imu"
-                found = monitor.wait_status(status, lambda s: "imu also published by" in s.message, "the stranger named", timeout=3.0)
+                found = monitor.wait_status(
+                    status, lambda s: "imu also published by" in s.message, "the stranger named", timeout=3.0
+                )
                 assert found.level == DiagnosticStatus.WARN, found.message
         finally:
             monitor.intruder.destroy_publisher(imu)
         with campaign.case(f"the imu stranger ({degrees:g} deg) gone: the WARN clears"):
-            monitor.wait_status(status, lambda s: "imu also published" not in s.message, "the WARN cleared", timeout=5.0)
+            monitor.wait_status(
+                status, lambda s: "imu also published" not in s.message, "the WARN cleared", timeout=5.0
+            )
     wheels = monitor.intruder.create_publisher(JointState, "wheel_states", 10)
     try:
-        with campaign.case("a stranger's wheel_states (every wheel at 10 rad/s, fresh stamps) at standstill: odom stays at rest, WARN naming it"):
+        with campaign.case(
+            "a stranger's wheel_states (every wheel at 10 rad/s, fresh stamps) at standstill: odom stays at rest, WARN "
+            "naming it"
+        ):
             monitor.wait_matched(wheels)
 
             def spinning() -> None:
@@ -554,12 +720,16 @@ def _optional_input_cases(campaign: Campaign, monitor: Monitor) -> None:
             start = spin_sim(monitor.executor, monitor.node, 1.0, every=spinning)
             fast = [v for t, v in odometry if t >= start and abs(v) > 0.05]
             assert not fast, f"odom at {fast[:3]} m/s from the stranger's wheel speeds"
-            found = monitor.wait_status(status, lambda s: "wheel_states also published by" in s.message, "the stranger named", timeout=3.0)
+            found = monitor.wait_status(
+                status, lambda s: "wheel_states also published by" in s.message, "the stranger named", timeout=3.0
+            )
             assert found.level == DiagnosticStatus.WARN, found.message
     finally:
         monitor.intruder.destroy_publisher(wheels)
     with campaign.case("the wheel_states stranger gone: odom again, the WARN cleared"):
-        monitor.wait_status(status, lambda s: "wheel_states also published" not in s.message, "the WARN cleared", timeout=5.0)
+        monitor.wait_status(
+            status, lambda s: "wheel_states also published" not in s.message, "the WARN cleared", timeout=5.0
+        )
         count = len(odometry)
         monitor.spin(0.5)
         assert len(odometry) > count, "no odom after the stranger left"
@@ -580,20 +750,39 @@ def _oscillation_case(campaign: Campaign, monitor: Monitor, vehicle) -> None:
         defaults = _call(monitor, getter, GetParameters.Request(names=names)).values
 
         def set_all(values: list[ParameterValue]) -> None:
-            results = _call(monitor, client, SetParameters.Request(parameters=[Parameter(name=n, value=v) for n, v in zip(names, values)])).results
+            results = _call(
+                monitor,
+                client,
+                SetParameters.Request(parameters=[Parameter(name=n, value=v) for n, v in zip(names, values)]),
+            ).results
             assert all(r.successful for r in results), [r.reason for r in results if not r.successful]
 
-        with campaign.case("gains that oscillate (kp 50, ki 500 on every wheel, in range): WARN naming the wheel, within the torque limit"):
-            hot = [ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=50.0 if n.endswith(".kp") else 500.0) for n in names]
+        with campaign.case(
+            "gains that oscillate (kp 50, ki 500 on every wheel, in range): WARN naming the wheel, within the torque "
+            "limit"
+        ):
+            hot = [
+                ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=50.0 if n.endswith(".kp") else 500.0)
+                for n in names
+            ]
             set_all(hot)
             monitor.vx = 0.2
             start = monitor.now()
-            status = monitor.wait_status("wheel_driver_node: wheels", lambda s: s.level == DiagnosticStatus.WARN and "oscillates" in s.message, "the oscillation WARN", timeout=5.0)
-            assert "threshold" in status.message and any(w in status.message for w in vehicle.wheel_names), status.message
+            status = monitor.wait_status(
+                "wheel_driver_node: wheels",
+                lambda s: s.level == DiagnosticStatus.WARN and "oscillates" in s.message,
+                "the oscillation WARN",
+                timeout=5.0,
+            )
+            assert "threshold" in status.message and any(w in status.message for w in vehicle.wheel_names), (
+                status.message
+            )
             assert_bounded(monitor, start)
         with campaign.case("the default gains back: the WARN clears"):
             set_all(list(defaults))
-            monitor.wait_status("wheel_driver_node: wheels", lambda s: "oscillates" not in s.message, "no oscillation WARN", timeout=5.0)
+            monitor.wait_status(
+                "wheel_driver_node: wheels", lambda s: "oscillates" not in s.message, "no oscillation WARN", timeout=5.0
+            )
     finally:
         monitor.vx = 0.0
         node.destroy_client(client)
@@ -650,48 +839,134 @@ def test_campaign_on_stamped_commands_and_silent_sensors(ros, params_path) -> No
         return int(value(found[-1], "commands_rejected")) if found else -1
 
     try:
-        spin_until(executor, lambda: bool(moving_since(0.0)), 60.0, "references from a fresh TwistStamped", every=publish, period=0.02)
-        for label, age in (("stamped 1e6 s in the future", -1e6), ("stamped 10 s ago", 10.0), ("stamped sec = -1, before the epoch", None)):
+        spin_until(
+            executor,
+            lambda: bool(moving_since(0.0)),
+            60.0,
+            "references from a fresh TwistStamped",
+            every=publish,
+            period=0.02,
+        )
+        for label, age in (
+            ("stamped 1e6 s in the future", -1e6),
+            ("stamped 10 s ago", 10.0),
+            ("stamped sec = -1, before the epoch", None),
+        ):
             with campaign.case(f"TwistStamped {label}: refused, counted, the wheels stop"):
                 before = rejected()
                 state["age"] = age
                 start = time.monotonic()
-                spin_until(executor, lambda start=start: any(not any(m.velocity) for t, m in references if t >= start), CMD_VEL_TIMEOUT + 1.0,
-                           "zero references once the refused commands let the last good one time out", every=publish, period=0.02)  # fmt: skip
+                spin_until(
+                    executor,
+                    lambda start=start: any(not any(m.velocity) for t, m in references if t >= start),
+                    CMD_VEL_TIMEOUT + 1.0,
+                    "zero references once the refused commands let the last good one time out",
+                    every=publish,
+                    period=0.02,
+                )
                 settled = time.monotonic()
-                spin_until(executor, lambda settled=settled: time.monotonic() - settled > 0.3, 1.0, "0.3 s more", every=publish, period=0.02)
+                spin_until(
+                    executor,
+                    lambda settled=settled: time.monotonic() - settled > 0.3,
+                    1.0,
+                    "0.3 s more",
+                    every=publish,
+                    period=0.02,
+                )
                 assert not moving_since(settled), f"references from a refused command: {moving_since(settled)[:2]}"
-                spin_until(executor, lambda before=before: rejected() > before, 3.0, "the refusal counted", every=publish, period=0.02)
+                spin_until(
+                    executor,
+                    lambda before=before: rejected() > before,
+                    3.0,
+                    "the refusal counted",
+                    every=publish,
+                    period=0.02,
+                )
                 state["age"] = 0.0
-                spin_until(executor, lambda: bool(moving_since(time.monotonic() - 0.05)), 3.0, "references again from fresh commands", every=publish, period=0.02)
+                spin_until(
+                    executor,
+                    lambda: bool(moving_since(time.monotonic() - 0.05)),
+                    3.0,
+                    "references again from fresh commands",
+                    every=publish,
+                    period=0.02,
+                )
         with campaign.case("TwistStamped with a zero stamp: taken as unstamped"):
             state["stamped"] = False
             start = time.monotonic()
             spin_until(executor, lambda: time.monotonic() - start > 0.5, 1.0, "0.5 s", every=publish, period=0.02)
             assert moving_since(start + 0.1), "a zero-stamped command was not used"
         for frozen, driving in ((2.0, 1.0), (1.0, 0.4)):
-            with campaign.case(f"SIGSTOP of reference_node for {frozen:g} s, the teleop driving {driving:g} s of it and then stopping; SIGCONT: the queued commands do not restart the wheels"):
-                # Unstamped (zero stamps): the backlog after the stall is refused. A Twist backlog drove the wheels to 4.6 rad/s for 0.7 s once.
-                spin_until(executor, lambda: bool(moving_since(time.monotonic() - 0.05)), 3.0, "driving before the stop", every=publish, period=0.02)
+            with campaign.case(
+                f"SIGSTOP of reference_node for {frozen:g} s, the teleop driving {driving:g} s of it and then "
+                "stopping; SIGCONT: the queued commands do not restart the wheels"
+            ):
+                # Unstamped (zero stamps): the backlog after the stall is refused. A Twist backlog drove
+                # the wheels to 4.6 rad/s for 0.7 s once.
+                spin_until(
+                    executor,
+                    lambda: bool(moving_since(time.monotonic() - 0.05)),
+                    3.0,
+                    "driving before the stop",
+                    every=publish,
+                    period=0.02,
+                )
                 os.kill(process.pid, signal.SIGSTOP)
                 stopped = time.monotonic()
                 try:
-                    spin_until(executor, lambda stopped=stopped, driving=driving: time.monotonic() - stopped > driving, driving + 1.0, "the teleop driving", every=publish, period=0.02)
+                    spin_until(
+                        executor,
+                        lambda stopped=stopped, driving=driving: time.monotonic() - stopped > driving,
+                        driving + 1.0,
+                        "the teleop driving",
+                        every=publish,
+                        period=0.02,
+                    )
                     state["commands"] = False  # the operator stops: no more cmd_vel
-                    spin_until(executor, lambda stopped=stopped, frozen=frozen: time.monotonic() - stopped > frozen, frozen + 1.0, "the freeze", every=publish, period=0.02)
+                    spin_until(
+                        executor,
+                        lambda stopped=stopped, frozen=frozen: time.monotonic() - stopped > frozen,
+                        frozen + 1.0,
+                        "the freeze",
+                        every=publish,
+                        period=0.02,
+                    )
                 finally:
                     os.kill(process.pid, signal.SIGCONT)
                 resumed = time.monotonic()
-                spin_until(executor, lambda resumed=resumed: time.monotonic() - resumed > 1.0, 2.0, "1 s after SIGCONT", every=publish, period=0.02)
+                spin_until(
+                    executor,
+                    lambda resumed=resumed: time.monotonic() - resumed > 1.0,
+                    2.0,
+                    "1 s after SIGCONT",
+                    every=publish,
+                    period=0.02,
+                )
                 assert any(t >= resumed for t, _ in references), "no reference after SIGCONT"
-                assert not moving_since(resumed + 0.05), f"references from the queued commands after SIGCONT: {moving_since(resumed + 0.05)[:2]}"
+                assert not moving_since(resumed + 0.05), (
+                    f"references from the queued commands after SIGCONT: {moving_since(resumed + 0.05)[:2]}"
+                )
                 state["commands"] = True
-                spin_until(executor, lambda: bool(moving_since(time.monotonic() - 0.05)), 3.0, "fresh commands driving again", every=publish, period=0.02)
+                spin_until(
+                    executor,
+                    lambda: bool(moving_since(time.monotonic() - 0.05)),
+                    3.0,
+                    "fresh commands driving again",
+                    every=publish,
+                    period=0.02,
+                )
         state["stamped"] = True
         with campaign.case("joint_states silent: references zero within joint_state_timeout"):
             state["joints"] = False
             silent = time.monotonic()
-            spin_until(executor, lambda: any(t >= silent and not any(m.velocity) for t, m in references), 2.0, "zero references", every=publish, period=0.02)
+            spin_until(
+                executor,
+                lambda: any(t >= silent and not any(m.velocity) for t, m in references),
+                2.0,
+                "zero references",
+                every=publish,
+                period=0.02,
+            )
             zero = next(t for t, m in references if t >= silent and not any(m.velocity)) - silent
             campaign.stopped_after("joint_states silent -> zero reference", zero, JOINT_STATE_TIMEOUT + 0.05)
             spin_until(executor, lambda: time.monotonic() - silent > 0.6, 1.0, "0.6 s", every=publish, period=0.02)
@@ -714,10 +989,24 @@ def _no_clock_case(campaign: Campaign, params_path, executor, node, diagnostics:
         references: list = []
         subscription = node.create_subscription(JointState, "/noclock/wheel_reference", references.append, 100)
         process = subprocess.Popen(
-            [sys.executable, "-m", "stepclimb_ros.tools.bringup", "--params", str(params_path), "--only", "reference_node",
-             "--ros-args", "-r", "__ns:=/noclock", "-p", "use_sim_time:=true"],
-            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-        )  # fmt: skip
+            [
+                sys.executable,
+                "-m",
+                "stepclimb_ros.tools.bringup",
+                "--params",
+                str(params_path),
+                "--only",
+                "reference_node",
+                "--ros-args",
+                "-r",
+                "__ns:=/noclock",
+                "-p",
+                "use_sim_time:=true",
+            ],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
         cmd = node.create_publisher(Twist, "/noclock/cmd_vel", 10)
 
         def command() -> None:
@@ -726,6 +1015,7 @@ def _no_clock_case(campaign: Campaign, params_path, executor, node, diagnostics:
             cmd.publish(twist)
 
         try:
+
             def reported() -> bool:
                 found = statuses(diagnostics, "noclock/reference_node: reference")
                 return bool(found) and found[-1].level == DiagnosticStatus.ERROR and "clock" in found[-1].message
@@ -740,7 +1030,9 @@ def _no_clock_case(campaign: Campaign, params_path, executor, node, diagnostics:
 
 
 # -- the drives in their own process -----------------------------------------------------------
-WATCHDOG_MS = 50.0  # the emulator's; 15 ms is the protocol default, too tight for three Python processes on 2 shared cores
+WATCHDOG_MS = (
+    50.0  # the emulator's; 15 ms is the protocol default, too tight for three Python processes on 2 shared cores
+)
 FEEDBACK_TIMEOUT = 0.3
 REFERENCE_TIMEOUT = 0.25  # wheel_driver_node's default
 STOP_DECELERATION = 20.0  # rad/s^2, wheel_driver_node's default
@@ -769,7 +1061,9 @@ class BusTap:
             message = self._bus.recv(timeout=0.1)
             if message is not None and message.arbitration_id in self._command_ids:
                 try:
-                    self.commands.append((time.monotonic(), self.protocol.decode_command(message.arbitration_id, bytes(message.data))))
+                    self.commands.append(
+                        (time.monotonic(), self.protocol.decode_command(message.arbitration_id, bytes(message.data)))
+                    )
                 except Exception as exc:
                     self.undecodable.append(f"{message}: {exc}")
 
@@ -787,7 +1081,9 @@ class Drives:
         self.server = CanServer()
         self.server.start()
         wheels = tuple(WHEELS)
-        self.protocol = MotorProtocol(params_path.parent / "stepclimb.dbc", default_ids(wheels, 0x100), default_ids(wheels, 0x180))
+        self.protocol = MotorProtocol(
+            params_path.parent / "stepclimb.dbc", default_ids(wheels, 0x100), default_ids(wheels, 0x180)
+        )
         self.tap = BusTap(self.server.url, self.protocol)
         self.emulator = self.start_emulator()
         self.driver = self.start_driver()
@@ -800,10 +1096,20 @@ class Drives:
 
     def start_driver(self) -> subprocess.Popen:
         return subprocess.Popen(
-            [str(BIN / "wheel_driver_node"), "--ros-args", "-p", "can_interface:=remote", "-p", f"can_channel:={self.server.url}",
-             "-p", f"feedback_timeout:={FEEDBACK_TIMEOUT}"],
-            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-        )  # fmt: skip
+            [
+                str(BIN / "wheel_driver_node"),
+                "--ros-args",
+                "-p",
+                "can_interface:=remote",
+                "-p",
+                f"can_channel:={self.server.url}",
+                "-p",
+                f"feedback_timeout:={FEEDBACK_TIMEOUT}",
+            ],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
 
     def start_emulator(self) -> Emulator:
         emulator = Emulator(self.server.url, WATCHDOG_MS)
@@ -811,7 +1117,12 @@ class Drives:
         return emulator
 
     def start_publisher(self) -> subprocess.Popen:
-        publisher = subprocess.Popen([sys.executable, str(os.path.join(os.path.dirname(__file__), "reference_publisher.py"))], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+        publisher = subprocess.Popen(
+            [sys.executable, str(os.path.join(os.path.dirname(__file__), "reference_publisher.py"))],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            text=True,
+        )
         assert publisher.stdout is not None and publisher.stdout.readline().strip() == "ready"
         return publisher
 
@@ -832,7 +1143,9 @@ class Drives:
         self.emulator.drain(0.2)  # the events already queued, so the torques are current
         if all(abs(t) > 0.0 for t in self.emulator.torque.values()):
             return
-        self.emulator.wait(lambda e: all(abs(t) > 0.0 for t in self.emulator.torque.values()), timeout, "every wheel driven")
+        self.emulator.wait(
+            lambda e: all(abs(t) > 0.0 for t in self.emulator.torque.values()), timeout, "every wheel driven"
+        )
 
     def zero_after(self, campaign: Campaign, kind: str, start: float, bound: float) -> None:
         zero_at, _ = self.emulator.wait_all_zero(timeout=max(5.0, 3 * bound))
@@ -903,7 +1216,9 @@ def test_campaign_on_the_drives_in_their_own_process(ros, params_path) -> None:
             start = time.monotonic()
             drives.emulator.inject("silent wheel_7")
             drives.zero_after(campaign, "a drive silent -> zero torque", start, FEEDBACK_TIMEOUT + 0.1)
-            drives.driver_status(lambda s: "wheel_7" in _text(s) and "fault" in _text(s), "the silent drive on diagnostics")
+            drives.driver_status(
+                lambda s: "wheel_7" in _text(s) and "fault" in _text(s), "the silent drive on diagnostics"
+            )
             drives.emulator.inject("talk wheel_7")
             drives.driven()
         for fault in ("overcurrent", "overtemperature", "encoder"):
@@ -929,16 +1244,21 @@ def test_campaign_on_the_drives_in_their_own_process(ros, params_path) -> None:
             start = time.monotonic()
             drives.tap.stop()
             drives.server.stop()
-            drives.driver_status(lambda s: "CAN" in _text(s) or "bus" in _text(s), "the lost bus on diagnostics", timeout=6.0)
+            drives.driver_status(
+                lambda s: "CAN" in _text(s) or "bus" in _text(s), "the lost bus on diagnostics", timeout=6.0
+            )
             assert drives.driver.poll() is None, "the driver died with the bus"
-            drives.emulator.stop()  # its transport died with the server; a real drive would have stopped on its watchdog
+            # its transport died with the server; a real drive would have stopped on its watchdog
+            drives.emulator.stop()
             drives.server.start()
             drives.tap.start()
             drives.emulator = drives.start_emulator()
             drives.driven(timeout=20.0)
         for stamped in (True, False):
             kind = "references" if stamped else "unstamped references (zero stamps; 1.1-1.7 N m for 450 ms once)"
-            with campaign.case(f"SIGSTOP for 2 s with {kind} queued, SIGCONT: the stale references do not restart the wheels"):
+            with campaign.case(
+                f"SIGSTOP for 2 s with {kind} queued, SIGCONT: the stale references do not restart the wheels"
+            ):
                 drives.references("off")
                 drives.emulator.wait_all_zero(timeout=5.0)
                 drives.driven(stamped=stamped)
@@ -952,26 +1272,42 @@ def test_campaign_on_the_drives_in_their_own_process(ros, params_path) -> None:
                 restarted = [e for e in drives.emulator.drain(1.0) if e["torque"] != 0.0]
                 assert not restarted, f"wheels re-enabled after SIGCONT: {restarted[:3]}"
                 drives.driven()
-        with campaign.case("the driver starved (stopped 30 ms in every 50 for 3 s) while driving: within the limit, never against the reference at full torque, the overruns on diagnostics"):
+        with campaign.case(
+            "the driver starved (stopped 30 ms in every 50 for 3 s) while driving: within the limit, never against the "
+            "reference at full torque, the overruns on diagnostics"
+        ):
             first = len(drives.emulator.log)
             with Starver(drives.driver.pid) as starver:
                 drives.emulator.drain(3.0)
             assert starver.cycles >= 40, f"only {starver.cycles} starvation cycles"
             torques = [e["torque"] for e in drives.emulator.log[first:]]
-            assert all(math.isfinite(t) and abs(t) <= TORQUE_LIMIT for t in torques), f"torque beyond the limit: {max(map(abs, torques))}"
+            assert all(math.isfinite(t) and abs(t) <= TORQUE_LIMIT for t in torques), (
+                f"torque beyond the limit: {max(map(abs, torques))}"
+            )
             against = [t for t in torques if t <= -0.9 * TORQUE_LIMIT]  # every reference is +DRIVE_SPEED
             assert not against, f"{len(against)} torques of {min(against):.2f} N m against the reference"
             drives.driver_status(
-                lambda s: int(value(s, "loop_overruns")) > 0 and float(value(s, "loop_period_worst_ms")) >= 1e3 * STARVED_FOR * 0.8,
+                lambda s: (
+                    int(value(s, "loop_overruns")) > 0
+                    and float(value(s, "loop_period_worst_ms")) >= 1e3 * STARVED_FOR * 0.8
+                ),
                 "the overruns and the worst period on diagnostics",
-            )  # fmt: skip
+            )
             drives.driven()
-        with campaign.case("the driver starved when its references stop: zero within the timeout and the ramp, or by the drives' watchdog"):
+        with campaign.case(
+            "the driver starved when its references stop: zero within the timeout and the ramp, or by the drives' "
+            "watchdog"
+        ):
             with Starver(drives.driver.pid):
                 drives.spin(0.5)
                 start = time.monotonic()
                 drives.references("off")
-                drives.zero_after(campaign, "starved driver, references stop -> zero torque", start, REFERENCE_TIMEOUT + ramp + STARVED_FOR + 0.15)
+                drives.zero_after(
+                    campaign,
+                    "starved driver, references stop -> zero torque",
+                    start,
+                    REFERENCE_TIMEOUT + ramp + STARVED_FOR + 0.15,
+                )
             drives.driven()
         with campaign.case("the reference node killed (SIGKILL): every wheel to zero within the timeout and the ramp"):
             start = time.monotonic()
@@ -989,14 +1325,18 @@ def test_campaign_on_the_drives_in_their_own_process(ros, params_path) -> None:
             last = {}
             for _, command in drives.tap.commands:
                 last[command.wheel] = command
-            assert set(last) == set(WHEELS) and all(c.torque == 0.0 and not c.enable for c in last.values()), f"last commands {last}"
+            assert set(last) == set(WHEELS) and all(c.torque == 0.0 and not c.enable for c in last.values()), (
+                f"last commands {last}"
+            )
         with campaign.case("SIGKILL of a driving driver: the drives' watchdog zeroes every wheel"):
             drives.driver = drives.start_driver()
             drives.driven(timeout=30.0)
             start = time.monotonic()
             drives.driver.kill()
             drives.driver.wait(timeout=10)
-            drives.zero_after(campaign, "driver SIGKILLed -> zero torque (the drives' watchdog)", start, WATCHDOG_MS / 1000.0 + 0.03)
+            drives.zero_after(
+                campaign, "driver SIGKILLed -> zero torque (the drives' watchdog)", start, WATCHDOG_MS / 1000.0 + 0.03
+            )
         with campaign.case("every command frame on the bus: decodable, finite, within the torque limit"):
             commands = [c for _, c in drives.tap.commands]
             assert len(commands) > 1000, f"only {len(commands)} command frames seen"
@@ -1031,59 +1371,186 @@ def test_campaign_on_files_and_arguments(params_path, tmp_path) -> None:
     cases = [
         ("bringup: a YAML syntax error", [*bringup, str(yaml_error)], "syntax.yaml"),
         ("bringup: a file that is not UTF-8", [*bringup, str(not_utf8)], "UTF-8"),
-        ("bringup: simulation.seed -1", [*bringup, str(_params_with(params_path, tmp_path, "seed.yaml", "seed: 0", "seed: -1"))], "-1"),
-        ("bringup: a mixed-type list", [*bringup, str(_params_with(params_path, tmp_path, "mixed.yaml", "wheel_radius: 0.066", "wheel_radius: [0.066, abc]"))], "wheel_radius"),
-        ("bringup: a negative wheel radius", [*bringup, str(_params_with(params_path, tmp_path, "radius.yaml", "wheel_radius: 0.066", "wheel_radius: -1.0"))], "-1.0"),
-        ("bringup: a wheel radius of 1e-300 m (a MuJoCo traceback once)", [*bringup, str(_params_with(params_path, tmp_path, "tiny.yaml", "wheel_radius: 0.066", "wheel_radius: 1.0e-300"))], "wheel_radius = 1e-300"),
-        ("bringup: an unknown simulation key", [*bringup, str(_params_with(params_path, tmp_path, "unknown.yaml", "seed: 0", "seed: 0\n      no_such_setting: 3"))], "no_such_setting"),
+        (
+            "bringup: simulation.seed -1",
+            [*bringup, str(_params_with(params_path, tmp_path, "seed.yaml", "seed: 0", "seed: -1"))],
+            "-1",
+        ),
+        (
+            "bringup: a mixed-type list",
+            [
+                *bringup,
+                str(
+                    _params_with(
+                        params_path, tmp_path, "mixed.yaml", "wheel_radius: 0.066", "wheel_radius: [0.066, abc]"
+                    )
+                ),
+            ],
+            "wheel_radius",
+        ),
+        (
+            "bringup: a negative wheel radius",
+            [
+                *bringup,
+                str(_params_with(params_path, tmp_path, "radius.yaml", "wheel_radius: 0.066", "wheel_radius: -1.0")),
+            ],
+            "-1.0",
+        ),
+        (
+            "bringup: a wheel radius of 1e-300 m (a MuJoCo traceback once)",
+            [
+                *bringup,
+                str(_params_with(params_path, tmp_path, "tiny.yaml", "wheel_radius: 0.066", "wheel_radius: 1.0e-300")),
+            ],
+            "wheel_radius = 1e-300",
+        ),
+        (
+            "bringup: an unknown simulation key",
+            [
+                *bringup,
+                str(
+                    _params_with(params_path, tmp_path, "unknown.yaml", "seed: 0", "seed: 0\n      no_such_setting: 3")
+                ),
+            ],
+            "no_such_setting",
+        ),
         ("bringup: a file that does not exist", [*bringup, str(tmp_path / "absent.yaml")], "absent.yaml"),
-        ("bringup: a key given twice", [*bringup, str(_params_with(params_path, tmp_path, "twice.yaml", "      seed: 0", "      seed: 0\n      seed: 1"))], "'seed' is given twice"),
-        ("bringup: an override no node declares", [sys.executable, "-m", "stepclimb_ros.tools.bringup", "--only", "reference_node", "--ros-args", "-p", "no_such_parameter:=1"], "no_such_parameter"),
+        (
+            "bringup: a key given twice",
+            [
+                *bringup,
+                str(_params_with(params_path, tmp_path, "twice.yaml", "      seed: 0", "      seed: 0\n      seed: 1")),
+            ],
+            "'seed' is given twice",
+        ),
+        (
+            "bringup: an override no node declares",
+            [
+                sys.executable,
+                "-m",
+                "stepclimb_ros.tools.bringup",
+                "--only",
+                "reference_node",
+                "--ros-args",
+                "-p",
+                "no_such_parameter:=1",
+            ],
+            "no_such_parameter",
+        ),
         ("experiment: --seed -1", [*experiment, "table2", "--seed", "-1"], "-1"),
         ("reference: --vx 1e308", [*reference, "--vx", "1e308"], "1e+308"),
-        ("reference: --mode fixed --vx 1e308 --json", [*reference, "--mode", "fixed", "--vx", "1e308", "--json"], "1e+308"),
-        ("reference: --set front_pitch_rate=1e308", [*reference, "--vx", "0.1", "--set", "front_pitch_rate=1e308"], "1e+308"),
+        (
+            "reference: --mode fixed --vx 1e308 --json",
+            [*reference, "--mode", "fixed", "--vx", "1e308", "--json"],
+            "1e+308",
+        ),
+        (
+            "reference: --set front_pitch_rate=1e308",
+            [*reference, "--vx", "0.1", "--set", "front_pitch_rate=1e308"],
+            "1e+308",
+        ),
         ("reference: --set front_pitch=5", [*reference, "--vx", "0.1", "--set", "front_pitch=5"], "front_pitch"),
-        ("reference: --vx -1e-3 --wz -inf (negative numbers are values)", [*reference, "--vx", "-1e-3", "--wz", "-inf"], "wz = -inf"),
+        (
+            "reference: --vx -1e-3 --wz -inf (negative numbers are values)",
+            [*reference, "--vx", "-1e-3", "--wz", "-inf"],
+            "wz = -inf",
+        ),
         ("experiment: --friction -1e-3", [*experiment, "table2", "--friction", "-1e-3"], "--friction -0.001"),
     ]
     huge = tmp_path / "huge.yaml"
     huge.write_text(params_path.read_text() + "\n# " + "x" * (50 << 20) + "\n")
-    steps = {count: _params_with(params_path, tmp_path, f"steps_{count}.yaml", "step_heights: [0.065]", "step_heights: [" + ", ".join(["0.01"] * count) + "]") for count in (101, 10_000)}
+    steps = {
+        count: _params_with(
+            params_path,
+            tmp_path,
+            f"steps_{count}.yaml",
+            "step_heights: [0.065]",
+            "step_heights: [" + ", ".join(["0.01"] * count) + "]",
+        )
+        for count in (101, 10_000)
+    }
     for count, path in steps.items():
-        path.write_text(path.read_text().replace("step_distances: [0.3]", "step_distances: [" + ", ".join(["0.3"] * count) + "]", 1))
+        path.write_text(
+            path.read_text().replace("step_distances: [0.3]", "step_distances: [" + ", ".join(["0.3"] * count) + "]", 1)
+        )
     big_value = _params_with(params_path, tmp_path, "big_value.yaml", "mode: configuration", "mode: " + "x" * 900_000)
     cases += [
-        ("bringup: a 900 kB bad value (a 52 MB error line once): the line cut, the rest counted", [*bringup, str(big_value)], "899,"),
+        (
+            "bringup: a 900 kB bad value (a 52 MB error line once): the line cut, the rest counted",
+            [*bringup, str(big_value)],
+            "899,",
+        ),
         ("bringup: a 50 MB params file (3.1 GB and a minute once)", [*bringup, str(huge)], "refused unread"),
         ("bringup: a 10,000-step world (3.1 GB and a minute once)", [*bringup, str(steps[10_000])], "10,000 items"),
         ("bringup: a 101-step world", [*bringup, str(steps[101])], "101 steps: at most 100"),
     ]
     record = [str(BIN / "stepclimb-record")]
-    for index, (what, content) in enumerate((("random bytes", random.Random(7).randbytes(5000)), ("an empty file", b""), ("text", b"not a bag\n" * 100))):
+    for index, (what, content) in enumerate(
+        (("random bytes", random.Random(7).randbytes(5000)), ("an empty file", b""), ("text", b"not a bag\n" * 100))
+    ):
         bag = tmp_path / f"not_mcap_{index}"
         bag.mkdir()
         (bag / f"not_mcap_{index}.mcap").write_bytes(content)
-        cases.append((f"record --reindex on an .mcap of {what} (exit 0 and an empty bag once)", [*record, "--reindex", str(bag)], "is not an MCAP file"))
+        cases.append(
+            (
+                f"record --reindex on an .mcap of {what} (exit 0 and an empty bag once)",
+                [*record, "--reindex", str(bag)],
+                "is not an MCAP file",
+            )
+        )
     # --ros-args --params-file, as a single node or the bringup passes it to rclpy: rcl's own parse
     # error was a traceback and a log line, exit 1.
     node_files = [
         ("a YAML syntax error", "reference_node:\n  ros__parameters:\n    mode: [fixed\n", "line 4"),
         ("a mixed-type list", "reference_node:\n  ros__parameters:\n    max_joint_rate: [1, fast]\n", "max_joint_rate"),
-        ("an int beside a double in a list", "wheel_driver_node:\n  ros__parameters:\n    feedback_ids: [1, 2.5]\n", "feedback_ids"),
+        (
+            "an int beside a double in a list",
+            "wheel_driver_node:\n  ros__parameters:\n    feedback_ids: [1, 2.5]\n",
+            "feedback_ids",
+        ),
         ("a list in a list", "joint_state_node:\n  ros__parameters:\n    can_channel: [[1], [2]]\n", "can_channel"),
-        ("a key given twice", "reference_node:\n  ros__parameters:\n    mode: fixed\n    mode: configuration\n", "'mode' is given twice"),
+        (
+            "a key given twice",
+            "reference_node:\n  ros__parameters:\n    mode: fixed\n    mode: configuration\n",
+            "'mode' is given twice",
+        ),
     ]
     for index, (problem, text, said) in enumerate(node_files):
         path = tmp_path / f"node_params_{index}.yaml"
         path.write_text(text)
-        cases.append((f"reference_node --ros-args --params-file with {problem}", [str(BIN / "reference_node"), "--ros-args", "--params-file", str(path)], said))
-        cases.append((f"bringup --ros-args --params-file with {problem}", [sys.executable, "-m", "stepclimb_ros.tools.bringup", "--only", "reference_node", "--ros-args", "--params-file", str(path)], said))
-    processes = [(label, subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True), said) for label, argv, said in cases]
+        cases.append(
+            (
+                f"reference_node --ros-args --params-file with {problem}",
+                [str(BIN / "reference_node"), "--ros-args", "--params-file", str(path)],
+                said,
+            )
+        )
+        cases.append(
+            (
+                f"bringup --ros-args --params-file with {problem}",
+                [
+                    sys.executable,
+                    "-m",
+                    "stepclimb_ros.tools.bringup",
+                    "--only",
+                    "reference_node",
+                    "--ros-args",
+                    "--params-file",
+                    str(path),
+                ],
+                said,
+            )
+        )
+    processes = [
+        (label, subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True), said)
+        for label, argv, said in cases
+    ]
     for label, process, said in processes:
         with campaign.case(label):
             out, err = process.communicate(timeout=120)
-            lines = [line for line in err.splitlines() if line.strip() and not line.startswith("[INFO]")]  # a node's start-up line may come first
+            lines = [
+                line for line in err.splitlines() if line.strip() and not line.startswith("[INFO]")
+            ]  # a node's start-up line may come first
             assert process.returncode == 2, f"exit {process.returncode}: {err[-300:]}"
             assert "Traceback" not in err and len(lines) == 1, f"stderr: {err[-400:]}"
             assert said in lines[0], f"{said!r} not in {lines[0][:300]!r}"
@@ -1100,29 +1567,46 @@ def test_campaign_on_files_and_arguments(params_path, tmp_path) -> None:
             _wait_for_library(process, "_rclpy_pybind11", 60.0)
             time.sleep(delay)
             process.send_signal(signal.SIGINT)
-            interrupted.append((f"SIGINT {delay} s after rclpy loaded in {Path(program[0]).name}: exit 130 or 0, no traceback", delay, process))
+            interrupted.append(
+                (
+                    f"SIGINT {delay} s after rclpy loaded in {Path(program[0]).name}: exit 130 or 0, no traceback",
+                    delay,
+                    process,
+                )
+            )
     for label, _, process in interrupted:
         with campaign.case(label):
             _, err = _communicate_or_explain(process, 60.0)
             assert "Traceback" not in err, err[-400:]
             if process.returncode == 130:
-                assert [line for line in err.splitlines() if line.strip()] == [f"{Path(process.args[0]).name}: interrupted (SIGINT) before it ran"], err[-400:]
+                assert [line for line in err.splitlines() if line.strip()] == [
+                    f"{Path(cast('list[str]', process.args)[0]).name}: interrupted (SIGINT) before it ran"
+                ], err[-400:]
             else:
                 assert process.returncode == 0, f"exit {process.returncode}: {err[-300:]}"
     for cut in (0.5, 0.9):
-        with campaign.case(f"a closed bag whose MCAP file was cut at {cut:.0%}: analyze names --reindex, which recovers every whole chunk"):
+        with campaign.case(
+            f"a closed bag whose MCAP file was cut at {cut:.0%}: analyze names --reindex, which recovers every whole "
+            "chunk"
+        ):
             bag, sent = _chunked_bag(tmp_path / f"cut_{round(cut * 100)}", chunks=10, per_chunk=100)
             file = next(bag.glob("*.mcap"))
             data = file.read_bytes()
             file.write_bytes(data[: round(len(data) * cut)])
-            analyzed = subprocess.run([str(BIN / "stepclimb-analyze"), str(bag)], capture_output=True, text=True, timeout=120)
+            analyzed = subprocess.run(
+                [str(BIN / "stepclimb-analyze"), str(bag)], capture_output=True, text=True, timeout=120
+            )
             assert analyzed.returncode == 2 and "--reindex" in analyzed.stderr, analyzed.stderr[-300:]
             recovered = subprocess.run([*record, "--reindex", str(bag)], capture_output=True, text=True, timeout=120)
             assert recovered.returncode == 0, recovered.stderr[-300:]
             found = _bag_velocities(bag)
             assert found == sent[: len(found)], "the recovered messages are not the first ones written"
-            assert len(found) >= 100 * int(cut * 10 - 1), f"{len(found)} of {len(sent)} recovered from a file cut at {cut:.0%}"
-            assert (bag / "metadata.yaml.damaged").exists() and next(bag.glob("*.unclosed"), None) is not None, "the damaged files were not kept"
+            assert len(found) >= 100 * int(cut * 10 - 1), (
+                f"{len(found)} of {len(sent)} recovered from a file cut at {cut:.0%}"
+            )
+            assert (bag / "metadata.yaml.damaged").exists() and next(bag.glob("*.unclosed"), None) is not None, (
+                "the damaged files were not kept"
+            )
     campaign.finish()
 
 
@@ -1134,7 +1618,14 @@ def _communicate_or_explain(process: subprocess.Popen, timeout: float) -> tuple[
         return process.communicate(timeout=timeout)
     except subprocess.TimeoutExpired:
         tasks = Path(f"/proc/{process.pid}/task")
-        threads = sorted(f"{(t / 'comm').read_text().strip()}@{(t / 'wchan').read_text().strip() or '-'}" for t in tasks.iterdir()) if tasks.exists() else []
+        threads = (
+            sorted(
+                f"{(t / 'comm').read_text().strip()}@{(t / 'wchan').read_text().strip() or '-'}"
+                for t in tasks.iterdir()
+            )
+            if tasks.exists()
+            else []
+        )
         process.send_signal(signal.SIGINT)
         try:
             _, err = process.communicate(timeout=20)
@@ -1157,7 +1648,7 @@ def _wait_for_library(process: subprocess.Popen, library: str, timeout: float) -
         except OSError:
             pass
         time.sleep(0.002)
-    pytest.fail(f"{process.args}: {library} not loaded within {timeout} s (exit {process.poll()})")
+    pytest.fail(f"{process.args!r}: {library} not loaded within {timeout} s (exit {process.poll()})")
 
 
 def _chunked_bag(path, chunks: int, per_chunk: int):
@@ -1171,9 +1662,19 @@ def _chunked_bag(path, chunks: int, per_chunk: int):
     with BagWriter(path) as bag:
         bag.add_topic("/wheel_reference", "sensor_msgs/msg/JointState")
         for k in range(chunks * per_chunk):
-            bag.serialize_and_write("/wheel_reference", 1_000 + k, types["sensor_msgs/msg/JointState"](
-                header=types["std_msgs/msg/Header"](stamp=types["builtin_interfaces/msg/Time"](sec=k, nanosec=0), frame_id=""),
-                name=["wheel_1"], position=np.zeros(0), velocity=np.array([float(k)]), effort=np.zeros(0)))  # fmt: skip
+            bag.serialize_and_write(
+                "/wheel_reference",
+                1_000 + k,
+                types["sensor_msgs/msg/JointState"](
+                    header=types["std_msgs/msg/Header"](
+                        stamp=types["builtin_interfaces/msg/Time"](sec=k, nanosec=0), frame_id=""
+                    ),
+                    name=["wheel_1"],
+                    position=np.zeros(0),
+                    velocity=np.array([float(k)]),
+                    effort=np.zeros(0),
+                ),
+            )
             sent.append(float(k))
             if k % per_chunk == per_chunk - 1:
                 bag.checkpoint()
@@ -1184,4 +1685,4 @@ def _bag_velocities(path) -> list[float]:
     from rosbags.highlevel import AnyReader
 
     with AnyReader([path]) as reader:
-        return [float(reader.deserialize(raw, c.msgtype).velocity[0]) for c, _, raw in reader.messages()]
+        return [float(cast("Any", reader.deserialize(raw, c.msgtype)).velocity[0]) for c, _, raw in reader.messages()]

@@ -91,7 +91,9 @@ def test_driver_process_stops_talking_torque_zero_within_the_watchdog(bus_url, e
 
 def test_frozen_counter_is_not_a_command(bus_url, emulator, params_path) -> None:
     """A live process resending one frame (same counter) stops the wheels as silence does."""
-    protocol = MotorProtocol(params_path.parent / "stepclimb.dbc", default_ids(WHEELS, 0x100), default_ids(WHEELS, 0x180))
+    protocol = MotorProtocol(
+        params_path.parent / "stepclimb.dbc", default_ids(WHEELS, 0x100), default_ids(WHEELS, 0x180)
+    )
     with can.Bus(interface="remote", channel=bus_url) as bus:
         counter = 0
         deadline = time.monotonic() + 30
@@ -123,5 +125,8 @@ def test_frozen_counter_is_not_a_command(bus_url, emulator, params_path) -> None
             result["done"] = 1.0
             sender.join(timeout=5)
     after_freeze_ms = 1e3 * (zero_at - frozen_at)
-    print(f"\nfrozen counter: torque zero {after_freeze_ms:.1f} ms after the counter froze (watchdog {WATCHDOG_MS:.0f} ms)")
+    print(
+        f"\nfrozen counter: torque zero {after_freeze_ms:.1f} ms after the counter froze (watchdog {WATCHDOG_MS:.0f} "
+        "ms)"
+    )
     assert after_freeze_ms <= WATCHDOG_MS + 30.0

@@ -43,7 +43,9 @@ NEEDED = {
     "/wheel_states": "the measured wheel speeds omega of Eq. (20)",
 }
 USEFUL = {
-    "/" + WHEELS_TOPIC: "slip (Eq. 19), sliding speed, torque and the climbing phase from the wheel positions (a simulated run)",
+    "/"
+    + WHEELS_TOPIC: "slip (Eq. 19), sliding speed, torque and the climbing phase from the wheel positions (a simulated "
+    "run)",
     "/joint_states": "the climbing phase from the configuration and the link-angle plot",
     "/" + ODOMETRY_TOPIC: "the time stopped in the climbing phase",
 }
@@ -99,11 +101,18 @@ def _cut_short_hint(path: Path) -> str:
     for file in sorted(path.glob("*.mcap")) if path.is_dir() else []:
         starts, whole = mcap_ends(file)
         if starts and not whole:
-            return f"; {file.name} was cut short: `stepclimb-record --reindex {path}` recovers what its whole records hold"
+            return (
+                f"; {file.name} was cut short: `stepclimb-record --reindex {path}` recovers what its whole records hold"
+            )
     return ""
 
 
-def read_bag(path: str | Path, vehicle: Vehicle, progress: Callable[[int, int], None] | None = None, speed_topic: str | None = None) -> BagData:
+def read_bag(
+    path: str | Path,
+    vehicle: Vehicle,
+    progress: Callable[[int, int], None] | None = None,
+    speed_topic: str | None = None,
+) -> BagData:
     """Every topic the analysis uses, from a rosbag2 bag (mcap or sqlite3) read with rosbags.
     ``progress(done, total)`` is called as messages are read; ``speed_topic`` names a
     vehicle-speed topic (module docstring)."""
@@ -114,7 +123,10 @@ def read_bag(path: str | Path, vehicle: Vehicle, progress: Callable[[int, int], 
     if not path.exists():
         raise BagError(f"{path} does not exist")
     if path.is_dir() and not (path / "metadata.yaml").exists():
-        raise BagError(f"{path} has no metadata.yaml: it was not closed (was the recorder killed?); `stepclimb-record --reindex {path}` recovers it")
+        raise BagError(
+            f"{path} has no metadata.yaml: it was not closed (was the recorder killed?); `stepclimb-record --reindex "
+            f"{path}` recovers it"
+        )
     wheels, joints = list(vehicle.wheel_names), list(vehicle.joint_names)
     speed = "/" + speed_topic.lstrip("/") if speed_topic else None
     series = {topic: Series() for topic in (*NEEDED, *USEFUL, *([speed] if speed else []))}
@@ -126,7 +138,10 @@ def read_bag(path: str | Path, vehicle: Vehicle, progress: Callable[[int, int], 
                 if topic not in topics:
                     raise BagError(f"{path} has no {topic} topic, needed for {why}; it has {sorted(topics)}")
             if speed and speed not in topics:
-                raise BagError(f"{path} has no {speed} topic (--speed-topic), needed for slip without ground truth; it has {sorted(topics)}")
+                raise BagError(
+                    f"{path} has no {speed} topic (--speed-topic), needed for slip without ground truth; it has "
+                    f"{sorted(topics)}"
+                )
             wanted = [c for c in reader.connections if c.topic in series or c.topic == "/diagnostics"]
             total = sum(c.msgcount for c in wanted)
             for done, (connection, bag_ns, raw) in enumerate(reader.messages(connections=wanted), start=1):
@@ -141,12 +156,20 @@ def read_bag(path: str | Path, vehicle: Vehicle, progress: Callable[[int, int], 
                 rows.times.append(_stamp(message, bag_ns))
                 if topic in ("/wheel_reference", "/wheel_states"):
                     speeds = _ordered(list(message.name), message.velocity, wheels, topic)
-                    effort = _ordered(list(message.name), message.effort, wheels, topic) if len(message.effort) else np.full(len(wheels), math.nan)
+                    effort = (
+                        _ordered(list(message.name), message.effort, wheels, topic)
+                        if len(message.effort)
+                        else np.full(len(wheels), math.nan)
+                    )
                     rows.rows.append((speeds, effort))
                 elif topic == "/joint_states":
                     rows.rows.append(_ordered(list(message.name), message.position, joints, topic))
                 elif topic == "/" + WHEELS_TOPIC:
-                    rows.rows.append(WheelTruth.unpack(bytes(message.data), int(message.width) * int(message.height), int(message.point_step)))
+                    rows.rows.append(
+                        WheelTruth.unpack(
+                            bytes(message.data), int(message.width) * int(message.height), int(message.point_step)
+                        )
+                    )
                 else:  # the odometry, or the vehicle-speed topic
                     rows.rows.append(_speed(message))
                 if progress is not None and done % 1000 == 0:
@@ -212,40 +235,86 @@ def analyze(data: BagData, vehicle: Vehicle) -> Analysis:
         ground_rate, path_speed = omega, np.full_like(omega, math.nan)
         if data.speed_topic:
             speeds = data.series[data.speed_topic]
-            path_speed = np.repeat(np.array(speeds.rows)[_latest(speeds.array(), time)][:, None], omega.shape[1], axis=1)
+            path_speed = np.repeat(
+                np.array(speeds.rows)[_latest(speeds.array(), time)][:, None], omega.shape[1], axis=1
+            )
         in_contact = np.ones(omega.shape, dtype=bool)
         sliding = None
         torque = np.array([states.rows[i][1] for i in state_index])
         if joint_time.size == 0:
-            raise BagError(f"{data.path} has neither /{WHEELS_TOPIC} nor /joint_states: no climbing phase can be found (/joint_states is needed for {USEFUL['/joint_states']})")
+            raise BagError(
+                f"{data.path} has neither /{WHEELS_TOPIC} nor /joint_states: no climbing phase can be found "
+                f"(/joint_states is needed for {USEFUL['/joint_states']})"
+            )
         deviating = np.abs(joints[_latest(joint_time, time)]).max(axis=1) > CONFIGURATION_THRESHOLD
         last = int(np.flatnonzero(deviating)[-1]) if deviating.any() else -1
         reached = np.repeat(deviating[:, None], count, axis=1)
         on_top = np.repeat((np.arange(time.size) > last)[:, None], count, axis=1)
     odometry = series["/" + ODOMETRY_TOPIC]
-    body_speed = np.array(odometry.rows)[_latest(odometry.array(), time)] if odometry.times else np.full(time.size, math.inf)
+    body_speed = (
+        np.array(odometry.rows)[_latest(odometry.array(), time)] if odometry.times else np.full(time.size, math.inf)
+    )
     ns = np.round(time * 1e9).astype(np.int64)
     rate = 1e9 / float(np.median(np.diff(ns))) if ns.size > 1 else None
     run = run_figures(
-        time, vehicle.wheel_radius, [w.group for w in vehicle.wheels], omega, omega_ref, ground_rate, path_speed, in_contact, sliding,
-        torque, body_speed, reached, on_top, rate=rate,
-    )  # fmt: skip
+        time,
+        vehicle.wheel_radius,
+        [w.group for w in vehicle.wheels],
+        omega,
+        omega_ref,
+        ground_rate,
+        path_speed,
+        in_contact,
+        sliding,
+        torque,
+        body_speed,
+        reached,
+        on_top,
+        rate=rate,
+    )
     empty = {"front": math.nan, "middle": math.nan, "rear": math.nan, "average": math.nan}
     wheels = run.wheels
     first = float(time[0]) if time.size else 0.0  # times are reported from the first sample
-    slip_from = "ground truth" if has_truth else (f"{data.speed_topic}, the vehicle's speed for every wheel" if data.speed_topic else None)
+    slip_from = (
+        "ground truth"
+        if has_truth
+        else (f"{data.speed_topic}, the vehicle's speed for every wheel" if data.speed_topic else None)
+    )
     summary: dict[str, Any] = {
-        "bag": str(data.path), "mode": data.mode, "phase_from": "ground truth" if has_truth else "configuration", "slip_from": slip_from,
+        "bag": str(data.path),
+        "mode": data.mode,
+        "phase_from": "ground truth" if has_truth else "configuration",
+        "slip_from": slip_from,
         "slip": wheels.slip.as_dict() if wheels and slip_from else dict(empty),
         "rotation_error": wheels.rotation_error.as_dict() if wheels else dict(empty),
         "sliding_speed": wheels.sliding_speed.as_dict() if wheels and has_truth else dict(empty),
-        "stopped_s": run.stopped if odometry.times else math.nan, "max_torque_nm": run.max_torque, "samples": wheels.samples if wheels else 0,
+        "stopped_s": run.stopped if odometry.times else math.nan,
+        "max_torque_nm": run.max_torque,
+        "samples": wheels.samples if wheels else 0,
         "per_wheel": {
-            name: {"slip": float(wheels.wheel_slip[i]) if slip_from else math.nan, "rotation_error": float(wheels.wheel_rotation_error[i])}
+            name: {
+                "slip": float(wheels.wheel_slip[i]) if slip_from else math.nan,
+                "rotation_error": float(wheels.wheel_rotation_error[i]),
+            }
             for i, name in enumerate(vehicle.wheel_names)
-        } if wheels else {},
-        "phase_s": [t - first for t in run.phase], "start_time_s": first, "duration_s": float(time[-1] - first) if time.size else 0.0, "missing": data.missing,
-    }  # fmt: skip
+        }
+        if wheels
+        else {},
+        "phase_s": [t - first for t in run.phase],
+        "start_time_s": first,
+        "duration_s": float(time[-1] - first) if time.size else 0.0,
+        "missing": data.missing,
+    }
     start, end = run.phase
     in_phase = (time >= start) & (time <= end) if not math.isnan(start) else np.zeros(time.size, dtype=bool)
-    return Analysis(summary, time, omega, omega_ref, ground_rate if slip_from else None, path_speed if slip_from else None, joint_time, joints, in_phase)
+    return Analysis(
+        summary,
+        time,
+        omega,
+        omega_ref,
+        ground_rate if slip_from else None,
+        path_speed if slip_from else None,
+        joint_time,
+        joints,
+        in_phase,
+    )

@@ -78,7 +78,9 @@ class BagWriter:
         if topic in self._connections:
             return
         try:
-            self._connections[topic] = self._writer.add_connection(topic, msgtype, typestore=typestore(), offered_qos_profiles=list(qos))
+            self._connections[topic] = self._writer.add_connection(
+                topic, msgtype, typestore=typestore(), offered_qos_profiles=list(qos)
+            )
         except KeyError as exc:
             raise BagError(f"{topic}: no message definition for {msgtype!r} in the ROS 2 Jazzy type store") from exc
         self.counts[topic] = 0
@@ -94,7 +96,9 @@ class BagWriter:
 
     def describe(self) -> str:
         """What the bag holds: messages per topic, one line."""
-        return ", ".join(f"{topic} {count}" for topic, count in sorted(self.counts.items())) or "no topic had a publisher"
+        return (
+            ", ".join(f"{topic} {count}" for topic, count in sorted(self.counts.items())) or "no topic had a publisher"
+        )
 
     def checkpoint(self) -> None:
         """Everything written so far on the disk (module docstring)."""
@@ -116,7 +120,9 @@ class BagWriter:
     def __enter__(self) -> BagWriter:
         return self
 
-    def __exit__(self, kind: type[BaseException] | None, value: BaseException | None, traceback: TracebackType | None) -> None:
+    def __exit__(
+        self, kind: type[BaseException] | None, value: BaseException | None, traceback: TracebackType | None
+    ) -> None:
         self.shutdown()
 
 
@@ -216,10 +222,14 @@ def reindex(path: str | Path) -> Reindexed:
         else:
             with sqlite3.connect(f"file:{file}?mode=ro", uri=True) as db:
                 topics = {}
-                for topic_id, name, msgtype, qos_text in db.execute("SELECT id, name, type, offered_qos_profiles FROM topics"):
+                for topic_id, name, msgtype, qos_text in db.execute(
+                    "SELECT id, name, type, offered_qos_profiles FROM topics"
+                ):
                     writer.add_topic(name, msgtype, parse_qos(qos_text or "[]"))
                     topics[topic_id] = name
-                for topic_id, stamp, data in db.execute("SELECT topic_id, timestamp, data FROM messages ORDER BY timestamp"):
+                for topic_id, stamp, data in db.execute(
+                    "SELECT topic_id, timestamp, data FROM messages ORDER BY timestamp"
+                ):
                     writer.write(topics[topic_id], stamp, data)
             note = "the last committed transaction"
         counts = dict(writer.counts)

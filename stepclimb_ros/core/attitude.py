@@ -51,11 +51,41 @@ if TYPE_CHECKING:
     from numpy.typing import NDArray
 
 SETTINGS = Schema(
-    Setting("imu_timeout", 0.05, "time without an imu message before the back's attitude comes from the tilt sensor again", "s", (0.005, 5.0)),
-    Setting("attitude_gain", 0.5, "imufusion AHRS gain: how strongly the accelerometer corrects the gyro's attitude", "", (0.01, 10.0)),
-    Setting("acceleration_rejection", 10.0, "the accelerometer is ignored while its gravity disagrees with the attitude by more (a wall impact)", "deg", (1.0, 90.0)),
-    Setting("rejection_timeout", 1.0, "longest time the accelerometer is ignored before the AHRS recovers on it", "s", (0.01, 10.0)),
-    Setting("gyro_bias_period", 3.0, "time the back must be still (below 3 deg/s) before the gyro's offset is re-estimated", "s", (0.1, 60.0)),
+    Setting(
+        "imu_timeout",
+        0.05,
+        "time without an imu message before the back's attitude comes from the tilt sensor again",
+        "s",
+        (0.005, 5.0),
+    ),
+    Setting(
+        "attitude_gain",
+        0.5,
+        "imufusion AHRS gain: how strongly the accelerometer corrects the gyro's attitude",
+        "",
+        (0.01, 10.0),
+    ),
+    Setting(
+        "acceleration_rejection",
+        10.0,
+        "the accelerometer is ignored while its gravity disagrees with the attitude by more (a wall impact)",
+        "deg",
+        (1.0, 90.0),
+    ),
+    Setting(
+        "rejection_timeout",
+        1.0,
+        "longest time the accelerometer is ignored before the AHRS recovers on it",
+        "s",
+        (0.01, 10.0),
+    ),
+    Setting(
+        "gyro_bias_period",
+        3.0,
+        "time the back must be still (below 3 deg/s) before the gyro's offset is re-estimated",
+        "s",
+        (0.1, 60.0),
+    ),
 )
 """The IMU fusion's settings (``joint_state_node``'s parameters)."""
 GRAVITY = 9.80665
@@ -147,9 +177,12 @@ class AttitudeEstimator:
     def from_settings(cls, values: Mapping[str, Any]) -> AttitudeEstimator:
         """The IMU fusion from ``joint_state_node``'s settings (:data:`SETTINGS`)."""
         return cls(
-            gain=float(values["attitude_gain"]), acceleration_rejection=float(values["acceleration_rejection"]),
-            rejection_timeout=float(values["rejection_timeout"]), gyro_bias_period=float(values["gyro_bias_period"]), timeout=float(values["imu_timeout"]),
-        )  # fmt: skip
+            gain=float(values["attitude_gain"]),
+            acceleration_rejection=float(values["acceleration_rejection"]),
+            rejection_timeout=float(values["rejection_timeout"]),
+            gyro_bias_period=float(values["gyro_bias_period"]),
+            timeout=float(values["imu_timeout"]),
+        )
 
     def __init__(
         self,
@@ -180,11 +213,22 @@ class AttitudeEstimator:
 
     def _configure(self) -> None:
         # imufusion counts its timeouts in samples at the sample rate it is told.
-        self._ahrs.set_settings(imufusion.AhrsSettings(
-            convention=imufusion.CONVENTION_NWU, gain=self.gain, gyroscope_range=2000.0, acceleration_rejection=self.acceleration_rejection,
-            magnetic_rejection=0.0, rejection_timeout=max(1, round(self.rejection_timeout * self._rate)), sample_rate=self._rate,
-        ))  # fmt: skip
-        self._bias.set_settings(imufusion.BiasSettings(sample_rate=self._rate, stationary_threshold=3.0, stationary_period=self.gyro_bias_period))
+        self._ahrs.set_settings(
+            imufusion.AhrsSettings(
+                convention=imufusion.CONVENTION_NWU,
+                gain=self.gain,
+                gyroscope_range=2000.0,
+                acceleration_rejection=self.acceleration_rejection,
+                magnetic_rejection=0.0,
+                rejection_timeout=max(1, round(self.rejection_timeout * self._rate)),
+                sample_rate=self._rate,
+            )
+        )
+        self._bias.set_settings(
+            imufusion.BiasSettings(
+                sample_rate=self._rate, stationary_threshold=3.0, stationary_period=self.gyro_bias_period
+            )
+        )
 
     def configure(self, **settings: float) -> None:
         """Change settings by name (``attitude_gain``, ``acceleration_rejection``, ``rejection_timeout``,
@@ -212,7 +256,10 @@ class AttitudeEstimator:
         except (TypeError, ValueError):
             finite = False
         if not finite:
-            problem = f"imu sample angular_velocity = {list(sample.angular_velocity)}, linear_acceleration = {list(sample.linear_acceleration)} at {sample.time!r}: not three finite numbers each"
+            problem = (
+                f"imu sample angular_velocity = {list(sample.angular_velocity)}, linear_acceleration = "
+                f"{list(sample.linear_acceleration)} at {sample.time!r}: not three finite numbers each"
+            )
             self.reset()
             self._rejected = self.last_rejection = problem
             self.samples_rejected += 1
@@ -253,12 +300,26 @@ class AttitudeEstimator:
         if self._worked_out != self.samples_accepted:  # once per sample, however often asked
             rotation = np.asarray(imufusion.quaternion_to_matrix(self._ahrs.get_quaternion()), dtype=float)
             rates = frame4_rates(rotation, rotation @ np.radians(np.asarray(self._gyro, dtype=float)))
-            self._state = (*pitch_and_roll(rotation), *rates, bool(self._ahrs.get_internal_states().accelerometer_ignored))
+            self._state = (
+                *pitch_and_roll(rotation),
+                *rates,
+                bool(self._ahrs.get_internal_states().accelerometer_ignored),
+            )
             self._worked_out = self.samples_accepted
         pitch, roll, pitch_rate, roll_rate, yaw_rate, ignored = self._state
         age = now - self._time
         if age > self.timeout:
-            return Attitude(AttitudeStatus.SILENT, pitch, roll, pitch_rate, roll_rate, yaw_rate, self._time, ignored, f"imu silent: no sample for {age:.3f} s")
+            return Attitude(
+                AttitudeStatus.SILENT,
+                pitch,
+                roll,
+                pitch_rate,
+                roll_rate,
+                yaw_rate,
+                self._time,
+                ignored,
+                f"imu silent: no sample for {age:.3f} s",
+            )
         return Attitude(AttitudeStatus.OK, pitch, roll, pitch_rate, roll_rate, yaw_rate, self._time, ignored)
 
 
@@ -270,4 +331,3 @@ def _multiply(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.floa
         aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
         aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw,
     ])  # fmt: skip
-

@@ -67,9 +67,18 @@ class JointSample:
 
 COMMAND_BASE, FEEDBACK_BASE = 0x100, 0x180
 CAN_LINK = Schema(
-    Setting("can_interface", "socketcan", "python-can interface (socketcan on the robot; virtual in tests)", read_only=True),
+    Setting(
+        "can_interface", "socketcan", "python-can interface (socketcan on the robot; virtual in tests)", read_only=True
+    ),
     Setting("can_channel", "can0", "python-can channel", read_only=True),
-    Setting("can_bitrate", 0, "bit rate where the interface takes one; 0 = the interface's own setting", "bit/s", (0, 8_000_000), read_only=True),
+    Setting(
+        "can_bitrate",
+        0,
+        "bit rate where the interface takes one; 0 = the interface's own setting",
+        "bit/s",
+        (0, 8_000_000),
+        read_only=True,
+    ),
     Setting("dbc_file", "", "DBC file of the frames; empty = the package's config/stepclimb.dbc", read_only=True),
 )
 """A node's CAN link (both CAN nodes)."""
@@ -90,18 +99,37 @@ def dbc_path(dbc_file: str | Path | None) -> Path:
     return Path(dbc_file) if dbc_file else default_dbc_path()
 
 
-def wheel_protocol(dbc_file: str | Path | None, wheel_names: Sequence[str], command_ids: Sequence[int], feedback_ids: Sequence[int]) -> MotorProtocol:
+def wheel_protocol(
+    dbc_file: str | Path | None, wheel_names: Sequence[str], command_ids: Sequence[int], feedback_ids: Sequence[int]
+) -> MotorProtocol:
     """The drives' protocol with one command and one feedback id per wheel, in the description's order."""
     if len(command_ids) != len(wheel_names) or len(feedback_ids) != len(wheel_names):
-        raise ProtocolError(f"command_ids {list(command_ids)} and feedback_ids {list(feedback_ids)} need one id per wheel {list(wheel_names)}")
+        raise ProtocolError(
+            f"command_ids {list(command_ids)} and feedback_ids {list(feedback_ids)} need one id per wheel "
+            f"{list(wheel_names)}"
+        )
     return MotorProtocol(dbc_path(dbc_file), dict(zip(wheel_names, command_ids)), dict(zip(wheel_names, feedback_ids)))
 
 
 def frame_id_settings(wheel_names: Sequence[str]) -> Schema:
     """The wheel driver's frame ids, one per wheel in the description's order, defaults from :func:`default_ids`."""
     return Schema(
-        Setting("command_ids", list(default_ids(wheel_names, COMMAND_BASE).values()), f"command frame id per wheel, in the order {list(wheel_names)}", "", (0, 0x7FF), read_only=True),
-        Setting("feedback_ids", list(default_ids(wheel_names, FEEDBACK_BASE).values()), f"feedback frame id per wheel, in the order {list(wheel_names)}", "", (0, 0x7FF), read_only=True),
+        Setting(
+            "command_ids",
+            list(default_ids(wheel_names, COMMAND_BASE).values()),
+            f"command frame id per wheel, in the order {list(wheel_names)}",
+            "",
+            (0, 0x7FF),
+            read_only=True,
+        ),
+        Setting(
+            "feedback_ids",
+            list(default_ids(wheel_names, FEEDBACK_BASE).values()),
+            f"feedback frame id per wheel, in the order {list(wheel_names)}",
+            "",
+            (0, 0x7FF),
+            read_only=True,
+        ),
     )
 
 
@@ -122,7 +150,9 @@ class MotorProtocol:
         except KeyError as exc:
             raise ProtocolError(f"DBC file {str(dbc_path)!r} has no message {exc}") from exc
         if set(command_ids) != set(feedback_ids):
-            raise ProtocolError(f"command ids {dict(command_ids)} and feedback ids {dict(feedback_ids)} name different wheels")
+            raise ProtocolError(
+                f"command ids {dict(command_ids)} and feedback ids {dict(feedback_ids)} name different wheels"
+            )
         ids = list(command_ids.values()) + list(feedback_ids.values())
         for wheel, frame_id in list(command_ids.items()) + list(feedback_ids.items()):
             if not 0 <= frame_id <= 0x7FF:
@@ -167,7 +197,11 @@ class MotorProtocol:
         if not 0 <= command.counter < COUNTER_MODULO:
             raise FrameEncodeError(f"{command.wheel} counter = {command.counter!r}: expected 0-{COUNTER_MODULO - 1}")
         # Every value is range-checked above; cantools' strict check would repeat it at the cost of the encoding itself.
-        data = self._command.encode({"TorqueCommand": torque, "Enable": int(command.enable), "Counter": command.counter}, scaling=True, strict=False)
+        data = self._command.encode(
+            {"TorqueCommand": torque, "Enable": int(command.enable), "Counter": command.counter},
+            scaling=True,
+            strict=False,
+        )
         return self.command_ids[command.wheel], bytes(data)
 
     def decode_command(self, frame_id: int, data: bytes) -> WheelCommand:
@@ -189,7 +223,9 @@ class MotorProtocol:
         for signal, fault in FAULT_SIGNALS.items():
             values[signal] = int(fault in feedback.faults)
         try:
-            data = self._feedback.encode(values, scaling=True, strict=False)  # every value clamped, wrapped or 0/1 above
+            data = self._feedback.encode(
+                values, scaling=True, strict=False
+            )  # every value clamped, wrapped or 0/1 above
         except (cantools.database.EncodeError, ValueError) as exc:
             raise FrameEncodeError(f"{feedback.wheel} feedback {values}: {exc}") from exc
         return self.feedback_ids[feedback.wheel], bytes(data)
@@ -203,7 +239,12 @@ class MotorProtocol:
             fields = self._decode(self._feedback, frame_id, data)
             faults = frozenset(name for signal, name in FAULT_SIGNALS.items() if fields[signal])
             return WheelFeedback(
-                wheel, float(fields["Velocity"]), float(fields["Position"]), bool(fields["Enabled"]), faults, int(fields["Counter"])
+                wheel,
+                float(fields["Velocity"]),
+                float(fields["Position"]),
+                bool(fields["Enabled"]),
+                faults,
+                int(fields["Counter"]),
             )
         sensor = self._sensors.get(frame_id)
         if sensor is not None:
@@ -226,7 +267,8 @@ class MotorProtocol:
     def _decode(message: cantools.database.Message, frame_id: int, data: bytes) -> dict[str, float]:
         if len(data) != message.length:
             raise FrameDecodeError(
-                f"frame {frame_id:#x} ({message.name}) has {len(data)} data bytes, expected {message.length}: {bytes(data).hex()}"
+                f"frame {frame_id:#x} ({message.name}) has {len(data)} data bytes, expected {message.length}: "
+                f"{bytes(data).hex()}"
             )
         try:
             # A plain (not multiplexed-container) message without choices decodes to numbers.
@@ -235,9 +277,14 @@ class MotorProtocol:
             raise FrameDecodeError(f"frame {frame_id:#x} ({message.name}) data {bytes(data).hex()}: {exc}") from exc
         for signal in message.signals:
             value = fields[signal.name]
-            if signal.minimum is not None and signal.maximum is not None and not signal.minimum <= value <= signal.maximum:
+            if (
+                signal.minimum is not None
+                and signal.maximum is not None
+                and not signal.minimum <= value <= signal.maximum
+            ):
                 raise FrameDecodeError(
-                    f"frame {frame_id:#x} ({message.name}) {signal.name} = {value} outside [{signal.minimum}, {signal.maximum}]"
+                    f"frame {frame_id:#x} ({message.name}) {signal.name} = {value} outside [{signal.minimum}, "
+                    f"{signal.maximum}]"
                 )
         return dict(fields)
 

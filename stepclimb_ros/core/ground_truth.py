@@ -36,7 +36,21 @@ WHEELS_TOPIC = "ground_truth/wheels"
 ODOMETRY_TOPIC = "ground_truth/odometry"
 FRAME = "world"
 BODY_FRAME = "base_link"
-WHEEL_FIELDS = ("x", "y", "z", "vx", "vy", "vz", "ground_rate", "path_speed", "sliding_speed", "in_contact", "torque", "reached_edge", "on_last_surface")
+WHEEL_FIELDS = (
+    "x",
+    "y",
+    "z",
+    "vx",
+    "vy",
+    "vz",
+    "ground_rate",
+    "path_speed",
+    "sliding_speed",
+    "in_contact",
+    "torque",
+    "reached_edge",
+    "on_last_surface",
+)
 FLOAT64 = 8
 """sensor_msgs/PointField's datatype code for float64."""
 POINT_STEP = 8 * len(WHEEL_FIELDS)
@@ -63,19 +77,37 @@ class WheelTruth:
 
     def pack(self) -> bytes:
         """The PointCloud2 ``data``: one row of ``WHEEL_FIELDS`` per wheel."""
-        columns = [*self.centre.T, *self.velocity.T, self.ground_rate, self.path_speed, self.sliding_speed, self.in_contact, self.torque,
-                   self.reached_edge, self.on_last_surface]  # fmt: skip
+        columns = [
+            *self.centre.T,
+            *self.velocity.T,
+            self.ground_rate,
+            self.path_speed,
+            self.sliding_speed,
+            self.in_contact,
+            self.torque,
+            self.reached_edge,
+            self.on_last_surface,
+        ]
         return np.column_stack(columns).astype("<f8").tobytes()
 
     @classmethod
     def unpack(cls, data: bytes, count: int, point_step: int = POINT_STEP) -> WheelTruth:
         """From a PointCloud2's ``data`` of ``count`` points."""
         if point_step != POINT_STEP or len(data) != count * POINT_STEP:
-            raise ValueError(f"a ground-truth point cloud has {POINT_STEP}-byte points of {WHEEL_FIELDS}; got {count} points of {point_step} bytes in {len(data)}")
+            raise ValueError(
+                f"a ground-truth point cloud has {POINT_STEP}-byte points of {WHEEL_FIELDS}; got {count} points of "
+                f"{point_step} bytes in {len(data)}"
+            )
         rows = np.frombuffer(bytes(data), dtype="<f8").reshape(count, len(WHEEL_FIELDS))
         column = {name: rows[:, i] for i, name in enumerate(WHEEL_FIELDS)}
         return cls(
-            centre=rows[:, 0:3].copy(), velocity=rows[:, 3:6].copy(), ground_rate=column["ground_rate"].copy(), path_speed=column["path_speed"].copy(),
-            sliding_speed=column["sliding_speed"].copy(), in_contact=column["in_contact"] > 0.5, torque=column["torque"].copy(),
-            reached_edge=column["reached_edge"] > 0.5, on_last_surface=column["on_last_surface"] > 0.5,
-        )  # fmt: skip
+            centre=rows[:, 0:3].copy(),
+            velocity=rows[:, 3:6].copy(),
+            ground_rate=column["ground_rate"].copy(),
+            path_speed=column["path_speed"].copy(),
+            sliding_speed=column["sliding_speed"].copy(),
+            in_contact=column["in_contact"] > 0.5,
+            torque=column["torque"].copy(),
+            reached_edge=column["reached_edge"] > 0.5,
+            on_last_surface=column["on_last_surface"] > 0.5,
+        )

@@ -51,7 +51,13 @@ if TYPE_CHECKING:
     from stepclimb_ros.core.vehicle import Joint, Vehicle
 
 SETTINGS = Schema(
-    Setting("source", "can", "where the readings come from: can (the sensor board's frames) or sim (the simulator)", choices=("can", "sim"), read_only=True),
+    Setting(
+        "source",
+        "can",
+        "where the readings come from: can (the sensor board's frames) or sim (the simulator)",
+        choices=("can", "sim"),
+        read_only=True,
+    ),
     Setting("publish_rate", 100.0, "joint_states rate", "Hz", (1.0, 1000.0), read_only=True),
     Setting("sensor_timeout", 0.1, "time without a valid reading before a joint is silent", "s", (0.005, 5.0)),
     Setting("rate_filter_bandwidth", 10.0, "bandwidth of the joint-rate filter (module docstring)", "Hz", (0.1, 100.0)),
@@ -67,8 +73,20 @@ DEFAULT_BANDWIDTH_HZ = SETTINGS.number("rate_filter_bandwidth")
 
 
 INPUT_SOURCES = Schema(
-    *input_source("imu_source", "accept_foreign_imu", "", "imu is used; empty: none (stepclimb-bringup --sim names its simulator)", "the back's joints come from the tilt sensor, with WARN"),
-    *input_source("wheel_state_source", "accept_foreign_wheel_states", "wheel_driver_node", "wheel_states odom is computed from", "no odom, with WARN"),
+    *input_source(
+        "imu_source",
+        "accept_foreign_imu",
+        "",
+        "imu is used; empty: none (stepclimb-bringup --sim names its simulator)",
+        "the back's joints come from the tilt sensor, with WARN",
+    ),
+    *input_source(
+        "wheel_state_source",
+        "accept_foreign_wheel_states",
+        "wheel_driver_node",
+        "wheel_states odom is computed from",
+        "no odom, with WARN",
+    ),
 )
 """Who may publish the joint-state node's optional inputs (a stranger's plausible IMU would tilt
 every reference; its wheel speeds would drive odom)."""
@@ -77,7 +95,14 @@ every reference; its wheel speeds would drive odom)."""
 def node_settings(joint_names: Sequence[str]) -> Schema:
     """Every setting of ``joint_state_node``: the estimation, its inputs' sources, the CAN link,
     each joint's calibration."""
-    return SETTINGS + attitude_settings.SETTINGS + odometry.SETTINGS + INPUT_SOURCES + CAN_LINK + Schema.each(CALIBRATION, (f"calibration.{joint}" for joint in joint_names))
+    return (
+        SETTINGS
+        + attitude_settings.SETTINGS
+        + odometry.SETTINGS
+        + INPUT_SOURCES
+        + CAN_LINK
+        + Schema.each(CALIBRATION, (f"calibration.{joint}" for joint in joint_names))
+    )
 
 
 @dataclass(frozen=True)
@@ -177,16 +202,24 @@ class JointStateEstimator:
 
     @classmethod
     def from_settings(
-        cls, vehicle: Vehicle, values: Mapping[str, Any], calibration: Mapping[str, JointCalibration] | None = None, bandwidth_hz: float | None = None
+        cls,
+        vehicle: Vehicle,
+        values: Mapping[str, Any],
+        calibration: Mapping[str, JointCalibration] | None = None,
+        bandwidth_hz: float | None = None,
     ) -> JointStateEstimator:
         """``joint_state_node``'s estimator from its settings (:func:`node_settings`'s names), as the
         node and the experiment loop build it: the joint filters, and the IMU fusion on the back's
         joints, which is used once IMU samples come."""
         back = vehicle.root_link
         return cls(
-            vehicle.joints, calibration, float(values["rate_filter_bandwidth"]) if bandwidth_hz is None else bandwidth_hz, float(values["sensor_timeout"]),
-            AttitudeEstimator.from_settings(values), (back.pitch_joint, back.roll_joint),
-        )  # fmt: skip
+            vehicle.joints,
+            calibration,
+            float(values["rate_filter_bandwidth"]) if bandwidth_hz is None else bandwidth_hz,
+            float(values["sensor_timeout"]),
+            AttitudeEstimator.from_settings(values),
+            (back.pitch_joint, back.roll_joint),
+        )
 
     def __init__(
         self,
@@ -201,7 +234,9 @@ class JointStateEstimator:
         those two joints while its samples are fresh (module docstring)."""
         self.joints = {joint.name: joint for joint in joints}
         if (attitude is None) != (back is None) or (back is not None and not set(back) <= set(self.joints)):
-            raise JointInputError(f"an attitude estimator needs the back's pitch and roll joints among {list(self.joints)}, got {back!r}")
+            raise JointInputError(
+                f"an attitude estimator needs the back's pitch and roll joints among {list(self.joints)}, got {back!r}"
+            )
         self.attitude, self.back = attitude, back
         self.calibration = {name: JointCalibration() for name in self.joints}
         for name, value in (calibration or {}).items():
@@ -281,7 +316,14 @@ class JointStateEstimator:
     def _from_imu(self, name: str, angle: float, rate: float, time: float) -> JointEstimate:
         joint = self.joints[name]
         if not joint.lower <= angle <= joint.upper:
-            return JointEstimate(name, JointStatus.OUT_OF_RANGE, angle, rate, time, f"{name} = {angle:.4f} rad from the imu outside its range [{joint.lower}, {joint.upper}]")
+            return JointEstimate(
+                name,
+                JointStatus.OUT_OF_RANGE,
+                angle,
+                rate,
+                time,
+                f"{name} = {angle:.4f} rad from the imu outside its range [{joint.lower}, {joint.upper}]",
+            )
         return JointEstimate(name, JointStatus.OK, angle, rate, time)
 
     def _sensor_estimates(self, now: float) -> list[JointEstimate]:
@@ -293,7 +335,10 @@ class JointStateEstimator:
             elif math.isnan(rate_filter.time):
                 status, detail = JointStatus.WAITING, f"{name}: no sample yet"
             elif now - rate_filter.time > self.sensor_timeout:
-                status, detail = JointStatus.SILENT, f"{name} silent: no valid sample for {now - rate_filter.time:.3f} s"
+                status, detail = (
+                    JointStatus.SILENT,
+                    f"{name} silent: no valid sample for {now - rate_filter.time:.3f} s",
+                )
             else:
                 status, detail = JointStatus.OK, ""
             result.append(JointEstimate(name, status, rate_filter.angle, rate_filter.rate, rate_filter.time, detail))

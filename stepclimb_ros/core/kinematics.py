@@ -41,6 +41,9 @@ if TYPE_CHECKING:
 
     from stepclimb_ros.core.vehicle import Vehicle
 
+    Values = Sequence[float] | NDArray[np.float64]
+    """Numbers by index: a list from a message, or an array from the simulator and the tests."""
+
 
 @dataclass(frozen=True)
 class BodyTwist:
@@ -203,7 +206,9 @@ class KinematicModel:
         order = _ordered_links(vehicle)
         position = {name: k for k, name in enumerate(order)}
         self._links = [
-            _LinkGeometry(vehicle, name, -1 if vehicle.link(name).parent == GROUND else position[vehicle.link(name).parent])
+            _LinkGeometry(
+                vehicle, name, -1 if vehicle.link(name).parent == GROUND else position[vehicle.link(name).parent]
+            )
             for name in order
         ]
         self.link_names = tuple(order)
@@ -215,7 +220,9 @@ class KinematicModel:
         self.axles = tuple(_cross(up, wheel.drive_direction) for wheel in vehicle.wheels)
         """Each wheel's positive rotation axis at rest, ``e = y × d``."""
 
-    def carrier_motion(self, linear: Vector, angular: Vector, angles: Sequence[float], rates: Sequence[float]) -> list[CarrierMotion]:
+    def carrier_motion(
+        self, linear: Vector, angular: Vector, angles: Sequence[float], rates: Sequence[float]
+    ) -> list[CarrierMotion]:
         """Per carrier, in :attr:`link_names` order: ``(M, const, sigma, A)`` (module docstring).
 
         ``linear`` is wheel 4's velocity and ``angular`` frame {4}'s rotation vector (the yaw rate
@@ -247,10 +254,10 @@ class KinematicModel:
 
     def wheel_motion(
         self,
-        linear: Sequence[float],
-        angular: Sequence[float],
-        angles: Sequence[float],
-        rates: Sequence[float],
+        linear: Values,
+        angular: Values,
+        angles: Values,
+        rates: Values,
     ) -> WheelMotion:
         """Every wheel's velocity ``^4 v_i``, rotation vector ``^4 sigma_i`` and axle (Eqs. 1, 7-12).
 
@@ -274,7 +281,7 @@ class KinematicModel:
             axle.append(_apply(orientation, ex, ey, ez))
         return WheelMotion(velocity=np.array(velocity), rotation=np.array(rotation), axle=np.array(axle))
 
-    def carrier_poses(self, angles: Sequence[float]) -> list[tuple[Matrix, Vector]]:
+    def carrier_poses(self, angles: Values) -> list[tuple[Matrix, Vector]]:
         """Per carrier: ``(A, a)``, so a point at rest position x is at ``A x + a`` in frame {4}."""
         poses: list[tuple[Matrix, Vector]] = []
         for link in self._links:
@@ -287,7 +294,7 @@ class KinematicModel:
             poses.append((_mul(a_p, rotation), (tx + o_p[0], ty + o_p[1], tz + o_p[2])))
         return poses
 
-    def wheel_positions(self, angles: Sequence[float]) -> NDArray[np.float64]:
+    def wheel_positions(self, angles: Values) -> NDArray[np.float64]:
         """Wheel centres in frame {4} for the given joint angles, shape (wheels, 3) (m)."""
         poses = self.carrier_poses(angles)
         positions = []

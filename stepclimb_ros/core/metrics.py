@@ -124,16 +124,27 @@ def wheel_metrics(
     encoder_slip = slip_ratio(radius, np.where(error_counted, omega, 1.0), path_speed)
     error = rotation_error_ratio(omega_ref, np.where(error_counted, omega, 1.0))
     sliding = (
-        group_means(sliding_speed, slip_counted, groups) if sliding_speed is not None else GroupFigures(math.nan, math.nan, math.nan, math.nan)
+        group_means(sliding_speed, slip_counted, groups)
+        if sliding_speed is not None
+        else GroupFigures(math.nan, math.nan, math.nan, math.nan)
     )
     return WheelFigures(
-        group_means(slip, slip_counted, groups), group_means(encoder_slip, error_counted, groups), group_means(error, error_counted, groups), sliding, int(slip_counted.sum()),
-        wheel_means(slip, slip_counted), wheel_means(error, error_counted),
-    )  # fmt: skip
+        group_means(slip, slip_counted, groups),
+        group_means(encoder_slip, error_counted, groups),
+        group_means(error, error_counted, groups),
+        sliding,
+        int(slip_counted.sum()),
+        wheel_means(slip, slip_counted),
+        wheel_means(error, error_counted),
+    )
 
 
 def no_slip_rate(
-    radius: float, velocity: NDArray[np.float64], rotation: NDArray[np.float64], axle: NDArray[np.float64], normal: NDArray[np.float64]
+    radius: float,
+    velocity: NDArray[np.float64],
+    rotation: NDArray[np.float64],
+    axle: NDArray[np.float64],
+    normal: NDArray[np.float64],
 ) -> NDArray[np.float64]:
     """The encoder speed at which a wheel would roll without slip (rad/s), rows of wheels: its
     centre velocity along its rim at the contact, ``t = e × n``, over ``r |t|^2``, minus the
@@ -163,7 +174,9 @@ EDGE_REACH = 0.002
 """m: a wheel whose rim is this close to a step's edge face has reached it."""
 
 
-def wheel_phase_flags(centres: NDArray[np.float64], radius: float, first_edge: float, top: float, last_edge: float) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+def wheel_phase_flags(
+    centres: NDArray[np.float64], radius: float, first_edge: float, top: float, last_edge: float
+) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
     """Per sample and wheel (``centres`` samples x wheels x 3, world, m): the wheel has reached the
     first step's edge (its rim at the edge face), and it rests on the last surface (past the last
     edge, its centre within ``ON_TOP_TOLERANCE`` of resting there)."""
@@ -172,7 +185,9 @@ def wheel_phase_flags(centres: NDArray[np.float64], radius: float, first_edge: f
     return reached, on_top
 
 
-def climbing_phase(times: NDArray[np.float64], reached: NDArray[np.bool_], on_top: NDArray[np.bool_]) -> tuple[float, float, NDArray[np.bool_]]:
+def climbing_phase(
+    times: NDArray[np.float64], reached: NDArray[np.bool_], on_top: NDArray[np.bool_]
+) -> tuple[float, float, NDArray[np.bool_]]:
     """The climbing phase from the wheels' flags (:func:`wheel_phase_flags`): from the first wheel
     reaching the first edge to every wheel on the last surface (or the end of the run); NaNs and
     no sample without a wheel reaching it."""
@@ -199,17 +214,30 @@ class RunFigures:
 
 
 def run_figures(
-    times: NDArray[np.float64], radius: float, groups: Sequence[str], omega: NDArray[np.float64], omega_ref: NDArray[np.float64],
-    ground_rate: NDArray[np.float64], path_speed: NDArray[np.float64], in_contact: NDArray[np.bool_], sliding_speed: NDArray[np.float64] | None,
-    torque: NDArray[np.float64], body_speed: NDArray[np.float64], reached: NDArray[np.bool_], on_top: NDArray[np.bool_], rate: float | None = None,
-) -> RunFigures:  # fmt: skip
+    times: NDArray[np.float64],
+    radius: float,
+    groups: Sequence[str],
+    omega: NDArray[np.float64],
+    omega_ref: NDArray[np.float64],
+    ground_rate: NDArray[np.float64],
+    path_speed: NDArray[np.float64],
+    in_contact: NDArray[np.bool_],
+    sliding_speed: NDArray[np.float64] | None,
+    torque: NDArray[np.float64],
+    body_speed: NDArray[np.float64],
+    reached: NDArray[np.bool_],
+    on_top: NDArray[np.bool_],
+    rate: float | None = None,
+) -> RunFigures:
     """The figures of one run sampled at ``times`` (s; arrays samples x wheels, ``body_speed`` per
     sample) at ``rate`` (Hz; default: from the median interval): Eqs. (19)-(20) over the climbing
     phase (:func:`climbing_phase`), the time stopped and the largest torque in it."""
     start, end, in_phase = climbing_phase(times, reached, on_top)
     if not in_phase.any():
         return RunFigures(None, (start, end), math.nan, math.nan)
-    figures = wheel_metrics(radius, omega, omega_ref, ground_rate, path_speed, in_contact, in_phase, groups, sliding_speed=sliding_speed)
+    figures = wheel_metrics(
+        radius, omega, omega_ref, ground_rate, path_speed, in_contact, in_phase, groups, sliding_speed=sliding_speed
+    )
     if rate is None:
         rate = 1.0 / float(np.median(np.diff(times))) if times.size > 1 else math.inf
     stopped = float(np.sum(body_speed[in_phase] < STOPPED_SPEED)) / rate

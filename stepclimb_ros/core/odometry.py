@@ -79,12 +79,22 @@ class WheelOdometry:
         self._yaw = 0.0
         self._heading_known = True
 
-    def update(self, time: float, wheel_speeds: Sequence[float], angles: Sequence[float], rates: Sequence[float], yaw_rate: float | None = None) -> OdometryEstimate:
+    def update(
+        self,
+        time: float,
+        wheel_speeds: Sequence[float],
+        angles: Sequence[float],
+        rates: Sequence[float],
+        yaw_rate: float | None = None,
+    ) -> OdometryEstimate:
         """One estimate from the encoder speeds (rad/s, the vehicle's wheel order) and the joint
         state (the reference's order and units) at ``time``; ``yaw_rate`` (rad/s) from an IMU."""
         speeds = [float(v) for v in wheel_speeds]
         if len(speeds) != len(self.vehicle.wheels) or not all(math.isfinite(v) for v in speeds):
-            raise JointInputError(f"wheel speeds {speeds}: expected {len(self.vehicle.wheels)} finite values for {list(self.vehicle.wheel_names)}")
+            raise JointInputError(
+                f"wheel speeds {speeds}: expected {len(self.vehicle.wheels)} finite values for "
+                f"{list(self.vehicle.wheel_names)}"
+            )
         # One evaluation at 1 m/s: its row-median direction u (|u| = 1), and each wheel's centre
         # velocity w_i + u, so the joints' share w_i is that minus u; sigma does not depend on u.
         unit = self.generator.compute(BodyTwist(1.0), angles, rates)
@@ -117,7 +127,15 @@ class WheelOdometry:
             self._position[1] += (forward * math.sin(self._yaw) - right * math.cos(self._yaw)) * dt
             self._position[2] += velocity[1] * dt
         self._time = time if math.isnan(self._time) else max(self._time, time)
-        return OdometryEstimate(time, speed, velocity, (self._position[0], self._position[1], self._position[2]), self._yaw, self._heading_known, wheel)
+        return OdometryEstimate(
+            time,
+            speed,
+            velocity,
+            (self._position[0], self._position[1], self._position[2]),
+            self._yaw,
+            self._heading_known,
+            wheel,
+        )
 
 
 def rep103(vector_4: tuple[float, float, float]) -> tuple[float, float, float]:

@@ -60,7 +60,12 @@ def _load_yaml(text: str) -> Any:
                 for key, value in current.value:
                     if isinstance(key, yaml.ScalarNode):
                         if key.value in seen:
-                            raise yaml.constructor.ConstructorError(None, None, f"key {key.value!r} is given twice (first at line {seen[key.value] + 1})", key.start_mark)
+                            raise yaml.constructor.ConstructorError(
+                                None,
+                                None,
+                                f"key {key.value!r} is given twice (first at line {seen[key.value] + 1})",
+                                key.start_mark,
+                            )
                         seen[key.value] = key.start_mark.line
                     pending.append(value)
             elif isinstance(current, yaml.SequenceNode):
@@ -86,7 +91,10 @@ def read_params_document(path: str | Path) -> dict[str, Any]:
     try:
         size = path.stat().st_size
         if size > MAX_PARAMS_FILE_BYTES:
-            raise ParamsFileError(f"params file {str(path)!r} is {size:,} bytes: more than {MAX_PARAMS_FILE_BYTES:,}, far beyond any params file of this package; refused unread")
+            raise ParamsFileError(
+                f"params file {str(path)!r} is {size:,} bytes: more than {MAX_PARAMS_FILE_BYTES:,}, far beyond any "
+                "params file of this package; refused unread"
+            )
         document = _load_yaml(path.read_text(encoding="utf-8"))
     except OSError as exc:
         raise ParamsFileError(f"cannot read params file {str(path)!r}: {exc.strerror}") from exc
@@ -98,7 +106,9 @@ def read_params_document(path: str | Path) -> dict[str, Any]:
         problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
         raise ParamsFileError(f"params file {str(path)!r} is not valid YAML{at}: {problem}") from exc
     if not isinstance(document, dict):
-        raise ParamsFileError(f"params file {str(path)!r}: expected a mapping of node names, got {type(document).__name__}")
+        raise ParamsFileError(
+            f"params file {str(path)!r}: expected a mapping of node names, got {type(document).__name__}"
+        )
     _check_list_lengths(path, "", document)
     return document
 
@@ -109,7 +119,9 @@ def _check_list_lengths(path: Path, prefix: str, value: Any) -> None:
             _check_list_lengths(path, f"{prefix}.{key}" if prefix else str(key), item)
     elif isinstance(value, list):
         if len(value) > MAX_LIST_ITEMS:
-            raise ParamsFileError(f"params file {str(path)!r}: {prefix} has {len(value):,} items: at most {MAX_LIST_ITEMS}")
+            raise ParamsFileError(
+                f"params file {str(path)!r}: {prefix} has {len(value):,} items: at most {MAX_LIST_ITEMS}"
+            )
         for item in value:
             _check_list_lengths(path, prefix, item)
 
@@ -118,6 +130,7 @@ def check_rcl_lists(path: str | Path, document: dict[str, Any]) -> None:
     """What rcl's params-file parser refuses with a traceback and a log line, named with its key: a
     list whose items are not all of one type (``[1, 2.5]`` and ``[1, "a"]`` alike), or a list in a
     list."""
+
     def walk(prefix: str, value: Any) -> None:
         if isinstance(value, dict):
             for key, item in value.items():
@@ -125,9 +138,15 @@ def check_rcl_lists(path: str | Path, document: dict[str, Any]) -> None:
         elif isinstance(value, list):
             kinds = {type(item).__name__ for item in value}
             if any(isinstance(item, (list, dict)) for item in value):
-                raise ParamsFileError(f"params file {str(path)!r}: {prefix} = {str(value)[:200]}: a list in a list (ROS 2 parameters are flat lists)")
+                raise ParamsFileError(
+                    f"params file {str(path)!r}: {prefix} = {str(value)[:200]}: a list in a list (ROS 2 parameters are "
+                    "flat lists)"
+                )
             if len(kinds) > 1:
-                raise ParamsFileError(f"params file {str(path)!r}: {prefix} = {str(value)[:200]}: items of types {sorted(kinds)}; a ROS 2 list holds one type (write 1.0, not 1, beside 2.5)")
+                raise ParamsFileError(
+                    f"params file {str(path)!r}: {prefix} = {str(value)[:200]}: items of types {sorted(kinds)}; a ROS "
+                    "2 list holds one type (write 1.0, not 1, beside 2.5)"
+                )
 
     for section, body in document.items():
         if isinstance(body, dict):

@@ -57,14 +57,18 @@ class PidGains:
         """From :data:`GAINS` values (``torque_limit`` is the output limit; defaults where left out)."""
         checked = GAINS.values(values)
         return cls(
-            kp=float(checked["kp"]), ki=float(checked["ki"]), kd=float(checked["kd"]), kff=float(checked["kff"]), output_limit=float(checked["torque_limit"])
+            kp=float(checked["kp"]),
+            ki=float(checked["ki"]),
+            kd=float(checked["kd"]),
+            kff=float(checked["kff"]),
+            output_limit=float(checked["torque_limit"]),
         )
 
     @classmethod
     def of_wheel(cls, values: Mapping[str, Any], wheel: str) -> PidGains:
         """One wheel's, from the wheel driver's settings (``gains.<wheel>.<name>``; defaults where left out)."""
         prefix = f"gains.{wheel}."
-        return cls.from_settings({key[len(prefix):]: value for key, value in values.items() if key.startswith(prefix)})
+        return cls.from_settings({key[len(prefix) :]: value for key, value in values.items() if key.startswith(prefix)})
 
 
 GAINS = Schema(
@@ -72,7 +76,9 @@ GAINS = Schema(
     Setting("ki", 4.0, "integral gain", "N m per rad", (0.0, 500.0)),
     Setting("kd", 0.0, "derivative gain on the measured speed", "N m per rad/s^2", (0.0, 5.0)),
     Setting("kff", 0.01, "feed-forward on the reference", "N m per rad/s", (0.0, 5.0)),
-    Setting("torque_limit", 8.0, "the PID's output limit: the most torque the wheel driver commands", "N m", (0.01, 30.0)),
+    Setting(
+        "torque_limit", 8.0, "the PID's output limit: the most torque the wheel driver commands", "N m", (0.01, 30.0)
+    ),
 )
 """One wheel's gains; the wheel driver has them under ``gains.<wheel>.``, the experiment runner reads the same."""
 
@@ -114,7 +120,9 @@ DRIVING_REFERENCE = 0.5
 """rad/s: a wheel whose reference's magnitude is above this drives along the motion (about 3 cm/s at the rim)."""
 
 
-def coordinate_torques(torques: Sequence[float], max_spread: float, references: Sequence[float] | None = None) -> list[float]:
+def coordinate_torques(
+    torques: Sequence[float], max_spread: float, references: Sequence[float] | None = None
+) -> list[float]:
     """Clamp the torques of the driving wheels (``abs(reference) > DRIVING_REFERENCE``; all wheels
     without ``references``) into their ``median ± max_spread``; ``max_spread = inf`` leaves them alone."""
     if not torques or math.isinf(max_spread):

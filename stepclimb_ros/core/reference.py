@@ -169,18 +169,30 @@ class ReferenceGenerator:
             for carrier, q, d, e in zip(self.model.carriers, self.model.offsets, self._drive, self.model.axles)
         )
         self._by_carrier = tuple(
-            tuple((i, *q, *e) for i, (k, q, e) in enumerate(zip(self.model.carriers, self.model.offsets, self.model.axles)) if k == carrier)
+            tuple(
+                (i, *q, *e)
+                for i, (k, q, e) in enumerate(zip(self.model.carriers, self.model.offsets, self.model.axles))
+                if k == carrier
+            )
             for carrier in range(len(self.model.link_names))
         )
         """Per carrier, its wheels: ``(index, rest position, axle at rest)``, so the hot loop reads
         each carrier's motion once."""
-        self._travel_cache: tuple[tuple[float, float, float], float, tuple[tuple[float, float, bool], ...]] = ((math.nan,) * 3, 0.0, ())
+        self._travel_cache: tuple[tuple[float, float, float], float, tuple[tuple[float, float, bool], ...]] = (
+            (math.nan,) * 3,
+            0.0,
+            (),
+        )
         self._rows = tuple(self._row_centroids(group) for group in dict.fromkeys(w.group for w in vehicle.wheels))
         """Per wheel row (the description's groups): ``(carrier, share of the row's wheels, centroid
         of those wheels at rest)`` for each carrier in it; the row's mean velocity is affine in them."""
 
     def _row_centroids(self, group: str) -> tuple[tuple[int, float, tuple[float, float, float]], ...]:
-        members = [(carrier, q) for carrier, q, wheel in zip(self.model.carriers, self.model.offsets, self.vehicle.wheels) if wheel.group == group]
+        members = [
+            (carrier, q)
+            for carrier, q, wheel in zip(self.model.carriers, self.model.offsets, self.vehicle.wheels)
+            if wheel.group == group
+        ]
         parts = []
         for carrier in dict.fromkeys(carrier for carrier, _ in members):
             points = np.array([q for k, q in members if k == carrier])
@@ -222,7 +234,9 @@ class ReferenceGenerator:
             )
         if not all(math.isfinite(value) for value in angles + rates):
             names = self.vehicle.joint_names
-            raise JointInputError(f"joint input is not finite: angles {dict(zip(names, angles))}, rates {dict(zip(names, rates))}")
+            raise JointInputError(
+                f"joint input is not finite: angles {dict(zip(names, angles))}, rates {dict(zip(names, rates))}"
+            )
         if mode is Mode.FIXED or twist.is_zero:
             return self._fixed(twist, mode)
         return self._configuration(twist, angles, rates, body_velocity or self.body_velocity, reference_velocity)
@@ -264,7 +278,9 @@ class ReferenceGenerator:
         rows = [(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)] * count  # filled below, in wheel order
         fastest_sq = 0.0
         inverse_radius = 1.0 / self._radius
-        for ((m0, m1, m2, m3, m4, m5, m6, m7, m8), (c0, c1, c2), (sx, sy, sz), a), wheels in zip(carriers, self._by_carrier):
+        for ((m0, m1, m2, m3, m4, m5, m6, m7, m8), (c0, c1, c2), (sx, sy, sz), a), wheels in zip(
+            carriers, self._by_carrier
+        ):
             c0, c1, c2 = c0 + ux, c1 + uy, c2 + uz
             for i, qx, qy, qz, ex_, ey_, ez_ in wheels:
                 v0 = m0 * qx + m1 * qy + m2 * qz + c0
@@ -292,11 +308,20 @@ class ReferenceGenerator:
                 drive = (v0 * tx + v1 * ty + v2 * tz) / tt if tt > 1e-12 else 0.0
                 # Eq. (18)'s alpha in the wheel's own frame (x along d): mirrored for a wheel driving backwards.
                 alpha = math.atan2(-sign * v1, sign * along)
-                rows[i] = (v0, v1, v2, -alpha if backwards else alpha, drive * inverse_radius, -(sx * ex + sy * ey + sz * ez))
+                rows[i] = (
+                    v0,
+                    v1,
+                    v2,
+                    -alpha if backwards else alpha,
+                    drive * inverse_radius,
+                    -(sx * ex + sy * ey + sz * ez),
+                )
         # Eq. (14) and c = min c_i: only the fastest wheel can set it.
         c = math.sqrt(bound_sq / fastest_sq) if fastest_sq > bound_sq else 1.0
         if not math.isfinite(fastest_sq):  # finite but huge input overflowed: never a wheel command
-            raise JointInputError(f"the wheel velocities overflow for the command {twist} and joint angles {angles}, rates {rates}")
+            raise JointInputError(
+                f"the wheel velocities overflow for the command {twist} and joint angles {angles}, rates {rates}"
+            )
         return WheelReferences(
             names=self.vehicle.wheel_names,
             mode=Mode.CONFIGURATION,

@@ -44,29 +44,65 @@ class StalePolicy(str, enum.Enum):
 
 
 SETTINGS = Schema(
-    Setting("mode", Mode.CONFIGURATION.value, "which reference the wheels get: configuration (Eqs. 13-18) or fixed (the paper's baseline)", choices=tuple(m.value for m in Mode)),
     Setting(
-        "body_velocity", BodyVelocity.ROW_MEDIAN.value,
-        "wheel 4's velocity for the configuration reference: row_median (estimated from the configuration), eq13 (the paper: horizontal) or odometry (odom's, where faster than the command)",
+        "mode",
+        Mode.CONFIGURATION.value,
+        "which reference the wheels get: configuration (Eqs. 13-18) or fixed (the paper's baseline)",
+        choices=tuple(m.value for m in Mode),
+    ),
+    Setting(
+        "body_velocity",
+        BodyVelocity.ROW_MEDIAN.value,
+        "wheel 4's velocity for the configuration reference: row_median (estimated from the configuration), eq13 (the "
+        "paper: horizontal) or odometry (odom's, where faster than the command)",
         choices=tuple(b.value for b in BodyVelocity),
     ),  # fmt: skip
     Setting("cmd_vel_stamped", False, "cmd_vel is TwistStamped (true) or Twist (false)", read_only=True),
     Setting("control_rate", 100.0, "wheel_reference rate", "Hz", (1.0, 500.0), read_only=True),
     Setting("cmd_vel_timeout", 0.5, "time without cmd_vel before the references go to zero", "s", (0.01, 10.0)),
-    Setting("joint_state_timeout", 0.1, "time without a complete joint_states before joint_state_policy applies", "s", (0.005, 10.0)),
     Setting(
-        "joint_state_policy", StalePolicy.STOP.value, "with stale joint states: stop (zero references) or fixed (the fixed reference)",
+        "joint_state_timeout",
+        0.1,
+        "time without a complete joint_states before joint_state_policy applies",
+        "s",
+        (0.005, 10.0),
+    ),
+    Setting(
+        "joint_state_policy",
+        StalePolicy.STOP.value,
+        "with stale joint states: stop (zero references) or fixed (the fixed reference)",
         choices=tuple(p.value for p in StalePolicy),
     ),  # fmt: skip
-    Setting("command_deadband", 0.001, "a cmd_vel component smaller than this is zero, so sensor noise cannot turn the wheels of a stopped vehicle", "m/s or rad/s", (0.0, 0.1)),
-    Setting("max_joint_rate", 10.0, "a joint_states rate beyond this is implausible: the message is refused and the joint state is stale at once", "rad/s", (0.1, 100.0)),
+    Setting(
+        "command_deadband",
+        0.001,
+        "a cmd_vel component smaller than this is zero, so sensor noise cannot turn the wheels of a stopped vehicle",
+        "m/s or rad/s",
+        (0.0, 0.1),
+    ),
+    Setting(
+        "max_joint_rate",
+        10.0,
+        "a joint_states rate beyond this is implausible: the message is refused and the joint state is stale at once",
+        "rad/s",
+        (0.1, 100.0),
+    ),
     Setting("max_linear_velocity", 0.5, "limit on |vx| and |vy| each", "m/s", (0.01, 5.0)),
     Setting("max_angular_velocity", 1.0, "limit on |wz|", "rad/s", (0.01, 10.0)),
     Setting("max_linear_acceleration", 1.0, "acceleration limit on vx and vy", "m/s^2", (0.01, 50.0)),
     Setting("max_angular_acceleration", 2.0, "acceleration limit on wz", "rad/s^2", (0.01, 100.0)),
-    *input_source("joint_state_source", "accept_foreign_joint_states", "joint_state_node", "joint_states are used", "every reference is zero with ERROR"),
     *input_source(
-        "odometry_source", "accept_foreign_odometry", "joint_state_node", "odom is used (body_velocity: odometry)",
+        "joint_state_source",
+        "accept_foreign_joint_states",
+        "joint_state_node",
+        "joint_states are used",
+        "every reference is zero with ERROR",
+    ),
+    *input_source(
+        "odometry_source",
+        "accept_foreign_odometry",
+        "joint_state_node",
+        "odom is used (body_velocity: odometry)",
         "wheel 4's velocity comes from the row_median estimate, with WARN",
     ),  # fmt: skip
 )
@@ -117,15 +153,20 @@ class ControllerConfig:
                     "the references would flap between zero and moving"
                 )
         return cls(
-            mode=Mode.parse(str(v["mode"])), body_velocity=BodyVelocity.parse(str(v["body_velocity"])),
-            cmd_vel_timeout=float(v["cmd_vel_timeout"]), joint_state_timeout=float(v["joint_state_timeout"]),
+            mode=Mode.parse(str(v["mode"])),
+            body_velocity=BodyVelocity.parse(str(v["body_velocity"])),
+            cmd_vel_timeout=float(v["cmd_vel_timeout"]),
+            joint_state_timeout=float(v["joint_state_timeout"]),
             policy=StalePolicy.parse(str(v["joint_state_policy"])),
-            command_deadband=float(v["command_deadband"]), max_joint_rate=float(v["max_joint_rate"]),
+            command_deadband=float(v["command_deadband"]),
+            max_joint_rate=float(v["max_joint_rate"]),
             limits=TwistLimits(
-                max_linear=float(v["max_linear_velocity"]), max_angular=float(v["max_angular_velocity"]),
-                max_linear_acceleration=float(v["max_linear_acceleration"]), max_angular_acceleration=float(v["max_angular_acceleration"]),
+                max_linear=float(v["max_linear_velocity"]),
+                max_angular=float(v["max_angular_velocity"]),
+                max_linear_acceleration=float(v["max_linear_acceleration"]),
+                max_angular_acceleration=float(v["max_angular_acceleration"]),
             ),
-        )  # fmt: skip
+        )
 
 
 class Condition(str, enum.Enum):
@@ -212,9 +253,15 @@ class ReferenceController:
             band = self.config.command_deadband
             twist = BodyTwist(*(0.0 if abs(float(x)) < band else float(x) for x in (vx, vy, wz)))
             if not stamp_age <= self.config.cmd_vel_timeout:  # also catches a NaN age
-                raise CommandError(f"cmd_vel stamped {stamp_age:.3f} s ago is older than cmd_vel_timeout = {self.config.cmd_vel_timeout} s")
+                raise CommandError(
+                    f"cmd_vel stamped {stamp_age:.3f} s ago is older than cmd_vel_timeout = "
+                    f"{self.config.cmd_vel_timeout} s"
+                )
             if stamp_age < -FUTURE_STAMP_TOLERANCE:
-                raise CommandError(f"cmd_vel stamped {-stamp_age:.3f} s in the future (more than {FUTURE_STAMP_TOLERANCE} s ahead of this clock)")
+                raise CommandError(
+                    f"cmd_vel stamped {-stamp_age:.3f} s in the future (more than {FUTURE_STAMP_TOLERANCE} s ahead of "
+                    "this clock)"
+                )
         except CommandError as exc:
             self.commands_rejected += 1
             self.last_rejection = str(exc)
@@ -227,14 +274,17 @@ class ReferenceController:
         ``stall`` s of wall time: refused and counted like a stale one (:class:`CommandError`)."""
         self.commands_rejected += 1
         self.last_rejection = (
-            f"cmd_vel from the queue after this node stood still for {stall:.3f} s (more than cmd_vel_timeout = {self.config.cmd_vel_timeout} s): backlog, refused as stale"
+            f"cmd_vel from the queue after this node stood still for {stall:.3f} s (more than "
+            f"cmd_vel_timeout = {self.config.cmd_vel_timeout} s): backlog, refused as stale"
         )
         raise CommandError(self.last_rejection)
 
     def on_joints(self, angles: Sequence[float], rates: Sequence[float], received: float) -> None:
         """A complete joint state in the vehicle's joint order (rad, rad/s)."""
         if len(angles) != self._joint_count or len(rates) != self._joint_count:
-            raise CommandError(f"joint state needs {self._joint_count} angles and rates, got {len(angles)} and {len(rates)}")
+            raise CommandError(
+                f"joint state needs {self._joint_count} angles and rates, got {len(angles)} and {len(rates)}"
+            )
         self._angles, self._rates, self._joint_time = [float(a) for a in angles], [float(r) for r in rates], received
 
     def on_body_velocity(self, velocity: Sequence[float] | None, received: float) -> None:
@@ -251,7 +301,12 @@ class ReferenceController:
         self._measured_velocity, self._measured_time = (values[0], values[1], values[2]), received
 
     def on_joint_message(
-        self, names: Sequence[str], positions: Sequence[float], velocities: Sequence[float], received: float, stamp_age: float = 0.0
+        self,
+        names: Sequence[str],
+        positions: Sequence[float],
+        velocities: Sequence[float],
+        received: float,
+        stamp_age: float = 0.0,
     ) -> bool:
         """A ``joint_states`` message as its lists: used only when it carries every joint once, with
         a finite angle and rate (``joint_state_node`` leaves an invalid joint out). False, and
@@ -259,11 +314,18 @@ class ReferenceController:
         header stamp (0 for a zero stamp): a sample older than ``joint_state_timeout`` (time going
         backwards, a queue that waited) or from the future is refused as implausible."""
         if not stamp_age <= self.config.joint_state_timeout or stamp_age < -FUTURE_STAMP_TOLERANCE:
-            when = f"{stamp_age:.3f} s ago, older than joint_state_timeout = {self.config.joint_state_timeout} s" if not stamp_age < 0 else f"{-stamp_age:.3f} s in the future"
+            when = (
+                f"{stamp_age:.3f} s ago, older than joint_state_timeout = {self.config.joint_state_timeout} s"
+                if not stamp_age < 0
+                else f"{-stamp_age:.3f} s in the future"
+            )
             self._refuse_joints(f"joint_states stamped {when}")
             return False
         if max(len(names), len(positions), len(velocities)) > MAX_MESSAGE_ENTRIES:
-            self._refuse_joints(f"joint_states with {len(names)} names, {len(positions)} positions and {len(velocities)} velocities: at most {MAX_MESSAGE_ENTRIES}, refused unread")
+            self._refuse_joints(
+                f"joint_states with {len(names)} names, {len(positions)} positions and {len(velocities)} velocities: "
+                f"at most {MAX_MESSAGE_ENTRIES}, refused unread"
+            )
             return False
         index = self._joint_index
         angles = [math.nan] * self._joint_count
@@ -303,7 +365,10 @@ class ReferenceController:
             if not joint.lower <= angle <= joint.upper:
                 return f"joint_states {joint.name} = {angle!r} rad is outside its limits [{joint.lower}, {joint.upper}]"
             if abs(rate) > self.config.max_joint_rate:
-                return f"joint_states {joint.name} rate = {rate!r} rad/s is beyond max_joint_rate = {self.config.max_joint_rate:g} rad/s"
+                return (
+                    f"joint_states {joint.name} rate = {rate!r} rad/s is beyond max_joint_rate = "
+                    f"{self.config.max_joint_rate:g} rad/s"
+                )
         return ""
 
     def summary(self, output: ControlOutput) -> tuple[str, str]:
@@ -311,7 +376,11 @@ class ReferenceController:
         command is idle, not a fault; a refused joint state is an error with its value."""
         condition = output.condition
         level = "ok" if condition in (Condition.RUNNING, Condition.NO_COMMAND, Condition.COMMAND_TIMEOUT) else "error"
-        state = f"idle (no cmd_vel for {output.command_age:.1f} s)" if condition is Condition.COMMAND_TIMEOUT else condition.value
+        state = (
+            f"idle (no cmd_vel for {output.command_age:.1f} s)"
+            if condition is Condition.COMMAND_TIMEOUT
+            else condition.value
+        )
         if self.joint_refusal:
             level, state = "error", f"{state}; {self.joint_refusal}"
         if self.held:
@@ -328,7 +397,8 @@ class ReferenceController:
             "body_velocity": self.config.body_velocity.value,
             "c": f"{references.c:.4f}",
             "condition": output.condition.value,
-            "applied_twist": f"vx {output.applied.vx:.3f} m/s, vy {output.applied.vy:.3f} m/s, wz {output.applied.wz:.3f} rad/s",
+            "applied_twist": f"vx {output.applied.vx:.3f} m/s, vy {output.applied.vy:.3f} m/s, wz "
+            f"{output.applied.wz:.3f} rad/s",
             "cmd_vel_age_s": f"{output.command_age:.3f}",
             "joint_state_age_s": f"{output.joint_age:.3f}",
             "joint_state_policy": self.config.policy.value,

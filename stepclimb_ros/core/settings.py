@@ -117,7 +117,9 @@ class Setting:
         items = list(value)
         item_type = str if default and isinstance(default[0], str) else int
         if not all(isinstance(v, item_type) and not isinstance(v, bool) for v in items):
-            raise SettingError(f"{self.name} = {value!r}: expected a list of {'names' if item_type is str else 'whole numbers'}")
+            raise SettingError(
+                f"{self.name} = {value!r}: expected a list of {'names' if item_type is str else 'whole numbers'}"
+            )
         for item in items:
             if isinstance(item, int):
                 self._check_number(item)
@@ -183,11 +185,19 @@ class Schema:
     def values(self, given: Mapping[str, Any]) -> dict[str, Any]:
         """Every setting: the checked value from ``given`` where it has one, else the default.
         Keys of ``given`` outside the schema (the rest of a params file) are ignored."""
-        return {setting.name: setting.check(given[setting.name]) if setting.name in given else setting.default for setting in self}
+        return {
+            setting.name: setting.check(given[setting.name]) if setting.name in given else setting.default
+            for setting in self
+        }
 
     def prefixed(self, prefix: str) -> Schema:
         """The same settings under ``prefix.`` (per-wheel gains, per-joint calibration)."""
-        return Schema(*(Setting(f"{prefix}.{s.name}", s.default, s.description, s.unit, s.range, s.choices, s.read_only) for s in self))
+        return Schema(
+            *(
+                Setting(f"{prefix}.{s.name}", s.default, s.description, s.unit, s.range, s.choices, s.read_only)
+                for s in self
+            )
+        )
 
     @staticmethod
     def each(schema: Schema, prefixes: Iterable[str]) -> Schema:

@@ -83,7 +83,9 @@ def success_rate(successes: int, runs: int, confidence: float = CONFIDENCE) -> R
     return Rate(successes, runs, float(interval.low), float(interval.high))
 
 
-def paired_difference(first: Mapping[int, float], second: Mapping[int, float], confidence: float = CONFIDENCE) -> Estimate:
+def paired_difference(
+    first: Mapping[int, float], second: Mapping[int, float], confidence: float = CONFIDENCE
+) -> Estimate:
     """``first - second`` over the draws (keys) where both have a finite value: the paired
     comparison of two references run on the same draws, which cancels what the draws share."""
     keys = sorted(k for k in first.keys() & second.keys() if math.isfinite(first[k]) and math.isfinite(second[k]))

@@ -190,7 +190,9 @@ class Vehicle:
 
         reference = reader.string("reference_wheel")
         if reference not in wheel_names:
-            raise VehicleConfigError(f"{prefix}.reference_wheel = {reference!r} is not in {prefix}.wheels {wheel_names}")
+            raise VehicleConfigError(
+                f"{prefix}.reference_wheel = {reference!r} is not in {prefix}.wheels {wheel_names}"
+            )
         reference_wheel = next(w for w in wheels if w.name == reference)
         if reference_wheel.link != BODY:
             raise VehicleConfigError(
@@ -245,11 +247,14 @@ def _read_link(reader: ParameterReader, name: str, joint_names: set[str]) -> Pas
     roll = reader.string(f"{name}.roll_joint")
     for key, joint in ((f"{name}.pitch_joint", pitch), (f"{name}.roll_joint", roll)):
         if joint not in joint_names:
-            raise VehicleConfigError(f"{reader.key(key)} = {joint!r} is not in {reader.key('joints')} {sorted(joint_names)}")
+            raise VehicleConfigError(
+                f"{reader.key(key)} = {joint!r} is not in {reader.key('joints')} {sorted(joint_names)}"
+            )
     position = reader.vector(f"{name}.joint_position", 3)
     if abs(position[1]) > 1e-9:
         raise VehicleConfigError(
-            f"{reader.key(name + '.joint_position')} = {list(position)}: the joint point is at axle height, so y must be 0"
+            f"{reader.key(name + '.joint_position')} = {list(position)}: the joint point is at axle height, so y must "
+            "be 0"
         )
     return PassiveLink(
         name=name,
@@ -283,24 +288,33 @@ def _check_link_tree(reader: ParameterReader, links: tuple[PassiveLink, ...], jo
     roots = [link.name for link in links if link.parent == GROUND]
     if len(roots) != 1:
         raise VehicleConfigError(
-            f"{reader.key('links')}: exactly one link needs parent {GROUND!r} (the back, measured by tilt sensors); found {roots}"
+            f"{reader.key('links')}: exactly one link needs parent {GROUND!r} (the back, measured by tilt sensors); "
+            f"found {roots}"
         )
     for link in links:
         key = reader.key(f"{link.name}.parent")
         kinds = {sensor[link.pitch_joint], sensor[link.roll_joint]}
         if link.parent == GROUND:
             if kinds != {"tilt"}:
-                raise VehicleConfigError(f"{key} = {GROUND!r}: the root link's joints must be tilt sensors (its attitude), got {sorted(kinds)}")
+                raise VehicleConfigError(
+                    f"{key} = {GROUND!r}: the root link's joints must be tilt sensors (its attitude), got "
+                    f"{sorted(kinds)}"
+                )
             if any(abs(c) > 1e-9 for c in link.joint_position) or abs(link.roll_axis_height) > 1e-9:
                 raise VehicleConfigError(
-                    f"{reader.key(link.name + '.joint_position')} = {list(link.joint_position)}, roll_axis_height = {link.roll_axis_height}: "
+                    f"{reader.key(link.name + '.joint_position')} = {list(link.joint_position)}, roll_axis_height = "
+                    f"{link.roll_axis_height}: "
                     "the root link turns about the reference wheel's axle (frame {4}'s origin), so both must be 0"
                 )
             continue
         if link.parent not in by_name:
-            raise VehicleConfigError(f"{key} = {link.parent!r}: expected {GROUND!r} or one of {reader.key('links')} {sorted(by_name)}")
+            raise VehicleConfigError(
+                f"{key} = {link.parent!r}: expected {GROUND!r} or one of {reader.key('links')} {sorted(by_name)}"
+            )
         if "tilt" in kinds:
-            raise VehicleConfigError(f"{key} = {link.parent!r}: a link measured by tilt sensors hangs from the ground, not from a link")
+            raise VehicleConfigError(
+                f"{key} = {link.parent!r}: a link measured by tilt sensors hangs from the ground, not from a link"
+            )
         seen = {link.name}
         parent = link.parent
         while parent != GROUND:
@@ -314,7 +328,8 @@ def _read_wheel(reader: ParameterReader, name: str, link_names: set[str]) -> Whe
     link = reader.string(f"{name}.link")
     if link != BODY and link not in link_names:
         raise VehicleConfigError(
-            f"{reader.key(name + '.link')} = {link!r}: expected {BODY!r} or one of {reader.key('links')} {sorted(link_names)}"
+            f"{reader.key(name + '.link')} = {link!r}: expected {BODY!r} or one of {reader.key('links')} "
+            f"{sorted(link_names)}"
         )
     position = reader.vector(f"{name}.position", 3)
     if abs(position[1]) > 1e-9:
@@ -348,7 +363,9 @@ class ParameterReader:
     """Typed access to flat parameters, with errors (of class ``error``) that name the full key and
     the bad value."""
 
-    def __init__(self, parameters: Mapping[str, Any], prefix: str, error: type[StepclimbError] = VehicleConfigError) -> None:
+    def __init__(
+        self, parameters: Mapping[str, Any], prefix: str, error: type[StepclimbError] = VehicleConfigError
+    ) -> None:
         self._parameters = parameters
         self._prefix = prefix
         self._error = error
@@ -405,7 +422,10 @@ class ParameterReader:
     def _within(self, name: str, value: float, bounds: tuple[float, float], unit: str) -> float:
         low, high = bounds
         if not low <= value <= high:
-            raise self._error(f"{self.key(name)} = {value!r}: expected {low:g} .. {high:g} {unit} for a vehicle this package can simulate")
+            raise self._error(
+                f"{self.key(name)} = {value!r}: expected {low:g} .. {high:g} {unit} for a vehicle this package can "
+                "simulate"
+            )
         return value
 
     def non_negative(self, name: str) -> float:
@@ -423,7 +443,9 @@ class ParameterReader:
         ):
             raise self._error(f"{self.key(name)} = {value!r}: expected {length} finite numbers")
         if any(abs(v) > LENGTHS[1] for v in value):
-            raise self._error(f"{self.key(name)} = {value!r}: every component within +-{LENGTHS[1]:g} (m or a unit vector)")
+            raise self._error(
+                f"{self.key(name)} = {value!r}: every component within +-{LENGTHS[1]:g} (m or a unit vector)"
+            )
         return tuple(float(v) for v in value)
 
 

@@ -29,7 +29,14 @@ from typing import TYPE_CHECKING, Any, NoReturn
 from stepclimb_ros.core.can_protocol import CAN_LINK, COUNTER_MODULO, WheelCommand, frame_id_settings
 from stepclimb_ros.core.errors import CommandError, ControlConfigError
 from stepclimb_ros.core.pid import GAINS, PidController, PidGains, coordinate_torques
-from stepclimb_ros.core.settings import FUTURE_STAMP_TOLERANCE, MAX_MESSAGE_ENTRIES, Schema, Setting, brief, input_source
+from stepclimb_ros.core.settings import (
+    FUTURE_STAMP_TOLERANCE,
+    MAX_MESSAGE_ENTRIES,
+    Schema,
+    Setting,
+    brief,
+    input_source,
+)
 
 if TYPE_CHECKING:
     from collections.abc import Mapping, Sequence
@@ -51,21 +58,47 @@ SETTINGS = Schema(
     Setting("control_rate", 200.0, "control loop rate", "Hz", (1.0, 500.0), read_only=True),
     Setting("reference_timeout", 0.25, "time without wheel_reference before the wheels ramp to zero", "s", (0.01, 5.0)),
     Setting("feedback_timeout", 0.05, "time without a wheel's feedback before it is a fault", "s", (0.005, 1.0)),
-    Setting("stop_deceleration", 20.0, "deceleration of the ramp to zero after a reference timeout", "rad/s^2", (0.1, 1000.0)),
-    Setting("fault_stops_all", True, "a fault of one wheel stops all wheels"),
-    Setting("max_wheel_speed", 25.0, "a wheel_reference faster than this is refused and the wheels ramp to zero", "rad/s", (1.0, 200.0)),
     Setting(
-        "max_torque_spread", 0.0,
-        "how far a driving wheel's torque may be from the driving wheels' median (traction coordination); 0 = off", "N m", (0.0, 30.0),
+        "stop_deceleration",
+        20.0,
+        "deceleration of the ramp to zero after a reference timeout",
+        "rad/s^2",
+        (0.1, 1000.0),
+    ),
+    Setting("fault_stops_all", True, "a fault of one wheel stops all wheels"),
+    Setting(
+        "max_wheel_speed",
+        25.0,
+        "a wheel_reference faster than this is refused and the wheels ramp to zero",
+        "rad/s",
+        (1.0, 200.0),
+    ),
+    Setting(
+        "max_torque_spread",
+        0.0,
+        "how far a driving wheel's torque may be from the driving wheels' median (traction coordination); 0 = off",
+        "N m",
+        (0.0, 30.0),
     ),  # fmt: skip
-    *input_source("reference_source", "accept_foreign_references", "reference_node", "wheel_reference is obeyed (accepting others: a mux, a test rig)", "every wheel is held at zero with ERROR"),
+    *input_source(
+        "reference_source",
+        "accept_foreign_references",
+        "reference_node",
+        "wheel_reference is obeyed (accepting others: a mux, a test rig)",
+        "every wheel is held at zero with ERROR",
+    ),
 )
 """The wheel-driver core's settings (``wheel_driver_node``'s parameters, with the gains and the CAN link)."""
 
 
 def node_settings(wheel_names: Sequence[str]) -> Schema:
     """Every setting of ``wheel_driver_node``: the CAN link and frame ids, the core, each wheel's gains."""
-    return CAN_LINK + frame_id_settings(wheel_names) + SETTINGS + Schema.each(GAINS, (f"gains.{wheel}" for wheel in wheel_names))
+    return (
+        CAN_LINK
+        + frame_id_settings(wheel_names)
+        + SETTINGS
+        + Schema.each(GAINS, (f"gains.{wheel}" for wheel in wheel_names))
+    )
 
 
 @dataclass(frozen=True)
@@ -85,7 +118,9 @@ class WheelDriverConfig:
     """s: the nominal control period; a period longer than ``OVERRUN_FACTOR`` times it is an overrun."""
 
     @classmethod
-    def from_settings(cls, wheels: Sequence[str], gains: Mapping[str, PidGains], values: Mapping[str, Any]) -> WheelDriverConfig:
+    def from_settings(
+        cls, wheels: Sequence[str], gains: Mapping[str, PidGains], values: Mapping[str, Any]
+    ) -> WheelDriverConfig:
         """From :data:`SETTINGS` values (the node's timer runs at ``control_rate``); a spread of 0 is off."""
         checked = SETTINGS.values(values)
         spread = float(checked["max_torque_spread"])
@@ -99,7 +134,13 @@ class WheelDriverConfig:
     def __post_init__(self) -> None:
         if set(self.gains) != set(self.wheels):
             raise ControlConfigError(f"gains are given for {sorted(self.gains)} but the wheels are {list(self.wheels)}")
-        for name in ("reference_timeout", "feedback_timeout", "stop_deceleration", "max_torque_spread", "control_period"):
+        for name in (
+            "reference_timeout",
+            "feedback_timeout",
+            "stop_deceleration",
+            "max_torque_spread",
+            "control_period",
+        ):
             value = getattr(self, name)
             if not value > 0 or math.isnan(value):
                 raise ControlConfigError(f"{name} = {value!r}: must be > 0")
@@ -191,31 +232,48 @@ class WheelDriverCore:
         missing = [w for w in self.config.wheels if w not in omegas]
         unknown = [w for w in omegas if w not in self.wheels]
         if missing or unknown:
-            self._reject(f"wheel_reference must name every wheel {list(self.config.wheels)}: missing {brief(missing)}, unknown {brief(unknown)}")
+            self._reject(
+                f"wheel_reference must name every wheel {list(self.config.wheels)}: missing {brief(missing)}, unknown "
+                f"{brief(unknown)}"
+            )
         for name, value in omegas.items():
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
                 self._reject(f"wheel_reference {name} = {value!r}: not a finite number")
             if abs(value) > self.config.max_wheel_speed:
                 # Implausible, not just malformed: do not keep driving on the previous reference.
                 self._reference_time = -math.inf
-                self.refusal = f"wheel_reference {name} = {float(value)!r} rad/s is beyond max_wheel_speed = {self.config.max_wheel_speed:g} rad/s: ramping to zero"
+                self.refusal = (
+                    f"wheel_reference {name} = {float(value)!r} rad/s is beyond max_wheel_speed = "
+                    f"{self.config.max_wheel_speed:g} rad/s: ramping to zero"
+                )
                 self._reject(self.refusal)
         self.refusal = ""
         self.counters.references_accepted += 1
         self._target = {name: float(omegas[name]) for name in self.config.wheels}
         self._reference_time = now
 
-    def on_reference_lists(self, names: Sequence[str], velocities: Sequence[float], now: float, stamp_age: float = 0.0) -> None:
+    def on_reference_lists(
+        self, names: Sequence[str], velocities: Sequence[float], now: float, stamp_age: float = 0.0
+    ) -> None:
         """:meth:`on_reference` from a JointState's parallel ``name`` and ``velocity`` lists.
         ``stamp_age`` is now minus the message's header stamp (0 for an unstamped one): a
         reference older than ``reference_timeout`` (queued while this process was stopped, say)
         or stamped ahead of this clock is refused."""
         if not stamp_age <= self.config.reference_timeout:
-            self._reject(f"wheel_reference stamped {stamp_age:.3f} s ago is older than reference_timeout = {self.config.reference_timeout} s")
+            self._reject(
+                f"wheel_reference stamped {stamp_age:.3f} s ago is older than reference_timeout = "
+                f"{self.config.reference_timeout} s"
+            )
         if stamp_age < -FUTURE_STAMP_TOLERANCE:
-            self._reject(f"wheel_reference stamped {-stamp_age:.3f} s in the future (more than {FUTURE_STAMP_TOLERANCE} s ahead of this clock)")
+            self._reject(
+                f"wheel_reference stamped {-stamp_age:.3f} s in the future (more than {FUTURE_STAMP_TOLERANCE} s ahead "
+                "of this clock)"
+            )
         if max(len(names), len(velocities)) > MAX_MESSAGE_ENTRIES:
-            self._reject(f"wheel_reference with {len(names)} names and {len(velocities)} velocities: at most {MAX_MESSAGE_ENTRIES}, refused unread")
+            self._reject(
+                f"wheel_reference with {len(names)} names and {len(velocities)} velocities: at most "
+                f"{MAX_MESSAGE_ENTRIES}, refused unread"
+            )
         if len(names) != len(velocities):
             self._reject(f"wheel_reference has {len(names)} names but {len(velocities)} velocities")
         if len(set(names)) != len(names):
@@ -225,7 +283,10 @@ class WheelDriverCore:
     def refuse_backlog(self, stall: float) -> NoReturn:
         """A reference without a stamp that waited in the queue while the node stood still for
         ``stall`` s of wall time: refused and counted like a stale one (:class:`CommandError`)."""
-        self._reject(f"wheel_reference from the queue after this node stood still for {stall:.3f} s (more than reference_timeout = {self.config.reference_timeout} s): backlog, refused as stale")
+        self._reject(
+            f"wheel_reference from the queue after this node stood still for {stall:.3f} s (more than "
+            f"reference_timeout = {self.config.reference_timeout} s): backlog, refused as stale"
+        )
 
     def _reject(self, reason: str) -> NoReturn:
         self.counters.references_rejected += 1
@@ -308,7 +369,12 @@ class WheelDriverCore:
                     pid.reset()
                 for status in self.wheels.values():
                     status.fault_reason = ""
-            elif self.state is DriverState.FAULT and not self.config.fault_stops_all and not self._blocks and reference_fresh:
+            elif (
+                self.state is DriverState.FAULT
+                and not self.config.fault_stops_all
+                and not self._blocks
+                and reference_fresh
+            ):
                 # fault_stops_all off: only the faulty wheels stay disabled; the rest run on.
                 return self._run(now, dt, unhealthy, self._target)
             else:
@@ -334,7 +400,12 @@ class WheelDriverCore:
 
     def status(self) -> tuple[str, str, dict[str, str]]:
         """What ``diagnostics`` reports: level (ok, warn, error), message and values, as strings."""
-        level = {DriverState.RUNNING: "ok", DriverState.WAITING: "ok", DriverState.STOPPING: "warn", DriverState.FAULT: "error"}[self.state]
+        level = {
+            DriverState.RUNNING: "ok",
+            DriverState.WAITING: "ok",
+            DriverState.STOPPING: "warn",
+            DriverState.FAULT: "error",
+        }[self.state]
         if self.refusal:
             level = "error"
         counters = self.counters
@@ -356,19 +427,27 @@ class WheelDriverCore:
         for wheel in self.config.wheels:
             status = self.wheels[wheel]
             values[wheel] = (
-                f"ref {status.reference:.3f} rad/s, measured {status.measured_velocity:.3f} rad/s, torque {status.torque:.3f} N m, "
-                f"{'enabled' if status.enabled else 'disabled'}{', ' + status.fault_reason if status.fault_reason else ''}"
+                f"ref {status.reference:.3f} rad/s, measured {status.measured_velocity:.3f} rad/s, torque "
+                f"{status.torque:.3f} N m, "
+                f"{'enabled' if status.enabled else 'disabled'}"
+                f"{', ' + status.fault_reason if status.fault_reason else ''}"
             )
         values["most_torque_sign_flips_per_window"] = ", ".join(f"{w} {n}" for w, n in self.most_flips.items())
         # The state alone where the reason only repeats it.
-        message = self.state.value if self.state_reason in ("", self.state.value) else f"{self.state.value}: {self.state_reason}"
+        message = (
+            self.state.value
+            if self.state_reason in ("", self.state.value)
+            else f"{self.state.value}: {self.state_reason}"
+        )
         if self.refusal:
             message = f"{message}; {self.refusal}"
         oscillating = self.oscillating(self._last_step) if self._last_step is not None else {}
         if oscillating:
             level = "error" if level == "error" else "warn"
             message += "; " + ", ".join(
-                f"{w} oscillates: {n} torque sign flips in {OSCILLATION_WINDOW:g} s (threshold {OSCILLATION_FLIPS}; lower its gains)" for w, n in oscillating.items()
+                f"{w} oscillates: {n} torque sign flips in {OSCILLATION_WINDOW:g} s (threshold {OSCILLATION_FLIPS}; "
+                "lower its gains)"
+                for w, n in oscillating.items()
             )
         return level, message, values
 
@@ -377,7 +456,9 @@ class WheelDriverCore:
         return self._zero_all()
 
     # -- internals ------------------------------------------------------------------------------
-    def _run(self, now: float, dt: float, disabled: Mapping[str, str], targets: Mapping[str, float]) -> list[WheelCommand]:
+    def _run(
+        self, now: float, dt: float, disabled: Mapping[str, str], targets: Mapping[str, float]
+    ) -> list[WheelCommand]:
         active = [w for w in self.config.wheels if w not in disabled]
         # A starved loop (a period far longer than nominal: a frozen or CPU-starved process) must
         # not integrate the whole gap: one step of a 1 s gap at 3 rad/s of error would add 12 N m
@@ -471,6 +552,7 @@ class WheelDriverCore:
             self._stopped_at = self._last_step
         if self._reference_time is not None:
             self._stopped_at = max(self._stopped_at, self._reference_time)
+
 
 def _towards_zero(value: float, step: float) -> float:
     if abs(value) <= step:

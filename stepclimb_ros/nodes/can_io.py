@@ -68,7 +68,9 @@ class BoundedListener(can.Listener):
         return decoded_frames
 
 
-def open_bus(interface: str, channel: str, bitrate: int = 0, clock: Callable[[], float] = time.monotonic) -> tuple[can.BusABC, can.Notifier, BoundedListener]:
+def open_bus(
+    interface: str, channel: str, bitrate: int = 0, clock: Callable[[], float] = time.monotonic
+) -> tuple[can.BusABC, can.Notifier, BoundedListener]:
     """Bus, its Notifier and the listener it feeds (receive times on ``clock``). Raises one of :data:`OPEN_ERRORS`."""
     kwargs: dict[str, Any] = {"interface": interface, "channel": channel}
     if bitrate:

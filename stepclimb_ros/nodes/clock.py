@@ -64,7 +64,11 @@ def refuse_sim_time_change(node: Node, parameters: Sequence[Parameter]) -> SetPa
     timeouts and the times its cores hold would jump between two clocks), or None."""
     for parameter in parameters:
         if parameter.name == "use_sim_time" and bool(parameter.value) != uses_sim_time(node):
-            return SetParametersResult(successful=False, reason=f"use_sim_time = {parameter.value!r}: the clock cannot change while the node runs; restart it with the value")
+            return SetParametersResult(
+                successful=False,
+                reason=f"use_sim_time = {parameter.value!r}: the clock cannot change while the node runs; restart it "
+                "with the value",
+            )
     return None
 
 
@@ -89,7 +93,9 @@ class PeriodTimer:
 
     def _fire(self) -> None:
         now = self._clock.now().nanoseconds
-        if self._last_ns is not None and 0 <= now - self._last_ns < self._half_period_ns:  # a clock gone back (a new simulation) runs
+        if (
+            self._last_ns is not None and 0 <= now - self._last_ns < self._half_period_ns
+        ):  # a clock gone back (a new simulation) runs
             self.early_calls += 1
             self.timer.reset()  # the next call one period from this clock's now: the skipped tick
             return
@@ -135,7 +141,8 @@ class ClockWatchdog:
             self.stalls += 1
             self._checks_stalled = 0
         self.reason = (
-            f"the simulated clock stopped at {now * 1e-9:.3f} s: use_sim_time is true and /clock has not advanced for {standing:.1f} s of wall time"
+            f"the simulated clock stopped at {now * 1e-9:.3f} s: use_sim_time is true and /clock has not advanced for "
+            f"{standing:.1f} s of wall time"
             " (is the simulator running?); wheels held at zero"
         )
         self._on_stalled(self.reason, self._checks_stalled % REPORT_EVERY == 0)

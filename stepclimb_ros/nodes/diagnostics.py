@@ -72,9 +72,15 @@ class StatusNameWatch:
         extra = len(self.seen) - len(self.sent)
         if extra <= SPOOF_MARGIN:
             return ""
-        publishers = sorted({f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in self.node.get_publishers_info_by_topic(DIAGNOSTICS_TOPIC)})
+        publishers = sorted(
+            {
+                f"{i.node_namespace.rstrip('/')}/{i.node_name}"
+                for i in self.node.get_publishers_info_by_topic(DIAGNOSTICS_TOPIC)
+            }
+        )
         return (
-            f"{len(self.seen)} statuses named {self.prefix.rstrip(': ')!r} in {SPOOF_WINDOW:g} s, {len(self.sent)} of them sent by this node: "
+            f"{len(self.seen)} statuses named {self.prefix.rstrip(': ')!r} in {SPOOF_WINDOW:g} s, {len(self.sent)} of "
+            "them sent by this node: "
             f"another publisher uses its name (publishers of {DIAGNOSTICS_TOPIC}: {brief(publishers)})"
         )
 
@@ -98,7 +104,10 @@ def publish_status(
     array.header.stamp = node.get_clock().now().to_msg()
     array.status = [
         DiagnosticStatus(
-            level=LEVELS[level], name=f"{status_prefix(node)}: {name}", message=cut(message), hardware_id=hardware_id or "none",
+            level=LEVELS[level],
+            name=f"{status_prefix(node)}: {name}",
+            message=cut(message),
+            hardware_id=hardware_id or "none",
             values=[KeyValue(key=cut(str(k)), value=cut(str(v))) for k, v in values.items()],
         )  # fmt: skip
     ]

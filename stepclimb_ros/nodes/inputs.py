@@ -23,7 +23,10 @@ if TYPE_CHECKING:
 # short queue: the newest sample is the only one that matters, and they match any publisher.
 STATE_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 CONTROL_SUBSCRIPTION_QOS = QoSProfile(
-    depth=5, reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE, history=HistoryPolicy.KEEP_LAST
+    depth=5,
+    reliability=ReliabilityPolicy.BEST_EFFORT,
+    durability=DurabilityPolicy.VOLATILE,
+    history=HistoryPolicy.KEEP_LAST,
 )
 
 
@@ -46,7 +49,9 @@ def stamp_age(node: Node, stamp: Any) -> float:
     return (node.get_clock().now().nanoseconds - nanoseconds) * 1e-9
 
 
-def publisher_type_problem(node: Node, topic: str, expected: str, alternative: str, switch: str) -> tuple[str, str] | None:
+def publisher_type_problem(
+    node: Node, topic: str, expected: str, alternative: str, switch: str
+) -> tuple[str, str] | None:
     """A publisher of another type on ``topic`` never matches and no message arrives from it: the
     problem, and what to do (``switch`` where the type is ``alternative``, the other one this node
     can take), or None."""
@@ -55,7 +60,11 @@ def publisher_type_problem(node: Node, topic: str, expected: str, alternative: s
     if not others:
         return None
     problem = f"{resolved} has a publisher of type {', '.join(others)}; this node takes {expected}"
-    advice = f"set the parameter {switch} (or make the publisher send {expected})" if alternative in others else f"make it publish {expected}"
+    advice = (
+        f"set the parameter {switch} (or make the publisher send {expected})"
+        if alternative in others
+        else f"make it publish {expected}"
+    )
     return problem, advice
 
 
@@ -65,7 +74,9 @@ def foreign_publishers(node: Node, topic: str, expected: str) -> list[str]:
     SROS2 is the real lock (config/sros2); this is the belt without it."""
     resolved = node.resolve_topic_name(topic)
     own = f"{node.get_namespace().rstrip('/')}/{expected}"
-    names = {f"{info.node_namespace.rstrip('/')}/{info.node_name}" for info in node.get_publishers_info_by_topic(resolved)}
+    names = {
+        f"{info.node_namespace.rstrip('/')}/{info.node_name}" for info in node.get_publishers_info_by_topic(resolved)
+    }
     return sorted(names - {own})
 
 
@@ -129,9 +140,15 @@ class SourceGuard:
     stranger that left sends nothing to say so)."""
 
     def __init__(
-        self, node: Node, topic: str, source_parameter: str, accept_parameter: str, consequence: str,
-        on_strangers: Callable[[str], None] = lambda reason: None, on_clear: Callable[[], None] = lambda: None,
-    ) -> None:  # fmt: skip
+        self,
+        node: Node,
+        topic: str,
+        source_parameter: str,
+        accept_parameter: str,
+        consequence: str,
+        on_strangers: Callable[[str], None] = lambda reason: None,
+        on_clear: Callable[[], None] = lambda: None,
+    ) -> None:
         self.node, self.topic = node, topic
         self.source_parameter, self.accept_parameter = source_parameter, accept_parameter
         self.consequence = consequence
@@ -160,7 +177,10 @@ class SourceGuard:
         self._strangers = strangers = self.strangers()
         if strangers and not self.accepting:
             expected = f"not only {self.source}" if self.source else f"and {self.source_parameter} names no node"
-            self.reason = f"{self.topic} also published by {strangers}, {expected}{self.consequence} ({self.accept_parameter} is false)"
+            self.reason = (
+                f"{self.topic} also published by {strangers}, {expected}{self.consequence} "
+                f"({self.accept_parameter} is false)"
+            )
             self.on_strangers(self.reason)
         else:
             self.reason = ""
@@ -174,4 +194,8 @@ class SourceGuard:
         """For diagnostics, after :meth:`check`: the strangers it found that ``accept_parameter``
         lets through, or empty."""
         strangers = self._strangers if self.accepting else []
-        return f"{self.topic} also published by {strangers} (accepted: {self.accept_parameter} is true)" if strangers else ""
+        return (
+            f"{self.topic} also published by {strangers} (accepted: {self.accept_parameter} is true)"
+            if strangers
+            else ""
+        )

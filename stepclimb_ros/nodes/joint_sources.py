@@ -1,9 +1,9 @@
 """Where ``joint_state_node`` gets raw passive-joint readings. A source is one class in :data:`SOURCES`.
 
 A source is polled by the node's timer and returns the samples received since the last poll, each
-with its receive time on the node's clock (``clock``: ``time.monotonic()`` on the robot); it never blocks and never raises for a sensor
-problem (it reports it in :meth:`JointSource.health`). Readings are raw: calibration and range
-checks are the estimator's (:mod:`stepclimb_ros.core.joint_estimation`).
+with its receive time on the node's clock (``clock``: ``time.monotonic()`` on the robot); it never
+blocks and never raises for a sensor problem (it reports it in :meth:`JointSource.health`).
+Readings are raw: calibration and range checks are the estimator's (:mod:`stepclimb_ros.core.joint_estimation`).
 """
 
 from __future__ import annotations
@@ -21,7 +21,6 @@ if TYPE_CHECKING:
     from pathlib import Path
 
 
-
 class JointSource(Protocol):
     description: str
 
@@ -36,14 +35,20 @@ class CanJointSource:
     """Joint-sensor frames (``FrontJointSensors``, ``RearTiltSensor``) decoded with the project's DBC,
     over a :class:`~stepclimb_ros.nodes.can_io.CanLink` (reopening with back-off, as the wheel driver's)."""
 
-    def __init__(self, interface: str, channel: str, bitrate: int, dbc: Path, clock: Callable[[], float] = time.monotonic) -> None:
+    def __init__(
+        self, interface: str, channel: str, bitrate: int, dbc: Path, clock: Callable[[], float] = time.monotonic
+    ) -> None:
         self.protocol = MotorProtocol(dbc, {}, {})  # sensor frames only; wheel ids are the driver's
         self.description = f"can {interface}:{channel}"
         self.link = CanLink(interface, channel, bitrate, clock=clock)
         self.frames = 0
 
     def poll(self) -> list[RawSample]:
-        samples = [RawSample(received, decoded.angles) for received, decoded in self.link.poll(self.protocol) if isinstance(decoded, JointSample)]
+        samples = [
+            RawSample(received, decoded.angles)
+            for received, decoded in self.link.poll(self.protocol)
+            if isinstance(decoded, JointSample)
+        ]
         self.frames += len(samples)
         return samples
 
@@ -63,7 +68,9 @@ def _sim_source(**_: Any) -> JointSource:
     raise StepclimbError("source = 'sim' needs the simulation in this process: start it with stepclimb-bringup --sim")
 
 
-def _can_source(interface: str, channel: str, bitrate: int, dbc: Path, clock: Callable[[], float] = time.monotonic) -> JointSource:
+def _can_source(
+    interface: str, channel: str, bitrate: int, dbc: Path, clock: Callable[[], float] = time.monotonic
+) -> JointSource:
     return CanJointSource(interface, channel, bitrate, dbc, clock)
 
 

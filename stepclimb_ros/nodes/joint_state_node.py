@@ -60,8 +60,17 @@ class JointStateNode(Node):
         self.estimator = JointStateEstimator.from_settings(self.vehicle, values, calibration)
         dbc = dbc_path(values["dbc_file"])
         self.time = NodeTime(self)
-        self.source = source if source is not None else make_source(
-            str(values["source"]), interface=values["can_interface"], channel=values["can_channel"], bitrate=values["can_bitrate"], dbc=dbc, clock=self.time.now
+        self.source = (
+            source
+            if source is not None
+            else make_source(
+                str(values["source"]),
+                interface=values["can_interface"],
+                channel=values["can_channel"],
+                bitrate=values["can_bitrate"],
+                dbc=dbc,
+                clock=self.time.now,
+            )
         )
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
@@ -71,7 +80,10 @@ class JointStateNode(Node):
         self.publisher = self.create_publisher(JointState, "joint_states", STATE_QOS)
         self.input_sources = {
             topic: SourceGuard(self, topic, f"{key}_source", f"accept_foreign_{topic}", consequence)
-            for topic, key, consequence in (("imu", "imu", ": the back's joints from the tilt sensor"), ("wheel_states", "wheel_state", ": no odom"))
+            for topic, key, consequence in (
+                ("imu", "imu", ": the back's joints from the tilt sensor"),
+                ("wheel_states", "wheel_state", ": no odom"),
+            )
         }
         self.create_subscription(Imu, "imu", self._on_imu, CONTROL_SUBSCRIPTION_QOS)
         self.odometry = WheelOdometry(self.vehicle)
@@ -89,7 +101,9 @@ class JointStateNode(Node):
         self.period_timer = PeriodTimer(self, 1.0 / self.publish_rate, self._publish)
         self.create_timer(1.0, self._publish_diagnostics)
         self.clock_watchdog = ClockWatchdog(self, self._on_clock_stalled)
-        self.get_logger().info(f"joints {list(self.vehicle.joint_names)} from {self.source.description} at {self.publish_rate:g} Hz")
+        self.get_logger().info(
+            f"joints {list(self.vehicle.joint_names)} from {self.source.description} at {self.publish_rate:g} Hz"
+        )
         self._bus_state = ""
         self._log_bus_state()
 
@@ -100,8 +114,15 @@ class JointStateNode(Node):
             return refused
         result = check_settings(self.schema, parameters)
         for parameter in parameters:
-            if result.successful and parameter.name.startswith("calibration.") and parameter.name.endswith(".sign") and parameter.value not in (-1, 1):
-                return SetParametersResult(successful=False, reason=f"{parameter.name} = {parameter.value}: expected -1 or 1")
+            if (
+                result.successful
+                and parameter.name.startswith("calibration.")
+                and parameter.name.endswith(".sign")
+                and parameter.value not in (-1, 1)
+            ):
+                return SetParametersResult(
+                    successful=False, reason=f"{parameter.name} = {parameter.value}: expected -1 or 1"
+                )
         return result
 
     def _apply_parameters(self, parameters: list[Any]) -> None:
@@ -135,7 +156,10 @@ class JointStateNode(Node):
         age = stamp_age(self, message.header.stamp)
         timeout = self.estimator.attitude.timeout if self.estimator.attitude is not None else 0.0
         if not stamp_fresh(age, timeout):
-            self._refuse_imu(f"imu stamp {message.header.stamp.sec}.{message.header.stamp.nanosec:09d} is {age:.3f} s old (at most imu_timeout = {timeout} s, and not in the future)")
+            self._refuse_imu(
+                f"imu stamp {message.header.stamp.sec}.{message.header.stamp.nanosec:09d} is {age:.3f} s old (at most "
+                f"imu_timeout = {timeout} s, and not in the future)"
+            )
             return
         w, a = message.angular_velocity, message.linear_acceleration
         problem = self.estimator.update_imu(ImuSample(self.time.now() - age, (w.x, w.y, w.z), (a.x, a.y, a.z)))
@@ -149,7 +173,9 @@ class JointStateNode(Node):
         joint_state_node would parse every wheel state for nothing."""
         listened = self.odometry_publisher.get_subscription_count() > 0
         if listened and self._wheel_subscription is None:
-            self._wheel_subscription = self.create_subscription(JointState, "wheel_states", self._on_wheel_states, CONTROL_SUBSCRIPTION_QOS)
+            self._wheel_subscription = self.create_subscription(
+                JointState, "wheel_states", self._on_wheel_states, CONTROL_SUBSCRIPTION_QOS
+            )
             self._odometry_problem = "no wheel_states yet"
         elif not listened and self._wheel_subscription is not None:
             self.destroy_subscription(self._wheel_subscription)
@@ -163,11 +189,15 @@ class JointStateNode(Node):
             self._odometry_problem = self.input_sources["wheel_states"].reason
             return
         if max(len(message.name), len(message.velocity)) > MAX_MESSAGE_ENTRIES:
-            self._odometry_problem = f"wheel_states with {len(message.name)} names: at most {MAX_MESSAGE_ENTRIES}, refused unread"
+            self._odometry_problem = (
+                f"wheel_states with {len(message.name)} names: at most {MAX_MESSAGE_ENTRIES}, refused unread"
+            )
             return
         age = stamp_age(self, message.header.stamp)
         if not stamp_fresh(age, self.wheel_state_timeout):
-            self._odometry_problem = f"wheel_states stamped {age:.3f} s ago (at most wheel_state_timeout = {self.wheel_state_timeout} s)"
+            self._odometry_problem = (
+                f"wheel_states stamped {age:.3f} s ago (at most wheel_state_timeout = {self.wheel_state_timeout} s)"
+            )
             return
         speeds = dict(zip(message.name, message.velocity))
         missing = [name for name in self.vehicle.wheel_names if not math.isfinite(speeds.get(name, math.nan))]
@@ -186,8 +216,12 @@ class JointStateNode(Node):
         imu = self.estimator.imu_attitude(now)
         yaw_rate = imu.yaw_rate if imu is not None and imu.status is AttitudeStatus.OK else None
         estimate = self.odometry.update(
-            self._wheel_time, [self._wheel_speeds[name] for name in self.vehicle.wheel_names], [e.angle for e in estimates], [e.rate for e in estimates], yaw_rate
-        )  # fmt: skip
+            self._wheel_time,
+            [self._wheel_speeds[name] for name in self.vehicle.wheel_names],
+            [e.angle for e in estimates],
+            [e.rate for e in estimates],
+            yaw_rate,
+        )
         message = Odometry(child_frame_id="frame_4")
         message.header.frame_id = "odom"
         message.header.stamp = (self.get_clock().now() - Duration(seconds=now - estimate.time)).to_msg()
@@ -251,23 +285,35 @@ class JointStateNode(Node):
         else:
             level, summary = "error", "; ".join(e.detail for e in bad)
         imu = self.estimator.imu_attitude(self.time.now())
-        warnings = [f"{imu.detail}; the back's joints from the tilt sensor"] if imu is not None and imu.status in (AttitudeStatus.SILENT, AttitudeStatus.REJECTED) else []
-        warnings += [guard.reason for guard in self.input_sources.values() if guard.reason]  # a stranger is named even when it is why the IMU is silent
+        warnings = (
+            [f"{imu.detail}; the back's joints from the tilt sensor"]
+            if imu is not None and imu.status in (AttitudeStatus.SILENT, AttitudeStatus.REJECTED)
+            else []
+        )
+        warnings += [
+            guard.reason for guard in self.input_sources.values() if guard.reason
+        ]  # a stranger is named even when it is why the IMU is silent
         warnings += [report for report in (guard.accepted_report() for guard in self.input_sources.values()) if report]
         if warnings and level == "ok":
             level, summary = "warn", "; ".join(warnings)
         values: dict[str, Any] = {
-            e.name: f"{e.status.value}: {e.angle:.4f} rad, {e.rate:.4f} rad/s" if e.status is JointStatus.OK else f"{e.status.value}: {e.detail}"
+            e.name: f"{e.status.value}: {e.angle:.4f} rad, {e.rate:.4f} rad/s"
+            if e.status is JointStatus.OK
+            else f"{e.status.value}: {e.detail}"
             for e in estimates
         }
         values.update(self.source.health())
         if imu is not None:
             values["imu"] = (
-                f"ok: pitch {imu.pitch:.4f} rad, roll {imu.roll:.4f} rad{', accelerometer ignored (impact)' if imu.accelerometer_ignored else ''}"
-                if imu.status is AttitudeStatus.OK else f"{imu.status.value}: {imu.detail}"
+                f"ok: pitch {imu.pitch:.4f} rad, roll {imu.roll:.4f} "
+                f"rad{', accelerometer ignored (impact)' if imu.accelerometer_ignored else ''}"
+                if imu.status is AttitudeStatus.OK
+                else f"{imu.status.value}: {imu.detail}"
             )
             values.update(imu_samples_refused=self._imu_refused, last_imu_refusal=self._imu_problem)
-        values["odom"] = f"{self._odometry_published} published" + (f"; not now: {self._odometry_problem}" if self._odometry_problem else "")
+        values["odom"] = f"{self._odometry_published} published" + (
+            f"; not now: {self._odometry_problem}" if self._odometry_problem else ""
+        )
         values.update(self.clock_watchdog.status())
         values["timer_early_calls"] = str(self.period_timer.early_calls)
         self._log_bus_state()

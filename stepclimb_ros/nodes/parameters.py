@@ -33,7 +33,9 @@ def describe(
 ) -> ParameterDescriptor:
     descriptor = ParameterDescriptor(description=description, read_only=read_only)
     if float_range is not None:
-        descriptor.floating_point_range = [FloatingPointRange(from_value=float(float_range[0]), to_value=float(float_range[1]))]
+        descriptor.floating_point_range = [
+            FloatingPointRange(from_value=float(float_range[0]), to_value=float(float_range[1]))
+        ]
     if int_range is not None:
         descriptor.integer_range = [IntegerRange(from_value=int(int_range[0]), to_value=int(int_range[1]))]
     return descriptor
@@ -46,12 +48,18 @@ def declare(node: Node, name: str, default: Any, descriptor: ParameterDescriptor
 def descriptor_of(setting: Setting) -> ParameterDescriptor:
     """A ROS parameter descriptor from a core setting: its text, range and read-only flag."""
     default = setting.default
-    integer = isinstance(default, int) and not isinstance(default, bool) or (isinstance(default, list) and default and isinstance(default[0], int))
+    integer = (
+        isinstance(default, int)
+        and not isinstance(default, bool)
+        or (isinstance(default, list) and default and isinstance(default[0], int))
+    )
     bounds = setting.range
     return describe(
         setting.text,
         float_range=bounds if bounds is not None and not integer else None,
-        int_range=(int(bounds[0]), int(bounds[1])) if bounds is not None and integer and not isinstance(default, list) else None,
+        int_range=(int(bounds[0]), int(bounds[1]))
+        if bounds is not None and integer and not isinstance(default, list)
+        else None,
         read_only=setting.read_only,
     )
 
@@ -60,7 +68,10 @@ def declare_settings(node: Node, schema: Schema) -> dict[str, Any]:
     """Declare every setting of ``schema`` on ``node`` and return the values, checked: a params-file
     value of the wrong type or out of range is a SettingError naming it (exit 2). The node's
     set-parameters services are bounded too (:func:`bound_parameter_requests`)."""
-    values = {setting.name: node.declare_parameter(setting.name, setting.default, descriptor_of(setting)).value for setting in schema}
+    values = {
+        setting.name: node.declare_parameter(setting.name, setting.default, descriptor_of(setting)).value
+        for setting in schema
+    }
     bound_parameter_requests(node)
     if node not in _TAKING_INTEGERS:  # one callback per node, however many schemas it declares
         node.add_pre_set_parameters_callback(lambda parameters: integers_as_doubles(node, parameters))
@@ -74,7 +85,11 @@ def integers_as_doubles(node: Node, parameters: list[Parameter]) -> list[Paramet
     Type.DOUBLE got Type.INTEGER"); the range checks then apply as to any double."""
     converted = []
     for parameter in parameters:
-        if parameter.type_ == Parameter.Type.INTEGER and node.has_parameter(parameter.name) and node.get_parameter(parameter.name).type_ == Parameter.Type.DOUBLE:
+        if (
+            parameter.type_ == Parameter.Type.INTEGER
+            and node.has_parameter(parameter.name)
+            and node.get_parameter(parameter.name).type_ == Parameter.Type.DOUBLE
+        ):
             parameter = Parameter(parameter.name, Parameter.Type.DOUBLE, float(parameter.value))
         converted.append(parameter)
     return converted
@@ -92,11 +107,19 @@ def bound_parameter_requests(node: Node) -> None:
         if not (atomically or service.srv_name.endswith("/set_parameters")):
             continue
 
-        def bounded(request: Any, response: Any, original: Callable[[Any, Any], Any] = service.callback, atomically: bool = atomically) -> Any:
+        def bounded(
+            request: Any,
+            response: Any,
+            original: Callable[[Any, Any], Any] = service.callback,
+            atomically: bool = atomically,
+        ) -> Any:
             limit = len(node.get_parameters_by_prefix(""))
             if len(request.parameters) <= limit:
                 return original(request, response)
-            refused = SetParametersResult(successful=False, reason=f"{len(request.parameters)} parameters in one request: this node has {limit}, refused unread")
+            refused = SetParametersResult(
+                successful=False,
+                reason=f"{len(request.parameters)} parameters in one request: this node has {limit}, refused unread",
+            )
             if atomically:
                 response.result = refused
             else:
@@ -135,7 +158,9 @@ def declare_vehicle(node: Node) -> Vehicle:
         overrides = {k: v for k, v in load_params_file(default_params_path()).items() if k.startswith("vehicle.")}
     values = {}
     for name, value in overrides.items():
-        values[name] = node.declare_parameter(name, value, describe("vehicle description (see config/stepclimb.yaml)", read_only=True)).value
+        values[name] = node.declare_parameter(
+            name, value, describe("vehicle description (see config/stepclimb.yaml)", read_only=True)
+        ).value
     return Vehicle.from_parameters(values)
 
 
@@ -149,10 +174,19 @@ def check_overrides(nodes: Sequence[Node], ignored_prefixes: Sequence[str] = ("s
     ignored = tuple(ignored_prefixes)
     if not any(name.startswith("vehicle.") for name in declared):
         ignored += ("vehicle.",)  # the shared description, for nodes that do not read it (the wheel driver)
-    unknown = sorted({name for node in nodes for name in node._parameter_overrides if name not in declared and not name.startswith(ignored)})
+    unknown = sorted(
+        {
+            name
+            for node in nodes
+            for name in node._parameter_overrides
+            if name not in declared and not name.startswith(ignored)
+        }
+    )
     if unknown:
         names = [node.get_name() for node in nodes]
-        hints = [f"{name.split('.', 1)[0]}:{name.split('.', 1)[1]}" for name in unknown if name.split(".", 1)[0] in names]
+        hints = [
+            f"{name.split('.', 1)[0]}:{name.split('.', 1)[1]}" for name in unknown if name.split(".", 1)[0] in names
+        ]
         raise StepclimbError(
             f"parameter override {unknown} is declared by no node here ({names})"
             + (f"; for one node write NODE:NAME:=VALUE, e.g. -p {hints[0]}:=..." if hints else "")

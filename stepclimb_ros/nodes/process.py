@@ -50,7 +50,20 @@ def usage(name: str, doc: str | None, args: Sequence[str]) -> str | None:
     )
 
 
-STOPPING_SIGNALS = ("SIGINT", "SIGTERM", "SIGHUP", "SIGQUIT", "SIGUSR1", "SIGUSR2", "SIGALRM", "SIGVTALRM", "SIGPROF", "SIGXCPU", "SIGIO", "SIGPWR")
+STOPPING_SIGNALS = (
+    "SIGINT",
+    "SIGTERM",
+    "SIGHUP",
+    "SIGQUIT",
+    "SIGUSR1",
+    "SIGUSR2",
+    "SIGALRM",
+    "SIGVTALRM",
+    "SIGPROF",
+    "SIGXCPU",
+    "SIGIO",
+    "SIGPWR",
+)
 """Every catchable signal whose default action ends the process (signal(7)), but for the errors a
 program raises itself (SIGSEGV, SIGFPE, ...) and SIGPIPE and SIGXFSZ, which Python ignores."""
 ALWAYS_STOPPING = (signal.SIGINT, signal.SIGTERM)
@@ -102,10 +115,11 @@ def run_nodes(
     zeros reach other processes, then destroy the nodes.
 
     ``on_built(nodes)`` is called once every node is built, before they spin (the bringup starts
-    the simulation's clock there). Every node has its own executor from ``executor_factory``. One node spins in the calling
-    thread; several spin on a thread each. rclpy 7.1's MultiThreadedExecutor busy-waits while a
-    callback sits in its pool (rclpy issues #1452, #1223): with the three nodes it held a core at
-    100 %, which starved the simulation thread; one executor per thread does not.
+    the simulation's clock there). Every node has its own executor from ``executor_factory``. One
+    node spins in the calling thread; several spin on a thread each. rclpy 7.1's
+    MultiThreadedExecutor busy-waits while a callback sits in its pool (rclpy issues #1452,
+    #1223): with the three nodes it held a core at 100 %, which starved the simulation thread; one
+    executor per thread does not.
 
     Returns the exit code: 0 for a signal or shutdown, 2 for a configuration error (printed as one
     line ``PROG: error: ...`` naming the value, an override that no node declares included), 1 for
@@ -217,7 +231,8 @@ class _Graph:
             self._spin_one(self._executors[0])
         else:
             self._threads = [
-                threading.Thread(target=self._spin_one, args=(e,), name=f"spin-{n.get_name()}", daemon=True) for e, n in zip(self._executors, self.nodes)
+                threading.Thread(target=self._spin_one, args=(e,), name=f"spin-{n.get_name()}", daemon=True)
+                for e, n in zip(self._executors, self.nodes)
             ]
             for thread in self._threads:
                 thread.start()

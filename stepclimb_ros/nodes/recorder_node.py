@@ -27,7 +27,17 @@ if TYPE_CHECKING:
 
     from stepclimb_ros.bags.recording import BagWriter
 
-DEFAULT_TOPICS = ("cmd_vel", "joint_states", "wheel_reference", "wheel_states", "imu", "odom", "/diagnostics", "ground_truth/wheels", "ground_truth/odometry")
+DEFAULT_TOPICS = (
+    "cmd_vel",
+    "joint_states",
+    "wheel_reference",
+    "wheel_states",
+    "imu",
+    "odom",
+    "/diagnostics",
+    "ground_truth/wheels",
+    "ground_truth/odometry",
+)
 """Every topic of the package, ``cmd_vel`` and, from a simulated run, the ground truth."""
 DRAIN = 0.3
 """s the recorder keeps taking messages at shutdown, after the other nodes sent their zeros."""
@@ -43,11 +53,16 @@ def _duration(value: Any) -> QosTime:
 def bag_qos(profile: QoSProfile) -> Qos:
     """A publisher's offered QoS as rosbags writes it into the metadata."""
     return Qos(
-        history=QosHistory[profile.history.name], depth=int(profile.depth), reliability=QosReliability[profile.reliability.name],
-        durability=QosDurability[profile.durability.name], deadline=_duration(profile.deadline), lifespan=_duration(profile.lifespan),
-        liveliness=QosLiveliness[profile.liveliness.name], liveliness_lease_duration=_duration(profile.liveliness_lease_duration),
+        history=QosHistory[profile.history.name],
+        depth=int(profile.depth),
+        reliability=QosReliability[profile.reliability.name],
+        durability=QosDurability[profile.durability.name],
+        deadline=_duration(profile.deadline),
+        lifespan=_duration(profile.lifespan),
+        liveliness=QosLiveliness[profile.liveliness.name],
+        liveliness_lease_duration=_duration(profile.liveliness_lease_duration),
         avoid_ros_namespace_conventions=bool(profile.avoid_ros_namespace_conventions),
-    )  # fmt: skip
+    )
 
 
 def subscription_qos(offered: Sequence[QoSProfile]) -> QoSProfile:
@@ -55,9 +70,11 @@ def subscription_qos(offered: Sequence[QoSProfile]) -> QoSProfile:
     reliable = all(p.reliability == ReliabilityPolicy.RELIABLE for p in offered)
     latched = all(p.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in offered)
     return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST, depth=DEPTH, reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+        history=HistoryPolicy.KEEP_LAST,
+        depth=DEPTH,
+        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
         durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
-    )  # fmt: skip
+    )
 
 
 def message_class(msgtype: str) -> Any:
@@ -88,11 +105,15 @@ class RecorderNode(Node):
                 continue
             types = sorted({info.topic_type for info in offered})
             if len(types) > 1:
-                self.get_logger().warn(f"{topic} has publishers of several types {types}: recording {types[0]}", once=True)
+                self.get_logger().warn(
+                    f"{topic} has publishers of several types {types}: recording {types[0]}", once=True
+                )
             msgtype = types[0]
             profiles = [info.qos_profile for info in offered if info.topic_type == msgtype]
             self.bag.add_topic(topic, msgtype, [bag_qos(p) for p in profiles])
-            self.create_subscription(message_class(msgtype), topic, self._writer_for(topic), subscription_qos(profiles), raw=True)
+            self.create_subscription(
+                message_class(msgtype), topic, self._writer_for(topic), subscription_qos(profiles), raw=True
+            )
             self.pending.discard(topic)
             self.recording[topic] = msgtype
             self.get_logger().info(f"recording {topic} ({msgtype})")
@@ -121,8 +142,18 @@ class RecorderNode(Node):
                 self._fail(exc)
         counts = {topic: str(self.bag.counts.get(topic, 0)) for topic in self.recording}
         waiting = {topic: "no publisher yet" for topic in self.pending}
-        message = self.failure or f"recording {len(self.recording)} topics into {self.bag.path}" + (f", waiting for {sorted(self.pending)}" if self.pending else "")
-        publish_status(self, self.diagnostics_publisher, "error" if self.failure else "ok", "bag", message, str(self.bag.path), {**counts, **waiting})
+        message = self.failure or f"recording {len(self.recording)} topics into {self.bag.path}" + (
+            f", waiting for {sorted(self.pending)}" if self.pending else ""
+        )
+        publish_status(
+            self,
+            self.diagnostics_publisher,
+            "error" if self.failure else "ok",
+            "bag",
+            message,
+            str(self.bag.path),
+            {**counts, **waiting},
+        )
 
     def shutdown(self) -> None:
         """Take what the nodes shut down before this one sent on their way out (their zero

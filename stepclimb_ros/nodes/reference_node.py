@@ -32,7 +32,16 @@ from stepclimb_ros.core.reference import BodyVelocity
 from stepclimb_ros.core.reference_control import SETTINGS, ControllerConfig, ReferenceController
 from stepclimb_ros.nodes.clock import ClockWatchdog, NodeTime, refuse_sim_time_change
 from stepclimb_ros.nodes.diagnostics import create_diagnostics_publisher, publish_status
-from stepclimb_ros.nodes.inputs import CONTROL_SUBSCRIPTION_QOS, STATE_QOS, SourceGuard, StallWatch, publisher_type_problem, stamp_age, stamp_fresh, unstamped
+from stepclimb_ros.nodes.inputs import (
+    CONTROL_SUBSCRIPTION_QOS,
+    STATE_QOS,
+    SourceGuard,
+    StallWatch,
+    publisher_type_problem,
+    stamp_age,
+    stamp_fresh,
+    unstamped,
+)
 from stepclimb_ros.nodes.parameters import check_settings, current_settings, declare_settings, declare_vehicle
 from stepclimb_ros.nodes.process import run_node
 
@@ -65,10 +74,18 @@ class ReferenceNode(Node):
         )  # fmt: skip
         self.publisher = self.create_publisher(JointState, "wheel_reference", STATE_QOS)
         self.diagnostics_publisher = create_diagnostics_publisher(self)
-        self.create_subscription(TwistStamped if self.stamped else Twist, "cmd_vel", self._on_cmd_vel, CONTROL_SUBSCRIPTION_QOS)
+        self.create_subscription(
+            TwistStamped if self.stamped else Twist, "cmd_vel", self._on_cmd_vel, CONTROL_SUBSCRIPTION_QOS
+        )
         self.create_subscription(JointState, "joint_states", self._on_joint_states, CONTROL_SUBSCRIPTION_QOS)
         self._odometry_time = -math.inf
-        self.odometry_sources = SourceGuard(self, "odom", "odometry_source", "accept_foreign_odometry", ": wheel 4's velocity from the row_median estimate")
+        self.odometry_sources = SourceGuard(
+            self,
+            "odom",
+            "odometry_source",
+            "accept_foreign_odometry",
+            ": wheel 4's velocity from the row_median estimate",
+        )
         self._odometry_subscription: Any = None
         self._follow_odometry()
         # Computed when an input arrives (the latency of a timer would be half its period on
@@ -76,7 +93,10 @@ class ReferenceNode(Node):
         self.create_timer(1.0 / self.control_rate, self._on_timer)
         self.create_timer(1.0, self._publish_diagnostics)
         self.clock_watchdog = ClockWatchdog(self, self._on_clock_stalled)
-        self.get_logger().info(f"{self.config.mode.value} references for {list(self.vehicle.wheel_names)} at {self.control_rate:g} Hz; cmd_vel is {TWIST_TYPES[self.stamped]}")
+        self.get_logger().info(
+            f"{self.config.mode.value} references for {list(self.vehicle.wheel_names)} at {self.control_rate:g} Hz; "
+            f"cmd_vel is {TWIST_TYPES[self.stamped]}"
+        )
 
     @property
     def config(self) -> ControllerConfig:
@@ -92,7 +112,9 @@ class ReferenceNode(Node):
         result = check_settings(SETTINGS, parameters)
         if result.successful:
             try:
-                ControllerConfig.from_settings({**current_settings(self, SETTINGS), **{p.name: p.value for p in parameters}})
+                ControllerConfig.from_settings(
+                    {**current_settings(self, SETTINGS), **{p.name: p.value for p in parameters}}
+                )
             except StepclimbError as exc:
                 return SetParametersResult(successful=False, reason=str(exc))
         return result
@@ -133,7 +155,9 @@ class ReferenceNode(Node):
         sample would hide them). A stranger on joint_states holds every reference at zero."""
         self._ran()
         self.sources.on_message()
-        self.controller.on_joint_message(message.name, message.position, message.velocity, self.time.now(), stamp_age(self, message.header.stamp))
+        self.controller.on_joint_message(
+            message.name, message.position, message.velocity, self.time.now(), stamp_age(self, message.header.stamp)
+        )
         self._control_step()
 
     def _follow_odometry(self) -> None:
@@ -141,7 +165,9 @@ class ReferenceNode(Node):
         callback, and the publisher computes odom only for a listener."""
         wanted = self.config.body_velocity is BodyVelocity.ODOMETRY
         if wanted and self._odometry_subscription is None:
-            self._odometry_subscription = self.create_subscription(Odometry, "odom", self._on_odometry, CONTROL_SUBSCRIPTION_QOS)
+            self._odometry_subscription = self.create_subscription(
+                Odometry, "odom", self._on_odometry, CONTROL_SUBSCRIPTION_QOS
+            )
         elif not wanted and self._odometry_subscription is not None:
             self.destroy_subscription(self._odometry_subscription)
             self._odometry_subscription = None
@@ -172,7 +198,9 @@ class ReferenceNode(Node):
         age = self.time.now() - self._odometry_time
         if age <= self.config.joint_state_timeout:
             return ""
-        return ("no odom yet" if math.isinf(age) else f"odom {age:.3f} s old") + ": wheel 4's velocity from the row_median estimate"
+        return (
+            "no odom yet" if math.isinf(age) else f"odom {age:.3f} s old"
+        ) + ": wheel 4's velocity from the row_median estimate"
 
     def _ran(self) -> None:
         """Called first in every callback (:class:`StallWatch`: a stall is longer than ``cmd_vel_timeout``)."""
@@ -211,7 +239,9 @@ class ReferenceNode(Node):
         """Publishers of another type on cmd_vel, as they are now: a new set is logged once, and
         the report clears when they have gone."""
         switch = f"cmd_vel_stamped:={'false' if self.stamped else 'true'}"
-        found = publisher_type_problem(self, "cmd_vel", TWIST_TYPES[self.stamped], TWIST_TYPES[not self.stamped], switch)
+        found = publisher_type_problem(
+            self, "cmd_vel", TWIST_TYPES[self.stamped], TWIST_TYPES[not self.stamped], switch
+        )
         if found is None:
             if self._type_problem:
                 self.get_logger().info(f"cmd_vel: no publisher of another type any more ({self._type_problem})")
@@ -235,9 +265,22 @@ class ReferenceNode(Node):
         self.sources.check()  # a stranger gone is noticed here (no message says so)
         output = self._last_output
         if output is None:
-            output = self.controller.preview(self.time.now())  # nothing computed yet (a stopped clock): the state as it is, the controller untouched
+            output = self.controller.preview(
+                self.time.now()
+            )  # nothing computed yet (a stopped clock): the state as it is, the controller untouched
         level, message = self.controller.summary(output)
-        problems = [p for p in (self._step_error, self._type_problem, self.clock_watchdog.reason, self.sources.accepted_report(), self._odometry_problem(), self.odometry_sources.accepted_report()) if p]
+        problems = [
+            p
+            for p in (
+                self._step_error,
+                self._type_problem,
+                self.clock_watchdog.reason,
+                self.sources.accepted_report(),
+                self._odometry_problem(),
+                self.odometry_sources.accepted_report(),
+            )
+            if p
+        ]
         if self._step_error or self.clock_watchdog.stalled:
             level = "error"
         elif problems and level == "ok":
@@ -245,7 +288,9 @@ class ReferenceNode(Node):
         message += "".join(f"; {p}" for p in problems)
         values = self.controller.status(output)
         values.update(self.clock_watchdog.status())
-        values["cmd_vel_type"] = TWIST_TYPES[self.stamped] + (" (a publisher of the other type is on the topic)" if self._type_warned else "")
+        values["cmd_vel_type"] = TWIST_TYPES[self.stamped] + (
+            " (a publisher of the other type is on the topic)" if self._type_warned else ""
+        )
         publish_status(self, self.diagnostics_publisher, level, "reference", message, "", values)
 
     # -- safe stop ------------------------------------------------------------------------------

@@ -28,7 +28,15 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMessage
 from sensor_msgs.msg import Imu, JointState, PointCloud2, PointField
 
-from stepclimb_ros.core.ground_truth import BODY_FRAME, FLOAT64, FRAME, ODOMETRY_TOPIC, POINT_STEP, WHEELS_TOPIC, field_offsets
+from stepclimb_ros.core.ground_truth import (
+    BODY_FRAME,
+    FLOAT64,
+    FRAME,
+    ODOMETRY_TOPIC,
+    POINT_STEP,
+    WHEELS_TOPIC,
+    field_offsets,
+)
 from stepclimb_ros.nodes.diagnostics import create_diagnostics_publisher, publish_status
 from stepclimb_ros.nodes.inputs import CONTROL_SUBSCRIPTION_QOS, STATE_QOS
 
@@ -80,11 +88,17 @@ class SimulatorNode(Node):
         self.odometry = self.create_publisher(Odometry, ODOMETRY_TOPIC, STATE_QOS)
         self.imu = self.create_publisher(Imu, "imu", STATE_QOS)
         self.diagnostics_publisher = create_diagnostics_publisher(self)
-        self._fields = [PointField(name=name, offset=offset, datatype=FLOAT64, count=1) for name, offset in field_offsets()]
+        self._fields = [
+            PointField(name=name, offset=offset, datatype=FLOAT64, count=1) for name, offset in field_offsets()
+        ]
         self._truth_period_ns = round(1e9 / GROUND_TRUTH_RATE)
         self._next_truth_ns = 0
         lockstep = session.lockstep
-        for topic, observe in (("wheel_states", lockstep.driver_ran), ("joint_states", lockstep.joint_states_published), ("wheel_reference", lockstep.reference_published)):
+        for topic, observe in (
+            ("wheel_states", lockstep.driver_ran),
+            ("joint_states", lockstep.joint_states_published),
+            ("wheel_reference", lockstep.reference_published),
+        ):
             self.create_subscription(JointState, topic, _stamp_to(observe), CONTROL_SUBSCRIPTION_QOS)
         # Wall time: a slow or stalled simulation is exactly what this must still report.
         self.create_timer(1.0, self._publish_diagnostics, clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -126,8 +140,15 @@ class SimulatorNode(Node):
 
     def _publish_ground_truth(self, stamp: Any) -> None:
         truth, position, orientation, linear = self.session.ground_truth()
-        cloud = PointCloud2(height=1, width=len(truth.torque), fields=self._fields, is_bigendian=False, point_step=POINT_STEP,
-                            row_step=POINT_STEP * len(truth.torque), is_dense=True)  # fmt: skip
+        cloud = PointCloud2(
+            height=1,
+            width=len(truth.torque),
+            fields=self._fields,
+            is_bigendian=False,
+            point_step=POINT_STEP,
+            row_step=POINT_STEP * len(truth.torque),
+            is_dense=True,
+        )
         cloud.header.stamp, cloud.header.frame_id = stamp, FRAME
         cloud.data = truth.pack()
         self.wheels.publish(cloud)

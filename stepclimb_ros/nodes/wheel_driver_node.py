@@ -28,7 +28,14 @@ from stepclimb_ros.core.wheel_control import WheelDriverConfig, WheelDriverCore,
 from stepclimb_ros.nodes.can_io import CanLink
 from stepclimb_ros.nodes.clock import ClockWatchdog, NodeTime, PeriodTimer, refuse_sim_time_change
 from stepclimb_ros.nodes.diagnostics import create_diagnostics_publisher, publish_status
-from stepclimb_ros.nodes.inputs import CONTROL_SUBSCRIPTION_QOS, STATE_QOS, SourceGuard, StallWatch, stamp_age, unstamped
+from stepclimb_ros.nodes.inputs import (
+    CONTROL_SUBSCRIPTION_QOS,
+    STATE_QOS,
+    SourceGuard,
+    StallWatch,
+    stamp_age,
+    unstamped,
+)
 from stepclimb_ros.nodes.parameters import check_settings, current_settings, declare_settings, declare_vehicle
 from stepclimb_ros.nodes.process import run_node
 
@@ -47,7 +54,10 @@ class WheelDriverNode(Node):
         gains = {wheel: PidGains.of_wheel(values, wheel) for wheel in self.wheel_names}
         for wheel, gain in gains.items():
             if gain.output_limit > self.protocol.torque_limit:
-                raise StepclimbError(f"gains.{wheel}.torque_limit = {gain.output_limit} exceeds the frame's {self.protocol.torque_limit} N m")
+                raise StepclimbError(
+                    f"gains.{wheel}.torque_limit = {gain.output_limit} exceeds the frame's "
+                    f"{self.protocol.torque_limit} N m"
+                )
         config = WheelDriverConfig.from_settings(self.wheel_names, gains, values)
         self.time = NodeTime(self)
         self.core = WheelDriverCore(config, self.time.now())
@@ -58,10 +68,22 @@ class WheelDriverNode(Node):
         self._shut_down = False
         self._overruns_reported = 0
         self.sources = SourceGuard(
-            self, "wheel_reference", "reference_source", "accept_foreign_references", ": every wheel held at zero",
-            on_strangers=lambda reason: self.core.block("strangers", reason), on_clear=lambda: self.core.unblock("strangers"),
-        )  # fmt: skip
-        self.link = CanLink(self.can_interface, self.can_channel, self.can_bitrate, on_lost=self._bus_lost, on_restored=self.core.bus_restored, clock=self.time.now)
+            self,
+            "wheel_reference",
+            "reference_source",
+            "accept_foreign_references",
+            ": every wheel held at zero",
+            on_strangers=lambda reason: self.core.block("strangers", reason),
+            on_clear=lambda: self.core.unblock("strangers"),
+        )
+        self.link = CanLink(
+            self.can_interface,
+            self.can_channel,
+            self.can_bitrate,
+            on_lost=self._bus_lost,
+            on_restored=self.core.bus_restored,
+            clock=self.time.now,
+        )
 
         self.state_publisher = self.create_publisher(JointState, "wheel_states", STATE_QOS)
         self.diagnostics_publisher = create_diagnostics_publisher(self)
@@ -71,7 +93,8 @@ class WheelDriverNode(Node):
         self.create_timer(1.0, self._publish_diagnostics)
         self.clock_watchdog = ClockWatchdog(self, self._on_clock_stalled)
         self.get_logger().info(
-            f"{self.can_interface}:{self.can_channel} at {self.control_rate:g} Hz for {self.wheel_names}; disabled until feedback and a reference arrive"
+            f"{self.can_interface}:{self.can_channel} at {self.control_rate:g} Hz for {self.wheel_names}; disabled "
+            "until feedback and a reference arrive"
         )
 
     @property
@@ -89,7 +112,10 @@ class WheelDriverNode(Node):
             return result
         for parameter in parameters:
             if parameter.name.endswith(".torque_limit") and parameter.value > self.protocol.torque_limit:
-                return SetParametersResult(successful=False, reason=f"{parameter.name} = {parameter.value} exceeds the frame's {self.protocol.torque_limit} N m")
+                return SetParametersResult(
+                    successful=False,
+                    reason=f"{parameter.name} = {parameter.value} exceeds the frame's {self.protocol.torque_limit} N m",
+                )
         return SetParametersResult(successful=True)
 
     def _apply_parameters(self, parameters: list[Any]) -> None:
@@ -125,7 +151,9 @@ class WheelDriverNode(Node):
         try:
             if unstamped(message.header.stamp) and self.stall_watch.backlog():
                 self.core.refuse_backlog(self.stall_watch.stall)
-            self.core.on_reference_lists(message.name, message.velocity, self.time.now(), stamp_age(self, message.header.stamp))
+            self.core.on_reference_lists(
+                message.name, message.velocity, self.time.now(), stamp_age(self, message.header.stamp)
+            )
         except CommandError as exc:
             self.get_logger().warn(f"rejected: {exc}", throttle_duration_sec=2.0)
 
@@ -177,7 +205,10 @@ class WheelDriverNode(Node):
             level = "warn" if level == "ok" else level
         overruns = self.core.counters.overruns
         if overruns > self._overruns_reported:
-            message += f"; {overruns - self._overruns_reported} control periods overran since the last report (worst period {values['loop_period_worst_ms']} ms)"
+            message += (
+                f"; {overruns - self._overruns_reported} control periods overran since the last report (worst "
+                f"period {values['loop_period_worst_ms']} ms)"
+            )
             level = "warn" if level == "ok" else level
             self._overruns_reported = overruns
         values.update(self.clock_watchdog.status())

@@ -74,9 +74,19 @@ def candidates(rows: Sequence[dict[str, Any]], target: CalibrationTarget) -> lis
         bracket = success.get(round(target.climbs, 6), 0.0) >= 0.5 and success.get(round(target.fails, 6), 1.0) < 0.5
         climbs_table2 = success.get(round(TABLE2_HEIGHT, 6), 0.0) >= 0.5
         score = slip_error / target.slip_tolerance + (0.0 if bracket else 1.0) + (0.0 if climbs_table2 else 1.0)
-        entries.append({
-            "friction": friction, "torque_limit": torque, "settings": dict(extra), "success": success, "slip": slips["slip"], "encoder_slip": slips["encoder_slip"],
-            "meets_slip": slip_error <= target.slip_tolerance, "meets_max_step": bracket, "climbs_table2": climbs_table2,
-            "meets": slip_error <= target.slip_tolerance and bracket and climbs_table2, "score": score,
-        })  # fmt: skip
+        entries.append(
+            {
+                "friction": friction,
+                "torque_limit": torque,
+                "settings": dict(extra),
+                "success": success,
+                "slip": slips["slip"],
+                "encoder_slip": slips["encoder_slip"],
+                "meets_slip": slip_error <= target.slip_tolerance,
+                "meets_max_step": bracket,
+                "climbs_table2": climbs_table2,
+                "meets": slip_error <= target.slip_tolerance and bracket and climbs_table2,
+                "score": score,
+            }
+        )
     return sorted(entries, key=lambda entry: entry["score"])

@@ -108,26 +108,71 @@ class SimulationConfig:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        positive = ("timestep", "potentiometer_span", "dynamic_friction_ratio", "slip_speed", "motor_inertia", "drive_torque_limit", "sensor_rate", "contact_time_constant", "contact_damping_ratio")
-        non_negative = ("floor_friction", "step_friction", "chassis_friction", "wheel_damping", "potentiometer_noise", "potentiometer_resolution", "potentiometer_linearity", "sensor_latency", "tilt_noise", "tilt_resolution", "tilt_bandwidth", "imu_rate", "gyro_noise_density", "gyro_offset", "accelerometer_noise_density", "imu_latency")
-        check_numbers(self, "simulation.", positive, non_negative + (("edge_friction",) if self.edge_friction is not None else ()))
+        positive = (
+            "timestep",
+            "potentiometer_span",
+            "dynamic_friction_ratio",
+            "slip_speed",
+            "motor_inertia",
+            "drive_torque_limit",
+            "sensor_rate",
+            "contact_time_constant",
+            "contact_damping_ratio",
+        )
+        non_negative = (
+            "floor_friction",
+            "step_friction",
+            "chassis_friction",
+            "wheel_damping",
+            "potentiometer_noise",
+            "potentiometer_resolution",
+            "potentiometer_linearity",
+            "sensor_latency",
+            "tilt_noise",
+            "tilt_resolution",
+            "tilt_bandwidth",
+            "imu_rate",
+            "gyro_noise_density",
+            "gyro_offset",
+            "accelerometer_noise_density",
+            "imu_latency",
+        )
+        check_numbers(
+            self, "simulation.", positive, non_negative + (("edge_friction",) if self.edge_friction is not None else ())
+        )
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise SimulationConfigError(f"simulation.seed = {self.seed!r}: expected a whole number >= 0")
         if self.timestep > 0.01:
-            raise SimulationConfigError(f"simulation.timestep = {self.timestep}: at most 0.01 s (contacts go unstable above)")
+            raise SimulationConfigError(
+                f"simulation.timestep = {self.timestep}: at most 0.01 s (contacts go unstable above)"
+            )
         if self.contact_time_constant < 2.0 * self.timestep:
-            raise SimulationConfigError(f"simulation.contact_time_constant = {self.contact_time_constant}: at least two time steps ({2.0 * self.timestep} s), or the contacts go unstable")
+            raise SimulationConfigError(
+                f"simulation.contact_time_constant = {self.contact_time_constant}: at least two time steps "
+                f"({2.0 * self.timestep} s), or the contacts go unstable"
+            )
         if self.dynamic_friction_ratio > 1.0:
-            raise SimulationConfigError(f"simulation.dynamic_friction_ratio = {self.dynamic_friction_ratio}: dynamic friction cannot exceed static")
+            raise SimulationConfigError(
+                f"simulation.dynamic_friction_ratio = {self.dynamic_friction_ratio}: dynamic friction cannot exceed "
+                "static"
+            )
         if not self.steps:
             raise SimulationConfigError("simulation.steps: at least one step (height 0 for a flat floor)")
         if len(self.steps) > MAX_STEPS:
-            raise SimulationConfigError(f"simulation.step_heights: {len(self.steps):,} steps: at most {MAX_STEPS} (each is a body MuJoCo compiles and collides)")
+            raise SimulationConfigError(
+                f"simulation.step_heights: {len(self.steps):,} steps: at most {MAX_STEPS} (each is a body MuJoCo "
+                "compiles and collides)"
+            )
         for index, step in enumerate(self.steps):
             if not (math.isfinite(step.distance) and step.distance > 0.0):
-                raise SimulationConfigError(f"simulation.step_distances[{index}] = {step.distance!r}: expected a positive distance (m)")
+                raise SimulationConfigError(
+                    f"simulation.step_distances[{index}] = {step.distance!r}: expected a positive distance (m)"
+                )
             if not (math.isfinite(step.height) and -0.5 <= step.height <= 0.5):
-                raise SimulationConfigError(f"simulation.step_heights[{index}] = {step.height!r}: expected -0.5 .. 0.5 m (negative: a step down)")
+                raise SimulationConfigError(
+                    f"simulation.step_heights[{index}] = {step.height!r}: expected -0.5 .. 0.5 m (negative: a step "
+                    "down)"
+                )
 
     @property
     def edge_static(self) -> float:
@@ -154,20 +199,34 @@ class SimulationConfig:
 
     def scaled_sensors(self, scale: float) -> SimulationConfig:
         """Sensor noise and quantisation times ``scale`` (0: ideal sensors)."""
-        names = ("potentiometer_noise", "potentiometer_resolution", "potentiometer_linearity", "tilt_noise", "tilt_resolution", "gyro_noise_density", "gyro_offset", "accelerometer_noise_density")
+        names = (
+            "potentiometer_noise",
+            "potentiometer_resolution",
+            "potentiometer_linearity",
+            "tilt_noise",
+            "tilt_resolution",
+            "gyro_noise_density",
+            "gyro_offset",
+            "accelerometer_noise_density",
+        )
         return dataclasses.replace(self, **{name: getattr(self, name) * scale for name in names})
 
     def with_step(self, height: float | None = None, distance: float | None = None) -> SimulationConfig:
         """One step of ``height`` at ``distance`` (either left as configured when None)."""
         first = self.steps[0]
-        return dataclasses.replace(self, steps=(Step(first.distance if distance is None else distance, first.height if height is None else height),))
+        return dataclasses.replace(
+            self,
+            steps=(Step(first.distance if distance is None else distance, first.height if height is None else height),),
+        )
 
     @classmethod
     def from_parameters(cls, parameters: Mapping[str, Any], prefix: str = "simulation") -> SimulationConfig:
         """From flat params-file keys; keys left out keep their defaults."""
         reader = ParameterReader(parameters, prefix, SimulationConfigError)
         known = {f.name for f in dataclasses.fields(cls)} - {"steps"} | {"step_heights", "step_distances"}
-        unknown = sorted(key for key in parameters if key.startswith(prefix + ".") and key[len(prefix) + 1 :] not in known)
+        unknown = sorted(
+            key for key in parameters if key.startswith(prefix + ".") and key[len(prefix) + 1 :] not in known
+        )
         if unknown:
             raise SimulationConfigError(f"unknown simulation settings {unknown}; the settings are {sorted(known)}")
         values: dict[str, Any] = {}
@@ -185,7 +244,10 @@ class SimulationConfig:
             heights = _numbers(reader, "step_heights")
             distances = _numbers(reader, "step_distances")
             if len(heights) != len(distances):
-                raise SimulationConfigError(f"{prefix}.step_heights {heights} and {prefix}.step_distances {distances}: need one distance per height")
+                raise SimulationConfigError(
+                    f"{prefix}.step_heights {heights} and {prefix}.step_distances {distances}: need one distance per "
+                    "height"
+                )
             values["steps"] = tuple(Step(d, h) for d, h in zip(distances, heights))
         return cls(**values)
 
@@ -201,16 +263,21 @@ class Profile:
 
 
 PROFILES: dict[str, Profile] = {
-    "nominal": Profile("nominal", "the params file's simulation.* as they are (config/stepclimb.yaml: friction 1.1, contacts 4 ms)", {}),
+    "nominal": Profile(
+        "nominal", "the params file's simulation.* as they are (config/stepclimb.yaml: friction 1.1, contacts 4 ms)", {}
+    ),
     "paper": Profile(
         "paper",
-        "floor friction 0.3 (Table 1) and 1.7 on the step, where the rollers meet it: over 20 draws at 65 mm the fixed reference slips "
-        "29.3 +- 8.3 % on its encoders (25.1 +- 9.0 % ground-relative), within 4 points of the paper's 25.7 %; its highest step (72 mm) "
-        "is not reproduced (doc/results.md, \"Calibrating on the paper's baseline\")",
+        "floor friction 0.3 (Table 1) and 1.7 on the step, where the rollers meet it: over 20 draws at 65 mm the fixed "
+        "reference slips "
+        "29.3 +- 8.3 % on its encoders (25.1 +- 9.0 % ground-relative), within 4 points of the paper's 25.7 %; its "
+        "highest step (72 mm) "
+        'is not reproduced (doc/results.md, "Calibrating on the paper\'s baseline")',
         {"floor_friction": 0.3, "step_friction": 1.7},
     ),
 }
-"""The simulator's settings by name (``--profile``); doc/results.md, "Calibrating on the paper's baseline", says where each comes from."""
+"""The simulator's settings by name (``--profile``); doc/results.md, "Calibrating on the paper's
+baseline", says where each comes from."""
 DEFAULT_PROFILE = "nominal"
 
 
@@ -226,12 +293,23 @@ def check_numbers(owner: object, prefix: str, positive: tuple[str, ...], non_neg
     :class:`SimulationConfigError` names the first that is not (``prefix`` + name)."""
     for name in positive + non_negative:
         value = getattr(owner, name)
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0 or (name in positive and value == 0):
-            raise SimulationConfigError(f"{prefix}{name} = {value!r}: expected a {'positive' if name in positive else 'non-negative'} finite number")
+        if (
+            isinstance(value, bool)
+            or not isinstance(value, (int, float))
+            or not math.isfinite(value)
+            or value < 0
+            or (name in positive and value == 0)
+        ):
+            raise SimulationConfigError(
+                f"{prefix}{name} = {value!r}: expected a {'positive' if name in positive else 'non-negative'} finite "
+                "number"
+            )
 
 
 def _numbers(reader: ParameterReader, name: str) -> list[float]:
     value = reader.raw(name)
-    if not isinstance(value, (list, tuple)) or not all(not isinstance(v, bool) and isinstance(v, (int, float)) and math.isfinite(v) for v in value):
+    if not isinstance(value, (list, tuple)) or not all(
+        not isinstance(v, bool) and isinstance(v, (int, float)) and math.isfinite(v) for v in value
+    ):
         raise SimulationConfigError(f"{reader.key(name)} = {value!r}: expected a list of finite numbers")
     return [float(v) for v in value]

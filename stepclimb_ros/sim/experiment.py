@@ -123,7 +123,8 @@ class ClimbResult:
     slip: dict[str, float]
     """Eq. (19) on the ground-relative rotation, per group and their average."""
     encoder_slip: dict[str, float]
-    """Eq. (19) on the encoder speed, as a prototype's encoders measure it (:class:`~stepclimb_ros.core.metrics.WheelFigures`)."""
+    """Eq. (19) on the encoder speed, as a prototype's encoders measure it
+    (:class:`~stepclimb_ros.core.metrics.WheelFigures`)."""
     rotation_error: dict[str, float]
     sliding_speed: dict[str, float]
     """Mean contact-point speed over the terrain per group (m/s): the simulator's slip."""
@@ -150,10 +151,22 @@ class ClimbResult:
     def summary(self) -> dict[str, Any]:
         """The JSON RUN object: ``{"climbed", "slip", "rotation_error"}`` as fractions, and more."""
         return {
-            "climbed": self.climbed, "reason": self.reason, "slip": self.slip, "encoder_slip": self.encoder_slip, "rotation_error": self.rotation_error,
-            "sliding_speed": self.sliding_speed, "stopped_s": self.stopped, "max_torque_nm": self.max_torque, "samples": self.samples, "phase_s": list(self.phase), "simulated_s": self.duration, "chassis_contact": self.chassis_contact,
-            "rejected_references": self.rejected_references, "last_rejection": self.last_rejection, "most_torque_flips": self.most_torque_flips,
-        }  # fmt: skip
+            "climbed": self.climbed,
+            "reason": self.reason,
+            "slip": self.slip,
+            "encoder_slip": self.encoder_slip,
+            "rotation_error": self.rotation_error,
+            "sliding_speed": self.sliding_speed,
+            "stopped_s": self.stopped,
+            "max_torque_nm": self.max_torque,
+            "samples": self.samples,
+            "phase_s": list(self.phase),
+            "simulated_s": self.duration,
+            "chassis_contact": self.chassis_contact,
+            "rejected_references": self.rejected_references,
+            "last_rejection": self.last_rejection,
+            "most_torque_flips": self.most_torque_flips,
+        }
 
 
 class _PairEnd(can.BusABC):
@@ -225,7 +238,15 @@ def run_climb(
     bus = _Bus()
     plant: SimulatedVehicle | None = None
     try:
-        plant = SimulatedVehicle(vehicle, config, bus.drivers, start_offset=start_offset, start_yaw=start_yaw, dbc=dbc, perturbation=perturbation)
+        plant = SimulatedVehicle(
+            vehicle,
+            config,
+            bus.drivers,
+            start_offset=start_offset,
+            start_yaw=start_yaw,
+            dbc=dbc,
+            perturbation=perturbation,
+        )
         climb = _Climb(vehicle, config, plant, bus, mode, node_settings, gains, body_velocity, rate_filter_bandwidth)
         reason = climb.run(v0, time_limit, observer, true_joint_states, oracle)
         return climb.finish(reason)
@@ -240,9 +261,17 @@ class _Climb:
     the physics and runs each core at its rate, and the result."""
 
     def __init__(
-        self, vehicle: Vehicle, config: SimulationConfig, plant: SimulatedVehicle, bus: _Bus, mode: Mode,
-        node_settings: Mapping[str, Mapping[str, Any]] | None, gains: PidGains | None, body_velocity: BodyVelocity | None, rate_filter_bandwidth: float | None,
-    ) -> None:  # fmt: skip
+        self,
+        vehicle: Vehicle,
+        config: SimulationConfig,
+        plant: SimulatedVehicle,
+        bus: _Bus,
+        mode: Mode,
+        node_settings: Mapping[str, Mapping[str, Any]] | None,
+        gains: PidGains | None,
+        body_velocity: BodyVelocity | None,
+        rate_filter_bandwidth: float | None,
+    ) -> None:
         self.vehicle, self.plant, self.bus, self.mode = vehicle, plant, bus, mode
         self.names = names = vehicle.wheel_names
         self.edges = terrain_edges(config)
@@ -255,13 +284,22 @@ class _Climb:
         reference_values = reference_control.SETTINGS.values(settings.get("reference_node", {}))
         base = ControllerConfig.from_settings(reference_values)
         self.controller = ReferenceController(
-            vehicle, dataclasses.replace(base, mode=mode, body_velocity=body_velocity if body_velocity is not None else base.body_velocity), now=0.0
+            vehicle,
+            dataclasses.replace(
+                base, mode=mode, body_velocity=body_velocity if body_velocity is not None else base.body_velocity
+            ),
+            now=0.0,
         )
         reference_rate, control_rate = float(reference_values["control_rate"]), float(driver_values["control_rate"])
-        self.odometry = WheelOdometry(vehicle) if self.controller.config.body_velocity is BodyVelocity.ODOMETRY else None
+        self.odometry = (
+            WheelOdometry(vehicle) if self.controller.config.body_velocity is BodyVelocity.ODOMETRY else None
+        )
         self.record = ClimbRecord(rate=reference_rate)
         dt = config.timestep
-        self.steps_per = {name: max(1, round(period / dt)) for name, period in (("reference", 1 / reference_rate), ("control", 1 / control_rate))}
+        self.steps_per = {
+            name: max(1, round(period / dt))
+            for name, period in (("reference", 1 / reference_rate), ("control", 1 / control_rate))
+        }
         self.reference_index = names.index(vehicle.reference_wheel)
         self.applied_speed = 0.0
         """Wheel 4's commanded speed in the last reference period (the oracle's speed in the next)."""
@@ -271,9 +309,13 @@ class _Climb:
         self.chassis_contact = False
 
     def run(
-        self, v0: float, time_limit: float, observer: Callable[[float, World, Sequence[JointEstimate], ControlOutput], None] | None,
-        true_joint_states: bool, oracle: OracleVelocity | None,
-    ) -> str:  # fmt: skip
+        self,
+        v0: float,
+        time_limit: float,
+        observer: Callable[[float, World, Sequence[JointEstimate], ControlOutput], None] | None,
+        true_joint_states: bool,
+        oracle: OracleVelocity | None,
+    ) -> str:
         """Step until the vehicle has climbed, tipped over or run out of time; returns which."""
         plant, world = self.plant, self.plant.world
         first_edge, top, last_edge = self.edges
@@ -299,7 +341,9 @@ class _Climb:
             if world.body_up()[2] < 0.5:
                 return "tipped over"
             # Every wheel past the last edge first (one comparison), the full test only then.
-            if float(centres[:, 0].min()) > last_edge and bool(wheel_phase_flags(centres[None], self.vehicle.wheel_radius, first_edge, top, last_edge)[1].all()):
+            if float(centres[:, 0].min()) > last_edge and bool(
+                wheel_phase_flags(centres[None], self.vehicle.wheel_radius, first_edge, top, last_edge)[1].all()
+            ):
                 on_top_since = now if on_top_since is None else on_top_since
                 if now - on_top_since > END_MARGIN:
                     return "climbed"
@@ -316,9 +360,13 @@ class _Climb:
             self.estimator.update_imu(sample)
 
     def _reference_period(
-        self, now: float, v0: float, observer: Callable[[float, World, Sequence[JointEstimate], ControlOutput], None] | None,
-        true_joint_states: bool, oracle: OracleVelocity | None,
-    ) -> None:  # fmt: skip
+        self,
+        now: float,
+        v0: float,
+        observer: Callable[[float, World, Sequence[JointEstimate], ControlOutput], None] | None,
+        true_joint_states: bool,
+        oracle: OracleVelocity | None,
+    ) -> None:
         """``reference_node``'s control step: the command, the joint state (sensed, or the truth),
         the references, and the wheel driver told them."""
         controller, world = self.controller, self.plant.world
@@ -367,12 +415,34 @@ class _Climb:
             reason = _why_not(self.record)
         first_edge, top, last_edge = self.edges
         return dataclasses.replace(
-            _result(self.vehicle, self.mode, climbed, reason, self.record, self.plant.world.time, self.chassis_contact, first_edge, top, last_edge),
-            rejected_references=self.rejected, last_rejection=self.last_rejection, most_torque_flips=max(self.driver.most_flips.values()),
+            _result(
+                self.vehicle,
+                self.mode,
+                climbed,
+                reason,
+                self.record,
+                self.plant.world.time,
+                self.chassis_contact,
+                first_edge,
+                top,
+                last_edge,
+            ),
+            rejected_references=self.rejected,
+            last_rejection=self.last_rejection,
+            most_torque_flips=max(self.driver.most_flips.values()),
         )
 
 
-def _record(record: ClimbRecord, now: float, state: WheelState, references: NDArray[np.float64], applied: list[float], c: float, world: World, joint_names: tuple[str, ...]) -> None:
+def _record(
+    record: ClimbRecord,
+    now: float,
+    state: WheelState,
+    references: NDArray[np.float64],
+    applied: list[float],
+    c: float,
+    world: World,
+    joint_names: tuple[str, ...],
+) -> None:
     record.time.append(now)
     record.omega.append(state.speed.copy())
     record.omega_ref.append(np.array(references, dtype=float))
@@ -401,23 +471,88 @@ def _why_not(record: ClimbRecord) -> str:
     return "stalled" if len(x) > window and abs(x[-1] - x[-window]) < 0.02 else "timed out"
 
 
-def _result(vehicle: Vehicle, mode: Mode, climbed: bool, reason: str, record: ClimbRecord, duration: float, chassis_contact: bool, first_edge: float, top: float, last_edge: float) -> ClimbResult:
+def _result(
+    vehicle: Vehicle,
+    mode: Mode,
+    climbed: bool,
+    reason: str,
+    record: ClimbRecord,
+    duration: float,
+    chassis_contact: bool,
+    first_edge: float,
+    top: float,
+    last_edge: float,
+) -> ClimbResult:
     data = record.arrays()
     empty = {"front": math.nan, "middle": math.nan, "rear": math.nan, "average": math.nan}
     if data["time"].size == 0:
-        return ClimbResult(mode, climbed, reason, empty, dict(empty), dict(empty), dict(empty), math.nan, math.nan, 0, (math.nan, math.nan), duration, chassis_contact, record)
+        return ClimbResult(
+            mode,
+            climbed,
+            reason,
+            empty,
+            dict(empty),
+            dict(empty),
+            dict(empty),
+            math.nan,
+            math.nan,
+            0,
+            (math.nan, math.nan),
+            duration,
+            chassis_contact,
+            record,
+        )
     reached, on_top = wheel_phase_flags(data["centre"], vehicle.wheel_radius, first_edge, top, last_edge)
     run = run_figures(
-        data["time"], vehicle.wheel_radius, [w.group for w in vehicle.wheels], data["omega"], data["omega_ref"], data["ground_rate"], data["path_speed"],
-        data["in_contact"], data["sliding_speed"], data["torque"], data["body_speed"], reached, on_top, rate=record.rate,
-    )  # fmt: skip
+        data["time"],
+        vehicle.wheel_radius,
+        [w.group for w in vehicle.wheels],
+        data["omega"],
+        data["omega_ref"],
+        data["ground_rate"],
+        data["path_speed"],
+        data["in_contact"],
+        data["sliding_speed"],
+        data["torque"],
+        data["body_speed"],
+        reached,
+        on_top,
+        rate=record.rate,
+    )
     if run.wheels is None:
-        return ClimbResult(mode, climbed, reason, empty, dict(empty), dict(empty), dict(empty), math.nan, math.nan, 0, run.phase, duration, chassis_contact, record)
+        return ClimbResult(
+            mode,
+            climbed,
+            reason,
+            empty,
+            dict(empty),
+            dict(empty),
+            dict(empty),
+            math.nan,
+            math.nan,
+            0,
+            run.phase,
+            duration,
+            chassis_contact,
+            record,
+        )
     figures = run.wheels
     return ClimbResult(
-        mode, climbed, reason, figures.slip.as_dict(), figures.encoder_slip.as_dict(), figures.rotation_error.as_dict(), figures.sliding_speed.as_dict(), run.stopped,
-        run.max_torque, figures.samples, run.phase, duration, chassis_contact, record,
-    )  # fmt: skip
+        mode,
+        climbed,
+        reason,
+        figures.slip.as_dict(),
+        figures.encoder_slip.as_dict(),
+        figures.rotation_error.as_dict(),
+        figures.sliding_speed.as_dict(),
+        run.stopped,
+        run.max_torque,
+        figures.samples,
+        run.phase,
+        duration,
+        chassis_contact,
+        record,
+    )
 
 
 def load_node_settings(path: str | Path) -> dict[str, dict[str, Any]]:
@@ -429,4 +564,3 @@ def load_node_settings(path: str | Path) -> dict[str, dict[str, Any]]:
 def run_pair(vehicle: Vehicle, config: SimulationConfig, **kwargs: Any) -> dict[Mode, ClimbResult]:
     """The same climb with the fixed and the configuration-based reference."""
     return {mode: run_climb(vehicle, config, mode, **kwargs) for mode in (Mode.FIXED, Mode.CONFIGURATION)}
-

@@ -74,7 +74,11 @@ class Scenario:
 
 
 def scenarios(height: float) -> tuple[Scenario, ...]:
-    return (Scenario("up", abs(height)), Scenario("down", -abs(height)), Scenario("diagonal", abs(height), DIAGONAL_YAW, DIAGONAL_FRICTION))
+    return (
+        Scenario("up", abs(height)),
+        Scenario("down", -abs(height)),
+        Scenario("diagonal", abs(height), DIAGONAL_YAW, DIAGONAL_FRICTION),
+    )
 
 
 ESTIMATES = tuple(method for method in BodyVelocity if method is not BodyVelocity.ODOMETRY)
@@ -126,14 +130,20 @@ class _Observer:
         cases["fixed"].append(compute(command, angles, rates, Mode.FIXED).omega)
         cases["exact"].append(compute(turning, angles, rates, reference_velocity=v4.tolist()).omega_unscaled)
         ground = oracle_body_velocity(true, self.reference, self.v0, OracleVelocity.GROUND)
-        cases["oracle"].append(compute(command, angles, rates, reference_velocity=None if ground is None else ground.tolist()).omega)
+        cases["oracle"].append(
+            compute(command, angles, rates, reference_velocity=None if ground is None else ground.tolist()).omega
+        )
         sensed = all(e.status is JointStatus.OK for e in estimates)
         for method in ESTIMATES:
             direction = np.array(compute(turning, angles, rates, body_velocity=method).body_velocity)
             direction /= np.linalg.norm(direction)
-            cases[f"{method.value}/true_speed"].append(compute(turning, angles, rates, reference_velocity=(speed * direction).tolist()).omega_unscaled)
+            cases[f"{method.value}/true_speed"].append(
+                compute(turning, angles, rates, reference_velocity=(speed * direction).tolist()).omega_unscaled
+            )
             if sensed:
-                result = compute(command, [e.angle for e in estimates], [e.rate for e in estimates], body_velocity=method)
+                result = compute(
+                    command, [e.angle for e in estimates], [e.rate for e in estimates], body_velocity=method
+                )
                 unscaled, scaled = result.omega_unscaled, result.omega
             else:
                 unscaled = scaled = np.full(len(true.in_contact), math.nan)  # no complete joint state yet
@@ -172,13 +182,23 @@ def forward_wheels(vehicle: Vehicle) -> list[int]:
     return [i for i, wheel in enumerate(vehicle.wheels) if abs(wheel.drive_direction[0]) > 0.5]
 
 
-def run_scenario(vehicle: Vehicle, config: SimulationConfig, scenario: Scenario, v0: float = V0, perturbation: Perturbation | None = None, draw: int = 0) -> ScenarioResult:
+def run_scenario(
+    vehicle: Vehicle,
+    config: SimulationConfig,
+    scenario: Scenario,
+    v0: float = V0,
+    perturbation: Perturbation | None = None,
+    draw: int = 0,
+) -> ScenarioResult:
     """One run of ``scenario`` with the fixed reference, on ``perturbation`` (None: symmetric)."""
     observer = _Observer(vehicle, v0)
     setting = config.with_step(height=scenario.height).replace(
-        floor_friction=max(config.floor_friction, scenario.min_friction), step_friction=max(config.step_friction, scenario.min_friction)
+        floor_friction=max(config.floor_friction, scenario.min_friction),
+        step_friction=max(config.step_friction, scenario.min_friction),
     )
-    result = run_climb(vehicle, setting, Mode.FIXED, v0=v0, start_yaw=scenario.yaw, observer=observer, perturbation=perturbation)
+    result = run_climb(
+        vehicle, setting, Mode.FIXED, v0=v0, start_yaw=scenario.yaw, observer=observer, perturbation=perturbation
+    )
     trace = observer.trace
     time = np.array(trace.time)
     start, end = result.phase
@@ -220,7 +240,12 @@ def summarise(results: Sequence[ScenarioResult]) -> dict[str, Any]:
         for group in GROUPS:
             entry[group] = rms_and_max(np.concatenate([r.errors[name][group] for r in results]))
         entry["scenarios"] = {
-            scenario: {group: rms_and_max(np.concatenate([r.errors[name][group] for r in results if r.scenario.name == scenario])) for group in GROUPS}
+            scenario: {
+                group: rms_and_max(
+                    np.concatenate([r.errors[name][group] for r in results if r.scenario.name == scenario])
+                )
+                for group in GROUPS
+            }
             for scenario in names
         }
         document[name] = entry
@@ -233,13 +258,23 @@ def _run(arguments: tuple[Vehicle, SimulationConfig, Scenario, float, Draw]) -> 
 
 
 def kinematics_check(
-    vehicle: Vehicle, config: SimulationConfig, height: float = 0.065, v0: float = V0, progress: Callable[[], None] | None = None,
-    draws: Sequence[Draw] | None = None, jobs: int = 1,
+    vehicle: Vehicle,
+    config: SimulationConfig,
+    height: float = 0.065,
+    v0: float = V0,
+    progress: Callable[[], None] | None = None,
+    draws: Sequence[Draw] | None = None,
+    jobs: int = 1,
 ) -> tuple[dict[str, Any], list[ScenarioResult]]:
     """Every scenario (:func:`scenarios`) on every draw (None: one symmetric run each), the JSON
     document and the runs (for the figures)."""
     from stepclimb_ros.sim.study import Draw, parallel_map
 
     draws = draws if draws is not None else [Draw(0, config.seed, SYMMETRIC)]
-    results = parallel_map(_run, [(vehicle, config, scenario, v0, draw) for scenario in scenarios(height) for draw in draws], jobs, progress)
+    results = parallel_map(
+        _run,
+        [(vehicle, config, scenario, v0, draw) for scenario in scenarios(height) for draw in draws],
+        jobs,
+        progress,
+    )
     return summarise(results), results

@@ -107,7 +107,9 @@ class Lockstep:
         """Wall seconds spent waiting, in total."""
         self._closed = False
 
-    def expect(self, driver_period: float | None, poll_period: float | None, other_periods: Sequence[float] = ()) -> int:
+    def expect(
+        self, driver_period: float | None, poll_period: float | None, other_periods: Sequence[float] = ()
+    ) -> int:
         """The wheel driver's control period and the joint-state node's poll period (s; None for a
         node that is not in the graph), and the graph's other timer periods. Returns the clock
         period (ns): the largest that every one of those periods is a multiple of, so the clock
@@ -199,7 +201,9 @@ class Lockstep:
                         return
                     newest = self._polled_sample
                     if newest > -math.inf and self.joint_states.expected:
-                        if not self._wait_for(self.joint_states, lambda: self.joint_states.last >= newest - EPSILON, deadline):
+                        if not self._wait_for(
+                            self.joint_states, lambda: self.joint_states.last >= newest - EPSILON, deadline
+                        ):
                             return
                         if self.reference.expected:
                             self._wait_for(self.reference, lambda: self._reference_after_joints, deadline)
@@ -227,7 +231,11 @@ class Lockstep:
         return sum(p.late for p in (self.driver, self.poll, self.joint_states, self.reference, self.imu))
 
     def status(self) -> dict[str, str]:
-        values = {"lockstep_waits": str(self.waits), "lockstep_wait_s": f"{self.wait_time:.2f}", "lockstep_late": str(self.late)}
+        values = {
+            "lockstep_waits": str(self.waits),
+            "lockstep_wait_s": f"{self.wait_time:.2f}",
+            "lockstep_late": str(self.late),
+        }
         for participant in (self.driver, self.poll, self.joint_states, self.reference, self.imu):
             seen = f"last {participant.last:.3f} s" if math.isfinite(participant.last) else "not seen"
             values[f"lockstep {participant.name}"] = f"{seen}, late {participant.late}"

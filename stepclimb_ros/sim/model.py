@@ -128,21 +128,28 @@ def build_mjcf(vehicle: Vehicle, config: SimulationConfig) -> str:
     lines = [
         '<mujoco model="stepclimb">',
         '  <compiler angle="radian" autolimits="true"/>',
-        f'  <option timestep="{config.timestep:.6g}" gravity="0 0 -9.81" cone="elliptic" impratio="10" integrator="implicitfast"/>',
+        f'  <option timestep="{config.timestep:.6g}" gravity="0 0 -9.81" cone="elliptic" impratio="10" '
+        'integrator="implicitfast"/>',
         "  <visual><global offwidth='1280' offheight='720'/></visual>",
         "  <worldbody>",
-        f'    <geom name="floor" type="plane" size="0 0 0.05" rgba="0.75 0.75 0.72 1" friction="{config.chassis_friction:.6g}"/>',
+        '    <geom name="floor" type="plane" size="0 0 0.05" rgba="0.75 0.75 0.72 1" '
+        f'friction="{config.chassis_friction:.6g}"/>',
         '    <light pos="0 0 3" dir="0 0 -1" directional="true"/>',
     ]
     solid = [surface for surface in surfaces[1:] if surface.top > 0.0]
     next_edges = [next((s.edge_x for s in surfaces if s.edge_x > surface.edge_x), None) for surface in solid]
     for surface, next_edge in zip(solid, next_edges):
         begin = surface.edge_x if math.isfinite(surface.edge_x) else -PLATFORM_LENGTH_BEFORE
-        box_end = next_edge if next_edge is not None else begin + STEP_LENGTH_AFTER + (0.0 if math.isfinite(surface.edge_x) else PLATFORM_LENGTH_BEFORE)
+        box_end = (
+            next_edge
+            if next_edge is not None
+            else begin + STEP_LENGTH_AFTER + (0.0 if math.isfinite(surface.edge_x) else PLATFORM_LENGTH_BEFORE)
+        )
         half_length = (box_end - begin) / 2.0
         lines.append(
             f'    <geom name="{surface.name}" type="box" size="{half_length:.6g} 1.5 {surface.top / 2:.6g}" '
-            f'pos="{begin + half_length:.6g} 0 {surface.top / 2:.6g}" rgba="0.55 0.5 0.45 1" friction="{config.chassis_friction:.6g}"/>'
+            f'pos="{begin + half_length:.6g} 0 {surface.top / 2:.6g}" rgba="0.55 0.5 0.45 1" '
+            f'friction="{config.chassis_friction:.6g}"/>'
         )
     origin = np.array([start_x(vehicle), 0.0, config.start_height + radius])
     chassis = vehicle.chassis
@@ -152,8 +159,10 @@ def build_mjcf(vehicle: Vehicle, config: SimulationConfig) -> str:
     lines += [
         f'    <body name="body" pos="{_fmt(origin)}">',
         '      <freejoint name="body_free"/>',
-        f'      <inertial pos="{_fmt(centre)}" mass="{body_mass:.6g}" diaginertia="{_fmt(_box_inertia(body_mass, chassis.length, chassis.width, chassis.height))}"/>',
-        f'      <geom name="chassis" type="box" pos="{_fmt(centre)}" size="{chassis.length / 2:.6g} {chassis.width / 2:.6g} {chassis.height / 2:.6g}" '
+        f'      <inertial pos="{_fmt(centre)}" mass="{body_mass:.6g}" '
+        f'diaginertia="{_fmt(_box_inertia(body_mass, chassis.length, chassis.width, chassis.height))}"/>',
+        f'      <geom name="chassis" type="box" pos="{_fmt(centre)}" size="{chassis.length / 2:.6g} '
+        f'{chassis.width / 2:.6g} {chassis.height / 2:.6g}" '
         f'rgba="0.2 0.35 0.6 1" friction="{config.chassis_friction:.6g}"/>',
         f'      <site name="{TILT_SITE}" pos="{_fmt(centre)}"/>',
     ]
@@ -168,10 +177,14 @@ def build_mjcf(vehicle: Vehicle, config: SimulationConfig) -> str:
         reach = float(abs(joint[0] - np.mean([e[0] for e in ends])))
         lines += [
             f'      <body name="{link.name}" pos="0 0 0">',
-            f'        <inertial pos="{_fmt(middle)}" mass="{mass:.6g}" diaginertia="{_fmt(_box_inertia(mass, reach, chassis.width, 0.05))}"/>',
+            f'        <inertial pos="{_fmt(middle)}" mass="{mass:.6g}" '
+            f'diaginertia="{_fmt(_box_inertia(mass, reach, chassis.width, 0.05))}"/>',
         ]
         for end in ends:
-            lines.append(f'        <geom type="capsule" fromto="{_fmt(joint)} {_fmt(end)}" size="0.012" contype="0" conaffinity="0" mass="0" rgba="0.3 0.3 0.3 1"/>')
+            lines.append(
+                f'        <geom type="capsule" fromto="{_fmt(joint)} {_fmt(end)}" size="0.012" contype="0" '
+                'conaffinity="0" mass="0" rgba="0.3 0.3 0.3 1"/>'
+            )
         for wheel, end in zip(wheels, ends):
             lines += _wheel_lines(vehicle, wheel.name, end, config, indent="        ")
         lines.append("      </body>")
@@ -185,12 +198,20 @@ def build_mjcf(vehicle: Vehicle, config: SimulationConfig) -> str:
         limits = {name: vehicle.joint(name) for name in (link.pitch_joint, link.roll_joint)}
         lines += [
             f'      <body name="{link.name}" pos="{_fmt(joint)}">',
-            f'        <joint name="{link.pitch_joint}" type="hinge" axis="0 -1 0" range="{limits[link.pitch_joint].lower:.6g} {limits[link.pitch_joint].upper:.6g}" damping="{PASSIVE_JOINT_DAMPING}"/>',
-            f'        <joint name="{link.roll_joint}" type="hinge" axis="1 0 0" pos="0 0 {link.roll_axis_height:.6g}" range="{limits[link.roll_joint].lower:.6g} {limits[link.roll_joint].upper:.6g}" damping="{PASSIVE_JOINT_DAMPING}"/>',
-            f'        <inertial pos="{_fmt(centroid)}" mass="{mass:.6g}" diaginertia="{_fmt(_box_inertia(mass, reach, chassis.width, 0.05))}"/>',
+            f'        <joint name="{link.pitch_joint}" type="hinge" axis="0 -1 0" '
+            f'range="{limits[link.pitch_joint].lower:.6g} {limits[link.pitch_joint].upper:.6g}" '
+            f'damping="{PASSIVE_JOINT_DAMPING}"/>',
+            f'        <joint name="{link.roll_joint}" type="hinge" axis="1 0 0" pos="0 0 {link.roll_axis_height:.6g}" '
+            f'range="{limits[link.roll_joint].lower:.6g} {limits[link.roll_joint].upper:.6g}" '
+            f'damping="{PASSIVE_JOINT_DAMPING}"/>',
+            f'        <inertial pos="{_fmt(centroid)}" mass="{mass:.6g}" '
+            f'diaginertia="{_fmt(_box_inertia(mass, reach, chassis.width, 0.05))}"/>',
         ]
         for end in ends:
-            lines.append(f'        <geom type="capsule" fromto="0 0 0 {_fmt(end)}" size="0.012" contype="0" conaffinity="0" mass="0" rgba="0.3 0.3 0.3 1"/>')
+            lines.append(
+                f'        <geom type="capsule" fromto="0 0 0 {_fmt(end)}" size="0.012" contype="0" conaffinity="0" '
+                'mass="0" rgba="0.3 0.3 0.3 1"/>'
+            )
         for wheel in wheels:
             lines += _wheel_lines(vehicle, wheel.name, to_world(wheel.position) - joint, config, indent="        ")
         lines.append("      </body>")
@@ -198,8 +219,17 @@ def build_mjcf(vehicle: Vehicle, config: SimulationConfig) -> str:
     for wheel in vehicle.wheels:
         for surface in contact_surfaces(surfaces):
             friction = config.floor_friction if surface.kind == "floor" else config.step_friction
-            lines.append(f'    <pair name="{wheel.name}:{surface.name}" geom1="{wheel.name}" geom2="{surface.name}" condim="3" friction="{friction:.6g} {friction:.6g} 0.005 0.0001 0.0001" solref="{config.contact_time_constant:.6g} {config.contact_damping_ratio:.6g}"/>')
-    lines += ["  </contact>", f'  <sensor><accelerometer name="{TILT_SITE}" site="{TILT_SITE}"/><gyro name="{GYRO}" site="{TILT_SITE}"/></sensor>', "</mujoco>"]
+            lines.append(
+                f'    <pair name="{wheel.name}:{surface.name}" geom1="{wheel.name}" geom2="{surface.name}" condim="3" '
+                f'friction="{friction:.6g} {friction:.6g} 0.005 0.0001 0.0001" '
+                f'solref="{config.contact_time_constant:.6g} {config.contact_damping_ratio:.6g}"/>'
+            )
+    lines += [
+        "  </contact>",
+        f'  <sensor><accelerometer name="{TILT_SITE}" site="{TILT_SITE}"/><gyro name="{GYRO}" '
+        f'site="{TILT_SITE}"/></sensor>',
+        "</mujoco>",
+    ]
     return "\n".join(lines)
 
 
@@ -210,7 +240,11 @@ def contact_surfaces(surfaces: list[TerrainSurface]) -> list[TerrainSurface]:
 
 def rigid_links(vehicle: Vehicle) -> list[PassiveLink]:
     """Links measured by tilt sensors: the back, rigid with the body in the simulation."""
-    return [link for link in vehicle.links if vehicle.joint(link.pitch_joint).sensor == "tilt" and vehicle.joint(link.roll_joint).sensor == "tilt"]
+    return [
+        link
+        for link in vehicle.links
+        if vehicle.joint(link.pitch_joint).sensor == "tilt" and vehicle.joint(link.roll_joint).sensor == "tilt"
+    ]
 
 
 def passive_links(vehicle: Vehicle) -> list[PassiveLink]:
@@ -218,15 +252,18 @@ def passive_links(vehicle: Vehicle) -> list[PassiveLink]:
     return [link for link in vehicle.links if link.name not in rigid]
 
 
-def _wheel_lines(vehicle: Vehicle, name: str, position: NDArray[np.float64], config: SimulationConfig, indent: str) -> list[str]:
+def _wheel_lines(
+    vehicle: Vehicle, name: str, position: NDArray[np.float64], config: SimulationConfig, indent: str
+) -> list[str]:
     return [
         f'{indent}<body name="{name}" pos="{_fmt(position)}">',
-        f'{indent}  <joint name="{name}_axle" type="ball" armature="{config.motor_inertia:.6g}" damping="{config.wheel_damping:.6g}"/>',
-        f'{indent}  <geom name="{name}" type="sphere" size="{vehicle.wheel_radius:.6g}" mass="{vehicle.wheel_mass:.6g}" contype="0" conaffinity="0" rgba="0.1 0.1 0.1 1"/>',
+        f'{indent}  <joint name="{name}_axle" type="ball" armature="{config.motor_inertia:.6g}" '
+        f'damping="{config.wheel_damping:.6g}"/>',
+        f'{indent}  <geom name="{name}" type="sphere" size="{vehicle.wheel_radius:.6g}" '
+        f'mass="{vehicle.wheel_mass:.6g}" contype="0" conaffinity="0" rgba="0.1 0.1 0.1 1"/>',
         f"{indent}</body>",
     ]
 
 
 def _box_inertia(mass: float, x: float, y: float, z: float) -> tuple[float, float, float]:
     return (mass * (y * y + z * z) / 12.0, mass * (x * x + z * z) / 12.0, mass * (x * x + y * y) / 12.0)
-

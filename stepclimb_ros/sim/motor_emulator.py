@@ -97,7 +97,9 @@ class MotorDriverEmulator:
 
     def send_garbage(self, wheel: str) -> None:
         """A feedback id with a too-short payload, as a broken driver would send."""
-        self.bus.send(can.Message(arbitration_id=self.protocol.feedback_ids[wheel], data=b"\x01\x02", is_extended_id=False))
+        self.bus.send(
+            can.Message(arbitration_id=self.protocol.feedback_ids[wheel], data=b"\x01\x02", is_extended_id=False)
+        )
         self.garbage_frames += 1
 
     # -- the emulated drivers -----------------------------------------------------------------
@@ -217,4 +219,3 @@ class MotorDriverEmulator:
             for wheel, velocity, position in zip(self._ordered, velocities, positions):
                 wheel.velocity, wheel.position = float(velocity), float(position)
             return [wheel.torque for wheel in self._ordered]
-

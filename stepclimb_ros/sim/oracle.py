@@ -63,7 +63,9 @@ def ground_direction(normal: NDArray[np.float64], heading: NDArray[np.float64]) 
     return direction / norm if norm > 1e-9 else None
 
 
-def oracle_body_velocity(true: TrueMotion, reference: int, speed: float, kind: OracleVelocity) -> NDArray[np.float64] | None:
+def oracle_body_velocity(
+    true: TrueMotion, reference: int, speed: float, kind: OracleVelocity
+) -> NDArray[np.float64] | None:
     """Wheel 4's velocity for the oracle at the applied forward ``speed`` (m/s): see the module
     docstring; ``reference`` is wheel 4's index."""
     if kind is OracleVelocity.TRUE:

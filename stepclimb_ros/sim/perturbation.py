@@ -46,9 +46,13 @@ class PerturbationRanges:
     """m, forward and sideways, each independently."""
 
     def __post_init__(self) -> None:
-        check_numbers(self, "perturbation range ", (), ("yaw", "longitudinal", "lateral", "friction", "mass", "centre_of_mass"))
+        check_numbers(
+            self, "perturbation range ", (), ("yaw", "longitudinal", "lateral", "friction", "mass", "centre_of_mass")
+        )
         if self.friction >= 1.0 or self.mass >= 1.0:
-            raise SimulationConfigError(f"perturbation ranges friction {self.friction} and mass {self.mass}: expected fractions below 1")
+            raise SimulationConfigError(
+                f"perturbation ranges friction {self.friction} and mass {self.mass}: expected fractions below 1"
+            )
 
 
 @dataclass(frozen=True)
@@ -76,20 +80,28 @@ class Perturbation:
     def summary(self) -> dict[str, object]:
         """For the JSON: what the run was given."""
         return {
-            "yaw_rad": self.yaw, "longitudinal_m": self.longitudinal, "lateral_m": self.lateral,
-            "friction_scale": list(self.friction_scale), "mass_scale": self.mass_scale, "centre_of_mass_m": list(self.centre_of_mass),
-        }  # fmt: skip
+            "yaw_rad": self.yaw,
+            "longitudinal_m": self.longitudinal,
+            "lateral_m": self.lateral,
+            "friction_scale": list(self.friction_scale),
+            "mass_scale": self.mass_scale,
+            "centre_of_mass_m": list(self.centre_of_mass),
+        }
 
 
 SYMMETRIC = Perturbation()
 """No perturbation: the vehicle square to the edge, every wheel alike, the load centred."""
 
 
-def draw_perturbations(seed: int, count: int, wheels: int, ranges: PerturbationRanges | None = None) -> list[Perturbation]:
+def draw_perturbations(
+    seed: int, count: int, wheels: int, ranges: PerturbationRanges | None = None
+) -> list[Perturbation]:
     """``count`` draws from ``ranges`` with a generator seeded by ``seed``: draw k is the same
     whatever ``count`` is, so an ensemble of 20 starts with the ensemble of 10."""
     if count < 0 or wheels < 1:
-        raise SimulationConfigError(f"draw_perturbations: count {count} and wheels {wheels}: expected count >= 0 and at least one wheel")
+        raise SimulationConfigError(
+            f"draw_perturbations: count {count} and wheels {wheels}: expected count >= 0 and at least one wheel"
+        )
     ranges = ranges or PerturbationRanges()
     draws = []
     for index in range(count):

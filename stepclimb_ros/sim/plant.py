@@ -43,9 +43,12 @@ class SimulatedVehicle:
         self.protocol = MotorProtocol(dbc_path(dbc), default_ids(self.names, 0x100), default_ids(self.names, 0x180))
         self.world = World(vehicle, config, start_offset=start_offset, start_yaw=start_yaw, perturbation=perturbation)
         self.emulator = MotorDriverEmulator(
-            bus, self.protocol, [EmulatedWheel(n, torque_limit=config.drive_torque_limit) for n in self.names], watchdog=WATCHDOG,
+            bus,
+            self.protocol,
+            [EmulatedWheel(n, torque_limit=config.drive_torque_limit) for n in self.names],
+            watchdog=WATCHDOG,
             integrate_rotors=False,
-        )  # fmt: skip
+        )
         self.sensors = SensorEmulator(vehicle, config, self.protocol)
         self.imu = ImuEmulator(config)
         self._sensor_steps = max(1, round(self.sensors.period / config.timestep))
@@ -77,7 +80,9 @@ class SimulatedVehicle:
         if imu_sensing or self.imu.pending:
             # The mean over the steps since the last measurement, as a MEMS IMU filters; an
             # instant's reading at the first step, before any was accumulated.
-            samples = self.imu.measure(now, (self.imu.period_mean() or self.world.imu_reading()) if imu_sensing else None)
+            samples = self.imu.measure(
+                now, (self.imu.period_mean() or self.world.imu_reading()) if imu_sensing else None
+            )
         return readings, samples
 
     def shutdown(self) -> None:

@@ -29,7 +29,14 @@ def _per_wheel(ax: Any, result: ClimbResult, vehicle: Vehicle, values: np.ndarra
         column = values[:, index]
         if not np.any(np.isfinite(column) & (column != 0.0)):
             continue  # sideways wheels on a straight run: no reference, no ratio
-        ax.plot(times, values[:, index], color=GROUP_STYLE[wheel.group], alpha=0.9 if index % 2 else 0.55, lw=1.0, label=f"{wheel.name} ({wheel.group})")
+        ax.plot(
+            times,
+            values[:, index],
+            color=GROUP_STYLE[wheel.group],
+            alpha=0.9 if index % 2 else 0.55,
+            lw=1.0,
+            label=f"{wheel.name} ({wheel.group})",
+        )
     start, end = result.phase
     if np.isfinite(start):
         ax.axvspan(start, end, color="0.9", zorder=0, label="climbing phase")
@@ -44,7 +51,11 @@ def _ratio(result: ClimbResult, vehicle: Vehicle, which: str) -> np.ndarray:
     omega = data["ground_rate"] if which == "slip" else data["omega"]  # as core.metrics: Eq. 19 on the ground rate
     counted = data["in_contact"] & (np.abs(omega) > OMEGA_FLOOR)
     safe = np.where(counted, omega, 1.0)
-    values = slip_ratio(vehicle.wheel_radius, safe, data["path_speed"]) if which == "slip" else rotation_error_ratio(data["omega_ref"], safe)
+    values = (
+        slip_ratio(vehicle.wheel_radius, safe, data["path_speed"])
+        if which == "slip"
+        else rotation_error_ratio(data["omega_ref"], safe)
+    )
     return np.where(counted, 100.0 * values, np.nan)
 
 
@@ -95,7 +106,9 @@ def sweep_heatmaps(rows: Sequence[dict[str, Any]], directory: Path) -> list[Path
             ax.set_title(f"{mode}: success rate")
             for (i, j), value in np.ndenumerate(grid):
                 if np.isfinite(value):
-                    ax.text(j, i, f"{value:.0%}", ha="center", va="center", color="w" if value < 0.6 else "k", fontsize=8)
+                    ax.text(
+                        j, i, f"{value:.0%}", ha="center", va="center", color="w" if value < 0.6 else "k", fontsize=8
+                    )
         figure.colorbar(image, ax=axes[0].tolist(), shrink=0.8)
         path = directory / f"sweep_success_{torque:g}Nm.png"
         figure.savefig(path, dpi=110)
@@ -114,7 +127,12 @@ def kinematics_figures(results: Sequence[ScenarioResult], vehicle: Vehicle, dire
     shown: dict[str, int] = {}
     for index in forward_wheels(vehicle):
         shown.setdefault(vehicle.wheels[index].group, index)
-    cases = (("fixed", "fixed", "0.5"), ("eq13/sensors", "Eq. 13, sensors", "tab:orange"), ("row_median/sensors", "row median, sensors", "tab:blue"), ("exact", "exact (true v4)", "tab:green"))
+    cases = (
+        ("fixed", "fixed", "0.5"),
+        ("eq13/sensors", "Eq. 13, sensors", "tab:orange"),
+        ("row_median/sensors", "row median, sensors", "tab:blue"),
+        ("exact", "exact (true v4)", "tab:green"),
+    )
     for result in results:
         trace = result.trace
         times = np.array(trace.time)

@@ -16,7 +16,16 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from stepclimb_ros.bags.recording import BagWriter, typestore
-from stepclimb_ros.core.ground_truth import BODY_FRAME, FLOAT64, FRAME, ODOMETRY_TOPIC, POINT_STEP, WHEELS_TOPIC, WheelTruth, field_offsets
+from stepclimb_ros.core.ground_truth import (
+    BODY_FRAME,
+    FLOAT64,
+    FRAME,
+    ODOMETRY_TOPIC,
+    POINT_STEP,
+    WHEELS_TOPIC,
+    WheelTruth,
+    field_offsets,
+)
 from stepclimb_ros.core.metrics import wheel_phase_flags
 
 if TYPE_CHECKING:
@@ -36,16 +45,28 @@ TOPICS = {
 DIAGNOSTICS_NAME = "reference_node: reference"
 
 
-def write_run_bag(path: str | Path, result: ClimbResult, vehicle: Vehicle, edges: tuple[float, float, float], storage: str = "mcap") -> int:
+def write_run_bag(
+    path: str | Path, result: ClimbResult, vehicle: Vehicle, edges: tuple[float, float, float], storage: str = "mcap"
+) -> int:
     """Write ``result``'s record to a new bag at ``path``; ``edges`` are the terrain's (first edge,
     last surface height, last edge), as :attr:`World.edges`. Returns the messages written."""
     types = typestore().types
     header, stamp_type = types["std_msgs/msg/Header"], types["builtin_interfaces/msg/Time"]
-    joint_state, point_cloud, point_field = types["sensor_msgs/msg/JointState"], types["sensor_msgs/msg/PointCloud2"], types["sensor_msgs/msg/PointField"]
+    joint_state, point_cloud, point_field = (
+        types["sensor_msgs/msg/JointState"],
+        types["sensor_msgs/msg/PointCloud2"],
+        types["sensor_msgs/msg/PointField"],
+    )
     odometry, diagnostic_array, diagnostic_status, key_value = (
-        types["nav_msgs/msg/Odometry"], types["diagnostic_msgs/msg/DiagnosticArray"], types["diagnostic_msgs/msg/DiagnosticStatus"], types["diagnostic_msgs/msg/KeyValue"],
-    )  # fmt: skip
-    geometry = {name: types[f"geometry_msgs/msg/{name}"] for name in ("Point", "Quaternion", "Pose", "PoseWithCovariance", "Vector3", "Twist", "TwistWithCovariance")}
+        types["nav_msgs/msg/Odometry"],
+        types["diagnostic_msgs/msg/DiagnosticArray"],
+        types["diagnostic_msgs/msg/DiagnosticStatus"],
+        types["diagnostic_msgs/msg/KeyValue"],
+    )
+    geometry = {
+        name: types[f"geometry_msgs/msg/{name}"]
+        for name in ("Point", "Quaternion", "Pose", "PoseWithCovariance", "Vector3", "Twist", "TwistWithCovariance")
+    }
     data = result.record.arrays()
     wheels, joints = list(vehicle.wheel_names), list(vehicle.joint_names)
     reached, on_top = wheel_phase_flags(data["centre"], vehicle.wheel_radius, *edges)
@@ -70,28 +91,94 @@ def write_run_bag(path: str | Path, result: ClimbResult, vehicle: Vehicle, edges
             def head(frame: str = "", stamp: Any = stamp) -> Any:
                 return header(stamp=stamp, frame_id=frame)
 
-            write("/joint_states", ns, joint_state(header=head(), name=joints, position=data["joints"][k].astype(float), velocity=empty, effort=empty))
-            write("/wheel_reference", ns, joint_state(header=head(), name=wheels, position=empty, velocity=data["omega_ref"][k].astype(float), effort=empty))
-            write("/wheel_states", ns, joint_state(header=head(), name=wheels, position=empty, velocity=data["omega"][k].astype(float), effort=data["torque"][k].astype(float)))
+            write(
+                "/joint_states",
+                ns,
+                joint_state(
+                    header=head(), name=joints, position=data["joints"][k].astype(float), velocity=empty, effort=empty
+                ),
+            )
+            write(
+                "/wheel_reference",
+                ns,
+                joint_state(
+                    header=head(),
+                    name=wheels,
+                    position=empty,
+                    velocity=data["omega_ref"][k].astype(float),
+                    effort=empty,
+                ),
+            )
+            write(
+                "/wheel_states",
+                ns,
+                joint_state(
+                    header=head(),
+                    name=wheels,
+                    position=empty,
+                    velocity=data["omega"][k].astype(float),
+                    effort=data["torque"][k].astype(float),
+                ),
+            )
             truth = WheelTruth(
-                data["centre"][k], data["centre_velocity"][k], data["ground_rate"][k], data["path_speed"][k], data["sliding_speed"][k], data["in_contact"][k],
-                data["torque"][k], reached[k], on_top[k],
-            )  # fmt: skip
-            write("/" + WHEELS_TOPIC, ns, point_cloud(
-                header=head(FRAME), height=1, width=len(wheels), fields=fields, is_bigendian=False, point_step=POINT_STEP,
-                row_step=POINT_STEP * len(wheels), data=np.frombuffer(truth.pack(), dtype=np.uint8), is_dense=True,
-            ))  # fmt: skip
-            position, orientation, linear = data["body_position"][k], data["body_orientation"][k], data["body_linear"][k]
-            pose = geometry["Pose"](position=geometry["Point"](x=float(position[0]), y=float(position[1]), z=float(position[2])),
-                                    orientation=geometry["Quaternion"](x=float(orientation[1]), y=float(orientation[2]), z=float(orientation[3]), w=float(orientation[0])))  # fmt: skip
-            twist = geometry["Twist"](linear=geometry["Vector3"](x=float(linear[0]), y=float(linear[1]), z=float(linear[2])), angular=geometry["Vector3"](x=0.0, y=0.0, z=0.0))
-            write("/" + ODOMETRY_TOPIC, ns, odometry(
-                header=head(FRAME), child_frame_id=BODY_FRAME, pose=geometry["PoseWithCovariance"](pose=pose, covariance=no_covariance),
-                twist=geometry["TwistWithCovariance"](twist=twist, covariance=no_covariance),
-            ))  # fmt: skip
+                data["centre"][k],
+                data["centre_velocity"][k],
+                data["ground_rate"][k],
+                data["path_speed"][k],
+                data["sliding_speed"][k],
+                data["in_contact"][k],
+                data["torque"][k],
+                reached[k],
+                on_top[k],
+            )
+            write(
+                "/" + WHEELS_TOPIC,
+                ns,
+                point_cloud(
+                    header=head(FRAME),
+                    height=1,
+                    width=len(wheels),
+                    fields=fields,
+                    is_bigendian=False,
+                    point_step=POINT_STEP,
+                    row_step=POINT_STEP * len(wheels),
+                    data=np.frombuffer(truth.pack(), dtype=np.uint8),
+                    is_dense=True,
+                ),
+            )
+            position, orientation, linear = (
+                data["body_position"][k],
+                data["body_orientation"][k],
+                data["body_linear"][k],
+            )
+            pose = geometry["Pose"](
+                position=geometry["Point"](x=float(position[0]), y=float(position[1]), z=float(position[2])),
+                orientation=geometry["Quaternion"](
+                    x=float(orientation[1]), y=float(orientation[2]), z=float(orientation[3]), w=float(orientation[0])
+                ),
+            )
+            twist = geometry["Twist"](
+                linear=geometry["Vector3"](x=float(linear[0]), y=float(linear[1]), z=float(linear[2])),
+                angular=geometry["Vector3"](x=0.0, y=0.0, z=0.0),
+            )
+            write(
+                "/" + ODOMETRY_TOPIC,
+                ns,
+                odometry(
+                    header=head(FRAME),
+                    child_frame_id=BODY_FRAME,
+                    pose=geometry["PoseWithCovariance"](pose=pose, covariance=no_covariance),
+                    twist=geometry["TwistWithCovariance"](twist=twist, covariance=no_covariance),
+                ),
+            )
             if int(t) != last_status:
                 last_status = int(t)
-                status = diagnostic_status(level=0, name=DIAGNOSTICS_NAME, message=f"{result.mode.value} (stepclimb-experiment)", hardware_id="",
-                                           values=[key_value(key="mode", value=result.mode.value)])  # fmt: skip
+                status = diagnostic_status(
+                    level=0,
+                    name=DIAGNOSTICS_NAME,
+                    message=f"{result.mode.value} (stepclimb-experiment)",
+                    hardware_id="",
+                    values=[key_value(key="mode", value=result.mode.value)],
+                )
                 write("/diagnostics", ns, diagnostic_array(header=head(), status=[status]))
     return written

@@ -77,7 +77,11 @@ class SensorEmulator:
         track_rng = np.random.default_rng([config.seed, 2])  # the noise stream stays as it was
         for joint in vehicle.joints:
             tilt = joint.sensor == "tilt"
-            self._noise[joint.name] = (config.tilt_noise, config.tilt_resolution) if tilt else (config.potentiometer_noise, config.potentiometer_resolution)
+            self._noise[joint.name] = (
+                (config.tilt_noise, config.tilt_resolution)
+                if tilt
+                else (config.potentiometer_noise, config.potentiometer_resolution)
+            )
             if not tilt and config.potentiometer_linearity > 0.0:
                 a1, a2 = track_rng.uniform(-1.0, 1.0, 2)
                 self._track[joint.name] = (float(a1), float(a2))
@@ -131,13 +135,15 @@ class SensorEmulator:
 class ImuEmulator:
     """The back's IMU: MuJoCo's gyro and accelerometer averaged over each sample period
     (:meth:`period_mean`), plus white noise of the configured densities, the gyro's zero-rate
-    offset (drawn per run, each axis uniform within +- ``gyro_offset``) and the delivery latency. Its own generator (seeded by ``[seed, 1]``), so
-    adding an IMU leaves the joint sensors' noise as it was."""
+    offset (drawn per run, each axis uniform within +- ``gyro_offset``) and the delivery latency.
+    Its own generator (seeded by ``[seed, 1]``), so adding an IMU leaves the joint sensors' noise as it was."""
 
     def __init__(self, config: SimulationConfig) -> None:
         self.period = 1.0 / config.imu_rate if config.imu_rate > 0.0 else math.inf
         self.rng = np.random.default_rng([config.seed, 1])
-        self.offset = self.rng.uniform(-config.gyro_offset, config.gyro_offset, 3) if config.gyro_offset else np.zeros(3)
+        self.offset = (
+            self.rng.uniform(-config.gyro_offset, config.gyro_offset, 3) if config.gyro_offset else np.zeros(3)
+        )
         band = math.sqrt(config.imu_rate / 2.0) if config.imu_rate > 0.0 else 0.0
         self.gyro_sigma, self.force_sigma = config.gyro_noise_density * band, config.accelerometer_noise_density * band
         self._held: _Delivery[ImuSample] = _Delivery(config.imu_latency)
@@ -184,9 +190,18 @@ class ImuEmulator:
         taken."""
         if reading is not None:
             angular_velocity, specific_force = reading
-            gyro = angular_velocity + self.offset + (self.rng.normal(0.0, self.gyro_sigma, 3) if self.gyro_sigma else 0.0)
+            gyro = (
+                angular_velocity + self.offset + (self.rng.normal(0.0, self.gyro_sigma, 3) if self.gyro_sigma else 0.0)
+            )
             force = specific_force + (self.rng.normal(0.0, self.force_sigma, 3) if self.force_sigma else 0.0)
-            self._held.put(time, ImuSample(time, (float(gyro[0]), float(gyro[1]), float(gyro[2])), (float(force[0]), float(force[1]), float(force[2]))))
+            self._held.put(
+                time,
+                ImuSample(
+                    time,
+                    (float(gyro[0]), float(gyro[1]), float(gyro[2])),
+                    (float(force[0]), float(force[1]), float(force[2])),
+                ),
+            )
         return self._held.due(time)
 
 
@@ -201,7 +216,10 @@ class SimJointSource:
     """
 
     def __init__(
-        self, clock: Callable[[], float], on_poll: Callable[[float, float | None], None] | None = None, on_imu: Callable[[float], None] | None = None
+        self,
+        clock: Callable[[], float],
+        on_poll: Callable[[float, float | None], None] | None = None,
+        on_imu: Callable[[float], None] | None = None,
     ) -> None:
         self.description = "sim (emulated sensor board)"
         self._queue: deque[RawSample] = deque(maxlen=1000)

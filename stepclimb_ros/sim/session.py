@@ -50,7 +50,10 @@ MAX_REAL_TIME_FACTOR = 1000.0
 def check_real_time_factor(value: float) -> float:
     """A real-time factor: 0 (as fast as possible) or in (0, MAX_REAL_TIME_FACTOR]; ValueError naming it."""
     if not (value == 0 or 0 < value <= MAX_REAL_TIME_FACTOR):
-        raise ValueError(f"real-time factor = {value!r}: expected 0 (as fast as possible) or a number in (0, {MAX_REAL_TIME_FACTOR:g}]")
+        raise ValueError(
+            f"real-time factor = {value!r}: expected 0 (as fast as possible) or a number in (0, "
+            f"{MAX_REAL_TIME_FACTOR:g}]"
+        )
     return float(value)
 
 
@@ -58,7 +61,12 @@ class SimulationSession:
     """World, emulated motor drivers and sensor board on simulated time. A context manager."""
 
     def __init__(
-        self, vehicle: Vehicle, config: SimulationConfig, dbc: str | Path | None = None, real_time_factor: float = 1.0, lockstep_timeout: float = LOCKSTEP_TIMEOUT
+        self,
+        vehicle: Vehicle,
+        config: SimulationConfig,
+        dbc: str | Path | None = None,
+        real_time_factor: float = 1.0,
+        lockstep_timeout: float = LOCKSTEP_TIMEOUT,
     ) -> None:
         self.vehicle, self.config = vehicle, config
         self.real_time_factor = check_real_time_factor(real_time_factor)
@@ -66,7 +74,9 @@ class SimulationSession:
         self.bus = can.Bus(interface="virtual", channel=self.channel)
         self.plant = SimulatedVehicle(vehicle, config, self.bus, dbc=dbc)
         self.lockstep = Lockstep(lockstep_timeout)
-        self.source = SimJointSource(clock=lambda: self.time, on_poll=self.lockstep.sensors_polled, on_imu=self.lockstep.imu_taken)
+        self.source = SimJointSource(
+            clock=lambda: self.time, on_poll=self.lockstep.sensors_polled, on_imu=self.lockstep.imu_taken
+        )
         """The joint-state node's ``sim`` source; the bringup hands it to the node."""
         self._stop = threading.Event()
         self._lock = threading.Lock()
@@ -98,7 +108,9 @@ class SimulationSession:
         """The simulation the params file describes, with ``profile``'s settings (sim.config.PROFILES;
         None: the default profile) and the given values over them."""
         parameters = load_params_file(path)
-        config = with_profile(SimulationConfig.from_parameters(parameters), profile or DEFAULT_PROFILE).replace(floor_friction=friction, step_friction=friction, seed=seed)
+        config = with_profile(SimulationConfig.from_parameters(parameters), profile or DEFAULT_PROFILE).replace(
+            floor_friction=friction, step_friction=friction, seed=seed
+        )
         if step_height is not None or step_distance is not None:
             config = config.with_step(height=step_height, distance=step_distance)
         return cls(Vehicle.from_parameters(parameters), config, real_time_factor=real_time_factor)
@@ -149,7 +161,12 @@ class SimulationSession:
         and velocity: one consistent snapshot between two physics steps."""
         with self._lock:
             world = self.plant.world
-            return world.wheel_truth(self._torques), world.body_pose()[0], world.body_orientation(), world.body_velocity()
+            return (
+                world.wheel_truth(self._torques),
+                world.body_pose()[0],
+                world.body_orientation(),
+                world.body_velocity(),
+            )
 
     def take_imu_samples(self) -> list[ImuSample]:
         """The back's IMU samples measured since the last call (none without ``imu_rate``): the
@@ -177,7 +194,10 @@ class SimulationSession:
     def summary(self) -> str:
         """One line for the exit: simulated and wall time, the factor asked and achieved."""
         asked = "as fast as possible" if self.real_time_factor == 0 else f"asked {self.real_time_factor:g}x"
-        line = f"simulation: {self.time:.1f} s simulated in {self._wall_time:.1f} s, {self.achieved_factor:.2f}x real time ({asked}); waited {self.lockstep.wait_time:.1f} s for the graph, {self.lockstep.late} waits late"
+        line = (
+            f"simulation: {self.time:.1f} s simulated in {self._wall_time:.1f} s, {self.achieved_factor:.2f}x real "
+            f"time ({asked}); waited {self.lockstep.wait_time:.1f} s for the graph, {self.lockstep.late} waits late"
+        )
         return line + (f"; stopped by {self.error!r}" if self.error else "")
 
     # -- resource -------------------------------------------------------------------------------

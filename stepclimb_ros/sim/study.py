@@ -42,6 +42,7 @@ if TYPE_CHECKING:
 ArgumentT = TypeVar("ArgumentT")
 ResultT = TypeVar("ResultT")
 
+
 class Arm(str, enum.Enum):
     """One reference as an experiment runs it."""
 
@@ -74,7 +75,9 @@ class Draw:
     perturbation: Perturbation
 
 
-def ensemble_draws(seed: int, repeats: int, wheels: int, symmetric: bool = False, ranges: PerturbationRanges | None = None) -> list[Draw]:
+def ensemble_draws(
+    seed: int, repeats: int, wheels: int, symmetric: bool = False, ranges: PerturbationRanges | None = None
+) -> list[Draw]:
     """``repeats`` draws: draw k has sensor seed ``seed + k`` and the k-th perturbation of ``seed``
     (:func:`~stepclimb_ros.sim.perturbation.draw_perturbations`), or none with ``symmetric``."""
     if repeats < 1:
@@ -92,8 +95,6 @@ PAPER_TABLE2 = {
 """Table 2 of the paper, as fractions."""
 PAPER_MAX_STEP = {"fixed": 0.072, "configuration": 0.152, "mechanical_limit": 0.180}
 """Sec. 3.3, m."""
-
-
 
 
 @dataclass(frozen=True)
@@ -118,17 +119,24 @@ class RunOptions:
         gains stay the params file's."""
         if limit is None:
             return self
-        settings = {node: dict(values) for node, values in (self.node_settings or load_node_settings(default_params_path())).items()}
-        settings.setdefault("wheel_driver_node", {}).update({f"gains.{wheel}.torque_limit": limit for wheel in wheel_names})
+        settings = {
+            node: dict(values)
+            for node, values in (self.node_settings or load_node_settings(default_params_path())).items()
+        }
+        settings.setdefault("wheel_driver_node", {}).update(
+            {f"gains.{wheel}.torque_limit": limit for wheel in wheel_names}
+        )
         return dataclasses.replace(self, node_settings=settings)
 
     def climb_kwargs(self, arm: Arm) -> dict[str, Any]:
         """:func:`run_climb`'s keywords for ``arm``."""
         return {
-            "body_velocity": self.body_velocity, "rate_filter_bandwidth": self.rate_filter_bandwidth,
-            "true_joint_states": self.true_joint_states and arm is Arm.CONFIGURATION, "node_settings": self.node_settings,
+            "body_velocity": self.body_velocity,
+            "rate_filter_bandwidth": self.rate_filter_bandwidth,
+            "true_joint_states": self.true_joint_states and arm is Arm.CONFIGURATION,
+            "node_settings": self.node_settings,
             "oracle": self.oracle_velocity if arm is Arm.ORACLE else None,
-        }  # fmt: skip
+        }
 
     def summary(self) -> dict[str, Any]:
         """The values in force, for the JSON and the table."""
@@ -137,19 +145,42 @@ class RunOptions:
         joints = joint_estimation.SETTINGS.values(settings.get("joint_state_node", {}))
         return {
             "body_velocity": self.body_velocity.value if self.body_velocity is not None else reference["body_velocity"],
-            "rate_filter_bandwidth": self.rate_filter_bandwidth if self.rate_filter_bandwidth is not None else joints["rate_filter_bandwidth"],
+            "rate_filter_bandwidth": self.rate_filter_bandwidth
+            if self.rate_filter_bandwidth is not None
+            else joints["rate_filter_bandwidth"],
             "true_joint_states": self.true_joint_states,
             "oracle_velocity": self.oracle_velocity.value,
         }
 
 
-def run_arm(vehicle: Vehicle, config: SimulationConfig, arm: Arm, draw: Draw, v0: float = V0, options: RunOptions | None = None, start_offset: float = 0.0) -> ClimbResult:
+def run_arm(
+    vehicle: Vehicle,
+    config: SimulationConfig,
+    arm: Arm,
+    draw: Draw,
+    v0: float = V0,
+    options: RunOptions | None = None,
+    start_offset: float = 0.0,
+) -> ClimbResult:
     """One run of ``arm`` on ``draw`` over ``config``'s terrain."""
     options = options or RunOptions()
-    return run_climb(vehicle, config.replace(seed=draw.seed), arm.mode, v0=v0, start_offset=start_offset, perturbation=draw.perturbation, **options.climb_kwargs(arm))
+    return run_climb(
+        vehicle,
+        config.replace(seed=draw.seed),
+        arm.mode,
+        v0=v0,
+        start_offset=start_offset,
+        perturbation=draw.perturbation,
+        **options.climb_kwargs(arm),
+    )
 
 
-def parallel_map(function: Callable[[ArgumentT], ResultT], arguments: Sequence[ArgumentT], jobs: int = 1, progress: Callable[[], None] | None = None) -> list[ResultT]:
+def parallel_map(
+    function: Callable[[ArgumentT], ResultT],
+    arguments: Sequence[ArgumentT],
+    jobs: int = 1,
+    progress: Callable[[], None] | None = None,
+) -> list[ResultT]:
     """``function`` over ``arguments`` in order, on ``jobs`` worker processes (1: in this one)."""
     results: list[ResultT] = []
     if jobs > 1 and len(arguments) > 1:
@@ -166,10 +197,18 @@ def parallel_map(function: Callable[[ArgumentT], ResultT], arguments: Sequence[A
     return results
 
 
-def _run_summary(arguments: tuple[Vehicle, SimulationConfig, Arm, Draw, float, RunOptions, bool]) -> tuple[dict[str, Any], ClimbResult | None]:
+def _run_summary(
+    arguments: tuple[Vehicle, SimulationConfig, Arm, Draw, float, RunOptions, bool],
+) -> tuple[dict[str, Any], ClimbResult | None]:
     vehicle, config, arm, draw, v0, options, keep = arguments
     result = run_arm(vehicle, config, arm, draw, v0, options)
-    summary = {"arm": arm.value, "draw": draw.index, "seed": draw.seed, "perturbation": draw.perturbation.summary(), **result.summary()}
+    summary = {
+        "arm": arm.value,
+        "draw": draw.index,
+        "seed": draw.seed,
+        "perturbation": draw.perturbation.summary(),
+        **result.summary(),
+    }
     return summary, (result if keep else None)
 
 
@@ -179,7 +218,9 @@ def arm_summary(runs: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     climbed = [run for run in runs if run["climbed"]]
     document: dict[str, Any] = {"success": success_rate(len(climbed), len(runs)).as_dict()}
     for metric in METRICS:
-        document[metric] = {group: mean_interval(run[metric][group] for run in climbed).as_dict() for group in (*GROUPS, "average")}
+        document[metric] = {
+            group: mean_interval(run[metric][group] for run in climbed).as_dict() for group in (*GROUPS, "average")
+        }
     document["stopped_s"] = mean_interval(run["stopped_s"] for run in climbed).as_dict()
     document["max_torque_nm"] = mean_interval(run["max_torque_nm"] for run in climbed).as_dict()
     return document
@@ -197,19 +238,26 @@ def arm_differences(runs: Mapping[str, Sequence[Mapping[str, Any]]]) -> dict[str
         entry: dict[str, Any] = {"both_climbed": len(a.keys() & b.keys())}
         for metric in METRICS:
             entry[metric] = {
-                group: paired_difference({k: r[metric][group] for k, r in a.items()}, {k: r[metric][group] for k, r in b.items()}).as_dict()
+                group: paired_difference(
+                    {k: r[metric][group] for k, r in a.items()}, {k: r[metric][group] for k, r in b.items()}
+                ).as_dict()
                 for group in (*GROUPS, "average")
             }
         document[f"{first.value}-{second.value}"] = entry
     return document
 
 
-def ensemble_summary(vehicle: Vehicle, draws: Sequence[Draw], ranges: PerturbationRanges | None, symmetric: bool) -> dict[str, Any]:
+def ensemble_summary(
+    vehicle: Vehicle, draws: Sequence[Draw], ranges: PerturbationRanges | None, symmetric: bool
+) -> dict[str, Any]:
     """What the ensemble drew, for the JSON."""
     return {
-        "repeats": len(draws), "symmetric": symmetric, "seeds": [draw.seed for draw in draws],
-        "perturbation_ranges": None if symmetric else dataclasses.asdict(ranges or PerturbationRanges()), "wheels": list(vehicle.wheel_names),
-    }  # fmt: skip
+        "repeats": len(draws),
+        "symmetric": symmetric,
+        "seeds": [draw.seed for draw in draws],
+        "perturbation_ranges": None if symmetric else dataclasses.asdict(ranges or PerturbationRanges()),
+        "wheels": list(vehicle.wheel_names),
+    }
 
 
 def table2(
@@ -253,7 +301,11 @@ def table2(
 
 
 def bisect_max_step(
-    climbs: Callable[[float], bool], low: float = 0.0, high: float = 0.25, tolerance: float = 0.002, progress: Callable[[], None] | None = None
+    climbs: Callable[[float], bool],
+    low: float = 0.0,
+    high: float = 0.25,
+    tolerance: float = 0.002,
+    progress: Callable[[], None] | None = None,
 ) -> float:
     """Highest height (m) for which ``climbs`` holds, by bisection between ``low`` (assumed to
     climb) and ``high``. Assumes success is monotonic in height; where it is not (a run near the
@@ -272,7 +324,9 @@ def bisect_max_step(
     return low
 
 
-def _bisect_arm(arguments: tuple[Vehicle, SimulationConfig, Arm, Draw, float, float, RunOptions]) -> tuple[str, int, float]:
+def _bisect_arm(
+    arguments: tuple[Vehicle, SimulationConfig, Arm, Draw, float, float, RunOptions],
+) -> tuple[str, int, float]:
     vehicle, config, arm, draw, v0, tolerance, options = arguments
     limit = vehicle.wheel_radius + vehicle.chassis.clearance
 
@@ -305,13 +359,22 @@ def max_step(
     for arm_name, index, height in parallel_map(_bisect_arm, work, jobs, progress):
         heights[arm_name][index] = height
     result: dict[str, Any] = {
-        "mechanical_limit_m": limit, "paper": PAPER_MAX_STEP, "friction": config.floor_friction, "tolerance_m": tolerance,
-        **ensemble_summary(vehicle, draws, ranges, symmetric), "arms": [arm.value for arm in arms],
-    }  # fmt: skip
+        "mechanical_limit_m": limit,
+        "paper": PAPER_MAX_STEP,
+        "friction": config.floor_friction,
+        "tolerance_m": tolerance,
+        **ensemble_summary(vehicle, draws, ranges, symmetric),
+        "arms": [arm.value for arm in arms],
+    }
     for name, by_draw in heights.items():
-        result[name] = {"max_step_m": mean_interval(by_draw.values()).as_dict(), "by_draw_m": [by_draw[d.index] for d in draws]}
+        result[name] = {
+            "max_step_m": mean_interval(by_draw.values()).as_dict(),
+            "by_draw_m": [by_draw[d.index] for d in draws],
+        }
     result["differences"] = {
-        f"{a.value}-{b.value}": paired_difference(heights[a.value], heights[b.value]).as_dict() for a, b in COMPARISONS if a.value in heights and b.value in heights
+        f"{a.value}-{b.value}": paired_difference(heights[a.value], heights[b.value]).as_dict()
+        for a, b in COMPARISONS
+        if a.value in heights and b.value in heights
     }
     return result
 
@@ -329,22 +392,42 @@ class SweepPoint:
 
 
 def sweep_points(
-    frictions: Sequence[float], heights: Sequence[float], torque_limits: Sequence[float], draws: Sequence[Draw], arms: Sequence[Arm] = ARMS,
+    frictions: Sequence[float],
+    heights: Sequence[float],
+    torque_limits: Sequence[float],
+    draws: Sequence[Draw],
+    arms: Sequence[Arm] = ARMS,
     settings: Sequence[tuple[tuple[str, float], ...]] = ((),),
-) -> list[SweepPoint]:  # fmt: skip
+) -> list[SweepPoint]:
     """Every run of the grid: each cell runs every arm on the same ``draws``; ``settings`` are
     further axes of the grid, one tuple of (name, value) pairs per value."""
     return [
         SweepPoint(f, h, t, arm, draw, extra)
-        for f in frictions for h in heights for t in torque_limits for extra in settings for arm in arms for draw in draws
-    ]  # fmt: skip
+        for f in frictions
+        for h in heights
+        for t in torque_limits
+        for extra in settings
+        for arm in arms
+        for draw in draws
+    ]
 
 
-def _run_point(arguments: tuple[Vehicle, SimulationConfig, SweepPoint, float, RunOptions, float | None]) -> dict[str, Any]:
+def _run_point(
+    arguments: tuple[Vehicle, SimulationConfig, SweepPoint, float, RunOptions, float | None],
+) -> dict[str, Any]:
     vehicle, config, point, v0, options, step_friction = arguments
     step = point.friction if step_friction is None else step_friction
-    setting = config.replace(**{"floor_friction": point.friction, "step_friction": step, "drive_torque_limit": point.torque_limit, **dict(point.settings)}).with_step(height=point.height)
-    result = run_arm(vehicle, setting, point.arm, point.draw, v0, options.with_torque_limit(point.torque_limit, vehicle.wheel_names))
+    setting = config.replace(
+        **{
+            "floor_friction": point.friction,
+            "step_friction": step,
+            "drive_torque_limit": point.torque_limit,
+            **dict(point.settings),
+        }
+    ).with_step(height=point.height)
+    result = run_arm(
+        vehicle, setting, point.arm, point.draw, v0, options.with_torque_limit(point.torque_limit, vehicle.wheel_names)
+    )
     return {"point": point, "draw": point.draw.index, **result.summary()}
 
 
@@ -372,7 +455,9 @@ def summarise(outcomes: Iterable[dict[str, Any]]) -> list[dict[str, Any]]:
     cells: dict[tuple[float, float, float, tuple[tuple[str, float], ...]], dict[str, list[dict[str, Any]]]] = {}
     for outcome in outcomes:
         point = outcome["point"]
-        cells.setdefault((point.friction, point.height, point.torque_limit, point.settings), {}).setdefault(point.arm.value, []).append(outcome)
+        cells.setdefault((point.friction, point.height, point.torque_limit, point.settings), {}).setdefault(
+            point.arm.value, []
+        ).append(outcome)
     rows = []
     for (friction, height, torque, extra), by_arm in sorted(cells.items()):
         differences = arm_differences(by_arm)
@@ -380,26 +465,40 @@ def summarise(outcomes: Iterable[dict[str, Any]]) -> list[dict[str, Any]]:
             runs = by_arm[arm.value]
             ensemble = arm_summary(runs)
             row: dict[str, Any] = {
-                "friction": friction, "step_height": height, "torque_limit": torque, **dict(extra), "settings": dict(extra),
-                "mode": arm.value, "runs": len(runs), "success_rate": ensemble["success"]["rate"],
-            }  # fmt: skip
+                "friction": friction,
+                "step_height": height,
+                "torque_limit": torque,
+                **dict(extra),
+                "settings": dict(extra),
+                "mode": arm.value,
+                "runs": len(runs),
+                "success_rate": ensemble["success"]["rate"],
+            }
             for metric in (*METRICS, "stopped_s"):
                 figure = ensemble[metric]["average"] if metric in METRICS else ensemble[metric]
                 row[f"{metric}_mean"], row[f"{metric}_std"] = figure["mean"], figure["sd"]
             row["ensemble"] = ensemble
             row["difference_from_fixed"] = differences.get(f"{arm.value}-fixed")
-            row["differences"] = {name: entry for name, entry in differences.items() if name.startswith(f"{arm.value}-")}
+            row["differences"] = {
+                name: entry for name, entry in differences.items() if name.startswith(f"{arm.value}-")
+            }
             row["runs_by_draw"] = [{k: v for k, v in run.items() if k != "point"} for run in runs]
             rows.append(row)
     return rows
 
 
-def lowest_friction_both_climb(rows: Sequence[dict[str, Any]], height: float, arms: Sequence[Arm] = (Arm.FIXED, Arm.CONFIGURATION)) -> float | None:
+def lowest_friction_both_climb(
+    rows: Sequence[dict[str, Any]], height: float, arms: Sequence[Arm] = (Arm.FIXED, Arm.CONFIGURATION)
+) -> float | None:
     """The lowest friction at which every one of ``arms`` climbed ``height`` in every run."""
     by_friction: dict[float, list[dict[str, Any]]] = {}
     for row in rows:
         if math.isclose(row["step_height"], height):
             by_friction.setdefault(row["friction"], []).append(row)
     wanted = {arm.value for arm in arms}
-    candidates = [f for f, cell in by_friction.items() if wanted <= {r["mode"] for r in cell} and all(r["success_rate"] == 1.0 for r in cell if r["mode"] in wanted)]
+    candidates = [
+        f
+        for f, cell in by_friction.items()
+        if wanted <= {r["mode"] for r in cell} and all(r["success_rate"] == 1.0 for r in cell if r["mode"] in wanted)
+    ]
     return min(candidates) if candidates else None

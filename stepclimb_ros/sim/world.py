@@ -31,7 +31,18 @@ from stepclimb_ros.core.errors import SimulationInputError
 from stepclimb_ros.core.ground_truth import WheelTruth
 from stepclimb_ros.core.metrics import wheel_phase_flags
 from stepclimb_ros.core.vehicle import BODY
-from stepclimb_ros.sim.model import GYRO, TILT_SITE, UP, build_mjcf, contact_surfaces, passive_links, rigid_links, step_edges, terrain_surfaces, to_world
+from stepclimb_ros.sim.model import (
+    GYRO,
+    TILT_SITE,
+    UP,
+    build_mjcf,
+    contact_surfaces,
+    passive_links,
+    rigid_links,
+    step_edges,
+    terrain_surfaces,
+    to_world,
+)
 from stepclimb_ros.sim.perturbation import SYMMETRIC
 
 if TYPE_CHECKING:
@@ -120,10 +131,20 @@ def terrain_edges(config: SimulationConfig) -> tuple[float, float, float]:
 class World:
     """The MuJoCo model of ``vehicle`` on ``config``'s terrain, stepped with wheel torques."""
 
-    def __init__(self, vehicle: Vehicle, config: SimulationConfig, start_offset: float = 0.0, start_yaw: float = 0.0, perturbation: Perturbation | None = None) -> None:
+    def __init__(
+        self,
+        vehicle: Vehicle,
+        config: SimulationConfig,
+        start_offset: float = 0.0,
+        start_yaw: float = 0.0,
+        perturbation: Perturbation | None = None,
+    ) -> None:
         perturbation = perturbation or SYMMETRIC
         if perturbation.friction_scale and len(perturbation.friction_scale) != len(vehicle.wheels):
-            raise SimulationInputError(f"perturbation friction_scale {list(perturbation.friction_scale)}: expected one factor per wheel {list(vehicle.wheel_names)}")
+            raise SimulationInputError(
+                f"perturbation friction_scale {list(perturbation.friction_scale)}: expected one factor per wheel "
+                f"{list(vehicle.wheel_names)}"
+            )
         self.perturbation = perturbation
         self.vehicle = vehicle
         self.config = config
@@ -136,16 +157,24 @@ class World:
         wheel_bodies, carriers, drive_dirs = [], [], []
         for wheel in vehicle.wheels:
             wheel_bodies.append(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, wheel.name))
-            carriers.append(body_id if wheel.link == BODY else mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, wheel.link))
+            carriers.append(
+                body_id if wheel.link == BODY else mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, wheel.link)
+            )
             drive_dirs.append(to_world(wheel.drive_direction))
         self._wheel_bodies = np.array(wheel_bodies)
         self._carriers = np.array(carriers)
         self._drive_dirs = np.array(drive_dirs)
-        self._drive_axes = np.cross(UP, self._drive_dirs)  # the positive rotation axis e = up x d, in the carrier's frame
+        self._drive_axes = np.cross(
+            UP, self._drive_dirs
+        )  # the positive rotation axis e = up x d, in the carrier's frame
         self._wheel_of_geom = np.full(model.ngeom, -1)
         for index, wheel in enumerate(vehicle.wheels):
             self._wheel_of_geom[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, wheel.name)] = index
-        hinges = {name: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name) for link in passive_links(vehicle) for name in (link.pitch_joint, link.roll_joint)}
+        hinges = {
+            name: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)
+            for link in passive_links(vehicle)
+            for name in (link.pitch_joint, link.roll_joint)
+        }
         self._joint_qpos = {name: int(model.jnt_qposadr[joint]) for name, joint in hinges.items()}
         self._joint_dof = {name: int(model.jnt_dofadr[joint]) for name, joint in hinges.items()}
         self._tilt_joints = [(link.pitch_joint, link.roll_joint) for link in rigid_links(vehicle)]
@@ -339,10 +368,16 @@ class World:
         free = np.copysign(np.linalg.norm(in_plane, axis=1), np.sum(velocity * drive, axis=1))
         speed = self.wheel_speeds()
         return WheelState(
-            speed=speed, angle=self._angles.copy(), path_speed=np.where(norm > 1e-9, along_contact, free), centre=self.wheel_centres(),
-            in_contact=self._contact.copy(), slipping=self._slipping.copy(),
-            ground_rate=speed + np.sum(angular[self._carriers] * axes, axis=1), sliding_speed=self._sliding.copy(), velocity=velocity.copy(),
-        )  # fmt: skip
+            speed=speed,
+            angle=self._angles.copy(),
+            path_speed=np.where(norm > 1e-9, along_contact, free),
+            centre=self.wheel_centres(),
+            in_contact=self._contact.copy(),
+            slipping=self._slipping.copy(),
+            ground_rate=speed + np.sum(angular[self._carriers] * axes, axis=1),
+            sliding_speed=self._sliding.copy(),
+            velocity=velocity.copy(),
+        )
 
     def true_motion(self) -> TrueMotion:
         """The simulator's ground truth in frame {4} (module :class:`TrueMotion`), as of the last step."""
@@ -396,7 +431,9 @@ class World:
     def imu_reading(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """The back's IMU without its noise and offset: angular velocity (rad/s) and specific force
         (m/s^2) at the body's centre, in the body's frame (MuJoCo's gyro and accelerometer)."""
-        return np.array(self.data.sensordata[self._gyro], dtype=float), np.array(self.data.sensordata[self._accelerometer], dtype=float)
+        return np.array(self.data.sensordata[self._gyro], dtype=float), np.array(
+            self.data.sensordata[self._accelerometer], dtype=float
+        )
 
     def body_attitude(self) -> tuple[float, float]:
         """Body pitch (nose up positive) and roll (about forward, left side up positive), rad."""
@@ -417,7 +454,15 @@ class World:
         first_edge, top, last_edge = self.edges
         reached, on_top = wheel_phase_flags(state.centre[None], self.vehicle.wheel_radius, first_edge, top, last_edge)
         return WheelTruth(
-            state.centre, state.velocity, state.ground_rate, state.path_speed, state.sliding_speed, state.in_contact, np.asarray(torques, dtype=float), reached[0], on_top[0]
+            state.centre,
+            state.velocity,
+            state.ground_rate,
+            state.path_speed,
+            state.sliding_speed,
+            state.in_contact,
+            np.asarray(torques, dtype=float),
+            reached[0],
+            on_top[0],
         )
 
     def body_velocity(self) -> NDArray[np.float64]:

@@ -39,21 +39,31 @@ if TYPE_CHECKING:
 
 def format_run(summary: dict[str, Any]) -> str:
     """One bag in Table 2's layout."""
-    lines = [f"{summary['bag']}: reference {summary['mode']}, {summary['duration_s']:.1f} s, climbing phase from the {summary['phase_from']}",
-             f"{'ratio [%]':<16}" + "".join(f"{k:>8}" for k in GROUP_KEYS)]  # fmt: skip
+    lines = [
+        f"{summary['bag']}: reference {summary['mode']}, {summary['duration_s']:.1f} s, climbing phase from the "
+        f"{summary['phase_from']}",
+        f"{'ratio [%]':<16}" + "".join(f"{k:>8}" for k in GROUP_KEYS),
+    ]
     for metric, label in (("slip", "slippage"), ("rotation_error", "rotation error")):
         lines.append(f"{label:<16}" + "".join(f"{_percent(summary[metric][k]):>8}" for k in GROUP_KEYS))
-    lines.append(f"{'sliding [mm/s]':<16}" + "".join(f"{_scaled(summary['sliding_speed'][k], 1000):>8}" for k in GROUP_KEYS))
+    lines.append(
+        f"{'sliding [mm/s]':<16}" + "".join(f"{_scaled(summary['sliding_speed'][k], 1000):>8}" for k in GROUP_KEYS)
+    )
     if summary["per_wheel"]:
         wheels = list(summary["per_wheel"])
         lines.append(f"{'per wheel [%]':<16}" + "".join(f"{w.replace('wheel_', 'w'):>7}" for w in wheels))
         for metric, label in (("slip", "slippage"), ("rotation_error", "rotation error")):
-            lines.append(f"{label:<16}" + "".join(f"{_scaled(summary['per_wheel'][w][metric], 100, 7):>7}" for w in wheels))
+            lines.append(
+                f"{label:<16}" + "".join(f"{_scaled(summary['per_wheel'][w][metric], 100, 7):>7}" for w in wheels)
+            )
     if summary["slip_from"] and summary["slip_from"] != "ground truth":
         lines.append(f"slip from {summary['slip_from']}")
     start, end = summary["phase_s"]
-    lines.append(f"climbing phase {start:.2f}-{end:.2f} s from the first sample, {summary['samples']} wheel-samples, largest torque {summary['max_torque_nm']:.1f} N m"
-                 + (f", stopped {summary['stopped_s']:.2f} s" if not math.isnan(summary["stopped_s"]) else ""))  # fmt: skip
+    lines.append(
+        f"climbing phase {start:.2f}-{end:.2f} s from the first sample, {summary['samples']} wheel-samples, largest "
+        f"torque {summary['max_torque_nm']:.1f} N m"
+        + (f", stopped {summary['stopped_s']:.2f} s" if not math.isnan(summary["stopped_s"]) else "")
+    )
     for topic, why in summary["missing"].items():
         lines.append(f"not in the bag: {topic} ({why})")
     return "\n".join(lines)
@@ -80,12 +90,21 @@ def figures(analysis: Analysis, vehicle: Vehicle, directory: Path, label: str) -
     ]
     if analysis.ground_rate is not None and analysis.path_speed is not None:
         ground = np.where(np.abs(analysis.ground_rate) > OMEGA_FLOOR, analysis.ground_rate, np.nan)
-        panels.append(("slip", "slip ratio, Eq. 19 (%)", 100 * slip_ratio(vehicle.wheel_radius, ground, analysis.path_speed)))
+        panels.append(
+            ("slip", "slip ratio, Eq. 19 (%)", 100 * slip_ratio(vehicle.wheel_radius, ground, analysis.path_speed))
+        )
     written = []
     for name, ylabel, values in panels:
         fig, ax = plt.subplots(figsize=(9, 4))
         for index, wheel in enumerate(vehicle.wheels):
-            ax.plot(time, values[:, index], color=GROUP_STYLE[wheel.group], lw=1.0, alpha=0.9 if index % 2 else 0.55, label=f"{wheel.name} ({wheel.group})")
+            ax.plot(
+                time,
+                values[:, index],
+                color=GROUP_STYLE[wheel.group],
+                lw=1.0,
+                alpha=0.9 if index % 2 else 0.55,
+                label=f"{wheel.name} ({wheel.group})",
+            )
         _finish(ax, time, analysis, ylabel, f"{label}: {name.replace('_', ' ')}")
         written.append(_save(fig, directory / f"{label}_{name}.png"))
     if analysis.joints.size:
@@ -99,7 +118,9 @@ def figures(analysis: Analysis, vehicle: Vehicle, directory: Path, label: str) -
 
 def _finish(ax: Any, time: Any, analysis: Analysis, ylabel: str, title: str) -> None:
     if analysis.in_phase.any():
-        ax.axvspan(time[analysis.in_phase][0], time[analysis.in_phase][-1], color="0.9", zorder=0, label="climbing phase")
+        ax.axvspan(
+            time[analysis.in_phase][0], time[analysis.in_phase][-1], color="0.9", zorder=0, label="climbing phase"
+        )
     ax.set_xlabel("time from the first sample (s)")
     ax.set_ylabel(ylabel)
     ax.set_title(title)
@@ -117,25 +138,46 @@ def _save(fig: Any, path: Path) -> Path:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="stepclimb-analyze", description=plain_text(__doc__ or ""), formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("bags", nargs="+", type=Path, metavar="BAG", help="rosbag2 bag directories (or .mcap / .db3 files)")
-    parser.add_argument("--params", type=Path, default=None, help="the vehicle's params file (default: the package's config/stepclimb.yaml)")
+    parser = argparse.ArgumentParser(
+        prog="stepclimb-analyze",
+        description=plain_text(__doc__ or ""),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument(
+        "bags", nargs="+", type=Path, metavar="BAG", help="rosbag2 bag directories (or .mcap / .db3 files)"
+    )
+    parser.add_argument(
+        "--params",
+        type=Path,
+        default=None,
+        help="the vehicle's params file (default: the package's config/stepclimb.yaml)",
+    )
     parser.add_argument("--plots", type=Path, default=None, help="write PNG plots into this directory")
     parser.add_argument("--json", type=Path, default=None, help="write the figures as JSON")
-    parser.add_argument("--speed-topic", default=None, metavar="TOPIC",
-                        help="without ground truth: slip from this vehicle-speed topic (nav_msgs/Odometry or geometry_msgs/TwistStamped), the same speed for every wheel")
+    parser.add_argument(
+        "--speed-topic",
+        default=None,
+        metavar="TOPIC",
+        help="without ground truth: slip from this vehicle-speed topic (nav_msgs/Odometry or "
+        "geometry_msgs/TwistStamped), the same speed for every wheel",
+    )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
     from stepclimb_ros.bags.analysis import analyze, read_bag
 
     documents = []
     try:
-        for option, directory in (("--plots", args.plots), ("--json", args.json.parent if args.json is not None else None)):
+        for option, directory in (
+            ("--plots", args.plots),
+            ("--json", args.json.parent if args.json is not None else None),
+        ):
             if directory is not None:  # before any bag is read: a bad path costs nothing
                 try:
                     directory.mkdir(parents=True, exist_ok=True)
                 except OSError as exc:
-                    raise StepclimbError(f"{option} {directory}: cannot be a directory ({exc.strerror or exc})") from None
+                    raise StepclimbError(
+                        f"{option} {directory}: cannot be a directory ({exc.strerror or exc})"
+                    ) from None
         vehicle = load_vehicle(args.params or default_params_path())
         for bag in args.bags:
             bars: list[Any] = []

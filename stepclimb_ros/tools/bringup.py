@@ -86,38 +86,79 @@ def _real_time_factor(text: str) -> float:
     try:
         return check_real_time_factor(float(text))
     except ValueError as exc:
-        raise argparse.ArgumentTypeError(str(exc) if "real-time factor" in str(exc) else f"{text!r} is not a number") from None
+        raise argparse.ArgumentTypeError(
+            str(exc) if "real-time factor" in str(exc) else f"{text!r} is not a number"
+        ) from None
 
 
 def parse_args(argv: Sequence[str]) -> tuple[argparse.Namespace, list[str]]:
     from stepclimb_ros.bags.recording import STORAGES  # the storages the recorder offers
+
     argv = list(argv)
     ros_args: list[str] = []
     if "--ros-args" in argv:
         index = argv.index("--ros-args")
         argv, ros_args = argv[:index], argv[index:]
-    parser = argparse.ArgumentParser(prog="stepclimb-bringup", description=plain_text(__doc__ or ""), formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--params", type=Path, default=None, help="ROS 2 params file (default: the package's config/stepclimb.yaml)")
-    parser.add_argument("--only", nargs="+", choices=NODE_ORDER, metavar="NODE", help=f"start only these nodes, of {list(NODE_ORDER)}")
-    parser.add_argument("--sim", action="store_true", help="run against the MuJoCo simulation: emulated sensors and motor drivers on a virtual CAN bus")
-    parser.add_argument("--step-height", type=float, default=None, help="with --sim: step height (m); 0 is a flat floor")
-    parser.add_argument("--step-distance", type=float, default=None, help="with --sim: distance from the front wheels to the step edge (m)")
+    parser = argparse.ArgumentParser(
+        prog="stepclimb-bringup",
+        description=plain_text(__doc__ or ""),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument(
+        "--params", type=Path, default=None, help="ROS 2 params file (default: the package's config/stepclimb.yaml)"
+    )
+    parser.add_argument(
+        "--only", nargs="+", choices=NODE_ORDER, metavar="NODE", help=f"start only these nodes, of {list(NODE_ORDER)}"
+    )
+    parser.add_argument(
+        "--sim",
+        action="store_true",
+        help="run against the MuJoCo simulation: emulated sensors and motor drivers on a virtual CAN bus",
+    )
+    parser.add_argument(
+        "--step-height", type=float, default=None, help="with --sim: step height (m); 0 is a flat floor"
+    )
+    parser.add_argument(
+        "--step-distance",
+        type=float,
+        default=None,
+        help="with --sim: distance from the front wheels to the step edge (m)",
+    )
     parser.add_argument("--friction", type=float, default=None, help="with --sim: wheel-floor friction coefficient")
     parser.add_argument("--seed", type=int, default=None, help="with --sim: sensor-noise seed")
-    parser.add_argument("--profile", default=None, help="with --sim: named simulation settings over the params file's (stepclimb-experiment --help lists them)")
+    parser.add_argument(
+        "--profile",
+        default=None,
+        help="with --sim: named simulation settings over the params file's (stepclimb-experiment --help lists them)",
+    )
     parser.add_argument(
         "--real-time-factor", type=_real_time_factor, default=None, metavar="F",
         help="with --sim: simulated seconds per wall second (default 1; 0 = as fast as the machine can)",
     )  # fmt: skip
-    parser.add_argument("--record", type=Path, default=None, metavar="DIR", help="record every topic into a new rosbag2 bag at DIR (as stepclimb-record)")
-    parser.add_argument("--record-storage", choices=sorted(STORAGES), default="mcap", help="with --record: the bag's storage (default mcap)")
+    parser.add_argument(
+        "--record",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="record every topic into a new rosbag2 bag at DIR (as stepclimb-record)",
+    )
+    parser.add_argument(
+        "--record-storage",
+        choices=sorted(STORAGES),
+        default="mcap",
+        help="with --record: the bag's storage (default mcap)",
+    )
     parser.add_argument(
         "--executor", choices=("events", "single"), default="events",
         help="each node's executor: rclpy's EventsExecutor (default; a third of the CPU) or SingleThreadedExecutor",
     )  # fmt: skip
     args = parser.parse_args(argv)
     if not args.sim:
-        given = [f"--{name.replace('_', '-')}" for name in ("step_height", "step_distance", "friction", "seed", "real_time_factor", "profile") if getattr(args, name) is not None]
+        given = [
+            f"--{name.replace('_', '-')}"
+            for name in ("step_height", "step_distance", "friction", "seed", "real_time_factor", "profile")
+            if getattr(args, name) is not None
+        ]
         if given:
             parser.error(f"{', '.join(given)} only apply with --sim")
     return args, ros_args
@@ -153,8 +194,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     except StepclimbError as exc:
         print(error_line("stepclimb-bringup", exc), file=sys.stderr)
         return 2
-    names = [name for name in NODE_ORDER if args.only is None or name in args.only] + (["simulator"] if args.sim else [])
-    rclpy_args = ["stepclimb-bringup", "--ros-args", "--params-file", str(params), *node_specific_overrides(ros_args[1:], names)]
+    names = [name for name in NODE_ORDER if args.only is None or name in args.only] + (
+        ["simulator"] if args.sim else []
+    )
+    rclpy_args = [
+        "stepclimb-bringup",
+        "--ros-args",
+        "--params-file",
+        str(params),
+        *node_specific_overrides(ros_args[1:], names),
+    ]
     overrides: dict[str, dict[str, Any]] = {name: {} for name in names}
     handed: dict[str, dict[str, Any]] = {}
     """Objects a node is built with (the simulation's sensor source)."""
@@ -164,9 +213,14 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         try:
             session = SimulationSession.from_params_file(
-                params, step_height=args.step_height, step_distance=args.step_distance, friction=args.friction, seed=args.seed,
-                real_time_factor=1.0 if args.real_time_factor is None else args.real_time_factor, profile=args.profile,
-            )  # fmt: skip
+                params,
+                step_height=args.step_height,
+                step_distance=args.step_distance,
+                friction=args.friction,
+                seed=args.seed,
+                real_time_factor=1.0 if args.real_time_factor is None else args.real_time_factor,
+                profile=args.profile,
+            )
         except StepclimbError as exc:
             print(error_line("stepclimb-bringup", exc), file=sys.stderr)
             return 2
@@ -211,7 +265,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         assert session is not None
         driver = next((1.0 / n.control_rate for n in nodes if isinstance(n, WheelDriverNode)), None)
         poll = next((1.0 / n.publish_rate for n in nodes if isinstance(n, JointStateNode)), None)
-        others = [1.0 / n.control_rate for n in nodes if isinstance(n, ReferenceNode)] + [1.0 / GROUND_TRUTH_RATE, 1.0]  # 1 s: diagnostics
+        others = [1.0 / n.control_rate for n in nodes if isinstance(n, ReferenceNode)] + [
+            1.0 / GROUND_TRUTH_RATE,
+            1.0,
+        ]  # 1 s: diagnostics
         session.clock_period_ns = session.lockstep.expect(driver_period=driver, poll_period=poll, other_periods=others)
         for node in nodes:
             if isinstance(node, SimulatorNode):
@@ -219,7 +276,13 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     factories = [factory(name) for name in names]
     try:
-        return run_nodes(factories, rclpy_args, executor_factory=_executor_factory(args.executor), prog="stepclimb-bringup", on_built=start_clock if args.sim else None)
+        return run_nodes(
+            factories,
+            rclpy_args,
+            executor_factory=_executor_factory(args.executor),
+            prog="stepclimb-bringup",
+            on_built=start_clock if args.sim else None,
+        )
     finally:
         if session is not None:
             session.shutdown()  # after the nodes sent their zeros and were destroyed

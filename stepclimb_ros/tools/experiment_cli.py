@@ -9,7 +9,7 @@ Examples::
     stepclimb-experiment kinematics --json kinematics.json --plots plots   # references against the true no-slip rates
     stepclimb-experiment table2 --repeats 20 --arms fixed configuration    # a larger ensemble, two references
     stepclimb-experiment table2 --symmetric --repeats 1                    # the exactly symmetric run, an anecdote
-    stepclimb-experiment calibrate --frictions 0.3 --grid step_friction=1.6,1.7   # fit the fixed reference to the paper's
+    stepclimb-experiment calibrate --frictions 0.3 --grid step_friction=1.6,1.7   # fit fixed to the paper's
     stepclimb-experiment table2 --profile paper                            # in the calibrated settings
 
 Each run uses the core objects the nodes use: the rate filter, the reference controller, the PID
@@ -43,7 +43,19 @@ from stepclimb_ros.sim.calibration import CalibrationTarget
 from stepclimb_ros.sim.config import DEFAULT_PROFILE, PROFILES, SimulationConfig, with_profile
 from stepclimb_ros.sim.experiment import DEFAULT_GAINS, V0, load_node_settings
 from stepclimb_ros.sim.oracle import OracleVelocity
-from stepclimb_ros.sim.study import ARMS, PAPER_MAX_STEP, Arm, RunOptions, ensemble_draws, ensemble_summary, lowest_friction_both_climb, max_step, sweep, sweep_points, table2
+from stepclimb_ros.sim.study import (
+    ARMS,
+    PAPER_MAX_STEP,
+    Arm,
+    RunOptions,
+    ensemble_draws,
+    ensemble_summary,
+    lowest_friction_both_climb,
+    max_step,
+    sweep,
+    sweep_points,
+    table2,
+)
 from stepclimb_ros.tools import command_line
 
 if TYPE_CHECKING:
@@ -56,30 +68,87 @@ figures use more (its "How many draws" says how many and why)."""
 
 
 def _add_common(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--params", type=Path, default=None, help="ROS 2 params file with vehicle.* and simulation.* (default: the package's)")
     parser.add_argument(
-        "--profile", choices=sorted(PROFILES), default=DEFAULT_PROFILE,
-        help=f"named simulation settings over the params file's (default {DEFAULT_PROFILE}; doc/results.md, \"Calibrating on the paper's baseline\")",
-    )  # fmt: skip
-    parser.add_argument("--friction", type=float, default=None, help="static friction of wheel-floor contacts (default: simulation.floor_friction)")
-    parser.add_argument("--step-friction", type=float, default=None, help="static friction on a step's top (default: as --friction)")
-    parser.add_argument("--edge-friction", type=float, default=None, help="static friction at a step's edge, where the rollers catch it (default: simulation.edge_friction)")
-    parser.add_argument("--torque-limit", type=float, default=None, help="torque limit, N m, of the drives (simulation.drive_torque_limit) and of every wheel's PID (gains.<wheel>.torque_limit)")
+        "--params",
+        type=Path,
+        default=None,
+        help="ROS 2 params file with vehicle.* and simulation.* (default: the package's)",
+    )
+    parser.add_argument(
+        "--profile",
+        choices=sorted(PROFILES),
+        default=DEFAULT_PROFILE,
+        help=f"named simulation settings over the params file's (default {DEFAULT_PROFILE}; doc/results.md, "
+        '"Calibrating on the paper\'s baseline")',
+    )
+    parser.add_argument(
+        "--friction",
+        type=float,
+        default=None,
+        help="static friction of wheel-floor contacts (default: simulation.floor_friction)",
+    )
+    parser.add_argument(
+        "--step-friction", type=float, default=None, help="static friction on a step's top (default: as --friction)"
+    )
+    parser.add_argument(
+        "--edge-friction",
+        type=float,
+        default=None,
+        help="static friction at a step's edge, where the rollers catch it (default: simulation.edge_friction)",
+    )
+    parser.add_argument(
+        "--torque-limit",
+        type=float,
+        default=None,
+        help="torque limit, N m, of the drives (simulation.drive_torque_limit) and of every wheel's PID "
+        "(gains.<wheel>.torque_limit)",
+    )
     parser.add_argument("--seed", type=int, default=None, help="sensor-noise seed (default: simulation.seed)")
-    parser.add_argument("--sensor-noise", type=float, default=None, help="scale the sensors' noise and quantisation (0: ideal sensors; default 1)")
+    parser.add_argument(
+        "--sensor-noise",
+        type=float,
+        default=None,
+        help="scale the sensors' noise and quantisation (0: ideal sensors; default 1)",
+    )
     parser.add_argument("--v0", type=float, default=V0, help=f"commanded speed, m/s (default {V0}, Table 1)")
     parser.add_argument(
-        "--body-velocity", choices=[b.value for b in BodyVelocity], default=None,
-        help="wheel 4's velocity for the configuration reference: row_median (estimated) or eq13 (the paper); default: reference_node's in the params file",
-    )  # fmt: skip
-    parser.add_argument("--rate-filter-bandwidth", type=float, default=None, help="Hz of the joint-rate filter (default: joint_state_node's in the params file)")
-    parser.add_argument("--true-joint-states", action="store_true", help="give the configuration reference the simulator's true joint states instead of the sensors")
-    parser.add_argument("--symmetric", action="store_true", help="no perturbation: every run square to the edge, every wheel alike, the load centred (default: drawn per run)")
-    parser.add_argument("--arms", nargs="+", choices=[a.value for a in ARMS], default=[a.value for a in ARMS], help="references to run (default: all: fixed, configuration, oracle)")
+        "--body-velocity",
+        choices=[b.value for b in BodyVelocity],
+        default=None,
+        help="wheel 4's velocity for the configuration reference: row_median (estimated) or eq13 (the paper); default: "
+        "reference_node's in the params file",
+    )
     parser.add_argument(
-        "--oracle-velocity", choices=[o.value for o in OracleVelocity], default=OracleVelocity.GROUND.value,
-        help="wheel 4's velocity for the oracle: ground (the true ground direction at the commanded speed, default) or true (the true vector)",
-    )  # fmt: skip
+        "--rate-filter-bandwidth",
+        type=float,
+        default=None,
+        help="Hz of the joint-rate filter (default: joint_state_node's in the params file)",
+    )
+    parser.add_argument(
+        "--true-joint-states",
+        action="store_true",
+        help="give the configuration reference the simulator's true joint states instead of the sensors",
+    )
+    parser.add_argument(
+        "--symmetric",
+        action="store_true",
+        help="no perturbation: every run square to the edge, every wheel alike, the load centred (default: drawn per "
+        "run)",
+    )
+    parser.add_argument(
+        "--arms",
+        nargs="+",
+        choices=[a.value for a in ARMS],
+        default=[a.value for a in ARMS],
+        help="references to run (default: all: fixed, configuration, oracle)",
+    )
+    parser.add_argument(
+        "--oracle-velocity",
+        choices=[o.value for o in OracleVelocity],
+        default=OracleVelocity.GROUND.value,
+        help="wheel 4's velocity for the oracle: ground (the true ground direction at the commanded speed, default) or "
+        "true (the true vector)",
+    )
     parser.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
     parser.add_argument("--json", type=Path, default=None, help="write the results as JSON to this file")
     parser.add_argument("--plots", type=Path, default=None, help="write PNG figures into this directory")
@@ -87,38 +156,94 @@ def _add_common(parser: argparse.ArgumentParser) -> None:
 
 
 def parse_args(argv: Sequence[str]) -> argparse.Namespace:
-    parser = argparse.ArgumentParser(prog="stepclimb-experiment", description=plain_text(__doc__ or ""), formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        prog="stepclimb-experiment",
+        description=plain_text(__doc__ or ""),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     commands = parser.add_subparsers(dest="command", required=True)
     table = commands.add_parser("table2", help="Table 2: slip and rotation error on a 0.065 m step, both references")
     _add_common(table)
     table.add_argument("--step-height", type=float, default=0.065, help="m (default 0.065, the paper's)")
-    table.add_argument("--step-distance", type=float, default=None, help="m from the front wheels to the edge at the start")
-    table.add_argument("--repeats", type=int, default=TABLE2_REPEATS, help=f"draws, each run by every reference (default {TABLE2_REPEATS})")
-    table.add_argument("--bag", type=Path, default=None, help="also write draw 0's runs as rosbag2 bags, BAG/<reference> (stepclimb-analyze reads them)")
+    table.add_argument(
+        "--step-distance", type=float, default=None, help="m from the front wheels to the edge at the start"
+    )
+    table.add_argument(
+        "--repeats",
+        type=int,
+        default=TABLE2_REPEATS,
+        help=f"draws, each run by every reference (default {TABLE2_REPEATS})",
+    )
+    table.add_argument(
+        "--bag",
+        type=Path,
+        default=None,
+        help="also write draw 0's runs as rosbag2 bags, BAG/<reference> (stepclimb-analyze reads them)",
+    )
     highest = commands.add_parser("max-step", help="highest step each reference climbs, by bisection")
     _add_common(highest)
     highest.add_argument("--tolerance", type=float, default=0.002, help="bisection tolerance, m (default 0.002)")
-    highest.add_argument("--repeats", type=int, default=3, help="draws, a bisection for each reference on each (default 3)")
+    highest.add_argument(
+        "--repeats", type=int, default=3, help="draws, a bisection for each reference on each (default 3)"
+    )
     grid = commands.add_parser("sweep", help="success and metrics over friction x step height x torque limit")
     _add_common(grid)
     grid.add_argument("--frictions", type=float, nargs="+", default=[0.6, 0.8, 1.0, 1.2])
     grid.add_argument("--heights", type=float, nargs="+", default=[0.04, 0.065, 0.09, 0.11])
-    grid.add_argument("--torque-limits", type=float, nargs="+", default=None, help="N m, of the drives and the PIDs (default: simulation.drive_torque_limit)")
+    grid.add_argument(
+        "--torque-limits",
+        type=float,
+        nargs="+",
+        default=None,
+        help="N m, of the drives and the PIDs (default: simulation.drive_torque_limit)",
+    )
     grid.add_argument("--repeats", type=int, default=3, help="draws per cell, each run by every reference (default 3)")
-    fit = commands.add_parser("calibrate", help="fit the simulator's unknowns to the paper's fixed-reference baseline (25.7 %% slip, 72 mm)")
+    fit = commands.add_parser(
+        "calibrate", help="fit the simulator's unknowns to the paper's fixed-reference baseline (25.7 %% slip, 72 mm)"
+    )
     _add_common(fit)
-    fit.add_argument("--frictions", type=float, nargs="+", default=[0.9, 1.0, 1.1], help="static friction of floor and step (default 0.9 1.0 1.1)")
     fit.add_argument(
-        "--grid", nargs="+", default=[], metavar="NAME=V1,V2",
-        help="further axes of the grid: a simulation setting and its values, e.g. contact_time_constant=0.004,0.01 dynamic_friction_ratio=0.6,0.83",
-    )  # fmt: skip
-    fit.add_argument("--torque-limits", type=float, nargs="+", default=None, help="N m, of the drives and the PIDs (default: simulation.drive_torque_limit)")
+        "--frictions",
+        type=float,
+        nargs="+",
+        default=[0.9, 1.0, 1.1],
+        help="static friction of floor and step (default 0.9 1.0 1.1)",
+    )
+    fit.add_argument(
+        "--grid",
+        nargs="+",
+        default=[],
+        metavar="NAME=V1,V2",
+        help="further axes of the grid: a simulation setting and its values, e.g. contact_time_constant=0.004,0.01 "
+        "dynamic_friction_ratio=0.6,0.83",
+    )
+    fit.add_argument(
+        "--torque-limits",
+        type=float,
+        nargs="+",
+        default=None,
+        help="N m, of the drives and the PIDs (default: simulation.drive_torque_limit)",
+    )
     fit.add_argument("--repeats", type=int, default=6, help="draws per cell and height (default 6)")
-    fit.add_argument("--slip-tolerance", type=float, default=CalibrationTarget.slip_tolerance, help=f"fraction (default {CalibrationTarget.slip_tolerance})")
-    fit.add_argument("--omega", choices=("encoder_slip", "slip"), default=CalibrationTarget.omega, help="which Eq. 19 the slip criterion reads: the encoders' (default) or ground-relative")
-    check = commands.add_parser("kinematics", help="every reference against the wheels' true no-slip rates: a step up, down and a diagonal")
+    fit.add_argument(
+        "--slip-tolerance",
+        type=float,
+        default=CalibrationTarget.slip_tolerance,
+        help=f"fraction (default {CalibrationTarget.slip_tolerance})",
+    )
+    fit.add_argument(
+        "--omega",
+        choices=("encoder_slip", "slip"),
+        default=CalibrationTarget.omega,
+        help="which Eq. 19 the slip criterion reads: the encoders' (default) or ground-relative",
+    )
+    check = commands.add_parser(
+        "kinematics", help="every reference against the wheels' true no-slip rates: a step up, down and a diagonal"
+    )
     _add_common(check)
-    check.add_argument("--step-height", type=float, default=0.065, help="m (default 0.065); the down scenario uses the same drop")
+    check.add_argument(
+        "--step-height", type=float, default=0.065, help="m (default 0.065); the down scenario uses the same drop"
+    )
     check.add_argument("--repeats", type=int, default=1, help="draws per scenario, their errors pooled (default 1)")
     args = command_line(parser).parse_args(argv)
     if args.sensor_noise is not None and not (math.isfinite(args.sensor_noise) and args.sensor_noise >= 0):
@@ -169,7 +294,13 @@ def load_setting(args: argparse.Namespace) -> tuple[Vehicle, SimulationConfig]:
     config = with_profile(SimulationConfig.from_parameters(parameters), args.profile)
     friction = args.friction
     step_friction = args.step_friction if args.step_friction is not None else friction
-    config = config.replace(floor_friction=friction, step_friction=step_friction, edge_friction=args.edge_friction, drive_torque_limit=args.torque_limit, seed=args.seed)
+    config = config.replace(
+        floor_friction=friction,
+        step_friction=step_friction,
+        edge_friction=args.edge_friction,
+        drive_torque_limit=args.torque_limit,
+        seed=args.seed,
+    )
     if args.sensor_noise is not None:
         config = config.scaled_sensors(args.sensor_noise)
     if args.command == "table2":
@@ -232,57 +363,104 @@ def _success(entry: dict[str, Any]) -> str:
 def describe_draws(result: dict[str, Any]) -> str:
     """One line: how many draws, from which ranges."""
     seeds = result["seeds"]
-    what = f"{result['repeats']} draws (sensor seeds {seeds[0]}-{seeds[-1]})" if len(seeds) > 1 else f"1 draw (sensor seed {seeds[0]})"
+    what = (
+        f"{result['repeats']} draws (sensor seeds {seeds[0]}-{seeds[-1]})"
+        if len(seeds) > 1
+        else f"1 draw (sensor seed {seeds[0]})"
+    )
     ranges = result["perturbation_ranges"]
     if ranges is None:
         return what + ", symmetric: square to the edge, every wheel alike, the load centred"
     return what + (
-        f", each: start yaw ±{math.degrees(ranges['yaw']):.2f}°, position ±{1000 * ranges['longitudinal']:.0f} mm along / ±{1000 * ranges['lateral']:.0f} mm across, "
-        f"grip ±{100 * ranges['friction']:.0f} % per wheel, body mass ±{100 * ranges['mass']:.0f} %, centre of mass ±{1000 * ranges['centre_of_mass']:.0f} mm"
+        f", each: start yaw ±{math.degrees(ranges['yaw']):.2f}°, position ±{1000 * ranges['longitudinal']:.0f} mm "
+        f"along / ±{1000 * ranges['lateral']:.0f} mm across, "
+        f"grip ±{100 * ranges['friction']:.0f} % per wheel, body mass ±{100 * ranges['mass']:.0f} %, centre of mass "
+        f"±{1000 * ranges['centre_of_mass']:.0f} mm"
     )
 
 
 def format_table2(result: dict[str, Any], config: SimulationConfig, gains: PidGains = DEFAULT_GAINS) -> str:
     arms = result["arms"]
     lines = [
-        f"Table 2 (simulated): step {result['step_height']:.3f} m, friction floor {config.floor_friction:g} / step {config.step_friction:g} / edge {config.edge_static:g} "
+        f"Table 2 (simulated): step {result['step_height']:.3f} m, friction floor {config.floor_friction:g} / step "
+        f"{config.step_friction:g} / edge {config.edge_static:g} "
         f"(dynamic x{config.dynamic_friction_ratio:.3f}), drive torque limit {config.drive_torque_limit:g} N m",
         describe_draws(result) + "; every reference runs on the same draws",
-        f"wheel PID (the params file's, reference wheel), the same in every run: kp {gains.kp:g}, ki {gains.ki:g}, kd {gains.kd:g}, kff {gains.kff:g}, limit {gains.output_limit:g} N m",
+        f"wheel PID (the params file's, reference wheel), the same in every run: kp {gains.kp:g}, ki {gains.ki:g}, kd "
+        f"{gains.kd:g}, kff {gains.kff:g}, limit {gains.output_limit:g} N m",
         "",
-        f"{'mean ± sd [%]':<16}{'reference':<15}{'climbed':<18}" + "".join(f"{k:>13}" for k in GROUP_KEYS) + "   | paper:" + "".join(f"{k:>7}" for k in GROUP_KEYS),
+        f"{'mean ± sd [%]':<16}{'reference':<15}{'climbed':<18}"
+        + "".join(f"{k:>13}" for k in GROUP_KEYS)
+        + "   | paper:"
+        + "".join(f"{k:>7}" for k in GROUP_KEYS),
     ]
-    for metric, label in (("slip", "slippage"), ("encoder_slip", "slip, encoders"), ("rotation_error", "rotation error")):
+    for metric, label in (
+        ("slip", "slippage"),
+        ("encoder_slip", "slip, encoders"),
+        ("rotation_error", "rotation error"),
+    ):
         for arm in arms:
             ensemble = result[arm]
             paper = result["paper"].get(arm, {}).get("slip" if metric == "encoder_slip" else metric)
             lines.append(
-                f"{label:<16}{arm:<15}{_success(ensemble['success']):<18}" + "".join(f"{_estimate(ensemble[metric][k]):>13}" for k in GROUP_KEYS)
-                + "   |       " + ("".join(f"{_percent(paper[k]):>7}" for k in GROUP_KEYS) if paper else "")
-            )  # fmt: skip
+                f"{label:<16}{arm:<15}{_success(ensemble['success']):<18}"
+                + "".join(f"{_estimate(ensemble[metric][k]):>13}" for k in GROUP_KEYS)
+                + "   |       "
+                + ("".join(f"{_percent(paper[k]):>7}" for k in GROUP_KEYS) if paper else "")
+            )
     for arm in arms:
         ensemble = result[arm]
-        lines.append(f"{'sliding [mm/s]':<16}{arm:<15}{_success(ensemble['success']):<18}"
-                     + "".join(f"{_estimate(ensemble['sliding_speed'][k], 1000):>13}" for k in GROUP_KEYS) + "   | contact-point speed over the terrain")  # fmt: skip
+        lines.append(
+            f"{'sliding [mm/s]':<16}{arm:<15}{_success(ensemble['success']):<18}"
+            + "".join(f"{_estimate(ensemble['sliding_speed'][k], 1000):>13}" for k in GROUP_KEYS)
+            + "   | contact-point speed over the terrain"
+        )
     if result["differences"]:
-        lines += ["", "paired differences, first - second, over the draws both climbed: mean [95 % interval], * where it excludes zero"]
+        lines += [
+            "",
+            "paired differences, first - second, over the draws both climbed: mean [95 % interval], * where it "
+            "excludes zero",
+        ]
         for name, entry in result["differences"].items():
-            for metric, label, scale in (("slip", "slip [points]", 100.0), ("encoder_slip", "enc. slip [pts]", 100.0), ("rotation_error", "rot. error [pts]", 100.0), ("sliding_speed", "sliding [mm/s]", 1000.0)):
-                lines.append(f"{label:<17}{name:<22}{entry['both_climbed']:>2} draws " + "".join(f"{_interval(entry[metric][k], scale):>24}" for k in GROUP_KEYS))
-    lines.append(f"configuration reference: body_velocity {result['body_velocity']}, rate filter {result['rate_filter_bandwidth']:g} Hz"
-                 + (", true joint states" if result["true_joint_states"] else "")
-                 + (f"; oracle: true joint states, wheel 4's velocity {result['oracle_velocity']}" if "oracle" in arms else ""))  # fmt: skip
+            for metric, label, scale in (
+                ("slip", "slip [points]", 100.0),
+                ("encoder_slip", "enc. slip [pts]", 100.0),
+                ("rotation_error", "rot. error [pts]", 100.0),
+                ("sliding_speed", "sliding [mm/s]", 1000.0),
+            ):
+                lines.append(
+                    f"{label:<17}{name:<22}{entry['both_climbed']:>2} draws "
+                    + "".join(f"{_interval(entry[metric][k], scale):>24}" for k in GROUP_KEYS)
+                )
+    lines.append(
+        f"configuration reference: body_velocity {result['body_velocity']}, rate filter "
+        f"{result['rate_filter_bandwidth']:g} Hz"
+        + (", true joint states" if result["true_joint_states"] else "")
+        + (f"; oracle: true joint states, wheel 4's velocity {result['oracle_velocity']}" if "oracle" in arms else "")
+    )
     for arm in arms:
         runs = result[arm]["runs"]
         reasons: dict[str, int] = {}
         for run in runs:
             reasons[run["reason"]] = reasons.get(run["reason"], 0) + 1
         torque, stopped = result[arm]["max_torque_nm"], result[arm]["stopped_s"]
-        lines.append(f"{arm}: " + ", ".join(f"{reason} {count}" for reason, count in sorted(reasons.items()))
-                     + f"; over the climbs, largest torque {_estimate(torque, 1.0)} N m, time stopped {_estimate(stopped, 1.0)} s"
-                     + (f"; the chassis touched the step in {sum(r['chassis_contact'] for r in runs)}" if any(r["chassis_contact"] for r in runs) else "")
-                     + (f"; the wheel driver refused {sum(r['rejected_references'] for r in runs)} references in {sum(r['rejected_references'] > 0 for r in runs)} runs"
-                        if any(r["rejected_references"] for r in runs) else ""))  # fmt: skip
+        lines.append(
+            f"{arm}: "
+            + ", ".join(f"{reason} {count}" for reason, count in sorted(reasons.items()))
+            + f"; over the climbs, largest torque {_estimate(torque, 1.0)} N m, time stopped {_estimate(stopped, 1.0)} "
+            "s"
+            + (
+                f"; the chassis touched the step in {sum(r['chassis_contact'] for r in runs)}"
+                if any(r["chassis_contact"] for r in runs)
+                else ""
+            )
+            + (
+                f"; the wheel driver refused {sum(r['rejected_references'] for r in runs)} references in "
+                f"{sum(r['rejected_references'] > 0 for r in runs)} runs"
+                if any(r["rejected_references"] for r in runs)
+                else ""
+            )
+        )
     return "\n".join(lines)
 
 
@@ -315,9 +493,15 @@ def run_options(args: argparse.Namespace, vehicle: Vehicle) -> RunOptions:
     """The nodes' settings from the same params file as the vehicle and the world, and the overrides."""
     settings = load_node_settings(args.params or default_params_path())
     options = RunOptions(
-        BodyVelocity(args.body_velocity) if args.body_velocity else None, args.rate_filter_bandwidth, args.true_joint_states, settings, OracleVelocity(args.oracle_velocity)
+        BodyVelocity(args.body_velocity) if args.body_velocity else None,
+        args.rate_filter_bandwidth,
+        args.true_joint_states,
+        settings,
+        OracleVelocity(args.oracle_velocity),
     )
-    return options.with_torque_limit(args.torque_limit, vehicle.wheel_names)  # the PIDs saturate where the drives do, as in the sweep
+    return options.with_torque_limit(
+        args.torque_limit, vehicle.wheel_names
+    )  # the PIDs saturate where the drives do, as in the sweep
 
 
 def arms(args: argparse.Namespace) -> list[Arm]:
@@ -328,7 +512,17 @@ def run_table2(args: argparse.Namespace, vehicle: Vehicle, config: SimulationCon
     progress = Progress(args.repeats * len(arms(args)), not args.no_progress, "table2")
     options = run_options(args, vehicle)
     try:
-        result, results = table2(vehicle, config, v0=args.v0, progress=progress, options=options, repeats=args.repeats, symmetric=args.symmetric, arms=arms(args), jobs=args.jobs)
+        result, results = table2(
+            vehicle,
+            config,
+            v0=args.v0,
+            progress=progress,
+            options=options,
+            repeats=args.repeats,
+            symmetric=args.symmetric,
+            arms=arms(args),
+            jobs=args.jobs,
+        )
     finally:
         progress.shutdown()
     # The gains the runs used: the params file's for the reference wheel (all wheels share them by default).
@@ -354,21 +548,42 @@ def run_max_step(args: argparse.Namespace, vehicle: Vehicle, config: SimulationC
     progress = Progress(args.repeats * len(arms(args)), not args.no_progress, "max-step")
     try:
         result = max_step(
-            vehicle, config, v0=args.v0, tolerance=args.tolerance, progress=progress, options=run_options(args, vehicle),
-            repeats=args.repeats, symmetric=args.symmetric, arms=arms(args), jobs=args.jobs,
-        )  # fmt: skip
+            vehicle,
+            config,
+            v0=args.v0,
+            tolerance=args.tolerance,
+            progress=progress,
+            options=run_options(args, vehicle),
+            repeats=args.repeats,
+            symmetric=args.symmetric,
+            arms=arms(args),
+            jobs=args.jobs,
+        )
     finally:
         progress.shutdown()
-    print(f"highest step climbed (bisection to {1000 * args.tolerance:g} mm), friction {config.floor_friction:g} / {config.step_friction:g}, {describe_draws(result)}:")
+    print(
+        f"highest step climbed (bisection to {1000 * args.tolerance:g} mm), friction {config.floor_friction:g} / "
+        f"{config.step_friction:g}, {describe_draws(result)}:"
+    )
     print(f"{'reference':<16}{'mean ± sd':>14}{'95 % interval':>18}   {'per draw':<30}{'paper':>8}")
     for arm in result["arms"]:
         entry = result[arm]["max_step_m"]
-        interval = "" if entry["low"] is None or math.isnan(entry["low"]) else f"[{1000 * entry['low']:.0f}, {1000 * entry['high']:.0f}] mm"
+        interval = (
+            ""
+            if entry["low"] is None or math.isnan(entry["low"])
+            else f"[{1000 * entry['low']:.0f}, {1000 * entry['high']:.0f}] mm"
+        )
         paper = f"{1000 * PAPER_MAX_STEP[arm]:.0f}mm" if arm in PAPER_MAX_STEP else ""
-        print(f"{arm:<16}{_estimate(entry, 1000):>11} mm{interval:>18}   {' '.join(f'{1000 * h:.0f}' for h in result[arm]['by_draw_m']):<30}{paper:>8}")
+        print(
+            f"{arm:<16}{_estimate(entry, 1000):>11} mm{interval:>18}   "
+            f"{' '.join(f'{1000 * h:.0f}' for h in result[arm]['by_draw_m']):<30}{paper:>8}"
+        )
     for name, entry in result["differences"].items():
         print(f"paired difference {name}: {_interval(entry, 1000)} mm over {entry['count']} draws")
-    print(f"{'mechanical limit':<16}{1000 * result['mechanical_limit_m']:>11.0f} mm   (chassis underside above ground; paper {1000 * PAPER_MAX_STEP['mechanical_limit']:.0f}mm)")
+    print(
+        f"{'mechanical limit':<16}{1000 * result['mechanical_limit_m']:>11.0f} mm   (chassis underside above ground; "
+        f"paper {1000 * PAPER_MAX_STEP['mechanical_limit']:.0f}mm)"
+    )
     return result
 
 
@@ -378,29 +593,57 @@ def run_sweep(args: argparse.Namespace, vehicle: Vehicle, config: SimulationConf
     points = sweep_points(args.frictions, args.heights, torques, draws, arms(args))
     progress = Progress(len(points), not args.no_progress, "sweep")
     try:
-        rows = sweep(vehicle, config, points, v0=args.v0, jobs=args.jobs, progress=progress, options=run_options(args, vehicle), step_friction=args.step_friction)
+        rows = sweep(
+            vehicle,
+            config,
+            points,
+            v0=args.v0,
+            jobs=args.jobs,
+            progress=progress,
+            options=run_options(args, vehicle),
+            step_friction=args.step_friction,
+        )
     finally:
         progress.shutdown()
-    print(f"{len(points)} runs, {args.repeats} draws per cell{' (symmetric)' if args.symmetric else ''}: success rate, and mean +- sd over the runs that climbed of the average slip, "
-          "rotation error, contact sliding speed and time stopped; the paired slip difference from fixed, mean [95 % interval]")  # fmt: skip
-    print(f"{'friction':>8}{'step mm':>8}{'torque':>7}  {'reference':<14}{'success':>8}{'slip %':>15}{'rot. err. %':>15}{'slide mm/s':>15}{'stopped s':>13}  {'slip - fixed, points':<22}")
+    print(
+        f"{len(points)} runs, {args.repeats} draws per cell{' (symmetric)' if args.symmetric else ''}: success rate, "
+        "and mean +- sd over the runs that climbed of the average slip, "
+        "rotation error, contact sliding speed and time stopped; the paired slip difference from fixed, mean [95 % "
+        "interval]"
+    )
+    print(
+        f"{'friction':>8}{'step mm':>8}{'torque':>7}  "
+        f"{'reference':<14}{'success':>8}{'slip %':>15}{'rot. err. %':>15}{'slide mm/s':>15}{'stopped s':>13}  "
+        f"{'slip - fixed, points':<22}"
+    )
     for row in rows:
         difference = row["difference_from_fixed"]
-        print(f"{row['friction']:>8g}{1000 * row['step_height']:>8.0f}{row['torque_limit']:>7g}  {row['mode']:<14}{row['success_rate']:>8.0%}"
-              f"{_percent(row['slip_mean'])} +-{_percent(row['slip_std'])}{_percent(row['rotation_error_mean'])} +-{_percent(row['rotation_error_std'])}"
-              f"{_scaled(row['sliding_speed_mean'], 1000)} +-{_scaled(row['sliding_speed_std'], 1000)}{_scaled(row['stopped_s_mean'], 1, 5)} +-{_scaled(row['stopped_s_std'], 1, 4)}"
-              f"  {_interval(difference['slip']['average']) if difference else '':<22}")  # fmt: skip
+        print(
+            f"{row['friction']:>8g}{1000 * row['step_height']:>8.0f}{row['torque_limit']:>7g}  "
+            f"{row['mode']:<14}{row['success_rate']:>8.0%}"
+            f"{_percent(row['slip_mean'])} +-{_percent(row['slip_std'])}{_percent(row['rotation_error_mean'])} "
+            f"+-{_percent(row['rotation_error_std'])}"
+            f"{_scaled(row['sliding_speed_mean'], 1000)} "
+            f"+-{_scaled(row['sliding_speed_std'], 1000)}{_scaled(row['stopped_s_mean'], 1, 5)} "
+            f"+-{_scaled(row['stopped_s_std'], 1, 4)}"
+            f"  {_interval(difference['slip']['average']) if difference else '':<22}"
+        )
     for height in args.heights:
         lowest = lowest_friction_both_climb(rows, height)
-        print(f"lowest friction at which both references climbed {1000 * height:.0f} mm in every run: {lowest if lowest is not None else 'none in the grid'}")
+        print(
+            f"lowest friction at which both references climbed {1000 * height:.0f} mm in every run: "
+            f"{lowest if lowest is not None else 'none in the grid'}"
+        )
     if args.plots is not None:
         from stepclimb_ros.sim.plots import sweep_heatmaps
 
         print("plots: " + ", ".join(str(p) for p in sweep_heatmaps(rows, args.plots)))
     return {
-        "rows": rows, "repeats": args.repeats, "symmetric": args.symmetric,
+        "rows": rows,
+        "repeats": args.repeats,
+        "symmetric": args.symmetric,
         "lowest_friction_both_climb": {str(h): lowest_friction_both_climb(rows, h) for h in args.heights},
-    }  # fmt: skip
+    }
 
 
 def run_calibrate(args: argparse.Namespace, vehicle: Vehicle, config: SimulationConfig) -> dict[str, Any]:
@@ -408,26 +651,48 @@ def run_calibrate(args: argparse.Namespace, vehicle: Vehicle, config: Simulation
 
     target = CalibrationTarget(slip_tolerance=args.slip_tolerance, omega=args.omega)
     torques = args.torque_limits or [config.drive_torque_limit]
-    settings = [tuple(zip([name for name, _ in args.grid], values)) for values in itertools.product(*[values for _, values in args.grid])]
+    settings = [
+        tuple(zip([name for name, _ in args.grid], values))
+        for values in itertools.product(*[values for _, values in args.grid])
+    ]
     for extra in settings:
         config.replace(**dict(extra))  # a bad value fails here, before any run
     draws = ensemble_draws(config.seed, args.repeats, len(vehicle.wheels), args.symmetric)
     points = sweep_points(args.frictions, target.heights, torques, draws, (Arm.FIXED,), settings)
     progress = Progress(len(points), not args.no_progress, "calibrate")
     try:
-        rows = sweep(vehicle, config, points, v0=args.v0, jobs=args.jobs, progress=progress, options=run_options(args, vehicle), step_friction=args.step_friction)
+        rows = sweep(
+            vehicle,
+            config,
+            points,
+            v0=args.v0,
+            jobs=args.jobs,
+            progress=progress,
+            options=run_options(args, vehicle),
+            step_friction=args.step_friction,
+        )
     finally:
         progress.shutdown()
     found = candidates(rows, target)
     drawn = ensemble_summary(vehicle, draws, None, args.symmetric)
     print(f"calibration of the fixed reference: {len(points)} runs, {describe_draws(drawn)}")
-    print(f"target: slip ({args.omega}) {100 * target.slip:.1f} ± {100 * target.slip_tolerance:.1f} % at 65 mm; climbs {1000 * target.climbs:.0f} mm and not {1000 * target.fails:.0f} mm in at least half the draws")
-    print(f"{'friction':>8}{'torque':>7}  {'settings':<28}{'slip % (ground)':>17}{'slip % (encoders)':>19}  {'climbed 65 / 72 / 80 mm':<25}{'meets':>6}{'score':>7}")
+    print(
+        f"target: slip ({args.omega}) {100 * target.slip:.1f} ± {100 * target.slip_tolerance:.1f} % at 65 mm; climbs "
+        f"{1000 * target.climbs:.0f} mm and not {1000 * target.fails:.0f} mm in at least half the draws"
+    )
+    print(
+        f"{'friction':>8}{'torque':>7}  {'settings':<28}{'slip % (ground)':>17}{'slip % (encoders)':>19}  "
+        f"{'climbed 65 / 72 / 80 mm':<25}{'meets':>6}{'score':>7}"
+    )
     for entry in found:
         success = " / ".join(f"{rate:.0%}" for rate in entry["success"].values())
         described = ", ".join(f"{k} {v:g}" for k, v in entry["settings"].items()) or "-"
-        print(f"{entry['friction']:>8g}{entry['torque_limit']:>7g}  {described:<28}{_estimate(entry['slip']) if entry['slip'] else 'n/a':>17}"
-              f"{_estimate(entry['encoder_slip']) if entry['encoder_slip'] else 'n/a':>19}  {success:<25}{'yes' if entry['meets'] else 'no':>6}{entry['score']:>7.2f}")  # fmt: skip
+        print(
+            f"{entry['friction']:>8g}{entry['torque_limit']:>7g}  "
+            f"{described:<28}{_estimate(entry['slip']) if entry['slip'] else 'n/a':>17}"
+            f"{_estimate(entry['encoder_slip']) if entry['encoder_slip'] else 'n/a':>19}  "
+            f"{success:<25}{'yes' if entry['meets'] else 'no':>6}{entry['score']:>7.2f}"
+        )
     return {"target": dataclasses.asdict(target), "candidates": found, "rows": rows, **drawn}
 
 
@@ -437,17 +702,29 @@ def run_kinematics(args: argparse.Namespace, vehicle: Vehicle, config: Simulatio
     progress = Progress(len(scenarios(args.step_height)) * args.repeats, not args.no_progress, "kinematics")
     draws = ensemble_draws(config.seed, args.repeats, len(vehicle.wheels), args.symmetric)
     try:
-        document, results = kinematics_check(vehicle, config, height=args.step_height, v0=args.v0, progress=progress, draws=draws, jobs=args.jobs)
+        document, results = kinematics_check(
+            vehicle, config, height=args.step_height, v0=args.v0, progress=progress, draws=draws, jobs=args.jobs
+        )
     finally:
         progress.shutdown()
-    print(format_kinematics(document, [(f"{r.scenario.name}" + (f" #{r.draw}" if args.repeats > 1 else ""), r.climbed) for r in results]))
-    speed = {"all": odometry_speed_error(results)} | {name: odometry_speed_error([r for r in results if r.scenario.name == name]) for name in dict.fromkeys(r.scenario.name for r in results)}
+    print(
+        format_kinematics(
+            document, [(f"{r.scenario.name}" + (f" #{r.draw}" if args.repeats > 1 else ""), r.climbed) for r in results]
+        )
+    )
+    speed = {"all": odometry_speed_error(results)} | {
+        name: odometry_speed_error([r for r in results if r.scenario.name == name])
+        for name in dict.fromkeys(r.scenario.name for r in results)
+    }
     print("odometry: wheel 4's speed from the encoders minus its true speed (m/s), RMS / max, climbing phase: "
           + ", ".join(f"{name} {e['rms']:.3f} / {e['max']:.3f}" for name, e in speed.items()))  # fmt: skip
     if args.plots is not None:
         from stepclimb_ros.sim.plots import kinematics_figures
 
-        print("plots (draw 0): " + ", ".join(str(p) for p in kinematics_figures([r for r in results if r.draw == 0], vehicle, args.plots)))
+        print(
+            "plots (draw 0): "
+            + ", ".join(str(p) for p in kinematics_figures([r for r in results if r.draw == 0], vehicle, args.plots))
+        )
     return document
 
 
@@ -455,13 +732,17 @@ def format_kinematics(document: dict[str, Any], runs: Sequence[tuple[str, bool]]
     names = list(next(iter(document.values()))["scenarios"])
     lines = [
         "reference minus the true no-slip rate (rad/s), RMS / max, forward-driving wheels in contact, climbing phase",
-        "runs (driven by the fixed reference): " + ", ".join(f"{name} {'climbed' if climbed else 'did not climb'}" for name, climbed in runs),
+        "runs (driven by the fixed reference): "
+        + ", ".join(f"{name} {'climbed' if climbed else 'did not climb'}" for name, climbed in runs),
         f"{'case':<34}{'all':>20}" + "".join(f"{name:>20}" for name in names),
     ]
     for case, entry in document.items():
         for group in GROUPS:
             cells = [entry[group]] + [entry["scenarios"][name][group] for name in names]
-            lines.append(f"{case if group == 'front' else '':<27}{group:<7}" + "".join(f"{c['rms']:>10.2f} /{c['max']:>7.2f}" for c in cells))
+            lines.append(
+                f"{case if group == 'front' else '':<27}{group:<7}"
+                + "".join(f"{c['rms']:>10.2f} /{c['max']:>7.2f}" for c in cells)
+            )
     return "\n".join(lines)
 
 
@@ -473,8 +754,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(error_line("stepclimb-experiment", exc), file=sys.stderr)
         return 2
     runners: dict[str, Callable[[argparse.Namespace, Vehicle, SimulationConfig], dict[str, Any]]] = {
-        "table2": run_table2, "max-step": run_max_step, "sweep": run_sweep, "kinematics": run_kinematics, "calibrate": run_calibrate,
-    }  # fmt: skip
+        "table2": run_table2,
+        "max-step": run_max_step,
+        "sweep": run_sweep,
+        "kinematics": run_kinematics,
+        "calibrate": run_calibrate,
+    }
     start = time.perf_counter()
     print(f"profile {args.profile}: {PROFILES[args.profile].summary}")
     try:

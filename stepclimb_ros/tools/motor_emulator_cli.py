@@ -51,7 +51,9 @@ def emit(event: dict[str, Any], stream: TextIO | None = None) -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="stepclimb-motor-emulator", description=plain_text(__doc__ or "").splitlines()[0])
+    parser = argparse.ArgumentParser(
+        prog="stepclimb-motor-emulator", description=plain_text(__doc__ or "").splitlines()[0]
+    )
     parser.add_argument("--interface", default="virtual", help="python-can interface (default virtual)")
     parser.add_argument("--channel", required=True, help="python-can channel")
     parser.add_argument("--dbc", help="DBC file (default: the package's config/stepclimb.dbc)")
@@ -60,7 +62,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--period-ms", type=float, default=1.0, help="emulation step (default 1 ms)")
     args = parser.parse_args(argv)
     if not args.watchdog_ms > 0 or not args.period_ms > 0:
-        parser.exit(2, f"stepclimb-motor-emulator: error: --watchdog-ms {args.watchdog_ms} and --period-ms {args.period_ms} must be > 0\n")
+        parser.exit(
+            2,
+            f"stepclimb-motor-emulator: error: --watchdog-ms {args.watchdog_ms} and --period-ms {args.period_ms} must "
+            "be > 0\n",
+        )
     wheels = tuple(f"wheel_{i}" for i in range(1, args.wheels + 1))
     try:
         protocol = MotorProtocol(dbc_path(args.dbc), default_ids(wheels, 0x100), default_ids(wheels, 0x180))
@@ -75,7 +81,9 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     signal.signal(signal.SIGINT, request_stop)
     signal.signal(signal.SIGTERM, request_stop)
-    emulator = MotorDriverEmulator(bus, protocol, [EmulatedWheel(w) for w in wheels], watchdog=args.watchdog_ms / 1000.0)
+    emulator = MotorDriverEmulator(
+        bus, protocol, [EmulatedWheel(w) for w in wheels], watchdog=args.watchdog_ms / 1000.0
+    )
     threading.Thread(target=_inject_faults, args=(emulator,), name="fault-injection", daemon=True).start()
     emit({"event": "ready", "t": time.monotonic(), "wheels": list(wheels)})
     try:
@@ -105,7 +113,11 @@ def _inject_faults(emulator: MotorDriverEmulator) -> None:
         if not words:
             continue
         wheel = emulator.wheels.get(words[1]) if len(words) > 1 else None
-        if wheel is None or words[0] not in ("silent", "talk", "fault", "clear") or (words[0] == "fault" and (len(words) < 3 or words[2] not in FAULT_SIGNALS.values())):
+        if (
+            wheel is None
+            or words[0] not in ("silent", "talk", "fault", "clear")
+            or (words[0] == "fault" and (len(words) < 3 or words[2] not in FAULT_SIGNALS.values()))
+        ):
             emit({"event": "error", "t": time.monotonic(), "line": line.strip()})
             continue
         if words[0] in ("silent", "talk"):

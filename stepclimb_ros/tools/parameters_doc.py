@@ -52,7 +52,7 @@ def _rows(schema: Schema, groups: Sequence[tuple[str, Sequence[str], str]]) -> I
         for prefix, items, placeholder in groups:
             for item in items:
                 if name.startswith(f"{prefix}.{item}."):
-                    name = f"{prefix}.{placeholder}.{name[len(prefix) + len(item) + 2:]}"
+                    name = f"{prefix}.{placeholder}.{name[len(prefix) + len(item) + 2 :]}"
         if name in seen:
             continue
         seen.add(name)
@@ -81,13 +81,25 @@ def document() -> str:
         "Every node also takes the vehicle description (`vehicle.*`, read-only) and `use_sim_time`.",
     ]
     for node, schema, groups in nodes:
-        lines += ["", f"## {node}", "", "| parameter | default | unit | range or choices | at run time | what it does |", "|---|---|---|---|---|---|"]
+        lines += [
+            "",
+            f"## {node}",
+            "",
+            "| parameter | default | unit | range or choices | at run time | what it does |",
+            "|---|---|---|---|---|---|",
+        ]
         lines += list(_rows(schema, groups))
     return "\n".join(lines) + "\n"
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = command_line(argparse.ArgumentParser(prog="parameters_doc", description=plain_text(__doc__ or ""), formatter_class=argparse.RawDescriptionHelpFormatter))
+    parser = command_line(
+        argparse.ArgumentParser(
+            prog="parameters_doc",
+            description=plain_text(__doc__ or ""),
+            formatter_class=argparse.RawDescriptionHelpFormatter,
+        )
+    )
     parser.parse_args(argv)
     sys.stdout.write(document())
     return 0

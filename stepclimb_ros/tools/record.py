@@ -35,17 +35,32 @@ def main(argv: Sequence[str] | None = None) -> int:
         argv, ros_args = argv[:index], argv[index:]
     from stepclimb_ros.nodes.recorder_node import DEFAULT_TOPICS
 
-    parser = argparse.ArgumentParser(prog="stepclimb-record", description=plain_text(__doc__ or ""), formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        prog="stepclimb-record",
+        description=plain_text(__doc__ or ""),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     parser.add_argument("dir", type=Path, help="the bag directory to create (or, with --reindex, to recover)")
-    parser.add_argument("--topics", nargs="+", default=list(DEFAULT_TOPICS), metavar="TOPIC", help=f"topics to record (default: {' '.join(DEFAULT_TOPICS)})")
+    parser.add_argument(
+        "--topics",
+        nargs="+",
+        default=list(DEFAULT_TOPICS),
+        metavar="TOPIC",
+        help=f"topics to record (default: {' '.join(DEFAULT_TOPICS)})",
+    )
     parser.add_argument("--storage", choices=sorted(STORAGES), default="mcap", help="rosbag2 storage (default mcap)")
-    parser.add_argument("--reindex", action="store_true", help="rewrite DIR, left unclosed by a killed recorder, as a closed bag")
+    parser.add_argument(
+        "--reindex", action="store_true", help="rewrite DIR, left unclosed by a killed recorder, as a closed bag"
+    )
     args = parser.parse_args(argv)
     try:
         if args.reindex:
             result = reindex(args.dir)
             total = sum(result.messages.values())
-            print(f"stepclimb-record: {args.dir}: recovered {total} messages ({result.note}): " + ", ".join(f"{t} {n}" for t, n in sorted(result.messages.items())))
+            print(
+                f"stepclimb-record: {args.dir}: recovered {total} messages ({result.note}): "
+                + ", ".join(f"{t} {n}" for t, n in sorted(result.messages.items()))
+            )
             return 0
         bag = BagWriter(args.dir, args.storage)
     except (BagError, OSError) as exc:
@@ -55,7 +70,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     from stepclimb_ros.nodes.recorder_node import RecorderNode
 
     try:
-        status = run_nodes([lambda: RecorderNode(bag, args.topics)], ["stepclimb-record", *ros_args], prog="stepclimb-record")
+        status = run_nodes(
+            [lambda: RecorderNode(bag, args.topics)], ["stepclimb-record", *ros_args], prog="stepclimb-record"
+        )
     finally:
         bag.shutdown()
     print(f"stepclimb-record: {args.dir}: {bag.describe()}", file=sys.stderr)

@@ -32,7 +32,9 @@ if TYPE_CHECKING:
 RATE_SUFFIX = "_rate"
 
 
-def parse_assignments(assignments: Sequence[str], joint_names: Sequence[str]) -> tuple[dict[str, float], dict[str, float]]:
+def parse_assignments(
+    assignments: Sequence[str], joint_names: Sequence[str]
+) -> tuple[dict[str, float], dict[str, float]]:
     """``JOINT=ANGLE`` and ``JOINT_rate=RATE`` strings -> angle and rate mappings.
 
     Raises :class:`JointInputError` naming the assignment that is malformed, unknown or not finite.
@@ -93,7 +95,8 @@ def as_table(result: WheelReferences) -> str:
     lines = [
         f"mode: {result.mode.value}    c = {result.c:.6f}    ^4v_4 = ({vector(result.body_velocity).strip()})    "
         "(frame {4}: ground-aligned, x forward, y up, z right; m/s, rad, rad/s)",
-        f"{'wheel':<9} {'velocity ^4v_i (x y z)':>28} {'scaled c*^4v_i (x y z)':>28} {'alpha':>9} {'sigma':>9} {'omega':>9}",
+        f"{'wheel':<9} {'velocity ^4v_i (x y z)':>28} {'scaled c*^4v_i (x y z)':>28} {'alpha':>9} {'sigma':>9} "
+        f"{'omega':>9}",
     ]
     for i, name in enumerate(result.names):
         lines.append(
@@ -115,7 +118,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--body-velocity",
         choices=[b.value for b in BodyVelocity],
         default=BodyVelocity.ROW_MEDIAN.value,
-        help="wheel 4's velocity (Eq. 13): row_median estimates its direction from the configuration, eq13 is the paper's (horizontal)",
+        help="wheel 4's velocity (Eq. 13): row_median estimates its direction from the configuration, eq13 is the "
+        "paper's (horizontal)",
     )
     parser.add_argument("--vx", type=float, required=True, help="forward speed (m/s)")
     parser.add_argument("--vy", type=float, default=0.0, help="speed to the left, REP-103 (m/s)")
@@ -140,14 +144,18 @@ def main(argv: Sequence[str] | None = None) -> int:
         for name, angle in angles.items():
             joint = vehicle.joint(name)
             if not joint.lower <= angle <= joint.upper:
-                raise JointInputError(f"--set {name}={angle!r}: outside the joint's limits [{joint.lower}, {joint.upper}] rad")
+                raise JointInputError(
+                    f"--set {name}={angle!r}: outside the joint's limits [{joint.lower}, {joint.upper}] rad"
+                )
         twist = BodyTwist(args.vx, args.vy, args.wz)
         angle_array, rate_array = JointVector(vehicle).from_mapping(angles, rates)
         result = ReferenceGenerator(vehicle).compute(
             twist, angle_array, rate_array, Mode.parse(args.mode), BodyVelocity.parse(args.body_velocity)
         )
         if not (np.isfinite(result.omega).all() and np.isfinite(result.velocity).all()):
-            raise JointInputError(f"the references overflow for --vx {args.vx} --vy {args.vy} --wz {args.wz} and {args.set}")
+            raise JointInputError(
+                f"the references overflow for --vx {args.vx} --vy {args.vy} --wz {args.wz} and {args.set}"
+            )
     except StepclimbError as exc:
         parser.exit(2, error_line("stepclimb-reference", exc) + "\n")
     print(json.dumps(as_json(result), allow_nan=False) if args.json else as_table(result))

@@ -50,7 +50,10 @@ def _v(vector: Sequence[float] | np.ndarray) -> str:
 
 
 def _box_inertia(mass: float, x: float, y: float, z: float) -> str:
-    return f'<inertia ixx="{mass * (y * y + z * z) / 12:.6g}" ixy="0" ixz="0" iyy="{mass * (x * x + z * z) / 12:.6g}" iyz="0" izz="{mass * (x * x + y * y) / 12:.6g}"/>'
+    return (
+        f'<inertia ixx="{mass * (y * y + z * z) / 12:.6g}" ixy="0" ixz="0" iyy="{mass * (x * x + z * z) / 12:.6g}" '
+        f'iyz="0" izz="{mass * (x * x + y * y) / 12:.6g}"/>'
+    )
 
 
 def build_urdf(vehicle: Vehicle) -> str:
@@ -72,7 +75,8 @@ def build_urdf(vehicle: Vehicle) -> str:
     box = f'<box size="{chassis.length:.6g} {chassis.width:.6g} {chassis.height:.6g}"/>'
     lines += [
         f'  <link name="{root.name}">',
-        f'    <inertial><origin xyz="{_v(centre)}"/><mass value="{back_mass:.6g}"/>{_box_inertia(back_mass, chassis.length, chassis.width, chassis.height)}</inertial>',
+        f'    <inertial><origin xyz="{_v(centre)}"/><mass '
+        f'value="{back_mass:.6g}"/>{_box_inertia(back_mass, chassis.length, chassis.width, chassis.height)}</inertial>',
         f'    <visual><origin xyz="{_v(centre)}"/><geometry>{box}</geometry></visual>',
         f'    <collision><origin xyz="{_v(centre)}"/><geometry>{box}</geometry></collision>',
         "  </link>",
@@ -90,7 +94,8 @@ def build_urdf(vehicle: Vehicle) -> str:
         cylinder = f'<cylinder radius="{radius:.6g}" length="{width:.6g}"/>'
         # A URDF cylinder lies along z: turn it to the wheel's axle.
         turn = "1.5708 0 0" if abs(axle[2]) > 0.5 else "0 1.5708 0"
-        disc = f"{vehicle.wheel_mass * radius**2 / 2.0:.6g}"  # a solid disc's, about every axis: enough to draw and plan with
+        # a solid disc's, about every axis: enough to draw and plan with
+        disc = f"{vehicle.wheel_mass * radius**2 / 2.0:.6g}"
         inertia = f'<inertia ixx="{disc}" ixy="0" ixz="0" iyy="{disc}" iyz="0" izz="{disc}"/>'
         lines += [
             f'  <link name="{wheel.name}_link">',
@@ -98,7 +103,8 @@ def build_urdf(vehicle: Vehicle) -> str:
             f'    <visual><origin rpy="{turn}"/><geometry>{cylinder}</geometry></visual>',
             f'    <collision><origin rpy="{turn}"/><geometry>{cylinder}</geometry></collision>',
             "  </link>",
-            f'  <joint name="{wheel.name}" type="continuous"><parent link="{carrier.name}"/><child link="{wheel.name}_link"/>'
+            f'  <joint name="{wheel.name}" type="continuous"><parent link="{carrier.name}"/><child '
+            f'link="{wheel.name}_link"/>'
             f'<origin xyz="{_v(origin)}"/><axis xyz="{_v(axle)}"/></joint>',
         ]
     lines.append("</robot>")
@@ -124,17 +130,24 @@ def _passive_link(vehicle: Vehicle, link: PassiveLink) -> list[str]:
         f'  <joint name="{link.pitch_joint}" type="revolute"><parent link="{parent.name}"/><child link="{pitch_only}"/>'
         f'<origin xyz="{_v(joint_point)}"/><axis xyz="{PITCH_AXIS}"/>{_limit(vehicle, link.pitch_joint)}</joint>',
         f'  <joint name="{link.roll_joint}" type="revolute"><parent link="{pitch_only}"/><child link="{link.name}"/>'
-        f'<origin xyz="{_v([0.0, link.roll_axis_height, 0.0])}"/><axis xyz="{ROLL_AXIS}"/>{_limit(vehicle, link.roll_joint)}</joint>',
+        f'<origin xyz="{_v([0.0, link.roll_axis_height, 0.0])}"/><axis '
+        f'xyz="{ROLL_AXIS}"/>{_limit(vehicle, link.roll_joint)}</joint>',
         f'  <link name="{link.name}">',
-        f'    <inertial><origin xyz="{_v(ends - np.array([0.0, link.roll_axis_height, 0.0]))}"/><mass value="{mass:.6g}"/>'
-        f'{_box_inertia(mass, link.length, vehicle.chassis.width, 0.05)}</inertial>',
-        f'    <visual><origin xyz="{_v(ends - np.array([0.0, link.roll_axis_height, 0.0]))}"/><geometry><box size="{link.length:.6g} 0.03 0.03"/></geometry></visual>',
+        f'    <inertial><origin xyz="{_v(ends - np.array([0.0, link.roll_axis_height, 0.0]))}"/><mass '
+        f'value="{mass:.6g}"/>'
+        f"{_box_inertia(mass, link.length, vehicle.chassis.width, 0.05)}</inertial>",
+        f'    <visual><origin xyz="{_v(ends - np.array([0.0, link.roll_axis_height, 0.0]))}"/><geometry><box '
+        f'size="{link.length:.6g} 0.03 0.03"/></geometry></visual>',
         "  </link>",
     ]
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="stepclimb-urdf", description=plain_text(__doc__ or ""), formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        prog="stepclimb-urdf",
+        description=plain_text(__doc__ or ""),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     parser.add_argument("--params", help="ROS 2 params file with the vehicle description (default: the package's)")
     args = parser.parse_args(argv)
     try:

@@ -7,7 +7,14 @@ import math
 import numpy as np
 import pytest
 
-from stepclimb_ros.core.attitude import GRAVITY, AttitudeEstimator, AttitudeStatus, ImuSample, frame4_rates, pitch_and_roll
+from stepclimb_ros.core.attitude import (
+    GRAVITY,
+    AttitudeEstimator,
+    AttitudeStatus,
+    ImuSample,
+    frame4_rates,
+    pitch_and_roll,
+)
 from stepclimb_ros.core.joint_estimation import JointStateEstimator, JointStatus
 from stepclimb_ros.core.params_file import load_params_file
 from stepclimb_ros.core.vehicle import Vehicle
@@ -19,7 +26,11 @@ DT = 0.01  # 100 Hz
 def _force(pitch: float, roll: float = 0.0, forward: float = 0.0) -> tuple[float, float, float]:
     """Specific force in the body frame of a back pitched (nose up) and rolled, plus ``forward``
     m/s^2 of its own acceleration along its x."""
-    return (GRAVITY * math.sin(pitch) + forward, GRAVITY * math.cos(pitch) * math.sin(roll), GRAVITY * math.cos(pitch) * math.cos(roll))
+    return (
+        GRAVITY * math.sin(pitch) + forward,
+        GRAVITY * math.cos(pitch) * math.sin(roll),
+        GRAVITY * math.cos(pitch) * math.cos(roll),
+    )
 
 
 def _rotation(pitch: float, roll: float) -> np.ndarray:
@@ -139,14 +150,18 @@ def test_settings_are_checked_by_name() -> None:
 def test_the_back_joints_come_from_the_imu_while_it_is_fresh() -> None:
     vehicle = Vehicle.from_parameters(load_params_file(default_params_path()))
     back = vehicle.root_link
-    estimator = JointStateEstimator(vehicle.joints, attitude=AttitudeEstimator(timeout=0.05), back=(back.pitch_joint, back.roll_joint))
+    estimator = JointStateEstimator(
+        vehicle.joints, attitude=AttitudeEstimator(timeout=0.05), back=(back.pitch_joint, back.roll_joint)
+    )
     tilt = {name: 0.05 for name in vehicle.joint_names}  # the tilt sensor and the potentiometers say 0.05
     estimator.update(0.0, tilt)
     estimator.update_imu(ImuSample(0.0, (0.0, -0.3, 0.0), _force(0.1)))
     by_name = {e.name: e for e in estimator.estimates(0.01)}
     assert by_name[back.pitch_joint].angle == pytest.approx(0.1, abs=4e-3)  # one period of the gyro integrated: 3 mrad
     assert by_name[back.pitch_joint].rate == pytest.approx(0.3, abs=1e-3)
-    assert all(by_name[name].angle == 0.05 for name in vehicle.joint_names if name not in (back.pitch_joint, back.roll_joint))
+    assert all(
+        by_name[name].angle == 0.05 for name in vehicle.joint_names if name not in (back.pitch_joint, back.roll_joint)
+    )
     estimator.update(0.1, tilt)  # the IMU went silent: the tilt sensor again
     after = {e.name: e for e in estimator.estimates(0.1)}
     assert after[back.pitch_joint].status is JointStatus.OK and after[back.pitch_joint].angle == pytest.approx(0.05)

@@ -49,7 +49,9 @@ def test_joint_sensor_golden_bytes(protocol) -> None:
     assert protocol.decode(frame_id, data) == JointSample({"front_pitch": 0.3, "front_roll": -0.05})
 
 
-@given(wheel=st.sampled_from(WHEELS), torque=st.integers(-30000, 30000), enable=st.booleans(), counter=st.integers(0, 15))
+@given(
+    wheel=st.sampled_from(WHEELS), torque=st.integers(-30000, 30000), enable=st.booleans(), counter=st.integers(0, 15)
+)
 def test_command_round_trip(protocol, wheel, torque, enable, counter) -> None:
     command = WheelCommand(wheel, torque / 1000.0, enable, counter)
     frame_id, data = protocol.encode_command(command)
@@ -61,7 +63,7 @@ def test_command_round_trip(protocol, wheel, torque, enable, counter) -> None:
 @given(
     wheel=st.sampled_from(WHEELS),
     velocity=st.integers(-32767, 32767),
-    position=st.integers(-2**31, 2**31 - 1),
+    position=st.integers(-(2**31), 2**31 - 1),
     faults=st.frozensets(st.sampled_from(["overcurrent", "overtemperature", "watchdog", "encoder"])),
     counter=st.integers(0, 15),
 )
@@ -76,7 +78,12 @@ def test_feedback_round_trip(protocol, wheel, velocity, position, faults, counte
 
 @pytest.mark.parametrize(
     ("torque", "message"),
-    [(math.nan, "not finite, never sent"), (math.inf, "not finite"), (30.5, "outside the frame's range"), (-31.0, "outside")],
+    [
+        (math.nan, "not finite, never sent"),
+        (math.inf, "not finite"),
+        (30.5, "outside the frame's range"),
+        (-31.0, "outside"),
+    ],
 )
 def test_bad_torque_never_becomes_a_frame(protocol, torque, message) -> None:
     with pytest.raises(FrameEncodeError, match=message):

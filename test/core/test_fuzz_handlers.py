@@ -10,7 +10,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from stepclimb_ros.core.can_protocol import MotorProtocol, default_ids
+from stepclimb_ros.core.can_protocol import MotorProtocol, WheelFeedback, default_ids
 from stepclimb_ros.core.errors import CommandError, FrameDecodeError
 from stepclimb_ros.core.pid import PidGains
 from stepclimb_ros.core.reference_control import ControllerConfig, ReferenceController
@@ -23,12 +23,14 @@ anything = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.integers
 @settings(max_examples=300, deadline=None)
 @given(frame_id=st.integers(0, 0x7FF), data=st.binary(max_size=8))
 def test_the_decoder_refuses_garbage_with_its_own_error(params_path, frame_id, data) -> None:
-    protocol = MotorProtocol(params_path.parent / "stepclimb.dbc", default_ids(WHEELS, 0x100), default_ids(WHEELS, 0x180))
+    protocol = MotorProtocol(
+        params_path.parent / "stepclimb.dbc", default_ids(WHEELS, 0x100), default_ids(WHEELS, 0x180)
+    )
     try:
         decoded = protocol.decode(frame_id, data)
     except FrameDecodeError:
         return
-    if decoded is not None and hasattr(decoded, "velocity"):
+    if isinstance(decoded, WheelFeedback):
         assert math.isfinite(decoded.velocity) and math.isfinite(decoded.position)
 
 
@@ -39,10 +41,12 @@ def test_the_decoder_refuses_garbage_with_its_own_error(params_path, frame_id, d
     velocities=st.lists(anything, max_size=6),
     command=st.tuples(anything, anything, anything),
 )
-def test_joint_states_and_commands_never_make_a_non_finite_reference(vehicle, names, positions, velocities, command) -> None:
+def test_joint_states_and_commands_never_make_a_non_finite_reference(
+    vehicle, names, positions, velocities, command
+) -> None:
     controller = ReferenceController(vehicle, ControllerConfig(), now=0.0)
     try:
-        controller.on_command(*command, 0.0)
+        controller.on_command(command[0], command[1], command[2], 0.0)
     except CommandError:
         controller.on_command(0.2, 0.0, 0.0, 0.0)
     controller.on_joint_message(names, positions, velocities, 0.0)

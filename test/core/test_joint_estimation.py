@@ -8,7 +8,13 @@ import numpy as np
 import pytest
 
 from stepclimb_ros.core.errors import JointInputError
-from stepclimb_ros.core.joint_estimation import DEFAULT_BANDWIDTH_HZ, JointCalibration, JointStateEstimator, JointStatus, RateFilter
+from stepclimb_ros.core.joint_estimation import (
+    DEFAULT_BANDWIDTH_HZ,
+    JointCalibration,
+    JointStateEstimator,
+    JointStatus,
+    RateFilter,
+)
 
 DT = 0.01  # 100 Hz, the sensor board's rate
 NOISE = 0.002  # rad: a potentiometer through a 12-bit ADC with some pick-up

@@ -32,9 +32,9 @@ def test_velocity_is_the_time_derivative_of_position(params_path, angles, rates,
     twist = BodyTwist(vx, vy, wz)
     angles_a, rates_a = np.array(angles), np.array(rates)
     step = 1e-6
-    derivative = (model.wheel_positions(angles_a + step * rates_a) - model.wheel_positions(angles_a - step * rates_a)) / (
-        2 * step
-    )
+    derivative = (
+        model.wheel_positions(angles_a + step * rates_a) - model.wheel_positions(angles_a - step * rates_a)
+    ) / (2 * step)
     positions = model.wheel_positions(angles_a)
     expected = twist.linear + np.cross(twist.angular, positions) + derivative
     motion = model.wheel_motion(twist.linear, twist.angular, angles_a, rates_a)
@@ -64,7 +64,10 @@ def test_rotation_vector_is_the_carrier_angular_velocity(vehicle, angles, rates)
     minus = _orientations(np.array(angles) - step * np.array(rates))
     now = _orientations(np.array(angles))
     index = {name: i for i, name in enumerate(vehicle.wheel_names)}
-    for link, wheels in (("front", ("wheel_5", "wheel_7")), ("rear", ("wheel_1", "wheel_2", "wheel_3", "wheel_4", "wheel_6"))):
+    for link, wheels in (
+        ("front", ("wheel_5", "wheel_7")),
+        ("rear", ("wheel_1", "wheel_2", "wheel_3", "wheel_4", "wheel_6")),
+    ):
         skew = (plus[link] - minus[link]) / (2 * step) @ now[link].T
         expected = np.array([skew[2, 1], skew[0, 2], skew[1, 0]])
         for wheel in wheels:
@@ -99,7 +102,9 @@ def test_eq1_chain_body_wheels_move_with_the_back(vehicle) -> None:
     assert sigma_4[2] == pytest.approx(0.1)  # theta2_dot: wheel 4 turns with the back (Eq. 2's sigma_z)
     for name in ("wheel_2", "wheel_6", "wheel_1", "wheel_3"):
         p = positions[index(name)]
-        np.testing.assert_allclose(motion.velocity[index(name)], motion.velocity[index("wheel_4")] + np.cross(sigma_4, p), atol=1e-15)
+        np.testing.assert_allclose(
+            motion.velocity[index(name)], motion.velocity[index("wheel_4")] + np.cross(sigma_4, p), atol=1e-15
+        )
         np.testing.assert_allclose(motion.rotation[index(name)], sigma_4)
     np.testing.assert_allclose(motion.velocity[index("wheel_4")], twist.linear)
 

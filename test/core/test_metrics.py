@@ -48,8 +48,17 @@ def test_a_wheel_rolling_on_a_pitching_carrier_does_not_slip() -> None:
     v, r, sigma_z = 0.25, 0.066, 1.0
     encoder = np.array([[v / r + sigma_z]])
     ground = encoder - sigma_z
-    figures = wheel_metrics(r, encoder, encoder, ground, np.array([[v]]), np.array([[True]]), np.array([True]), ["front"],
-                            sliding_speed=np.array([[0.0]]))  # fmt: skip
+    figures = wheel_metrics(
+        r,
+        encoder,
+        encoder,
+        ground,
+        np.array([[v]]),
+        np.array([[True]]),
+        np.array([True]),
+        ["front"],
+        sliding_speed=np.array([[0.0]]),
+    )
     assert figures.slip.front == pytest.approx(0.0, abs=1e-12)
     assert figures.sliding_speed.front == 0.0
     assert abs(slip_ratio(r, encoder, np.array([[v]]))[0, 0]) == pytest.approx(0.2088, abs=1e-4)

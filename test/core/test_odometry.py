@@ -35,7 +35,9 @@ def _encoders(vehicle: Vehicle, speed: float, angles: list[float], rates: list[f
     """What the encoders read without slip when wheel 4 moves at ``speed`` along the row median's direction."""
     generator = ReferenceGenerator(vehicle)
     direction = np.array(generator.compute(BodyTwist(1.0), angles, rates).body_velocity)
-    return generator.compute(BodyTwist(1.0), angles, rates, reference_velocity=(speed * direction).tolist()).omega_unscaled
+    return generator.compute(
+        BodyTwist(1.0), angles, rates, reference_velocity=(speed * direction).tolist()
+    ).omega_unscaled
 
 
 def test_recovers_the_speed_without_slip(vehicle) -> None:
@@ -59,7 +61,9 @@ def test_a_spinning_wheel_does_not_raise_the_speed(vehicle) -> None:
 def test_backwards_and_at_rest(vehicle) -> None:
     zeros = [0.0] * len(vehicle.joints)
     odometry = WheelOdometry(vehicle)
-    assert odometry.update(0.0, _encoders(vehicle, -0.2, zeros, zeros).tolist(), zeros, zeros).speed == pytest.approx(-0.2)
+    assert odometry.update(0.0, _encoders(vehicle, -0.2, zeros, zeros).tolist(), zeros, zeros).speed == pytest.approx(
+        -0.2
+    )
     assert odometry.update(0.1, [0.0] * len(vehicle.wheels), zeros, zeros).speed == pytest.approx(0.0)
 
 
@@ -97,7 +101,9 @@ def test_rep103_axes() -> None:
     ids=["slower: the command's speed", "faster: the measurement", "reversed: the estimate"],
 )
 def test_controller_takes_odometry_as_a_lower_bound(vehicle, measured, expected_speed) -> None:
-    config = dataclasses.replace(ControllerConfig.from_settings(CONTROLLER.defaults()), body_velocity=BodyVelocity.ODOMETRY)
+    config = dataclasses.replace(
+        ControllerConfig.from_settings(CONTROLLER.defaults()), body_velocity=BodyVelocity.ODOMETRY
+    )
     controller = ReferenceController(vehicle, config, now=0.0)
     zeros = [0.0] * len(vehicle.joints)
     for i in range(200):  # ramp to the command first

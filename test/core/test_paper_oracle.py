@@ -89,7 +89,9 @@ def general(vehicle, model, wheel, link, theta, gamma, theta_dot, gamma_dot):
 def numerical_velocity(vehicle, model, wheel, angles, rates) -> np.ndarray:
     step = 1e-6
     i = vehicle.wheel_names.index(wheel)
-    derivative = (model.wheel_positions(angles + step * rates) - model.wheel_positions(angles - step * rates)) / (2 * step)
+    derivative = (model.wheel_positions(angles + step * rates) - model.wheel_positions(angles - step * rates)) / (
+        2 * step
+    )
     return np.array([V0, 0, 0]) + derivative[i]
 
 
@@ -130,7 +132,9 @@ def test_difference_eq11_roll_axis_turns_with_the_pitch(vehicle, theta, gamma_do
     uses, is theta_dot in both."""
     model = KinematicModel(vehicle)
     _, sigma, _, _ = general(vehicle, model, "wheel_7", "front", theta, 0.0, 0.7, gamma_dot)
-    np.testing.assert_allclose(sigma - eq11(0.7, gamma_dot), [gamma_dot * (math.cos(theta) - 1), gamma_dot * math.sin(theta), 0], atol=1e-12)
+    np.testing.assert_allclose(
+        sigma - eq11(0.7, gamma_dot), [gamma_dot * (math.cos(theta) - 1), gamma_dot * math.sin(theta), 0], atol=1e-12
+    )
     assert sigma[2] == pytest.approx(eq11(0.7, gamma_dot)[2])
 
 

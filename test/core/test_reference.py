@@ -31,7 +31,9 @@ def index(generator, names):
 def limits_strategy(vehicle, roll: bool = True):
     """Joint angles within the limits; ``roll=False`` keeps both links unrolled, where Eqs. (16)-(17)
     hold literally (a rolled carrier tilts the wheel's axle, which the printed equations ignore)."""
-    return st.tuples(*[st.floats(j.lower, j.upper) if roll or not j.name.endswith("roll") else st.just(0.0) for j in vehicle.joints])
+    return st.tuples(
+        *[st.floats(j.lower, j.upper) if roll or not j.name.endswith("roll") else st.just(0.0) for j in vehicle.joints]
+    )
 
 
 def test_flat_ground_rest_links_is_the_plain_kinematic_reference(generator) -> None:
@@ -79,7 +81,10 @@ def test_eq16_to_eq18_forward_command(generator, data, v0) -> None:
         travels_forward = along + max(vy, 0.0) >= 0.0
         assert abs(a) <= (3 * math.pi / 4 if vy > 0 else math.pi / 2) + 1e-12
         turning = result.omega[i] - motion.rotation[i][2]
-        assert math.copysign(1.0, turning) == (1.0 if travels_forward else -1.0) * math.copysign(1.0, v0) or abs(turning) < 1e-12
+        assert (
+            math.copysign(1.0, turning) == (1.0 if travels_forward else -1.0) * math.copysign(1.0, v0)
+            or abs(turning) < 1e-12
+        )
 
 
 def test_fixed_mode_ignores_the_configuration(generator) -> None:
@@ -190,13 +195,17 @@ def test_a_level_front_link_on_a_pitching_back_moves_with_its_joint_point(genera
         result = generator.compute(BodyTwist(V0), angles, rates, body_velocity=method)
         motion = generator.model.wheel_motion(np.array(result.body_velocity), np.zeros(3), angles, rates)
         back_sigma = motion.rotation[vehicle.wheel_names.index("wheel_4")]
-        attitude = np.array([[math.cos(0.3), -math.sin(0.3), 0.0], [math.sin(0.3), math.cos(0.3), 0.0], [0.0, 0.0, 1.0]])
+        attitude = np.array(
+            [[math.cos(0.3), -math.sin(0.3), 0.0], [math.sin(0.3), math.cos(0.3), 0.0], [0.0, 0.0, 1.0]]
+        )
         joint_velocity = np.array(result.body_velocity) + np.cross(back_sigma, attitude @ joint)
         for name in ("wheel_5", "wheel_7"):
             i = vehicle.wheel_names.index(name)
             np.testing.assert_allclose(motion.rotation[i], 0.0, atol=1e-15)
             np.testing.assert_allclose(result.velocity[i], joint_velocity, atol=1e-15)
-            assert result.omega_unscaled[i] == pytest.approx(math.copysign(np.linalg.norm(joint_velocity[:2]), joint_velocity[0]) / R)
+            assert result.omega_unscaled[i] == pytest.approx(
+                math.copysign(np.linalg.norm(joint_velocity[:2]), joint_velocity[0]) / R
+            )
 
 
 def test_row_median_finds_wheel_4_climbing_while_the_other_rows_roll_flat(generator) -> None:
@@ -211,7 +220,9 @@ def test_row_median_finds_wheel_4_climbing_while_the_other_rows_roll_flat(genera
     angles = np.array([theta1, 0.0, theta2, 0.0])
 
     def front_vy(theta1_dot: float) -> float:
-        motion = generator.model.wheel_motion(np.array([V0, w, 0.0]), np.zeros(3), angles, np.array([theta1_dot, 0.0, theta2_dot, 0.0]))
+        motion = generator.model.wheel_motion(
+            np.array([V0, w, 0.0]), np.zeros(3), angles, np.array([theta1_dot, 0.0, theta2_dot, 0.0])
+        )
         return float(motion.velocity[vehicle.wheel_names.index("wheel_5")][1])
 
     theta1_dot = -front_vy(0.0) / (front_vy(1.0) - front_vy(0.0))
@@ -228,7 +239,13 @@ def test_row_median_finds_wheel_4_climbing_while_the_other_rows_roll_flat(genera
         motion = generator.model.wheel_motion(np.array([V0, w, 0.0]), np.zeros(3), angles, rates)
         assert motion.velocity[i][1] == pytest.approx(0.0, abs=1e-12)
         assert true.omega_unscaled[i] == pytest.approx(motion.velocity[i][0] / R + motion.rotation[i][2], abs=1e-12)
-    assert abs(paper.omega_unscaled[vehicle.wheel_names.index("wheel_5")] - true.omega_unscaled[vehicle.wheel_names.index("wheel_5")]) > 0.5
+    assert (
+        abs(
+            paper.omega_unscaled[vehicle.wheel_names.index("wheel_5")]
+            - true.omega_unscaled[vehicle.wheel_names.index("wheel_5")]
+        )
+        > 0.5
+    )
 
 
 def test_row_median_is_eq13_at_rest_links(generator) -> None:

@@ -8,7 +8,13 @@ import pytest
 
 from stepclimb_ros.core.errors import CommandError, ControlConfigError
 from stepclimb_ros.core.reference import Mode
-from stepclimb_ros.core.reference_control import Condition, ControllerConfig, ReferenceController, StalePolicy, TwistLimits
+from stepclimb_ros.core.reference_control import (
+    Condition,
+    ControllerConfig,
+    ReferenceController,
+    StalePolicy,
+    TwistLimits,
+)
 
 CLIMBING = ([0.35, 0.0, 0.0, 0.0], [0.8, 0.0, 0.0, 0.0])
 
@@ -38,7 +44,9 @@ def test_steady_command_gives_the_generator_reference(vehicle) -> None:
     assert output.condition is Condition.RUNNING
     assert output.applied.vx == pytest.approx(0.25)
     assert list(output.references.omega) == pytest.approx(list(expected.omega))
-    assert output.references.omega_by_name()["wheel_5"] != pytest.approx(0.25 / vehicle.wheel_radius)  # the configuration counts
+    assert output.references.omega_by_name()["wheel_5"] != pytest.approx(
+        0.25 / vehicle.wheel_radius
+    )  # the configuration counts
 
 
 def test_acceleration_limit_ramps_the_twist(vehicle) -> None:
@@ -48,7 +56,10 @@ def test_acceleration_limit_ramps_the_twist(vehicle) -> None:
 
 
 def test_velocity_limit_clamps(vehicle) -> None:
-    controller = _controller(vehicle, limits=TwistLimits(max_linear=0.3, max_angular=0.5, max_linear_acceleration=50, max_angular_acceleration=50))
+    controller = _controller(
+        vehicle,
+        limits=TwistLimits(max_linear=0.3, max_angular=0.5, max_linear_acceleration=50, max_angular_acceleration=50),
+    )
     for k in range(20):
         controller.on_command(2.0, -2.0, 3.0, received=k * 0.01)
         output = _run_to(controller, (k + 1) * 0.01)
@@ -70,7 +81,7 @@ def test_non_finite_command_is_rejected_and_named(vehicle, bad) -> None:
     controller = _controller(vehicle)
     controller.on_command(0.2, 0.0, 0.0, received=0.0)
     with pytest.raises(CommandError, match=r"(nan|inf)"):
-        controller.on_command(*bad, received=0.01)
+        controller.on_command(bad[0], bad[1], bad[2], received=0.01)
     assert controller.commands_rejected == 1 and "expected a finite number" in controller.last_rejection
     assert _run_to(controller, 0.3).applied.vx > 0.0  # the previous command still holds
 
@@ -118,7 +129,9 @@ def test_a_joint_state_message_is_used_only_when_complete_and_unambiguous(vehicl
     names = list(vehicle.joint_names)
     assert controller.on_joint_message(names, [0.1, 0.0, 0.2, 0.0], [0.0] * 4, 0.0)
     assert not controller.on_joint_message(names[:3], [0.1, 0.0, 0.2], [0.0] * 3, 0.0)  # one missing
-    assert not controller.on_joint_message([*names, "front_pitch"], [0.1, 0.0, 0.2, 0.0, 0.5], [0.0] * 5, 0.0)  # a duplicate
+    assert not controller.on_joint_message(
+        [*names, "front_pitch"], [0.1, 0.0, 0.2, 0.0, 0.5], [0.0] * 5, 0.0
+    )  # a duplicate
     assert not controller.on_joint_message(names, [0.1, float("nan"), 0.2, 0.0], [0.0] * 4, 0.0)
     assert not controller.on_joint_message(names, [0.1, 0.0, 0.2], [0.0] * 4, 0.0)  # fewer angles than names
     assert controller.joint_states_incomplete == 4
@@ -145,7 +158,14 @@ def test_implausible_joint_states_are_refused_and_stop_the_wheels_at_once(vehicl
     assert controller.on_joint_message(names, [0.1, 0.0, 0.2, 0.0], [0.0] * 4, 0.53) and controller.joint_refusal == ""
 
 
-@pytest.mark.parametrize(("age", "said"), [(10.0, "stamped 10.000 s ago, older than joint_state_timeout = 0.1 s"), (-1e6, "stamped 1000000.000 s in the future"), (math.nan, "older than")])
+@pytest.mark.parametrize(
+    ("age", "said"),
+    [
+        (10.0, "stamped 10.000 s ago, older than joint_state_timeout = 0.1 s"),
+        (-1e6, "stamped 1000000.000 s in the future"),
+        (math.nan, "older than"),
+    ],
+)
 def test_joint_states_stamped_long_ago_or_in_the_future_are_refused(vehicle, age, said) -> None:
     """Time going backwards (a source restarted, a foreign node) or a sample queued for seconds is
     not the vehicle's configuration now: refused, and the wheels stop at the next step."""

@@ -11,7 +11,11 @@ import stepclimb_ros.sim
 
 
 def test_core_and_simulator_import_without_rclpy() -> None:
-    modules = [f"{package.__name__}.{m.name}" for package in (stepclimb_ros.core, stepclimb_ros.sim) for m in pkgutil.iter_modules(package.__path__)]
+    modules = [
+        f"{package.__name__}.{m.name}"
+        for package in (stepclimb_ros.core, stepclimb_ros.sim)
+        for m in pkgutil.iter_modules(package.__path__)
+    ]
     assert "stepclimb_ros.core.reference" in modules and "stepclimb_ros.sim.world" in modules
     script = (
         "import sys\n"

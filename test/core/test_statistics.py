@@ -13,7 +13,9 @@ def test_the_mean_interval_is_students_t() -> None:
     # [1, 2, 3]: mean 2, sd 1, t(0.975, 2) = 4.3027: half-width 4.3027 / sqrt(3) = 2.4841.
     estimate = mean_interval([1.0, 2.0, 3.0])
     assert (estimate.mean, estimate.sd, estimate.count) == (2.0, 1.0, 3)
-    assert estimate.low == pytest.approx(2.0 - 2.4841, abs=1e-4) and estimate.high == pytest.approx(2.0 + 2.4841, abs=1e-4)
+    assert estimate.low == pytest.approx(2.0 - 2.4841, abs=1e-4) and estimate.high == pytest.approx(
+        2.0 + 2.4841, abs=1e-4
+    )
     assert not estimate.excludes_zero
     assert mean_interval([1.0, 1.1, 0.9, 1.0]).excludes_zero
 
@@ -27,7 +29,9 @@ def test_too_few_values_give_nan_not_a_made_up_interval() -> None:
 def test_the_success_interval_is_wilsons() -> None:
     # Wilson at 95 %: 0/10 -> [0, 0.2775], 10/10 -> [0.7225, 1], 5/10 -> [0.2366, 0.7634].
     none, every, half = success_rate(0, 10), success_rate(10, 10), success_rate(5, 10)
-    assert none.rate == 0.0 and none.low == pytest.approx(0.0, abs=1e-9) and none.high == pytest.approx(0.2775, abs=1e-4)
+    assert (
+        none.rate == 0.0 and none.low == pytest.approx(0.0, abs=1e-9) and none.high == pytest.approx(0.2775, abs=1e-4)
+    )
     assert every.low == pytest.approx(0.7225, abs=1e-4) and every.high == pytest.approx(1.0)
     assert (half.low, half.high) == pytest.approx((0.2366, 0.7634), abs=1e-4)
     assert math.isnan(success_rate(0, 0).rate)

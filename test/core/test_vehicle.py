@@ -58,7 +58,11 @@ _MISSING = object()
         ("vehicle.wheels", ["wheel_1", "wheel_2", "wheel_2"], "duplicate name 'wheel_2'"),
         ("vehicle.wheel_5.drive_direction", [1.0, 0.0, 0.5], "must be a unit vector (norm is 1.11803)"),
         ("vehicle.wheel_5.drive_direction", [0.6, 0.8, 0.0], "must be horizontal"),
-        ("vehicle.wheel_5.position", [0.255, 0.0], "vehicle.wheel_5.position = [0.255, 0.0]: expected 3 finite numbers"),
+        (
+            "vehicle.wheel_5.position",
+            [0.255, 0.0],
+            "vehicle.wheel_5.position = [0.255, 0.0]: expected 3 finite numbers",
+        ),
         ("vehicle.wheel_5.position", [0.255, 0.01, 0.0], "y must be 0"),
         ("vehicle.wheel_5.group", "top", "vehicle.wheel_5.group = 'top'"),
         ("vehicle.reference_wheel", "wheel_9", "vehicle.reference_wheel = 'wheel_9'"),
@@ -72,7 +76,11 @@ _MISSING = object()
         ("vehicle.chassis.clearance", -0.1, "vehicle.chassis.clearance = -0.1: must be >= 0"),
         # The link tree: one root on the ground (the back, tilt sensors), the rest hang from links.
         ("vehicle.front.parent", "ground", "exactly one link needs parent 'ground'"),
-        ("vehicle.rear.parent", "front", "exactly one link needs parent 'ground' (the back, measured by tilt sensors); found []"),
+        (
+            "vehicle.rear.parent",
+            "front",
+            "exactly one link needs parent 'ground' (the back, measured by tilt sensors); found []",
+        ),
         ("vehicle.front.parent", "chassis", "vehicle.front.parent = 'chassis': expected 'ground' or one of"),
         ("vehicle.front.parent", _MISSING, "missing parameter 'vehicle.front.parent'"),
         ("vehicle.front.parent", "front", "the parents form a loop"),
@@ -111,6 +119,8 @@ def test_params_file_errors_name_the_file(tmp_path) -> None:
 
 def test_node_section_overrides_the_wildcard(tmp_path) -> None:
     path = tmp_path / "p.yaml"
-    path.write_text("/**:\n  ros__parameters:\n    a: 1\n    n: {b: 2}\nreference_node:\n  ros__parameters:\n    a: 3\n")
+    path.write_text(
+        "/**:\n  ros__parameters:\n    a: 1\n    n: {b: 2}\nreference_node:\n  ros__parameters:\n    a: 3\n"
+    )
     assert load_params_file(path) == {"a": 1, "n.b": 2}
     assert load_params_file(path, "reference_node") == {"a": 3, "n.b": 2}

@@ -189,7 +189,9 @@ def test_an_implausible_reference_is_refused_and_the_wheels_ramp_to_zero_at_once
     assert core.status()[0] != "error"
 
 
-@pytest.mark.parametrize(("age", "message"), [(2.0, "stamped 2.000 s ago is older than reference_timeout"), (-1e6, "in the future")])
+@pytest.mark.parametrize(
+    ("age", "message"), [(2.0, "stamped 2.000 s ago is older than reference_timeout"), (-1e6, "in the future")]
+)
 def test_a_stale_or_future_stamped_reference_is_refused(age, message) -> None:
     """References queued while the driver was stopped (SIGSTOP) carry old stamps: they must not
     restart the wheels when it runs again. A stamp far ahead of this clock is refused too."""
@@ -221,7 +223,9 @@ def test_a_starved_period_is_counted_and_does_not_wind_the_integrator_up() -> No
     after = core.step(now + gap)
     assert core.counters.overruns == 1 and core.counters.worst_period == pytest.approx(gap)
     added = after[0].torque - before[0].torque
-    assert added == pytest.approx(GAINS.ki * 3.0 * OVERRUN_FACTOR * DT), f"the gap added {added:.3f} N m (one period adds {step_torque:.3f})"
+    assert added == pytest.approx(GAINS.ki * 3.0 * OVERRUN_FACTOR * DT), (
+        f"the gap added {added:.3f} N m (one period adds {step_torque:.3f})"
+    )
     assert core.status()[2]["loop_overruns"] == "1" and core.status()[2]["loop_period_worst_ms"] == "40.000"
 
 

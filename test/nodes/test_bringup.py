@@ -29,7 +29,16 @@ def _start(params_path, *extra: str) -> subprocess.Popen:
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
 def test_cmd_vel_in_wheel_reference_out_timeout_and_signal(ros, params_path, vehicle, signum) -> None:
     # This test is reference_node's joint-state source: named so, or the node holds every reference at zero.
-    process = _start(params_path, "--only", "reference_node", "--ros-args", "-p", "max_linear_acceleration:=20.0", "-p", "reference_node:joint_state_source:=bringup_test")
+    process = _start(
+        params_path,
+        "--only",
+        "reference_node",
+        "--ros-args",
+        "-p",
+        "max_linear_acceleration:=20.0",
+        "-p",
+        "reference_node:joint_state_source:=bringup_test",
+    )
     node = Node("bringup_test")
     cmd = node.create_publisher(Twist, "cmd_vel", 10)
     joints = node.create_publisher(JointState, "joint_states", 10)
@@ -56,7 +65,13 @@ def test_cmd_vel_in_wheel_reference_out_timeout_and_signal(ros, params_path, veh
     try:
         spin_until(executor, matches, 20.0, f"wheel_reference {expected} from the bringup process", every=publish)
         sending["cmd"] = False
-        took = spin_until(executor, lambda: latest() and not any(latest()), 5.0, "zero references after cmd_vel_timeout", every=publish)
+        took = spin_until(
+            executor,
+            lambda: latest() and not any(latest()),
+            5.0,
+            "zero references after cmd_vel_timeout",
+            every=publish,
+        )
         assert took >= 0.4
         sending["cmd"] = True
         spin_until(executor, matches, 5.0, "moving again", every=publish)
@@ -93,13 +108,22 @@ def test_an_unknown_profile_exits_2_naming_the_profiles(params_path) -> None:
 def test_help_and_an_override_no_node_declares(params_path) -> None:
     """--help names today's executors and no reST markup; ``-p reference_node.mode:=fixed`` (the
     node's parameter is ``mode``) exits 2, naming it and the NODE:NAME form that works."""
-    completed = subprocess.run([sys.executable, "-m", "stepclimb_ros.tools.bringup", "--help"], capture_output=True, text=True, timeout=60)
+    completed = subprocess.run(
+        [sys.executable, "-m", "stepclimb_ros.tools.bringup", "--help"], capture_output=True, text=True, timeout=60
+    )
     assert completed.returncode == 0
-    assert "multi-threaded" not in completed.stdout and "``" not in completed.stdout and "reference_node:mode:=fixed" in completed.stdout
+    assert (
+        "multi-threaded" not in completed.stdout
+        and "``" not in completed.stdout
+        and "reference_node:mode:=fixed" in completed.stdout
+    )
     process = _start(params_path, "--only", "reference_node", "--ros-args", "-p", "reference_node.mode:=fixed")
     _, err = process.communicate(timeout=60)
     assert process.returncode == 2, err
-    assert "stepclimb-bringup: error: parameter override ['reference_node.mode'] is declared by no node here (['reference_node'])" in err
+    assert (
+        "stepclimb-bringup: error: parameter override ['reference_node.mode'] is declared by no node here "
+        "(['reference_node'])" in err
+    )
     assert "-p reference_node:mode:=..." in err
 
 
@@ -109,7 +133,16 @@ def test_a_command_line_override_for_all_nodes_wins_over_the_package_params_file
     ``-p max_linear_acceleration:=20.0``."""
     from rcl_interfaces.srv import GetParameters
 
-    process = _start(params_path, "--only", "reference_node", "--ros-args", "-p", "mode:=fixed", "-p", "max_linear_acceleration:=20.0")
+    process = _start(
+        params_path,
+        "--only",
+        "reference_node",
+        "--ros-args",
+        "-p",
+        "mode:=fixed",
+        "-p",
+        "max_linear_acceleration:=20.0",
+    )
     node = Node("override_probe")
     client = node.create_client(GetParameters, "/reference_node/get_parameters")
     executor = SingleThreadedExecutor()

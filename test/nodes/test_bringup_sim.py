@@ -5,6 +5,7 @@ from __future__ import annotations
 import signal
 import subprocess
 import sys
+from typing import Any
 
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
@@ -36,9 +37,22 @@ def test_cmd_vel_drives_the_simulated_vehicle_and_sigint_stops_it(ros, params_pa
     params = params_path
     assert "      imu_rate: 100.0" in params.read_text()
     process = subprocess.Popen(
-        [sys.executable, "-m", "stepclimb_ros.tools.bringup", "--params", str(params), "--sim", "--step-height", "0", "--record", str(bag)],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-    )  # fmt: skip
+        [
+            sys.executable,
+            "-m",
+            "stepclimb_ros.tools.bringup",
+            "--params",
+            str(params),
+            "--sim",
+            "--step-height",
+            "0",
+            "--record",
+            str(bag),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     node = Node("sim_teleop")
     cmd = node.create_publisher(Twist, "cmd_vel", 10)
     latest: dict[str, JointState] = {}
@@ -67,23 +81,55 @@ def test_cmd_vel_drives_the_simulated_vehicle_and_sigint_stops_it(ros, params_pa
         return all(abs(speeds[name] - target) < 0.1 * target for name in forward)
 
     try:
-        spin_until(executor, at_speed, 30.0, f"every forward wheel within 10 % of {target:.2f} rad/s", every=drive, period=0.05)
+        spin_until(
+            executor, at_speed, 30.0, f"every forward wheel within 10 % of {target:.2f} rad/s", every=drive, period=0.05
+        )
         joints = latest["joints"]
         assert set(joints.name) == set(vehicle.joint_names)  # joint_state_node's sim source is live
         assert all(abs(a) < 0.05 for a in joints.position)  # flat floor: links level
-        spin_until(executor, lambda: bool(statuses(diagnostics, "wheel_driver_node: wheels")), 3.0, "wheel driver diagnostics", every=drive, period=0.05)
+        spin_until(
+            executor,
+            lambda: bool(statuses(diagnostics, "wheel_driver_node: wheels")),
+            3.0,
+            "wheel driver diagnostics",
+            every=drive,
+            period=0.05,
+        )
         # odom at the commanded speed (within 10 %), the back's joints from the simulated IMU.
-        spin_until(executor, lambda: "odom" in latest and abs(latest["odom"].twist.twist.linear.x - V0) < 0.1 * V0, 5.0, "odom at V0", every=drive, period=0.05)
-        spin_until(executor, lambda: any(value(s, "imu").startswith("ok") for s in statuses(diagnostics, "joint_state_node: joints")), 5.0,
-                   "joint_state_node's imu ok", every=drive, period=0.05)  # fmt: skip
+        spin_until(
+            executor,
+            lambda: "odom" in latest and abs(latest["odom"].twist.twist.linear.x - V0) < 0.1 * V0,
+            5.0,
+            "odom at V0",
+            every=drive,
+            period=0.05,
+        )
+        spin_until(
+            executor,
+            lambda: any(value(s, "imu").startswith("ok") for s in statuses(diagnostics, "joint_state_node: joints")),
+            5.0,
+            "joint_state_node's imu ok",
+            every=drive,
+            period=0.05,
+        )
+
         # The recorder subscribes to a topic once it sees its publisher (every 0.25 s of simulated
         # time): drive until it takes cmd_vel, then a little more, so the bag holds some.
         def recording() -> bool:
-            return any(info.node_name == "stepclimb_recorder" for info in node.get_subscriptions_info_by_topic("/cmd_vel"))
+            return any(
+                info.node_name == "stepclimb_recorder" for info in node.get_subscriptions_info_by_topic("/cmd_vel")
+            )
 
         spin_until(executor, recording, 10.0, "the recorder subscribed to cmd_vel", every=drive, period=0.05)
         subscribed = len(references)
-        spin_until(executor, lambda: len(references) >= subscribed + 20, 10.0, "20 more references while driving", every=drive, period=0.05)
+        spin_until(
+            executor,
+            lambda: len(references) >= subscribed + 20,
+            10.0,
+            "20 more references while driving",
+            every=drive,
+            period=0.05,
+        )
         assert statuses(diagnostics, "wheel_driver_node: wheels")[-1].message.startswith("running")
         stop_and_expect_zero(process, signal.SIGINT, executor, references)
     finally:
@@ -95,11 +141,28 @@ def test_cmd_vel_drives_the_simulated_vehicle_and_sigint_stops_it(ros, params_pa
 
     with AnyReader([bag]) as reader:
         counts = {c.topic: c.msgcount for c in reader.connections}
-        last = None
-        for connection, _, raw in reader.messages(connections=[c for c in reader.connections if c.topic == "/wheel_reference"]):
+        last: Any = None
+        for connection, _, raw in reader.messages(
+            connections=[c for c in reader.connections if c.topic == "/wheel_reference"]
+        ):
             last = reader.deserialize(raw, connection.msgtype)
-    expected = {"/cmd_vel", "/joint_states", "/wheel_reference", "/wheel_states", "/diagnostics", "/ground_truth/wheels", "/ground_truth/odometry", "/imu", "/odom"}
+    expected = {
+        "/cmd_vel",
+        "/joint_states",
+        "/wheel_reference",
+        "/wheel_states",
+        "/diagnostics",
+        "/ground_truth/wheels",
+        "/ground_truth/odometry",
+        "/imu",
+        "/odom",
+    }
     assert expected <= set(counts) and all(counts[t] > 0 for t in expected), counts
     assert last is not None and not any(last.velocity), "the bag does not end with the shutdown's zero references"
-    analysed = subprocess.run([sys.executable, "-m", "stepclimb_ros.tools.analyze", "--no-progress", str(bag)], capture_output=True, text=True, timeout=120)
+    analysed = subprocess.run(
+        [sys.executable, "-m", "stepclimb_ros.tools.analyze", "--no-progress", str(bag)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert analysed.returncode == 0 and "climbing phase from the ground truth" in analysed.stdout, analysed.stderr

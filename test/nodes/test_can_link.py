@@ -39,7 +39,9 @@ def test_traffic_and_counters_on_a_virtual_bus(protocol) -> None:
         assert sent is not None and sent.arbitration_id == 0x101 and link.frames_sent == 1
         frame_id, data = protocol.encode_feedback(WheelFeedback("wheel_2", 2.0, 1.0, True, frozenset(), 4))
         drives.send(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False))
-        drives.send(can.Message(arbitration_id=frame_id, data=b"\x01", is_extended_id=False))  # too short: counted, skipped
+        drives.send(
+            can.Message(arbitration_id=frame_id, data=b"\x01", is_extended_id=False)
+        )  # too short: counted, skipped
         received = _wait_for(link, protocol, 1)
         assert [decoded.wheel for _, decoded in received] == ["wheel_2"]
         time.sleep(0.05)
@@ -60,7 +62,13 @@ def test_a_missing_bus_is_retried_with_doubling_backoff_and_reported(protocol) -
     clock = FakeClock()
     lost: list[tuple[str, float]] = []
     restored: list[bool] = []
-    link = CanLink("no_such_interface", "can9", on_lost=lambda reason, retry: lost.append((reason, retry)), on_restored=lambda: restored.append(True), clock=clock)
+    link = CanLink(
+        "no_such_interface",
+        "can9",
+        on_lost=lambda reason, retry: lost.append((reason, retry)),
+        on_restored=lambda: restored.append(True),
+        clock=clock,
+    )
     try:
         assert not link.is_open and "cannot open no_such_interface:can9" in link.error
         assert lost[0][1] == BACKOFF_START
@@ -69,7 +77,9 @@ def test_a_missing_bus_is_retried_with_doubling_backoff_and_reported(protocol) -
             assert link.poll(protocol) == []
         retries = [retry for _, retry in lost]
         assert retries[:4] == [0.1, 0.2, 0.4, 0.8] and max(retries) == BACKOFF_MAX and not restored
-        assert link.failures == len(lost) and link.health()["bus"].startswith("no_such_interface:can9 down (cannot open")
+        assert link.failures == len(lost) and link.health()["bus"].startswith(
+            "no_such_interface:can9 down (cannot open"
+        )
         before = len(lost)
         clock.now = link.reopen_at - 0.01
         link.poll(protocol)
@@ -81,7 +91,13 @@ def test_a_missing_bus_is_retried_with_doubling_backoff_and_reported(protocol) -
 def test_a_send_failure_closes_the_bus_and_it_comes_back(protocol, monkeypatch) -> None:
     clock = FakeClock()
     events: list[str] = []
-    with CanLink("virtual", f"link-{uuid.uuid4().hex[:8]}", on_lost=lambda r, _: events.append(r), on_restored=lambda: events.append("up"), clock=clock) as link:
+    with CanLink(
+        "virtual",
+        f"link-{uuid.uuid4().hex[:8]}",
+        on_lost=lambda r, _: events.append(r),
+        on_restored=lambda: events.append("up"),
+        clock=clock,
+    ) as link:
         assert events == ["up"]
 
         def fail(*args: object, **kwargs: object) -> None:

@@ -49,7 +49,9 @@ class ClockedRig:
         self.diagnostics: list[DiagnosticArray] = []
         self.received: list[tuple[float, JointState]] = []
         self.node.create_subscription(DiagnosticArray, "/diagnostics", self.diagnostics.append, 100)
-        self.node.create_subscription(JointState, "wheel_reference", lambda m: self.received.append((time.monotonic(), m)), 100)
+        self.node.create_subscription(
+            JointState, "wheel_reference", lambda m: self.received.append((time.monotonic(), m)), 100
+        )
         self.executor = SingleThreadedExecutor()
         for node in (self.node, *nodes):
             self.executor.add_node(node)
@@ -115,15 +117,22 @@ def _stopped(status: DiagnosticStatus | None) -> bool:
 
 def test_the_wheel_driver_holds_zero_while_the_clock_stands_and_runs_again_after(ros, params_path) -> None:
     channel = f"clock-{uuid.uuid4().hex[:8]}"
-    protocol = MotorProtocol(params_path.parent / "stepclimb.dbc", default_ids(tuple(WHEELS), 0x100), default_ids(tuple(WHEELS), 0x180))
+    protocol = MotorProtocol(
+        params_path.parent / "stepclimb.dbc", default_ids(tuple(WHEELS), 0x100), default_ids(tuple(WHEELS), 0x180)
+    )
     bus = can.Bus(interface="virtual", channel=channel)
     # The drives' own watchdog far beyond the test: what stops the wheels must be the node itself.
     emulator = MotorDriverEmulator(bus, protocol, [EmulatedWheel(w) for w in WHEELS], watchdog=30.0)
     emulator.send_feedback_all()
     emulator.start(period=0.001)
-    driver = WheelDriverNode(parameter_overrides=[
-        *SIM_TIME, Parameter("can_interface", value="virtual"), Parameter("can_channel", value=channel), Parameter("reference_source", value="clock_test"),
-    ])  # fmt: skip
+    driver = WheelDriverNode(
+        parameter_overrides=[
+            *SIM_TIME,
+            Parameter("can_interface", value="virtual"),
+            Parameter("can_channel", value=channel),
+            Parameter("reference_source", value="clock_test"),
+        ]
+    )
     rig = ClockedRig(driver)
 
     def reference() -> None:
@@ -139,19 +148,38 @@ def test_the_wheel_driver_holds_zero_while_the_clock_stands_and_runs_again_after
         rig.running = False
         stalled = time.monotonic()
         rig.spin_until(
-            lambda: not any(emulator.wheels[w].enabled or emulator.wheels[w].torque for w in WHEELS) and _stopped(rig.latest("wheel_driver_node: wheels")),
-            REPORT_BOUND + 2.0, "zero torque, disabled drives and the ERROR", every=reference,
-        )  # fmt: skip
+            lambda: (
+                not any(emulator.wheels[w].enabled or emulator.wheels[w].torque for w in WHEELS)
+                and _stopped(rig.latest("wheel_driver_node: wheels"))
+            ),
+            REPORT_BOUND + 2.0,
+            "zero torque, disabled drives and the ERROR",
+            every=reference,
+        )
         # Timed where it happened, by the drives' own clock, not when this loop next looked: the
         # test's single executor also runs the driver, so its own lag is not the node's.
         took = max(_zero_since(emulator.wheels[w], stalled) for w in WHEELS) - stalled
-        assert took <= REPORT_BOUND, f"the drives at zero {took:.2f} s after the clock stopped (bound {REPORT_BOUND:.2f} s)"
-        assert not any("watchdog" in emulator.wheels[w].latched_faults for w in WHEELS), "the drives' watchdog stopped them, not the node"
-        rig.spin_until(lambda: time.monotonic() - stalled > took + 1.0, 3.0, "the wheels held while the clock stands", every=reference)
+        assert took <= REPORT_BOUND, (
+            f"the drives at zero {took:.2f} s after the clock stopped (bound {REPORT_BOUND:.2f} s)"
+        )
+        assert not any("watchdog" in emulator.wheels[w].latched_faults for w in WHEELS), (
+            "the drives' watchdog stopped them, not the node"
+        )
+        rig.spin_until(
+            lambda: time.monotonic() - stalled > took + 1.0,
+            3.0,
+            "the wheels held while the clock stands",
+            every=reference,
+        )
         assert not any(emulator.wheels[w].enabled for w in WHEELS), "a wheel was enabled while the clock stood"
         rig.running = True
         rig.spin_until(driving, 3.0, "the drives driven again once the clock moves", every=reference)
-        rig.spin_until(lambda: (s := rig.latest("wheel_driver_node: wheels")) is not None and not _stopped(s), 3.0, "the ERROR cleared", every=reference)
+        rig.spin_until(
+            lambda: (s := rig.latest("wheel_driver_node: wheels")) is not None and not _stopped(s),
+            3.0,
+            "the ERROR cleared",
+            every=reference,
+        )
     finally:
         rig.destroy()
         driver.destroy_node()
@@ -173,10 +201,19 @@ def test_the_reference_node_publishes_zero_while_no_clock_has_ever_come(ros) -> 
 
     start = time.monotonic()
     try:
-        took = rig.spin_until(lambda: _stopped(rig.latest("reference_node: reference")), REPORT_BOUND + 2.0, "the ERROR", every=inputs)
+        took = rig.spin_until(
+            lambda: _stopped(rig.latest("reference_node: reference")), REPORT_BOUND + 2.0, "the ERROR", every=inputs
+        )
         assert took <= REPORT_BOUND, f"reported {took:.2f} s after start (bound {REPORT_BOUND:.2f} s)"
-        rig.spin_until(lambda: time.monotonic() - start > REPORT_BOUND, REPORT_BOUND + 1.0, "zero references meanwhile", every=inputs)
-        assert rig.received and not any(any(m.velocity) for _, m in rig.received), "a non-zero reference without a clock"
+        rig.spin_until(
+            lambda: time.monotonic() - start > REPORT_BOUND,
+            REPORT_BOUND + 1.0,
+            "zero references meanwhile",
+            every=inputs,
+        )
+        assert rig.received and not any(any(m.velocity) for _, m in rig.received), (
+            "a non-zero reference without a clock"
+        )
     finally:
         rig.destroy()
         reference.destroy_node()

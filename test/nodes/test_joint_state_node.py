@@ -45,7 +45,11 @@ def rig(ros, params_path):
     channel = f"joints-{uuid.uuid4().hex[:8]}"
     board = SensorBoard(channel, params_path.parent / "stepclimb.dbc")
     node = JointStateNode(
-        parameter_overrides=[Parameter("can_interface", value="virtual"), Parameter("can_channel", value=channel), Parameter("sensor_timeout", value=0.1)]
+        parameter_overrides=[
+            Parameter("can_interface", value="virtual"),
+            Parameter("can_channel", value=channel),
+            Parameter("sensor_timeout", value=0.1),
+        ]
     )
     helper = Node("joint_listener")
     states: list[JointState] = []
@@ -89,7 +93,9 @@ def test_calibration_parameters_apply_and_bad_ones_are_refused(rig) -> None:
     assert not result.successful and "calibration.rear_pitch.sign = 0" in result.reason
     result = node.set_parameters([Parameter("calibration.rear_pitch.gain", value=500.0)])[0]
     assert not result.successful  # outside the descriptor's range
-    assert node.set_parameters([Parameter("calibration.rear_pitch.offset", value=0.1), Parameter("calibration.rear_pitch.sign", value=-1)])[0].successful
+    assert node.set_parameters(
+        [Parameter("calibration.rear_pitch.offset", value=0.1), Parameter("calibration.rear_pitch.sign", value=-1)]
+    )[0].successful
     board.angles["rear_pitch"] = 0.3
     states.clear()
     spin_until(executor, lambda: len(states) > 5, 5.0, "joint_states", every=board.send)
@@ -102,7 +108,13 @@ def test_out_of_range_reading_is_left_out_and_reported(rig) -> None:
     board.angles["front_pitch"] = 1.4  # the joint's range is [-1.0, 1.0]
     spin_until(executor, lambda: len(states) > 5, 5.0, "joint_states", every=board.send)
     assert all("front_pitch" not in s.name for s in states)
-    spin_until(executor, lambda: any(s.level == DiagnosticStatus.ERROR for s in statuses(diagnostics, DIAGNOSTICS)), 3.0, "an ERROR", every=board.send)
+    spin_until(
+        executor,
+        lambda: any(s.level == DiagnosticStatus.ERROR for s in statuses(diagnostics, DIAGNOSTICS)),
+        3.0,
+        "an ERROR",
+        every=board.send,
+    )
     error = [s for s in statuses(diagnostics, DIAGNOSTICS) if s.level == DiagnosticStatus.ERROR][-1]
     assert "front_pitch = 1.4000 rad" in error.message and "outside its range [-1.0, 1.0]" in error.message
     assert value(error, "front_pitch").startswith("out_of_range")
@@ -112,7 +124,13 @@ def test_silent_sensor_is_reported_and_not_published(rig) -> None:
     node, board, executor, states, diagnostics = rig
     spin_until(executor, lambda: len(states) > 5, 5.0, "joint_states", every=board.send)
     board.front_silent = True
-    spin_until(executor, lambda: any("silent" in s.message for s in statuses(diagnostics, DIAGNOSTICS)), 4.0, "silent reported", every=board.send)
+    spin_until(
+        executor,
+        lambda: any("silent" in s.message for s in statuses(diagnostics, DIAGNOSTICS)),
+        4.0,
+        "silent reported",
+        every=board.send,
+    )
     states.clear()
     spin_until(executor, lambda: len(states) > 5, 5.0, "joint_states", every=board.send)
     assert all(set(s.name) == {"rear_pitch", "rear_roll"} for s in states)
@@ -124,7 +142,12 @@ def test_nan_reading_is_reported(rig, params_path) -> None:
     node, board, executor, states, diagnostics = rig
     # A frame cannot carry NaN, so feed the estimator as a source would: the same path the node uses.
     assert node.estimator.update(0.0, {"rear_roll": math.nan}) == ["rear_roll reading = nan is not a number"]
-    spin_until(executor, lambda: any("not a number" in s.message for s in statuses(diagnostics, DIAGNOSTICS)), 3.0, "NaN reported")
+    spin_until(
+        executor,
+        lambda: any("not a number" in s.message for s in statuses(diagnostics, DIAGNOSTICS)),
+        3.0,
+        "NaN reported",
+    )
 
 
 def _imu_message(node: Node, pitch: float, pitch_rate: float, angular_x: float = 0.0) -> Imu:
@@ -142,7 +165,9 @@ def test_the_back_joints_come_from_the_imu_and_back_from_the_tilt_sensor(rig) ->
     it goes silent, diagnostics WARN and the tilt sensor gives it again; a sample that is not a
     number is refused and named."""
     node, board, executor, states, diagnostics = rig
-    assert node.set_parameters([Parameter("imu_source", value="imu_driver")])[0].successful  # none is expected by default
+    assert node.set_parameters([Parameter("imu_source", value="imu_driver")])[
+        0
+    ].successful  # none is expected by default
     imu_node = Node("imu_driver")
     publisher = imu_node.create_publisher(Imu, "imu", 10)
     executor.add_node(imu_node)
@@ -158,14 +183,49 @@ def test_the_back_joints_come_from_the_imu_and_back_from_the_tilt_sensor(rig) ->
             position, velocity = dict(zip(last.name, last.position)), dict(zip(last.name, last.velocity))
             return position["rear_pitch"], velocity["rear_pitch"]
 
-        spin_until(executor, lambda: bool(states) and abs(rear_pitch()[0] - 0.2) < 0.005, 5.0, "rear_pitch from the imu (0.2 rad)", every=both)
-        spin_until(executor, lambda: any(value(s, "imu").startswith("ok") for s in statuses(diagnostics, DIAGNOSTICS)), 5.0, "imu ok on diagnostics", every=both)
-        spin_until(executor, lambda: abs(rear_pitch()[0] - 0.05) < 0.005, 5.0, "rear_pitch from the tilt sensor again", every=board.send)
-        spin_until(executor, lambda: any(s.level == DiagnosticStatus.WARN and "imu silent" in s.message for s in statuses(diagnostics, DIAGNOSTICS)), 5.0, "imu silent WARN", every=board.send)
-        def refused() -> bool:
-            return any(value(s, "imu_samples_refused") != "0" and "nan" in value(s, "last_imu_refusal") for s in statuses(diagnostics, DIAGNOSTICS))
+        spin_until(
+            executor,
+            lambda: bool(states) and abs(rear_pitch()[0] - 0.2) < 0.005,
+            5.0,
+            "rear_pitch from the imu (0.2 rad)",
+            every=both,
+        )
+        spin_until(
+            executor,
+            lambda: any(value(s, "imu").startswith("ok") for s in statuses(diagnostics, DIAGNOSTICS)),
+            5.0,
+            "imu ok on diagnostics",
+            every=both,
+        )
+        spin_until(
+            executor,
+            lambda: abs(rear_pitch()[0] - 0.05) < 0.005,
+            5.0,
+            "rear_pitch from the tilt sensor again",
+            every=board.send,
+        )
+        spin_until(
+            executor,
+            lambda: any(
+                s.level == DiagnosticStatus.WARN and "imu silent" in s.message
+                for s in statuses(diagnostics, DIAGNOSTICS)
+            ),
+            5.0,
+            "imu silent WARN",
+            every=board.send,
+        )
 
-        spin_until(executor, refused, 5.0, "the NaN imu sample refused and named", every=lambda: (board.send(), publisher.publish(_imu_message(imu_node, 0.2, 0.0, angular_x=math.nan))))
+        def refused() -> bool:
+            return any(
+                value(s, "imu_samples_refused") != "0" and "nan" in value(s, "last_imu_refusal")
+                for s in statuses(diagnostics, DIAGNOSTICS)
+            )
+
+        def send() -> None:
+            board.send()
+            publisher.publish(_imu_message(imu_node, 0.2, 0.0, angular_x=math.nan))
+
+        spin_until(executor, refused, 5.0, "the NaN imu sample refused and named", every=send)
     finally:
         executor.remove_node(imu_node)
         imu_node.destroy_node()
@@ -182,7 +242,13 @@ def test_odom_from_wheel_states(rig, vehicle) -> None:
     executor.add_node(driver)
     speeds = [0.2 / vehicle.wheel_radius if abs(w.drive_direction[0]) > 0.5 else 0.0 for w in vehicle.wheels]
     try:
-        spin_until(executor, lambda: any("no wheel_states yet" in value(s, "odom") for s in statuses(diagnostics, DIAGNOSTICS)), 5.0, "odom's reason on diagnostics", every=board.send)
+        spin_until(
+            executor,
+            lambda: any("no wheel_states yet" in value(s, "odom") for s in statuses(diagnostics, DIAGNOSTICS)),
+            5.0,
+            "odom's reason on diagnostics",
+            every=board.send,
+        )
         assert not odometry
 
         def both() -> None:

@@ -24,7 +24,10 @@ def test_node_starts_from_its_script_reports_and_stops_on_sigterm(ros, params_pa
     # On this machine there is no can0: the CAN nodes must keep running and say so, not crash. In a
     # namespace, diagnostics still go to /diagnostics, where the ROS tools listen.
     process = subprocess.Popen(
-        [script, "--ros-args", "--params-file", str(params_path), "-r", "__ns:=/robot1"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+        [script, "--ros-args", "--params-file", str(params_path), "-r", "__ns:=/robot1"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
     )
     listener = Node("diagnostics_listener")
     arrays: list[DiagnosticArray] = []
@@ -33,7 +36,12 @@ def test_node_starts_from_its_script_reports_and_stops_on_sigterm(ros, params_pa
     executor.add_node(listener)
     try:
         # Named after the namespace too (robot1/NAME: ...), so two robots on /diagnostics are told apart.
-        spin_until(executor, lambda: any(s.name.startswith(f"robot1/{name}:") for a in arrays for s in a.status), 20.0, f"diagnostics from robot1/{name}")
+        spin_until(
+            executor,
+            lambda: any(s.name.startswith(f"robot1/{name}:") for a in arrays for s in a.status),
+            20.0,
+            f"diagnostics from robot1/{name}",
+        )
         assert process.poll() is None, process.communicate()
         errors = signal_and_wait(process, signal.SIGTERM, executor)
         if name != "reference_node":  # both CAN nodes log the missing bus the same way
@@ -58,9 +66,16 @@ def test_an_override_no_node_declares_is_refused(params_path) -> None:
     """``-p reference_node.mode:=fixed`` names no parameter (the node's is ``mode``); rclpy would
     ignore it. Refused with exit 2, naming it and the form that works."""
     script = shutil.which("reference_node", path=str(Path(sys.executable).parent))
+    assert script, "reference_node is installed next to the interpreter"
     completed = subprocess.run(
-        [script, "--ros-args", "--params-file", str(params_path), "-p", "reference_node.mode:=fixed"], capture_output=True, text=True, timeout=60
+        [script, "--ros-args", "--params-file", str(params_path), "-p", "reference_node.mode:=fixed"],
+        capture_output=True,
+        text=True,
+        timeout=60,
     )
     assert completed.returncode == 2
-    assert "reference_node: error: parameter override ['reference_node.mode'] is declared by no node here" in completed.stderr
+    assert (
+        "reference_node: error: parameter override ['reference_node.mode'] is declared by no node here"
+        in completed.stderr
+    )
     assert "-p reference_node:mode:=..." in completed.stderr

@@ -3,21 +3,30 @@
 from __future__ import annotations
 
 import signal
+from typing import TYPE_CHECKING
 
 import rclpy
 
 from stepclimb_ros import INTERRUPTED, INTERRUPTS_BEFORE_RUN
 from stepclimb_ros.nodes.process import run_nodes
 
+if TYPE_CHECKING:
+    from rclpy.node import Node
+
 
 def test_a_sigint_whose_interrupt_was_lost_before_the_nodes_ran_still_ends_the_program(capsys) -> None:
     """A KeyboardInterrupt raised in a C extension's import can surface as an ImportError that a
     library's optional import swallows; the program then went on and ran its node for an hour. The
     SIGINT is remembered, and run_nodes ends the program before it builds anything."""
-    built = []
+    built: list[int] = []
+
+    def build() -> Node:
+        built.append(1)
+        raise AssertionError("run_nodes built a node after a SIGINT")
+
     INTERRUPTS_BEFORE_RUN.append(signal.SIGINT)
     try:
-        status = run_nodes([lambda: built.append(1)], ["reference_node"], prog="reference_node")
+        status = run_nodes([build], ["reference_node"], prog="reference_node")
     finally:
         INTERRUPTS_BEFORE_RUN.clear()
     assert status == INTERRUPTED and not built and not rclpy.ok()

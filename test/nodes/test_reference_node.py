@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from typing import TYPE_CHECKING
 
 import pytest
 import rclpy
@@ -19,6 +20,9 @@ from std_msgs.msg import String
 from stepclimb_ros.core.kinematics import BodyTwist
 from stepclimb_ros.core.reference import Mode, ReferenceGenerator
 from stepclimb_ros.nodes.reference_node import ReferenceNode
+
+if TYPE_CHECKING:
+    from rclpy.context import Context
 
 pytestmark = pytest.mark.graph
 JOINTS = ["front_pitch", "front_roll", "rear_pitch", "rear_roll"]
@@ -83,18 +87,30 @@ def _close(actual: list[float], expected: list[float]) -> bool:
     return len(actual) == len(expected) and all(abs(a - e) < 1e-6 for a, e in zip(actual, expected))
 
 
-@pytest.mark.parametrize("rig", [[], [Parameter("cmd_vel_stamped", value=True)]], indirect=True, ids=["Twist", "TwistStamped"])
+@pytest.mark.parametrize(
+    "rig", [[], [Parameter("cmd_vel_stamped", value=True)]], indirect=True, ids=["Twist", "TwistStamped"]
+)
 def test_command_and_joints_give_the_configuration_reference(rig, vehicle) -> None:
     expected = _expected(vehicle, Mode.CONFIGURATION)
-    spin_until(rig.executor, lambda: _close(rig.omega(), expected), 5.0, f"wheel_reference {expected}", every=rig.publish)
+    spin_until(
+        rig.executor, lambda: _close(rig.omega(), expected), 5.0, f"wheel_reference {expected}", every=rig.publish
+    )
     assert list(rig.references[-1].name) == list(vehicle.wheel_names)
     assert expected != _expected(vehicle, Mode.FIXED)  # the configuration matters for this state
 
 
 def test_mode_switches_at_run_time_and_bad_values_are_refused(rig, vehicle) -> None:
-    spin_until(rig.executor, lambda: _close(rig.omega(), _expected(vehicle, Mode.CONFIGURATION)), 5.0, "configuration", every=rig.publish)
+    spin_until(
+        rig.executor,
+        lambda: _close(rig.omega(), _expected(vehicle, Mode.CONFIGURATION)),
+        5.0,
+        "configuration",
+        every=rig.publish,
+    )
     assert rig.node.set_parameters([Parameter("mode", value="fixed")])[0].successful
-    spin_until(rig.executor, lambda: _close(rig.omega(), _expected(vehicle, Mode.FIXED)), 5.0, "fixed", every=rig.publish)
+    spin_until(
+        rig.executor, lambda: _close(rig.omega(), _expected(vehicle, Mode.FIXED)), 5.0, "fixed", every=rig.publish
+    )
     refused = rig.node.set_parameters([Parameter("mode", value="config")])[0]
     assert not refused.successful and "mode = 'config'" in refused.reason
     assert not rig.node.set_parameters([Parameter("joint_state_policy", value="halt")])[0].successful
@@ -102,21 +118,39 @@ def test_mode_switches_at_run_time_and_bad_values_are_refused(rig, vehicle) -> N
     assert not rig.node.set_parameters([Parameter("cmd_vel_timeout", value=-1.0)])[0].successful  # out of range
     # In range, but shorter than two 100 Hz control periods: the references would flap.
     contradiction = rig.node.set_parameters([Parameter("joint_state_timeout", value=0.005)])[0]
-    assert not contradiction.successful and "joint_state_timeout = 0.005 s is shorter than two control periods" in contradiction.reason
+    assert (
+        not contradiction.successful
+        and "joint_state_timeout = 0.005 s is shorter than two control periods" in contradiction.reason
+    )
     assert rig.node.config.joint_state_timeout == 0.1
-    spin_until(rig.executor, lambda: any(value(s, "mode") == "fixed" for s in statuses(rig.diagnostics, DIAGNOSTICS)), 3.0, "mode on diagnostics", every=rig.publish)
+    spin_until(
+        rig.executor,
+        lambda: any(value(s, "mode") == "fixed" for s in statuses(rig.diagnostics, DIAGNOSTICS)),
+        3.0,
+        "mode on diagnostics",
+        every=rig.publish,
+    )
     status = statuses(rig.diagnostics, DIAGNOSTICS)[-1]
     assert float(value(status, "c")) == 1.0
 
 
 def test_cmd_vel_timeout_zeroes_the_references(rig, vehicle) -> None:
-    spin_until(rig.executor, lambda: _close(rig.omega(), _expected(vehicle, Mode.CONFIGURATION)), 5.0, "moving", every=rig.publish)
+    spin_until(
+        rig.executor,
+        lambda: _close(rig.omega(), _expected(vehicle, Mode.CONFIGURATION)),
+        5.0,
+        "moving",
+        every=rig.publish,
+    )
 
     def joints_only() -> None:
         rig.joints.publish(JointState(name=JOINTS, position=CLIMBING[0], velocity=CLIMBING[1]))
 
-    took = spin_until(rig.executor, lambda: rig.omega() and not any(rig.omega()), 3.0, "zero references", every=joints_only)
+    took = spin_until(
+        rig.executor, lambda: rig.omega() and not any(rig.omega()), 3.0, "zero references", every=joints_only
+    )
     assert took >= 0.45  # cmd_vel_timeout 0.5 s: not before
+
     # After a teleop stops, the node is idle: OK, not a warning that never clears.
     def idle() -> bool:
         found = statuses(rig.diagnostics, DIAGNOSTICS)
@@ -125,13 +159,21 @@ def test_cmd_vel_timeout_zeroes_the_references(rig, vehicle) -> None:
     spin_until(rig.executor, idle, 3.0, "OK idle on diagnostics", every=joints_only)
 
 
-@pytest.mark.parametrize("rig", [[], [Parameter("joint_state_policy", value="fixed")]], indirect=True, ids=["stop", "fixed"])
+@pytest.mark.parametrize(
+    "rig", [[], [Parameter("joint_state_policy", value="fixed")]], indirect=True, ids=["stop", "fixed"]
+)
 def test_stale_joint_states_apply_the_policy(rig, vehicle) -> None:
     rig.send_joints = False
     policy = rig.node.config.policy.value
     expected = [0.0] * 7 if policy == "stop" else _expected(vehicle, Mode.FIXED)
     spin_until(rig.executor, lambda: _close(rig.omega(), expected), 5.0, f"{policy} references", every=rig.publish)
-    spin_until(rig.executor, lambda: any(s.level == DiagnosticStatus.ERROR for s in statuses(rig.diagnostics, DIAGNOSTICS)), 3.0, "ERROR", every=rig.publish)
+    spin_until(
+        rig.executor,
+        lambda: any(s.level == DiagnosticStatus.ERROR for s in statuses(rig.diagnostics, DIAGNOSTICS)),
+        3.0,
+        "ERROR",
+        every=rig.publish,
+    )
     assert "joint state stale" in statuses(rig.diagnostics, DIAGNOSTICS)[-1].message
 
 
@@ -142,7 +184,9 @@ def test_incomplete_joint_state_is_not_used(rig) -> None:
         rig.publish()
         rig.joints.publish(JointState(name=JOINTS[:2], position=[0.1, 0.0], velocity=[0.0, 0.0]))
 
-    spin_until(rig.executor, lambda: rig.node.controller.joint_states_incomplete > 5, 3.0, "incomplete counted", every=partial)
+    spin_until(
+        rig.executor, lambda: rig.node.controller.joint_states_incomplete > 5, 3.0, "incomplete counted", every=partial
+    )
     assert not any(rig.omega())  # still stale: stopped
 
 
@@ -153,15 +197,24 @@ def test_non_finite_cmd_vel_is_rejected(rig) -> None:
     assert not any(rig.omega())
 
 
-@pytest.mark.parametrize(("message_type", "seen"), [(TwistStamped, "geometry_msgs/msg/TwistStamped"), (String, "std_msgs/msg/String")], ids=["stamped", "string"])
+@pytest.mark.parametrize(
+    ("message_type", "seen"),
+    [(TwistStamped, "geometry_msgs/msg/TwistStamped"), (String, "std_msgs/msg/String")],
+    ids=["stamped", "string"],
+)
 def test_a_cmd_vel_publisher_of_another_type_is_reported_while_it_is_there(rig, message_type, seen) -> None:
     """Reported with its type while it publishes, a second one of yet another type as well, and
     the report cleared once both have gone (it once stayed WARN for ever, and only the first was
     ever named)."""
     # Another context is another DDS participant, as another process would be: one participant
     # refuses a second type on a topic it already has.
-    contexts, nodes = [], []
-    second_type, second_seen = (String, "std_msgs/msg/String") if message_type is TwistStamped else (TwistStamped, "geometry_msgs/msg/TwistStamped")
+    contexts: list[Context] = []
+    nodes: list[Node] = []
+    second_type, second_seen = (
+        (String, "std_msgs/msg/String")
+        if message_type is TwistStamped
+        else (TwistStamped, "geometry_msgs/msg/TwistStamped")
+    )
 
     def publisher(kind):
         context = rclpy.Context()
@@ -180,29 +233,59 @@ def test_a_cmd_vel_publisher_of_another_type_is_reported_while_it_is_there(rig, 
 
         def reported(*types: str) -> bool:
             status = last_status()
-            return status is not None and "other type" in value(status, "cmd_vel_type") and all(t in status.message for t in types)
+            return (
+                status is not None
+                and "other type" in value(status, "cmd_vel_type")
+                and all(t in status.message for t in types)
+            )
 
-        spin_until(rig.executor, lambda: reported(seen), 4.0, f"{seen} in the status message", every=lambda: first.publish(message_type()))
+        spin_until(
+            rig.executor,
+            lambda: reported(seen),
+            4.0,
+            f"{seen} in the status message",
+            every=lambda: first.publish(message_type()),
+        )
         assert last_status().level >= DiagnosticStatus.WARN
         second = publisher(second_type)
-        spin_until(rig.executor, lambda: reported(seen, second_seen), 4.0, f"{seen} and {second_seen} in the status message",
-                   every=lambda: (first.publish(message_type()), second.publish(second_type())))  # fmt: skip
+        spin_until(
+            rig.executor,
+            lambda: reported(seen, second_seen),
+            4.0,
+            f"{seen} and {second_seen} in the status message",
+            every=lambda: (first.publish(message_type()), second.publish(second_type())),
+        )
     finally:
         for node in nodes:
             node.destroy_node()
         for context in contexts:
             rclpy.shutdown(context=context)
-    spin_until(rig.executor, lambda: (s := last_status()) is not None and "other type" not in value(s, "cmd_vel_type") and seen not in s.message, 5.0,
-               "the report cleared once they left", every=rig.publish)  # fmt: skip
+    spin_until(
+        rig.executor,
+        lambda: (
+            (s := last_status()) is not None and "other type" not in value(s, "cmd_vel_type") and seen not in s.message
+        ),
+        5.0,
+        "the report cleared once they left",
+        every=rig.publish,
+    )
     assert not rig.node._type_problem
 
 
 def test_shutdown_publishes_zero(rig, vehicle) -> None:
-    spin_until(rig.executor, lambda: _close(rig.omega(), _expected(vehicle, Mode.CONFIGURATION)), 5.0, "moving", every=rig.publish)
+    spin_until(
+        rig.executor,
+        lambda: _close(rig.omega(), _expected(vehicle, Mode.CONFIGURATION)),
+        5.0,
+        "moving",
+        every=rig.publish,
+    )
     rig.references.clear()
     rig.node.shutdown()
     # References computed before the shutdown may still be in flight; the last ones are zero.
-    spin_until(rig.executor, lambda: sum(1 for m in rig.references if not any(m.velocity)) >= 3, 2.0, "three zero references")
+    spin_until(
+        rig.executor, lambda: sum(1 for m in rig.references if not any(m.velocity)) >= 3, 2.0, "three zero references"
+    )
     end = time.monotonic() + 0.3
     while time.monotonic() < end:
         rig.executor.spin_once(timeout_sec=0.01)
@@ -212,7 +295,13 @@ def test_shutdown_publishes_zero(rig, vehicle) -> None:
 def test_a_joint_state_with_absurd_rates_stops_the_wheels_and_the_node_goes_on(rig, vehicle) -> None:
     """Two rates of 1e308 from a foreign node used to overflow the core and end the whole bringup.
     Now the message is refused: zero references, ERROR naming the value, and the node runs on."""
-    spin_until(rig.executor, lambda: _close(rig.omega(), _expected(vehicle, Mode.CONFIGURATION)), 5.0, "moving", every=rig.publish)
+    spin_until(
+        rig.executor,
+        lambda: _close(rig.omega(), _expected(vehicle, Mode.CONFIGURATION)),
+        5.0,
+        "moving",
+        every=rig.publish,
+    )
     rig.send_joints = False
 
     def absurd() -> None:
@@ -223,11 +312,21 @@ def test_a_joint_state_with_absurd_rates_stops_the_wheels_and_the_node_goes_on(r
 
     def refused() -> bool:
         found = statuses(rig.diagnostics, DIAGNOSTICS)
-        return bool(found) and found[-1].level == DiagnosticStatus.ERROR and "rate = 1e+308 rad/s is beyond max_joint_rate" in found[-1].message
+        return (
+            bool(found)
+            and found[-1].level == DiagnosticStatus.ERROR
+            and "rate = 1e+308 rad/s is beyond max_joint_rate" in found[-1].message
+        )
 
     spin_until(rig.executor, refused, 3.0, "ERROR naming the rate", every=absurd)
     rig.send_joints = True
-    spin_until(rig.executor, lambda: _close(rig.omega(), _expected(vehicle, Mode.CONFIGURATION)), 5.0, "moving again", every=rig.publish)
+    spin_until(
+        rig.executor,
+        lambda: _close(rig.omega(), _expected(vehicle, Mode.CONFIGURATION)),
+        5.0,
+        "moving again",
+        every=rig.publish,
+    )
 
 
 def test_a_foreign_joint_states_publisher_holds_every_reference_at_zero_until_it_leaves(rig, vehicle) -> None:
@@ -240,18 +339,34 @@ def test_a_foreign_joint_states_publisher_holds_every_reference_at_zero_until_it
 
     def intruder_publishes() -> None:
         rig.publish()
-        intruder.publish(JointState(name=JOINTS, position=CLIMBING[0], velocity=CLIMBING[1]))  # plausible, and not its to send
+        intruder.publish(
+            JointState(name=JOINTS, position=CLIMBING[0], velocity=CLIMBING[1])
+        )  # plausible, and not its to send
 
     def named() -> bool:
         found = statuses(rig.diagnostics, DIAGNOSTICS)
-        return bool(found) and "joint_states also published by ['/teleop']" in found[-1].message and found[-1].level == DiagnosticStatus.ERROR
+        return (
+            bool(found)
+            and "joint_states also published by ['/teleop']" in found[-1].message
+            and found[-1].level == DiagnosticStatus.ERROR
+        )
 
     spin_until(rig.executor, named, 3.0, "ERROR naming the foreign publisher", every=intruder_publishes)
     count = len(rig.references)
-    spin_until(rig.executor, lambda: len(rig.references) > count + 10, 3.0, "references meanwhile", every=intruder_publishes)
-    assert all(not any(m.velocity) for m in rig.references[count:]), "a non-zero reference while a stranger publishes joint_states"
+    spin_until(
+        rig.executor, lambda: len(rig.references) > count + 10, 3.0, "references meanwhile", every=intruder_publishes
+    )
+    assert all(not any(m.velocity) for m in rig.references[count:]), (
+        "a non-zero reference while a stranger publishes joint_states"
+    )
     rig.helper.destroy_publisher(intruder)
-    spin_until(rig.executor, lambda: _close(rig.omega(), expected), 5.0, "moving references once the stranger is gone", every=rig.publish)
+    spin_until(
+        rig.executor,
+        lambda: _close(rig.omega(), expected),
+        5.0,
+        "moving references once the stranger is gone",
+        every=rig.publish,
+    )
 
 
 def test_accept_foreign_joint_states_lets_a_second_publisher_through_with_a_warning(rig, vehicle) -> None:
@@ -261,10 +376,20 @@ def test_accept_foreign_joint_states_lets_a_second_publisher_through_with_a_warn
 
     def warned() -> bool:
         found = statuses(rig.diagnostics, DIAGNOSTICS)
-        return bool(found) and "(accepted: accept_foreign_joint_states is true)" in found[-1].message and found[-1].level == DiagnosticStatus.WARN
+        return (
+            bool(found)
+            and "(accepted: accept_foreign_joint_states is true)" in found[-1].message
+            and found[-1].level == DiagnosticStatus.WARN
+        )
 
     spin_until(rig.executor, warned, 3.0, "WARN naming the accepted publisher", every=rig.publish)
-    spin_until(rig.executor, lambda: _close(rig.omega(), _expected(vehicle, Mode.CONFIGURATION)), 5.0, "moving references", every=rig.publish)
+    spin_until(
+        rig.executor,
+        lambda: _close(rig.omega(), _expected(vehicle, Mode.CONFIGURATION)),
+        5.0,
+        "moving references",
+        every=rig.publish,
+    )
 
 
 def _zero_then_moving(references: list[JointState]) -> bool:
@@ -291,7 +416,13 @@ def test_a_refused_joint_state_gives_zero_references_at_once(rig, vehicle) -> No
         for _ in range(3):
             good = JointState(name=JOINTS, position=CLIMBING[0], velocity=CLIMBING[1])
             rig.joints.publish(good)
-            spin_until(rig.executor, lambda: _close(rig.omega(), expected), 2.0, "moving references before the refused joint state", every=rig.publish)
+            spin_until(
+                rig.executor,
+                lambda: _close(rig.omega(), expected),
+                2.0,
+                "moving references before the refused joint state",
+                every=rig.publish,
+            )
             count = len(rig.references)
             rig.joints.publish(message)
             rig.joints.publish(good)  # the good sample right after
@@ -313,12 +444,27 @@ def test_a_refused_joint_state_gives_zero_references_at_once(rig, vehicle) -> No
 def test_body_velocity_odometry_follows_odom_when_faster_and_warns_without_it(rig, vehicle) -> None:
     """No odom: the row_median estimate and a WARN; odom faster than the command: wheel 4's
     velocity from it (frame_4 on REP-103 axes)."""
-    spin_until(rig.executor, lambda: len(rig.omega()) == 7 and rig.omega() == pytest.approx(_expected(vehicle, Mode.CONFIGURATION)), 5.0,
-               "the row_median reference without odom", every=rig.publish)  # fmt: skip
-    spin_until(rig.executor, lambda: any(s.level == DiagnosticStatus.WARN and "no odom yet" in s.message for s in statuses(rig.diagnostics, DIAGNOSTICS)), 5.0,
-               "a WARN that odom is missing", every=rig.publish)  # fmt: skip
+    spin_until(
+        rig.executor,
+        lambda: len(rig.omega()) == 7 and rig.omega() == pytest.approx(_expected(vehicle, Mode.CONFIGURATION)),
+        5.0,
+        "the row_median reference without odom",
+        every=rig.publish,
+    )
+    spin_until(
+        rig.executor,
+        lambda: any(
+            s.level == DiagnosticStatus.WARN and "no odom yet" in s.message
+            for s in statuses(rig.diagnostics, DIAGNOSTICS)
+        ),
+        5.0,
+        "a WARN that odom is missing",
+        every=rig.publish,
+    )
     odom = rig.sensors.create_publisher(Odometry, "odom", 10)
-    expected = list(ReferenceGenerator(vehicle).compute(BodyTwist(0.25), *CLIMBING, reference_velocity=(0.4, 0.1, 0.0)).omega)
+    expected = list(
+        ReferenceGenerator(vehicle).compute(BodyTwist(0.25), *CLIMBING, reference_velocity=(0.4, 0.1, 0.0)).omega
+    )
 
     def both() -> None:
         message = Odometry(child_frame_id="frame_4")
@@ -327,7 +473,13 @@ def test_body_velocity_odometry_follows_odom_when_faster_and_warns_without_it(ri
         odom.publish(message)
         rig.publish()
 
-    spin_until(rig.executor, lambda: rig.omega() == pytest.approx(expected), 5.0, "the reference from odom's velocity", every=both)
+    spin_until(
+        rig.executor,
+        lambda: rig.omega() == pytest.approx(expected),
+        5.0,
+        "the reference from odom's velocity",
+        every=both,
+    )
 
 
 def test_an_integer_is_taken_for_a_floating_point_parameter(rig) -> None:
@@ -340,7 +492,9 @@ def test_an_integer_is_taken_for_a_floating_point_parameter(rig) -> None:
     assert node.config.limits.max_linear_acceleration == 5.0
     refused = node.set_parameters([Parameter("max_linear_acceleration", Parameter.Type.INTEGER, 500)])[0]
     assert not refused.successful and "max_linear_acceleration" in refused.reason
-    assert not node.set_parameters([Parameter("mode", Parameter.Type.INTEGER, 1)])[0].successful  # a string stays a string
+    assert not node.set_parameters([Parameter("mode", Parameter.Type.INTEGER, 1)])[
+        0
+    ].successful  # a string stays a string
 
 
 def test_statuses_are_named_after_the_namespace_and_carry_a_hardware_id(ros) -> None:
@@ -354,7 +508,12 @@ def test_statuses_are_named_after_the_namespace_and_carry_a_hardware_id(ros) -> 
     executor.add_node(node)
     executor.add_node(listener)
     try:
-        spin_until(executor, lambda: bool(statuses(arrays, "robot1/reference_node: reference")), 5.0, "robot1/reference_node's status")
+        spin_until(
+            executor,
+            lambda: bool(statuses(arrays, "robot1/reference_node: reference")),
+            5.0,
+            "robot1/reference_node's status",
+        )
         assert statuses(arrays, "robot1/reference_node: reference")[-1].hardware_id == "none"
     finally:
         executor.shutdown()
@@ -362,12 +521,23 @@ def test_statuses_are_named_after_the_namespace_and_carry_a_hardware_id(ros) -> 
         listener.destroy_node()
 
 
-@pytest.mark.parametrize("rig", [[], [Parameter("cmd_vel_stamped", value=True)]], indirect=True, ids=["Twist", "TwistStamped with a zero stamp"])
+@pytest.mark.parametrize(
+    "rig",
+    [[], [Parameter("cmd_vel_stamped", value=True)]],
+    indirect=True,
+    ids=["Twist", "TwistStamped with a zero stamp"],
+)
 def test_commands_that_queued_while_the_node_stood_are_refused_as_stale(rig, vehicle) -> None:
     """The backlog a node finds after standing still (SIGSTOP, a starved process) is refused: a
     teleop that stopped 0.9 s ago does not drive the wheels."""
     rig.vx = 0.0
-    spin_until(rig.executor, lambda: bool(rig.references) and not any(rig.omega()), 5.0, "zero references at standstill", every=rig.publish)
+    spin_until(
+        rig.executor,
+        lambda: bool(rig.references) and not any(rig.omega()),
+        5.0,
+        "zero references at standstill",
+        every=rig.publish,
+    )
     backlog = Twist()
     backlog.linear.x = 0.25
     for _ in range(5):  # the reader keeps 5 (CONTROL_SUBSCRIPTION_QOS): every one of them stale
@@ -380,7 +550,13 @@ def test_commands_that_queued_while_the_node_stood_are_refused_as_stale(rig, veh
     def joints_only() -> None:
         rig.joints.publish(JointState(name=JOINTS, position=CLIMBING[0], velocity=CLIMBING[1]))
 
-    spin_until(rig.executor, lambda: rig.node.controller.commands_rejected >= rejected + 5, 2.0, "the 5 queued commands refused", every=joints_only)
+    spin_until(
+        rig.executor,
+        lambda: rig.node.controller.commands_rejected >= rejected + 5,
+        2.0,
+        "the 5 queued commands refused",
+        every=joints_only,
+    )
     assert "after this node stood still for" in rig.node.controller.last_rejection, rig.node.controller.last_rejection
     start = time.monotonic()
     spin_until(rig.executor, lambda: time.monotonic() - start > 0.3, 1.0, "0.3 s more", every=joints_only)

@@ -18,14 +18,14 @@ def _policy(params_path) -> dict[str, dict[str, dict[str, set[str]]]]:
     assert tree.getroot().get("version") == "0.2.0"
     result: dict[str, dict[str, dict[str, set[str]]]] = {}
     for enclave in tree.getroot().iter("enclave"):
-        nodes = result.setdefault(enclave.get("path"), {})
+        nodes = result.setdefault(enclave.get("path", ""), {})
         for profile in enclave.iter("profile"):
             assert profile.get("ns") == "/"
-            kinds = nodes.setdefault(profile.get("node"), {"publish": set(), "subscribe": set()})
+            kinds = nodes.setdefault(profile.get("node", ""), {"publish": set(), "subscribe": set()})
             for topics in profile.findall("topics"):
                 for kind in ("publish", "subscribe"):
                     if topics.get(kind) == "ALLOW":
-                        kinds[kind] |= {"/" + t.text.strip().lstrip("/") for t in topics.findall("topic")}
+                        kinds[kind] |= {"/" + (t.text or "").strip().lstrip("/") for t in topics.findall("topic")}
     return result
 
 
@@ -45,7 +45,12 @@ def test_the_policy_is_exactly_what_the_nodes_use(ros, params_path, tmp_path) ->
     policy = _policy(params_path)
     bag = BagWriter(tmp_path / "bag")
     # body_velocity odometry: reference_node subscribes odom only then, and the policy allows it.
-    nodes = [ReferenceNode(parameter_overrides=[RclpyParameter("body_velocity", value="odometry")]), JointStateNode(source=SimJointSource(clock=lambda: 0.0)), WheelDriverNode(), RecorderNode(bag)]
+    nodes = [
+        ReferenceNode(parameter_overrides=[RclpyParameter("body_velocity", value="odometry")]),
+        JointStateNode(source=SimJointSource(clock=lambda: 0.0)),
+        WheelDriverNode(),
+        RecorderNode(bag),
+    ]
     probe = Node("policy_probe")
     probe.create_publisher(Twist, "cmd_vel", 10)  # the teleop: the recorder subscribes to what has a publisher
     probe.create_publisher(Imu, "imu", 10)  # an IMU driver, for the same reason
@@ -63,9 +68,20 @@ def test_the_policy_is_exactly_what_the_nodes_use(ros, params_path, tmp_path) ->
                 }
 
             expected = policy[f"/stepclimb/{'recorder' if name == 'stepclimb_recorder' else name}"][name]
-            spin_until(executor, lambda a=actual, e=expected: a() == e, 10.0, f"{name}'s graph to equal its policy profile {expected}")
+            spin_until(
+                executor,
+                lambda a=actual, e=expected: a() == e,
+                10.0,
+                f"{name}'s graph to equal its policy profile {expected}",
+            )
             assert policy["/stepclimb/bringup"][name] == expected  # the bringup's enclave holds the same profile
-        assert set(policy) == {"/stepclimb/reference_node", "/stepclimb/joint_state_node", "/stepclimb/wheel_driver_node", "/stepclimb/recorder", "/stepclimb/bringup"}
+        assert set(policy) == {
+            "/stepclimb/reference_node",
+            "/stepclimb/joint_state_node",
+            "/stepclimb/wheel_driver_node",
+            "/stepclimb/recorder",
+            "/stepclimb/bringup",
+        }
     finally:
         executor.shutdown()
         for node in [*nodes, probe]:

@@ -49,7 +49,9 @@ def test_a_drive_as_fast_as_possible_matches_the_same_drive_at_real_time(tmp_pat
 
     def run(factor: float) -> None:
         try:
-            results[factor] = drive(tmp_path / f"factor_{factor:g}", factor, seed=1, domain_id=domains[factor], step_height=STEP_HEIGHT)
+            results[factor] = drive(
+                tmp_path / f"factor_{factor:g}", factor, seed=1, domain_id=domains[factor], step_height=STEP_HEIGHT
+            )
         except BaseException as exc:  # reported below, in the test's thread
             errors.append(exc)
 
@@ -61,7 +63,10 @@ def test_a_drive_as_fast_as_possible_matches_the_same_drive_at_real_time(tmp_pat
     if errors:
         raise errors[0]
     fast, real = results[0.0], results[1.0]
-    assert "as fast as possible" in fast["simulation"] and "asked 1x" in real["simulation"], (fast["simulation"], real["simulation"])
+    assert "as fast as possible" in fast["simulation"] and "asked 1x" in real["simulation"], (
+        fast["simulation"],
+        real["simulation"],
+    )
     runs = f"(factor 0: {fast['simulation']}; factor 1: {real['simulation']})"
     for factor, result in results.items():
         assert " 0 waits late" in result["simulation"], f"factor {factor:g}: the lockstep timed out {runs}"
@@ -71,9 +76,15 @@ def test_a_drive_as_fast_as_possible_matches_the_same_drive_at_real_time(tmp_pat
         lost = ticks["driver_missing"] + ticks["poll_missing"] + ticks["unanswered_joint_states"]
         assert lost <= RECORDER_LOSSES, f"factor {factor:g}: {lost} periods or answers missing from the bag: {ticks}"
     for row, tolerance in SLIP_TOLERANCE.items():
-        assert abs(fast["slip"][row] - real["slip"][row]) <= tolerance, f"{row} slip {fast['slip'][row]:.4f} at factor 0, {real['slip'][row]:.4f} at 1 {runs}"
+        assert abs(fast["slip"][row] - real["slip"][row]) <= tolerance, (
+            f"{row} slip {fast['slip'][row]:.4f} at factor 0, {real['slip'][row]:.4f} at 1 {runs}"
+        )
     rotation = {factor: result["rotation_error"]["average"] for factor, result in results.items()}
-    assert abs(rotation[0.0] - rotation[1.0]) <= ROTATION_TOLERANCE, f"rotation error {rotation[0.0]:.4f} at factor 0, {rotation[1.0]:.4f} at 1 {runs}"
+    assert abs(rotation[0.0] - rotation[1.0]) <= ROTATION_TOLERANCE, (
+        f"rotation error {rotation[0.0]:.4f} at factor 0, {rotation[1.0]:.4f} at 1 {runs}"
+    )
     for which, name in ((0, "start"), (1, "end")):
         times = {factor: result["phase_s"][which] for factor, result in results.items()}
-        assert abs(times[0.0] - times[1.0]) <= PHASE_TOLERANCE, f"climbing phase {name} {times[0.0]:.3f} s at factor 0, {times[1.0]:.3f} s at 1"
+        assert abs(times[0.0] - times[1.0]) <= PHASE_TOLERANCE, (
+            f"climbing phase {name} {times[0.0]:.3f} s at factor 0, {times[1.0]:.3f} s at 1"
+        )

@@ -27,7 +27,9 @@ TARGET = 3.8  # rad/s: 0.25 m/s on 66 mm wheels
 def rig(ros, params_path):
     """A wheel driver, seven emulated motor drivers and a reference publisher on one virtual channel."""
     channel = f"test-{uuid.uuid4().hex[:8]}"
-    protocol = MotorProtocol(params_path.parent / "stepclimb.dbc", default_ids(tuple(WHEELS), 0x100), default_ids(tuple(WHEELS), 0x180))
+    protocol = MotorProtocol(
+        params_path.parent / "stepclimb.dbc", default_ids(tuple(WHEELS), 0x100), default_ids(tuple(WHEELS), 0x180)
+    )
     emulator_bus = can.Bus(interface="virtual", channel=channel)
     emulator = MotorDriverEmulator(emulator_bus, protocol, [EmulatedWheel(w) for w in WHEELS], watchdog=0.2)
     emulator.send_feedback_all()
@@ -71,7 +73,10 @@ def rig(ros, params_path):
             executor.spin_once(timeout_sec=0.002)
             if condition():
                 return time.monotonic() - start
-        pytest.fail(f"timed out after {timeout} s waiting for {what}; driver state {node.core.state.value}: {node.core.state_reason}")
+        pytest.fail(
+            f"timed out after {timeout} s waiting for {what}; driver state {node.core.state.value}: "
+            f"{node.core.state_reason}"
+        )
 
     rig.publish, rig.spin_until = publish, spin_until
     yield rig
@@ -104,7 +109,9 @@ def test_reference_in_emulated_wheels_reach_it(rig) -> None:
     assert rig.node.core.state is DriverState.WAITING
     start = time.monotonic()
     rig.spin_until(lambda: rig.node.core.state is DriverState.RUNNING, 5.0, "running", value=TARGET)
-    rig.spin_until(lambda: all_at(rig.emulator, TARGET, 0.05 * TARGET), 5.0, "wheels within 5 % of omega_ref", value=TARGET)
+    rig.spin_until(
+        lambda: all_at(rig.emulator, TARGET, 0.05 * TARGET), 5.0, "wheels within 5 % of omega_ref", value=TARGET
+    )
     # Hold it there for 0.5 s: settled, not passing through.
     rig.spin_until(lambda: time.monotonic() - start > 1.5, 5.0, "hold", value=TARGET)
     assert all_at(rig.emulator, TARGET, 0.05 * TARGET)
@@ -129,10 +136,16 @@ def test_a_silent_motor_driver_stops_every_wheel(rig) -> None:
     rig.emulator.set_silent("wheel_3")
     rig.spin_until(lambda: rig.node.core.state is DriverState.FAULT, 3.0, "fault", value=TARGET)
     assert "wheel_3: feedback silent" in rig.node.core.state_reason
-    rig.spin_until(lambda: all(w.torque == 0.0 for w in rig.emulator.wheels.values()), 1.0, "all torques zero", value=TARGET)
+    rig.spin_until(
+        lambda: all(w.torque == 0.0 for w in rig.emulator.wheels.values()), 1.0, "all torques zero", value=TARGET
+    )
 
     def error_reported() -> bool:
-        return any(status.level == DiagnosticStatus.ERROR and "wheel_3" in status.message for array in rig.diagnostics for status in array.status)
+        return any(
+            status.level == DiagnosticStatus.ERROR and "wheel_3" in status.message
+            for array in rig.diagnostics
+            for status in array.status
+        )
 
     rig.spin_until(error_reported, 3.0, "ERROR on diagnostics naming wheel_3", value=TARGET)
     values = {kv.key: kv.value for kv in rig.diagnostics[-1].status[0].values}
@@ -169,8 +182,13 @@ def test_an_exception_in_the_control_callback_sends_zero_and_the_node_goes_on(ri
     for _ in range(50):
         rig.executor.spin_once(timeout_sec=0.01)  # the exception does not escape the callback
     wait_for(lambda: all_stopped(rig.emulator), 1.0, "zero and disable at every emulated driver")
-    assert rig.node.core.state is DriverState.FAULT and "control step failed: RuntimeError: injected" in rig.node.core.state_reason
-    rig.spin_until(lambda: rig.node.core.state is DriverState.RUNNING, 5.0, "running again after a new reference", value=TARGET)
+    assert (
+        rig.node.core.state is DriverState.FAULT
+        and "control step failed: RuntimeError: injected" in rig.node.core.state_reason
+    )
+    rig.spin_until(
+        lambda: rig.node.core.state is DriverState.RUNNING, 5.0, "running again after a new reference", value=TARGET
+    )
 
 
 def test_send_failure_stops_commanding_and_reopens_with_backoff(rig, monkeypatch) -> None:
@@ -184,7 +202,9 @@ def test_send_failure_stops_commanding_and_reopens_with_backoff(rig, monkeypatch
     assert rig.node.core.state is DriverState.FAULT and "Network is down" in rig.node.link.error
     reopened = rig.spin_until(lambda: rig.node.link.bus is not None, 3.0, "bus reopened", value=TARGET)
     assert reopened >= 0.09  # the first back-off is 0.1 s, not a busy loop
-    rig.spin_until(lambda: rig.node.core.state is DriverState.RUNNING, 5.0, "running again after a new reference", value=TARGET)
+    rig.spin_until(
+        lambda: rig.node.core.state is DriverState.RUNNING, 5.0, "running again after a new reference", value=TARGET
+    )
 
 
 def test_gains_are_settable_in_range_and_refused_outside(rig) -> None:
@@ -207,7 +227,11 @@ def test_unstamped_references_that_queued_while_the_node_stood_are_refused(rig) 
         rig.publish(TARGET)
         time.sleep(0.02)
     time.sleep(0.5)  # the node does not spin: the references wait in its queue (reference_timeout 0.3 s here)
-    rig.spin_until(lambda: rig.node.core.counters.references_rejected >= rejected + 5, 2.0, "the 5 queued references refused")
+    rig.spin_until(
+        lambda: rig.node.core.counters.references_rejected >= rejected + 5, 2.0, "the 5 queued references refused"
+    )
     assert "stood still" in rig.node.core.counters.last_rejection, rig.node.core.counters.last_rejection
     assert rig.node.core.state is DriverState.WAITING, f"the backlog restarted the driver: {rig.node.core.state_reason}"
-    rig.spin_until(lambda: rig.node.core.state is DriverState.RUNNING, 3.0, "running again on fresh references", value=TARGET)
+    rig.spin_until(
+        lambda: rig.node.core.state is DriverState.RUNNING, 3.0, "running again on fresh references", value=TARGET
+    )

@@ -35,13 +35,32 @@ def _as_a_background_job() -> None:
 
 @pytest.mark.parametrize(
     ("signum", "inherited"),
-    [(s, _as_in_a_terminal) for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP, signal.SIGUSR1, signal.SIGUSR2, signal.SIGQUIT, signal.SIGALRM)]
+    [
+        (s, _as_in_a_terminal)
+        for s in (
+            signal.SIGINT,
+            signal.SIGTERM,
+            signal.SIGHUP,
+            signal.SIGUSR1,
+            signal.SIGUSR2,
+            signal.SIGQUIT,
+            signal.SIGALRM,
+        )
+    ]
     + [(signal.SIGINT, _as_a_background_job)],
-    ids=lambda v: signal.Signals(v).name if isinstance(v, int) else ("SIGINT inherited ignored" if v is _as_a_background_job else "default"),
+    ids=lambda v: (
+        signal.Signals(v).name
+        if isinstance(v, int)
+        else ("SIGINT inherited ignored" if v is _as_a_background_job else "default")
+    ),
 )
 def test_signal_zeroes_every_wheel_and_exits_cleanly(signum, inherited) -> None:
     process = subprocess.Popen(
-        [sys.executable, str(HARNESS), f"sig-{uuid.uuid4().hex[:8]}"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=inherited
+        [sys.executable, str(HARNESS), f"sig-{uuid.uuid4().hex[:8]}"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=inherited,
     )
     try:
         deadline = time.monotonic() + 30

@@ -28,7 +28,9 @@ def main() -> int:
     channel = sys.argv[1]
     protocol = MotorProtocol(REPO / "config" / "stepclimb.dbc", default_ids(WHEELS, 0x100), default_ids(WHEELS, 0x180))
     bus = can.Bus(interface="virtual", channel=channel)
-    emulator = MotorDriverEmulator(bus, protocol, [EmulatedWheel(w) for w in WHEELS], watchdog=5.0)  # far longer than the wait below: only explicit zero frames can pass
+    emulator = MotorDriverEmulator(
+        bus, protocol, [EmulatedWheel(w) for w in WHEELS], watchdog=5.0
+    )  # far longer than the wait below: only explicit zero frames can pass
     emulator.send_feedback_all()
     emulator.start(0.001)
     moving = threading.Event()

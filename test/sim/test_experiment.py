@@ -10,7 +10,15 @@ from stepclimb_ros.core.metrics import slip_ratio
 from stepclimb_ros.core.reference import Mode
 from stepclimb_ros.sim.config import SimulationConfig, Step
 from stepclimb_ros.sim.experiment import V0, run_climb, run_pair
-from stepclimb_ros.sim.study import ARMS, Arm, bisect_max_step, ensemble_draws, lowest_friction_both_climb, summarise, sweep_points
+from stepclimb_ros.sim.study import (
+    ARMS,
+    Arm,
+    bisect_max_step,
+    ensemble_draws,
+    lowest_friction_both_climb,
+    summarise,
+    sweep_points,
+)
 
 FLAT = SimulationConfig(steps=(Step(0.3, 0.0),))
 
@@ -39,7 +47,9 @@ def test_on_flat_ground_slip_is_near_zero(flat_runs, vehicle) -> None:
     forward = [i for i, w in enumerate(vehicle.wheels) if w.drive_direction[0] > 0.5]
     for result in flat_runs.values():
         data, cruise = _cruise(result)
-        slip = slip_ratio(vehicle.wheel_radius, data["omega"][cruise][:, forward], data["path_speed"][cruise][:, forward])
+        slip = slip_ratio(
+            vehicle.wheel_radius, data["omega"][cruise][:, forward], data["path_speed"][cruise][:, forward]
+        )
         assert np.abs(slip).mean() < 0.01
         assert data["omega"][cruise][:, forward].mean() == pytest.approx(V0 / vehicle.wheel_radius, rel=0.05)
         assert data["in_contact"][cruise].all()
@@ -76,7 +86,9 @@ def test_ground_truth_rates_match_the_encoders_when_rolling(vehicle) -> None:
     def observe(now, world, estimates, output) -> None:
         if now > 1.2:
             true = world.true_motion()
-            seen.append((no_slip_rate(vehicle.wheel_radius, true.velocity, true.carrier_rotation, true.axle, true.normal), true))
+            seen.append(
+                (no_slip_rate(vehicle.wheel_radius, true.velocity, true.carrier_rotation, true.axle, true.normal), true)
+            )
 
     run_climb(vehicle, FLAT, Mode.FIXED, time_limit=2.0, observer=observe)
     forward = [i for i, w in enumerate(vehicle.wheels) if w.drive_direction[0] > 0.5]
@@ -120,9 +132,16 @@ def test_symmetric_draws_have_no_perturbation() -> None:
 def _outcome(point, climbed: bool, slip: float) -> dict:
     figures = {group: slip for group in ("front", "middle", "rear", "average")}
     return {
-        "point": point, "draw": point.draw.index, "climbed": climbed, "slip": figures, "encoder_slip": dict(figures), "rotation_error": dict(figures),
-        "sliding_speed": dict(figures), "stopped_s": 0.5, "max_torque_nm": 3.0,
-    }  # fmt: skip
+        "point": point,
+        "draw": point.draw.index,
+        "climbed": climbed,
+        "slip": figures,
+        "encoder_slip": dict(figures),
+        "rotation_error": dict(figures),
+        "sliding_speed": dict(figures),
+        "stopped_s": 0.5,
+        "max_torque_nm": 3.0,
+    }
 
 
 def test_summary_pairs_the_draws_and_finds_the_lowest_friction() -> None:
@@ -130,17 +149,25 @@ def test_summary_pairs_the_draws_and_finds_the_lowest_friction() -> None:
     # Fixed slips 0.10, 0.20, 0.30 on draws 0-2; configuration 0.02 less on each: a paired
     # difference of exactly -0.02 although the unpaired spreads overlap.
     outcomes = [
-        _outcome(p, p.friction > 0.9 or p.arm is Arm.FIXED, 0.1 * (p.draw.index + 1) - (0.02 if p.arm is Arm.CONFIGURATION else 0.0))
+        _outcome(
+            p,
+            p.friction > 0.9 or p.arm is Arm.FIXED,
+            0.1 * (p.draw.index + 1) - (0.02 if p.arm is Arm.CONFIGURATION else 0.0),
+        )
         for p in points
     ]
     rows = summarise(outcomes)
     by_key = {(r["friction"], r["mode"]): r for r in rows}
     assert by_key[(0.8, "configuration")]["success_rate"] == 0.0 and by_key[(0.8, "fixed")]["success_rate"] == 1.0
-    assert by_key[(1.0, "fixed")]["slip_mean"] == pytest.approx(0.2) and by_key[(1.0, "fixed")]["slip_std"] == pytest.approx(0.1)
+    assert by_key[(1.0, "fixed")]["slip_mean"] == pytest.approx(0.2) and by_key[(1.0, "fixed")][
+        "slip_std"
+    ] == pytest.approx(0.1)
     difference = by_key[(1.0, "configuration")]["difference_from_fixed"]["slip"]["average"]
     assert difference["mean"] == pytest.approx(-0.02) and difference["count"] == 3
     assert difference["high"] == pytest.approx(-0.02)  # no spread: the interval is the point
-    assert by_key[(0.8, "configuration")]["difference_from_fixed"]["slip"]["average"]["count"] == 0  # nothing climbed both
+    assert (
+        by_key[(0.8, "configuration")]["difference_from_fixed"]["slip"]["average"]["count"] == 0
+    )  # nothing climbed both
     assert by_key[(1.0, "fixed")]["difference_from_fixed"] is None
     assert lowest_friction_both_climb(rows, 0.05) == 1.0
     assert lowest_friction_both_climb(rows, 0.09) is None
@@ -156,7 +183,11 @@ def test_calibration_keeps_the_settings_that_reproduce_the_fixed_baseline() -> N
     slips = {0.9: 0.40, 1.0: 0.27, 1.1: 0.08}
     points = sweep_points(list(climbs), list(target.heights), [8.0], ensemble_draws(0, 5, wheels=7), (Arm.FIXED,))
     outcomes = [
-        _outcome(p, p.draw.index < round(5 * climbs[p.friction][target.heights.index(p.height)]), slips[p.friction] + 0.01 * p.draw.index)
+        _outcome(
+            p,
+            p.draw.index < round(5 * climbs[p.friction][target.heights.index(p.height)]),
+            slips[p.friction] + 0.01 * p.draw.index,
+        )
         for p in points
     ]
     found = candidates(summarise(outcomes), target)

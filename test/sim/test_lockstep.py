@@ -4,10 +4,14 @@ from __future__ import annotations
 
 import threading
 import time
+from typing import TYPE_CHECKING
 
 import pytest
 
 from stepclimb_ros.sim.lockstep import Lockstep
+
+if TYPE_CHECKING:
+    from collections.abc import Callable
 
 DRIVER, POLL = 0.005, 0.01  # s: the wheel driver's and the joint-state node's default periods
 
@@ -20,8 +24,12 @@ def stepped(lockstep: Lockstep, now: float) -> float:
     return time.monotonic() - start
 
 
-def answer_later(delay: float, action) -> threading.Thread:
-    thread = threading.Thread(target=lambda: (time.sleep(delay), action()))
+def answer_later(delay: float, action: Callable[[], object]) -> threading.Thread:
+    def later() -> None:
+        time.sleep(delay)
+        action()
+
+    thread = threading.Thread(target=later)
     thread.start()
     return thread
 

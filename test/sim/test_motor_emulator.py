@@ -16,8 +16,13 @@ WHEELS = ("wheel_1",)
 @pytest.fixture
 def setup(params_path):
     channel = f"emu-{uuid.uuid4().hex[:8]}"
-    protocol = MotorProtocol(params_path.parent / "stepclimb.dbc", default_ids(WHEELS, 0x100), default_ids(WHEELS, 0x180))
-    with can.Bus(interface="virtual", channel=channel) as driver_bus, can.Bus(interface="virtual", channel=channel) as computer:
+    protocol = MotorProtocol(
+        params_path.parent / "stepclimb.dbc", default_ids(WHEELS, 0x100), default_ids(WHEELS, 0x180)
+    )
+    with (
+        can.Bus(interface="virtual", channel=channel) as driver_bus,
+        can.Bus(interface="virtual", channel=channel) as computer,
+    ):
         emulator = MotorDriverEmulator(driver_bus, protocol, [EmulatedWheel("wheel_1")], watchdog=0.015)
         yield emulator, computer, protocol
 

@@ -26,16 +26,25 @@ def test_draws_are_seeded_within_their_ranges_and_keep_their_order() -> None:
     assert draw_perturbations(3, 4, wheels=7) == ten[:4]  # draw k does not depend on the count
     assert draw_perturbations(4, 4, wheels=7) != ten[:4]
     for draw in ten:
-        assert abs(draw.yaw) <= ranges.yaw and abs(draw.longitudinal) <= ranges.longitudinal and abs(draw.lateral) <= ranges.lateral
+        assert (
+            abs(draw.yaw) <= ranges.yaw
+            and abs(draw.longitudinal) <= ranges.longitudinal
+            and abs(draw.lateral) <= ranges.lateral
+        )
         assert len(draw.friction_scale) == 7 and all(abs(f - 1.0) <= ranges.friction for f in draw.friction_scale)
-        assert abs(draw.mass_scale - 1.0) <= ranges.mass and all(abs(c) <= ranges.centre_of_mass for c in draw.centre_of_mass)
+        assert abs(draw.mass_scale - 1.0) <= ranges.mass and all(
+            abs(c) <= ranges.centre_of_mass for c in draw.centre_of_mass
+        )
         assert not draw.symmetric
     # Ten draws spread over their ranges: left and right, early and late.
     assert min(d.yaw for d in ten) < 0.0 < max(d.yaw for d in ten)
     assert SYMMETRIC.symmetric and draw_perturbations(3, 0, wheels=7) == []
 
 
-@pytest.mark.parametrize(("changes", "message"), [({"yaw": -0.1}, "yaw = -0.1"), ({"friction": 1.0}, "friction 1.0"), ({"mass": math.nan}, "mass = nan")])
+@pytest.mark.parametrize(
+    ("changes", "message"),
+    [({"yaw": -0.1}, "yaw = -0.1"), ({"friction": 1.0}, "friction 1.0"), ({"mass": math.nan}, "mass = nan")],
+)
 def test_bad_ranges_name_the_value(changes, message) -> None:
     with pytest.raises(SimulationConfigError, match=message):
         PerturbationRanges(**changes)
@@ -44,7 +53,14 @@ def test_bad_ranges_name_the_value(changes, message) -> None:
 def test_the_world_applies_every_part_of_a_draw(vehicle) -> None:
     symmetric = World(vehicle, FLAT)
     grip = tuple(1.0 + 0.01 * i for i in range(len(vehicle.wheels)))
-    draw = Perturbation(yaw=0.004, longitudinal=0.03, lateral=-0.015, friction_scale=grip, mass_scale=1.05, centre_of_mass=(0.01, -0.005))
+    draw = Perturbation(
+        yaw=0.004,
+        longitudinal=0.03,
+        lateral=-0.015,
+        friction_scale=grip,
+        mass_scale=1.05,
+        centre_of_mass=(0.01, -0.005),
+    )
     world = World(vehicle, FLAT, perturbation=draw)
     position, _ = world.body_pose()
     base, _ = symmetric.body_pose()
@@ -68,7 +84,12 @@ def test_a_grip_per_wheel_needs_one_factor_per_wheel(vehicle) -> None:
 
 @pytest.mark.parametrize(
     ("normal", "expected"),
-    [((0.0, 1.0, 0.0), (1.0, 0.0, 0.0)), ((-1.0, 0.0, 0.0), (0.0, 1.0, 0.0)), ((-0.6, 0.8, 0.0), (0.8, 0.6, 0.0)), ((0.0, 0.0, 0.0), None)],
+    [
+        ((0.0, 1.0, 0.0), (1.0, 0.0, 0.0)),
+        ((-1.0, 0.0, 0.0), (0.0, 1.0, 0.0)),
+        ((-0.6, 0.8, 0.0), (0.8, 0.6, 0.0)),
+        ((0.0, 0.0, 0.0), None),
+    ],
     ids=["flat", "wall", "slope", "no-contact"],
 )
 def test_the_oracle_goes_along_the_true_ground(normal, expected) -> None:
@@ -100,7 +121,18 @@ def _truth(normal, velocity, contact=True):
     from stepclimb_ros.sim.world import TrueMotion
 
     one = np.zeros((1, 3))
-    return TrueMotion(np.zeros(2), np.zeros(2), 0.0, np.array([velocity]), one, one, np.array([normal]), np.array([contact]), np.zeros(1), np.zeros(1))
+    return TrueMotion(
+        np.zeros(2),
+        np.zeros(2),
+        0.0,
+        np.array([velocity]),
+        one,
+        one,
+        np.array([normal]),
+        np.array([contact]),
+        np.zeros(1),
+        np.zeros(1),
+    )
 
 
 def test_over_a_convex_edge_or_in_the_air_the_oracle_gives_nothing() -> None:
@@ -109,12 +141,19 @@ def test_over_a_convex_edge_or_in_the_air_the_oracle_gives_nothing() -> None:
     from stepclimb_ros.sim.oracle import oracle_body_velocity
 
     assert oracle_body_velocity(_truth((0.6, 0.8, 0.0), (0.2, -0.1, 0.05)), 0, V0, OracleVelocity.GROUND) is None
-    assert oracle_body_velocity(_truth((0.0, 0.0, 0.0), (0.2, -0.1, 0.0), contact=False), 0, V0, OracleVelocity.GROUND) is None
+    assert (
+        oracle_body_velocity(_truth((0.0, 0.0, 0.0), (0.2, -0.1, 0.0), contact=False), 0, V0, OracleVelocity.GROUND)
+        is None
+    )
     up_the_wall = oracle_body_velocity(_truth((-1.0, 0.0, 0.0), (0.0, 0.0, 0.0)), 0, V0, OracleVelocity.GROUND)
     assert up_the_wall == pytest.approx([0.0, V0, 0.0])  # stalled at a wall: up it, at V0
-    assert oracle_body_velocity(_truth((-0.6, 0.8, 0.0), (0.0, 0.0, 0.0)), 0, V0, OracleVelocity.GROUND) == pytest.approx([0.8 * V0, 0.6 * V0, 0.0])
+    assert oracle_body_velocity(
+        _truth((-0.6, 0.8, 0.0), (0.0, 0.0, 0.0)), 0, V0, OracleVelocity.GROUND
+    ) == pytest.approx([0.8 * V0, 0.6 * V0, 0.0])
     assert oracle_body_velocity(_truth((0.0, 1.0, 0.0), (0.25, 0.0, 0.0)), 0, V0, OracleVelocity.GROUND) is None
-    assert oracle_body_velocity(_truth((0.6, 0.8, 0.0), (0.2, -0.1, 0.05)), 0, V0, OracleVelocity.TRUE) == pytest.approx([0.2, -0.1, 0.05])
+    assert oracle_body_velocity(
+        _truth((0.6, 0.8, 0.0), (0.2, -0.1, 0.05)), 0, V0, OracleVelocity.TRUE
+    ) == pytest.approx([0.2, -0.1, 0.05])
 
 
 def test_the_oracle_descends_a_step(vehicle) -> None:
@@ -123,5 +162,7 @@ def test_the_oracle_descends_a_step(vehicle) -> None:
     estimate there it descends."""
     from stepclimb_ros.sim.study import Arm, ensemble_draws, run_arm
 
-    result = run_arm(vehicle, SimulationConfig(steps=(Step(0.3, -0.065),)), Arm.ORACLE, ensemble_draws(0, 2, len(vehicle.wheels))[1])
+    result = run_arm(
+        vehicle, SimulationConfig(steps=(Step(0.3, -0.065),)), Arm.ORACLE, ensemble_draws(0, 2, len(vehicle.wheels))[1]
+    )
     assert result.climbed and not result.chassis_contact

@@ -17,7 +17,13 @@ def _board(vehicle, **settings) -> SensorEmulator:
 
 
 def _quiet(**settings):
-    return {"potentiometer_noise": 0.0, "potentiometer_resolution": 0.0, "tilt_noise": 0.0, "tilt_resolution": 0.0, **settings}
+    return {
+        "potentiometer_noise": 0.0,
+        "potentiometer_resolution": 0.0,
+        "tilt_noise": 0.0,
+        "tilt_resolution": 0.0,
+        **settings,
+    }
 
 
 def test_a_potentiometer_track_is_within_its_linearity_and_zero_at_the_joints_zero(vehicle) -> None:
@@ -66,7 +72,11 @@ def test_the_board_delivers_each_reading_its_latency_after_it_is_taken(vehicle) 
 
 
 def test_the_imu_holds_its_samples_and_keeps_the_time_they_were_taken() -> None:
-    imu = ImuEmulator(SimulationConfig(imu_rate=100.0, imu_latency=0.005, gyro_noise_density=0.0, gyro_offset=0.0, accelerometer_noise_density=0.0))
+    imu = ImuEmulator(
+        SimulationConfig(
+            imu_rate=100.0, imu_latency=0.005, gyro_noise_density=0.0, gyro_offset=0.0, accelerometer_noise_density=0.0
+        )
+    )
     reading = (np.array([0.0, 0.2, 0.0]), np.array([0.0, 0.0, 9.81]))
     assert imu.measure(0.0, reading) == []
     assert imu.measure(0.004, None) == []
@@ -75,7 +85,9 @@ def test_the_imu_holds_its_samples_and_keeps_the_time_they_were_taken() -> None:
     assert not imu.pending
 
 
-@pytest.mark.parametrize("name, value", [("sensor_latency", -0.001), ("potentiometer_linearity", float("nan")), ("potentiometer_span", 0.0)])
+@pytest.mark.parametrize(
+    "name, value", [("sensor_latency", -0.001), ("potentiometer_linearity", float("nan")), ("potentiometer_span", 0.0)]
+)
 def test_bad_sensor_settings_are_named(name, value) -> None:
     from stepclimb_ros.core.errors import SimulationConfigError
 
@@ -86,12 +98,18 @@ def test_bad_sensor_settings_are_named(name, value) -> None:
 def test_an_imu_sample_is_the_mean_over_its_period_as_a_filtering_part_gives() -> None:
     """The steps between two samples are averaged, so a 1 ms impact spike counts for its share of
     the period and no more."""
-    imu = ImuEmulator(SimulationConfig(imu_rate=100.0, imu_latency=0.0, gyro_noise_density=0.0, gyro_offset=0.0, accelerometer_noise_density=0.0))
+    imu = ImuEmulator(
+        SimulationConfig(
+            imu_rate=100.0, imu_latency=0.0, gyro_noise_density=0.0, gyro_offset=0.0, accelerometer_noise_density=0.0
+        )
+    )
     assert imu.active and imu.period_mean() is None
     for step in range(10):
         force = np.array([50.0 if step == 3 else 0.0, 0.0, 9.81])  # one step's spike
         imu.accumulate((np.array([0.0, 0.1 * step, 0.0]), force))
-    gyro, force = imu.period_mean()
+    mean = imu.period_mean()
+    assert mean is not None
+    gyro, force = mean
     assert force[0] == pytest.approx(5.0) and force[2] == pytest.approx(9.81) and gyro[1] == pytest.approx(0.45)
     assert imu.period_mean() is None  # a fresh start
     assert not ImuEmulator(SimulationConfig(imu_rate=0.0)).active
@@ -120,7 +138,9 @@ def test_the_simulated_imu_integrates_to_the_velocity_change(vehicle) -> None:
         world.step(forward)
         imu.accumulate(world.imu_reading())
         if step % 10 == 0:
-            _, force = imu.period_mean()
+            mean = imu.period_mean()
+            assert mean is not None
+            _, force = mean
             integral += (world.data.site_xmat[site].reshape(3, 3) @ force - np.array([0.0, 0.0, 9.81])) * 0.01
     change = site_velocity() - start
     assert np.linalg.norm(change) > 1.0  # m/s: the drive hit the step and went on

@@ -20,7 +20,9 @@ FLAT = SimulationConfig(steps=(Step(0.3, 0.0),))
 
 def test_masses_and_dimensions_match_the_description(vehicle) -> None:
     world = World(vehicle, FLAT)
-    assert world.total_mass() == pytest.approx(vehicle.body_mass + sum(link.mass for link in vehicle.links))  # 21.6 kg, Table 1
+    assert world.total_mass() == pytest.approx(
+        vehicle.body_mass + sum(link.mass for link in vehicle.links)
+    )  # 21.6 kg, Table 1
     model = world.model
     for wheel in vehicle.wheels:
         geom = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, wheel.name)
@@ -83,7 +85,9 @@ def test_steps_and_friction_come_from_the_params_file(params_path) -> None:
     parameters = load_params_file(params_path)
     config = SimulationConfig.from_parameters(parameters)
     assert config.steps == (Step(0.3, 0.065),)
-    staircase = SimulationConfig.from_parameters({**parameters, "simulation.step_heights": [0.05, 0.05], "simulation.step_distances": [0.3, 0.6]})
+    staircase = SimulationConfig.from_parameters(
+        {**parameters, "simulation.step_heights": [0.05, 0.05], "simulation.step_distances": [0.3, 0.6]}
+    )
     assert staircase.total_height == pytest.approx(0.10)
 
 
@@ -92,7 +96,9 @@ def test_mjcf_has_explicit_pairs_with_separate_step_friction(vehicle) -> None:
     assert 'name="wheel_4:floor" geom1="wheel_4" geom2="floor" condim="3" friction="0.5 0.5' in text
     assert 'name="wheel_4:step_1" geom1="wheel_4" geom2="step_1" condim="3" friction="0.9 0.9' in text
     assert 'solref="0.004 1"/>' in text  # contact_time_constant and contact_damping_ratio
-    assert 'solref="0.01 0.8"/>' in build_mjcf(vehicle, SimulationConfig(contact_time_constant=0.01, contact_damping_ratio=0.8))
+    assert 'solref="0.01 0.8"/>' in build_mjcf(
+        vehicle, SimulationConfig(contact_time_constant=0.01, contact_damping_ratio=0.8)
+    )
 
 
 def test_a_profile_sets_its_settings_over_the_params_files() -> None:
@@ -143,7 +149,9 @@ def test_a_wheel_on_a_step_edge_gets_the_edge_friction(vehicle) -> None:
     floor = mujoco.mj_name2id(world.model, mujoco.mjtObj.mjOBJ_PAIR, "wheel_5:floor")
     on_edge = []
     for _ in range(1500):
-        leaning = bool(world.true_motion().in_contact[index]) and abs(world.true_motion().normal[index][1]) < math.cos(math.radians(20.0))
+        leaning = bool(world.true_motion().in_contact[index]) and abs(world.true_motion().normal[index][1]) < math.cos(
+            math.radians(20.0)
+        )
         world.step(forward)
         if leaning:
             on_edge.append(float(world.model.pair_friction[pair, 0]))

@@ -21,17 +21,45 @@ ANALYZE = [str(BIN / "stepclimb-analyze"), "--no-progress"]
 def runs(tmp_path_factory):
     """table2's runs, their JSON and their bags."""
     directory = tmp_path_factory.mktemp("table2")
-    completed = subprocess.run([str(BIN / "stepclimb-experiment"), "table2", "--no-progress", "--repeats", "1", "--arms", "fixed", "configuration",
-                                "--json", str(directory / "table2.json"), "--bag", str(directory / "bags")],
-                               capture_output=True, text=True, timeout=300)  # fmt: skip
+    completed = subprocess.run(
+        [
+            str(BIN / "stepclimb-experiment"),
+            "table2",
+            "--no-progress",
+            "--repeats",
+            "1",
+            "--arms",
+            "fixed",
+            "configuration",
+            "--json",
+            str(directory / "table2.json"),
+            "--bag",
+            str(directory / "bags"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert completed.returncode == 0, completed.stderr
     return json.loads((directory / "table2.json").read_text()), directory / "bags"
 
 
 def test_a_bag_of_a_table2_run_gives_the_runners_numbers(runs, tmp_path) -> None:
     table2, bags = runs
-    completed = subprocess.run([*ANALYZE, str(bags / "fixed"), str(bags / "configuration"), "--json", str(tmp_path / "a.json"), "--plots", str(tmp_path / "plots")],
-                               capture_output=True, text=True, timeout=120)  # fmt: skip
+    completed = subprocess.run(
+        [
+            *ANALYZE,
+            str(bags / "fixed"),
+            str(bags / "configuration"),
+            "--json",
+            str(tmp_path / "a.json"),
+            "--plots",
+            str(tmp_path / "plots"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert completed.returncode == 0, completed.stderr
     analysed = json.loads((tmp_path / "a.json").read_text())["runs"]
     for run, mode in zip(analysed, ("fixed", "configuration")):
@@ -39,14 +67,24 @@ def test_a_bag_of_a_table2_run_gives_the_runners_numbers(runs, tmp_path) -> None
         assert run["mode"] == mode and run["phase_from"] == "ground truth"
         for metric in ("slip", "rotation_error", "sliding_speed"):
             assert run[metric] == expected[metric], (mode, metric)
-        assert run["samples"] == expected["samples"] and run["max_torque_nm"] == expected["max_torque_nm"] and run["stopped_s"] == expected["stopped_s"]
+        assert (
+            run["samples"] == expected["samples"]
+            and run["max_torque_nm"] == expected["max_torque_nm"]
+            and run["stopped_s"] == expected["stopped_s"]
+        )
         assert run["phase_s"] == pytest.approx(expected["phase_s"], abs=1e-9)
         assert f"{100 * expected['slip']['average']:.1f}" in completed.stdout
     names = sorted(p.name for p in (tmp_path / "plots").iterdir())
-    assert names == sorted(f"{mode}_{kind}.png" for mode in ("fixed", "configuration") for kind in ("references", "speeds", "rotation_error", "slip", "link_angles"))
+    assert names == sorted(
+        f"{mode}_{kind}.png"
+        for mode in ("fixed", "configuration")
+        for kind in ("references", "speeds", "rotation_error", "slip", "link_angles")
+    )
 
 
-def _copy(source: Path, target: Path, topics: set[str], storage: str = "mcap", renamed: dict[str, str] | None = None) -> None:
+def _copy(
+    source: Path, target: Path, topics: set[str], storage: str = "mcap", renamed: dict[str, str] | None = None
+) -> None:
     """A bag with only ``topics`` of ``source`` (some ``renamed``), the bytes unchanged."""
     from rosbags.highlevel import AnyReader
 
@@ -62,33 +100,68 @@ def _copy(source: Path, target: Path, topics: set[str], storage: str = "mcap", r
 
 def test_a_sqlite3_bag_gives_the_same_numbers(runs, tmp_path) -> None:
     table2, bags = runs
-    everything = {"/joint_states", "/wheel_reference", "/wheel_states", "/ground_truth/wheels", "/ground_truth/odometry", "/diagnostics"}
+    everything = {
+        "/joint_states",
+        "/wheel_reference",
+        "/wheel_states",
+        "/ground_truth/wheels",
+        "/ground_truth/odometry",
+        "/diagnostics",
+    }
     _copy(bags / "fixed", tmp_path / "fixed", everything, storage="sqlite3")
-    completed = subprocess.run([*ANALYZE, str(tmp_path / "fixed"), "--json", str(tmp_path / "f.json")], capture_output=True, text=True, timeout=120)
+    completed = subprocess.run(
+        [*ANALYZE, str(tmp_path / "fixed"), "--json", str(tmp_path / "f.json")],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert completed.returncode == 0, completed.stderr
     run = json.loads((tmp_path / "f.json").read_text())["runs"][0]
-    assert run["slip"] == table2["fixed"]["runs"][0]["slip"] and run["rotation_error"] == table2["fixed"]["runs"][0]["rotation_error"]
+    assert (
+        run["slip"] == table2["fixed"]["runs"][0]["slip"]
+        and run["rotation_error"] == table2["fixed"]["runs"][0]["rotation_error"]
+    )
 
 
 def test_slip_from_a_vehicle_speed_topic(runs, tmp_path) -> None:
     """A robot's bag with an odometry topic: slip with the vehicle's speed for every wheel."""
     _, bags = runs
-    _copy(bags / "configuration", tmp_path / "odom", {"/wheel_reference", "/wheel_states", "/joint_states", "/ground_truth/odometry"},
-          renamed={"/ground_truth/odometry": "/odom"})  # fmt: skip
-    completed = subprocess.run([*ANALYZE, str(tmp_path / "odom"), "--speed-topic", "odom", "--json", str(tmp_path / "o.json")], capture_output=True, text=True, timeout=120)
+    _copy(
+        bags / "configuration",
+        tmp_path / "odom",
+        {"/wheel_reference", "/wheel_states", "/joint_states", "/ground_truth/odometry"},
+        renamed={"/ground_truth/odometry": "/odom"},
+    )
+    completed = subprocess.run(
+        [*ANALYZE, str(tmp_path / "odom"), "--speed-topic", "odom", "--json", str(tmp_path / "o.json")],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert completed.returncode == 0, completed.stderr
     run = json.loads((tmp_path / "o.json").read_text())["runs"][0]
     assert run["slip_from"] == "/odom, the vehicle's speed for every wheel" and "slip from /odom" in completed.stdout
     assert 0.0 < run["slip"]["average"] < 1.0 and run["per_wheel"]["wheel_4"]["slip"] is not None
-    absent = subprocess.run([*ANALYZE, str(tmp_path / "odom"), "--speed-topic", "speed"], capture_output=True, text=True, timeout=120)
+    absent = subprocess.run(
+        [*ANALYZE, str(tmp_path / "odom"), "--speed-topic", "speed"], capture_output=True, text=True, timeout=120
+    )
     assert absent.returncode == 2 and "has no /speed topic (--speed-topic)" in absent.stderr
 
 
 def test_without_ground_truth_rotation_error_from_the_configuration_phase(runs, tmp_path) -> None:
     """A robot's bag: no ground truth, so no slip; rotation error over the phase the link angles show."""
     table2, bags = runs
-    _copy(bags / "configuration", tmp_path / "robot", {"/wheel_reference", "/wheel_states", "/joint_states", "/diagnostics"})
-    completed = subprocess.run([*ANALYZE, str(tmp_path / "robot"), "--json", str(tmp_path / "r.json")], capture_output=True, text=True, timeout=120)
+    _copy(
+        bags / "configuration",
+        tmp_path / "robot",
+        {"/wheel_reference", "/wheel_states", "/joint_states", "/diagnostics"},
+    )
+    completed = subprocess.run(
+        [*ANALYZE, str(tmp_path / "robot"), "--json", str(tmp_path / "r.json")],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert completed.returncode == 0, completed.stderr
     run = json.loads((tmp_path / "r.json").read_text())["runs"][0]
     assert run["phase_from"] == "configuration" and run["slip"]["average"] is None
@@ -103,8 +176,13 @@ def test_without_ground_truth_rotation_error_from_the_configuration_phase(runs, 
 def test_a_bag_it_cannot_use_is_one_line_naming_it(runs, tmp_path, case) -> None:
     _, bags = runs
     bag = tmp_path / "bag"
-    expected = {"absent": "does not exist", "unclosed": "stepclimb-record --reindex", "no wheel_states": "has no /wheel_states topic, needed for the measured wheel speeds",
-                "corrupt": "cannot be read", "not a bag": "cannot be read"}[case]  # fmt: skip
+    expected = {
+        "absent": "does not exist",
+        "unclosed": "stepclimb-record --reindex",
+        "no wheel_states": "has no /wheel_states topic, needed for the measured wheel speeds",
+        "corrupt": "cannot be read",
+        "not a bag": "cannot be read",
+    }[case]
     if case == "unclosed":
         bag.mkdir()
         (bag / "bag.mcap").write_bytes(b"\x89MCAP0\r\n")
@@ -129,8 +207,19 @@ def test_a_bad_bag_or_plots_path_is_one_line_and_nothing_else(runs, tmp_path, pr
     _, bags = runs
     command = [str(BIN / "stepclimb-analyze"), *([] if progress else ["--no-progress"])]
     missing = subprocess.run([*command, str(tmp_path / "absent")], capture_output=True, text=True, timeout=120)
-    assert missing.returncode == 2 and missing.stderr.count("\n") == 1 and missing.stderr.startswith("stepclimb-analyze: error: "), repr(missing.stderr)
+    assert (
+        missing.returncode == 2
+        and missing.stderr.count("\n") == 1
+        and missing.stderr.startswith("stepclimb-analyze: error: ")
+    ), repr(missing.stderr)
     blocker = tmp_path / "a_file"
     blocker.write_text("")
-    under = subprocess.run([*command, str(bags / "fixed"), "--plots", str(blocker / "plots")], capture_output=True, text=True, timeout=120)
-    assert under.returncode == 2 and under.stderr.count("\n") == 1 and "--plots" in under.stderr and "Traceback" not in under.stderr, repr(under.stderr)
+    under = subprocess.run(
+        [*command, str(bags / "fixed"), "--plots", str(blocker / "plots")], capture_output=True, text=True, timeout=120
+    )
+    assert (
+        under.returncode == 2
+        and under.stderr.count("\n") == 1
+        and "--plots" in under.stderr
+        and "Traceback" not in under.stderr
+    ), repr(under.stderr)

@@ -25,14 +25,21 @@ ARM_NAMES = ("fixed", "configuration", "oracle")
 @pytest.fixture(scope="module")
 def table2(tmp_path_factory):
     directory = tmp_path_factory.mktemp("table2")
-    completed = run("table2", "--repeats", "2", "--json", str(directory / "table2.json"), "--plots", str(directory / "plots"))
+    completed = run(
+        "table2", "--repeats", "2", "--json", str(directory / "table2.json"), "--plots", str(directory / "plots")
+    )
     assert completed.returncode == 0, completed.stderr
     return completed, json.loads((directory / "table2.json").read_text()), directory / "plots"
 
 
 def test_table2_prints_the_ensembles_beside_the_papers(table2) -> None:
     completed, _, plots = table2
-    for line in ("slippage        fixed", "rotation error  configuration", "slippage        oracle", "paired differences, first - second"):
+    for line in (
+        "slippage        fixed",
+        "rotation error  configuration",
+        "slippage        oracle",
+        "paired differences, first - second",
+    ):
         assert line in completed.stdout
     assert "2 draws (sensor seeds 0-1), each: start yaw ±0.50°" in completed.stdout
     assert "25.7" in completed.stdout and "13.4" in completed.stdout  # the paper's averages
@@ -47,8 +54,17 @@ def test_table2_json_has_the_documented_shape(table2) -> None:
     assert document["arms"] == list(ARM_NAMES) and document["symmetric"] is False
     for arm in ARM_NAMES:
         ensemble = document[arm]
-        assert set(ensemble["success"]) == {"successes", "runs", "rate", "low", "high"} and ensemble["success"]["runs"] == 2
-        assert set(ensemble["slip"]) == GROUP_KEYS and set(ensemble["slip"]["average"]) == {"mean", "sd", "low", "high", "count"}
+        assert (
+            set(ensemble["success"]) == {"successes", "runs", "rate", "low", "high"}
+            and ensemble["success"]["runs"] == 2
+        )
+        assert set(ensemble["slip"]) == GROUP_KEYS and set(ensemble["slip"]["average"]) == {
+            "mean",
+            "sd",
+            "low",
+            "high",
+            "count",
+        }
         assert [run_["draw"] for run_ in ensemble["runs"]] == [0, 1]
         assert all(isinstance(run_["climbed"], bool) and set(run_["slip"]) == GROUP_KEYS for run_ in ensemble["runs"])
     # Every arm ran on the same draws: the same perturbation and seed, draw by draw.
@@ -90,11 +106,27 @@ def test_table2_runs_are_physical(table2) -> None:
 def test_symmetric_without_noise_every_draw_is_the_same_run(tmp_path) -> None:
     """``--symmetric``: no perturbation. With ideal sensors and the true joint states nothing else
     varies between draws, so both runs agree to the last digit; and they differ from a perturbed draw."""
-    completed = run("table2", "--symmetric", "--sensor-noise", "0", "--true-joint-states", "--arms", "configuration", "--repeats", "2", "--json", str(tmp_path / "t.json"))
+    completed = run(
+        "table2",
+        "--symmetric",
+        "--sensor-noise",
+        "0",
+        "--true-joint-states",
+        "--arms",
+        "configuration",
+        "--repeats",
+        "2",
+        "--json",
+        str(tmp_path / "t.json"),
+    )
     assert completed.returncode == 0, completed.stderr
     document = json.loads((tmp_path / "t.json").read_text())
     first, second = document["configuration"]["runs"]
-    assert document["symmetric"] is True and document["perturbation_ranges"] is None and document["true_joint_states"] is True
+    assert (
+        document["symmetric"] is True
+        and document["perturbation_ranges"] is None
+        and document["true_joint_states"] is True
+    )
     assert first["slip"] == second["slip"] and first["phase_s"] == second["phase_s"]
     assert first["perturbation"]["yaw_rad"] == 0.0 and first["perturbation"]["friction_scale"] == []
     assert "symmetric: square to the edge" in completed.stdout and "true joint states" in completed.stdout
@@ -119,7 +151,13 @@ def test_sweep_table_json_and_heat_map(tmp_path) -> None:
         difference = row["difference_from_fixed"]
         assert (difference is None) == (row["mode"] == "fixed")
         if difference is not None:
-            assert difference["both_climbed"] == 2 and set(difference["slip"]["average"]) == {"mean", "sd", "low", "high", "count"}
+            assert difference["both_climbed"] == 2 and set(difference["slip"]["average"]) == {
+                "mean",
+                "sd",
+                "low",
+                "high",
+                "count",
+            }
     assert all(r["success_rate"] == 1.0 for r in rows)  # 20 mm is well within reach
     assert document["lowest_friction_both_climb"] == {"0.02": 1.1}
     assert (tmp_path / "sweep_success_8Nm.png").stat().st_size > 10_000
@@ -134,7 +172,10 @@ def test_max_step_json_shape(tmp_path) -> None:
     for arm in ARM_NAMES:
         heights = document[arm]["by_draw_m"]
         assert len(heights) == 1 and 0.0 <= heights[0] <= 0.2
-        assert document[arm]["max_step_m"]["mean"] == pytest.approx(heights[0]) and document[arm]["max_step_m"]["count"] == 1
+        assert (
+            document[arm]["max_step_m"]["mean"] == pytest.approx(heights[0])
+            and document[arm]["max_step_m"]["count"] == 1
+        )
     assert set(document["differences"]) == {"configuration-fixed", "oracle-fixed", "configuration-oracle"}
     assert "mechanical limit" in completed.stdout and "152mm" in completed.stdout
 
@@ -150,8 +191,14 @@ def test_max_step_json_shape(tmp_path) -> None:
         (["table2", "--profile", "moon"], "invalid choice: 'moon'"),
         (["calibrate", "--slip-tolerance", "0"], "--slip-tolerance 0.0: expected a positive number"),
         (["calibrate", "--grid", "wheel_colour=1"], "--grid 'wheel_colour=1': 'wheel_colour' is not one of"),
-        (["calibrate", "--grid", "contact_time_constant=0.01,x"], "expected contact_time_constant=V1,V2,... with finite numbers"),
-        (["calibrate", "--grid", "contact_time_constant=0.0005"], "simulation.contact_time_constant = 0.0005: at least two time steps"),
+        (
+            ["calibrate", "--grid", "contact_time_constant=0.01,x"],
+            "expected contact_time_constant=V1,V2,... with finite numbers",
+        ),
+        (
+            ["calibrate", "--grid", "contact_time_constant=0.0005"],
+            "simulation.contact_time_constant = 0.0005: at least two time steps",
+        ),
         (["max-step", "--jobs", "0"], "--jobs 0"),
         (["table2", "--edge-friction", "nan"], "--edge-friction nan: expected a positive number"),
         (["kinematics", "--step-height", "-0.1"], "--step-height -0.1: expected 0 < height <= 0.5 m"),
@@ -174,7 +221,9 @@ def test_kinematics_against_ground_truth(tmp_path) -> None:
     completed = run("kinematics", "--json", str(tmp_path / "k.json"), "--plots", str(tmp_path))
     assert completed.returncode == 0, completed.stderr
     document = json.loads((tmp_path / "k.json").read_text())
-    cases = {"fixed", "exact", "oracle", "odometry/sensors", "odometry/sensors/scaled"} | {f"{m}/{k}" for m in ("eq13", "row_median") for k in ("true_speed", "sensors", "sensors/scaled")}
+    cases = {"fixed", "exact", "oracle", "odometry/sensors", "odometry/sensors/scaled"} | {
+        f"{m}/{k}" for m in ("eq13", "row_median") for k in ("true_speed", "sensors", "sensors/scaled")
+    }
     assert set(document) == cases
     assert "odometry: wheel 4's speed from the encoders minus its true speed" in completed.stdout
     for entry in document.values():
@@ -193,11 +242,25 @@ def test_kinematics_against_ground_truth(tmp_path) -> None:
 def test_the_experiment_runs_with_the_params_files_node_settings(tmp_path, params_path) -> None:
     """The robot's params file sets the experiment's cores too: reference_node's body_velocity
     eq13 in the file makes the configuration run use Eq. 13, as the node would."""
-    text = params_path.read_text().replace("    body_velocity: row_median", "    body_velocity: eq13").replace("        kp: 0.4 ", "        kp: 0.5 ")
+    text = (
+        params_path.read_text()
+        .replace("    body_velocity: row_median", "    body_velocity: eq13")
+        .replace("        kp: 0.4 ", "        kp: 0.5 ")
+    )
     assert "body_velocity: eq13" in text and "kp: 0.5" in text
     custom = tmp_path / "robot.yaml"
     custom.write_text(text)
-    completed = run("table2", "--params", str(custom), "--repeats", "1", "--arms", "configuration", "--json", str(tmp_path / "t.json"))
+    completed = run(
+        "table2",
+        "--params",
+        str(custom),
+        "--repeats",
+        "1",
+        "--arms",
+        "configuration",
+        "--json",
+        str(tmp_path / "t.json"),
+    )
     assert completed.returncode == 0, completed.stderr
     document = json.loads((tmp_path / "t.json").read_text())
     assert document["body_velocity"] == "eq13" and "body_velocity eq13" in completed.stdout
@@ -216,13 +279,19 @@ def test_the_experiment_runs_with_the_params_files_node_settings(tmp_path, param
 )
 def test_a_bad_params_file_exits_2_with_one_line(tmp_path, params_path, content, message) -> None:
     path = tmp_path / "bad.yaml"
-    path.write_bytes(content if content is not None else params_path.read_bytes().replace(b"      seed: 0", b"      seed: -1"))
+    path.write_bytes(
+        content if content is not None else params_path.read_bytes().replace(b"      seed: 0", b"      seed: -1")
+    )
     completed = run("table2", "--params", str(path), timeout=60)
     assert completed.returncode == 2
     lines = completed.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("stepclimb-experiment: error:") and message in lines[0], completed.stderr
+    assert len(lines) == 1 and lines[0].startswith("stepclimb-experiment: error:") and message in lines[0], (
+        completed.stderr
+    )
 
 
 def test_a_negative_seed_on_the_command_line_exits_2() -> None:
     completed = run("table2", "--seed", "-1", timeout=60)
-    assert completed.returncode == 2 and "simulation.seed = -1" in completed.stderr and "Traceback" not in completed.stderr
+    assert (
+        completed.returncode == 2 and "simulation.seed = -1" in completed.stderr and "Traceback" not in completed.stderr
+    )

@@ -25,4 +25,7 @@ def test_help_is_plain_text(script) -> None:
     completed = subprocess.run([str(BIN / script), "--help"], capture_output=True, text=True, timeout=60)
     assert completed.returncode == 0, completed.stderr
     found = MARKUP.search(completed.stdout)
-    assert found is None, f"{script} --help shows {found.group(0)!r}: ...{completed.stdout[max(0, found.start() - 60):found.end() + 60]}..."
+    assert found is None, (
+        f"{script} --help shows {found.group(0)!r}: "
+        f"...{completed.stdout[max(0, found.start() - 60) : found.end() + 60]}..."
+    )

@@ -10,10 +10,18 @@ REPO = Path(__file__).resolve().parents[2]
 
 
 def test_the_committed_parameter_reference_is_the_generated_one() -> None:
-    completed = subprocess.run([sys.executable, "-m", "stepclimb_ros.tools.parameters_doc"], capture_output=True, text=True, timeout=120, cwd=REPO)
+    completed = subprocess.run(
+        [sys.executable, "-m", "stepclimb_ros.tools.parameters_doc"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=REPO,
+    )
     assert completed.returncode == 0, completed.stderr
     committed = (REPO / "doc" / "parameters.md").read_text()
-    assert completed.stdout == committed, "doc/parameters.md is out of date: .venv/bin/python -m stepclimb_ros.tools.parameters_doc > doc/parameters.md"
+    assert completed.stdout == committed, (
+        "doc/parameters.md is out of date: .venv/bin/python -m stepclimb_ros.tools.parameters_doc > doc/parameters.md"
+    )
 
 
 def test_every_parameter_a_node_declares_is_in_the_reference() -> None:
@@ -23,7 +31,11 @@ def test_every_parameter_a_node_declares_is_in_the_reference() -> None:
 
     vehicle = load_vehicle(default_params_path())
     text = (REPO / "doc" / "parameters.md").read_text()
-    schemas = (reference_control.SETTINGS, joint_estimation.node_settings(list(vehicle.joint_names)), wheel_control.node_settings(list(vehicle.wheel_names)))
+    schemas = (
+        reference_control.SETTINGS,
+        joint_estimation.node_settings(list(vehicle.joint_names)),
+        wheel_control.node_settings(list(vehicle.wheel_names)),
+    )
     for schema in schemas:
         for setting in schema:
             name = setting.name

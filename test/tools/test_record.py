@@ -8,6 +8,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any, cast
 
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -48,13 +49,20 @@ class Publisher:
             array = DiagnosticArray(status=[DiagnosticStatus(name="test: sent", message=f"message {k}")])
             array.header.stamp.sec, array.header.stamp.nanosec = 1000 + k, k
             return array
-        message = JointState(name=JOINTS, position=[0.01 * k, -0.01 * k, 0.5, -0.5], velocity=[float(k), 0.0, 1e-9 * k, -1.0])
+        message = JointState(
+            name=JOINTS, position=[0.01 * k, -0.01 * k, 0.5, -0.5], velocity=[float(k), 0.0, 1e-9 * k, -1.0]
+        )
         message.header.stamp.sec, message.header.stamp.nanosec = 2000 + k, 7 * k
         message.header.frame_id = f"frame {k}"
         return message
 
     def wait_for_recorder(self) -> None:
-        spin_until(self.executor, lambda: all(p.get_subscription_count() > 0 for p in self.publishers.values()), 20.0, "the recorder subscribed to every topic")
+        spin_until(
+            self.executor,
+            lambda: all(p.get_subscription_count() > 0 for p in self.publishers.values()),
+            20.0,
+            "the recorder subscribed to every topic",
+        )
         end = time.monotonic() + 0.5  # the new subscriptions' matching on both sides
         while time.monotonic() < end:
             self.executor.spin_once(timeout_sec=0.01)
@@ -84,7 +92,11 @@ def _fields(message) -> object:
     if hasattr(message, "get_fields_and_field_types"):  # rclpy
         return {name: _fields(getattr(message, name)) for name in message.get_fields_and_field_types()}
     if dataclasses.is_dataclass(message):  # rosbags
-        return {f.name: _fields(getattr(message, f.name)) for f in dataclasses.fields(message) if f.name != "__msgtype__" and not f.name.isupper()}  # constants are fields there
+        return {
+            f.name: _fields(getattr(message, f.name))
+            for f in dataclasses.fields(message)
+            if f.name != "__msgtype__" and not f.name.isupper()
+        }  # constants are fields there
     if hasattr(message, "__slots__") and not isinstance(message, (str, bytes)):  # mcap-ros2-support
         return {name: _fields(getattr(message, name)) for name in message.__slots__ if not name.isupper()}
     if hasattr(message, "tolist"):  # numpy arrays and scalars, array.array
@@ -114,31 +126,44 @@ def _mcap_messages(file: Path) -> dict[str, list[tuple[int, object]]]:
 
     found: dict[str, list[tuple[int, object]]] = {}
     with file.open("rb") as stream:
-        for _, channel, message, decoded in make_reader(stream, decoder_factories=[DecoderFactory()]).iter_decoded_messages():
+        for _, channel, message, decoded in make_reader(
+            stream, decoder_factories=[DecoderFactory()]
+        ).iter_decoded_messages():
             found.setdefault(channel.topic, []).append((message.log_time, decoded))
     return found
 
 
-def _ours(topic: str, messages: list[tuple[int, object]]) -> list[tuple[int, object]]:
+def _ours(topic: str, messages: list[tuple[int, Any]]) -> list[tuple[int, Any]]:
     """The recorder records its own status on /diagnostics too: the test's messages only."""
     if topic != "/diagnostics":
         return messages
     return [(t, m) for t, m in messages if m.status and m.status[0].name == "test: sent"]
 
 
-def _compare(sent: dict[str, list[tuple[int, object]]], found: dict[str, list[tuple[int, object]]], reader: str) -> None:
+def _compare(
+    sent: dict[str, list[tuple[int, object]]], found: dict[str, list[tuple[int, object]]], reader: str
+) -> None:
     for topic in TOPICS:
         got = _ours(topic, found.get("/" + topic.lstrip("/"), []))  # the bag holds resolved names
-        assert len(got) == len(sent[topic]), f"{reader}: {topic}: {len(got)} messages in the bag, {len(sent[topic])} published"
+        assert len(got) == len(sent[topic]), (
+            f"{reader}: {topic}: {len(got)} messages in the bag, {len(sent[topic])} published"
+        )
         for (published_ns, expected), (stamp, actual) in zip(sent[topic], got):
             assert _fields(actual) == _fields(expected), f"{reader}: {topic}: {actual} != {expected}"
-            assert published_ns <= stamp <= published_ns + 1_000_000_000, f"{reader}: {topic}: receive stamp {stamp} for a message published at {published_ns}"
+            assert published_ns <= stamp <= published_ns + 1_000_000_000, (
+                f"{reader}: {topic}: receive stamp {stamp} for a message published at {published_ns}"
+            )
 
 
 @pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
 def test_every_published_message_is_in_the_bag_as_sent(ros, tmp_path, storage) -> None:
     bag = tmp_path / "bag"
-    recorder = subprocess.Popen([*RECORD, str(bag), "--storage", storage, "--topics", *TOPICS], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    recorder = subprocess.Popen(
+        [*RECORD, str(bag), "--storage", storage, "--topics", *TOPICS],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     publisher = Publisher()
     try:
         publisher.wait_for_recorder()
@@ -160,7 +185,7 @@ def test_every_published_message_is_in_the_bag_as_sent(ros, tmp_path, storage) -
     from rosbags.interfaces import QosDurability, QosReliability
 
     with AnyReader([bag]) as reader:
-        qos = {c.topic: c.ext.offered_qos_profiles for c in reader.connections}
+        qos = {c.topic: cast("Any", c.ext).offered_qos_profiles for c in reader.connections}  # rosbag2's
     # What discovery tells of a publisher (DDS does not carry history and depth; ros2 bag records the same).
     offered = qos["/joint_states"][0]
     assert offered.reliability is QosReliability.RELIABLE and offered.durability is QosDurability.VOLATILE
@@ -168,7 +193,9 @@ def test_every_published_message_is_in_the_bag_as_sent(ros, tmp_path, storage) -
 
 def test_a_killed_recorder_loses_at_most_the_last_second_and_its_bag_is_recovered(ros, tmp_path) -> None:
     bag = tmp_path / "killed"
-    recorder = subprocess.Popen([*RECORD, str(bag), "--topics", *TOPICS], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    recorder = subprocess.Popen(
+        [*RECORD, str(bag), "--topics", *TOPICS], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
     publisher = Publisher()
     try:
         publisher.wait_for_recorder()
@@ -179,7 +206,9 @@ def test_a_killed_recorder_loses_at_most_the_last_second_and_its_bag_is_recovere
     finally:
         publisher.destroy()
     sent = publisher.sent["joint_states"]
-    before_kill = [m for t, m in sent if t <= killed_at - 1_000_000_000 - 200_000_000]  # a second, and the checkpoint's own time
+    before_kill = [
+        m for t, m in sent if t <= killed_at - 1_000_000_000 - 200_000_000
+    ]  # a second, and the checkpoint's own time
     # Read as it was left, with no footer: the mcap stream reader.
     from mcap.exceptions import EndOfFile
     from mcap.stream_reader import StreamReader
@@ -197,7 +226,9 @@ def test_a_killed_recorder_loses_at_most_the_last_second_and_its_bag_is_recovere
     assert completed.returncode == 0, completed.stderr
     assert "recovered" in completed.stdout
     found = _rosbags_messages(bag)["/joint_states"]
-    assert len(found) >= len(before_kill), f"{len(found)} joint_states recovered, {len(before_kill)} were published more than 1.2 s before the kill"
+    assert len(found) >= len(before_kill), (
+        f"{len(found)} joint_states recovered, {len(before_kill)} were published more than 1.2 s before the kill"
+    )
     assert [_fields(m) for _, m in found] == [_fields(m) for _, m in sent[: len(found)]]
     print(f"\nSIGKILL after {len(sent)} joint_states at 100 Hz: {len(found)} recovered ({len(sent) - len(found)} lost)")
 
@@ -205,7 +236,10 @@ def test_a_killed_recorder_loses_at_most_the_last_second_and_its_bag_is_recovere
 def test_an_existing_directory_is_refused_in_one_line(tmp_path) -> None:
     completed = subprocess.run([*RECORD, str(tmp_path)], capture_output=True, text=True, timeout=60)
     assert completed.returncode == 2
-    assert completed.stderr.strip() == f"stepclimb-record: error: {tmp_path} exists already; a bag is written into a new directory"
+    assert (
+        completed.stderr.strip()
+        == f"stepclimb-record: error: {tmp_path} exists already; a bag is written into a new directory"
+    )
     closed = subprocess.run([*RECORD, "--reindex", str(tmp_path)], capture_output=True, text=True, timeout=60)
     assert closed.returncode == 2 and "no .mcap or .db3" in closed.stderr
 
@@ -225,14 +259,30 @@ def test_a_full_disk_stops_the_recording_with_an_error_and_the_node_runs_on(ros,
         raise OSError(28, "No space left on device")
 
     try:
-        spin_until(publisher.executor, lambda: "/joint_states" in recorder.recording, 10.0, "the recorder subscribed", every=lambda: publisher.publishers["joint_states"].publish(publisher.message("joint_states", 0)))
+        spin_until(
+            publisher.executor,
+            lambda: "/joint_states" in recorder.recording,
+            10.0,
+            "the recorder subscribed",
+            every=lambda: publisher.publishers["joint_states"].publish(publisher.message("joint_states", 0)),
+        )
         monkeypatch.setattr(bag, "write", no_space)
 
         def reported() -> bool:
             found = [s for a in diagnostics for s in a.status if s.name == "stepclimb_recorder: bag"]
-            return bool(found) and found[-1].level == DiagnosticStatus.ERROR and "No space left on device" in found[-1].message
+            return (
+                bool(found)
+                and found[-1].level == DiagnosticStatus.ERROR
+                and "No space left on device" in found[-1].message
+            )
 
-        spin_until(publisher.executor, reported, 5.0, "ERROR on diagnostics", every=lambda: publisher.publishers["joint_states"].publish(publisher.message("joint_states", 1)))
+        spin_until(
+            publisher.executor,
+            reported,
+            5.0,
+            "ERROR on diagnostics",
+            every=lambda: publisher.publishers["joint_states"].publish(publisher.message("joint_states", 1)),
+        )
         assert recorder.failure.startswith(f"writing {tmp_path / 'full'} failed, recording stopped")
     finally:
         publisher.executor.remove_node(recorder)
@@ -255,14 +305,24 @@ def test_an_unclosed_sqlite3_bag_is_recovered_up_to_its_last_checkpoint(tmp_path
     with BagWriter(tmp_path / "open", "sqlite3") as bag:
         bag.add_topic("/wheel_reference", "sensor_msgs/msg/JointState")
         for k in range(20):
-            bag.serialize_and_write("/wheel_reference", 1_000 + k, types["sensor_msgs/msg/JointState"](
-                header=types["std_msgs/msg/Header"](stamp=types["builtin_interfaces/msg/Time"](sec=k, nanosec=0), frame_id=""),
-                name=["wheel_1"], position=np.zeros(0), velocity=np.array([float(k)]), effort=np.zeros(0)))  # fmt: skip
+            bag.serialize_and_write(
+                "/wheel_reference",
+                1_000 + k,
+                types["sensor_msgs/msg/JointState"](
+                    header=types["std_msgs/msg/Header"](
+                        stamp=types["builtin_interfaces/msg/Time"](sec=k, nanosec=0), frame_id=""
+                    ),
+                    name=["wheel_1"],
+                    position=np.zeros(0),
+                    velocity=np.array([float(k)]),
+                    effort=np.zeros(0),
+                ),
+            )
         bag.checkpoint()
         (tmp_path / "killed").mkdir()
         shutil.copy(tmp_path / "open" / "open.db3", tmp_path / "killed" / "killed.db3")
     result = reindex(tmp_path / "killed")
     assert result.messages == {"/wheel_reference": 20}
     with AnyReader([tmp_path / "killed"]) as reader:
-        velocities = [reader.deserialize(raw, c.msgtype).velocity[0] for c, _, raw in reader.messages()]
+        velocities = [cast("Any", reader.deserialize(raw, c.msgtype)).velocity[0] for c, _, raw in reader.messages()]
     assert velocities == [float(k) for k in range(20)]
