@@ -78,11 +78,11 @@ def run(rate: float) -> None:
             settled_at = now - start
         if now - start < 1.0:
             node.core.counters.periods.clear()
-            node._cycle_cpu.clear()
+            node.period_timer.cpu.clear()
             sent_before = node.link.frames_sent
             window_start = now
     periods = sorted(node.core.counters.periods)
-    cpu = list(node._cycle_cpu)
+    cpu = list(node.period_timer.cpu)
     window = time.monotonic() - window_start
     achieved = len(periods) / window
     commands_per_s = (node.link.frames_sent - sent_before) / window

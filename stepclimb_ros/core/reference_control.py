@@ -18,7 +18,7 @@ from __future__ import annotations
 import enum
 import math
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NoReturn
 
 from stepclimb_ros.core.errors import CommandError, SettingError
 from stepclimb_ros.core.kinematics import BodyTwist
@@ -269,7 +269,7 @@ class ReferenceController:
         self._command, self._command_time = twist, received
         self.commands_accepted += 1
 
-    def refuse_backlog(self, stall: float) -> None:
+    def refuse_backlog(self, stall: float) -> NoReturn:
         """A command without a stamp that waited in the queue while the node stood still for
         ``stall`` s of wall time: refused and counted like a stale one (:class:`CommandError`)."""
         self.commands_rejected += 1

@@ -119,9 +119,23 @@ class WheelDriverConfig:
 
     @classmethod
     def from_settings(
-        cls, wheels: Sequence[str], gains: Mapping[str, PidGains], values: Mapping[str, Any]
+        cls,
+        wheels: Sequence[str],
+        values: Mapping[str, Any],
+        gains: Mapping[str, PidGains] | None = None,
+        torque_limit: float = math.inf,
     ) -> WheelDriverConfig:
-        """From :data:`SETTINGS` values (the node's timer runs at ``control_rate``); a spread of 0 is off."""
+        """From :func:`node_settings` values (the node's timer runs at ``control_rate``); a spread
+        of 0 is off. ``gains``: each wheel's ``gains.<wheel>.*`` values unless given. Raises
+        :class:`ControlConfigError` for a wheel's torque limit above ``torque_limit`` (N m, what
+        the command frame carries)."""
+        if gains is None:
+            gains = {wheel: PidGains.of_wheel(values, wheel) for wheel in wheels}
+        for wheel, gain in gains.items():
+            if gain.output_limit > torque_limit:
+                raise ControlConfigError(
+                    f"gains.{wheel}.torque_limit = {gain.output_limit} exceeds the frame's {torque_limit} N m"
+                )
         checked = SETTINGS.values(values)
         spread = float(checked["max_torque_spread"])
         return cls(
@@ -172,6 +186,15 @@ class Counters:
     """Control periods longer than OVERRUN_FACTOR times the nominal one (a starved loop)."""
     worst_period: float = 0.0
     """s: the longest control period seen."""
+    overruns_reported: int = 0
+
+    def overruns_since_report(self) -> str:
+        """For a report once a second: the overruns since the last call ("" if none), so a
+        starved loop is a WARN while it lasts, not forever."""
+        new, self.overruns_reported = self.overruns - self.overruns_reported, self.overruns
+        if not new:
+            return ""
+        return f"{new} control periods overran since the last report (worst period {1e3 * self.worst_period:.3f} ms)"
 
 
 OVERRUN_FACTOR = 1.5

@@ -17,10 +17,11 @@ from typing import TYPE_CHECKING, Any
 
 import can
 
-from stepclimb_ros.core.errors import FrameDecodeError
+from stepclimb_ros.core.can_protocol import WheelCommand
+from stepclimb_ros.core.errors import FrameDecodeError, FrameEncodeError
 
 if TYPE_CHECKING:
-    from collections.abc import Callable
+    from collections.abc import Callable, Iterable
 
     from stepclimb_ros.core.can_protocol import JointSample, MotorProtocol, WheelFeedback
 
@@ -177,6 +178,20 @@ class CanLink:
             return False
         self.frames_sent += 1
         return True
+
+    def send_commands(
+        self, protocol: MotorProtocol, commands: Iterable[WheelCommand], log_error: Callable[[str], None]
+    ) -> None:
+        """Each command as its frame, in order, until a send fails. One the codec refuses (the core
+        never makes one; belt and braces) is logged and goes out as that wheel's zero, disabled."""
+        for command in commands:
+            try:
+                frame_id, data = protocol.encode_command(command)
+            except FrameEncodeError as exc:
+                log_error(str(exc))
+                frame_id, data = protocol.encode_command(WheelCommand(command.wheel, 0.0, False, command.counter))
+            if not self.send(frame_id, data):
+                return
 
     def fail(self, reason: str) -> None:
         """Close the bus and retry after the back-off, which then doubles."""

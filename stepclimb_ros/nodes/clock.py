@@ -16,7 +16,9 @@ moves again.
 
 from __future__ import annotations
 
+import statistics
 import time
+from collections import deque
 from typing import TYPE_CHECKING
 
 from rcl_interfaces.msg import SetParametersResult
@@ -81,7 +83,8 @@ class PeriodTimer:
     driver period stamped twice at 3.005 s and none at 3.010 s, the lockstep waiting its full 2 s
     for it, twice in one drive. A call less than half a period after the last one is such an early
     call: it is skipped, counted in ``early_calls``, and the timer re-armed one period from now,
-    the tick it skipped. On the system clock no call is early and nothing changes."""
+    the tick it skipped. On the system clock no call is early and nothing changes. The CPU time
+    of the last 2000 calls is kept for diagnostics (:meth:`status`)."""
 
     def __init__(self, node: Node, period: float, callback: Callable[[], None]) -> None:
         self._clock = node.get_clock()
@@ -89,6 +92,8 @@ class PeriodTimer:
         self._half_period_ns = int(period * 1e9) // 2
         self._last_ns: int | None = None
         self.early_calls = 0
+        self.cpu: deque[float] = deque(maxlen=2000)
+        """s of CPU time per call, the last 2000 calls."""
         self.timer = node.create_timer(period, self._fire)
 
     def _fire(self) -> None:
@@ -100,7 +105,15 @@ class PeriodTimer:
             self.timer.reset()  # the next call one period from this clock's now: the skipped tick
             return
         self._last_ns = now
-        self._callback()
+        start = time.process_time()
+        try:
+            self._callback()
+        finally:
+            self.cpu.append(time.process_time() - start)
+
+    def status(self) -> dict[str, str]:
+        cpu = f"{1e6 * statistics.fmean(self.cpu):.1f}" if self.cpu else "n/a"
+        return {"timer_early_calls": str(self.early_calls), "loop_cpu_mean_us": cpu}
 
 
 class ClockWatchdog:

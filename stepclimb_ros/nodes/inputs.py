@@ -49,23 +49,33 @@ def stamp_age(node: Node, stamp: Any) -> float:
     return (node.get_clock().now().nanoseconds - nanoseconds) * 1e-9
 
 
-def publisher_type_problem(
-    node: Node, topic: str, expected: str, alternative: str, switch: str
-) -> tuple[str, str] | None:
-    """A publisher of another type on ``topic`` never matches and no message arrives from it: the
-    problem, and what to do (``switch`` where the type is ``alternative``, the other one this node
-    can take), or None."""
-    resolved = node.resolve_topic_name(topic)
-    others = sorted({info.topic_type for info in node.get_publishers_info_by_topic(resolved)} - {expected})
-    if not others:
-        return None
-    problem = f"{resolved} has a publisher of type {', '.join(others)}; this node takes {expected}"
-    advice = (
-        f"set the parameter {switch} (or make the publisher send {expected})"
-        if alternative in others
-        else f"make it publish {expected}"
-    )
-    return problem, advice
+class PublisherTypeWatch:
+    """Publishers of another type on ``topic``: they never match, and no message arrives from them.
+    :meth:`check` looks at the graph as it is now; a new set is logged once (with what to do:
+    ``switch`` where the type is ``alternative``, the other one this node can take), and
+    :attr:`problem` clears when they have gone."""
+
+    def __init__(self, node: Node, topic: str, expected: str, alternative: str, switch: str) -> None:
+        self.node, self.topic, self.expected, self.alternative, self.switch = node, topic, expected, alternative, switch
+        self.problem = ""
+
+    def check(self) -> None:
+        resolved = self.node.resolve_topic_name(self.topic)
+        others = sorted({i.topic_type for i in self.node.get_publishers_info_by_topic(resolved)} - {self.expected})
+        if not others:
+            if self.problem:
+                self.node.get_logger().info(f"{self.topic}: no publisher of another type any more ({self.problem})")
+            self.problem = ""
+            return
+        problem = f"{resolved} has a publisher of type {', '.join(others)}; this node takes {self.expected}"
+        if problem != self.problem:
+            advice = (
+                f"set the parameter {self.switch} (or make the publisher send {self.expected})"
+                if self.alternative in others
+                else f"make it publish {self.expected}"
+            )
+            self.node.get_logger().warn(f"{problem}: no command will arrive from it; {advice}.")
+        self.problem = problem
 
 
 def foreign_publishers(node: Node, topic: str, expected: str) -> list[str]:

@@ -27,9 +27,7 @@ import math
 from typing import Any
 
 from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import SetParametersResult
 from rclpy.duration import Duration
-from rclpy.node import Node
 from sensor_msgs.msg import Imu, JointState
 
 from stepclimb_ros.core import attitude
@@ -39,27 +37,22 @@ from stepclimb_ros.core.errors import JointInputError
 from stepclimb_ros.core.joint_estimation import JointCalibration, JointStateEstimator, JointStatus, node_settings
 from stepclimb_ros.core.odometry import WheelOdometry, rep103
 from stepclimb_ros.core.settings import MAX_MESSAGE_ENTRIES
-from stepclimb_ros.nodes.clock import ClockWatchdog, NodeTime, PeriodTimer, refuse_sim_time_change
-from stepclimb_ros.nodes.diagnostics import create_diagnostics_publisher, publish_status
+from stepclimb_ros.nodes.clock import ClockWatchdog, PeriodTimer
 from stepclimb_ros.nodes.inputs import CONTROL_SUBSCRIPTION_QOS, STATE_QOS, SourceGuard, stamp_age, stamp_fresh
 from stepclimb_ros.nodes.joint_sources import JointSource, make_source
-from stepclimb_ros.nodes.parameters import check_settings, current_settings, declare_settings, declare_vehicle
 from stepclimb_ros.nodes.process import run_node
+from stepclimb_ros.nodes.settings_node import SettingsNode
 
 
-class JointStateNode(Node):
+class JointStateNode(SettingsNode):
     def __init__(self, source: JointSource | None = None, **kwargs: Any) -> None:
         """``source``: a joint source object to read instead of building one from ``source`` (the
         simulation's, handed over by ``stepclimb-bringup --sim``)."""
-        super().__init__("joint_state_node", **kwargs)
-        self.vehicle = declare_vehicle(self)
-        self.schema = node_settings(self.vehicle.joint_names)
-        values = declare_settings(self, self.schema)
+        super().__init__("joint_state_node", lambda vehicle: node_settings(vehicle.joint_names), **kwargs)
+        values = self.values
         self.publish_rate = float(values["publish_rate"])
-        calibration = {joint: _calibration(joint, values) for joint in self.vehicle.joint_names}
-        self.estimator = JointStateEstimator.from_settings(self.vehicle, values, calibration)
+        self.estimator = JointStateEstimator.from_settings(self.vehicle, values, self.check_values(values))
         dbc = dbc_path(values["dbc_file"])
-        self.time = NodeTime(self)
         self.source = (
             source
             if source is not None
@@ -72,8 +65,6 @@ class JointStateNode(Node):
                 clock=self.time.now,
             )
         )
-        self.add_on_set_parameters_callback(self._validate_parameters)
-        self.add_post_set_parameters_callback(self._apply_parameters)
 
         self._published_time = -math.inf
         self._published = 0
@@ -97,7 +88,6 @@ class JointStateNode(Node):
         self._odometry_problem = "nobody subscribes odom"
         self._imu_refused = 0
         self._imu_problem = ""
-        self.diagnostics_publisher = create_diagnostics_publisher(self)
         self.period_timer = PeriodTimer(self, 1.0 / self.publish_rate, self._publish)
         self.create_timer(1.0, self._publish_diagnostics)
         self.clock_watchdog = ClockWatchdog(self, self._on_clock_stalled)
@@ -108,28 +98,15 @@ class JointStateNode(Node):
         self._log_bus_state()
 
     # -- parameters -----------------------------------------------------------------------------
-    def _validate_parameters(self, parameters: list[Any]) -> SetParametersResult:
-        refused = refuse_sim_time_change(self, parameters)
-        if refused is not None:
-            return refused
-        result = check_settings(self.schema, parameters)
-        for parameter in parameters:
-            if (
-                result.successful
-                and parameter.name.startswith("calibration.")
-                and parameter.name.endswith(".sign")
-                and parameter.value not in (-1, 1)
-            ):
-                return SetParametersResult(
-                    successful=False, reason=f"{parameter.name} = {parameter.value}: expected -1 or 1"
-                )
-        return result
+    def check_values(self, values: dict[str, Any]) -> dict[str, JointCalibration]:
+        """Every joint's calibration (a sign other than -1 or 1 is refused, naming the joint)."""
+        return {joint: _calibration(joint, values) for joint in self.vehicle.joint_names}
 
-    def _apply_parameters(self, parameters: list[Any]) -> None:
-        for parameter in parameters:
+    def apply_values(self, values: dict[str, Any], changed: list[Any]) -> None:
+        for parameter in changed:
             if parameter.name.startswith("calibration."):
                 joint = parameter.name.split(".")[1]
-                self.estimator.set_calibration(joint, _calibration(joint, current_settings(self, self.schema)))
+                self.estimator.set_calibration(joint, _calibration(joint, values))
             elif parameter.name == "rate_filter_bandwidth":
                 self.estimator.set_bandwidth(parameter.value)
             elif parameter.name == "sensor_timeout":
@@ -315,13 +292,13 @@ class JointStateNode(Node):
             f"; not now: {self._odometry_problem}" if self._odometry_problem else ""
         )
         values.update(self.clock_watchdog.status())
-        values["timer_early_calls"] = str(self.period_timer.early_calls)
+        values.update(self.period_timer.status())
         self._log_bus_state()
         values.update(
             samples_accepted=self.estimator.samples_accepted, samples_rejected=self.estimator.samples_rejected,
             last_rejection=self.estimator.last_rejection, messages_published=self._published,
         )  # fmt: skip
-        publish_status(self, self.diagnostics_publisher, level, "joints", summary, self.source.description, values)
+        self.report(level, "joints", summary, values, hardware_id=self.source.description)
 
     def _log_bus_state(self) -> None:
         """An ERROR when the sensor bus goes down (a missing ``can0`` at start included), INFO when it
@@ -334,12 +311,8 @@ class JointStateNode(Node):
                 self.get_logger().info(f"{self.source.description}: bus open again")
             self._bus_state = state
 
-    def shutdown(self) -> None:
+    def stop_outputs(self) -> None:
         self.source.shutdown()
-
-    def destroy_node(self) -> None:
-        self.shutdown()
-        super().destroy_node()
 
 
 def _calibration(joint: str, values: dict[str, Any]) -> JointCalibration:
@@ -348,7 +321,8 @@ def _calibration(joint: str, values: dict[str, Any]) -> JointCalibration:
     try:
         return JointCalibration(offset=values[f"{key}.offset"], gain=values[f"{key}.gain"], sign=values[f"{key}.sign"])
     except JointInputError as exc:
-        raise JointInputError(f"calibration.{joint}: {exc}") from None
+        # "calibration sign = 0: ..." names the parameter: calibration.<joint>.sign
+        raise JointInputError(str(exc).replace("calibration ", f"{key}.", 1)) from None
 
 
 def main(args: list[str] | None = None) -> int:

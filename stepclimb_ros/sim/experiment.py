@@ -277,8 +277,8 @@ class _Climb:
         self.edges = terrain_edges(config)
         settings = node_settings if node_settings is not None else load_node_settings(default_params_path())
         driver_values = wheel_control.node_settings(names).values(settings.get("wheel_driver_node", {}))
-        wheel_gains = {n: gains if gains is not None else PidGains.of_wheel(driver_values, n) for n in names}
-        self.driver = WheelDriverCore(WheelDriverConfig.from_settings(names, wheel_gains, driver_values), now=0.0)
+        wheel_gains = dict.fromkeys(names, gains) if gains is not None else None  # else each wheel's own
+        self.driver = WheelDriverCore(WheelDriverConfig.from_settings(names, driver_values, wheel_gains), now=0.0)
         joint_values = (joint_estimation.SETTINGS + attitude.SETTINGS).values(settings.get("joint_state_node", {}))
         self.estimator = JointStateEstimator.from_settings(vehicle, joint_values, bandwidth_hz=rate_filter_bandwidth)
         reference_values = reference_control.SETTINGS.values(settings.get("reference_node", {}))

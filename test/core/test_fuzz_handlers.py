@@ -64,7 +64,7 @@ def test_joint_states_and_commands_never_make_a_non_finite_reference(
 )
 def test_wheel_references_only_ever_give_finite_torques_within_the_limit(names, velocities, stamp_age) -> None:
     gains = PidGains.from_settings({})
-    core = WheelDriverCore(WheelDriverConfig.from_settings(WHEELS, dict.fromkeys(WHEELS, gains), {}), now=0.0)
+    core = WheelDriverCore(WheelDriverConfig.from_settings(WHEELS, {}, dict.fromkeys(WHEELS, gains)), now=0.0)
     from stepclimb_ros.core.can_protocol import WheelFeedback
 
     for step in range(1, 20):

@@ -68,7 +68,7 @@ def test_cores_build_from_settings_and_the_defaults_are_the_dataclasses() -> Non
     assert config.mode is Mode.FIXED and config.body_velocity is BodyVelocity.EQ13 and config.cmd_vel_timeout == 2.0
     gains = PidGains.from_settings({"torque_limit": 5.0})
     assert gains.output_limit == 5.0 and gains.kp == GAINS["kp"].default
-    core = wheel_control.WheelDriverConfig.from_settings(["w"], {"w": gains}, {"max_torque_spread": 0.0})
+    core = wheel_control.WheelDriverConfig.from_settings(["w"], {"max_torque_spread": 0.0}, {"w": gains})
     assert (
         core.max_torque_spread == float("inf")
         and core.reference_timeout == wheel_control.SETTINGS["reference_timeout"].default

@@ -34,7 +34,7 @@ class Rig:
     def __init__(self, overrides: list[Parameter]) -> None:
         self.node = ReferenceNode(parameter_overrides=overrides)
         self.helper = Node("teleop")
-        self.stamped = self.node.stamped
+        self.stamped = self.node.commands.stamped
         self.cmd = self.helper.create_publisher(TwistStamped if self.stamped else Twist, "cmd_vel", 10)
         self.sensors = Node("joint_state_node")  # the expected publisher of joint_states
         self.joints = self.sensors.create_publisher(JointState, "joint_states", 10)
@@ -269,7 +269,7 @@ def test_a_cmd_vel_publisher_of_another_type_is_reported_while_it_is_there(rig, 
         "the report cleared once they left",
         every=rig.publish,
     )
-    assert not rig.node._type_problem
+    assert not rig.node.commands.type_watch.problem
 
 
 def test_shutdown_publishes_zero(rig, vehicle) -> None:
