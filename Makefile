@@ -48,6 +48,7 @@ test-core: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python bench/bench_reference.py
 	$(BIN)/python bench/bench_estimator.py
+	$(BIN)/python bench/bench_codec.py
 	$(BIN)/python bench/bench_wheel_driver.py
 	$(BIN)/python bench/bench_sim.py
 	$(BIN)/python bench/bench_latency.py

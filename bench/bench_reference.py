@@ -13,11 +13,11 @@ from __future__ import annotations
 
 import itertools
 import statistics
-import time
 from pathlib import Path
 
 import numpy as np
 from results import entry, record  # bench/ is on sys.path when run as a script
+from results import measure as timed
 
 from stepclimb_ros.core.kinematics import BodyTwist
 from stepclimb_ros.core.reference import BodyVelocity, Mode, ReferenceGenerator
@@ -29,15 +29,7 @@ SAMPLES = 300
 
 
 def measure(call) -> list[float]:
-    for _ in range(2000):
-        call()
-    per_call = []
-    for _ in range(SAMPLES):
-        start = time.perf_counter_ns()
-        for _ in range(BATCH):
-            call()
-        per_call.append((time.perf_counter_ns() - start) / BATCH / 1000.0)
-    return per_call
+    return timed(call, BATCH, SAMPLES)
 
 
 def main() -> None:

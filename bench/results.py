@@ -5,7 +5,12 @@ from __future__ import annotations
 
 import json
 import math
+import time
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from collections.abc import Callable
 
 PATH = Path(__file__).resolve().parent / "results.json"
 
@@ -21,3 +26,17 @@ def record(entries: list[dict[str, object]]) -> None:
     names = {e["name"] for e in entries}
     PATH.write_text(json.dumps([e for e in existing if e["name"] not in names] + entries, indent=2) + "\n")
     print(f"written to {PATH}")
+
+
+def measure(call: Callable[[], object], batch: int = 200, samples: int = 300) -> list[float]:
+    """Microseconds per call of ``call``: ``samples`` batches of ``batch`` calls each, after 2000
+    calls to warm up (the interpreter's caches, the allocator)."""
+    for _ in range(2000):
+        call()
+    per_call = []
+    for _ in range(samples):
+        start = time.perf_counter_ns()
+        for _ in range(batch):
+            call()
+        per_call.append((time.perf_counter_ns() - start) / batch / 1000.0)
+    return per_call

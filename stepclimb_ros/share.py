@@ -47,3 +47,8 @@ def default_params_path() -> Path:
 def default_dbc_path() -> Path:
     """The drives' and the sensor board's DBC, ``config/stepclimb.dbc``."""
     return package_file("stepclimb.dbc")
+
+
+def dbc_path(dbc_file: str | Path | None) -> Path:
+    """``dbc_file`` (the ``dbc_file`` parameter, ``--dbc``), or the package's DBC when it is empty."""
+    return Path(dbc_file) if dbc_file else default_dbc_path()

@@ -2,7 +2,9 @@
 
 The frame layouts live in ``config/stepclimb.dbc``; which frame id belongs to which wheel comes
 from parameters, so another motor driver is a new DBC and new ids, not new code. The DBC messages
-are looked up once, at construction. The protocol is specified for firmware authors in
+are looked up once, at construction, and compiled into per-frame code where their layout allows
+(:mod:`stepclimb_ros.core.frame_codec`: the same bytes and values as cantools, 2.5-4 times
+faster); cantools codes the rest. The protocol is specified for firmware authors in
 ``config/PROTOCOL.md``.
 """
 
@@ -15,6 +17,7 @@ from typing import TYPE_CHECKING, cast
 import cantools
 
 from stepclimb_ros.core.errors import FrameDecodeError, FrameEncodeError, ProtocolError
+from stepclimb_ros.core.frame_codec import CompiledMessage, NotCompilable, OutOfRange
 from stepclimb_ros.core.settings import Schema, Setting
 
 if TYPE_CHECKING:
@@ -90,25 +93,17 @@ def default_ids(wheel_names: Sequence[str], base: int) -> dict[str, int]:
     return {name: base + 1 + index for index, name in enumerate(wheel_names)}
 
 
-def dbc_path(dbc_file: str | Path | None) -> Path:
-    """``dbc_file``, or the package's ``config/stepclimb.dbc`` when it is empty."""
-    from pathlib import Path  # at run time: the annotations import it only for typing
-
-    from stepclimb_ros.share import default_dbc_path  # the package's files are found outside the core
-
-    return Path(dbc_file) if dbc_file else default_dbc_path()
-
-
 def wheel_protocol(
-    dbc_file: str | Path | None, wheel_names: Sequence[str], command_ids: Sequence[int], feedback_ids: Sequence[int]
+    dbc: Path, wheel_names: Sequence[str], command_ids: Sequence[int], feedback_ids: Sequence[int]
 ) -> MotorProtocol:
-    """The drives' protocol with one command and one feedback id per wheel, in the description's order."""
+    """The drives' protocol from the DBC at ``dbc``, with one command and one feedback id per wheel,
+    in the description's order."""
     if len(command_ids) != len(wheel_names) or len(feedback_ids) != len(wheel_names):
         raise ProtocolError(
             f"command_ids {list(command_ids)} and feedback_ids {list(feedback_ids)} need one id per wheel "
             f"{list(wheel_names)}"
         )
-    return MotorProtocol(dbc_path(dbc_file), dict(zip(wheel_names, command_ids)), dict(zip(wheel_names, feedback_ids)))
+    return MotorProtocol(dbc, dict(zip(wheel_names, command_ids)), dict(zip(wheel_names, feedback_ids)))
 
 
 def frame_id_settings(wheel_names: Sequence[str]) -> Schema:
@@ -174,6 +169,12 @@ class MotorProtocol:
             self._sensors[message.frame_id] = (message, signals)
         if set(self._sensors) & set(ids):
             raise ProtocolError(f"joint sensor ids {sorted(self._sensors)} collide with wheel ids")
+        self._compiled: dict[str, CompiledMessage] = {}
+        for message in [self._command, self._feedback, *(m for m, _ in self._sensors.values())]:
+            try:
+                self._compiled[message.name] = CompiledMessage(message)
+            except NotCompilable:
+                pass  # cantools codes it
 
     @property
     def torque_limit(self) -> float:
@@ -197,12 +198,8 @@ class MotorProtocol:
         if not 0 <= command.counter < COUNTER_MODULO:
             raise FrameEncodeError(f"{command.wheel} counter = {command.counter!r}: expected 0-{COUNTER_MODULO - 1}")
         # Every value is range-checked above; cantools' strict check would repeat it at the cost of the encoding itself.
-        data = self._command.encode(
-            {"TorqueCommand": torque, "Enable": int(command.enable), "Counter": command.counter},
-            scaling=True,
-            strict=False,
-        )
-        return self.command_ids[command.wheel], bytes(data)
+        values = {"TorqueCommand": torque, "Enable": int(command.enable), "Counter": command.counter}
+        return self.command_ids[command.wheel], self._encode(self._command, values)
 
     def decode_command(self, frame_id: int, data: bytes) -> WheelCommand:
         """The motor driver's side (emulator, firmware tests)."""
@@ -223,12 +220,10 @@ class MotorProtocol:
         for signal, fault in FAULT_SIGNALS.items():
             values[signal] = int(fault in feedback.faults)
         try:
-            data = self._feedback.encode(
-                values, scaling=True, strict=False
-            )  # every value clamped, wrapped or 0/1 above
+            data = self._encode(self._feedback, values)  # every value clamped, wrapped or 0/1 above
         except (cantools.database.EncodeError, ValueError) as exc:
             raise FrameEncodeError(f"{feedback.wheel} feedback {values}: {exc}") from exc
-        return self.feedback_ids[feedback.wheel], bytes(data)
+        return self.feedback_ids[feedback.wheel], data
 
     def decode(self, frame_id: int, data: bytes) -> WheelFeedback | JointSample | None:
         """A received frame: wheel feedback, a joint-sensor sample, or None for ids we do not own
@@ -258,18 +253,34 @@ class MotorProtocol:
         message = self.database.get_message_by_name(message_name)
         signals = JOINT_SENSOR_SIGNALS[message_name]
         try:
-            data = message.encode({signal: angles[joint] for signal, joint in signals}, scaling=True, strict=True)
+            data = self._encode(message, {signal: angles[joint] for signal, joint in signals}, strict=True)
         except (cantools.database.EncodeError, ValueError, KeyError) as exc:
             raise FrameEncodeError(f"{message_name} {dict(angles)}: {exc}") from exc
-        return message.frame_id, bytes(data)
+        return message.frame_id, data
 
-    @staticmethod
-    def _decode(message: cantools.database.Message, frame_id: int, data: bytes) -> dict[str, float]:
+    def _encode(self, message: cantools.database.Message, values: Mapping[str, float], strict: bool = False) -> bytes:
+        """``strict``: refuse a value outside its signal's range (cantools' EncodeError, or
+        :class:`OutOfRange`, both ValueErrors)."""
+        compiled = self._compiled.get(message.name)
+        if compiled is not None:
+            return compiled.encode(values, check=strict)
+        return bytes(message.encode(dict(values), scaling=True, strict=strict))
+
+    def _decode(self, message: cantools.database.Message, frame_id: int, data: bytes) -> dict[str, float]:
         if len(data) != message.length:
             raise FrameDecodeError(
                 f"frame {frame_id:#x} ({message.name}) has {len(data)} data bytes, expected {message.length}: "
                 f"{bytes(data).hex()}"
             )
+        compiled = self._compiled.get(message.name)
+        if compiled is not None:
+            try:
+                return compiled.decode(bytes(data))
+            except OutOfRange as exc:
+                raise FrameDecodeError(
+                    f"frame {frame_id:#x} ({message.name}) {exc.signal} = {exc.value} outside [{exc.minimum}, "
+                    f"{exc.maximum}]"
+                ) from None
         try:
             # A plain (not multiplexed-container) message without choices decodes to numbers.
             fields = cast("Mapping[str, float]", message.decode(bytes(data), decode_choices=False, scaling=True))

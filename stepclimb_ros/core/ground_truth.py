@@ -62,18 +62,47 @@ def field_offsets() -> list[tuple[str, int]]:
 
 
 @dataclass(frozen=True)
-class WheelTruth:
-    """One instant of every wheel (rows in the vehicle's wheel order)."""
+class WheelInstant:
+    """Where every wheel is and how it moves at one instant, true (rows in the vehicle's wheel
+    order): the fields the simulator's wheel state (:class:`stepclimb_ros.sim.world.WheelState`),
+    the ground-truth topic (:class:`WheelTruth`) and a run's record share, declared once."""
 
     centre: NDArray[np.float64]
+    """World position of each wheel centre (m), shape (wheels, 3)."""
     velocity: NDArray[np.float64]
+    """World velocity of each wheel centre (m/s), shape (wheels, 3)."""
     ground_rate: NDArray[np.float64]
+    """Wheel rotation about its axle relative to the ground (rad/s): the encoder speed plus the
+    carrier's rotation about the axle (Eq. 2 turned round), the ``omega`` of Eq. (19)."""
     path_speed: NDArray[np.float64]
+    """Wheel-centre speed along the wheel's rim at its contact, ``t = e × n`` (m/s): the ``v`` of
+    Eq. (19); without contact, the speed in the plane of the wheel, signed by the drive direction."""
     sliding_speed: NDArray[np.float64]
+    """Speed of the contact point over the terrain (m/s; 0 without contact): the simulator's slip."""
     in_contact: NDArray[np.bool_]
+
+
+@dataclass(frozen=True)
+class WheelTruth(WheelInstant):
+    """One instant of every wheel as ``ground_truth/wheels`` carries it: the motion, the drives'
+    torques and the climbing phase."""
+
     torque: NDArray[np.float64]
+    """N m, what each drive applies."""
     reached_edge: NDArray[np.bool_]
     on_last_surface: NDArray[np.bool_]
+
+    @classmethod
+    def of(
+        cls,
+        motion: WheelInstant,
+        torque: NDArray[np.float64],
+        reached_edge: NDArray[np.bool_],
+        on_last_surface: NDArray[np.bool_],
+    ) -> WheelTruth:
+        """``motion``'s fields with the torques and the phase flags."""
+        shared = {name: getattr(motion, name) for name in WheelInstant.__dataclass_fields__}
+        return cls(**shared, torque=torque, reached_edge=reached_edge, on_last_surface=on_last_surface)
 
     def pack(self) -> bytes:
         """The PointCloud2 ``data``: one row of ``WHEEL_FIELDS`` per wheel."""

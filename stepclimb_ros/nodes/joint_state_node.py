@@ -32,7 +32,6 @@ from sensor_msgs.msg import Imu, JointState
 
 from stepclimb_ros.core import attitude
 from stepclimb_ros.core.attitude import AttitudeStatus, ImuSample
-from stepclimb_ros.core.can_protocol import dbc_path
 from stepclimb_ros.core.errors import JointInputError
 from stepclimb_ros.core.joint_estimation import JointCalibration, JointStateEstimator, JointStatus, node_settings
 from stepclimb_ros.core.odometry import WheelOdometry, rep103
@@ -42,6 +41,7 @@ from stepclimb_ros.nodes.inputs import CONTROL_SUBSCRIPTION_QOS, STATE_QOS, Sour
 from stepclimb_ros.nodes.joint_sources import JointSource, make_source
 from stepclimb_ros.nodes.process import run_node
 from stepclimb_ros.nodes.settings_node import SettingsNode
+from stepclimb_ros.share import dbc_path
 
 
 class JointStateNode(SettingsNode):

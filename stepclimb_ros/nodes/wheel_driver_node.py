@@ -20,18 +20,12 @@ from sensor_msgs.msg import JointState
 from stepclimb_ros.core.can_protocol import WheelFeedback, wheel_protocol
 from stepclimb_ros.core.errors import CommandError
 from stepclimb_ros.core.wheel_control import WheelDriverConfig, WheelDriverCore, node_settings
+from stepclimb_ros.nodes import inputs
 from stepclimb_ros.nodes.can_io import CanLink
 from stepclimb_ros.nodes.clock import ClockWatchdog, PeriodTimer
-from stepclimb_ros.nodes.inputs import (
-    CONTROL_SUBSCRIPTION_QOS,
-    STATE_QOS,
-    SourceGuard,
-    StallWatch,
-    stamp_age,
-    unstamped,
-)
 from stepclimb_ros.nodes.process import run_node
 from stepclimb_ros.nodes.settings_node import SettingsNode
+from stepclimb_ros.share import dbc_path
 
 ZERO_REPEATS = 3
 """Zero torque and disable to every wheel this many times: one lost frame must not matter."""
@@ -43,10 +37,10 @@ class WheelDriverNode(SettingsNode):
         self.wheel_names = list(self.vehicle.wheel_names)  # the description's wheels, in its order
         values, self.control_rate = self.values, float(self.values["control_rate"])
         self.protocol = wheel_protocol(
-            str(values["dbc_file"]), self.wheel_names, values["command_ids"], values["feedback_ids"]
+            dbc_path(values["dbc_file"]), self.wheel_names, values["command_ids"], values["feedback_ids"]
         )
         self.core = WheelDriverCore(self.check_values(values), self.time.now())
-        self.sources = SourceGuard(
+        self.sources = inputs.SourceGuard(
             self, "wheel_reference", "reference_source", "accept_foreign_references", ": every wheel held at zero",
             on_strangers=lambda why: self.core.block("strangers", why), on_clear=lambda: self.core.unblock("strangers"),
         )  # fmt: skip
@@ -54,9 +48,9 @@ class WheelDriverNode(SettingsNode):
             str(values["can_interface"]), str(values["can_channel"]), int(values["can_bitrate"]),
             on_lost=self._bus_lost, on_restored=self.core.bus_restored, clock=self.time.now,
         )  # fmt: skip
-        self.state_publisher = self.create_publisher(JointState, "wheel_states", STATE_QOS)
-        self.create_subscription(JointState, "wheel_reference", self._on_reference, CONTROL_SUBSCRIPTION_QOS)
-        self.stall_watch = StallWatch()
+        self.state_publisher = self.create_publisher(JointState, "wheel_states", inputs.STATE_QOS)
+        self.create_subscription(JointState, "wheel_reference", self._on_reference, inputs.CONTROL_SUBSCRIPTION_QOS)
+        self.stall_watch = inputs.StallWatch()
         self.period_timer = PeriodTimer(self, 1.0 / self.control_rate, self._control_step)
         self.create_timer(1.0, self._publish_diagnostics)
         self.clock_watchdog = ClockWatchdog(self, self._on_clock_stalled)
@@ -83,13 +77,13 @@ class WheelDriverNode(SettingsNode):
     # -- callbacks ------------------------------------------------------------------------------
     def _on_reference(self, message: JointState) -> None:
         """A reference, judged by its stamp; one without a stamp that comes out of the queue
-        just after this node stood still is backlog (:class:`StallWatch`) and refused."""
+        just after this node stood still is backlog (:class:`~stepclimb_ros.nodes.inputs.StallWatch`) and refused."""
         self.stall_watch.ran(self.core.config.reference_timeout)
         self.sources.on_message()  # a stranger on wheel_reference holds every wheel at zero
         try:
-            if unstamped(message.header.stamp) and self.stall_watch.backlog():
+            if inputs.unstamped(message.header.stamp) and self.stall_watch.backlog():
                 self.core.refuse_backlog(self.stall_watch.stall)
-            age = stamp_age(self, message.header.stamp)
+            age = inputs.stamp_age(self, message.header.stamp)
             self.core.on_reference_lists(message.name, message.velocity, self.time.now(), age)
         except CommandError as exc:
             self.get_logger().warn(f"rejected: {exc}", throttle_duration_sec=2.0)

@@ -78,6 +78,19 @@ END_MARGIN = 0.3
 """s the run continues after the last wheel is on top."""
 
 
+WHEEL_SERIES = {
+    "omega": "speed",
+    "path_speed": "path_speed",
+    "ground_rate": "ground_rate",
+    "sliding_speed": "sliding_speed",
+    "in_contact": "in_contact",
+    "centre": "centre",
+    "centre_velocity": "velocity",
+}
+"""A record's per-wheel series, by name in :meth:`ClimbRecord.arrays`, and the
+:class:`~stepclimb_ros.sim.world.WheelState` field each comes from."""
+
+
 @dataclass
 class ClimbRecord:
     """Time series of one run, rows are samples at the reference rate."""
@@ -85,23 +98,16 @@ class ClimbRecord:
     rate: float = REFERENCE_RATE
     """Hz at which the samples were taken (reference_node's control rate)."""
     time: list[float] = field(default_factory=list)
-    omega: list[NDArray[np.float64]] = field(default_factory=list)
+    wheels: list[WheelState] = field(default_factory=list)
+    """Every wheel's true state (:class:`~stepclimb_ros.core.ground_truth.WheelInstant` and the
+    encoder speed); :meth:`arrays` gives them as ``omega`` (the encoder speed), ``path_speed``,
+    ``ground_rate``, ``sliding_speed``, ``in_contact``, ``centre`` and ``centre_velocity``."""
     omega_ref: list[NDArray[np.float64]] = field(default_factory=list)
-    path_speed: list[NDArray[np.float64]] = field(default_factory=list)
-    ground_rate: list[NDArray[np.float64]] = field(default_factory=list)
-    """Wheel rotation relative to the ground (rad/s): Eq. (19)'s omega."""
-    sliding_speed: list[NDArray[np.float64]] = field(default_factory=list)
-    """Contact-point speed over the terrain (m/s)."""
     body_speed: list[float] = field(default_factory=list)
     """Horizontal speed of frame {4}'s origin (m/s)."""
-    in_contact: list[NDArray[np.bool_]] = field(default_factory=list)
     torque: list[NDArray[np.float64]] = field(default_factory=list)
     c: list[float] = field(default_factory=list)
     body_x: list[float] = field(default_factory=list)
-    centre: list[NDArray[np.float64]] = field(default_factory=list)
-    """Wheel centres in the world (m), wheels x 3."""
-    centre_velocity: list[NDArray[np.float64]] = field(default_factory=list)
-    """Their world velocities (m/s), wheels x 3."""
     joints: list[NDArray[np.float64]] = field(default_factory=list)
     body_position: list[NDArray[np.float64]] = field(default_factory=list)
     """World position of frame {4}'s origin (m)."""
@@ -111,7 +117,11 @@ class ClimbRecord:
     """World velocity of frame {4}'s origin (m/s)."""
 
     def arrays(self) -> dict[str, NDArray[Any]]:
-        return {name: np.array(getattr(self, name)) for name in self.__dataclass_fields__ if name != "rate"}
+        """Every series as one array, samples first."""
+        series = {name: getattr(self, name) for name in self.__dataclass_fields__ if name not in ("rate", "wheels")}
+        for name, field_name in WHEEL_SERIES.items():
+            series[name] = [getattr(state, field_name) for state in self.wheels]
+        return {name: np.array(values) for name, values in series.items()}
 
 
 @dataclass(frozen=True)
@@ -444,22 +454,16 @@ def _record(
     joint_names: tuple[str, ...],
 ) -> None:
     record.time.append(now)
-    record.omega.append(state.speed.copy())
+    record.wheels.append(state)  # computed or copied for this sample by World.wheel_state
     record.omega_ref.append(np.array(references, dtype=float))
-    record.path_speed.append(state.path_speed.copy())
-    record.ground_rate.append(state.ground_rate.copy())
-    record.sliding_speed.append(state.sliding_speed.copy())
     linear = world.body_velocity()
     record.body_speed.append(float(np.hypot(*linear[:2])))
     record.body_linear.append(linear)
     record.body_position.append(world.body_pose()[0])
     record.body_orientation.append(world.body_orientation())
-    record.in_contact.append(state.in_contact.copy())
     record.torque.append(np.array(applied))
     record.c.append(float(c))
     record.body_x.append(float(world.body_pose()[0][0]))
-    record.centre.append(state.centre.copy())
-    record.centre_velocity.append(state.velocity)
     angles = world.joint_angles()
     record.joints.append(np.array([angles[j] for j in joint_names]))
 

@@ -7,7 +7,8 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-from stepclimb_ros.core.can_protocol import MotorProtocol, dbc_path, default_ids
+from stepclimb_ros.core.can_protocol import MotorProtocol, default_ids
+from stepclimb_ros.share import dbc_path
 from stepclimb_ros.sim.motor_emulator import EmulatedWheel, MotorDriverEmulator
 from stepclimb_ros.sim.sensors import ImuEmulator, SensorEmulator
 from stepclimb_ros.sim.world import World

@@ -121,16 +121,11 @@ def write_run_bag(
                 ),
             )
             truth = WheelTruth(
-                data["centre"][k],
-                data["centre_velocity"][k],
-                data["ground_rate"][k],
-                data["path_speed"][k],
-                data["sliding_speed"][k],
-                data["in_contact"][k],
-                data["torque"][k],
-                reached[k],
-                on_top[k],
-            )
+                centre=data["centre"][k], velocity=data["centre_velocity"][k], ground_rate=data["ground_rate"][k],
+                path_speed=data["path_speed"][k], sliding_speed=data["sliding_speed"][k],
+                in_contact=data["in_contact"][k], torque=data["torque"][k], reached_edge=reached[k],
+                on_last_surface=on_top[k],
+            )  # fmt: skip
             write(
                 "/" + WHEELS_TOPIC,
                 ns,

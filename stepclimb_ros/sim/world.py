@@ -28,7 +28,7 @@ import numpy as np
 
 from stepclimb_ros.core.attitude import frame4_axes, frame4_rates, pitch_and_roll, tilt_of
 from stepclimb_ros.core.errors import SimulationInputError
-from stepclimb_ros.core.ground_truth import WheelTruth
+from stepclimb_ros.core.ground_truth import WheelInstant, WheelTruth
 from stepclimb_ros.core.metrics import wheel_phase_flags
 from stepclimb_ros.core.vehicle import BODY
 from stepclimb_ros.sim.model import (
@@ -61,29 +61,17 @@ EDGE_COS = math.cos(EDGE_TILT)
 
 
 @dataclass(frozen=True)
-class WheelState:
-    """One instant of every wheel, rows in the vehicle's wheel order."""
+class WheelState(WheelInstant):
+    """One instant of every wheel as the simulator has it: the shared motion, and what only the
+    simulator knows (rows in the vehicle's wheel order)."""
 
     speed: NDArray[np.float64]
     """Wheel rotation about its axle relative to its carrier (rad/s), what an encoder measures;
     positive pushes along the drive direction."""
     angle: NDArray[np.float64]
     """Integrated encoder angle (rad)."""
-    path_speed: NDArray[np.float64]
-    """Wheel-centre speed along the wheel's rim at its contact, ``t = e × n`` (m/s): the ``v`` of
-    Eq. (19); without contact, the speed in the plane of the wheel, signed by the drive direction."""
-    centre: NDArray[np.float64]
-    """World position of each wheel centre (m), shape (wheels, 3)."""
-    in_contact: NDArray[np.bool_]
     slipping: NDArray[np.bool_]
     """Contact point sliding faster than ``slip_speed``: dynamic friction in use."""
-    ground_rate: NDArray[np.float64]
-    """Wheel rotation about its axle relative to the ground (rad/s): the encoder speed plus the
-    carrier's rotation about the axle (Eq. 2 turned round), the ``omega`` of Eq. (19)."""
-    sliding_speed: NDArray[np.float64]
-    """Speed of the contact point over the terrain (m/s; 0 without contact): the simulator's slip."""
-    velocity: NDArray[np.float64]
-    """World velocity of each wheel centre (m/s), shape (wheels, 3)."""
 
 
 @dataclass(frozen=True)
@@ -368,7 +356,7 @@ class World:
         free = np.copysign(np.linalg.norm(in_plane, axis=1), np.sum(velocity * drive, axis=1))
         speed = self.wheel_speeds()
         return WheelState(
-            speed=speed,
+            speed=speed,  # computed now, as are path_speed, centre and ground_rate: no copies needed
             angle=self._angles.copy(),
             path_speed=np.where(norm > 1e-9, along_contact, free),
             centre=self.wheel_centres(),
@@ -453,17 +441,7 @@ class World:
         state = self.wheel_state()
         first_edge, top, last_edge = self.edges
         reached, on_top = wheel_phase_flags(state.centre[None], self.vehicle.wheel_radius, first_edge, top, last_edge)
-        return WheelTruth(
-            state.centre,
-            state.velocity,
-            state.ground_rate,
-            state.path_speed,
-            state.sliding_speed,
-            state.in_contact,
-            np.asarray(torques, dtype=float),
-            reached[0],
-            on_top[0],
-        )
+        return WheelTruth.of(state, np.asarray(torques, dtype=float), reached[0], on_top[0])
 
     def body_velocity(self) -> NDArray[np.float64]:
         """Linear velocity of frame {4}'s origin, world frame (m/s)."""

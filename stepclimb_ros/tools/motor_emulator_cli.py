@@ -27,9 +27,10 @@ from typing import TYPE_CHECKING
 
 import can
 
-from stepclimb_ros.core.can_protocol import FAULT_SIGNALS, MotorProtocol, dbc_path, default_ids
+from stepclimb_ros.core.can_protocol import FAULT_SIGNALS, MotorProtocol, default_ids
 from stepclimb_ros.core.errors import StepclimbError
 from stepclimb_ros.core.settings import error_line, plain_text
+from stepclimb_ros.share import dbc_path
 from stepclimb_ros.sim.motor_emulator import EmulatedWheel, MotorDriverEmulator
 
 if TYPE_CHECKING:

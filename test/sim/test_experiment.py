@@ -70,7 +70,7 @@ def test_a_step_down_from_a_platform(vehicle) -> None:
     assert down.start_height == pytest.approx(0.065)
     result = run_climb(vehicle, down, Mode.CONFIGURATION)
     assert result.climbed and result.reason == "climbed"
-    centres = np.array(result.record.centre)
+    centres = result.record.arrays()["centre"]
     assert centres[0, :, 2].min() == pytest.approx(0.065 + vehicle.wheel_radius, abs=0.003)  # on the platform
     assert centres[-1, :, 2].max() == pytest.approx(vehicle.wheel_radius, abs=0.003)  # on the floor
     assert result.phase[0] < result.phase[1] and result.samples > 0

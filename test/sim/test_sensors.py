@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from stepclimb_ros.core.can_protocol import MotorProtocol, dbc_path, default_ids
+from stepclimb_ros.core.can_protocol import MotorProtocol, default_ids
+from stepclimb_ros.share import dbc_path
 from stepclimb_ros.sim.config import SimulationConfig
 from stepclimb_ros.sim.sensors import ImuEmulator, SensorEmulator
 
