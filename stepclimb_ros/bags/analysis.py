@@ -35,6 +35,7 @@ if TYPE_CHECKING:
     from numpy.typing import NDArray
 
     from stepclimb_ros.core.vehicle import Vehicle
+    from stepclimb_ros.sim.animation import ClimbFrames
 
 CONFIGURATION_THRESHOLD = 0.05
 """rad: a passive joint this far from zero means the vehicle is on the step (no ground truth)."""
@@ -72,6 +73,8 @@ class BagData:
     """Useful topics the bag lacks, and what each would have given."""
     speed_topic: str | None = None
     """The vehicle-speed topic read, if one was asked for."""
+    body_pose: Series = field(default_factory=Series)
+    """``ground_truth/odometry``'s poses: rows of (position (m), quaternion (w, x, y, z))."""
 
 
 def _stamp(message: Any, bag_ns: int) -> float:
@@ -130,6 +133,7 @@ def read_bag(
     wheels, joints = list(vehicle.wheel_names), list(vehicle.joint_names)
     speed = "/" + speed_topic.lstrip("/") if speed_topic else None
     series = {topic: Series() for topic in (*NEEDED, *USEFUL, *([speed] if speed else []))}
+    body_pose = Series()
     mode = "unknown"
     try:
         with AnyReader([path]) as reader:
@@ -172,6 +176,11 @@ def read_bag(
                     )
                 else:  # the odometry, or the vehicle-speed topic
                     rows.rows.append(_speed(message))
+                    if topic == "/" + ODOMETRY_TOPIC:
+                        pose = message.pose.pose
+                        place, turn = pose.position, pose.orientation
+                        body_pose.times.append(rows.times[-1])
+                        body_pose.rows.append(((place.x, place.y, place.z), (turn.w, turn.x, turn.y, turn.z)))
                 if progress is not None and done % 1000 == 0:
                     progress(done, total)
             if progress is not None:
@@ -186,7 +195,7 @@ def read_bag(
     missing = {topic: why for topic, why in USEFUL.items() if not series[topic].times}
     if speed and not series[speed].times:
         raise BagError(f"{path}: {speed} (--speed-topic) has no message")
-    return BagData(path, series, mode, missing, speed)
+    return BagData(path, series, mode, missing, speed, body_pose)
 
 
 def _latest(times: NDArray[np.float64], at: NDArray[np.float64]) -> NDArray[np.intp]:
@@ -318,3 +327,24 @@ def analyze(data: BagData, vehicle: Vehicle) -> Analysis:
         joints,
         in_phase,
     )
+
+
+def climb_frames(data: BagData, analysis: Analysis) -> ClimbFrames:
+    """A side view's frames (:mod:`stepclimb_ros.sim.animation`) from a bag with the simulator's
+    ground truth: the wheels' and the body's true poses, the references and the encoder speeds
+    at the analysis's samples. Raises :class:`BagError` for a bag without them."""
+    from stepclimb_ros.sim.animation import ClimbFrames
+
+    truths: list[WheelTruth] = data.series["/" + WHEELS_TOPIC].rows
+    if not truths or not data.body_pose.times:
+        raise BagError(
+            f"{data.path} has no /{WHEELS_TOPIC} and /{ODOMETRY_TOPIC}: an animation draws the simulator's ground "
+            "truth (a bag of stepclimb-bringup --sim --record or stepclimb-experiment table2 --bag)"
+        )
+    poses = [data.body_pose.rows[i] for i in _latest(data.body_pose.array(), analysis.time)]
+    return ClimbFrames(
+        time=analysis.time, centre=np.array([t.centre for t in truths]),
+        sliding_speed=np.array([t.sliding_speed for t in truths]), in_contact=np.array([t.in_contact for t in truths]),
+        body_position=np.array([p for p, _ in poses]), body_orientation=np.array([q for _, q in poses]),
+        omega_ref=analysis.omega_ref, omega=analysis.omega,
+    )  # fmt: skip

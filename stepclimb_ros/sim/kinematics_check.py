@@ -45,6 +45,7 @@ from stepclimb_ros.sim.perturbation import SYMMETRIC
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Sequence
+    from pathlib import Path
 
     from numpy.typing import NDArray
 
@@ -189,8 +190,10 @@ def run_scenario(
     v0: float = V0,
     perturbation: Perturbation | None = None,
     draw: int = 0,
+    animation: Path | None = None,
 ) -> ScenarioResult:
-    """One run of ``scenario`` with the fixed reference, on ``perturbation`` (None: symmetric)."""
+    """One run of ``scenario`` with the fixed reference, on ``perturbation`` (None: symmetric);
+    ``animation``: a directory for its GIF, ``SCENARIO_drawNN.gif``."""
     observer = _Observer(vehicle, v0)
     setting = config.with_step(height=scenario.height).replace(
         floor_friction=max(config.floor_friction, scenario.min_friction),
@@ -199,6 +202,11 @@ def run_scenario(
     result = run_climb(
         vehicle, setting, Mode.FIXED, v0=v0, start_yaw=scenario.yaw, observer=observer, perturbation=perturbation
     )
+    if animation is not None:
+        from stepclimb_ros.sim.animation import animate_run
+
+        title = f"{scenario.name}, draw {draw}: fixed reference; {result.reason}"
+        animate_run(result.record, vehicle, setting, animation, f"{scenario.name}_draw{draw:02d}", title)
     trace = observer.trace
     time = np.array(trace.time)
     start, end = result.phase
@@ -252,9 +260,9 @@ def summarise(results: Sequence[ScenarioResult]) -> dict[str, Any]:
     return document
 
 
-def _run(arguments: tuple[Vehicle, SimulationConfig, Scenario, float, Draw]) -> ScenarioResult:
-    vehicle, config, scenario, v0, draw = arguments
-    return run_scenario(vehicle, config.replace(seed=draw.seed), scenario, v0, draw.perturbation, draw.index)
+def _run(arguments: tuple[Vehicle, SimulationConfig, Scenario, float, Draw, Path | None]) -> ScenarioResult:
+    vehicle, config, scenario, v0, draw, animation = arguments
+    return run_scenario(vehicle, config.replace(seed=draw.seed), scenario, v0, draw.perturbation, draw.index, animation)
 
 
 def kinematics_check(
@@ -265,15 +273,16 @@ def kinematics_check(
     progress: Callable[[], None] | None = None,
     draws: Sequence[Draw] | None = None,
     jobs: int = 1,
+    animation: Path | None = None,
 ) -> tuple[dict[str, Any], list[ScenarioResult]]:
     """Every scenario (:func:`scenarios`) on every draw (None: one symmetric run each), the JSON
-    document and the runs (for the figures)."""
+    document and the runs (for the figures); ``animation``: a directory for each run's GIF."""
     from stepclimb_ros.sim.study import Draw, parallel_map
 
     draws = draws if draws is not None else [Draw(0, config.seed, SYMMETRIC)]
     results = parallel_map(
         _run,
-        [(vehicle, config, scenario, v0, draw) for scenario in scenarios(height) for draw in draws],
+        [(vehicle, config, scenario, v0, draw, animation) for scenario in scenarios(height) for draw in draws],
         jobs,
         progress,
     )

@@ -33,6 +33,7 @@ from stepclimb_ros.sim.perturbation import SYMMETRIC, PerturbationRanges, draw_p
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Iterable, Mapping, Sequence
+    from pathlib import Path
 
     from stepclimb_ros.core.vehicle import Vehicle
     from stepclimb_ros.sim.config import SimulationConfig
@@ -198,10 +199,18 @@ def parallel_map(
 
 
 def _run_summary(
-    arguments: tuple[Vehicle, SimulationConfig, Arm, Draw, float, RunOptions, bool],
+    arguments: tuple[Vehicle, SimulationConfig, Arm, Draw, float, RunOptions, bool, Path | None],
 ) -> tuple[dict[str, Any], ClimbResult | None]:
-    vehicle, config, arm, draw, v0, options, keep = arguments
+    vehicle, config, arm, draw, v0, options, keep, animation = arguments
     result = run_arm(vehicle, config, arm, draw, v0, options)
+    if animation is not None:  # in the worker, beside its run: the GIFs are made in parallel too
+        from stepclimb_ros.sim.animation import animate_run
+
+        title = (
+            f"{arm.value}, draw {draw.index}: {1000 * config.total_height:.0f} mm, friction "
+            f"{config.floor_friction:g}; {result.reason}"
+        )
+        animate_run(result.record, vehicle, config, animation, f"{arm.value}_draw{draw.index:02d}", title)
     summary = {
         "arm": arm.value,
         "draw": draw.index,
@@ -271,13 +280,15 @@ def table2(
     arms: Sequence[Arm] = ARMS,
     jobs: int = 1,
     ranges: PerturbationRanges | None = None,
+    animation: Path | None = None,
 ) -> tuple[dict[str, Any], dict[str, ClimbResult]]:
     """Every arm over ``config``'s step on ``repeats`` draws: the JSON of ``stepclimb-experiment
     table2`` (per arm its ensemble and its runs, and the paired differences), and draw 0's runs
-    (for the figures and the bags)."""
+    (for the figures and the bags). ``animation``: a directory for each run's GIF,
+    ``ARM_drawNN.gif`` (:mod:`stepclimb_ros.sim.animation`)."""
     options = options or RunOptions()
     draws = ensemble_draws(config.seed, repeats, len(vehicle.wheels), symmetric, ranges)
-    work = [(vehicle, config, arm, draw, v0, options, draw.index == 0) for arm in arms for draw in draws]
+    work = [(vehicle, config, arm, draw, v0, options, draw.index == 0, animation) for arm in arms for draw in draws]
     outcomes = parallel_map(_run_summary, work, jobs, progress)
     runs: dict[str, list[dict[str, Any]]] = {arm.value: [] for arm in arms}
     first: dict[str, ClimbResult] = {}

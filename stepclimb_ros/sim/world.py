@@ -200,10 +200,16 @@ class World:
             self._incidence[carrier, index] -= 1.0
         self._velocity_cache: tuple[NDArray[np.float64], NDArray[np.float64]] = (np.zeros((0, 3)), np.zeros((0, 3)))
         self._chassis = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "chassis")
+        self._contacts_time, self._chassis_touching = math.nan, False
         self._root_of_wheel = np.array(model.body_rootid[self._wheel_bodies])
         roots = set(self._root_of_wheel.tolist())
         self._root = roots.pop() if len(roots) == 1 else -1
         """The one tree every wheel hangs in (the vehicle's free body), or -1."""
+        # As lists, for the contact pass's Python loop.
+        self._wheel_of_geom_list: list[int] = self._wheel_of_geom.tolist()
+        self._wheel_bodies_list: list[int] = self._wheel_bodies.tolist()
+        self._root_of_wheel_list: list[int] = self._root_of_wheel.tolist()
+        self._pair_row_list: list[list[int]] = self._pair_row.tolist()
         self.edges = terrain_edges(config)
         accelerometer = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, TILT_SITE)
         self._accelerometer = slice(int(model.sensor_adr[accelerometer]), int(model.sensor_adr[accelerometer]) + 3)
@@ -240,10 +246,10 @@ class World:
         """One physics step with ``torques`` (N m per wheel, clamped to ``drive_torque_limit``) held."""
         if torques is not None:
             requested = np.asarray(torques, dtype=float)
-            if not np.all(np.isfinite(requested)):
+            if not np.isfinite(requested).all():
                 raise SimulationInputError(f"wheel torques {list(requested)} are not finite")
             limit = self.config.drive_torque_limit
-            self.torques = np.clip(requested, -limit, limit)
+            self.torques = np.minimum(np.maximum(requested, -limit), limit)  # np.clip's result, at a third of its cost
         model, data = self.model, self.data
         # Friction changes only where a wheel starts or stops slipping or meets an edge.
         friction_state = (self._slipping.tobytes(), self._pair_at_edge.tobytes())
@@ -293,52 +299,75 @@ class World:
         return self._velocity_cache
 
     def _update_contacts(self) -> None:
+        """Every wheel's contact, slip (the speed of its fastest contact point over the terrain),
+        contact normal (its deepest contact's, into the wheel) and whether a pair touches an edge.
+
+        One pass over MuJoCo's contact list in Python floats: with the handful of contacts a
+        vehicle has, numpy's cost per call (about 60 calls on arrays of 7 rows) was four times the
+        arithmetic. The operations are numpy's, in its order, so the results are the same to the
+        bit (a test compares both, step by step, over a climb)."""
         data = self.data
         count = len(self._wheel_bodies)
-        self._contact = np.zeros(count, dtype=bool)
-        self._normals = np.zeros((count, 3))
-        self._pair_at_edge = np.zeros(len(self._pair_ids), dtype=bool)
-        slip = np.zeros(count)
+        self._contacts_time, self._chassis_touching = float(data.time), False
+        contact, slip = [False] * count, [0.0] * count
+        normals: list[tuple[float, float, float]] = [(0.0, 0.0, 0.0)] * count
+        depth = [math.inf] * count
+        at_edge = [False] * len(self._pair_ids)
+        touching = []
         if data.ncon:
             contacts = data.contact
-            geoms = contacts.geom
-            wheel_of = self._wheel_of_geom[geoms]  # -1 where the geom is not a wheel
-            rows, sides = np.nonzero(wheel_of >= 0)
-            if rows.size:
-                wheels = wheel_of[rows, sides]
-                bodies = self._wheel_bodies[wheels]
-                # Velocities of the touching wheels only, as _velocities computes them for all bodies.
-                velocity = data.cvel[bodies]
-                angular = velocity[:, :3]
-                origin = data.xpos[bodies]
-                com = data.subtree_com[self._root] if self._root >= 0 else data.subtree_com[self._root_of_wheel[wheels]]
-                linear = velocity[:, 3:] + _cross(angular, origin - com)
-                point = contacts.pos[rows] - origin
-                sliding = linear + _cross(angular, point)
-                normal = contacts.frame[rows, :3]
-                tangential = sliding - (sliding * normal).sum(1)[:, None] * normal
-                self._contact[wheels] = True
-                speeds = np.sqrt((tangential * tangential).sum(1))
-                # The fastest contact of a wheel is its slip: assigned last, it wins.
-                by_speed = np.argsort(speeds, kind="stable")
-                slip[wheels[by_speed]] = speeds[by_speed]
+            wheel_of = self._wheel_of_geom_list
+            geoms = contacts.geom.tolist()
+            self._chassis_touching = any(self._chassis in pair for pair in geoms)
+            touching = [
+                (row, side, wheel_of[geom])
+                for row, pair in enumerate(geoms)
+                for side, geom in enumerate(pair)
+                if wheel_of[geom] >= 0
+            ]
+        if touching:
+            cvel, xpos, subtree_com = data.cvel.tolist(), data.xpos.tolist(), data.subtree_com.tolist()
+            position, frame, dist = contacts.pos.tolist(), contacts.frame.tolist(), contacts.dist.tolist()
+            bodies, roots, pair_row = self._wheel_bodies_list, self._root_of_wheel_list, self._pair_row_list
+            for row, side, wheel in touching:
+                body = bodies[wheel]
+                w0, w1, w2, v0, v1, v2 = cvel[body]
+                o0, o1, o2 = xpos[body]
+                c0, c1, c2 = subtree_com[roots[wheel]]
+                # The wheel centre's velocity from MuJoCo's com-based cvel (as _velocities).
+                r0, r1, r2 = o0 - c0, o1 - c1, o2 - c2
+                l0, l1, l2 = v0 + (w1 * r2 - w2 * r1), v1 + (w2 * r0 - w0 * r2), v2 + (w0 * r1 - w1 * r0)
+                # The contact point's velocity, then its part in the contact plane.
+                p0, p1, p2 = position[row]
+                p0, p1, p2 = p0 - o0, p1 - o1, p2 - o2
+                s0, s1, s2 = l0 + (w1 * p2 - w2 * p1), l1 + (w2 * p0 - w0 * p2), l2 + (w0 * p1 - w1 * p0)
+                n0, n1, n2 = frame[row][:3]
+                along = s0 * n0 + s1 * n1 + s2 * n2
+                t0, t1, t2 = s0 - along * n0, s1 - along * n1, s2 - along * n2
+                speed = math.sqrt(t0 * t0 + t1 * t1 + t2 * t2)
+                contact[wheel] = True
+                slip[wheel] = max(slip[wheel], speed)  # the fastest contact of a wheel is its slip
                 # The contact frame's normal points from geom1 to geom2; into the wheel it is
-                # +normal where the wheel is geom2. The deepest contact of a wheel wins.
-                into_wheel = np.where(sides[:, None] == 1, normal, -normal)
-                order = np.argsort(-contacts.dist[rows])
-                self._normals[wheels[order]] = into_wheel[order]
+                # +normal where the wheel is geom2. The deepest contact of a wheel wins (the
+                # later one of two as deep).
+                into = (n0, n1, n2) if side == 1 else (-n0, -n1, -n2)
+                if dist[row] <= depth[wheel]:
+                    depth[wheel], normals[wheel] = dist[row], into
                 # On a step's edge the contact normal leans away from vertical (module docstring).
-                pair_rows = self._pair_row[wheels, geoms[rows, 1 - sides]]
-                known = pair_rows >= 0
-                self._pair_at_edge[pair_rows[known]] = np.abs(into_wheel[known, 2]) < EDGE_COS
-        self._sliding = slip
-        self._slipping = slip > self.config.slip_speed
+                pair = pair_row[wheel][geoms[row][1 - side]]
+                if pair >= 0:
+                    at_edge[pair] = abs(into[2]) < EDGE_COS
+        self._contact = np.array(contact)
+        self._normals = np.array(normals)
+        self._pair_at_edge = np.array(at_edge)
+        self._sliding = np.array(slip)
+        self._slipping = self._sliding > self.config.slip_speed
 
     # -- state ----------------------------------------------------------------------------------
     def wheel_speeds(self) -> NDArray[np.float64]:
-        angular = self.data.cvel[:, :3]  # world-frame angular velocities; no linear part needed
-        relative = angular[self._wheel_bodies] - angular[self._carriers]
-        speeds: NDArray[np.float64] = np.sum(relative * self._axes(), axis=1)
+        cvel = self.data.cvel  # world-frame angular velocities in the first three columns
+        relative = cvel[self._wheel_bodies, :3] - cvel[self._carriers, :3]
+        speeds: NDArray[np.float64] = (relative * self._axes()).sum(1)
         return speeds
 
     def wheel_state(self) -> WheelState:
@@ -452,6 +481,8 @@ class World:
 
     def chassis_contact(self) -> bool:
         """The chassis box touches the terrain (a step edge)."""
+        if self._contacts_time == self.data.time:
+            return self._chassis_touching  # found by the step's contact pass
         return bool(self.data.ncon) and bool((self.data.contact.geom == self._chassis).any())
 
     def total_mass(self) -> float:

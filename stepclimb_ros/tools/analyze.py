@@ -35,6 +35,7 @@ if TYPE_CHECKING:
 
     from stepclimb_ros.bags.analysis import Analysis
     from stepclimb_ros.core.vehicle import Vehicle
+    from stepclimb_ros.sim.config import SimulationConfig
 
 
 def format_run(summary: dict[str, Any]) -> str:
@@ -137,6 +138,19 @@ def _save(fig: Any, path: Path) -> Path:
     return path
 
 
+def _terrain(args: argparse.Namespace) -> SimulationConfig:
+    """The terrain an animation draws: the params file's simulation settings, and ``--step-height``."""
+    from stepclimb_ros.core.params_file import load_params_file
+    from stepclimb_ros.sim.config import SimulationConfig
+
+    config = SimulationConfig.from_parameters(load_params_file(args.params or default_params_path()))
+    if args.step_height is not None:
+        if not (math.isfinite(args.step_height) and 0.0 < args.step_height <= 0.5):
+            raise StepclimbError(f"--step-height {args.step_height}: expected a height in (0, 0.5] m")
+        config = config.with_step(height=args.step_height)
+    return config
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="stepclimb-analyze",
@@ -161,6 +175,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         help="without ground truth: slip from this vehicle-speed topic (nav_msgs/Odometry or "
         "geometry_msgs/TwistStamped), the same speed for every wheel",
     )
+    parser.add_argument(
+        "--animation",
+        type=Path,
+        default=None,
+        help="write each bag's side view as an animated GIF, DIR/<bag>.gif (needs the simulator's ground truth)",
+    )
+    parser.add_argument(
+        "--step-height",
+        type=float,
+        default=None,
+        help="m: the step the animation draws (a bag does not carry the terrain; default: the params file's "
+        "simulation step)",
+    )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
     from stepclimb_ros.bags.analysis import analyze, read_bag
@@ -170,6 +197,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         for option, directory in (
             ("--plots", args.plots),
             ("--json", args.json.parent if args.json is not None else None),
+            ("--animation", args.animation),
         ):
             if directory is not None:  # before any bag is read: a bad path costs nothing
                 try:
@@ -179,6 +207,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                         f"{option} {directory}: cannot be a directory ({exc.strerror or exc})"
                     ) from None
         vehicle = load_vehicle(args.params or default_params_path())
+        terrain = _terrain(args) if args.animation is not None else None
         for bag in args.bags:
             bars: list[Any] = []
 
@@ -195,11 +224,22 @@ def main(argv: Sequence[str] | None = None) -> int:
                 bars[0].update(done - bars[0].n)
 
             try:
-                analysis = analyze(read_bag(bag, vehicle, progress, args.speed_topic), vehicle)
+                data = read_bag(bag, vehicle, progress, args.speed_topic)
+                analysis = analyze(data, vehicle)
             finally:
                 for bar in bars:
                     bar.close()
             print(format_run(analysis.summary) + "\n")
+            if terrain is not None:
+                from stepclimb_ros.bags.analysis import climb_frames
+                from stepclimb_ros.sim.animation import write_animation
+
+                name = bag.name if bag.is_dir() else bag.stem
+                title = f"{name}: {analysis.summary['mode']} reference"
+                path = write_animation(
+                    climb_frames(data, analysis), vehicle, terrain, args.animation / f"{name}.gif", title
+                )
+                print(f"animation: {path}\n")
             if args.plots is not None:
                 written = figures(analysis, vehicle, args.plots, bag.name)
                 print("plots: " + ", ".join(str(p) for p in written) + "\n")

@@ -67,6 +67,12 @@ TABLE2_REPEATS = 6
 figures use more (its "How many draws" says how many and why)."""
 
 
+ANIMATION_HELP = (
+    "write each run's side view as an animated GIF into this directory: the wheels coloured by their slip, "
+    'the references against the encoders (doc/results.md, "Watching a climb")'
+)
+
+
 def _add_common(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--params",
@@ -180,6 +186,7 @@ def parse_args(argv: Sequence[str]) -> argparse.Namespace:
         default=None,
         help="also write draw 0's runs as rosbag2 bags, BAG/<reference> (stepclimb-analyze reads them)",
     )
+    table.add_argument("--animation", type=Path, default=None, help=ANIMATION_HELP)
     highest = commands.add_parser("max-step", help="highest step each reference climbs, by bisection")
     _add_common(highest)
     highest.add_argument("--tolerance", type=float, default=0.002, help="bisection tolerance, m (default 0.002)")
@@ -245,6 +252,7 @@ def parse_args(argv: Sequence[str]) -> argparse.Namespace:
         "--step-height", type=float, default=0.065, help="m (default 0.065); the down scenario uses the same drop"
     )
     check.add_argument("--repeats", type=int, default=1, help="draws per scenario, their errors pooled (default 1)")
+    check.add_argument("--animation", type=Path, default=None, help=ANIMATION_HELP)
     args = command_line(parser).parse_args(argv)
     if args.sensor_noise is not None and not (math.isfinite(args.sensor_noise) and args.sensor_noise >= 0):
         parser.error(f"--sensor-noise {args.sensor_noise}: expected a number >= 0")
@@ -522,9 +530,12 @@ def run_table2(args: argparse.Namespace, vehicle: Vehicle, config: SimulationCon
             symmetric=args.symmetric,
             arms=arms(args),
             jobs=args.jobs,
+            animation=args.animation,
         )
     finally:
         progress.shutdown()
+    if args.animation is not None:
+        print(f"animations: {args.animation}/<reference>_drawNN.gif")
     # The gains the runs used: the params file's for the reference wheel (all wheels share them by default).
     driver = (options.node_settings or {}).get("wheel_driver_node", {})
     gains = PidGains.of_wheel(driver, vehicle.reference_wheel)
@@ -703,10 +714,13 @@ def run_kinematics(args: argparse.Namespace, vehicle: Vehicle, config: Simulatio
     draws = ensemble_draws(config.seed, args.repeats, len(vehicle.wheels), args.symmetric)
     try:
         document, results = kinematics_check(
-            vehicle, config, height=args.step_height, v0=args.v0, progress=progress, draws=draws, jobs=args.jobs
-        )
+            vehicle, config, height=args.step_height, v0=args.v0, progress=progress, draws=draws, jobs=args.jobs,
+            animation=args.animation,
+        )  # fmt: skip
     finally:
         progress.shutdown()
+    if args.animation is not None:
+        print(f"animations: {args.animation}/<scenario>_drawNN.gif")
     print(
         format_kinematics(
             document, [(f"{r.scenario.name}" + (f" #{r.draw}" if args.repeats > 1 else ""), r.climbed) for r in results]
@@ -760,6 +774,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         "kinematics": run_kinematics,
         "calibrate": run_calibrate,
     }
+    animation = getattr(args, "animation", None)
+    if animation is not None:  # before any run: a bad path costs nothing
+        try:
+            animation.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            print(
+                f"stepclimb-experiment: --animation {animation}: cannot be a directory ({exc.strerror or exc})",
+                file=sys.stderr,
+            )
+            return 2
     start = time.perf_counter()
     print(f"profile {args.profile}: {PROFILES[args.profile].summary}")
     try:

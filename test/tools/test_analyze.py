@@ -9,6 +9,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from stepclimb_ros.bags.recording import BagWriter
@@ -35,6 +36,8 @@ def runs(tmp_path_factory):
             str(directory / "table2.json"),
             "--bag",
             str(directory / "bags"),
+            "--animation",
+            str(directory / "animation"),
         ],
         capture_output=True,
         text=True,
@@ -42,6 +45,62 @@ def runs(tmp_path_factory):
     )
     assert completed.returncode == 0, completed.stderr
     return json.loads((directory / "table2.json").read_text()), directory / "bags"
+
+
+def _frames(path: Path) -> list[np.ndarray]:
+    from PIL import Image, ImageSequence
+
+    with Image.open(path) as image:
+        return [np.asarray(frame.convert("RGB"), dtype=float) for frame in ImageSequence.Iterator(image)]
+
+
+def test_table2_writes_a_gif_of_every_run_that_moves(runs) -> None:
+    """--animation: one GIF per run at 10 frames per simulated second, the vehicle moving in it."""
+    table2, bags = runs
+    for arm in ("fixed", "configuration"):
+        frames = _frames(bags.parent / "animation" / f"{arm}_draw00.gif")
+        duration = table2[arm]["runs"][0]["simulated_s"]
+        assert abs(len(frames) - 10 * duration) <= 2, (len(frames), duration)
+        assert frames[0].shape == (403, 504, 3)
+        side = slice(30, 200)  # the side view, under the title
+        assert np.abs(frames[0][side] - frames[-1][side]).mean() > 1.0, "the vehicle did not move between the frames"
+
+
+def test_a_bag_with_ground_truth_animates_as_its_run(runs, tmp_path) -> None:
+    """stepclimb-analyze --animation draws from the bag what table2 drew from the run: the same
+    frames, but for the title."""
+    _, bags = runs
+    completed = subprocess.run(
+        [*ANALYZE, str(bags / "configuration"), "--animation", str(tmp_path)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert completed.returncode == 0, completed.stderr
+    assert f"animation: {tmp_path / 'configuration.gif'}" in completed.stdout
+    from_bag, from_run = (
+        _frames(tmp_path / "configuration.gif"),
+        _frames(bags.parent / "animation" / "configuration_draw00.gif"),
+    )
+    assert len(from_bag) == len(from_run)
+    body = slice(65, None)  # all but the title
+    differences = [np.abs(a[body] - b[body]).mean() for a, b in zip(from_bag, from_run)]
+    # The same pictures: 0.009 of a colour level apart on average (each GIF's palette is its own).
+    assert max(differences) < 0.1, differences
+
+
+def test_an_animation_needs_the_ground_truth(runs, tmp_path) -> None:
+    _, bags = runs
+    _copy(bags / "configuration", tmp_path / "robot", {"/wheel_reference", "/wheel_states", "/joint_states"})
+    completed = subprocess.run(
+        [*ANALYZE, str(tmp_path / "robot"), "--animation", str(tmp_path / "gif")],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    lines = completed.stderr.strip().splitlines()
+    assert completed.returncode == 2 and len(lines) == 1, completed.stderr
+    assert "has no /ground_truth/wheels and /ground_truth/odometry: an animation draws" in lines[0]
 
 
 def test_a_bag_of_a_table2_run_gives_the_runners_numbers(runs, tmp_path) -> None:

@@ -203,6 +203,7 @@ def test_max_step_json_shape(tmp_path) -> None:
         (["table2", "--edge-friction", "nan"], "--edge-friction nan: expected a positive number"),
         (["kinematics", "--step-height", "-0.1"], "--step-height -0.1: expected 0 < height <= 0.5 m"),
         (["table2", "--body-velocity", "guess"], "invalid choice: 'guess'"),
+        (["table2", "--animation", "/proc/version/gif"], "--animation /proc/version/gif: cannot be a directory"),
     ],
 )
 def test_bad_options_exit_2_and_name_the_value(arguments, message) -> None:
@@ -218,8 +219,13 @@ def test_kinematics_against_ground_truth(tmp_path) -> None:
     the front and rear rows. Measured when this was written (RMS rad/s, front / middle / rear,
     all scenarios): exact 0.22 / 0.04 / 0.10; row_median/true_speed 0.33 / 0.11 / 0.39;
     eq13/true_speed 1.15 / 0.11 / 1.30; fixed 1.54 / 1.79 / 1.76."""
-    completed = run("kinematics", "--json", str(tmp_path / "k.json"), "--plots", str(tmp_path))
+    completed = run(
+        "kinematics", "--json", str(tmp_path / "k.json"), "--plots", str(tmp_path), "--animation", str(tmp_path / "gif")
+    )
     assert completed.returncode == 0, completed.stderr
+    assert sorted(p.name for p in (tmp_path / "gif").iterdir()) == [
+        "diagonal_draw00.gif", "down_draw00.gif", "up_draw00.gif"
+    ]  # fmt: skip
     document = json.loads((tmp_path / "k.json").read_text())
     cases = {"fixed", "exact", "oracle", "odometry/sensors", "odometry/sensors/scaled"} | {
         f"{m}/{k}" for m in ("eq13", "row_median") for k in ("true_speed", "sensors", "sensors/scaled")
