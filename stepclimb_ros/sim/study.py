@@ -17,7 +17,6 @@ from __future__ import annotations
 import dataclasses
 import enum
 import math
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, TypeVar
 
@@ -30,6 +29,7 @@ from stepclimb_ros.share import default_params_path
 from stepclimb_ros.sim.experiment import V0, load_node_settings, run_climb
 from stepclimb_ros.sim.oracle import OracleVelocity
 from stepclimb_ros.sim.perturbation import SYMMETRIC, PerturbationRanges, draw_perturbations
+from stepclimb_ros.sim.runner import Execution, Journaled, run_all, study_fingerprint
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Iterable, Mapping, Sequence
@@ -183,19 +183,7 @@ def parallel_map(
     progress: Callable[[], None] | None = None,
 ) -> list[ResultT]:
     """``function`` over ``arguments`` in order, on ``jobs`` worker processes (1: in this one)."""
-    results: list[ResultT] = []
-    if jobs > 1 and len(arguments) > 1:
-        with ProcessPoolExecutor(max_workers=min(jobs, len(arguments))) as pool:
-            for result in pool.map(function, arguments):
-                results.append(result)
-                if progress:
-                    progress()
-    else:
-        for argument in arguments:
-            results.append(function(argument))
-            if progress:
-                progress()
-    return results
+    return run_all(function, arguments, Execution(jobs=jobs), progress)
 
 
 def _run_summary(
@@ -347,6 +335,15 @@ def _bisect_arm(
     return arm.value, draw.index, bisect_max_step(climbs, 0.0, min(0.25, limit + 0.02), tolerance)
 
 
+BISECTIONS: Journaled[tuple[Vehicle, SimulationConfig, Arm, Draw, float, float, RunOptions], tuple[str, int, float]]
+BISECTIONS = Journaled(
+    key=lambda work: f"{work[2].value} draw {work[3].index}",
+    encode=list,
+    decode=lambda payload, _: (str(payload[0]), int(payload[1]), float(payload[2])),
+)
+"""A max-step journal: one line per reference and draw, its highest step."""
+
+
 def max_step(
     vehicle: Vehicle,
     config: SimulationConfig,
@@ -359,15 +356,19 @@ def max_step(
     arms: Sequence[Arm] = ARMS,
     jobs: int = 1,
     ranges: PerturbationRanges | None = None,
+    execution: Execution | None = None,
 ) -> dict[str, Any]:
     """The JSON of ``stepclimb-experiment max-step``: per arm and draw the highest step by
-    bisection, their mean and interval, and the paired differences."""
+    bisection, their mean and interval, and the paired differences. ``execution``: where the
+    bisections run (:mod:`stepclimb_ros.sim.runner`; default ``jobs`` local processes)."""
     limit = vehicle.wheel_radius + vehicle.chassis.clearance  # the chassis underside above ground
     options = options or RunOptions()
     draws = ensemble_draws(config.seed, repeats, len(vehicle.wheels), symmetric, ranges)
     work = [(vehicle, config, arm, draw, v0, tolerance, options) for arm in arms for draw in draws]
+    execution = execution or Execution(jobs=jobs)
+    execution.study = study_fingerprint("max-step", work)
     heights: dict[str, dict[int, float]] = {arm.value: {} for arm in arms}
-    for arm_name, index, height in parallel_map(_bisect_arm, work, jobs, progress):
+    for arm_name, index, height in run_all(_bisect_arm, work, execution, progress, BISECTIONS):
         heights[arm_name][index] = height
     result: dict[str, Any] = {
         "mechanical_limit_m": limit,
@@ -442,6 +443,23 @@ def _run_point(
     return {"point": point, "draw": point.draw.index, **result.summary()}
 
 
+def _point_key(arguments: tuple[Vehicle, SimulationConfig, SweepPoint, float, RunOptions, float | None]) -> str:
+    point = arguments[2]
+    return (
+        f"friction {point.friction!r} height {point.height!r} torque {point.torque_limit!r} settings "
+        f"{list(point.settings)} {point.arm.value} draw {point.draw.index}"
+    )
+
+
+SWEEP_RUNS: Journaled[tuple[Vehicle, SimulationConfig, SweepPoint, float, RunOptions, float | None], dict[str, Any]]
+SWEEP_RUNS = Journaled(
+    key=_point_key,
+    encode=lambda outcome: {k: v for k, v in outcome.items() if k != "point"},
+    decode=lambda payload, arguments: {"point": arguments[2], **payload},
+)
+"""A sweep journal: one line per run, its summary (the point is the study's, by its key)."""
+
+
 def sweep(
     vehicle: Vehicle,
     config: SimulationConfig,
@@ -451,11 +469,16 @@ def sweep(
     progress: Callable[[], None] | None = None,
     options: RunOptions | None = None,
     step_friction: float | None = None,
+    execution: Execution | None = None,
 ) -> list[dict[str, Any]]:
     """Run every point; one row per (friction, height, torque limit, arm) (:func:`summarise`). A
-    point's friction is the floor's and, unless ``step_friction`` is given, the step's too."""
+    point's friction is the floor's and, unless ``step_friction`` is given, the step's too.
+    ``execution``: where the runs run and whether they stream to a journal
+    (:mod:`stepclimb_ros.sim.runner`; default ``jobs`` local processes)."""
     arguments = [(vehicle, config, point, v0, options or RunOptions(), step_friction) for point in points]
-    return summarise(parallel_map(_run_point, arguments, jobs, progress))
+    execution = execution or Execution(jobs=jobs)
+    execution.study = study_fingerprint("sweep", arguments)
+    return summarise(run_all(_run_point, arguments, execution, progress, SWEEP_RUNS))
 
 
 def summarise(outcomes: Iterable[dict[str, Any]]) -> list[dict[str, Any]]:

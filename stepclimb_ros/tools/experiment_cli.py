@@ -31,6 +31,7 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from stepclimb_ros import INTERRUPTED
 from stepclimb_ros.core.errors import StepclimbError
 from stepclimb_ros.core.metrics import GROUPS
 from stepclimb_ros.core.params_file import load_params_file
@@ -43,6 +44,7 @@ from stepclimb_ros.sim.calibration import CalibrationTarget
 from stepclimb_ros.sim.config import DEFAULT_PROFILE, PROFILES, SimulationConfig, with_profile
 from stepclimb_ros.sim.experiment import DEFAULT_GAINS, V0, load_node_settings
 from stepclimb_ros.sim.oracle import OracleVelocity
+from stepclimb_ros.sim.runner import Execution
 from stepclimb_ros.sim.study import (
     ARMS,
     PAPER_MAX_STEP,
@@ -71,6 +73,25 @@ ANIMATION_HELP = (
     "write each run's side view as an animated GIF into this directory: the wheels coloured by their slip, "
     'the references against the encoders (doc/results.md, "Watching a climb")'
 )
+
+
+def _add_study(parser: argparse.ArgumentParser) -> None:
+    """Where the runs execute, and the journal (sweep, max-step; :mod:`stepclimb_ros.sim.runner`)."""
+    parser.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="run on a Dask distributed cluster: its scheduler's address, tcp://HOST:PORT (or tls://, with "
+        "DASK_DISTRIBUTED__COMM__TLS__* set; doc/studies.md); default: --jobs local processes",
+    )
+    parser.add_argument(
+        "--resume",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="the --json file of an interrupted study (one JSON line per finished run): run only the missing "
+        "runs; the result goes to --json, or to FILE",
+    )
 
 
 def _add_common(parser: argparse.ArgumentParser) -> None:
@@ -193,6 +214,7 @@ def parse_args(argv: Sequence[str]) -> argparse.Namespace:
     highest.add_argument(
         "--repeats", type=int, default=3, help="draws, a bisection for each reference on each (default 3)"
     )
+    _add_study(highest)
     grid = commands.add_parser("sweep", help="success and metrics over friction x step height x torque limit")
     _add_common(grid)
     grid.add_argument("--frictions", type=float, nargs="+", default=[0.6, 0.8, 1.0, 1.2])
@@ -205,6 +227,7 @@ def parse_args(argv: Sequence[str]) -> argparse.Namespace:
         help="N m, of the drives and the PIDs (default: simulation.drive_torque_limit)",
     )
     grid.add_argument("--repeats", type=int, default=3, help="draws per cell, each run by every reference (default 3)")
+    _add_study(grid)
     fit = commands.add_parser(
         "calibrate", help="fit the simulator's unknowns to the paper's fixed-reference baseline (25.7 %% slip, 72 mm)"
     )
@@ -569,9 +592,11 @@ def run_max_step(args: argparse.Namespace, vehicle: Vehicle, config: SimulationC
             symmetric=args.symmetric,
             arms=arms(args),
             jobs=args.jobs,
+            execution=(study := execution(args)),
         )
     finally:
         progress.shutdown()
+    print(study.summary())
     print(
         f"highest step climbed (bisection to {1000 * args.tolerance:g} mm), friction {config.floor_friction:g} / "
         f"{config.step_friction:g}, {describe_draws(result)}:"
@@ -598,6 +623,11 @@ def run_max_step(args: argparse.Namespace, vehicle: Vehicle, config: SimulationC
     return result
 
 
+def execution(args: argparse.Namespace) -> Execution:
+    """Where a sweep's or a max-step's runs execute, and the --json file they stream to."""
+    return Execution(jobs=args.jobs, scheduler=args.scheduler, journal=args.json, resume=args.resume)
+
+
 def run_sweep(args: argparse.Namespace, vehicle: Vehicle, config: SimulationConfig) -> dict[str, Any]:
     torques = args.torque_limits or [config.drive_torque_limit]
     draws = ensemble_draws(config.seed, args.repeats, len(vehicle.wheels), args.symmetric)
@@ -613,9 +643,11 @@ def run_sweep(args: argparse.Namespace, vehicle: Vehicle, config: SimulationConf
             progress=progress,
             options=run_options(args, vehicle),
             step_friction=args.step_friction,
+            execution=(study := execution(args)),
         )
     finally:
         progress.shutdown()
+    print(study.summary())
     print(
         f"{len(points)} runs, {args.repeats} draws per cell{' (symmetric)' if args.symmetric else ''}: success rate, "
         "and mean +- sd over the runs that climbed of the average slip, "
@@ -774,6 +806,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         "kinematics": run_kinematics,
         "calibrate": run_calibrate,
     }
+    if getattr(args, "resume", None) is not None and args.json is None:
+        args.json = args.resume  # the finished study replaces its journal
     animation = getattr(args, "animation", None)
     if animation is not None:  # before any run: a bad path costs nothing
         try:
@@ -791,6 +825,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except StepclimbError as exc:  # a setting only a run checks (calibrate's --grid values)
         print(error_line("stepclimb-experiment", exc), file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        journal = args.json if args.command in ("sweep", "max-step") else None
+        kept = f"; the finished runs are in {journal}: --resume {journal} runs the rest" if journal else ""
+        print(f"stepclimb-experiment: interrupted (SIGINT){kept}", file=sys.stderr)
+        return INTERRUPTED
     wall = time.perf_counter() - start
     print(f"wall time {wall:.1f} s")
     if args.command != "kinematics":  # its JSON is {CASE: ...} alone
