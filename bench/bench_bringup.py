@@ -5,6 +5,9 @@ factor ``stepclimb-bringup --sim`` achieves over a long drive (simulated time, i
   running, beside a bare rclpy process with one node (the floor any ROS 2 Python process pays):
   the robot's graph (every node, CAN on a virtual channel where no drive answers) and the
   simulated graph driving at 0.1 m/s.
+* CPU at standstill: ``stepclimb-bringup --sim`` with nobody on ``cmd_vel``, its process's CPU
+  time (user + system, /proc) over ``--standstill-seconds`` (default 30) after 10 s to settle, as
+  a fraction of one core (issue 21: under half a core; another machine of this kind measured 1.06).
 * The factor is what the simulation reports at exit (simulated over wall seconds, asked for 1),
   with the share of wall time it spent waiting for the graph in lockstep, after ``--duration``
   seconds of wall time (default 600) of driving at 0.1 m/s on a flat floor. A factor below 1 is
@@ -72,11 +75,39 @@ def run(argv: list[str], seconds: float, drive: bool) -> tuple[float, str]:
         node.destroy_node()
 
 
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU time of a process (/proc/PID/stat, fields 14 and 15)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def standstill_cpu(argv: list[str], settle: float, window: float) -> float:
+    """Fraction of one core ``argv`` uses over ``window`` s, ``settle`` s after it started, with
+    nobody on cmd_vel."""
+    process = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        time.sleep(settle)
+        if process.poll() is not None:
+            raise RuntimeError(f"{argv} exited early")
+        start, cpu = time.monotonic(), cpu_seconds(process.pid)
+        time.sleep(window)
+        return (cpu_seconds(process.pid) - cpu) / (time.monotonic() - start)
+    finally:
+        process.send_signal(signal.SIGINT)
+        try:
+            process.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            process.kill()
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=600.0, help="seconds of wall time driving (default 600)")
     parser.add_argument("--memory-seconds", type=float, default=10.0)
+    parser.add_argument("--standstill-seconds", type=float, default=30.0)
     args = parser.parse_args()
+    standstill = standstill_cpu([*BRINGUP, "--sim"], 10.0, args.standstill_seconds)
+    print(f"bringup --sim at standstill: {standstill:.2f} of a core over {args.standstill_seconds:g} s")
     rclpy.init()
     try:
         bare, _ = run(BARE, args.memory_seconds, drive=False)
@@ -111,6 +142,7 @@ def main() -> None:
     )
     record(
         [
+            entry("bringup_sim_standstill_cpu", standstill, "cores", 0.5),
             entry("peak_memory_bringup", robot, "MiB", bare),
             entry("peak_memory_bringup_sim", simulated, "MiB", bare),
             entry("real_time_factor_bringup_sim", factor, "x", 1.0),

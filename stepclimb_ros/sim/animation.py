@@ -24,6 +24,7 @@ import matplotlib
 matplotlib.use("Agg")  # files only; no display on a robot computer or in CI
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import LineCollection
 from matplotlib.patches import Circle, Polygon
 from PIL import Image
@@ -209,15 +210,16 @@ def write_animation(
     for artist in animated:
         artist.set_animated(True)  # left out of the background, drawn per frame
     canvas = figure.canvas
+    assert isinstance(canvas, FigureCanvasAgg)  # matplotlib.use("Agg") above
     figure.set_dpi(dpi)
     canvas.draw()
-    background = canvas.copy_from_bbox(figure.bbox)  # type: ignore[attr-defined]
+    background = canvas.copy_from_bbox(figure.bbox)
     images = []
     for sample in _frame_indices(frames.time, fps):
-        canvas.restore_region(background)  # type: ignore[attr-defined]
+        canvas.restore_region(background)
         for artist in draw(sample):
             artist.axes.draw_artist(artist)
-        rgb = Image.fromarray(np.asarray(canvas.buffer_rgba())[:, :, :3])  # type: ignore[attr-defined]
+        rgb = Image.fromarray(np.asarray(canvas.buffer_rgba())[:, :, :3])
         images.append(rgb.quantize(colors=96, method=Image.Quantize.FASTOCTREE))
     plt.close(figure)
     images[0].save(path, save_all=True, append_images=images[1:], duration=round(1000 / fps), loop=0)
