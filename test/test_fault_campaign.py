@@ -31,11 +31,12 @@ import sys
 import threading
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, cast
+from typing import TYPE_CHECKING, cast
 
 import can
 import pytest
 import rclpy
+from bag_tools import bag_velocities, write_numbered_references
 from campaign import Campaign
 from can_processes import BIN, WHEELS, CanServer, Emulator
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -1599,7 +1600,7 @@ def test_campaign_on_files_and_arguments(params_path, tmp_path) -> None:
             assert analyzed.returncode == 2 and "--reindex" in analyzed.stderr, analyzed.stderr[-300:]
             recovered = subprocess.run([*record, "--reindex", str(bag)], capture_output=True, text=True, timeout=120)
             assert recovered.returncode == 0, recovered.stderr[-300:]
-            found = _bag_velocities(bag)
+            found = bag_velocities(bag)
             assert found == sent[: len(found)], "the recovered messages are not the first ones written"
             assert len(found) >= 100 * int(cut * 10 - 1), (
                 f"{len(found)} of {len(sent)} recovered from a file cut at {cut:.0%}"
@@ -1653,36 +1654,8 @@ def _wait_for_library(process: subprocess.Popen, library: str, timeout: float) -
 
 def _chunked_bag(path, chunks: int, per_chunk: int):
     """A closed MCAP bag of ``chunks`` chunks (a checkpoint closes each), and the velocities written."""
-    import numpy as np
+    from stepclimb_ros.bags.recording import BagWriter
 
-    from stepclimb_ros.bags.recording import BagWriter, typestore
-
-    types = typestore().types
-    sent = []
     with BagWriter(path) as bag:
-        bag.add_topic("/wheel_reference", "sensor_msgs/msg/JointState")
-        for k in range(chunks * per_chunk):
-            bag.serialize_and_write(
-                "/wheel_reference",
-                1_000 + k,
-                types["sensor_msgs/msg/JointState"](
-                    header=types["std_msgs/msg/Header"](
-                        stamp=types["builtin_interfaces/msg/Time"](sec=k, nanosec=0), frame_id=""
-                    ),
-                    name=["wheel_1"],
-                    position=np.zeros(0),
-                    velocity=np.array([float(k)]),
-                    effort=np.zeros(0),
-                ),
-            )
-            sent.append(float(k))
-            if k % per_chunk == per_chunk - 1:
-                bag.checkpoint()
+        sent = write_numbered_references(bag, chunks * per_chunk, checkpoint_every=per_chunk)
     return path, sent
-
-
-def _bag_velocities(path) -> list[float]:
-    from rosbags.highlevel import AnyReader
-
-    with AnyReader([path]) as reader:
-        return [float(cast("Any", reader.deserialize(raw, c.msgtype)).velocity[0]) for c, _, raw in reader.messages()]

@@ -62,7 +62,7 @@ class ReferenceNode(SettingsNode):
         return ControllerConfig.from_settings(values)
 
     def apply_values(self, values: dict[str, Any], changed: list[Any]) -> None:
-        self.controller.config = ControllerConfig.from_settings(values)
+        self.controller.config = self.check_values(values)
         self.odometry.follow()
         self.sources.check()
 

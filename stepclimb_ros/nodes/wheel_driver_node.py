@@ -12,7 +12,6 @@ watchdog takes over.
 
 from __future__ import annotations
 
-import dataclasses
 from typing import Any
 
 from sensor_msgs.msg import JointState
@@ -66,8 +65,8 @@ class WheelDriverNode(SettingsNode):
     def apply_values(self, values: dict[str, Any], changed: list[Any]) -> None:
         config = self.check_values(values)
         for wheel in {p.name.split(".")[1] for p in changed if p.name.startswith("gains.")}:
-            self.core.set_gains(wheel, config.gains[wheel])  # only these: the others keep their integrators
-        self.core.config = dataclasses.replace(config, gains=self.core.config.gains)
+            self.core.set_gains(wheel, config.gains[wheel])  # the PIDs keep their integrators
+        self.core.config = config
         self.sources.check()
 
     def _bus_lost(self, reason: str, retry_in: float) -> None:

@@ -28,6 +28,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import LineCollection
 from matplotlib.patches import Circle, Polygon
 from PIL import Image
+from scipy.spatial.transform import Rotation
 
 from stepclimb_ros.sim.model import terrain_surfaces, to_world
 
@@ -81,19 +82,6 @@ def animate_run(
     return write_animation(ClimbFrames.from_record(record), vehicle, config, directory / f"{name}.gif", title)
 
 
-def _rotations(quaternions: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Rotation matrices (samples x 3 x 3) of unit quaternions (w, x, y, z)."""
-    w, x, y, z = quaternions.T
-    return np.stack(
-        [
-            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], axis=-1),
-            np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], axis=-1),
-            np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], axis=-1),
-        ],
-        axis=1,
-    )
-
-
 def _terrain_outline(config: SimulationConfig, left: float, right: float) -> NDArray[np.float64]:
     """The terrain's side profile as a closed polygon from ``left`` to ``right`` (world x, m)."""
     surfaces = terrain_surfaces(config)
@@ -128,7 +116,7 @@ def write_animation(
     """The GIF of a run at ``path`` (its directory is made); returns the path."""
     path.parent.mkdir(parents=True, exist_ok=True)
     radius = vehicle.wheel_radius
-    rotations = _rotations(frames.body_orientation)
+    rotations = Rotation.from_quat(frames.body_orientation, scalar_first=True).as_matrix()
     chassis = vehicle.chassis
     corners_body = np.array(
         [

@@ -489,23 +489,16 @@ def _result(
 ) -> ClimbResult:
     data = record.arrays()
     empty = {"front": math.nan, "middle": math.nan, "rear": math.nan, "average": math.nan}
-    if data["time"].size == 0:
+
+    def without_figures(phase: tuple[float, float]) -> ClimbResult:
+        """No sample, or none that counts: NaN figures."""
         return ClimbResult(
-            mode,
-            climbed,
-            reason,
-            empty,
-            dict(empty),
-            dict(empty),
-            dict(empty),
-            math.nan,
-            math.nan,
-            0,
-            (math.nan, math.nan),
-            duration,
-            chassis_contact,
-            record,
-        )
+            mode, climbed, reason, empty, dict(empty), dict(empty), dict(empty), math.nan, math.nan, 0, phase,
+            duration, chassis_contact, record,
+        )  # fmt: skip
+
+    if data["time"].size == 0:
+        return without_figures((math.nan, math.nan))
     reached, on_top = wheel_phase_flags(data["centre"], vehicle.wheel_radius, first_edge, top, last_edge)
     run = run_figures(
         data["time"],
@@ -524,22 +517,7 @@ def _result(
         rate=record.rate,
     )
     if run.wheels is None:
-        return ClimbResult(
-            mode,
-            climbed,
-            reason,
-            empty,
-            dict(empty),
-            dict(empty),
-            dict(empty),
-            math.nan,
-            math.nan,
-            0,
-            run.phase,
-            duration,
-            chassis_contact,
-            record,
-        )
+        return without_figures(run.phase)
     figures = run.wheels
     return ClimbResult(
         mode,

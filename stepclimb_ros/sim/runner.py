@@ -154,7 +154,7 @@ def run_all(
     """``function`` over ``arguments``; the results in the arguments' order (module docstring)."""
     if (execution.journal is not None or execution.resume is not None) and journaled is None:
         raise StepclimbError("this study keeps no journal: --resume and a streamed --json are for sweep and max-step")
-    keys = [journaled.key(a) for a in arguments] if journaled is not None else [str(i) for i in range(len(arguments))]
+    keys = [journaled.key(a) for a in arguments] if journaled is not None else []
     results: dict[int, ResultT] = {}
     if execution.resume is not None and journaled is not None:
         finished = read_journal(execution.resume, execution.study)

@@ -28,7 +28,7 @@ from stepclimb_ros.core.metrics import OMEGA_FLOOR, rotation_error_ratio, slip_r
 from stepclimb_ros.core.settings import error_line, plain_text
 from stepclimb_ros.core.vehicle import load_vehicle
 from stepclimb_ros.share import default_params_path
-from stepclimb_ros.tools.experiment_cli import GROUP_KEYS, _nan_to_none, _percent, _scaled
+from stepclimb_ros.tools.experiment_cli import GROUP_KEYS, _nan_to_none, _percent, _scaled, check_step_height
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
@@ -145,8 +145,7 @@ def _terrain(args: argparse.Namespace) -> SimulationConfig:
 
     config = SimulationConfig.from_parameters(load_params_file(args.params or default_params_path()))
     if args.step_height is not None:
-        if not (math.isfinite(args.step_height) and 0.0 < args.step_height <= 0.5):
-            raise StepclimbError(f"--step-height {args.step_height}: expected a height in (0, 0.5] m")
+        check_step_height(args.step_height)
         config = config.with_step(height=args.step_height)
     return config
 

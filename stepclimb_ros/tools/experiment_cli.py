@@ -63,6 +63,8 @@ from stepclimb_ros.tools import command_line
 if TYPE_CHECKING:
     from collections.abc import Callable, Sequence
 
+    from stepclimb_ros.sim.study import SweepPoint
+
 GROUP_KEYS = ("front", "middle", "rear", "average")
 TABLE2_REPEATS = 6
 """table2's default draws: 18 runs, under a minute on two cores (``make demo``); doc/results.md's
@@ -319,6 +321,12 @@ def grid_axes(items: Sequence[str]) -> list[tuple[str, tuple[float, ...]]]:
     return axes
 
 
+def check_step_height(height: float) -> None:
+    """``--step-height`` of a scenario or a drawing: a :class:`StepclimbError` naming it unless in (0, 0.5] m."""
+    if not (math.isfinite(height) and 0.0 < height <= 0.5):
+        raise StepclimbError(f"--step-height {height}: expected 0 < height <= 0.5 m")
+
+
 def load_setting(args: argparse.Namespace) -> tuple[Vehicle, SimulationConfig]:
     parameters = load_params_file(args.params or default_params_path())
     vehicle = Vehicle.from_parameters(parameters)
@@ -336,8 +344,8 @@ def load_setting(args: argparse.Namespace) -> tuple[Vehicle, SimulationConfig]:
         config = config.scaled_sensors(args.sensor_noise)
     if args.command == "table2":
         config = config.with_step(height=args.step_height, distance=args.step_distance)
-    if args.command == "kinematics" and not (math.isfinite(args.step_height) and 0.0 < args.step_height <= 0.5):
-        raise StepclimbError(f"--step-height {args.step_height}: expected 0 < height <= 0.5 m")
+    if args.command == "kinematics":
+        check_step_height(args.step_height)
     return vehicle, config
 
 
@@ -628,25 +636,31 @@ def execution(args: argparse.Namespace) -> Execution:
     return Execution(jobs=args.jobs, scheduler=args.scheduler, journal=args.json, resume=args.resume)
 
 
+def _run_points(
+    args: argparse.Namespace,
+    vehicle: Vehicle,
+    config: SimulationConfig,
+    points: list[SweepPoint],
+    label: str,
+    study: Execution,
+) -> list[dict[str, Any]]:
+    """A grid's runs with the progress bar, the command line's settings and ``study``'s execution."""
+    progress = Progress(len(points), not args.no_progress, label)
+    try:
+        return sweep(
+            vehicle, config, points, v0=args.v0, progress=progress, options=run_options(args, vehicle),
+            step_friction=args.step_friction, execution=study,
+        )  # fmt: skip
+    finally:
+        progress.shutdown()
+
+
 def run_sweep(args: argparse.Namespace, vehicle: Vehicle, config: SimulationConfig) -> dict[str, Any]:
     torques = args.torque_limits or [config.drive_torque_limit]
     draws = ensemble_draws(config.seed, args.repeats, len(vehicle.wheels), args.symmetric)
     points = sweep_points(args.frictions, args.heights, torques, draws, arms(args))
-    progress = Progress(len(points), not args.no_progress, "sweep")
-    try:
-        rows = sweep(
-            vehicle,
-            config,
-            points,
-            v0=args.v0,
-            jobs=args.jobs,
-            progress=progress,
-            options=run_options(args, vehicle),
-            step_friction=args.step_friction,
-            execution=(study := execution(args)),
-        )
-    finally:
-        progress.shutdown()
+    study = execution(args)
+    rows = _run_points(args, vehicle, config, points, "sweep", study)
     print(study.summary())
     print(
         f"{len(points)} runs, {args.repeats} draws per cell{' (symmetric)' if args.symmetric else ''}: success rate, "
@@ -702,20 +716,7 @@ def run_calibrate(args: argparse.Namespace, vehicle: Vehicle, config: Simulation
         config.replace(**dict(extra))  # a bad value fails here, before any run
     draws = ensemble_draws(config.seed, args.repeats, len(vehicle.wheels), args.symmetric)
     points = sweep_points(args.frictions, target.heights, torques, draws, (Arm.FIXED,), settings)
-    progress = Progress(len(points), not args.no_progress, "calibrate")
-    try:
-        rows = sweep(
-            vehicle,
-            config,
-            points,
-            v0=args.v0,
-            jobs=args.jobs,
-            progress=progress,
-            options=run_options(args, vehicle),
-            step_friction=args.step_friction,
-        )
-    finally:
-        progress.shutdown()
+    rows = _run_points(args, vehicle, config, points, "calibrate", Execution(jobs=args.jobs))
     found = candidates(rows, target)
     drawn = ensemble_summary(vehicle, draws, None, args.symmetric)
     print(f"calibration of the fixed reference: {len(points)} runs, {describe_draws(drawn)}")

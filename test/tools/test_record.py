@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Any, cast
 
 import pytest
+from bag_tools import bag_velocities, write_numbered_references
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Twist
 from graph_tools import spin_until
@@ -296,33 +297,13 @@ def test_an_unclosed_sqlite3_bag_is_recovered_up_to_its_last_checkpoint(tmp_path
     """The storage file as a killed recorder leaves it: committed once, never closed."""
     import shutil
 
-    import numpy as np
-    from rosbags.highlevel import AnyReader
+    from stepclimb_ros.bags.recording import BagWriter, reindex
 
-    from stepclimb_ros.bags.recording import BagWriter, reindex, typestore
-
-    types = typestore().types
     with BagWriter(tmp_path / "open", "sqlite3") as bag:
-        bag.add_topic("/wheel_reference", "sensor_msgs/msg/JointState")
-        for k in range(20):
-            bag.serialize_and_write(
-                "/wheel_reference",
-                1_000 + k,
-                types["sensor_msgs/msg/JointState"](
-                    header=types["std_msgs/msg/Header"](
-                        stamp=types["builtin_interfaces/msg/Time"](sec=k, nanosec=0), frame_id=""
-                    ),
-                    name=["wheel_1"],
-                    position=np.zeros(0),
-                    velocity=np.array([float(k)]),
-                    effort=np.zeros(0),
-                ),
-            )
+        write_numbered_references(bag, 20)
         bag.checkpoint()
         (tmp_path / "killed").mkdir()
         shutil.copy(tmp_path / "open" / "open.db3", tmp_path / "killed" / "killed.db3")
     result = reindex(tmp_path / "killed")
     assert result.messages == {"/wheel_reference": 20}
-    with AnyReader([tmp_path / "killed"]) as reader:
-        velocities = [cast("Any", reader.deserialize(raw, c.msgtype)).velocity[0] for c, _, raw in reader.messages()]
-    assert velocities == [float(k) for k in range(20)]
+    assert bag_velocities(tmp_path / "killed") == [float(k) for k in range(20)]
