@@ -65,6 +65,9 @@ if TYPE_CHECKING:
     from stepclimb_ros.sim.perturbation import Perturbation
     from stepclimb_ros.sim.world import WheelState, World
 
+    Observer = Callable[[float, World, Sequence[JointEstimate], ControlOutput], None]
+    """What :func:`run_climb` calls at every reference period (module docstring)."""
+
 V0 = 0.25
 """m/s, Table 1."""
 DEFAULT_GAINS = PidGains.from_settings({})
@@ -220,7 +223,7 @@ def run_climb(
     dbc: str | None = None,
     body_velocity: BodyVelocity | None = None,
     start_yaw: float = 0.0,
-    observer: Callable[[float, World, Sequence[JointEstimate], ControlOutput], None] | None = None,
+    observer: Observer | None = None,
     rate_filter_bandwidth: float | None = None,
     true_joint_states: bool = False,
     node_settings: Mapping[str, Mapping[str, Any]] | None = None,
@@ -322,7 +325,7 @@ class _Climb:
         self,
         v0: float,
         time_limit: float,
-        observer: Callable[[float, World, Sequence[JointEstimate], ControlOutput], None] | None,
+        observer: Observer | None,
         true_joint_states: bool,
         oracle: OracleVelocity | None,
     ) -> str:
@@ -373,7 +376,7 @@ class _Climb:
         self,
         now: float,
         v0: float,
-        observer: Callable[[float, World, Sequence[JointEstimate], ControlOutput], None] | None,
+        observer: Observer | None,
         true_joint_states: bool,
         oracle: OracleVelocity | None,
     ) -> None:

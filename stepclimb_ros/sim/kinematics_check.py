@@ -42,10 +42,10 @@ from stepclimb_ros.core.reference import BodyVelocity, Mode, ReferenceGenerator
 from stepclimb_ros.sim.experiment import V0, run_climb
 from stepclimb_ros.sim.oracle import OracleVelocity, oracle_body_velocity
 from stepclimb_ros.sim.perturbation import SYMMETRIC
+from stepclimb_ros.sim.video import NO_VIEWS, Views, filming
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Sequence
-    from pathlib import Path
 
     from numpy.typing import NDArray
 
@@ -190,23 +190,25 @@ def run_scenario(
     v0: float = V0,
     perturbation: Perturbation | None = None,
     draw: int = 0,
-    animation: Path | None = None,
+    views: Views = NO_VIEWS,
 ) -> ScenarioResult:
     """One run of ``scenario`` with the fixed reference, on ``perturbation`` (None: symmetric);
-    ``animation``: a directory for its GIF, ``SCENARIO_drawNN.gif``."""
+    ``views``: its GIF and MP4, ``SCENARIO_drawNN.gif`` and ``.mp4``."""
     observer = _Observer(vehicle, v0)
+    name = f"{scenario.name}_draw{draw:02d}"
     setting = config.with_step(height=scenario.height).replace(
         floor_friction=max(config.floor_friction, scenario.min_friction),
         step_friction=max(config.step_friction, scenario.min_friction),
     )
-    result = run_climb(
-        vehicle, setting, Mode.FIXED, v0=v0, start_yaw=scenario.yaw, observer=observer, perturbation=perturbation
-    )
-    if animation is not None:
+    with filming(views.video, name, then=observer) as watching:
+        result = run_climb(
+            vehicle, setting, Mode.FIXED, v0=v0, start_yaw=scenario.yaw, observer=watching, perturbation=perturbation
+        )
+    if views.animation is not None:
         from stepclimb_ros.sim.animation import animate_run
 
         title = f"{scenario.name}, draw {draw}: fixed reference; {result.reason}"
-        animate_run(result.record, vehicle, setting, animation, f"{scenario.name}_draw{draw:02d}", title)
+        animate_run(result.record, vehicle, setting, views.animation, name, title)
     trace = observer.trace
     time = np.array(trace.time)
     start, end = result.phase
@@ -260,9 +262,9 @@ def summarise(results: Sequence[ScenarioResult]) -> dict[str, Any]:
     return document
 
 
-def _run(arguments: tuple[Vehicle, SimulationConfig, Scenario, float, Draw, Path | None]) -> ScenarioResult:
-    vehicle, config, scenario, v0, draw, animation = arguments
-    return run_scenario(vehicle, config.replace(seed=draw.seed), scenario, v0, draw.perturbation, draw.index, animation)
+def _run(arguments: tuple[Vehicle, SimulationConfig, Scenario, float, Draw, Views]) -> ScenarioResult:
+    vehicle, config, scenario, v0, draw, views = arguments
+    return run_scenario(vehicle, config.replace(seed=draw.seed), scenario, v0, draw.perturbation, draw.index, views)
 
 
 def kinematics_check(
@@ -273,16 +275,16 @@ def kinematics_check(
     progress: Callable[[], None] | None = None,
     draws: Sequence[Draw] | None = None,
     jobs: int = 1,
-    animation: Path | None = None,
+    views: Views = NO_VIEWS,
 ) -> tuple[dict[str, Any], list[ScenarioResult]]:
     """Every scenario (:func:`scenarios`) on every draw (None: one symmetric run each), the JSON
-    document and the runs (for the figures); ``animation``: a directory for each run's GIF."""
+    document and the runs (for the figures); ``views``: each run's GIF and MP4."""
     from stepclimb_ros.sim.study import Draw, parallel_map
 
     draws = draws if draws is not None else [Draw(0, config.seed, SYMMETRIC)]
     results = parallel_map(
         _run,
-        [(vehicle, config, scenario, v0, draw, animation) for scenario in scenarios(height) for draw in draws],
+        [(vehicle, config, scenario, v0, draw, views) for scenario in scenarios(height) for draw in draws],
         jobs,
         progress,
     )

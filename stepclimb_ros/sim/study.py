@@ -30,14 +30,14 @@ from stepclimb_ros.sim.experiment import V0, load_node_settings, run_climb
 from stepclimb_ros.sim.oracle import OracleVelocity
 from stepclimb_ros.sim.perturbation import SYMMETRIC, PerturbationRanges, draw_perturbations
 from stepclimb_ros.sim.runner import Execution, Journaled, run_all, study_fingerprint
+from stepclimb_ros.sim.video import NO_VIEWS, Views, filming
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Iterable, Mapping, Sequence
-    from pathlib import Path
 
     from stepclimb_ros.core.vehicle import Vehicle
     from stepclimb_ros.sim.config import SimulationConfig
-    from stepclimb_ros.sim.experiment import ClimbResult
+    from stepclimb_ros.sim.experiment import ClimbResult, Observer
     from stepclimb_ros.sim.perturbation import Perturbation
 
 ArgumentT = TypeVar("ArgumentT")
@@ -162,8 +162,9 @@ def run_arm(
     v0: float = V0,
     options: RunOptions | None = None,
     start_offset: float = 0.0,
+    observer: Observer | None = None,
 ) -> ClimbResult:
-    """One run of ``arm`` on ``draw`` over ``config``'s terrain."""
+    """One run of ``arm`` on ``draw`` over ``config``'s terrain; ``observer`` as :func:`run_climb`'s."""
     options = options or RunOptions()
     return run_climb(
         vehicle,
@@ -172,6 +173,7 @@ def run_arm(
         v0=v0,
         start_offset=start_offset,
         perturbation=draw.perturbation,
+        observer=observer,
         **options.climb_kwargs(arm),
     )
 
@@ -187,18 +189,20 @@ def parallel_map(
 
 
 def _run_summary(
-    arguments: tuple[Vehicle, SimulationConfig, Arm, Draw, float, RunOptions, bool, Path | None],
+    arguments: tuple[Vehicle, SimulationConfig, Arm, Draw, float, RunOptions, bool, Views],
 ) -> tuple[dict[str, Any], ClimbResult | None]:
-    vehicle, config, arm, draw, v0, options, keep, animation = arguments
-    result = run_arm(vehicle, config, arm, draw, v0, options)
-    if animation is not None:  # in the worker, beside its run: the GIFs are made in parallel too
+    vehicle, config, arm, draw, v0, options, keep, views = arguments
+    name = f"{arm.value}_draw{draw.index:02d}"
+    with filming(views.video, name) as observer:  # in the worker, beside its run: made in parallel too
+        result = run_arm(vehicle, config, arm, draw, v0, options, observer=observer)
+    if views.animation is not None:
         from stepclimb_ros.sim.animation import animate_run
 
         title = (
             f"{arm.value}, draw {draw.index}: {1000 * config.total_height:.0f} mm, friction "
             f"{config.floor_friction:g}; {result.reason}"
         )
-        animate_run(result.record, vehicle, config, animation, f"{arm.value}_draw{draw.index:02d}", title)
+        animate_run(result.record, vehicle, config, views.animation, name, title)
     summary = {
         "arm": arm.value,
         "draw": draw.index,
@@ -268,15 +272,15 @@ def table2(
     arms: Sequence[Arm] = ARMS,
     jobs: int = 1,
     ranges: PerturbationRanges | None = None,
-    animation: Path | None = None,
+    views: Views = NO_VIEWS,
 ) -> tuple[dict[str, Any], dict[str, ClimbResult]]:
     """Every arm over ``config``'s step on ``repeats`` draws: the JSON of ``stepclimb-experiment
     table2`` (per arm its ensemble and its runs, and the paired differences), and draw 0's runs
-    (for the figures and the bags). ``animation``: a directory for each run's GIF,
-    ``ARM_drawNN.gif`` (:mod:`stepclimb_ros.sim.animation`)."""
+    (for the figures and the bags). ``views``: each run's GIF and MP4, ``ARM_drawNN.gif`` and
+    ``.mp4`` (:mod:`stepclimb_ros.sim.animation`, :mod:`stepclimb_ros.sim.video`)."""
     options = options or RunOptions()
     draws = ensemble_draws(config.seed, repeats, len(vehicle.wheels), symmetric, ranges)
-    work = [(vehicle, config, arm, draw, v0, options, draw.index == 0, animation) for arm in arms for draw in draws]
+    work = [(vehicle, config, arm, draw, v0, options, draw.index == 0, views) for arm in arms for draw in draws]
     outcomes = parallel_map(_run_summary, work, jobs, progress)
     runs: dict[str, list[dict[str, Any]]] = {arm.value: [] for arm in arms}
     first: dict[str, ClimbResult] = {}

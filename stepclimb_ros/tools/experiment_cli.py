@@ -58,6 +58,7 @@ from stepclimb_ros.sim.study import (
     sweep_points,
     table2,
 )
+from stepclimb_ros.sim.video import VideoUnavailableError, Views, check_rendering
 from stepclimb_ros.tools import command_line
 
 if TYPE_CHECKING:
@@ -74,6 +75,10 @@ figures use more (its "How many draws" says how many and why)."""
 ANIMATION_HELP = (
     "write each run's side view as an animated GIF into this directory: the wheels coloured by their slip, "
     'the references against the encoders (doc/results.md, "Watching a climb")'
+)
+VIDEO_HELP = (
+    "also film each run with MuJoCo's own renderer into this directory as MP4 (H.264, 25 frames per simulated "
+    'second): needs MUJOCO_GL=egl or osmesa and its OpenGL library (doc/results.md, "Watching a climb")'
 )
 
 
@@ -210,6 +215,7 @@ def parse_args(argv: Sequence[str]) -> argparse.Namespace:
         help="also write draw 0's runs as rosbag2 bags, BAG/<reference> (stepclimb-analyze reads them)",
     )
     table.add_argument("--animation", type=Path, default=None, help=ANIMATION_HELP)
+    table.add_argument("--video", type=Path, default=None, help=VIDEO_HELP)
     highest = commands.add_parser("max-step", help="highest step each reference climbs, by bisection")
     _add_common(highest)
     highest.add_argument("--tolerance", type=float, default=0.002, help="bisection tolerance, m (default 0.002)")
@@ -278,6 +284,7 @@ def parse_args(argv: Sequence[str]) -> argparse.Namespace:
     )
     check.add_argument("--repeats", type=int, default=1, help="draws per scenario, their errors pooled (default 1)")
     check.add_argument("--animation", type=Path, default=None, help=ANIMATION_HELP)
+    check.add_argument("--video", type=Path, default=None, help=VIDEO_HELP)
     args = command_line(parser).parse_args(argv)
     if args.sensor_noise is not None and not (math.isfinite(args.sensor_noise) and args.sensor_noise >= 0):
         parser.error(f"--sensor-noise {args.sensor_noise}: expected a number >= 0")
@@ -561,12 +568,14 @@ def run_table2(args: argparse.Namespace, vehicle: Vehicle, config: SimulationCon
             symmetric=args.symmetric,
             arms=arms(args),
             jobs=args.jobs,
-            animation=args.animation,
+            views=Views(args.animation, args.video),
         )
     finally:
         progress.shutdown()
     if args.animation is not None:
         print(f"animations: {args.animation}/<reference>_drawNN.gif")
+    if args.video is not None:
+        print(f"videos: {args.video}/<reference>_drawNN.mp4")
     # The gains the runs used: the params file's for the reference wheel (all wheels share them by default).
     driver = (options.node_settings or {}).get("wheel_driver_node", {})
     gains = PidGains.of_wheel(driver, vehicle.reference_wheel)
@@ -748,12 +757,14 @@ def run_kinematics(args: argparse.Namespace, vehicle: Vehicle, config: Simulatio
     try:
         document, results = kinematics_check(
             vehicle, config, height=args.step_height, v0=args.v0, progress=progress, draws=draws, jobs=args.jobs,
-            animation=args.animation,
+            views=Views(args.animation, args.video),
         )  # fmt: skip
     finally:
         progress.shutdown()
     if args.animation is not None:
         print(f"animations: {args.animation}/<scenario>_drawNN.gif")
+    if args.video is not None:
+        print(f"videos: {args.video}/<scenario>_drawNN.mp4")
     print(
         format_kinematics(
             document, [(f"{r.scenario.name}" + (f" #{r.draw}" if args.repeats > 1 else ""), r.climbed) for r in results]
@@ -809,15 +820,23 @@ def main(argv: Sequence[str] | None = None) -> int:
     }
     if getattr(args, "resume", None) is not None and args.json is None:
         args.json = args.resume  # the finished study replaces its journal
-    animation = getattr(args, "animation", None)
-    if animation is not None:  # before any run: a bad path costs nothing
+    for option in ("animation", "video"):  # before any run: a bad path costs nothing
+        directory = getattr(args, option, None)
+        if directory is None:
+            continue
         try:
-            animation.mkdir(parents=True, exist_ok=True)
+            directory.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
             print(
-                f"stepclimb-experiment: --animation {animation}: cannot be a directory ({exc.strerror or exc})",
+                f"stepclimb-experiment: --{option} {directory}: cannot be a directory ({exc.strerror or exc})",
                 file=sys.stderr,
             )
+            return 2
+    if getattr(args, "video", None) is not None:
+        try:
+            check_rendering()
+        except VideoUnavailableError as exc:
+            print(error_line("stepclimb-experiment", exc), file=sys.stderr)
             return 2
     start = time.perf_counter()
     print(f"profile {args.profile}: {PROFILES[args.profile].summary}")

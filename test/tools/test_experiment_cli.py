@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -13,10 +14,10 @@ import pytest
 GROUP_KEYS = {"front", "middle", "rear", "average"}
 
 
-def run(*args: str, timeout: float = 240) -> subprocess.CompletedProcess[str]:
+def run(*args: str, timeout: float = 240, env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
     script = shutil.which("stepclimb-experiment", path=str(Path(sys.executable).parent))
     assert script, "the console script is installed next to the interpreter (make installs the package)"
-    return subprocess.run([script, *args, "--no-progress"], capture_output=True, text=True, timeout=timeout)
+    return subprocess.run([script, *args, "--no-progress"], capture_output=True, text=True, timeout=timeout, env=env)
 
 
 ARM_NAMES = ("fixed", "configuration", "oracle")
@@ -301,3 +302,55 @@ def test_a_negative_seed_on_the_command_line_exits_2() -> None:
     assert (
         completed.returncode == 2 and "simulation.seed = -1" in completed.stderr and "Traceback" not in completed.stderr
     )
+
+
+EGL = {**os.environ, "MUJOCO_GL": "egl"}
+
+
+@pytest.fixture(scope="module")
+def rendering() -> None:
+    """MuJoCo renders offscreen with EGL here, or the video tests are skipped (they need an OpenGL
+    library the machine may not have; doc/results.md says which)."""
+    from stepclimb_ros.sim.video import VideoUnavailableError, check_rendering
+
+    try:
+        check_rendering(EGL)
+    except VideoUnavailableError as exc:
+        pytest.skip(str(exc))
+
+
+def test_table2_films_each_run_with_mujocos_renderer(rendering, tmp_path) -> None:
+    """--video: one MP4 per run, 640 x 480 H.264 at 25 frames per simulated second over the whole
+    run, the vehicle moving in it; the results are the same as without it (the camera only looks)."""
+    import av
+    import numpy as np
+
+    arguments = ("table2", "--repeats", "1", "--arms", "fixed", "--jobs", "1")
+    filmed = run(*arguments, "--json", str(tmp_path / "filmed.json"), "--video", str(tmp_path / "video"), env=EGL)
+    assert filmed.returncode == 0, filmed.stderr
+    assert f"videos: {tmp_path / 'video'}/<reference>_drawNN.mp4" in filmed.stdout
+    assert [p.name for p in (tmp_path / "video").iterdir()] == ["fixed_draw00.mp4"]
+    plain = run(*arguments, "--json", str(tmp_path / "plain.json"))
+    assert plain.returncode == 0, plain.stderr
+    documents = [json.loads((tmp_path / f"{name}.json").read_text()) for name in ("filmed", "plain")]
+    for document in documents:
+        document.pop("wall_time_s", None)
+    assert documents[0] == documents[1]
+    with av.open(str(tmp_path / "video" / "fixed_draw00.mp4")) as container:
+        stream = container.streams.video[0]
+        assert (stream.codec_context.name, stream.width, stream.height, stream.average_rate) == ("h264", 640, 480, 25)
+        frames = [frame.to_ndarray(format="rgb24").astype(float) for frame in container.decode(video=0)]
+    simulated = documents[0]["fixed"]["runs"][0]["simulated_s"]
+    assert abs(len(frames) - 25 * simulated) <= 2  # a frame at 0 s and every 40 ms of the run
+    assert all(frame.std() > 20 for frame in frames)  # a scene, not a blank or black buffer
+    changes = [np.abs(b - a).mean() for a, b in zip(frames, frames[1:])]
+    assert np.abs(frames[-1] - frames[0]).mean() > 5 * np.median(changes) > 0  # the view moves over the run
+
+
+def test_video_without_an_opengl_context_is_refused_before_any_run(tmp_path) -> None:
+    """No rendering backend (here MUJOCO_GL=disable): exit 2 in seconds with what to set, no run, no file."""
+    completed = run("table2", "--video", str(tmp_path / "video"), env={**os.environ, "MUJOCO_GL": "disable"})
+    assert completed.returncode == 2
+    assert "--video needs MuJoCo's offscreen OpenGL rendering: start the program with MUJOCO_GL=egl" in completed.stderr
+    assert "not MUJOCO_GL='disable'" in completed.stderr
+    assert "slippage" not in completed.stdout and list((tmp_path / "video").iterdir()) == []
