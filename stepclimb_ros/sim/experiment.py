@@ -79,6 +79,9 @@ SETTLE_TIME = 0.3
 """s at rest before the command starts: the suspension settles on its wheels."""
 END_MARGIN = 0.3
 """s the run continues after the last wheel is on top."""
+LIMIT_MARGIN = 0.03
+"""rad: a joint this close to a limit is at it (the simulator's limits are soft: a link stopped
+by one stands 0.01-0.02 rad beyond it)."""
 
 
 WHEEL_SERIES = {
@@ -160,6 +163,12 @@ class ClimbResult:
     most_torque_flips: int = 0
     """The most torque sign flips of any wheel within one window of the wheel driver's oscillation
     check (:data:`stepclimb_ros.core.wheel_control.OSCILLATION_FLIPS`)."""
+    joint_range: dict[str, tuple[float, float]] = field(default_factory=dict)
+    """Each passive joint's lowest and highest true angle over the run (rad)."""
+    joints_at_limit: tuple[str, ...] = ()
+    """The joints that came within :data:`LIMIT_MARGIN` of a limit (``vehicle.joints``): a link
+    folded as far as it goes (on a step down, the back falling forward until the front link stops
+    it, doc/results.md)."""
 
     def summary(self) -> dict[str, Any]:
         """The JSON RUN object: ``{"climbed", "slip", "rotation_error"}`` as fractions, and more."""
@@ -179,6 +188,8 @@ class ClimbResult:
             "rejected_references": self.rejected_references,
             "last_rejection": self.last_rejection,
             "most_torque_flips": self.most_torque_flips,
+            "joint_range_rad": {name: list(extremes) for name, extremes in self.joint_range.items()},
+            "joints_at_limit": list(self.joints_at_limit),
         }
 
 
@@ -443,7 +454,24 @@ class _Climb:
             rejected_references=self.rejected,
             last_rejection=self.last_rejection,
             most_torque_flips=max(self.driver.most_flips.values()),
+            **_joint_travel(self.vehicle, self.record),
         )
+
+
+def _joint_travel(vehicle: Vehicle, record: ClimbRecord) -> dict[str, Any]:
+    """:class:`ClimbResult`'s ``joint_range`` and ``joints_at_limit`` from the record's true angles."""
+    if not record.joints:
+        return {}
+    angles = np.array(record.joints)
+    lowest, highest = angles.min(axis=0).tolist(), angles.max(axis=0).tolist()
+    return {
+        "joint_range": {joint.name: (lowest[k], highest[k]) for k, joint in enumerate(vehicle.joints)},
+        "joints_at_limit": tuple(
+            joint.name
+            for k, joint in enumerate(vehicle.joints)
+            if lowest[k] <= joint.lower + LIMIT_MARGIN or highest[k] >= joint.upper - LIMIT_MARGIN
+        ),
+    }
 
 
 def _record(

@@ -18,8 +18,11 @@ Wheel 4's velocity comes in one of two forms (:class:`OracleVelocity`):
   ground's horizontal direction at V0 also given on a step down (draw 1 of ``table2 --step-height
   -0.065``), the back, still pitching off the edge, was driven 40 degrees nose-down and the run
   never finished; with the estimate there it descends. On a step down the oracle still fails in 3
-  of 6 draws, as the configuration reference with the true joint states does: the back's
-  unfiltered pitch rate feeds Eq. 17's sigma term (doc/results.md).
+  of 6 draws, as the configuration reference with the true joint states does: the back falls
+  forward off the edge, Eq. 17 and Eq. 14 (its c made small by the rear wheels rising in the air)
+  hold wheel 4 at c V0 over the ground instead of letting it surge under the back as the fixed
+  reference does, and the back falls until the front link stands at its limit
+  (doc/results.md, "A step down").
 * ``true``: wheel 4's true velocity vector, magnitude included. Then every reference equals the
   wheel's true no-slip rate (the kinematics harness's ``exact`` case), which is no controller: the
   references follow the vehicle's own deceleration at a wall and nothing asks for more

@@ -506,8 +506,18 @@ def format_table2(result: dict[str, Any], config: SimulationConfig, gains: PidGa
                 if any(r["rejected_references"] for r in runs)
                 else ""
             )
+            + _at_limits(runs)
         )
     return "\n".join(lines)
+
+
+def _at_limits(runs: Sequence[dict[str, Any]]) -> str:
+    """``; front_pitch at its limit in 3 runs``: the joints that folded as far as they go."""
+    counts: dict[str, int] = {}
+    for run in runs:
+        for joint in run.get("joints_at_limit", ()):
+            counts[joint] = counts.get(joint, 0) + 1
+    return "".join(f"; {joint} at its limit in {count} of {len(runs)}" for joint, count in counts.items())
 
 
 def _write_json(path: Path | None, document: dict[str, Any]) -> None:

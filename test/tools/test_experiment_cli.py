@@ -75,6 +75,28 @@ def test_table2_json_has_the_documented_shape(table2) -> None:
     assert document["fixed"]["runs"][0]["perturbation"] != document["fixed"]["runs"][1]["perturbation"]
     assert set(document["differences"]) == {"configuration-fixed", "oracle-fixed", "configuration-oracle"}
     assert document["paper"]["fixed"]["slip"]["average"] == pytest.approx(0.257)
+    # Each run's joint travel: every passive joint's true extremes, inside the params file's limits
+    # (soft in the simulator: LIMIT_MARGIN), and none at a limit on the default climb.
+    limits = {"front_pitch": 1.0, "front_roll": 0.35, "rear_pitch": 1.1, "rear_roll": 0.35}
+    for arm in ARM_NAMES:
+        for run_ in document[arm]["runs"]:
+            assert set(run_["joint_range_rad"]) == set(limits) and run_["joints_at_limit"] == []
+            for joint, (lowest, highest) in run_["joint_range_rad"].items():
+                assert -limits[joint] - 0.03 < lowest <= highest < limits[joint] + 0.03
+
+
+def test_a_link_folded_to_its_limit_is_named(tmp_path) -> None:
+    """The step down's failure that the oracle shares with the true joint states (doc/results.md,
+    "A step down"): on draw 0 the back falls forward until the front link stands at its 1.0 rad
+    limit, the rear wheels in the air; the run and the table say so."""
+    completed = run(
+        "table2", "--step-height", "-0.065", "--repeats", "1", "--arms", "oracle", "--json", str(tmp_path / "t.json")
+    )
+    assert completed.returncode == 0, completed.stderr
+    assert "oracle: timed out 1;" in completed.stdout and "; front_pitch at its limit in 1 of 1" in completed.stdout
+    (result,) = json.loads((tmp_path / "t.json").read_text())["oracle"]["runs"]
+    assert result["joints_at_limit"] == ["front_pitch"] and result["joint_range_rad"]["front_pitch"][1] > 0.97
+    assert result["joint_range_rad"]["rear_pitch"][0] < -0.7  # the back, 40° nose-down and more
 
 
 def test_table2_differences_are_paired_by_draw(table2) -> None:
