@@ -8,9 +8,9 @@ counts (tried, held, the worst measured time to zero) are printed at the end of 
   1 kHz flood, silence; ``joint_states`` and ``wheel_reference`` from a foreign node (NaN, out of
   range, duplicates, mismatched lengths, absurd rates, old, future and backwards stamps); every
   declared parameter set out of range, to the wrong type, to NaN, read-only ones at all, and
-  contradictory settings; strangers on ``imu`` and ``wheel_states`` (a tilted IMU, spinning wheels
-  at standstill); SIGTERM at the end. What the motors were told is read from
-  ``wheel_states`` (``effort`` is the torque the driver commanded).
+  contradictory settings; strangers on ``imu``, ``wheel_states`` and ``odom`` (a tilted IMU,
+  spinning wheels at standstill, an odometry that would steer); SIGTERM at the end. What the
+  motors were told is read from ``wheel_states`` (``effort`` is the torque the driver commanded).
 * **The drives in their own process** (the emulator on a CAN bus across processes, the wheel
   driver in another, its references from a third): a drive gone silent, a fault bit, garbage
   frames, the bus gone and back, SIGSTOP/SIGCONT with stale references queued, the driver starved
@@ -276,6 +276,7 @@ def test_campaign_on_the_simulated_graph(ros, params_path, vehicle) -> None:
         _oscillation_case(campaign, monitor, vehicle)
         _diagnostics_spoof_case(campaign, monitor)
         _optional_input_cases(campaign, monitor)
+        _odometry_stranger_case(campaign, monitor)
         _signal_case(campaign, process, signal.SIGTERM, monitor.executor, monitor.references)
     finally:
         if process.poll() is None:
@@ -736,6 +737,68 @@ def _optional_input_cases(campaign: Campaign, monitor: Monitor) -> None:
         assert len(odometry) > count, "no odom after the stranger left"
     for subscription in listening:
         monitor.node.destroy_subscription(subscription)
+
+
+def _odometry_stranger_case(campaign: Campaign, monitor: Monitor) -> None:
+    """A stranger on ``odom`` while reference_node takes wheel 4's velocity from it
+    (``body_velocity: odometry``, set at run time), cmd_vel 0.05 m/s forward: the stranger says the
+    vehicle slides to its right at 0.5 m/s (fresh stamps, 50 Hz). Taken, that direction would steer
+    the references: Eq. 14 keeps their size, but the rollers' wheels across the vehicle (wheel_2,
+    wheel_6) would get 0.75 rad/s and the forward ones 0.08 (``ReferenceGenerator.compute`` with
+    that velocity). Refused, the cross wheels' references stay those of a forward command (zero but
+    for the joints' motion) and the WARN names the stranger."""
+    from nav_msgs.msg import Odometry
+
+    client = monitor.node.create_client(SetParameters, "/reference_node/set_parameters")
+    status = "reference_node: reference"
+
+    def body_velocity(value: str) -> None:
+        request = SetParameters.Request(
+            parameters=[
+                Parameter(
+                    name="body_velocity", value=ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=value)
+                )
+            ]
+        )
+        (result,) = _call(monitor, client, request).results
+        assert result.successful, result.reason
+
+    odometry = monitor.intruder.create_publisher(Odometry, "odom", 10)
+    try:
+        spin_until(monitor.executor, client.service_is_ready, 10.0, client.srv_name, every=monitor.drive, period=0.02)
+        body_velocity("odometry")
+        monitor.vx = 0.05
+        with campaign.case(
+            "a stranger's odom (sliding right at 0.5 m/s, fresh stamps, 50 Hz) under body_velocity odometry, "
+            "cmd_vel 0.05 m/s: the references not steered, WARN naming it"
+        ):
+            monitor.wait_matched(odometry)
+
+            def sliding() -> None:
+                message = Odometry(child_frame_id="base_link")
+                message.header.stamp, message.header.frame_id = monitor.intruder.get_clock().now().to_msg(), "odom"
+                message.twist.twist.linear.x, message.twist.twist.linear.y = 0.05, -0.5
+                odometry.publish(message)
+                monitor.drive()
+
+            start = spin_sim(monitor.executor, monitor.node, 1.0, every=sliding)
+            messages = monitor.since(monitor.references, start)
+            assert messages, "no wheel_reference while the stranger published"
+            cross = [i for i, name in enumerate(messages[0].name) if name in ("wheel_2", "wheel_6")]
+            steered = max(abs(m.velocity[i]) for m in messages for i in cross)
+            # A quarter of the 0.75 rad/s the stranger's direction gives them.
+            assert steered < 0.2, f"wheel_2/wheel_6 asked for {steered:.2f} rad/s under the stranger's odom"
+            found = monitor.wait_status(
+                status, lambda s: "odom also published by" in s.message, "the stranger named", timeout=3.0
+            )
+            assert found.level == DiagnosticStatus.WARN and "/intruder" in found.message, found.message
+    finally:
+        monitor.intruder.destroy_publisher(odometry)
+    with campaign.case("the odom stranger gone: the WARN clears; body_velocity back to row_median"):
+        monitor.wait_status(status, lambda s: "odom also published" not in s.message, "the WARN cleared", timeout=5.0)
+        body_velocity("row_median")
+        monitor.vx = 0.0
+    monitor.node.destroy_client(client)
 
 
 def _oscillation_case(campaign: Campaign, monitor: Monitor, vehicle) -> None:
