@@ -3,8 +3,14 @@ Wilson intervals, and paired differences between two references run on the same 
 
 An experiment whose runs vary (start pose, grip, sensor noise) reports these, never one run: a
 difference between two references means something only where its interval excludes zero.
-scipy gives the quantiles and the binomial interval (``scipy.stats``), so nothing here is a
-hand-made approximation.
+scipy gives the quantiles, the binomial interval and the signed-rank test (``scipy.stats``), so
+nothing here is a hand-made approximation.
+
+A climb's slip is bimodal: most draws pass a wall in under a second, a few stand at it for
+seconds and slip three times as much. A mean and its t interval follow those few; so every
+estimate carries the median too, and a paired difference Wilcoxon's signed-rank p-value, which
+weighs each draw by its rank, not its size (doc/results.md, "What each part of the sensing
+changes").
 """
 
 from __future__ import annotations
@@ -32,6 +38,7 @@ class Estimate:
     low: float
     high: float
     count: int
+    median: float = math.nan
 
     @property
     def excludes_zero(self) -> bool:
@@ -39,7 +46,21 @@ class Estimate:
         return self.count >= 2 and (self.low > 0.0 or self.high < 0.0)
 
     def as_dict(self) -> dict[str, float | int]:
-        return {"mean": self.mean, "sd": self.sd, "low": self.low, "high": self.high, "count": self.count}
+        return {
+            "mean": self.mean, "sd": self.sd, "low": self.low, "high": self.high, "count": self.count,
+            "median": self.median,
+        }  # fmt: skip
+
+
+@dataclass(frozen=True)
+class PairedEstimate(Estimate):
+    """A paired difference: the :class:`Estimate` of ``first - second`` and Wilcoxon's two-sided
+    signed-rank p-value that its median is zero (NaN with fewer than two non-zero differences)."""
+
+    signed_rank_p: float = math.nan
+
+    def as_dict(self) -> dict[str, float | int]:
+        return {**super().as_dict(), "signed_rank_p": self.signed_rank_p}
 
 
 def mean_interval(values: Iterable[float], confidence: float = CONFIDENCE) -> Estimate:
@@ -48,12 +69,12 @@ def mean_interval(values: Iterable[float], confidence: float = CONFIDENCE) -> Es
     count = int(data.size)
     if count == 0:
         return Estimate(math.nan, math.nan, math.nan, math.nan, 0)
-    mean = float(data.mean())
+    mean, median = float(data.mean()), float(np.median(data))
     if count == 1:
-        return Estimate(mean, math.nan, math.nan, math.nan, 1)
+        return Estimate(mean, math.nan, math.nan, math.nan, 1, median)
     sd = float(data.std(ddof=1))
     half = float(stats.t.ppf(0.5 + confidence / 2.0, count - 1)) * sd / math.sqrt(count)
-    return Estimate(mean, sd, mean - half, mean + half, count)
+    return Estimate(mean, sd, mean - half, mean + half, count, median)
 
 
 @dataclass(frozen=True)
@@ -85,8 +106,13 @@ def success_rate(successes: int, runs: int, confidence: float = CONFIDENCE) -> R
 
 def paired_difference(
     first: Mapping[int, float], second: Mapping[int, float], confidence: float = CONFIDENCE
-) -> Estimate:
+) -> PairedEstimate:
     """``first - second`` over the draws (keys) where both have a finite value: the paired
     comparison of two references run on the same draws, which cancels what the draws share."""
     keys = sorted(k for k in first.keys() & second.keys() if math.isfinite(first[k]) and math.isfinite(second[k]))
-    return mean_interval((first[k] - second[k] for k in keys), confidence)
+    differences = [first[k] - second[k] for k in keys]
+    estimate = mean_interval(differences, confidence)
+    p = math.nan
+    if sum(d != 0.0 for d in differences) >= 2:  # scipy drops zero differences ("wilcox")
+        p = float(stats.wilcoxon(differences).pvalue)
+    return PairedEstimate(**vars(estimate), signed_rank_p=p)

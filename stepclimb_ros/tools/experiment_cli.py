@@ -402,6 +402,15 @@ def _interval(entry: dict[str, Any], scale: float = 100.0) -> str:
     return f"{scale * mean:+.1f} [{scale * low:+.1f}, {scale * high:+.1f}]{mark}"
 
 
+def _ranks(entry: dict[str, Any], scale: float = 100.0) -> str:
+    """``median +x.x, signed-rank p 0.xxx`` of a paired difference: what the typical draw shows,
+    beside a mean that a few draws standing long at a wall can move (core/statistics.py)."""
+    median, p = entry.get("median"), entry.get("signed_rank_p")
+    if median is None or math.isnan(median):
+        return ""
+    return f"median {scale * median:+.1f}" + ("" if p is None or math.isnan(p) else f", signed-rank p {p:.3f}")
+
+
 def _success(entry: dict[str, Any]) -> str:
     return f"{entry['successes']}/{entry['runs']} [{100 * entry['low']:.0f}-{100 * entry['high']:.0f} %]"
 
@@ -478,6 +487,11 @@ def format_table2(result: dict[str, Any], config: SimulationConfig, gains: PidGa
                     f"{label:<17}{name:<22}{entry['both_climbed']:>2} draws "
                     + "".join(f"{_interval(entry[metric][k], scale):>24}" for k in GROUP_KEYS)
                 )
+        lines += [
+            f"average slip [points] {name}: {ranks}"
+            for name, entry in result["differences"].items()
+            if (ranks := _ranks(entry["slip"]["average"]))
+        ]
     lines.append(
         f"configuration reference: body_velocity {result['body_velocity']}, rate filter "
         f"{result['rate_filter_bandwidth']:g} Hz"
@@ -685,7 +699,7 @@ def run_sweep(args: argparse.Namespace, vehicle: Vehicle, config: SimulationConf
         f"{len(points)} runs, {args.repeats} draws per cell{' (symmetric)' if args.symmetric else ''}: success rate, "
         "and mean +- sd over the runs that climbed of the average slip, "
         "rotation error, contact sliding speed and time stopped; the paired slip difference from fixed, mean [95 % "
-        "interval]"
+        "interval], its median and Wilcoxon's signed-rank p"
     )
     print(
         f"{'friction':>8}{'step mm':>8}{'torque':>7}  "
@@ -703,6 +717,7 @@ def run_sweep(args: argparse.Namespace, vehicle: Vehicle, config: SimulationConf
             f"+-{_scaled(row['sliding_speed_std'], 1000)}{_scaled(row['stopped_s_mean'], 1, 5)} "
             f"+-{_scaled(row['stopped_s_std'], 1, 4)}"
             f"  {_interval(difference['slip']['average']) if difference else '':<22}"
+            f"  {_ranks(difference['slip']['average']) if difference else ''}"
         )
     for height in args.heights:
         lowest = lowest_friction_both_climb(rows, height)

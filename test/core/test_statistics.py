@@ -47,3 +47,24 @@ def test_the_paired_difference_pairs_by_draw_and_skips_the_unpaired() -> None:
     # Unpaired, the spreads (sd 0.1) swamp a 0.02 difference; paired, its interval excludes zero.
     assert difference.excludes_zero and difference.low > 0.0
     assert paired_difference({0: math.nan}, {0: 1.0}).count == 0
+
+
+def test_estimates_carry_the_median() -> None:
+    assert mean_interval([1.0, 2.0, 3.0, 100.0]).median == 2.5
+    assert mean_interval([0.3]).median == 0.3 and math.isnan(mean_interval([]).median)
+    assert set(mean_interval([1.0, 2.0]).as_dict()) == {"mean", "sd", "low", "high", "count", "median"}
+
+
+def test_a_paired_difference_has_wilcoxons_signed_rank_p() -> None:
+    # [1, 2, 3, -0.5, 20]: W- = 1 (the rank of |-0.5|); exactly, P(W- <= 1) = 2 / 32, two-sided 0.125.
+    worked = paired_difference(dict(enumerate([1.0, 2.0, 3.0, -0.5, 20.0])), dict.fromkeys(range(5), 0.0))
+    assert worked.signed_rank_p == pytest.approx(0.125) and worked.median == 2.0
+    # A bimodal difference: 14 draws a little lower, one far higher. The mean is +1 with an
+    # interval across zero; the ranks say the typical draw is lower (exact p 0.0084).
+    values = [-float(k) for k in range(1, 15)] + [120.0]
+    bimodal = paired_difference(dict(enumerate(values)), dict.fromkeys(range(15), 0.0))
+    assert bimodal.mean == pytest.approx(1.0) and not bimodal.excludes_zero
+    assert bimodal.signed_rank_p == pytest.approx(0.008362, abs=1e-5) and bimodal.median == -7.0
+    assert set(bimodal.as_dict()) == {"mean", "sd", "low", "high", "count", "median", "signed_rank_p"}
+    # Fewer than two non-zero differences: no test.
+    assert math.isnan(paired_difference({0: 1.0, 1: 2.0}, {0: 0.0, 1: 2.0}).signed_rank_p)

@@ -40,6 +40,7 @@ def test_table2_prints_the_ensembles_beside_the_papers(table2) -> None:
         "rotation error  configuration",
         "slippage        oracle",
         "paired differences, first - second",
+        "average slip [points] configuration-fixed: median ",
     ):
         assert line in completed.stdout
     assert "2 draws (sensor seeds 0-1), each: start yaw ±0.50°" in completed.stdout
@@ -65,6 +66,7 @@ def test_table2_json_has_the_documented_shape(table2) -> None:
             "low",
             "high",
             "count",
+            "median",
         }
         assert [run_["draw"] for run_ in ensemble["runs"]] == [0, 1]
         assert all(isinstance(run_["climbed"], bool) and set(run_["slip"]) == GROUP_KEYS for run_ in ensemble["runs"])
@@ -180,6 +182,8 @@ def test_sweep_table_json_and_heat_map(tmp_path) -> None:
                 "low",
                 "high",
                 "count",
+                "median",
+                "signed_rank_p",
             }
     assert all(r["success_rate"] == 1.0 for r in rows)  # 20 mm is well within reach
     assert document["lowest_friction_both_climb"] == {"0.02": 1.1}
