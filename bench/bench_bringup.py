@@ -7,7 +7,9 @@ factor ``stepclimb-bringup --sim`` achieves over a long drive (simulated time, i
   simulated graph driving at 0.1 m/s.
 * CPU at standstill: ``stepclimb-bringup --sim`` with nobody on ``cmd_vel``, its process's CPU
   time (user + system, /proc) over ``--standstill-seconds`` (default 30) after 10 s to settle, as
-  a fraction of one core (issue 21: under half a core; another machine of this kind measured 1.06).
+  a fraction of one core (issue 21: under half a core; another machine of this kind measured 1.06),
+  and each thread's share by its name (the physics ``stepclimb-sim``, ``spin-<node>`` per node,
+  Fast DDS's ``dds.*``).
 * The factor is what the simulation reports at exit (simulated over wall seconds, asked for 1),
   with the share of wall time it spent waiting for the graph in lockstep, after ``--duration``
   seconds of wall time (default 600) of driving at 0.1 m/s on a flat floor. A factor below 1 is
@@ -81,17 +83,35 @@ def cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-def standstill_cpu(argv: list[str], settle: float, window: float) -> float:
+def thread_cpu_seconds(pid: int) -> dict[str, float]:
+    """CPU seconds of each of a process's threads, summed by name (``/proc/PID/task/*/comm``: the
+    package names its own threads, stepclimb_ros.native_thread; the rest are ``python``, DDS's
+    ``dds.*`` and the like)."""
+    totals: dict[str, float] = {}
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        try:
+            name = (task / "comm").read_text().strip()
+            fields = (task / "stat").read_text().rsplit(")", 1)[1].split()
+        except FileNotFoundError:  # a thread that ended meanwhile
+            continue
+        totals[name] = totals.get(name, 0.0) + (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    return totals
+
+
+def standstill_cpu(argv: list[str], settle: float, window: float) -> tuple[float, dict[str, float]]:
     """Fraction of one core ``argv`` uses over ``window`` s, ``settle`` s after it started, with
-    nobody on cmd_vel."""
+    nobody on cmd_vel; and each named thread's fraction."""
     process = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         time.sleep(settle)
         if process.poll() is not None:
             raise RuntimeError(f"{argv} exited early")
-        start, cpu = time.monotonic(), cpu_seconds(process.pid)
+        start, cpu, threads = time.monotonic(), cpu_seconds(process.pid), thread_cpu_seconds(process.pid)
         time.sleep(window)
-        return (cpu_seconds(process.pid) - cpu) / (time.monotonic() - start)
+        elapsed = time.monotonic() - start
+        after = thread_cpu_seconds(process.pid)
+        shares = {name: (seconds - threads.get(name, 0.0)) / elapsed for name, seconds in after.items()}
+        return (cpu_seconds(process.pid) - cpu) / elapsed, shares
     finally:
         process.send_signal(signal.SIGINT)
         try:
@@ -106,8 +126,11 @@ def main() -> None:
     parser.add_argument("--memory-seconds", type=float, default=10.0)
     parser.add_argument("--standstill-seconds", type=float, default=30.0)
     args = parser.parse_args()
-    standstill = standstill_cpu([*BRINGUP, "--sim"], 10.0, args.standstill_seconds)
-    print(f"bringup --sim at standstill: {standstill:.2f} of a core over {args.standstill_seconds:g} s")
+    standstill, threads = standstill_cpu([*BRINGUP, "--sim"], 10.0, args.standstill_seconds)
+    print(f"bringup --sim at standstill: {standstill:.2f} of a core over {args.standstill_seconds:g} s; by thread:")
+    for name, share in sorted(threads.items(), key=lambda item: -item[1]):
+        if share >= 0.005:
+            print(f"  {name:<16} {share:.3f}")
     rclpy.init()
     try:
         bare, _ = run(BARE, args.memory_seconds, drive=False)

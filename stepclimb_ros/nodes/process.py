@@ -22,6 +22,7 @@ from stepclimb_ros import INTERRUPTED, INTERRUPTS_BEFORE_RUN
 from stepclimb_ros.core.errors import StepclimbError
 from stepclimb_ros.core.params_file import check_rcl_lists, read_params_document
 from stepclimb_ros.core.settings import error_line, plain_text
+from stepclimb_ros.native_thread import name_this_thread
 from stepclimb_ros.nodes.parameters import check_overrides
 
 if TYPE_CHECKING:
@@ -215,6 +216,8 @@ class _Graph:
             on_built(self.nodes)
 
     def _spin_one(self, executor: Executor) -> None:
+        if threading.current_thread() is not threading.main_thread():
+            name_this_thread()  # spin-<node> in top -H and /proc, not "python"
         try:
             while not self._stop.is_set() and rclpy.ok():
                 executor.spin_once(timeout_sec=0.05)

@@ -22,6 +22,7 @@ import can
 
 from stepclimb_ros.core.can_protocol import WheelFeedback
 from stepclimb_ros.core.errors import FrameDecodeError
+from stepclimb_ros.native_thread import name_this_thread
 from stepclimb_ros.sim.config import SimulationConfig
 
 if TYPE_CHECKING:
@@ -182,6 +183,7 @@ class MotorDriverEmulator:
         """Run :meth:`step` every ``period`` seconds in a daemon thread."""
 
         def loop() -> None:
+            name_this_thread()
             next_time = self.clock()
             while not self._stop.is_set():
                 self.step(self.clock())

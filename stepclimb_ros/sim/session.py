@@ -29,6 +29,7 @@ import numpy as np
 
 from stepclimb_ros.core.params_file import load_params_file
 from stepclimb_ros.core.vehicle import Vehicle
+from stepclimb_ros.native_thread import name_this_thread
 from stepclimb_ros.sim.config import DEFAULT_PROFILE, SimulationConfig, with_profile
 from stepclimb_ros.sim.lockstep import LOCKSTEP_TIMEOUT, Lockstep
 from stepclimb_ros.sim.plant import SimulatedVehicle
@@ -125,6 +126,7 @@ class SimulationSession:
         self._thread.start()
 
     def _run(self, on_step: Callable[[float], None] | None) -> None:
+        name_this_thread()  # "stepclimb-sim" in top -H and /proc: the physics' share of the CPU
         dt = self.config.timestep
         clock_steps = max(1, self.clock_period_ns // round(dt * 1e9))
         factor = self.real_time_factor
