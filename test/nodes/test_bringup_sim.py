@@ -5,6 +5,7 @@ from __future__ import annotations
 import signal
 import subprocess
 import sys
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -131,6 +132,10 @@ def test_cmd_vel_drives_the_simulated_vehicle_and_sigint_stops_it(ros, params_pa
             period=0.05,
         )
         assert statuses(diagnostics, "wheel_driver_node: wheels")[-1].message.startswith("running")
+        # The package's threads by name for top -H and /proc (stepclimb_ros.native_thread).
+        if sys.platform.startswith("linux"):
+            names = {(task / "comm").read_text().strip() for task in Path(f"/proc/{process.pid}/task").iterdir()}
+            assert {"stepclimb-sim", "spin-wheel_driv", "spin-reference_", "spin-joint_stat"} <= names, names
         stop_and_expect_zero(process, signal.SIGINT, executor, references)
     finally:
         process.kill()
