@@ -77,10 +77,15 @@ def run(argv: list[str], seconds: float, drive: bool) -> tuple[float, str]:
         node.destroy_node()
 
 
-def cpu_seconds(pid: int) -> float:
-    """User + system CPU time of a process (/proc/PID/stat, fields 14 and 15)."""
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+def _stat_cpu_seconds(stat: Path) -> float:
+    """User + system CPU time in a /proc ``stat`` file (fields 14 and 15), of a process or a thread."""
+    fields = stat.read_text().rsplit(")", 1)[1].split()
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU time of a process."""
+    return _stat_cpu_seconds(Path(f"/proc/{pid}/stat"))
 
 
 def thread_cpu_seconds(pid: int) -> dict[str, float]:
@@ -90,11 +95,10 @@ def thread_cpu_seconds(pid: int) -> dict[str, float]:
     totals: dict[str, float] = {}
     for task in Path(f"/proc/{pid}/task").iterdir():
         try:
-            name = (task / "comm").read_text().strip()
-            fields = (task / "stat").read_text().rsplit(")", 1)[1].split()
+            name, seconds = (task / "comm").read_text().strip(), _stat_cpu_seconds(task / "stat")
         except FileNotFoundError:  # a thread that ended meanwhile
             continue
-        totals[name] = totals.get(name, 0.0) + (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+        totals[name] = totals.get(name, 0.0) + seconds
     return totals
 
 

@@ -753,13 +753,7 @@ def _odometry_stranger_case(campaign: Campaign, monitor: Monitor) -> None:
     status = "reference_node: reference"
 
     def body_velocity(value: str) -> None:
-        request = SetParameters.Request(
-            parameters=[
-                Parameter(
-                    name="body_velocity", value=ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=value)
-                )
-            ]
-        )
+        request = SetParameters.Request(parameters=[NodeParameter("body_velocity", value=value).to_parameter_msg()])
         (result,) = _call(monitor, client, request).results
         assert result.successful, result.reason
 

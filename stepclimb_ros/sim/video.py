@@ -122,6 +122,7 @@ class Film:
         self._container: Any = av.open(str(path), mode="w")
         self._stream: Any = self._container.add_stream("libx264", rate=round(fps))
         self._stream.width, self._stream.height, self._stream.pix_fmt = WIDTH, HEIGHT, "yuv420p"
+        self._frame = av.VideoFrame.from_ndarray
         self._renderer: mujoco.Renderer | None = None
         self._camera = mujoco.MjvCamera()
         self._next = 0.0
@@ -135,8 +136,6 @@ class Film:
             self.then(now, world, estimates, output)
 
     def _shoot(self, world: World) -> None:
-        import av
-
         if self._renderer is None:
             quality = world.model.vis.quality  # read when the renderer's context is made, not after
             size, quality.shadowsize = quality.shadowsize, SHADOW_SIZE
@@ -149,7 +148,7 @@ class Film:
             camera.trackbodyid = mujoco.mj_name2id(world.model, mujoco.mjtObj.mjOBJ_BODY, "body")
             camera.distance, camera.azimuth, camera.elevation = CAMERA_DISTANCE, CAMERA_AZIMUTH, CAMERA_ELEVATION
         self._renderer.update_scene(world.data, self._camera)
-        frame = av.VideoFrame.from_ndarray(self._renderer.render(), format="rgb24")
+        frame = self._frame(self._renderer.render(), format="rgb24")
         self._container.mux(self._stream.encode(frame))
         self.frames += 1
 

@@ -525,8 +525,15 @@ def format_table2(result: dict[str, Any], config: SimulationConfig, gains: PidGa
     return "\n".join(lines)
 
 
+def _say_views(args: argparse.Namespace, run: str) -> None:
+    """Where ``--animation`` and ``--video`` put each run's GIF and MP4 (``run``: how a run is named)."""
+    for directory, what, suffix in ((args.animation, "animations", "gif"), (args.video, "videos", "mp4")):
+        if directory is not None:
+            print(f"{what}: {directory}/{run}_drawNN.{suffix}")
+
+
 def _at_limits(runs: Sequence[dict[str, Any]]) -> str:
-    """``; front_pitch at its limit in 3 runs``: the joints that folded as far as they go."""
+    """``; front_pitch at its limit in 3 of 6``: the joints that folded as far as they go."""
     counts: dict[str, int] = {}
     for run in runs:
         for joint in run.get("joints_at_limit", ()):
@@ -596,10 +603,7 @@ def run_table2(args: argparse.Namespace, vehicle: Vehicle, config: SimulationCon
         )
     finally:
         progress.shutdown()
-    if args.animation is not None:
-        print(f"animations: {args.animation}/<reference>_drawNN.gif")
-    if args.video is not None:
-        print(f"videos: {args.video}/<reference>_drawNN.mp4")
+    _say_views(args, "<reference>")
     # The gains the runs used: the params file's for the reference wheel (all wheels share them by default).
     driver = (options.node_settings or {}).get("wheel_driver_node", {})
     gains = PidGains.of_wheel(driver, vehicle.reference_wheel)
@@ -786,10 +790,7 @@ def run_kinematics(args: argparse.Namespace, vehicle: Vehicle, config: Simulatio
         )  # fmt: skip
     finally:
         progress.shutdown()
-    if args.animation is not None:
-        print(f"animations: {args.animation}/<scenario>_drawNN.gif")
-    if args.video is not None:
-        print(f"videos: {args.video}/<scenario>_drawNN.mp4")
+    _say_views(args, "<scenario>")
     print(
         format_kinematics(
             document, [(f"{r.scenario.name}" + (f" #{r.draw}" if args.repeats > 1 else ""), r.climbed) for r in results]
