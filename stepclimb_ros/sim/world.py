@@ -31,6 +31,7 @@ from stepclimb_ros.core.errors import SimulationInputError
 from stepclimb_ros.core.ground_truth import WheelInstant, WheelTruth
 from stepclimb_ros.core.metrics import wheel_phase_flags
 from stepclimb_ros.core.vehicle import BODY
+from stepclimb_ros.sim import step_kernel
 from stepclimb_ros.sim.model import (
     GYRO,
     TILT_SITE,
@@ -205,11 +206,6 @@ class World:
         roots = set(self._root_of_wheel.tolist())
         self._root = roots.pop() if len(roots) == 1 else -1
         """The one tree every wheel hangs in (the vehicle's free body), or -1."""
-        # As lists, for the contact pass's Python loop.
-        self._wheel_of_geom_list: list[int] = self._wheel_of_geom.tolist()
-        self._wheel_bodies_list: list[int] = self._wheel_bodies.tolist()
-        self._root_of_wheel_list: list[int] = self._root_of_wheel.tolist()
-        self._pair_row_list: list[list[int]] = self._pair_row.tolist()
         self.edges = terrain_edges(config)
         accelerometer = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, TILT_SITE)
         self._accelerometer = slice(int(model.sensor_adr[accelerometer]), int(model.sensor_adr[accelerometer]) + 3)
@@ -219,7 +215,11 @@ class World:
         bandwidth = config.tilt_bandwidth
         self._tilt_smoothing = 1.0 - math.exp(-2.0 * math.pi * bandwidth * config.timestep) if bandwidth > 0.0 else 1.0
         self._specific_force: NDArray[np.float64] | None = None
-        self._friction_state: tuple[bytes, bytes] | None = None
+        self._friction_changed = True
+        """The slipping or edge flags changed in the last step (and before the first): the
+        contact pairs' friction must be rewritten."""
+        self._moments = self.data.xfrc_applied[:, 3:]
+        """The applied torques' part of ``xfrc_applied`` (a view: MjData's arrays stay put)."""
         if perturbation.mass_scale != 1.0 or any(perturbation.centre_of_mass):
             # The body's own mass (not its links') scaled, its centre moved in its frame (world
             # axes at the start); mj_setConst recomputes what the compiler derived from them.
@@ -243,24 +243,27 @@ class World:
         return float(self.data.time)
 
     def step(self, torques: Sequence[float] | NDArray[np.float64] | None = None) -> None:
-        """One physics step with ``torques`` (N m per wheel, clamped to ``drive_torque_limit``) held."""
-        if torques is not None:
-            requested = np.asarray(torques, dtype=float)
-            if not np.isfinite(requested).all():
-                raise SimulationInputError(f"wheel torques {list(requested)} are not finite")
-            limit = self.config.drive_torque_limit
-            self.torques = np.minimum(np.maximum(requested, -limit), limit)  # np.clip's result, at a third of its cost
+        """One physics step with ``torques`` (N m per wheel, clamped to ``drive_torque_limit``) held.
+
+        The bookkeeping around ``mj_step`` is compiled (:mod:`stepclimb_ros.sim.step_kernel`)."""
+        requested = self.torques if torques is None else np.asarray(torques, dtype=float)
+        if requested.shape != self.torques.shape:
+            raise SimulationInputError(
+                f"wheel torques {requested.tolist()}: expected one per wheel {list(self.vehicle.wheel_names)}"
+            )
         model, data = self.model, self.data
         # Friction changes only where a wheel starts or stops slipping or meets an edge.
-        friction_state = (self._slipping.tobytes(), self._pair_at_edge.tobytes())
-        if friction_state != self._friction_state:
-            self._friction_state = friction_state
+        if self._friction_changed:
             scale = np.where(self._slipping, self.config.dynamic_friction_ratio, 1.0)[self._pair_wheel]
             static = np.where(self._pair_at_edge, self._pair_edge_static, self._pair_static)
             model.pair_friction[self._pair_ids, 0] = model.pair_friction[self._pair_ids, 1] = static * scale
-        # Each wheel gets +torque about its axle, its carrier the reaction: one product with the
-        # (bodies x wheels) incidence matrix instead of two scatter-adds.
-        data.xfrc_applied[:, 3:] = self._incidence @ (self.torques[:, None] * self._axes())
+        # Each wheel gets +torque about its axle, its carrier the reaction (the incidence matrix).
+        clamped = np.empty(len(requested))
+        if not step_kernel.apply_torques(
+            requested, self.config.drive_torque_limit, self._axes(), self._incidence, clamped, self._moments
+        ):
+            raise SimulationInputError(f"wheel torques {requested.tolist()} are not finite")
+        self.torques = clamped
         mujoco.mj_step(model, data)
         if self.config.tilt_bandwidth > 0.0:
             force = data.sensordata[self._accelerometer]
@@ -268,9 +271,43 @@ class World:
                 self._specific_force = np.array(force, dtype=float)
             else:
                 self._specific_force += self._tilt_smoothing * (force - self._specific_force)
-        self._speeds = self.wheel_speeds()
-        self._angles += self._speeds * model.opt.timestep
-        self._update_contacts()
+        contacts = data.contact
+        (
+            self._axes_cache,
+            self._speeds,
+            self._contact,
+            self._sliding,
+            self._normals,
+            self._pair_at_edge,
+            self._slipping,
+            self._chassis_touching,
+            self._friction_changed,
+        ) = step_kernel.after_step(
+            data.xmat,
+            data.cvel,
+            data.xpos,
+            data.subtree_com,
+            data.ncon,
+            contacts.geom,
+            contacts.pos,
+            contacts.frame,
+            contacts.dist,
+            self._carriers,
+            self._drive_axes,
+            self._wheel_bodies,
+            self._root_of_wheel,
+            self._wheel_of_geom,
+            self._pair_row,
+            len(self._pair_ids),
+            self._chassis,
+            EDGE_COS,
+            self.config.slip_speed,
+            model.opt.timestep,
+            self._angles,
+            self._slipping,
+            self._pair_at_edge,
+        )
+        self._axes_time = self._contacts_time = float(data.time)
 
     def _axes(self) -> NDArray[np.float64]:
         """Each wheel's positive rotation axis in the world (wheels x 3)."""
@@ -297,71 +334,6 @@ class World:
             self._velocity_cache = (angular, data.cvel[:, 3:] + _cross(angular, offset))
             self._velocity_time = float(data.time)
         return self._velocity_cache
-
-    def _update_contacts(self) -> None:
-        """Every wheel's contact, slip (the speed of its fastest contact point over the terrain),
-        contact normal (its deepest contact's, into the wheel) and whether a pair touches an edge.
-
-        One pass over MuJoCo's contact list in Python floats: with the handful of contacts a
-        vehicle has, numpy's cost per call (about 60 calls on arrays of 7 rows) was four times the
-        arithmetic. The operations are numpy's, in its order, so the results are the same to the
-        bit (a test compares both, step by step, over a climb)."""
-        data = self.data
-        count = len(self._wheel_bodies)
-        self._contacts_time, self._chassis_touching = float(data.time), False
-        contact, slip = [False] * count, [0.0] * count
-        normals: list[tuple[float, float, float]] = [(0.0, 0.0, 0.0)] * count
-        depth = [math.inf] * count
-        at_edge = [False] * len(self._pair_ids)
-        touching = []
-        if data.ncon:
-            contacts = data.contact
-            wheel_of = self._wheel_of_geom_list
-            geoms = contacts.geom.tolist()
-            self._chassis_touching = any(self._chassis in pair for pair in geoms)
-            touching = [
-                (row, side, wheel_of[geom])
-                for row, pair in enumerate(geoms)
-                for side, geom in enumerate(pair)
-                if wheel_of[geom] >= 0
-            ]
-        if touching:
-            cvel, xpos, subtree_com = data.cvel.tolist(), data.xpos.tolist(), data.subtree_com.tolist()
-            position, frame, dist = contacts.pos.tolist(), contacts.frame.tolist(), contacts.dist.tolist()
-            bodies, roots, pair_row = self._wheel_bodies_list, self._root_of_wheel_list, self._pair_row_list
-            for row, side, wheel in touching:
-                body = bodies[wheel]
-                w0, w1, w2, v0, v1, v2 = cvel[body]
-                o0, o1, o2 = xpos[body]
-                c0, c1, c2 = subtree_com[roots[wheel]]
-                # The wheel centre's velocity from MuJoCo's com-based cvel (as _velocities).
-                r0, r1, r2 = o0 - c0, o1 - c1, o2 - c2
-                l0, l1, l2 = v0 + (w1 * r2 - w2 * r1), v1 + (w2 * r0 - w0 * r2), v2 + (w0 * r1 - w1 * r0)
-                # The contact point's velocity, then its part in the contact plane.
-                p0, p1, p2 = position[row]
-                p0, p1, p2 = p0 - o0, p1 - o1, p2 - o2
-                s0, s1, s2 = l0 + (w1 * p2 - w2 * p1), l1 + (w2 * p0 - w0 * p2), l2 + (w0 * p1 - w1 * p0)
-                n0, n1, n2 = frame[row][:3]
-                along = s0 * n0 + s1 * n1 + s2 * n2
-                t0, t1, t2 = s0 - along * n0, s1 - along * n1, s2 - along * n2
-                speed = math.sqrt(t0 * t0 + t1 * t1 + t2 * t2)
-                contact[wheel] = True
-                slip[wheel] = max(slip[wheel], speed)  # the fastest contact of a wheel is its slip
-                # The contact frame's normal points from geom1 to geom2; into the wheel it is
-                # +normal where the wheel is geom2. The deepest contact of a wheel wins (the
-                # later one of two as deep).
-                into = (n0, n1, n2) if side == 1 else (-n0, -n1, -n2)
-                if dist[row] <= depth[wheel]:
-                    depth[wheel], normals[wheel] = dist[row], into
-                # On a step's edge the contact normal leans away from vertical (module docstring).
-                pair = pair_row[wheel][geoms[row][1 - side]]
-                if pair >= 0:
-                    at_edge[pair] = abs(into[2]) < EDGE_COS
-        self._contact = np.array(contact)
-        self._normals = np.array(normals)
-        self._pair_at_edge = np.array(at_edge)
-        self._sliding = np.array(slip)
-        self._slipping = self._sliding > self.config.slip_speed
 
     # -- state ----------------------------------------------------------------------------------
     def wheel_speeds(self) -> NDArray[np.float64]:

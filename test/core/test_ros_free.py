@@ -28,3 +28,21 @@ def test_core_and_simulator_import_without_rclpy() -> None:
     )
     completed = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
     assert completed.returncode == 0, completed.stderr
+
+
+def test_the_robot_graph_imports_without_the_simulators_libraries() -> None:
+    """The robot computer runs the core and the three nodes: neither MuJoCo nor Numba (the
+    simulator's compiled step, sim/step_kernel.py) may be among what they need."""
+    modules = [f"stepclimb_ros.core.{m.name}" for m in pkgutil.iter_modules(stepclimb_ros.core.__path__)]
+    modules += [f"stepclimb_ros.nodes.{name}" for name in ("joint_state_node", "reference_node", "wheel_driver_node")]
+    modules.append("stepclimb_ros.tools.bringup")
+    script = (
+        "import sys\n"
+        "sys.modules['mujoco'] = sys.modules['numba'] = None\n"  # importing either now raises ImportError
+        "import importlib\n"
+        f"for name in {modules!r}:\n"
+        "    importlib.import_module(name)\n"
+        "print('ok')\n"
+    )
+    completed = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
+    assert completed.returncode == 0 and completed.stdout == "ok\n", completed.stderr
