@@ -70,7 +70,9 @@ def main() -> None:
     }
     print(f"  mj_step alone                     {factors['mj_step']:7.1f}x")
     print(f"  World.step + wheel_state          {factors['world_step']:7.1f}x")
-    print(f"  run_climb (the experiment loop)   {factors['experiment_loop']:7.1f}x   target: at least 10x")
+    loop_share = factors["experiment_loop"] / factors["mj_step"]
+    print(f"  run_climb (the experiment loop)   {factors['experiment_loop']:7.1f}x")
+    print(f"the loop at {loop_share:.3f} of mj_step's factor; target (issue 21): at least 0.15")
     # Each beside MuJoCo's own cost for the model, the floor under all of them.
     record([entry(f"real_time_factor_{name}", value, "x", factors["mj_step"]) for name, value in factors.items()])
 

@@ -208,6 +208,15 @@ class _PairEnd(can.BusABC):
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
         return (self._inbox.popleft() if self._inbox else None), False
 
+    def recv(self, timeout: float | None = None) -> can.Message | None:
+        """The next frame, or None at once: in the experiment's one thread nothing can arrive
+        while waiting. BusABC's own recv (its clock, its debug log) was 4 % of the loop."""
+        while self._inbox:
+            message = self._inbox.popleft()
+            if self._matches_filters(message):
+                return message
+        return None
+
 
 class _Bus:
     """The two ends of the link: the computer's and the motor drivers'."""
@@ -356,16 +365,16 @@ class _Climb:
                 self._control_period(now)
             # The full wheel state is for the record only; the centres decide the end every step.
             state = world.wheel_state() if recording else None
-            centres = world.wheel_centres()
+            # The end needs every wheel past the last edge: the centres only once the rearmost is.
+            centres = world.wheel_centres() if world.rearmost_wheel_x > last_edge else None
             applied = plant.step(now)
             self.chassis_contact = self.chassis_contact or world.chassis_contact()  # once true, no more look
             if state is not None:
                 _record(self.record, now, state, self.references, applied, self.c, world, self.vehicle.joint_names)
             step += 1
-            if world.body_up()[2] < 0.5:
+            if world.body_up_z() < 0.5:
                 return "tipped over"
-            # Every wheel past the last edge first (one comparison), the full test only then.
-            if float(centres[:, 0].min()) > last_edge and bool(
+            if centres is not None and bool(
                 wheel_phase_flags(centres[None], self.vehicle.wheel_radius, first_edge, top, last_edge)[1].all()
             ):
                 on_top_since = now if on_top_since is None else on_top_since

@@ -64,7 +64,7 @@ class SimulatedVehicle:
         self.emulator.step(now)
         self.world.step(torques)
         if self.imu.active:
-            self.imu.accumulate(self.world.imu_reading())
+            self.imu.accumulate(self.world.imu_reading(copy=False))  # added up at once
         return torques
 
     def sense(self, now: float, step: int) -> tuple[list[dict[str, float]], list[ImuSample]]:

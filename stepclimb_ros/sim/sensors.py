@@ -147,7 +147,7 @@ class ImuEmulator:
         band = math.sqrt(config.imu_rate / 2.0) if config.imu_rate > 0.0 else 0.0
         self.gyro_sigma, self.force_sigma = config.gyro_noise_density * band, config.accelerometer_noise_density * band
         self._held: _Delivery[ImuSample] = _Delivery(config.imu_latency)
-        self._sum = np.zeros(6)
+        self._gyro_sum, self._force_sum = np.zeros(3), np.zeros(3)
         self._count = 0
 
     @property
@@ -157,8 +157,8 @@ class ImuEmulator:
 
     def accumulate(self, reading: tuple[NDArray[np.float64], NDArray[np.float64]]) -> None:
         """One physics step's angular velocity and specific force, toward the next sample's mean."""
-        self._sum[:3] += reading[0]
-        self._sum[3:] += reading[1]
+        self._gyro_sum += reading[0]
+        self._force_sum += reading[1]
         self._count += 1
 
     def period_mean(self) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
@@ -170,10 +170,10 @@ class ImuEmulator:
         1.8; the period's mean gives 1.794 against 1.794)."""
         if not self._count:
             return None
-        mean = self._sum / self._count
-        self._sum = np.zeros(6)
+        mean = self._gyro_sum / self._count, self._force_sum / self._count
+        self._gyro_sum, self._force_sum = np.zeros(3), np.zeros(3)
         self._count = 0
-        return mean[:3], mean[3:]
+        return mean
 
     def steps(self, timestep: float) -> int:
         """Physics steps of ``timestep`` between two measurements; 0 without an IMU."""

@@ -53,17 +53,18 @@ def apply_torques(requested, limit, axes, incidence, torques, moments):  # type:
 
 
 @njit(cache=True)
-def axles(xmat, carriers, drive_axes):  # type: ignore[no-untyped-def]
-    """Each wheel's positive rotation axis in the world: its carrier's rotation times its axle at
-    rest (wheels x 3); ``np.einsum("nij,nj->ni")``'s order."""
-    count = carriers.shape[0]
-    result = np.empty((count, 3))
-    for k in range(count):
+def axles(xmat, carriers, drive_axes, result):  # type: ignore[no-untyped-def]
+    """Each wheel's positive rotation axis in the world into ``result`` (wheels x 3): its
+    carrier's rotation times its axle at rest, ``np.einsum("nij,nj->ni")``'s order."""
+    for k in range(carriers.shape[0]):
         m = xmat[carriers[k]]
         e0, e1, e2 = drive_axes[k, 0], drive_axes[k, 1], drive_axes[k, 2]
         for i in range(3):
             result[k, i] = (m[3 * i] * e0 + m[3 * i + 2] * e2) + m[3 * i + 1] * e1
-    return result
+
+
+TILT_OFF, TILT_START, TILT_FILTER = 0, 1, 2
+"""``after_step``'s inclinometer: none, its first reading (the force as it is), a filter step."""
 
 
 @njit(cache=True)
@@ -72,6 +73,7 @@ def after_step(  # type: ignore[no-untyped-def]
     cvel,
     xpos,
     subtree_com,
+    sensordata,
     ncon,
     geom,
     position,
@@ -83,24 +85,44 @@ def after_step(  # type: ignore[no-untyped-def]
     roots,
     wheel_of_geom,
     pair_row,
-    pair_count,
     chassis,
     edge_cos,
     slip_speed,
     timestep,
+    accelerometer,
+    tilt,
+    smoothing,
+    specific_force,
+    axes,
+    speeds,
     angles,
-    slipping_before,
-    at_edge_before,
+    contact,
+    slip,
+    normals,
+    at_edge,
+    slipping,
 ):
-    """After ``mj_step``: the axles, the encoders' speeds (the wheel's angular velocity relative
-    to its carrier about the axle; ``angles`` integrated in place), and the contact pass: per
-    wheel whether it touches, its slip (the fastest contact point's speed in the contact plane),
-    its deepest contact's normal into the wheel, per contact pair whether it is on an edge, and
-    whether the chassis touches. Returns those, whether a wheel is slipping, and whether the
-    slipping or edge flags changed (the friction must be rewritten)."""
+    """After ``mj_step``, into the arrays given (every one overwritten but ``angles``, which is
+    integrated, and ``specific_force``, filtered):
+
+    * the inclinometer's low-pass of the specific force at ``sensordata[accelerometer:+3]``
+      (``tilt``: :data:`TILT_OFF`, :data:`TILT_START` or :data:`TILT_FILTER`);
+    * the axles, and the encoders' speeds: each wheel's angular velocity relative to its carrier
+      about its axle;
+    * the contact pass: per wheel whether it touches, its slip (its fastest contact point's speed
+      in the contact plane) and whether that passes ``slip_speed``, its deepest contact's normal
+      into the wheel; per contact pair whether it is on an edge.
+
+    Returns whether the chassis touches the terrain, whether a wheel's slipping or a pair's edge
+    flag changed (the pairs' friction must be rewritten), and the rearmost wheel centre's x."""
+    if tilt == TILT_START:
+        for i in range(3):
+            specific_force[i] = sensordata[accelerometer + i]
+    elif tilt == TILT_FILTER:
+        for i in range(3):
+            specific_force[i] += smoothing * (sensordata[accelerometer + i] - specific_force[i])
     count = wheel_bodies.shape[0]
-    axes = axles(xmat, carriers, drive_axes)
-    speeds = np.empty(count)
+    axles(xmat, carriers, drive_axes, axes)
     for k in range(count):
         wheel, carrier = wheel_bodies[k], carriers[k]
         r0 = cvel[wheel, 0] - cvel[carrier, 0]
@@ -108,11 +130,13 @@ def after_step(  # type: ignore[no-untyped-def]
         r2 = cvel[wheel, 2] - cvel[carrier, 2]
         speeds[k] = (r0 * axes[k, 0] + r1 * axes[k, 1]) + r2 * axes[k, 2]
         angles[k] += speeds[k] * timestep
-    contact = np.zeros(count, dtype=np.bool_)
-    slip = np.zeros(count)
-    normals = np.zeros((count, 3))
+    changed = False
     depth = np.full(count, np.inf)
-    at_edge = np.zeros(pair_count, dtype=np.bool_)
+    contact[:] = False
+    slip[:] = 0.0
+    normals[:] = 0.0
+    edge_before = at_edge.copy()
+    at_edge[:] = False
     chassis_touching = False
     for row in range(ncon):
         for side in range(2):
@@ -151,11 +175,13 @@ def after_step(  # type: ignore[no-untyped-def]
             pair = pair_row[wheel, geom[row, 1 - side]]
             if pair >= 0:
                 at_edge[pair] = abs(n2) < edge_cos
-    slipping = np.empty(count, dtype=np.bool_)
-    changed = False
     for k in range(count):
-        slipping[k] = slip[k] > slip_speed
-        changed = changed or slipping[k] != slipping_before[k]
-    for k in range(pair_count):
-        changed = changed or at_edge[k] != at_edge_before[k]
-    return axes, speeds, contact, slip, normals, at_edge, slipping, chassis_touching, changed
+        now_slipping = slip[k] > slip_speed
+        changed = changed or now_slipping != slipping[k]
+        slipping[k] = now_slipping
+    for k in range(at_edge.shape[0]):
+        changed = changed or at_edge[k] != edge_before[k]
+    rearmost = xpos[wheel_bodies[0], 0]
+    for k in range(1, count):
+        rearmost = min(rearmost, xpos[wheel_bodies[k], 0])
+    return chassis_touching, changed, rearmost

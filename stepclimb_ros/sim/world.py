@@ -214,12 +214,18 @@ class World:
         # The inclinometer's sensing element: a first-order low-pass of the specific force.
         bandwidth = config.tilt_bandwidth
         self._tilt_smoothing = 1.0 - math.exp(-2.0 * math.pi * bandwidth * config.timestep) if bandwidth > 0.0 else 1.0
-        self._specific_force: NDArray[np.float64] | None = None
+        self._tilt_filtered = bandwidth > 0.0
+        self._specific_force = np.zeros(3)
+        self._tilt_started = False
+        """The inclinometer has its first reading (the specific force the first step ended with)."""
         self._friction_changed = True
         """The slipping or edge flags changed in the last step (and before the first): the
         contact pairs' friction must be rewritten."""
+        # Views of what the compiled step reads and writes (MjData's arrays stay where they are).
         self._moments = self.data.xfrc_applied[:, 3:]
-        """The applied torques' part of ``xfrc_applied`` (a view: MjData's arrays stay put)."""
+        self._xmat, self._cvel, self._xpos = self.data.xmat, self.data.cvel, self.data.xpos
+        self._subtree_com, self._sensordata = self.data.subtree_com, self.data.sensordata
+        self._slip_speed, self._timestep = config.slip_speed, float(self.model.opt.timestep)
         if perturbation.mass_scale != 1.0 or any(perturbation.centre_of_mass):
             # The body's own mass (not its links') scaled, its centre moved in its frame (world
             # axes at the start); mj_setConst recomputes what the compiler derived from them.
@@ -236,6 +242,8 @@ class World:
         if start_yaw:  # about the vertical through frame {4}'s origin: a diagonal approach
             self.data.qpos[3:7] = [math.cos(start_yaw / 2.0), 0.0, 0.0, math.sin(start_yaw / 2.0)]
         mujoco.mj_forward(model, self.data)
+        self.rearmost_wheel_x = float(self.data.xpos[self._wheel_bodies, 0].min())
+        """The smallest x of a wheel centre in the world (m), as of the last step."""
 
     # -- stepping -------------------------------------------------------------------------------
     @property
@@ -265,28 +273,17 @@ class World:
             raise SimulationInputError(f"wheel torques {requested.tolist()} are not finite")
         self.torques = clamped
         mujoco.mj_step(model, data)
-        if self.config.tilt_bandwidth > 0.0:
-            force = data.sensordata[self._accelerometer]
-            if self._specific_force is None:
-                self._specific_force = np.array(force, dtype=float)
-            else:
-                self._specific_force += self._tilt_smoothing * (force - self._specific_force)
         contacts = data.contact
-        (
-            self._axes_cache,
-            self._speeds,
-            self._contact,
-            self._sliding,
-            self._normals,
-            self._pair_at_edge,
-            self._slipping,
-            self._chassis_touching,
-            self._friction_changed,
-        ) = step_kernel.after_step(
-            data.xmat,
-            data.cvel,
-            data.xpos,
-            data.subtree_com,
+        tilt = step_kernel.TILT_OFF
+        if self._tilt_filtered:
+            tilt = step_kernel.TILT_FILTER if self._tilt_started else step_kernel.TILT_START
+            self._tilt_started = True
+        self._chassis_touching, self._friction_changed, self.rearmost_wheel_x = step_kernel.after_step(
+            self._xmat,
+            self._cvel,
+            self._xpos,
+            self._subtree_com,
+            self._sensordata,
             data.ncon,
             contacts.geom,
             contacts.pos,
@@ -298,14 +295,22 @@ class World:
             self._root_of_wheel,
             self._wheel_of_geom,
             self._pair_row,
-            len(self._pair_ids),
             self._chassis,
             EDGE_COS,
-            self.config.slip_speed,
-            model.opt.timestep,
+            self._slip_speed,
+            self._timestep,
+            self._accelerometer.start,
+            tilt,
+            self._tilt_smoothing,
+            self._specific_force,
+            self._axes_cache,
+            self._speeds,
             self._angles,
-            self._slipping,
+            self._contact,
+            self._sliding,
+            self._normals,
             self._pair_at_edge,
+            self._slipping,
         )
         self._axes_time = self._contacts_time = float(data.time)
 
@@ -319,7 +324,8 @@ class World:
 
     def encoders(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Wheel speeds (rad/s) and integrated angles (rad) as of the last step: what the motor
-        drivers' encoders report, without the rest of :meth:`wheel_state`."""
+        drivers' encoders report, without the rest of :meth:`wheel_state`. The next step
+        overwrites both arrays in place: copy what is to be kept."""
         return self._speeds, self._angles
 
     def _velocities(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -411,18 +417,18 @@ class World:
         the low-passed specific force at the back's centre, in the body's frame), so the back's
         own acceleration shows in them as it does on a real one."""
         angles = self.joint_angles()
-        if self.config.tilt_bandwidth > 0.0 and self._specific_force is not None:
+        if self._tilt_filtered and self._tilt_started:
             pitch, roll = tilt_of(*(float(v) for v in self._specific_force))
             for pitch_joint, roll_joint in self._tilt_joints:
                 angles[pitch_joint], angles[roll_joint] = pitch, roll
         return angles
 
-    def imu_reading(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    def imu_reading(self, copy: bool = True) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """The back's IMU without its noise and offset: angular velocity (rad/s) and specific force
-        (m/s^2) at the body's centre, in the body's frame (MuJoCo's gyro and accelerometer)."""
-        return np.array(self.data.sensordata[self._gyro], dtype=float), np.array(
-            self.data.sensordata[self._accelerometer], dtype=float
-        )
+        (m/s^2) at the body's centre, in the body's frame (MuJoCo's gyro and accelerometer).
+        ``copy=False`` gives views of MuJoCo's sensor data, which the next step overwrites."""
+        gyro, force = self._sensordata[self._gyro], self._sensordata[self._accelerometer]
+        return (gyro.copy(), force.copy()) if copy else (gyro, force)
 
     def body_attitude(self) -> tuple[float, float]:
         """Body pitch (nose up positive) and roll (about forward, left side up positive), rad."""
@@ -450,6 +456,11 @@ class World:
 
     def body_up(self) -> NDArray[np.float64]:
         return np.array(self.data.xmat[self._body].reshape(3, 3)[:, 2], dtype=float)
+
+    def body_up_z(self) -> float:
+        """``body_up()[2]``, the body's up axis' vertical part (1 level, 0 on its side), without
+        the array."""
+        return float(self._xmat[self._body, 8])
 
     def chassis_contact(self) -> bool:
         """The chassis box touches the terrain (a step edge)."""

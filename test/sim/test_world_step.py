@@ -97,6 +97,10 @@ def test_the_contact_pass_equals_the_numpy_one_to_the_bit(vehicle) -> None:
             "at_edge": (at_edge, world._pair_at_edge),
             "slip": (slip, world._sliding),
             "slipping": (slip > config.slip_speed, world._slipping),
+            "rearmost wheel": (
+                world.data.xpos[world._wheel_bodies, 0].min(keepdims=True),
+                np.array([world.rearmost_wheel_x]),
+            ),
         }
         for name, (want, have) in compared.items():
             assert want.dtype == have.dtype and want.shape == have.shape, name
@@ -129,7 +133,9 @@ def test_the_kernels_order_their_sums_as_numpy_on_any_axle() -> None:
         xmat, axles = rng.normal(size=(11, 9)), rng.normal(size=(7, 3))
         carriers = rng.integers(0, 11, 7)
         want = np.einsum("nij,nj->ni", xmat[carriers].reshape(-1, 3, 3), axles)
-        assert step_kernel.axles(xmat, carriers, axles).tobytes() == want.tobytes()
+        got = np.empty((7, 3))
+        step_kernel.axles(xmat, carriers, axles, got)
+        assert got.tobytes() == want.tobytes()
         incidence = rng.integers(-1, 2, (11, 7)).astype(float)
         torques, moments = np.empty(7), np.empty((11, 6))[:, 3:]
         assert step_kernel.apply_torques(rng.normal(size=7), 10.0, axles, incidence, torques, moments)
