@@ -482,3 +482,23 @@ class World:
 
     def __exit__(self, *exc: object) -> None:
         self.shutdown()
+
+
+def compile_step() -> float:
+    """Compile :meth:`World.step`'s kernels (or load them from Numba's cache beside
+    :mod:`~stepclimb_ros.sim.step_kernel`) by stepping the package's vehicle once; returns the
+    seconds it took. ``make`` calls it after installing, so no run pays the compilation."""
+    from time import perf_counter
+
+    from stepclimb_ros.core.vehicle import load_vehicle
+    from stepclimb_ros.share import default_params_path
+    from stepclimb_ros.sim.config import SimulationConfig
+
+    start = perf_counter()
+    with World(load_vehicle(default_params_path()), SimulationConfig()) as world:
+        world.step(np.zeros(len(world.vehicle.wheels)))
+    return perf_counter() - start
+
+
+if __name__ == "__main__":
+    print(f"World.step's kernels ready in {compile_step():.1f} s")
