@@ -21,7 +21,7 @@ $(STAMP): requirements.txt setup.py setup.cfg package.xml ruff.toml mypy.ini
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -r requirements.txt
 	$(BIN)/python -m pip install --quiet --no-deps --no-build-isolation -e .
-	$(BIN)/python -m stepclimb_ros.sim.world  # the simulator's compiled step, once (sim/step_kernel.py)
+	$(BIN)/python -c "import stepclimb_ros.sim.step_kernel"  # compiles the simulator's step once (Numba's cache)
 	touch $(STAMP)
 
 demo: $(STAMP)

@@ -4,8 +4,9 @@ bodies before the step, and after it the wheel axles, encoders, contacts and sli
 Why compiled: this arithmetic is a few hundred floating-point operations per millisecond of
 simulated time, and in Python (numpy calls on arrays of seven rows, or Python floats) it cost
 five times ``mj_step`` itself (``bench/bench_sim.py``). Numba compiles the same loops to machine
-code; ``cache=True`` keeps the compiled code beside this file, so a process pays the compilation
-once per machine and then only the load.
+code when this module is imported; ``cache=True`` keeps the compiled code beside this file, so a
+machine pays the compilation once (about 2.5 s; ``make`` does it after installing) and a process
+then only the load (about 0.3 s).
 
 Why the results do not move (issue 21: table2's and the default sweep's JSON equal to the bit):
 every value is computed with the same IEEE double operations in the order of the numpy code it
@@ -29,8 +30,14 @@ import math
 import numpy as np
 from numba import njit
 
+# Each kernel's one signature, every array of any layout ("[:]"): MuJoCo's contact arrays are
+# strided views, but C-contiguous when there are 0 or 1 contacts, and a kernel typed by its first
+# call would compile again (seconds, in the middle of a run) when the count first falls that low.
+# With the signatures given, Numba compiles (or loads) each kernel once, at import.
+VECTOR, MATRIX, INDEX, INDEX_MATRIX, FLAGS = "f8[:]", "f8[:, :]", "i8[:]", "i8[:, :]", "b1[:]"
 
-@njit(cache=True)
+
+@njit(f"b1({VECTOR}, f8, {MATRIX}, {MATRIX}, {VECTOR}, {MATRIX})", cache=True)
 def apply_torques(requested, limit, axes, incidence, torques, moments):  # type: ignore[no-untyped-def]
     """``torques = clip(requested, -limit, limit)``; each wheel gets +torque about its axle and
     its carrier the reaction: ``moments = incidence @ (torques * axes)`` (bodies x 3, written in
@@ -52,7 +59,7 @@ def apply_torques(requested, limit, axes, incidence, torques, moments):  # type:
     return True
 
 
-@njit(cache=True)
+@njit(f"void({MATRIX}, {INDEX}, {MATRIX}, {MATRIX})", cache=True)
 def axles(xmat, carriers, drive_axes, result):  # type: ignore[no-untyped-def]
     """Each wheel's positive rotation axis in the world into ``result`` (wheels x 3): its
     carrier's rotation times its axle at rest, ``np.einsum("nij,nj->ni")``'s order."""
@@ -67,7 +74,12 @@ TILT_OFF, TILT_START, TILT_FILTER = 0, 1, 2
 """``after_step``'s inclinometer: none, its first reading (the force as it is), a filter step."""
 
 
-@njit(cache=True)
+@njit(
+    f"Tuple((b1, b1, f8))({MATRIX}, {MATRIX}, {MATRIX}, {MATRIX}, {VECTOR}, i8, i4[:, :], {MATRIX}, {MATRIX}, "
+    f"{VECTOR}, {INDEX}, {MATRIX}, {INDEX}, {INDEX}, {INDEX}, {INDEX_MATRIX}, i8, f8, f8, f8, i8, i8, f8, {VECTOR}, "
+    f"{MATRIX}, {VECTOR}, {VECTOR}, {FLAGS}, {VECTOR}, {MATRIX}, {FLAGS}, {FLAGS})",
+    cache=True,
+)
 def after_step(  # type: ignore[no-untyped-def]
     xmat,
     cvel,

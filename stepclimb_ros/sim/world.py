@@ -150,13 +150,13 @@ class World:
                 body_id if wheel.link == BODY else mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, wheel.link)
             )
             drive_dirs.append(to_world(wheel.drive_direction))
-        self._wheel_bodies = np.array(wheel_bodies)
-        self._carriers = np.array(carriers)
+        self._wheel_bodies = np.array(wheel_bodies, dtype=np.int64)
+        self._carriers = np.array(carriers, dtype=np.int64)
         self._drive_dirs = np.array(drive_dirs)
         self._drive_axes = np.cross(
             UP, self._drive_dirs
         )  # the positive rotation axis e = up x d, in the carrier's frame
-        self._wheel_of_geom = np.full(model.ngeom, -1)
+        self._wheel_of_geom = np.full(model.ngeom, -1, dtype=np.int64)
         for index, wheel in enumerate(vehicle.wheels):
             self._wheel_of_geom[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, wheel.name)] = index
         hinges = {
@@ -169,7 +169,7 @@ class World:
         self._tilt_joints = [(link.pitch_joint, link.roll_joint) for link in rigid_links(vehicle)]
         surfaces = {s.name: s for s in contact_surfaces(terrain_surfaces(config))}
         pairs: list[tuple[int, int, float, float]] = []
-        self._pair_row = np.full((len(vehicle.wheels), model.ngeom), -1)
+        self._pair_row = np.full((len(vehicle.wheels), model.ngeom), -1, dtype=np.int64)
         """(wheel, terrain geom) -> row of the pair arrays below."""
         for index, wheel in enumerate(vehicle.wheels):
             for surface in surfaces.values():
@@ -202,7 +202,7 @@ class World:
         self._velocity_cache: tuple[NDArray[np.float64], NDArray[np.float64]] = (np.zeros((0, 3)), np.zeros((0, 3)))
         self._chassis = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "chassis")
         self._contacts_time, self._chassis_touching = math.nan, False
-        self._root_of_wheel = np.array(model.body_rootid[self._wheel_bodies])
+        self._root_of_wheel = model.body_rootid[self._wheel_bodies].astype(np.int64)
         roots = set(self._root_of_wheel.tolist())
         self._root = roots.pop() if len(roots) == 1 else -1
         """The one tree every wheel hangs in (the vehicle's free body), or -1."""
@@ -482,23 +482,3 @@ class World:
 
     def __exit__(self, *exc: object) -> None:
         self.shutdown()
-
-
-def compile_step() -> float:
-    """Compile :meth:`World.step`'s kernels (or load them from Numba's cache beside
-    :mod:`~stepclimb_ros.sim.step_kernel`) by stepping the package's vehicle once; returns the
-    seconds it took. ``make`` calls it after installing, so no run pays the compilation."""
-    from time import perf_counter
-
-    from stepclimb_ros.core.vehicle import load_vehicle
-    from stepclimb_ros.share import default_params_path
-    from stepclimb_ros.sim.config import SimulationConfig
-
-    start = perf_counter()
-    with World(load_vehicle(default_params_path()), SimulationConfig()) as world:
-        world.step(np.zeros(len(world.vehicle.wheels)))
-    return perf_counter() - start
-
-
-if __name__ == "__main__":
-    print(f"World.step's kernels ready in {compile_step():.1f} s")

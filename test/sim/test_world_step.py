@@ -140,3 +140,21 @@ def test_the_kernels_order_their_sums_as_numpy_on_any_axle() -> None:
         torques, moments = np.empty(7), np.empty((11, 6))[:, 3:]
         assert step_kernel.apply_torques(rng.normal(size=7), 10.0, axles, incidence, torques, moments)
         assert np.ascontiguousarray(moments).tobytes() == (incidence @ (torques[:, None] * axles)).tobytes()
+
+
+def test_the_kernels_never_compile_during_a_run(vehicle) -> None:
+    """Compiled at import for arrays of any layout: MuJoCo's contact views are C-contiguous at 0 or 1
+    contacts and strided above, and a kernel typed by its calls would compile again mid-run."""
+    world = World(vehicle, SimulationConfig())
+    world.data.qpos[2] += 0.5  # in the air: no contact, then all of them on landing
+    counts = set()
+    for _ in range(400):
+        world.step(np.full(len(vehicle.wheels), 0.5))
+        counts.add(world.data.ncon)
+    assert 0 in counts and max(counts) > 1, f"contact counts {sorted(counts)}: the test needs none and several"
+    for kernel in (step_kernel.apply_torques, step_kernel.axles, step_kernel.after_step):
+        assert len(kernel.signatures) == 1, f"{kernel.__name__} compiled {len(kernel.signatures)} versions"
+    with pytest.raises(TypeError):  # locked to its signature: a wrong type is refused, not compiled
+        step_kernel.axles(
+            np.zeros((3, 9), dtype=np.float32), np.zeros(1, dtype=np.int64), np.zeros((1, 3)), np.zeros((1, 3))
+        )
