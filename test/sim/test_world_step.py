@@ -152,8 +152,9 @@ def test_the_kernels_never_compile_during_a_run(vehicle) -> None:
         world.step(np.full(len(vehicle.wheels), 0.5))
         counts.add(world.data.ncon)
     assert 0 in counts and max(counts) > 1, f"contact counts {sorted(counts)}: the test needs none and several"
-    for kernel in (step_kernel.apply_torques, step_kernel.axles, step_kernel.after_step):
-        assert len(kernel.signatures) == 1, f"{kernel.__name__} compiled {len(kernel.signatures)} versions"
+    for name in ("apply_torques", "axles", "after_step"):
+        versions = len(getattr(step_kernel, name).signatures)
+        assert versions == 1, f"{name} compiled {versions} versions"
     with pytest.raises(TypeError):  # locked to its signature: a wrong type is refused, not compiled
         step_kernel.axles(
             np.zeros((3, 9), dtype=np.float32), np.zeros(1, dtype=np.int64), np.zeros((1, 3)), np.zeros((1, 3))
