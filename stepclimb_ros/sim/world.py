@@ -315,10 +315,9 @@ class World:
         self._axes_time = self._contacts_time = float(data.time)
 
     def _axes(self) -> NDArray[np.float64]:
-        """Each wheel's positive rotation axis in the world (wheels x 3)."""
+        """Each wheel's positive rotation axis in the world (wheels x 3); a step leaves them current."""
         if self._axes_time != self.data.time:
-            rotations = self.data.xmat[self._carriers].reshape(-1, 3, 3)
-            self._axes_cache = np.einsum("nij,nj->ni", rotations, self._drive_axes)
+            step_kernel.axles(self._xmat, self._carriers, self._drive_axes, self._axes_cache)
             self._axes_time = float(self.data.time)
         return self._axes_cache
 
