@@ -55,6 +55,8 @@ from std_msgs.msg import String
 from stepclimb_ros.core.can_protocol import MotorProtocol, default_ids
 
 if TYPE_CHECKING:
+    from collections.abc import Callable
+
     from rclpy.publisher import Publisher
 
 pytestmark = [pytest.mark.graph, pytest.mark.timeout(420)]
@@ -134,6 +136,31 @@ class Monitor:
             every=self.drive,
             period=0.02,
         )
+
+    def wait_delivered(self, publisher: Publisher, probe: Callable[[], JointState], status_name: str, key: str) -> None:
+        """Until a ``probe()`` sent on a new publisher has been counted under ``key`` in the status
+        ``status_name``: then the graph's subscription has matched the publisher too. Matching is
+        one-sided in DDS: :meth:`wait_matched` sees the writer match the reader, but the reader may
+        not know the writer yet, and a best-effort reader drops what an unknown writer sends (a
+        fresh clone lost the campaign's first single message that way, once in eight runs). The
+        probe is made and sent every 0.1 s of simulated time (fresh stamps); the cases after it
+        send theirs without retrying."""
+        before = counter(self.status(status_name), key)
+
+        def send() -> None:
+            publisher.publish(probe())
+            self.drive()
+
+        spin_sim_until(
+            self.executor,
+            self.node,
+            lambda: (status := self.status(status_name)) is not None and counter(status, key) > before,
+            10.0,
+            f"a probe on {publisher.topic_name} counted as {key}",
+            every=send,
+            period=0.1,
+        )
+        self.spin(1.2)  # one more status (1 Hz): every probe in flight is counted before the cases' "before"
 
     def now(self) -> float:
         """Simulated time (s)."""
@@ -377,6 +404,12 @@ def _joint_state_cases(campaign: Campaign, monitor: Monitor) -> None:
     monitor.spin(0.5)
     monitor.foreign_joints = monitor.intruder.create_publisher(JointState, "joint_states", 10)
     monitor.wait_matched(monitor.foreign_joints)
+    monitor.wait_delivered(
+        monitor.foreign_joints,
+        lambda: monitor.stamped(JOINTS, [math.nan] * 4, good),
+        "reference_node: reference",
+        "incomplete_joint_states",
+    )
     for label, names, positions, velocities, age, key in cases:
         with campaign.case(f"foreign joint_states: {label}"):
             before = counter(monitor.status("reference_node: reference"), key)
@@ -441,6 +474,12 @@ def _wheel_reference_cases(campaign: Campaign, monitor: Monitor) -> None:
     monitor.vx = 0.0
     monitor.foreign_references = monitor.intruder.create_publisher(JointState, "wheel_reference", 10)
     monitor.wait_matched(monitor.foreign_references)
+    monitor.wait_delivered(
+        monitor.foreign_references,
+        lambda: monitor.stamped(names, [], [math.nan] * 7),
+        "wheel_driver_node: wheels",
+        "references_rejected",
+    )
     for label, wheel_names, velocities, age in cases:
         with campaign.case(f"foreign wheel_reference at standstill: {label}"):
             monitor.wait_standstill()
@@ -637,10 +676,17 @@ def _diagnostics_spoof_case(campaign: Campaign, monitor: Monitor) -> None:
                     and "another publisher uses its name" in status.message
                 )
 
+            sent, sim_start = 0, monitor.now()
             while time.monotonic() - start < 15.0 and not flagged():
                 spoof.publish(fake)
+                sent += 1
                 monitor.spin(0.05)
-            assert flagged(), "no status said a second publisher uses reference_node's name"
+            last = monitor.status("reference_node: reference")
+            assert flagged(), (
+                f"no status said a second publisher uses reference_node's name: {sent} spoofs in "
+                f"{time.monotonic() - start:.1f} s of wall time, {monitor.now() - sim_start:.1f} s simulated; the last "
+                f"status: {last.message if last is not None else None!r}"
+            )
             assert "/intruder" in monitor.status("reference_node: reference").message
     finally:
         monitor.intruder.destroy_publisher(spoof)
