@@ -6,8 +6,9 @@ Without slip, each forward-driving wheel's encoder speed is what the configurati
 (:class:`~stepclimb_ros.core.reference.BodyVelocity`) and ``w_i`` the joints' own share (the
 carriers' motion), and its rim turns at ``|s u + w_i| / r`` plus Eq. 17's sigma term (the axle of
 a forward-driving wheel is across its motion, so the rim's speed is the centre's; a rolled link's
-axle is not quite, which costs 0.2 % at 0.02 rad of roll: test/core/test_odometry.py). Two evaluations
-of the reference at the measured joint state give ``u``, ``w_i`` and sigma, and each wheel gives
+axle is not quite, which costs 0.2 % at 0.02 rad of roll: test/core/test_odometry.py). The reference's
+kinematics for a 1 m/s command at the measured joint state give ``u``, ``w_i`` and sigma
+(:meth:`~stepclimb_ros.core.reference.ReferenceGenerator.unit_motion`), and each wheel gives
 ``s_i`` from ``|s_i u + w_i| = r (omega_i - sigma_i)``, a quadratic (the root on the side of the
 wheel's own sense of turning). A wheel that slips turns faster than its contact moves, never
 slower, and a wheel pushed against a wall stops with the vehicle, so the estimate is the slowest
@@ -27,7 +28,6 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 from stepclimb_ros.core.errors import JointInputError
-from stepclimb_ros.core.kinematics import BodyTwist
 from stepclimb_ros.core.reference import BodyVelocity, ReferenceGenerator
 from stepclimb_ros.core.settings import Schema, Setting
 
@@ -95,15 +95,13 @@ class WheelOdometry:
                 f"wheel speeds {speeds}: expected {len(self.vehicle.wheels)} finite values for "
                 f"{list(self.vehicle.wheel_names)}"
             )
-        # One evaluation at 1 m/s: its row-median direction u (|u| = 1), and each wheel's centre
+        # The motion at 1 m/s: its row-median direction u (|u| = 1), and each wheel's centre
         # velocity w_i + u, so the joints' share w_i is that minus u; sigma does not depend on u.
-        unit = self.generator.compute(BodyTwist(1.0), angles, rates)
-        direction = unit.body_velocity
+        direction, rows = self.generator.unit_motion(angles, rates, self._forward)
         radius = self.vehicle.wheel_radius
         ux, uy, uz = direction
         best, wheel = math.inf, ""
-        for index in self._forward:
-            vx, vy, vz, _, _, sigma = unit.rows[index]
+        for index, (vx, vy, vz, sigma) in zip(self._forward, rows):
             wx, wy, wz = vx - ux, vy - uy, vz - uz
             rim = radius * (speeds[index] - sigma)  # |s u + w| for a wheel turning forward, minus that backwards
             along = ux * wx + uy * wy + uz * wz

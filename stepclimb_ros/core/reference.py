@@ -159,6 +159,7 @@ class ReferenceGenerator:
         self.body_velocity = body_velocity
         """The default estimate of ``^4 v_4`` for :meth:`compute`."""
         self._radius = vehicle.wheel_radius
+        self._names = vehicle.wheel_names  # a property that builds the tuple: once, not per update
         self._rest = vehicle.rest_positions()
         self._drive = vehicle.drive_directions()
         self._joint_count = len(vehicle.joints)
@@ -178,6 +179,8 @@ class ReferenceGenerator:
         )
         """Per carrier, its wheels: ``(index, rest position, axle at rest)``, so the hot loop reads
         each carrier's motion once."""
+        self._wheel_rows = {row[0]: row for rows in self._by_carrier for row in rows}
+        """The same rows by wheel index."""
         self._travel_cache: tuple[tuple[float, float, float], float, tuple[tuple[float, float, bool], ...]] = (
             (math.nan,) * 3,
             0.0,
@@ -225,6 +228,16 @@ class ReferenceGenerator:
         Raises :class:`JointInputError` when an angle or rate is not finite or there are not one
         per joint: a NaN must never become a wheel command.
         """
+        angles, rates = self._joint_input(angles, rates)
+        if mode is Mode.FIXED or twist.is_zero:
+            return self._fixed(twist, mode)
+        return self._configuration(twist, angles, rates, body_velocity or self.body_velocity, reference_velocity)
+
+    def _joint_input(
+        self, angles: Sequence[float] | NDArray[np.float64], rates: Sequence[float] | NDArray[np.float64]
+    ) -> tuple[list[float], list[float]]:
+        """The joint angles and rates as floats, one per joint, all finite; a :class:`JointInputError`
+        that names them otherwise."""
         angles = [float(a) for a in angles]
         rates = [float(r) for r in rates]
         if len(angles) != self._joint_count or len(rates) != self._joint_count:
@@ -237,9 +250,39 @@ class ReferenceGenerator:
             raise JointInputError(
                 f"joint input is not finite: angles {dict(zip(names, angles))}, rates {dict(zip(names, rates))}"
             )
-        if mode is Mode.FIXED or twist.is_zero:
-            return self._fixed(twist, mode)
-        return self._configuration(twist, angles, rates, body_velocity or self.body_velocity, reference_velocity)
+        return angles, rates
+
+    def unit_motion(
+        self,
+        angles: Sequence[float] | NDArray[np.float64],
+        rates: Sequence[float] | NDArray[np.float64],
+        wheels: Sequence[int],
+    ) -> tuple[tuple[float, float, float], list[tuple[float, float, float, float]]]:
+        """What the odometry needs of a forward command at 1 m/s (:mod:`stepclimb_ros.core.odometry`):
+        the ``row_median`` direction ``u`` of ``^4 v_4`` (Eq. 13's estimate, ``|u| = 1``) and, for
+        each wheel index in ``wheels``, ``(v_x, v_y, v_z, sigma term)``: its centre velocity with
+        wheel 4 moving at ``u`` (Eqs. 7-12) and Eq. 17's ``-sigma · e``. The same numbers as
+        ``compute(BodyTwist(1.0), angles, rates).rows`` (the same operations in the same order),
+        without Eqs. 14-18, which the odometry does not read: about a third of the time."""
+        angles, rates = self._joint_input(angles, rates)
+        carriers = self.model.carrier_motion((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), angles, rates)
+        ux, uy, uz = self._row_median(1.0, -0.0, carriers)  # BodyTwist(1.0) in frame {4}: vz = -vy = -0.0
+        rows = []
+        for index in wheels:
+            (m0, m1, m2, m3, m4, m5, m6, m7, m8), (c0, c1, c2), (sx, sy, sz), a = carriers[self.model.carriers[index]]
+            _, qx, qy, qz, ex_, ey_, ez_ = self._wheel_rows[index]
+            ex = a[0] * ex_ + a[1] * ey_ + a[2] * ez_
+            ey = a[3] * ex_ + a[4] * ey_ + a[5] * ez_
+            ez = a[6] * ex_ + a[7] * ey_ + a[8] * ez_
+            rows.append(
+                (
+                    m0 * qx + m1 * qy + m2 * qz + (c0 + ux),
+                    m3 * qx + m4 * qy + m5 * qz + (c1 + uy),
+                    m6 * qx + m7 * qy + m8 * qz + (c2 + uz),
+                    -(sx * ex + sy * ey + sz * ez),
+                )
+            )
+        return (ux, uy, uz), rows
 
     def _fixed(self, twist: BodyTwist, mode: Mode) -> WheelReferences:
         radius = self._radius
@@ -248,7 +291,7 @@ class ReferenceGenerator:
             for (nx, ny, nz), (_, _, _, _, (dx, _, dz), _) in zip(self._nominal_rows(twist), self._wheels)
         )
         return WheelReferences(
-            names=self.vehicle.wheel_names,
+            names=self._names,
             mode=mode,
             c=1.0,
             omega=np.array([row[4] for row in rows]),
@@ -323,7 +366,7 @@ class ReferenceGenerator:
                 f"the wheel velocities overflow for the command {twist} and joint angles {angles}, rates {rates}"
             )
         return WheelReferences(
-            names=self.vehicle.wheel_names,
+            names=self._names,
             mode=Mode.CONFIGURATION,
             c=c,
             # Eq. (17) on the scaled velocity (Eq. 15); sigma is measured, so it is not scaled.

@@ -182,6 +182,22 @@ def test_forward_command_no_wheel_faster_than_v0_and_continuous_in_rates(generat
 def test_bad_joint_input_never_becomes_a_reference(generator, angles, rates, message) -> None:
     with pytest.raises(JointInputError, match=message):
         generator.compute(BodyTwist(V0), angles, rates)
+    with pytest.raises(JointInputError, match=message):
+        generator.unit_motion(angles, rates, range(7))
+
+
+@settings(max_examples=300, deadline=None)
+@given(data=st.data())
+def test_unit_motion_is_the_reference_at_1_m_s_to_the_bit(generator, data) -> None:
+    """The odometry's shortcut: the same velocities, sigma terms and direction as a whole
+    configuration update for a 1 m/s forward command, bit for bit, over the joints' whole range."""
+    angles = list(data.draw(limits_strategy(generator.vehicle)))
+    rates = data.draw(st.lists(st.floats(-3.0, 3.0), min_size=4, max_size=4))
+    wheels = list(range(len(generator.vehicle.wheels)))
+    direction, rows = generator.unit_motion(angles, rates, wheels)
+    whole = generator.compute(BodyTwist(1.0), angles, rates)
+    assert direction == whole.body_velocity
+    assert rows == [(vx, vy, vz, sigma) for vx, vy, vz, _, _, sigma in whole.rows]
 
 
 def test_a_level_front_link_on_a_pitching_back_moves_with_its_joint_point(generator) -> None:
