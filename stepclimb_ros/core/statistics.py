@@ -1,5 +1,6 @@
 """Ensemble statistics for repeated runs: means with Student-t intervals, success rates with
-Wilson intervals, and paired differences between two references run on the same draws.
+Wilson intervals, and paired differences between two references run on the same draws (of slip,
+and of success: McNemar's exact test).
 
 An experiment whose runs vary (start pose, grip, sensor noise) reports these, never one run: a
 difference between two references means something only where its interval excludes zero.
@@ -102,6 +103,38 @@ def success_rate(successes: int, runs: int, confidence: float = CONFIDENCE) -> R
         return Rate(0, 0, math.nan, math.nan)
     interval = stats.binomtest(successes, runs).proportion_ci(confidence_level=confidence, method="wilson")
     return Rate(successes, runs, float(interval.low), float(interval.high))
+
+
+@dataclass(frozen=True)
+class PairedOutcome:
+    """Two references' outcomes on the same draws: how many draws only the first passed, only the
+    second, both and neither, and McNemar's exact two-sided p-value that neither passes more
+    often than the other (the binomial test of the discordant draws at one half; NaN without
+    discordant draws). Each rate's own Wilson interval (:func:`success_rate`) ignores the pairing;
+    this test uses it, as :func:`paired_difference` does for slip."""
+
+    first_only: int
+    second_only: int
+    both: int
+    neither: int
+    p: float
+
+    def as_dict(self) -> dict[str, float | int]:
+        return {
+            "first_only": self.first_only, "second_only": self.second_only, "both": self.both,
+            "neither": self.neither, "p": self.p,
+        }  # fmt: skip
+
+
+def paired_success(first: Mapping[int, bool], second: Mapping[int, bool]) -> PairedOutcome:
+    """:class:`PairedOutcome` over the draws (keys) both have."""
+    keys = first.keys() & second.keys()
+    first_only = sum(1 for k in keys if first[k] and not second[k])
+    second_only = sum(1 for k in keys if second[k] and not first[k])
+    both = sum(1 for k in keys if first[k] and second[k])
+    discordant = first_only + second_only
+    p = float(stats.binomtest(first_only, discordant, 0.5).pvalue) if discordant else math.nan
+    return PairedOutcome(first_only, second_only, both, len(keys) - discordant - both, p)
 
 
 def paired_difference(

@@ -24,7 +24,7 @@ from stepclimb_ros.core import joint_estimation, reference_control
 from stepclimb_ros.core.errors import SimulationConfigError
 from stepclimb_ros.core.metrics import GROUPS
 from stepclimb_ros.core.reference import BodyVelocity, Mode
-from stepclimb_ros.core.statistics import mean_interval, paired_difference, success_rate
+from stepclimb_ros.core.statistics import mean_interval, paired_difference, paired_success, success_rate
 from stepclimb_ros.share import default_params_path
 from stepclimb_ros.sim.experiment import V0, load_node_settings, run_climb
 from stepclimb_ros.sim.oracle import OracleVelocity
@@ -228,15 +228,23 @@ def arm_summary(runs: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
 
 
 def arm_differences(runs: Mapping[str, Sequence[Mapping[str, Any]]]) -> dict[str, Any]:
-    """``{"FIRST-SECOND": {metric: {group: estimate}, "both_climbed": n}}`` for each of
-    :data:`COMPARISONS` whose arms both ran: paired by draw over the draws both climbed."""
+    """``{"FIRST-SECOND": {metric: {group: estimate}, "both_climbed": n, "climbed": outcome}}`` for
+    each of :data:`COMPARISONS` whose arms both ran: the metrics paired by draw over the draws both
+    climbed; ``climbed`` the draws only one climbed, with McNemar's p
+    (:func:`~stepclimb_ros.core.statistics.paired_success`)."""
     document: dict[str, Any] = {}
     for first, second in COMPARISONS:
         if first.value not in runs or second.value not in runs:
             continue
         a = {run["draw"]: run for run in runs[first.value] if run["climbed"]}
         b = {run["draw"]: run for run in runs[second.value] if run["climbed"]}
-        entry: dict[str, Any] = {"both_climbed": len(a.keys() & b.keys())}
+        entry: dict[str, Any] = {
+            "both_climbed": len(a.keys() & b.keys()),
+            "climbed": paired_success(
+                {run["draw"]: run["climbed"] for run in runs[first.value]},
+                {run["draw"]: run["climbed"] for run in runs[second.value]},
+            ).as_dict(),
+        }
         for metric in METRICS:
             entry[metric] = {
                 group: paired_difference(

@@ -411,6 +411,19 @@ def _ranks(entry: dict[str, Any], scale: float = 100.0) -> str:
     return f"median {scale * median:+.1f}" + ("" if p is None or math.isnan(p) else f", signed-rank p {p:.3f}")
 
 
+def _climbed_alone(entry: dict[str, Any]) -> str:
+    """``climbed alone 9 / 2, McNemar p 0.065``: the draws only the first reference climbed, only
+    the second, and the exact test of the pairing (core/statistics.py); empty for a document
+    without them."""
+    outcome = entry.get("climbed")
+    if not outcome:
+        return ""
+    p = outcome["p"]
+    return f"climbed alone {outcome['first_only']} / {outcome['second_only']}" + (
+        "" if p is None or math.isnan(p) else f", McNemar p {p:.3f}"
+    )
+
+
 def _success(entry: dict[str, Any]) -> str:
     return f"{entry['successes']}/{entry['runs']} [{100 * entry['low']:.0f}-{100 * entry['high']:.0f} %]"
 
@@ -491,6 +504,11 @@ def format_table2(result: dict[str, Any], config: SimulationConfig, gains: PidGa
             f"average slip [points] {name}: {ranks}"
             for name, entry in result["differences"].items()
             if (ranks := _ranks(entry["slip"]["average"]))
+        ]
+        lines += [
+            f"draws {name}: {alone}"
+            for name, entry in result["differences"].items()
+            if (alone := _climbed_alone(entry))
         ]
     lines.append(
         f"configuration reference: body_velocity {result['body_velocity']}, rate filter "
@@ -703,7 +721,8 @@ def run_sweep(args: argparse.Namespace, vehicle: Vehicle, config: SimulationConf
         f"{len(points)} runs, {args.repeats} draws per cell{' (symmetric)' if args.symmetric else ''}: success rate, "
         "and mean +- sd over the runs that climbed of the average slip, "
         "rotation error, contact sliding speed and time stopped; the paired slip difference from fixed, mean [95 % "
-        "interval], its median and Wilcoxon's signed-rank p"
+        "interval], its median and Wilcoxon's signed-rank p; the draws only this reference or only fixed climbed, "
+        "with McNemar's exact p"
     )
     print(
         f"{'friction':>8}{'step mm':>8}{'torque':>7}  "
@@ -722,6 +741,7 @@ def run_sweep(args: argparse.Namespace, vehicle: Vehicle, config: SimulationConf
             f"+-{_scaled(row['stopped_s_std'], 1, 4)}"
             f"  {_interval(difference['slip']['average']) if difference else '':<22}"
             f"  {_ranks(difference['slip']['average']) if difference else ''}"
+            f"{'; ' + _climbed_alone(difference) if difference and _climbed_alone(difference) else ''}"
         )
     for height in args.heights:
         lowest = lowest_friction_both_climb(rows, height)

@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from stepclimb_ros.core.statistics import mean_interval, paired_difference, success_rate
+from stepclimb_ros.core.statistics import mean_interval, paired_difference, paired_success, success_rate
 
 
 def test_the_mean_interval_is_students_t() -> None:
@@ -68,3 +68,16 @@ def test_a_paired_difference_has_wilcoxons_signed_rank_p() -> None:
     assert set(bimodal.as_dict()) == {"mean", "sd", "low", "high", "count", "median", "signed_rank_p"}
     # Fewer than two non-zero differences: no test.
     assert math.isnan(paired_difference({0: 1.0, 1: 2.0}, {0: 0.0, 1: 2.0}).signed_rank_p)
+
+
+def test_paired_success_is_mcnemars_exact_test_over_the_shared_draws() -> None:
+    """9 draws only the first climbed, 2 only the second: p = 2 (C(11,9) + C(11,10) + C(11,11)) / 2^11
+    = 134 / 2048 (worked by hand); a draw only one side has is left out."""
+    first = {k: k < 9 or k >= 13 for k in range(20)}
+    second = {k: k >= 9 for k in range(20)} | {99: True}
+    outcome = paired_success(first, second)
+    assert (outcome.first_only, outcome.second_only, outcome.both, outcome.neither) == (9, 4, 7, 0)
+    outcome = paired_success({k: k < 9 for k in range(13)}, {k: k in (9, 10) for k in range(13)})
+    assert (outcome.first_only, outcome.second_only, outcome.both, outcome.neither) == (9, 2, 0, 2)
+    assert outcome.p == pytest.approx(134 / 2048, rel=1e-12)
+    assert math.isnan(paired_success({0: True, 1: False}, {0: True, 1: False}).p)

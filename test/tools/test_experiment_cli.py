@@ -110,6 +110,9 @@ def test_table2_differences_are_paired_by_draw(table2) -> None:
         b = {r["draw"]: r for r in document[second]["runs"] if r["climbed"]}
         both = sorted(a.keys() & b.keys())
         assert entry["both_climbed"] == len(both) == entry["slip"]["average"]["count"]
+        climbed = entry["climbed"]  # McNemar's table of the same draws
+        assert climbed["both"] == len(both) and climbed["first_only"] == len(a.keys() - b.keys())
+        assert climbed["first_only"] + climbed["second_only"] + climbed["both"] + climbed["neither"] == 2
         if both:
             expected = sum(a[k]["slip"]["average"] - b[k]["slip"]["average"] for k in both) / len(both)
             assert entry["slip"]["average"]["mean"] == pytest.approx(expected)
@@ -176,6 +179,7 @@ def test_sweep_table_json_and_heat_map(tmp_path) -> None:
         difference = row["difference_from_fixed"]
         assert (difference is None) == (row["mode"] == "fixed")
         if difference is not None:
+            assert difference["climbed"] == {"first_only": 0, "second_only": 0, "both": 2, "neither": 0, "p": None}
             assert difference["both_climbed"] == 2 and set(difference["slip"]["average"]) == {
                 "mean",
                 "sd",
@@ -189,6 +193,7 @@ def test_sweep_table_json_and_heat_map(tmp_path) -> None:
     assert document["lowest_friction_both_climb"] == {"0.02": 1.1}
     assert (tmp_path / "sweep_success_8Nm.png").stat().st_size > 10_000
     assert "lowest friction at which both references climbed 20 mm in every run: 1.1" in completed.stdout
+    assert "; climbed alone 0 / 0" in completed.stdout  # no discordant draw: no McNemar p
 
 
 def test_max_step_json_shape(tmp_path) -> None:
