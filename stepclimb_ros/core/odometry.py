@@ -61,6 +61,11 @@ class OdometryEstimate:
     """The heading was integrated from a measured yaw rate (an IMU); without one it is held."""
     wheel: str
     """The wheel whose speed gave the estimate (the slowest)."""
+    direction: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """``u``: the ``row_median`` direction of ``^4 v_4`` the speed is along (unit, frame {4})."""
+    candidates: tuple[float, ...] = ()
+    """Each forward-driving wheel's own solution for the speed (m/s, NaN where its quadratic has
+    none), in the vehicle's wheel order: the estimate is the smallest in size."""
 
 
 class WheelOdometry:
@@ -101,14 +106,17 @@ class WheelOdometry:
         radius = self.vehicle.wheel_radius
         ux, uy, uz = direction
         best, wheel = math.inf, ""
+        candidates = []
         for index, (vx, vy, vz, sigma) in zip(self._forward, rows):
             wx, wy, wz = vx - ux, vy - uy, vz - uz
             rim = radius * (speeds[index] - sigma)  # |s u + w| for a wheel turning forward, minus that backwards
             along = ux * wx + uy * wy + uz * wz
             discriminant = along * along - (wx * wx + wy * wy + wz * wz) + rim * rim
             if discriminant < 0.0:
+                candidates.append(math.nan)
                 continue  # no motion along u explains this wheel (it slips sideways or is lifted)
             estimate = -along + math.copysign(math.sqrt(discriminant), rim)
+            candidates.append(estimate)
             if abs(estimate) < abs(best):
                 best, wheel = estimate, self._names[index]
         speed = 0.0 if math.isinf(best) else best
@@ -133,6 +141,8 @@ class WheelOdometry:
             self._yaw,
             self._heading_known,
             wheel,
+            direction,
+            tuple(candidates),
         )
 
 

@@ -24,6 +24,12 @@ phase; the sideways wheels 2 and 6 are left out):
 * ``odometry/sensors``: the emulated sensors through the joint-state filter, and wheel 4's velocity
   from the encoders' odometry (:mod:`stepclimb_ros.core.odometry`) instead of V0: what
   ``body_velocity: odometry`` computes. Unscaled, and ``/scaled``.
+* ``row_median/sensors/true_speed``: the emulated sensors through the joint-state filter, and wheel
+  4's true speed along the direction ``row_median`` gives from them: what sensing the joints costs
+  alone. Unscaled.
+* ``odometry/best_wheel``: as ``odometry/sensors``, but at each sample the speed of the one wheel
+  whose own solution is nearest wheel 4's true speed, chosen with the truth: the bound of any rule
+  that picks among the encoders (the odometry takes the slowest). Unscaled.
 """
 
 from __future__ import annotations
@@ -90,7 +96,13 @@ def case_names() -> list[str]:
     names = ["fixed", "exact", "oracle"]
     for method in ESTIMATES:
         names += [f"{method.value}/true_speed", f"{method.value}/sensors", f"{method.value}/sensors/scaled"]
-    return [*names, "odometry/sensors", "odometry/sensors/scaled"]
+    return [
+        *names,
+        "row_median/sensors/true_speed",
+        "odometry/sensors",
+        "odometry/sensors/scaled",
+        "odometry/best_wheel",
+    ]
 
 
 @dataclass
@@ -104,6 +116,8 @@ class Trace:
     """Wheel 4's speed from the encoders' odometry (m/s; NaN before a complete joint state)."""
     true_speed: list[float] = field(default_factory=list)
     """Wheel 4's true speed (m/s, negative backwards)."""
+    best_wheel_speed: list[float] = field(default_factory=list)
+    """The one wheel's solution nearest the true speed (m/s; NaN where none has one)."""
 
 
 class _Observer:
@@ -150,18 +164,32 @@ class _Observer:
                 unscaled = scaled = np.full(len(true.in_contact), math.nan)  # no complete joint state yet
             cases[f"{method.value}/sensors"].append(unscaled)
             cases[f"{method.value}/sensors/scaled"].append(scaled)
+        true_speed = math.copysign(speed, float(v4[0]))
+        unknown = np.full(len(true.in_contact), math.nan)
+        unscaled, scaled, best_case, sensed_true_speed = unknown, unknown, unknown, unknown
+        measured_speed = best_speed = math.nan
         if sensed:  # the joint state as sensed, wheel 4's velocity from the encoders' odometry
             sensed_angles, sensed_rates = [e.angle for e in estimates], [e.rate for e in estimates]
+            direction = np.array(compute(turning, sensed_angles, sensed_rates).body_velocity)
+            direction *= speed / np.linalg.norm(direction)
+            sensed_true_speed = compute(
+                turning, sensed_angles, sensed_rates, reference_velocity=direction.tolist()
+            ).omega_unscaled
             odometry = self.odometry.update(now, true.encoder.tolist(), sensed_angles, sensed_rates)
             result = compute(command, sensed_angles, sensed_rates, reference_velocity=odometry.velocity)
             unscaled, scaled, measured_speed = result.omega_unscaled, result.omega, odometry.speed
-        else:
-            unscaled = scaled = np.full(len(true.in_contact), math.nan)
-            measured_speed = math.nan
+            solutions = [c for c in odometry.candidates if math.isfinite(c)]
+            if solutions:
+                best_speed = min(solutions, key=lambda c: abs(c - true_speed))
+                velocity = [best_speed * u for u in odometry.direction]
+                best_case = compute(command, sensed_angles, sensed_rates, reference_velocity=velocity).omega_unscaled
         self.trace.odometry_speed.append(measured_speed)
-        self.trace.true_speed.append(math.copysign(speed, float(v4[0])))
+        self.trace.best_wheel_speed.append(best_speed)
+        self.trace.true_speed.append(true_speed)
         cases["odometry/sensors"].append(unscaled)
         cases["odometry/sensors/scaled"].append(scaled)
+        cases["odometry/best_wheel"].append(best_case)
+        cases["row_median/sensors/true_speed"].append(sensed_true_speed)
         self.trace.time.append(now)
         self.trace.truth.append(no_slip_rate(self.radius, true.velocity, true.carrier_rotation, true.axle, true.normal))
 
@@ -223,15 +251,16 @@ def run_scenario(
     return ScenarioResult(scenario, result.climbed, (start, end), errors, trace, draw)
 
 
-def odometry_speed_error(results: Sequence[ScenarioResult]) -> dict[str, float]:
+def odometry_speed_error(results: Sequence[ScenarioResult], best_wheel: bool = False) -> dict[str, float]:
     """``{"rms", "max"}`` (m/s) of the odometry's speed of wheel 4 minus its true speed over the
-    climbing phases of ``results``."""
+    climbing phases of ``results``; ``best_wheel``: of the best wheel's (:data:`Trace.best_wheel_speed`)."""
     errors = []
     for result in results:
         time = np.array(result.trace.time)
         start, end = result.phase
         in_phase = (time >= start) & (time <= end)
-        errors.append((np.array(result.trace.odometry_speed) - np.array(result.trace.true_speed))[in_phase])
+        measured = result.trace.best_wheel_speed if best_wheel else result.trace.odometry_speed
+        errors.append((np.array(measured) - np.array(result.trace.true_speed))[in_phase])
     return rms_and_max(_finite(np.concatenate(errors)) if errors else np.zeros(0))
 
 

@@ -816,12 +816,15 @@ def run_kinematics(args: argparse.Namespace, vehicle: Vehicle, config: Simulatio
             document, [(f"{r.scenario.name}" + (f" #{r.draw}" if args.repeats > 1 else ""), r.climbed) for r in results]
         )
     )
-    speed = {"all": odometry_speed_error(results)} | {
-        name: odometry_speed_error([r for r in results if r.scenario.name == name])
-        for name in dict.fromkeys(r.scenario.name for r in results)
-    }
-    print("odometry: wheel 4's speed from the encoders minus its true speed (m/s), RMS / max, climbing phase: "
-          + ", ".join(f"{name} {e['rms']:.3f} / {e['max']:.3f}" for name, e in speed.items()))  # fmt: skip
+    names = dict.fromkeys(r.scenario.name for r in results)
+    for best_wheel, what in ((False, "the odometry's (the slowest wheel)"),
+                             (True, "the best wheel's, chosen with the truth at each sample")):  # fmt: skip
+        speed = {"all": odometry_speed_error(results, best_wheel)} | {
+            name: odometry_speed_error([r for r in results if r.scenario.name == name], best_wheel) for name in names
+        }
+        figures = ", ".join(f"{name} {e['rms']:.3f} / {e['max']:.3f}" for name, e in speed.items())
+        print(f"odometry: wheel 4's speed from the encoders, {what}, minus its true speed (m/s), RMS / max, climbing "
+              f"phase: {figures}")  # fmt: skip
     if args.plots is not None:
         from stepclimb_ros.sim.plots import kinematics_figures
 
@@ -838,13 +841,14 @@ def format_kinematics(document: dict[str, Any], runs: Sequence[tuple[str, bool]]
         "reference minus the true no-slip rate (rad/s), RMS / max, forward-driving wheels in contact, climbing phase",
         "runs (driven by the fixed reference): "
         + ", ".join(f"{name} {'climbed' if climbed else 'did not climb'}" for name, climbed in runs),
-        f"{'case':<34}{'all':>20}" + "".join(f"{name:>20}" for name in names),
     ]
+    width = max(len(case) for case in document) + 2
+    lines.append(f"{'case':<{width + 7}}{'all':>20}" + "".join(f"{name:>20}" for name in names))
     for case, entry in document.items():
         for group in GROUPS:
             cells = [entry[group]] + [entry["scenarios"][name][group] for name in names]
             lines.append(
-                f"{case if group == 'front' else '':<27}{group:<7}"
+                f"{case if group == 'front' else '':<{width}}{group:<7}"
                 + "".join(f"{c['rms']:>10.2f} /{c['max']:>7.2f}" for c in cells)
             )
     return "\n".join(lines)

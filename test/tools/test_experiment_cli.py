@@ -259,11 +259,21 @@ def test_kinematics_against_ground_truth(tmp_path) -> None:
         "diagonal_draw00.gif", "down_draw00.gif", "up_draw00.gif"
     ]  # fmt: skip
     document = json.loads((tmp_path / "k.json").read_text())
-    cases = {"fixed", "exact", "oracle", "odometry/sensors", "odometry/sensors/scaled"} | {
-        f"{m}/{k}" for m in ("eq13", "row_median") for k in ("true_speed", "sensors", "sensors/scaled")
-    }
+    cases = (
+        {"fixed", "exact", "oracle", "odometry/sensors", "odometry/sensors/scaled", "odometry/best_wheel"}
+        | {"row_median/sensors/true_speed"}
+        | {f"{m}/{k}" for m in ("eq13", "row_median") for k in ("true_speed", "sensors", "sensors/scaled")}
+    )
     assert set(document) == cases
-    assert "odometry: wheel 4's speed from the encoders minus its true speed" in completed.stdout
+    speed_errors = {}
+    for what in ("the odometry's (the slowest wheel)", "the best wheel's, chosen with the truth at each sample"):
+        line = next(line for line in completed.stdout.splitlines() if f"from the encoders, {what}," in line)
+        speed_errors[what] = float(line.split("phase: all ")[1].split(" /")[0])
+    # The best wheel's is the odometry's own pick or a nearer one, at every sample.
+    assert (
+        speed_errors["the best wheel's, chosen with the truth at each sample"]
+        <= speed_errors["the odometry's (the slowest wheel)"]
+    )
     for entry in document.values():
         assert {"front", "middle", "rear"} <= set(entry) and set(entry["scenarios"]) == {"up", "down", "diagonal"}
         assert all(set(entry[row]) == {"rms", "max"} for row in ("front", "middle", "rear"))
