@@ -16,6 +16,7 @@ from __future__ import annotations
 import itertools
 import math
 import statistics
+import time
 
 from bench_reference import PARAMS, measure
 from results import entry, record  # bench/ is on sys.path when run as a script
@@ -75,6 +76,26 @@ def main() -> None:
         medians[name] = statistics.median(samples)
         print(f"  {name:<26} median {medians[name]:6.2f}  p99 {samples[int(0.99 * (len(samples) - 1))]:6.2f}")
     print(f"  fixed reference (floor)    median {floor:6.2f}")
+    # The whole update's parts, each timed inside it: alone, "joint estimates" has no new sample
+    # and works nothing out, while in the update every IMU sample makes it work out the attitude.
+    parts = {"sensor-board sample": 0, "imu sample": 0, "joint estimates": 0, "odometry": 0}
+    calls = 20_000
+    for _ in range(calls):
+        now = next(clock) * 0.01
+        t0 = time.perf_counter_ns()
+        estimator.update(now, raw)
+        t1 = time.perf_counter_ns()
+        estimator.update_imu(ImuSample(now, (0.001, -0.2, 0.0), force))
+        t2 = time.perf_counter_ns()
+        valid = estimator.estimates(now)
+        t3 = time.perf_counter_ns()
+        odometry.update(now, speeds, [e.angle for e in valid], [e.rate for e in valid])
+        t4 = time.perf_counter_ns()
+        for name, spent in zip(parts, (t1 - t0, t2 - t1, t3 - t2, t4 - t3)):
+            parts[name] += spent
+    print("  the whole update's parts, mean over 20,000 updates: " + ", ".join(
+        f"{name} {spent / calls / 1000:.1f}" for name, spent in parts.items()
+    ))  # fmt: skip
     print("target: whole update median < 50 us")
     record([entry(f"estimator_update {name} median", median, "us", floor) for name, median in medians.items()])
 
