@@ -245,7 +245,8 @@ class ReferenceGenerator:
                 f"expected {self._joint_count} joint angles and rates for {list(self.vehicle.joint_names)}, "
                 f"got {len(angles)} and {len(rates)}"
             )
-        if not all(math.isfinite(value) for value in angles + rates):
+        # A sum is finite when every value is (or all are finite and it overflowed: then look closer).
+        if not math.isfinite(sum(angles) + sum(rates)) and not all(math.isfinite(v) for v in angles + rates):
             names = self.vehicle.joint_names
             raise JointInputError(
                 f"joint input is not finite: angles {dict(zip(names, angles))}, rates {dict(zip(names, rates))}"
@@ -321,21 +322,27 @@ class ReferenceGenerator:
         rows = [(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)] * count  # filled below, in wheel order
         fastest_sq = 0.0
         inverse_radius = 1.0 / self._radius
-        for ((m0, m1, m2, m3, m4, m5, m6, m7, m8), (c0, c1, c2), (sx, sy, sz), a), wheels in zip(
-            carriers, self._by_carrier
-        ):
+        hypot, atan2 = math.hypot, math.atan2  # local names: this loop is the update's cost
+        for (
+            (m0, m1, m2, m3, m4, m5, m6, m7, m8),
+            (c0, c1, c2),
+            (sx, sy, sz),
+            (a0, a1, a2, a3, a4, a5, a6, a7, a8),
+        ), wheels in zip(carriers, self._by_carrier):
             c0, c1, c2 = c0 + ux, c1 + uy, c2 + uz
             for i, qx, qy, qz, ex_, ey_, ez_ in wheels:
                 v0 = m0 * qx + m1 * qy + m2 * qz + c0
                 v1 = m3 * qx + m4 * qy + m5 * qz + c1
                 v2 = m6 * qx + m7 * qy + m8 * qz + c2
-                fastest_sq = max(fastest_sq, v0 * v0 + v1 * v1 + v2 * v2)
+                speed_sq = v0 * v0 + v1 * v1 + v2 * v2
+                if speed_sq > fastest_sq:  # max(), without its call: the same for every input, NaN too
+                    fastest_sq = speed_sq
                 hx, hz, backwards = travel[i]
                 along = v0 * hx + v2 * hz
-                slope = math.hypot(along, v1)
+                slope = hypot(along, v1)
                 # The ground is below the wheel, or ahead of it while it rises (a wall): a rising
                 # wheel climbs forward unless it moves back faster than it rises.
-                sign = -1.0 if along + max(v1, 0.0) < 0.0 else 1.0
+                sign = -1.0 if along + (v1 if v1 > 0.0 else 0.0) < 0.0 else 1.0
                 # Eq. (6): the ground's normal n lies in the plane of travel, perpendicular to the velocity.
                 if slope > 0.0:
                     gx, gy, gz = -sign * v1 * hx / slope, sign * along / slope, -sign * v1 * hz / slope
@@ -343,14 +350,14 @@ class ReferenceGenerator:
                     gx, gy, gz = 0.0, 1.0, 0.0
                 # The axle turned with the carrier; the wheel pushes its centre along t = e × n (its
                 # rim at the contact), its rollers carry the rest.
-                ex = a[0] * ex_ + a[1] * ey_ + a[2] * ez_
-                ey = a[3] * ex_ + a[4] * ey_ + a[5] * ez_
-                ez = a[6] * ex_ + a[7] * ey_ + a[8] * ez_
+                ex = a0 * ex_ + a1 * ey_ + a2 * ez_
+                ey = a3 * ex_ + a4 * ey_ + a5 * ez_
+                ez = a6 * ex_ + a7 * ey_ + a8 * ez_
                 tx, ty, tz = ey * gz - ez * gy, ez * gx - ex * gz, ex * gy - ey * gx
                 tt = tx * tx + ty * ty + tz * tz
                 drive = (v0 * tx + v1 * ty + v2 * tz) / tt if tt > 1e-12 else 0.0
                 # Eq. (18)'s alpha in the wheel's own frame (x along d): mirrored for a wheel driving backwards.
-                alpha = math.atan2(-sign * v1, sign * along)
+                alpha = atan2(-sign * v1, sign * along)
                 rows[i] = (
                     v0,
                     v1,
