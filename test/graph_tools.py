@@ -36,6 +36,42 @@ def spin_until(
     pytest.fail(f"timed out after {timeout} s waiting for {what}")
 
 
+RESEND_AFTER = 1.0
+"""s of wall time before a service request is sent again (:func:`call_service`)."""
+
+
+def call_service(
+    executor: Executor,
+    client,  # rclpy.client.Client
+    request,
+    timeout: float,
+    what: str,
+    every: Callable[..., object] | None = None,
+    period: float = 0.01,
+):
+    """The first answer of ``client``'s service to ``request``, sent again every
+    :data:`RESEND_AFTER` s until one comes, within ``timeout``. ``service_is_ready`` says the
+    request can reach the server, not that the answer can come back: a server whose response
+    writer has not yet matched the client's reader waits 100 ms for it and drops the answer
+    (rmw_fastrtps's documented discovery race, ros2/ros2#1253), which a loaded machine met once in
+    a fresh clone (5 s without an answer). Every request the tests send asks or sets the same
+    thing again, so a second one changes nothing."""
+    futures = [client.call_async(request)]
+    last_sent = time.monotonic()
+
+    def answered() -> bool:
+        nonlocal last_sent
+        if any(f.done() for f in futures):
+            return True
+        if time.monotonic() - last_sent >= RESEND_AFTER:
+            futures.append(client.call_async(request))
+            last_sent = time.monotonic()
+        return False
+
+    spin_until(executor, answered, timeout, what, every=every, period=period)
+    return next(f for f in futures if f.done()).result()
+
+
 def statuses(arrays: list, name: str) -> list:
     """DiagnosticStatus entries named ``name`` from received DiagnosticArrays, oldest first."""
     return [status for array in arrays for status in array.status if status.name == name]

@@ -41,7 +41,16 @@ from campaign import Campaign
 from can_processes import BIN, WHEELS, CanServer, Emulator
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Twist
-from graph_tools import signal_and_wait, sim_seconds, spin_sim, spin_sim_until, spin_until, statuses, value
+from graph_tools import (
+    call_service,
+    signal_and_wait,
+    sim_seconds,
+    spin_sim,
+    spin_sim_until,
+    spin_until,
+    statuses,
+    value,
+)
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import DescribeParameters, GetParameters, ListParameters, SetParameters
 from rclpy.context import Context
@@ -548,9 +557,7 @@ def _wheel_reference_cases(campaign: Campaign, monitor: Monitor) -> None:
 
 
 def _call(monitor: Monitor, client, request):
-    future = client.call_async(request)
-    spin_until(monitor.executor, future.done, 5.0, f"{client.srv_name}", every=monitor.drive, period=0.02)
-    return future.result()
+    return call_service(monitor.executor, client, request, 5.0, f"{client.srv_name}", every=monitor.drive, period=0.02)
 
 
 def _bad_values(descriptor, current: ParameterValue) -> list[tuple[str, ParameterValue]]:

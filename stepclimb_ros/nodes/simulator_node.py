@@ -1,10 +1,13 @@
 """``simulator``: the simulated vehicle's node under ``stepclimb-bringup --sim``. It owns the clock.
 
-* ``/clock`` (rosgraph_msgs/Clock): simulated time after every 1 ms physics step, as Gazebo
-  publishes it; every node of the simulated graph runs with ``use_sim_time``.
+* ``/clock`` (rosgraph_msgs/Clock): simulated time after each physics step that ends a clock
+  period (the period every timer of the graph is a multiple of, 5 ms with the defaults;
+  :meth:`stepclimb_ros.sim.lockstep.Lockstep.expect`), as Gazebo publishes it; every node of the
+  simulated graph runs with ``use_sim_time``.
 * ``ground_truth/wheels`` and ``ground_truth/odometry`` (:mod:`stepclimb_ros.core.ground_truth`)
-  at 100 Hz of simulated time, stamped with the instant of the physics state they carry: what a
-  bag of a simulated run needs for slip (Eq. 19), and the wheel centres for RViz or Foxglove.
+  at 100 Hz of simulated time while anything subscribes to either (a recorder, RViz), stamped with
+  the instant of the physics state they carry: what a bag of a simulated run needs for slip
+  (Eq. 19), and the wheel centres for RViz or Foxglove.
 * ``imu`` (sensor_msgs/Imu) where ``simulation.imu_rate`` is set: the back's emulated IMU, as an
   IMU driver publishes it (REP-145, frame ``base_link``, stamped with its measurement time); the
   joint-state node takes it as it would a real one's.
@@ -19,12 +22,14 @@ shape); it imports nothing of the simulator.
 
 from __future__ import annotations
 
+import struct
 from typing import TYPE_CHECKING, Any, Protocol
 
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock as ClockMessage
 from sensor_msgs.msg import Imu, JointState, PointCloud2, PointField
 
@@ -64,7 +69,9 @@ class Lockstep(Protocol):
 class Simulation(Protocol):
     """What this node needs of the simulation (:class:`stepclimb_ros.sim.session.SimulationSession`)."""
 
-    lockstep: Lockstep
+    @property
+    def lockstep(self) -> Lockstep: ...  # read-only here, so the session's own Lockstep class fits
+
     real_time_factor: float
 
     def start(self, on_step: Callable[[float], None] | None = None) -> None: ...
@@ -74,9 +81,27 @@ class Simulation(Protocol):
     def status(self) -> Mapping[str, Any]: ...
 
 
-def _stamp_to(observe: Callable[[float], None]) -> Callable[[JointState], None]:
-    """A subscription callback handing the message's header stamp (s) to ``observe``."""
-    return lambda message: observe(float(message.header.stamp.sec) + 1e-9 * float(message.header.stamp.nanosec))
+_CDR_STAMP = {0: struct.Struct(">iI"), 1: struct.Struct("<iI")}
+"""A header's stamp (sec, nanosec) in plain CDR, big- and little-endian, by the encapsulation's
+representation id; it comes first in the message, after the 4-byte encapsulation header."""
+
+
+def stamp_of_serialized(data: bytes) -> float:
+    """The header stamp (s) of a serialized JointState: read from the CDR bytes where the
+    encapsulation is plain CDR (what Fast DDS sends), deserialized otherwise."""
+    layout = _CDR_STAMP.get(data[1]) if len(data) >= 12 and data[0] == 0 else None
+    if layout is None:
+        stamp = deserialize_message(data, JointState).header.stamp
+        return float(stamp.sec) + 1e-9 * float(stamp.nanosec)
+    sec, nanosec = layout.unpack_from(data, 4)
+    return float(sec) + 1e-9 * float(nanosec)
+
+
+def _stamp_to(observe: Callable[[float], None]) -> Callable[[bytes], None]:
+    """A raw subscription's callback handing the message's header stamp (s) to ``observe``. The
+    lockstep needs the stamp alone, and building the whole message (seven names, three arrays) for
+    it, 400 times a second, was most of this node's thread at standstill."""
+    return lambda data: observe(stamp_of_serialized(data))
 
 
 class SimulatorNode(Node):
@@ -99,7 +124,7 @@ class SimulatorNode(Node):
             ("joint_states", lockstep.joint_states_published),
             ("wheel_reference", lockstep.reference_published),
         ):
-            self.create_subscription(JointState, topic, _stamp_to(observe), CONTROL_SUBSCRIPTION_QOS)
+            self.create_subscription(JointState, topic, _stamp_to(observe), CONTROL_SUBSCRIPTION_QOS, raw=True)
         # Wall time: a slow or stalled simulation is exactly what this must still report.
         self.create_timer(1.0, self._publish_diagnostics, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
@@ -127,7 +152,8 @@ class SimulatorNode(Node):
             self._publish_imu(sample)
         if nanoseconds >= self._next_truth_ns:
             self._next_truth_ns = nanoseconds - nanoseconds % self._truth_period_ns + self._truth_period_ns
-            self._publish_ground_truth(message.clock)
+            if self.wheels.get_subscription_count() or self.odometry.get_subscription_count():
+                self._publish_ground_truth(message.clock)  # for its listeners: 0.05 of a core at 100 Hz
 
     def _publish_imu(self, sample: ImuSample) -> None:
         imu = Imu()

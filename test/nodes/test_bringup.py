@@ -8,7 +8,7 @@ import sys
 
 import pytest
 from geometry_msgs.msg import Twist
-from graph_tools import spin_until, stop_and_expect_zero
+from graph_tools import call_service, spin_until, stop_and_expect_zero
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -149,9 +149,10 @@ def test_a_command_line_override_for_all_nodes_wins_over_the_package_params_file
     executor.add_node(node)
     try:
         spin_until(executor, client.service_is_ready, 20.0, "reference_node's parameter service")
-        future = client.call_async(GetParameters.Request(names=["mode", "max_linear_acceleration"]))
-        spin_until(executor, future.done, 5.0, "the parameters")
-        mode, acceleration = future.result().values
+        answer = call_service(
+            executor, client, GetParameters.Request(names=["mode", "max_linear_acceleration"]), 5.0, "the parameters"
+        )
+        mode, acceleration = answer.values
         assert (mode.string_value, acceleration.double_value) == ("fixed", 20.0)
     finally:
         process.send_signal(signal.SIGINT)
