@@ -17,7 +17,9 @@ stop). The sensor board's frames are decoded and handed to ``joint_state_node``'
 
 from __future__ import annotations
 
+import copy
 import math
+import queue
 import sys
 import threading
 import time
@@ -26,6 +28,7 @@ from typing import TYPE_CHECKING, Any
 
 import can
 import numpy as np
+from can.interfaces.virtual import VirtualBus
 
 from stepclimb_ros.core.params_file import load_params_file
 from stepclimb_ros.core.vehicle import Vehicle
@@ -46,6 +49,30 @@ if TYPE_CHECKING:
 
 MAX_REAL_TIME_FACTOR = 1000.0
 """The largest real-time factor that can be asked for (0 is "as fast as possible")."""
+
+
+class DrivesBus(VirtualBus):
+    """The emulated drives' end of the simulated channel: python-can's virtual bus, which copies
+    every frame it sends for every receiver so that no receiver sees another's changes. The
+    emulator builds each reply afresh and never touches it again, so the first receiver (the wheel
+    driver) gets the frame itself and any other (a tool listening on the channel) a copy of its
+    own, as python-can gives. The copies were 0.025 of a core at standstill (1,400 replies a
+    second, ``bench/bench_bringup.py``)."""
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        self._check_if_open()
+        timestamp = msg.timestamp if self.preserve_timestamps else time.time()
+        receivers = [q for q in self.channel if q is not self.queue or self.receive_own_messages]
+        full = False
+        for index, receiver in enumerate(receivers):
+            frame = msg if index == 0 else copy.deepcopy(msg)
+            frame.timestamp, frame.channel, frame.is_rx = timestamp, self.channel_id, receiver is not self.queue
+            try:
+                receiver.put(frame, block=True, timeout=timeout)
+            except queue.Full:
+                full = True
+        if full:
+            raise can.CanOperationError("Could not send message to one or more recipients")
 
 
 def check_real_time_factor(value: float) -> float:
@@ -72,7 +99,7 @@ class SimulationSession:
         self.vehicle, self.config = vehicle, config
         self.real_time_factor = check_real_time_factor(real_time_factor)
         self.channel = f"stepclimb-sim-{uuid.uuid4().hex[:8]}"
-        self.bus = can.Bus(interface="virtual", channel=self.channel)
+        self.bus = DrivesBus(channel=self.channel)
         self.plant = SimulatedVehicle(vehicle, config, self.bus, dbc=dbc)
         self.lockstep = Lockstep(lockstep_timeout)
         self.source = SimJointSource(

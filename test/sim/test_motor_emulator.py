@@ -100,3 +100,27 @@ def test_injected_reply_delay_holds_the_feedback_back(setup) -> None:
     assert computer.recv(timeout=0.0) is None
     emulator.step(0.011)
     assert last_feedback(computer, protocol).enabled
+
+
+def test_the_drives_bus_hands_its_frame_to_the_first_receiver_and_a_copy_to_each_other() -> None:
+    """sim.session.DrivesBus: the virtual channel's behaviour without the copy nobody needs (the
+    emulator never touches a frame it sent): each receiver gets the frame once, with python-can's
+    receive fields, none shares another's object, the sender hears nothing of its own."""
+    from stepclimb_ros.sim.session import DrivesBus
+
+    channel = f"drives-{uuid.uuid4().hex[:8]}"
+    with (
+        DrivesBus(channel=channel) as drives,
+        can.Bus(interface="virtual", channel=channel) as driver,
+        can.Bus(interface="virtual", channel=channel) as tool,
+    ):
+        frame = can.Message(arbitration_id=0x181, data=b"\x01\x02\x03", is_extended_id=False)
+        drives.send(frame)
+        first, second = driver.recv(timeout=1.0), tool.recv(timeout=1.0)
+        assert first is not None and second is not None, "a receiver got nothing"
+        assert first is frame and second is not frame and second.equals(frame)
+        for received in (first, second):
+            assert received.is_rx and received.channel == channel and received.timestamp > 0
+        assert drives.recv(timeout=0.0) is None and driver.recv(timeout=0.0) is None
+    with pytest.raises(can.CanOperationError, match="closed bus"):
+        drives.send(frame)
