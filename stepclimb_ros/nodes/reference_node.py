@@ -83,9 +83,13 @@ class ReferenceNode(SettingsNode):
         self.stall_watch.ran(self.config.cmd_vel_timeout)
 
     def _on_timer(self) -> None:
-        """A step unless an input already gave one within the last period."""
+        """A step unless an input gave one within the last period and a half: the timer is for
+        inputs that stop or come late. With joint_states at the control rate, a threshold under
+        one period made the timer step as well whenever it fired just before the input (in the
+        simulated graph's lockstep, at the same instant, every tick: 180 references a second for
+        100 joint states); half a period of slack keeps it out of that race."""
         self._ran()
-        if self.time.now() - self._last_step >= 0.9 / self.control_rate:
+        if self.time.now() - self._last_step >= 1.5 / self.control_rate:
             self._control_step()
 
     def _control_step(self) -> None:
