@@ -342,10 +342,9 @@ class World:
 
     # -- state ----------------------------------------------------------------------------------
     def wheel_speeds(self) -> NDArray[np.float64]:
-        cvel = self.data.cvel  # world-frame angular velocities in the first three columns
-        relative = cvel[self._wheel_bodies, :3] - cvel[self._carriers, :3]
-        speeds: NDArray[np.float64] = (relative * self._axes()).sum(1)
-        return speeds
+        """Each wheel's angular velocity relative to its carrier about its axle (rad/s), as of the
+        last step: the encoders' speeds, which the step's kernel computes (a copy)."""
+        return self._speeds.copy()
 
     def wheel_state(self) -> WheelState:
         angular, linear = self._velocities()
