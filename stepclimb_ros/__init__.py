@@ -5,6 +5,10 @@ import os
 import signal
 import sys
 from types import TracebackType
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from collections.abc import Callable
 
 __version__ = "0.1.0"
 
@@ -53,7 +57,24 @@ def _quiet_interrupts() -> None:
         os._exit(INTERRUPTED)  # not sys.exit: an interpreter ending on KeyboardInterrupt re-raises SIGINT
 
     sys.excepthook = hook
+    sys.unraisablehook = _quiet_unraisable(sys.unraisablehook)
     signal.signal(signal.SIGINT, _remember_and_interrupt)
+
+
+def _quiet_unraisable(previous: "Callable[[Any], object]") -> "Callable[[Any], None]":
+    """``sys.unraisablehook`` for the start-up: a KeyboardInterrupt that lands in a destructor or a
+    weakref callback (importing Numba's compiled step: llvmlite's ``__del__``, importlib's module
+    lock callback) cannot propagate, and Python printed it as "Exception ignored in ..." with its
+    traceback (a fresh clone, SIGINT 0.1 and 0.6 s after rclpy loaded in ``stepclimb-bringup
+    --sim``). It is dropped here: the signal is in :data:`INTERRUPTS_BEFORE_RUN` already, and
+    ``nodes.process.run_nodes`` ends the program on it with the one line. Anything else goes to
+    the hook that was there."""
+
+    def hook(unraisable: Any) -> None:
+        if not _interrupted(unraisable.exc_value):
+            previous(unraisable)
+
+    return hook
 
 
 INTERRUPTS_BEFORE_RUN: list[int] = []
