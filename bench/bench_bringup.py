@@ -9,7 +9,9 @@ factor ``stepclimb-bringup --sim`` achieves over a long drive (simulated time, i
   time (user + system, /proc) over ``--standstill-seconds`` (default 30) after 10 s to settle, as
   a fraction of one core (issue 21: under half a core; another machine of this kind measured 1.06),
   and each thread's share by its name (the physics ``stepclimb-sim``, ``spin-<node>`` per node,
-  Fast DDS's ``dds.*``).
+  Fast DDS's ``dds.*``). Beside it, the same figure in units of ``mj_step`` alone at real time
+  (its real-time factor measured in this process just before and after, ``bench_sim.py``'s):
+  machines of this kind differ 2-3x in speed, and so does the core fraction.
 * The factor is what the simulation reports at exit (simulated over wall seconds, asked for 1),
   with the share of wall time it spent waiting for the graph in lockstep, after ``--duration``
   seconds of wall time (default 600) of driving at 0.1 m/s on a flat floor. A factor below 1 is
@@ -35,8 +37,9 @@ os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 os.environ.setdefault("FASTDDS_BUILTIN_TRANSPORTS", "SHM")
 
 import rclpy
+from bench_sim import mj_step_factor  # bench/ is on sys.path when run as a script
 from geometry_msgs.msg import Twist
-from results import entry, record  # bench/ is on sys.path when run as a script
+from results import entry, record
 
 ROOT = Path(__file__).resolve().parents[1]
 BRINGUP = [sys.executable, "-m", "stepclimb_ros.tools.bringup", "--params", str(ROOT / "config" / "stepclimb.yaml")]
@@ -130,11 +133,19 @@ def main() -> None:
     parser.add_argument("--memory-seconds", type=float, default=10.0)
     parser.add_argument("--standstill-seconds", type=float, default=30.0)
     args = parser.parse_args()
+    # mj_step's own factor just before and after, with nothing else running: the standstill's CPU
+    # in units of the physics alone at real time, which machines 2-3x apart in speed share.
+    before = mj_step_factor()
     standstill, threads = standstill_cpu([*BRINGUP, "--sim"], 10.0, args.standstill_seconds)
+    mj_factor = (before + mj_step_factor()) / 2.0
     print(f"bringup --sim at standstill: {standstill:.2f} of a core over {args.standstill_seconds:g} s; by thread:")
     for name, share in sorted(threads.items(), key=lambda item: -item[1]):
         if share >= 0.005:
             print(f"  {name:<16} {share:.3f}")
+    print(
+        f"  mj_step alone {mj_factor:.1f}x real time around it (it would use {1 / mj_factor:.4f} of a core at 1x): "
+        f"the standstill costs {standstill * mj_factor:.1f} times the physics alone"
+    )
     rclpy.init()
     try:
         bare, _ = run(BARE, args.memory_seconds, drive=False)
@@ -170,6 +181,7 @@ def main() -> None:
     record(
         [
             entry("bringup_sim_standstill_cpu", standstill, "cores", 0.5),
+            entry("bringup_sim_standstill_in_mj_step_units", standstill * mj_factor, "x", 1.0),
             entry("peak_memory_bringup", robot, "MiB", bare),
             entry("peak_memory_bringup_sim", simulated, "MiB", bare),
             entry("real_time_factor_bringup_sim", factor, "x", 1.0),

@@ -42,16 +42,27 @@ def real_time_factor(run) -> float:
     return statistics.median(factors)
 
 
-def main() -> None:
+def mj_step_factor() -> float:
+    """``mj_step`` alone on this model: its real-time factor, the median of :data:`REPEATS` runs of
+    :data:`SIMULATED` s (the floor under every other figure, and the unit bench_bringup.py
+    measures the standstill's CPU in)."""
     vehicle = load_vehicle(PARAMS)
     config = SimulationConfig(steps=(Step(0.3, 0.0),))
     steps = round(SIMULATED / config.timestep)
-    torques = np.full(len(vehicle.wheels), 0.5)
 
     def raw() -> None:
         world = World(vehicle, config)
         for _ in range(steps):
             mujoco.mj_step(world.model, world.data)
+
+    return real_time_factor(raw)
+
+
+def main() -> None:
+    vehicle = load_vehicle(PARAMS)
+    config = SimulationConfig(steps=(Step(0.3, 0.0),))
+    steps = round(SIMULATED / config.timestep)
+    torques = np.full(len(vehicle.wheels), 0.5)
 
     def stepped() -> None:
         world = World(vehicle, config)
@@ -64,7 +75,7 @@ def main() -> None:
 
     print(f"real-time factor at {1000 * config.timestep:g} ms steps (median of {REPEATS} x {SIMULATED:g} s simulated):")
     factors = {
-        "mj_step": real_time_factor(raw),
+        "mj_step": mj_step_factor(),
         "world_step": real_time_factor(stepped),
         "experiment_loop": real_time_factor(loop),
     }
