@@ -152,8 +152,9 @@ class Monitor:
         one-sided in DDS: :meth:`wait_matched` sees the writer match the reader, but the reader may
         not know the writer yet, and a best-effort reader drops what an unknown writer sends (a
         fresh clone lost the campaign's first single message that way, once in eight runs). The
-        probe is made and sent every 0.1 s of simulated time (fresh stamps); the cases after it
-        send theirs without retrying."""
+        probe is made and sent every 0.1 s of simulated time (fresh stamps), once the writer's side
+        has matched; the cases after it send theirs without retrying."""
+        self.wait_matched(publisher)
         before = counter(self.status(status_name), key)
 
         def send() -> None:
@@ -412,7 +413,6 @@ def _joint_state_cases(campaign: Campaign, monitor: Monitor) -> None:
     monitor.vx = 0.05
     monitor.spin(0.5)
     monitor.foreign_joints = monitor.intruder.create_publisher(JointState, "joint_states", 10)
-    monitor.wait_matched(monitor.foreign_joints)
     monitor.wait_delivered(
         monitor.foreign_joints,
         lambda: monitor.stamped(JOINTS, [math.nan] * 4, good),
@@ -482,7 +482,6 @@ def _wheel_reference_cases(campaign: Campaign, monitor: Monitor) -> None:
     ]
     monitor.vx = 0.0
     monitor.foreign_references = monitor.intruder.create_publisher(JointState, "wheel_reference", 10)
-    monitor.wait_matched(monitor.foreign_references)
     monitor.wait_delivered(
         monitor.foreign_references,
         lambda: monitor.stamped(names, [], [math.nan] * 7),
