@@ -28,13 +28,26 @@ joints come from the AHRS instead while its samples are fresh: the angle from th
 attitude, the rate from the gyro itself (no differentiating). Without one, or while it is silent
 or refused, they come from the tilt sensor through the filter above, and :meth:`imu_attitude`
 says why.
+
+**Links hung from the back, with an IMU** (``link_rates_from_imu``, off by default): a
+potentiometer between the back and a link (the front link's theta1 and gamma1) measures the
+link's angle relative to the back, so its rate is the link's own motion minus the back's. The
+back's part, which the gyro measures without lag, changes fastest at each impact. With the
+setting on, each such joint has a second filter of the same bandwidth on the link's angle in the
+ground frame (the potentiometer's angle plus the back's fused angle about the same axis at the
+sample's time), and the joint's rate is that filter's rate minus the gyro's: only the link's own
+motion goes through the filter's lag. The angle stays the potentiometer's own filter's (the
+ground angle carries the attitude's error). While the IMU is not fresh, the rate is the
+potentiometer filter's, as without the setting. Measured (``stepclimb-experiment kinematics
+--repeats 3``, wheel 4's true speed with the sensed joint state, front / middle / rear rows, RMS
+rad/s): 0.70 / 0.19 / 0.61 off, 0.61 / 0.19 / 0.51 on, at the default 10 Hz.
 """
 
 from __future__ import annotations
 
 import enum
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Any
 
 from stepclimb_ros.core import attitude as attitude_settings
@@ -61,6 +74,12 @@ SETTINGS = Schema(
     Setting("publish_rate", 100.0, "joint_states rate", "Hz", (1.0, 1000.0), read_only=True),
     Setting("sensor_timeout", 0.1, "time without a valid reading before a joint is silent", "s", (0.005, 5.0)),
     Setting("rate_filter_bandwidth", 10.0, "bandwidth of the joint-rate filter (module docstring)", "Hz", (0.1, 100.0)),
+    Setting(
+        "link_rates_from_imu",
+        False,
+        "the rates of the links hung from the back filtered in the ground frame, the gyro's share taken out "
+        "(module docstring); used while the imu is fresh",
+    ),
 )
 """The joint-state estimation's settings (``joint_state_node``'s parameters, with the CAN link)."""
 CALIBRATION = Schema(
@@ -212,6 +231,10 @@ class JointStateEstimator:
         node and the experiment loop build it: the joint filters, and the IMU fusion on the back's
         joints, which is used once IMU samples come."""
         back = vehicle.root_link
+        carried = {}
+        for link in vehicle.links:
+            if link.parent == back.name:
+                carried.update({link.pitch_joint: back.pitch_joint, link.roll_joint: back.roll_joint})
         return cls(
             vehicle.joints,
             calibration,
@@ -219,6 +242,8 @@ class JointStateEstimator:
             float(values["sensor_timeout"]),
             AttitudeEstimator.from_settings(values),
             (back.pitch_joint, back.roll_joint),
+            carried,
+            bool(values["link_rates_from_imu"]),
         )
 
     def __init__(
@@ -229,9 +254,13 @@ class JointStateEstimator:
         sensor_timeout: float = SETTINGS.number("sensor_timeout"),
         attitude: AttitudeEstimator | None = None,
         back: tuple[str, str] | None = None,
+        carried: Mapping[str, str] | None = None,
+        link_rates_from_imu: bool = False,
     ) -> None:
         """``attitude`` and ``back`` (the back's pitch and roll joints): the IMU fusion that gives
-        those two joints while its samples are fresh (module docstring)."""
+        those two joints while its samples are fresh (module docstring). ``carried``: each joint
+        between the back and a link hung from it, with the back's joint about the same axis, whose
+        rates ``link_rates_from_imu`` takes from the ground frame (module docstring)."""
         self.joints = {joint.name: joint for joint in joints}
         if (attitude is None) != (back is None) or (back is not None and not set(back) <= set(self.joints)):
             raise JointInputError(
@@ -242,6 +271,12 @@ class JointStateEstimator:
         for name, value in (calibration or {}).items():
             self.set_calibration(name, value)
         self.filters = {name: RateFilter(bandwidth_hz) for name in self.joints}
+        self.carried = dict(carried or {})
+        if not set(self.carried) | set(self.carried.values()) <= set(self.joints) or (self.carried and back is None):
+            raise JointInputError(f"carried joints {self.carried!r} need the back's joints among {list(self.joints)}")
+        self.link_rates_from_imu = link_rates_from_imu
+        self.ground_filters = {name: RateFilter(bandwidth_hz) for name in self.carried}
+        """Per carried joint, the link's angle in the ground frame (module docstring)."""
         self.sensor_timeout = sensor_timeout
         self._rejection: dict[str, tuple[JointStatus, str]] = {}
         self.samples_accepted = 0
@@ -259,7 +294,7 @@ class JointStateEstimator:
 
     def set_bandwidth(self, bandwidth_hz: float) -> None:
         check_bandwidth(bandwidth_hz)
-        for rate_filter in self.filters.values():
+        for rate_filter in (*self.filters.values(), *self.ground_filters.values()):
             rate_filter.bandwidth_hz = bandwidth_hz
 
     def update(self, time: float, raw: Mapping[str, float]) -> list[str]:
@@ -281,15 +316,31 @@ class JointStateEstimator:
             else:
                 self._rejection.pop(name, None)
                 self.filters[name].update(time, angle)
+                if name in self.ground_filters:
+                    self._update_ground(name, time, angle)
                 self.samples_accepted += 1
                 continue
             # A rejected reading also restarts the filter: the rate across a gap is unknown.
             self._rejection[name] = (status, detail)
             self.filters[name].reset()
+            if name in self.ground_filters:
+                self.ground_filters[name].reset()
             self.samples_rejected += 1
             self.last_rejection = detail
             problems.append(detail)
         return problems
+
+    def _update_ground(self, name: str, time: float, angle: float) -> None:
+        """The link's angle in the ground frame at ``time``: the joint's plus the back's fused angle
+        about the same axis; without a fresh attitude the ground filter restarts (its gap has no rate)."""
+        back = self.imu_attitude(time)
+        ground_filter = self.ground_filters[name]
+        if back is None or back.status is not AttitudeStatus.OK:
+            ground_filter.reset()
+            return
+        assert self.back is not None  # an attitude estimator comes with the back's joints
+        back_angle = back.pitch if self.carried[name] == self.back[0] else back.roll
+        ground_filter.update(time, angle + back_angle)
 
     def update_imu(self, sample: ImuSample) -> str:
         """Take one IMU sample; returns why it was refused ("" when taken). Without an attitude
@@ -310,8 +361,18 @@ class JointStateEstimator:
         if imu is not None and imu.status is AttitudeStatus.OK and self.back is not None:
             pitch_joint, roll_joint = self.back
             from_imu = {pitch_joint: (imu.pitch, imu.pitch_rate), roll_joint: (imu.roll, imu.roll_rate)}
+            if self.link_rates_from_imu:
+                result = [self._carried_rate(e, from_imu) if e.name in self.carried else e for e in result]
             result = [self._from_imu(e.name, *from_imu[e.name], imu.time) if e.name in from_imu else e for e in result]
         return result
+
+    def _carried_rate(self, estimate: JointEstimate, back: Mapping[str, tuple[float, float]]) -> JointEstimate:
+        """A carried joint's rate from its ground-frame filter minus the back's gyro rate, where
+        that filter took the joint's last sample (module docstring)."""
+        ground_filter = self.ground_filters[estimate.name]
+        if estimate.status is not JointStatus.OK or ground_filter.time != estimate.time:
+            return estimate
+        return replace(estimate, rate=ground_filter.rate - back[self.carried[estimate.name]][1])
 
     def _from_imu(self, name: str, angle: float, rate: float, time: float) -> JointEstimate:
         joint = self.joints[name]

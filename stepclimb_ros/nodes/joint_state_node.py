@@ -109,6 +109,8 @@ class JointStateNode(SettingsNode):
                 self.estimator.set_calibration(joint, _calibration(joint, values))
             elif parameter.name == "rate_filter_bandwidth":
                 self.estimator.set_bandwidth(parameter.value)
+            elif parameter.name == "link_rates_from_imu":
+                self.estimator.link_rates_from_imu = parameter.value
             elif parameter.name == "sensor_timeout":
                 self.estimator.sensor_timeout = parameter.value
             elif parameter.name == "wheel_state_timeout":

@@ -27,6 +27,9 @@ phase; the sideways wheels 2 and 6 are left out):
 * ``row_median/sensors/true_speed``: the emulated sensors through the joint-state filter, and wheel
   4's true speed along the direction ``row_median`` gives from them: what sensing the joints costs
   alone. Unscaled.
+* ``row_median/sensed_angles/true_speed`` and ``row_median/sensed_rates/true_speed``: as the last,
+  but only the sensed angles (with the true rates), or only the sensed rates (with the true
+  angles): which half of the joint state the cost of sensing comes from. Unscaled.
 * ``odometry/best_wheel``: as ``odometry/sensors``, but at each sample the speed of the one wheel
   whose own solution is nearest wheel 4's true speed, chosen with the truth: the bound of any rule
   that picks among the encoders (the odometry takes the slowest). Unscaled.
@@ -51,7 +54,7 @@ from stepclimb_ros.sim.perturbation import SYMMETRIC
 from stepclimb_ros.sim.video import NO_VIEWS, Views, filming
 
 if TYPE_CHECKING:
-    from collections.abc import Callable, Sequence
+    from collections.abc import Callable, Mapping, Sequence
 
     from numpy.typing import NDArray
 
@@ -88,6 +91,12 @@ def scenarios(height: float) -> tuple[Scenario, ...]:
     )
 
 
+SENSED_TRUE_SPEED = (
+    "row_median/sensors/true_speed",
+    "row_median/sensed_angles/true_speed",
+    "row_median/sensed_rates/true_speed",
+)
+"""The cases of the sensed joint state at wheel 4's true speed: all of it, its angles, its rates."""
 ESTIMATES = tuple(method for method in BodyVelocity if method is not BodyVelocity.ODOMETRY)
 """The estimates of wheel 4's direction (odometry measures the speed along row_median's)."""
 
@@ -98,7 +107,7 @@ def case_names() -> list[str]:
         names += [f"{method.value}/true_speed", f"{method.value}/sensors", f"{method.value}/sensors/scaled"]
     return [
         *names,
-        "row_median/sensors/true_speed",
+        *SENSED_TRUE_SPEED,
         "odometry/sensors",
         "odometry/sensors/scaled",
         "odometry/best_wheel",
@@ -166,15 +175,18 @@ class _Observer:
             cases[f"{method.value}/sensors/scaled"].append(scaled)
         true_speed = math.copysign(speed, float(v4[0]))
         unknown = np.full(len(true.in_contact), math.nan)
-        unscaled, scaled, best_case, sensed_true_speed = unknown, unknown, unknown, unknown
+        unscaled, scaled, best_case = unknown, unknown, unknown
+        at_true_speed = dict.fromkeys(SENSED_TRUE_SPEED, unknown)
         measured_speed = best_speed = math.nan
         if sensed:  # the joint state as sensed, wheel 4's velocity from the encoders' odometry
             sensed_angles, sensed_rates = [e.angle for e in estimates], [e.rate for e in estimates]
-            direction = np.array(compute(turning, sensed_angles, sensed_rates).body_velocity)
-            direction *= speed / np.linalg.norm(direction)
-            sensed_true_speed = compute(
-                turning, sensed_angles, sensed_rates, reference_velocity=direction.tolist()
-            ).omega_unscaled
+            joint_states = ((sensed_angles, sensed_rates), (sensed_angles, rates), (angles, sensed_rates))
+            for name, (case_angles, case_rates) in zip(SENSED_TRUE_SPEED, joint_states):
+                direction = np.array(compute(turning, case_angles, case_rates).body_velocity)
+                direction *= speed / np.linalg.norm(direction)
+                at_true_speed[name] = compute(
+                    turning, case_angles, case_rates, reference_velocity=direction.tolist()
+                ).omega_unscaled
             odometry = self.odometry.update(now, true.encoder.tolist(), sensed_angles, sensed_rates)
             result = compute(command, sensed_angles, sensed_rates, reference_velocity=odometry.velocity)
             unscaled, scaled, measured_speed = result.omega_unscaled, result.omega, odometry.speed
@@ -189,7 +201,8 @@ class _Observer:
         cases["odometry/sensors"].append(unscaled)
         cases["odometry/sensors/scaled"].append(scaled)
         cases["odometry/best_wheel"].append(best_case)
-        cases["row_median/sensors/true_speed"].append(sensed_true_speed)
+        for name, omega in at_true_speed.items():
+            cases[name].append(omega)
         self.trace.time.append(now)
         self.trace.truth.append(no_slip_rate(self.radius, true.velocity, true.carrier_rotation, true.axle, true.normal))
 
@@ -219,9 +232,12 @@ def run_scenario(
     perturbation: Perturbation | None = None,
     draw: int = 0,
     views: Views = NO_VIEWS,
+    node_settings: Mapping[str, Mapping[str, Any]] | None = None,
 ) -> ScenarioResult:
     """One run of ``scenario`` with the fixed reference, on ``perturbation`` (None: symmetric);
-    ``views``: its GIF and MP4, ``SCENARIO_drawNN.gif`` and ``.mp4``."""
+    ``views``: its GIF and MP4, ``SCENARIO_drawNN.gif`` and ``.mp4``; ``node_settings``: the nodes'
+    settings the cores are built from, the joint-state estimator's included (None: the package's
+    params file, :func:`~stepclimb_ros.sim.experiment.run_climb`)."""
     observer = _Observer(vehicle, v0)
     name = f"{scenario.name}_draw{draw:02d}"
     setting = config.with_step(height=scenario.height).replace(
@@ -230,8 +246,9 @@ def run_scenario(
     )
     with filming(views.video, name, then=observer) as watching:
         result = run_climb(
-            vehicle, setting, Mode.FIXED, v0=v0, start_yaw=scenario.yaw, observer=watching, perturbation=perturbation
-        )
+            vehicle, setting, Mode.FIXED, v0=v0, start_yaw=scenario.yaw, observer=watching, perturbation=perturbation,
+            node_settings=node_settings,
+        )  # fmt: skip
     if views.animation is not None:
         from stepclimb_ros.sim.animation import animate_run
 
@@ -291,9 +308,13 @@ def summarise(results: Sequence[ScenarioResult]) -> dict[str, Any]:
     return document
 
 
-def _run(arguments: tuple[Vehicle, SimulationConfig, Scenario, float, Draw, Views]) -> ScenarioResult:
-    vehicle, config, scenario, v0, draw, views = arguments
-    return run_scenario(vehicle, config.replace(seed=draw.seed), scenario, v0, draw.perturbation, draw.index, views)
+def _run(
+    arguments: tuple[Vehicle, SimulationConfig, Scenario, float, Draw, Views, Mapping[str, Mapping[str, Any]] | None],
+) -> ScenarioResult:
+    vehicle, config, scenario, v0, draw, views, node_settings = arguments
+    return run_scenario(
+        vehicle, config.replace(seed=draw.seed), scenario, v0, draw.perturbation, draw.index, views, node_settings
+    )
 
 
 def kinematics_check(
@@ -305,15 +326,21 @@ def kinematics_check(
     draws: Sequence[Draw] | None = None,
     jobs: int = 1,
     views: Views = NO_VIEWS,
+    node_settings: Mapping[str, Mapping[str, Any]] | None = None,
 ) -> tuple[dict[str, Any], list[ScenarioResult]]:
     """Every scenario (:func:`scenarios`) on every draw (None: one symmetric run each), the JSON
-    document and the runs (for the figures); ``views``: each run's GIF and MP4."""
+    document and the runs (for the figures); ``views``: each run's GIF and MP4; ``node_settings``
+    as :func:`run_scenario`'s."""
     from stepclimb_ros.sim.study import Draw, parallel_map
 
     draws = draws if draws is not None else [Draw(0, config.seed, SYMMETRIC)]
     results = parallel_map(
         _run,
-        [(vehicle, config, scenario, v0, draw, views) for scenario in scenarios(height) for draw in draws],
+        [
+            (vehicle, config, scenario, v0, draw, views, node_settings)
+            for scenario in scenarios(height)
+            for draw in draws
+        ],
         jobs,
         progress,
     )

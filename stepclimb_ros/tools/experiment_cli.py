@@ -803,10 +803,11 @@ def run_kinematics(args: argparse.Namespace, vehicle: Vehicle, config: Simulatio
 
     progress = Progress(len(scenarios(args.step_height)) * args.repeats, not args.no_progress, "kinematics")
     draws = ensemble_draws(config.seed, args.repeats, len(vehicle.wheels), args.symmetric)
+    settings = load_node_settings(args.params or default_params_path())  # the estimator's, as the node's
     try:
         document, results = kinematics_check(
             vehicle, config, height=args.step_height, v0=args.v0, progress=progress, draws=draws, jobs=args.jobs,
-            views=Views(args.animation, args.video),
+            views=Views(args.animation, args.video), node_settings=settings,
         )  # fmt: skip
     finally:
         progress.shutdown()

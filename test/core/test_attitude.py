@@ -15,6 +15,10 @@ from stepclimb_ros.core.attitude import (
     frame4_rates,
     pitch_and_roll,
 )
+from stepclimb_ros.core.attitude import (
+    SETTINGS as ATTITUDE_SETTINGS,
+)
+from stepclimb_ros.core.joint_estimation import SETTINGS as JOINT_SETTINGS
 from stepclimb_ros.core.joint_estimation import JointStateEstimator, JointStatus
 from stepclimb_ros.core.params_file import load_params_file
 from stepclimb_ros.core.vehicle import Vehicle
@@ -167,3 +171,48 @@ def test_the_back_joints_come_from_the_imu_while_it_is_fresh() -> None:
     assert after[back.pitch_joint].status is JointStatus.OK and after[back.pitch_joint].angle == pytest.approx(0.05)
     imu = estimator.imu_attitude(0.1)
     assert imu is not None and imu.status is AttitudeStatus.SILENT
+
+
+def _settings(link_rates_from_imu: bool) -> dict[str, object]:
+    """joint_state_node's defaults (the attitude's among them) with ``link_rates_from_imu``."""
+    return {**ATTITUDE_SETTINGS.values({}), **JOINT_SETTINGS.values({"link_rates_from_imu": link_rates_from_imu})}
+
+
+def _swing(link_rates_from_imu: bool, imu_until: float = math.inf) -> tuple[list[float], list[float]]:
+    """A back pitching 0.3 rad at 0.5 Hz under a front link that stays level (so theta1 is minus
+    the back's pitch), 100 Hz from the potentiometers and the IMU until ``imu_until``: the front
+    pitch's estimated and true rates after the first second."""
+    vehicle = Vehicle.from_parameters(load_params_file(default_params_path()))
+    estimator = JointStateEstimator.from_settings(vehicle, _settings(link_rates_from_imu))
+    estimated, true = [], []
+    for i in range(300):
+        t = i * DT
+        pitch, rate = 0.3 * math.sin(math.pi * t), 0.3 * math.pi * math.cos(math.pi * t)
+        if t < imu_until:
+            estimator.update_imu(ImuSample(t, (0.0, -rate, 0.0), _force(pitch)))  # nose up is about body -y
+        estimator.update(t, {"front_pitch": -pitch, "front_roll": 0.0, "rear_pitch": pitch, "rear_roll": 0.0})
+        front = next(e for e in estimator.estimates(t) if e.name == "front_pitch")
+        if t >= 1.0:
+            estimated.append(front.rate)
+            true.append(-rate)
+    return estimated, true
+
+
+def _rms(a: list[float], b: list[float]) -> float:
+    return float(np.sqrt(np.mean((np.array(a) - np.array(b)) ** 2)))
+
+
+def test_the_front_links_rate_without_the_backs_lag() -> None:
+    """link_rates_from_imu: the front link's rate is filtered in the ground frame, where it stands
+    still, and the back's share is the gyro's: the filter's lag of the back's swing is gone
+    (measured when this was written: 0.011 against 0.058 rad/s RMS; the rest is the fused pitch's
+    own error). While the IMU is silent the rate is the potentiometer filter's, as with the
+    setting off."""
+    vehicle = Vehicle.from_parameters(load_params_file(default_params_path()))
+    carried = JointStateEstimator.from_settings(vehicle, _settings(True)).carried
+    assert carried == {"front_pitch": "rear_pitch", "front_roll": "rear_roll"}
+    lagged = _rms(*_swing(False))
+    assert lagged > 0.05  # the swing is fast enough for the filter's lag to show
+    assert _rms(*_swing(True)) < 0.3 * lagged
+    silent_after_one_second = _swing(True, imu_until=1.0)[0][20:]  # 0.2 s on: past the IMU's timeout
+    assert silent_after_one_second == _swing(False)[0][20:]

@@ -261,7 +261,7 @@ def test_kinematics_against_ground_truth(tmp_path) -> None:
     document = json.loads((tmp_path / "k.json").read_text())
     cases = (
         {"fixed", "exact", "oracle", "odometry/sensors", "odometry/sensors/scaled", "odometry/best_wheel"}
-        | {"row_median/sensors/true_speed"}
+        | {f"row_median/{k}/true_speed" for k in ("sensors", "sensed_angles", "sensed_rates")}
         | {f"{m}/{k}" for m in ("eq13", "row_median") for k in ("true_speed", "sensors", "sensors/scaled")}
     )
     assert set(document) == cases
@@ -283,6 +283,11 @@ def test_kinematics_against_ground_truth(tmp_path) -> None:
     for row in ("front", "rear"):
         assert document["row_median/true_speed"][row]["rms"] < 0.5 * document["eq13/true_speed"][row]["rms"]
         assert exact[row]["rms"] < 0.3 * document["fixed"][row]["rms"]
+        # What sensing the joints costs is their rates' (measured when this was written, front /
+        # rear: sensed angles 0.33 / 0.40 against the truth's 0.30 / 0.41; sensed rates 0.72 / 0.63).
+        sensed_angles = document["row_median/sensed_angles/true_speed"][row]["rms"]
+        assert sensed_angles < document["row_median/true_speed"][row]["rms"] + 0.1
+        assert document["row_median/sensed_rates/true_speed"][row]["rms"] > sensed_angles + 0.15
     assert "up climbed, down climbed, diagonal climbed" in completed.stdout
     assert (tmp_path / "kinematics_down.png").stat().st_size > 20_000
 
