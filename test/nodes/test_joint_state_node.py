@@ -267,3 +267,14 @@ def test_odom_from_wheel_states(rig, vehicle) -> None:
     finally:
         executor.remove_node(driver)
         driver.destroy_node()
+
+
+def test_link_rates_from_imu_is_set_at_run_time(rig) -> None:
+    """The setting reaches the estimator (its effect is test/core/test_attitude.py's); a value
+    that is not a boolean is refused, naming it."""
+    node = rig[0]
+    assert node.estimator.link_rates_from_imu is False  # off by default
+    assert node.set_parameters([Parameter("link_rates_from_imu", value=True)])[0].successful
+    assert node.estimator.link_rates_from_imu is True
+    result = node.set_parameters([Parameter("link_rates_from_imu", value="yes")])[0]
+    assert not result.successful and node.estimator.link_rates_from_imu is True
