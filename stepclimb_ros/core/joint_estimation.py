@@ -274,14 +274,29 @@ class JointStateEstimator:
         self.carried = dict(carried or {})
         if not set(self.carried) | set(self.carried.values()) <= set(self.joints) or (self.carried and back is None):
             raise JointInputError(f"carried joints {self.carried!r} need the back's joints among {list(self.joints)}")
-        self.link_rates_from_imu = link_rates_from_imu
+        self._link_rates_from_imu = link_rates_from_imu
         self.ground_filters = {name: RateFilter(bandwidth_hz) for name in self.carried}
         """Per carried joint, the link's angle in the ground frame (module docstring)."""
+        self._ground_start: dict[str, float] = {}
+        """Per carried joint, the time of its ground filter's first sample since it restarted."""
         self.sensor_timeout = sensor_timeout
         self._rejection: dict[str, tuple[JointStatus, str]] = {}
         self.samples_accepted = 0
         self.samples_rejected = 0
         self.last_rejection = ""
+
+    @property
+    def link_rates_from_imu(self) -> bool:
+        """The carried joints' rates from the ground frame (module docstring); set at run time, the
+        ground filters start afresh."""
+        return self._link_rates_from_imu
+
+    @link_rates_from_imu.setter
+    def link_rates_from_imu(self, on: bool) -> None:
+        if on != self._link_rates_from_imu:
+            for ground_filter in self.ground_filters.values():
+                ground_filter.reset()
+        self._link_rates_from_imu = on
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -303,6 +318,7 @@ class JointStateEstimator:
         Unknown joint names are ignored (a sensor frame may carry more than this vehicle uses).
         """
         problems = []
+        back: Attitude | None | bool = False  # the back's attitude at ``time``, worked out once if needed
         for name, value in raw.items():
             joint = self.joints.get(name)
             if joint is None:
@@ -316,8 +332,10 @@ class JointStateEstimator:
             else:
                 self._rejection.pop(name, None)
                 self.filters[name].update(time, angle)
-                if name in self.ground_filters:
-                    self._update_ground(name, time, angle)
+                if self.link_rates_from_imu and name in self.ground_filters:
+                    if back is False:
+                        back = self.imu_attitude(time)
+                    self._update_ground(name, time, angle, back)
                 self.samples_accepted += 1
                 continue
             # A rejected reading also restarts the filter: the rate across a gap is unknown.
@@ -330,15 +348,18 @@ class JointStateEstimator:
             problems.append(detail)
         return problems
 
-    def _update_ground(self, name: str, time: float, angle: float) -> None:
+    def _update_ground(self, name: str, time: float, angle: float, back: Attitude | None | bool) -> None:
         """The link's angle in the ground frame at ``time``: the joint's plus the back's fused angle
-        about the same axis; without a fresh attitude the ground filter restarts (its gap has no rate)."""
-        back = self.imu_attitude(time)
+        about the same axis; without a fresh attitude the ground filter restarts (its gap has no
+        rate). Only while ``link_rates_from_imu`` is on (its cost, 5-10 us a sample, is not paid
+        otherwise); a filter that restarted is used once it has run one time constant."""
         ground_filter = self.ground_filters[name]
-        if back is None or back.status is not AttitudeStatus.OK:
+        if not isinstance(back, Attitude) or back.status is not AttitudeStatus.OK:
             ground_filter.reset()
             return
         assert self.back is not None  # an attitude estimator comes with the back's joints
+        if math.isnan(ground_filter.time):
+            self._ground_start[name] = time
         back_angle = back.pitch if self.carried[name] == self.back[0] else back.roll
         ground_filter.update(time, angle + back_angle)
 
@@ -370,7 +391,10 @@ class JointStateEstimator:
         """A carried joint's rate from its ground-frame filter minus the back's gyro rate, where
         that filter took the joint's last sample (module docstring)."""
         ground_filter = self.ground_filters[estimate.name]
-        if estimate.status is not JointStatus.OK or ground_filter.time != estimate.time:
+        settled = ground_filter.time - self._ground_start.get(estimate.name, math.inf) >= 1.0 / (
+            2.0 * math.pi * ground_filter.bandwidth_hz
+        )
+        if estimate.status is not JointStatus.OK or ground_filter.time != estimate.time or not settled:
             return estimate
         return replace(estimate, rate=ground_filter.rate - back[self.carried[estimate.name]][1])
 

@@ -216,3 +216,35 @@ def test_the_front_links_rate_without_the_backs_lag() -> None:
     assert _rms(*_swing(True)) < 0.3 * lagged
     silent_after_one_second = _swing(True, imu_until=1.0)[0][20:]  # 0.2 s on: past the IMU's timeout
     assert silent_after_one_second == _swing(False)[0][20:]
+
+
+def test_link_rates_from_imu_switched_on_at_run_time_starts_afresh() -> None:
+    """Off, the ground filters take no samples (nothing to pay); switched on, they start afresh
+    and the rate is the potentiometer filter's until they have run one time constant (16 ms at
+    10 Hz), then the ground frame's; switched off, they are emptied, so no stale ground angle
+    comes back when it is switched on again."""
+    vehicle = Vehicle.from_parameters(load_params_file(default_params_path()))
+    estimator = JointStateEstimator.from_settings(vehicle, _settings(False))
+
+    def feed(i: int) -> tuple[float, float, float]:
+        """Sample ``i`` of the swing under a level front link: the estimate's front pitch rate,
+        its potentiometer filter's rate and the true rate."""
+        t = i * DT
+        pitch, rate = 0.3 * math.sin(math.pi * t), 0.3 * math.pi * math.cos(math.pi * t)
+        estimator.update_imu(ImuSample(t, (0.0, -rate, 0.0), _force(pitch)))
+        estimator.update(t, {"front_pitch": -pitch, "front_roll": 0.0, "rear_pitch": pitch, "rear_roll": 0.0})
+        front = next(e for e in estimator.estimates(t) if e.name == "front_pitch")
+        return front.rate, estimator.filters["front_pitch"].rate, -rate
+
+    for i in range(100):
+        feed(i)
+    assert all(math.isnan(f.time) for f in estimator.ground_filters.values())
+    estimator.link_rates_from_imu = True
+    for i in (100, 101):  # the ground filter's first two samples: 10 ms of it
+        rate, potentiometer, _ = feed(i)
+        assert rate == potentiometer
+    for i in range(102, 150):
+        rate, potentiometer, true = feed(i)
+    assert rate != potentiometer and abs(rate - true) < 0.3 * abs(potentiometer - true)
+    estimator.link_rates_from_imu = False
+    assert all(math.isnan(f.time) for f in estimator.ground_filters.values())
