@@ -127,6 +127,10 @@ class Trace:
     """Wheel 4's true speed (m/s, negative backwards)."""
     best_wheel_speed: list[float] = field(default_factory=list)
     """The one wheel's solution nearest the true speed (m/s; NaN where none has one)."""
+    direction_error: dict[str, list[float]] = field(default_factory=lambda: {"true": [], "sensed": []})
+    """Wheel 4's direction, the row median's minus the ground's while wheel 4 climbs (degrees, in
+    the vertical plane of frame {4}; NaN where the oracle gives none: flat ground, a convex edge,
+    the air), from the true joint state and from the sensed one."""
 
 
 class _Observer:
@@ -154,6 +158,7 @@ class _Observer:
         cases["fixed"].append(compute(command, angles, rates, Mode.FIXED).omega)
         cases["exact"].append(compute(turning, angles, rates, reference_velocity=v4.tolist()).omega_unscaled)
         ground = oracle_body_velocity(true, self.reference, self.v0, OracleVelocity.GROUND)
+        ground_angle = math.nan if ground is None else math.atan2(float(ground[1]), float(ground[0]))
         cases["oracle"].append(
             compute(command, angles, rates, reference_velocity=None if ground is None else ground.tolist()).omega
         )
@@ -161,6 +166,8 @@ class _Observer:
         for method in ESTIMATES:
             direction = np.array(compute(turning, angles, rates, body_velocity=method).body_velocity)
             direction /= np.linalg.norm(direction)
+            if method is BodyVelocity.ROW_MEDIAN:
+                self.trace.direction_error["true"].append(_degrees_from(direction, ground_angle))
             cases[f"{method.value}/true_speed"].append(
                 compute(turning, angles, rates, reference_velocity=(speed * direction).tolist()).omega_unscaled
             )
@@ -177,12 +184,15 @@ class _Observer:
         unknown = np.full(len(true.in_contact), math.nan)
         unscaled, scaled, best_case = unknown, unknown, unknown
         at_true_speed = dict.fromkeys(SENSED_TRUE_SPEED, unknown)
+        sensed_direction_error = math.nan
         measured_speed = best_speed = math.nan
         if sensed:  # the joint state as sensed, wheel 4's velocity from the encoders' odometry
             sensed_angles, sensed_rates = [e.angle for e in estimates], [e.rate for e in estimates]
             joint_states = ((sensed_angles, sensed_rates), (sensed_angles, rates), (angles, sensed_rates))
             for name, (case_angles, case_rates) in zip(SENSED_TRUE_SPEED, joint_states):
                 direction = np.array(compute(turning, case_angles, case_rates).body_velocity)
+                if case_angles is sensed_angles and case_rates is sensed_rates:
+                    sensed_direction_error = _degrees_from(direction, ground_angle)
                 direction *= speed / np.linalg.norm(direction)
                 at_true_speed[name] = compute(
                     turning, case_angles, case_rates, reference_velocity=direction.tolist()
@@ -195,6 +205,7 @@ class _Observer:
                 best_speed = min(solutions, key=lambda c: abs(c - true_speed))
                 velocity = [best_speed * u for u in odometry.direction]
                 best_case = compute(command, sensed_angles, sensed_rates, reference_velocity=velocity).omega_unscaled
+        self.trace.direction_error["sensed"].append(sensed_direction_error)
         self.trace.odometry_speed.append(measured_speed)
         self.trace.best_wheel_speed.append(best_speed)
         self.trace.true_speed.append(true_speed)
@@ -271,14 +282,37 @@ def run_scenario(
 def odometry_speed_error(results: Sequence[ScenarioResult], best_wheel: bool = False) -> dict[str, float]:
     """``{"rms", "max"}`` (m/s) of the odometry's speed of wheel 4 minus its true speed over the
     climbing phases of ``results``; ``best_wheel``: of the best wheel's (:data:`Trace.best_wheel_speed`)."""
+    return _over_phases(
+        results,
+        lambda trace: (
+            np.array(trace.best_wheel_speed if best_wheel else trace.odometry_speed) - np.array(trace.true_speed)
+        ),
+    )
+
+
+def direction_error(results: Sequence[ScenarioResult], sensed: bool = False) -> dict[str, float]:
+    """``{"rms", "max"}`` (degrees) of wheel 4's direction, the row median's minus the ground's
+    while wheel 4 climbs (:attr:`Trace.direction_error`), over the climbing phases of ``results``;
+    from the sensed joint state with ``sensed``, else the true one."""
+    return _over_phases(results, lambda trace: np.array(trace.direction_error["sensed" if sensed else "true"]))
+
+
+def _over_phases(
+    results: Sequence[ScenarioResult], errors_of: Callable[[Trace], NDArray[np.float64]]
+) -> dict[str, float]:
+    """``{"rms", "max"}`` of every run's per-sample errors (``errors_of`` its trace) inside its
+    climbing phase, the non-finite ones left out."""
     errors = []
     for result in results:
         time = np.array(result.trace.time)
         start, end = result.phase
-        in_phase = (time >= start) & (time <= end)
-        measured = result.trace.best_wheel_speed if best_wheel else result.trace.odometry_speed
-        errors.append((np.array(measured) - np.array(result.trace.true_speed))[in_phase])
+        errors.append(errors_of(result.trace)[(time >= start) & (time <= end)])
     return rms_and_max(_finite(np.concatenate(errors)) if errors else np.zeros(0))
+
+
+def _degrees_from(direction: NDArray[np.float64], ground_angle: float) -> float:
+    """The angle of ``direction`` (frame {4}: x forward, y up) minus ``ground_angle`` (rad), in degrees."""
+    return math.degrees(math.atan2(float(direction[1]), float(direction[0])) - ground_angle)
 
 
 def _finite(values: NDArray[np.float64]) -> NDArray[np.float64]:

@@ -799,7 +799,7 @@ def run_calibrate(args: argparse.Namespace, vehicle: Vehicle, config: Simulation
 
 
 def run_kinematics(args: argparse.Namespace, vehicle: Vehicle, config: SimulationConfig) -> dict[str, Any]:
-    from stepclimb_ros.sim.kinematics_check import kinematics_check, odometry_speed_error, scenarios
+    from stepclimb_ros.sim.kinematics_check import direction_error, kinematics_check, odometry_speed_error, scenarios
 
     progress = Progress(len(scenarios(args.step_height)) * args.repeats, not args.no_progress, "kinematics")
     draws = ensemble_draws(config.seed, args.repeats, len(vehicle.wheels), args.symmetric)
@@ -826,6 +826,16 @@ def run_kinematics(args: argparse.Namespace, vehicle: Vehicle, config: Simulatio
         figures = ", ".join(f"{name} {e['rms']:.3f} / {e['max']:.3f}" for name, e in speed.items())
         print(f"odometry: wheel 4's speed from the encoders, {what}, minus its true speed (m/s), RMS / max, climbing "
               f"phase: {figures}")  # fmt: skip
+    for sensed, what in ((False, "the true"), (True, "the sensed")):
+        errors = {"all": direction_error(results, sensed)} | {
+            name: direction_error([r for r in results if r.scenario.name == name], sensed) for name in names
+        }
+        figures = ", ".join(
+            f"{name} {e['rms']:.1f} / {e['max']:.1f}" if math.isfinite(e["rms"]) else f"{name} none (never climbs)"
+            for name, e in errors.items()
+        )
+        print(f"direction: wheel 4's, the row median's from {what} joint state minus the ground's while wheel 4 "
+              f"climbs (degrees), RMS / max, climbing phase: {figures}")  # fmt: skip
     if args.plots is not None:
         from stepclimb_ros.sim.plots import kinematics_figures
 

@@ -269,6 +269,13 @@ def test_kinematics_against_ground_truth(tmp_path) -> None:
     for what in ("the odometry's (the slowest wheel)", "the best wheel's, chosen with the truth at each sample"):
         line = next(line for line in completed.stdout.splitlines() if f"from the encoders, {what}," in line)
         speed_errors[what] = float(line.split("phase: all ")[1].split(" /")[0])
+    # While wheel 4 climbs the wall the row median's direction is far from the ground's (measured
+    # when this was written: 65.2 / 70.5 degrees RMS from the true / the sensed joint state), and
+    # the step down has no such phase.
+    for what in ("true", "sensed"):
+        line = next(line for line in completed.stdout.splitlines() if f"row median's from the {what} joint" in line)
+        assert float(line.split("phase: all ")[1].split(" /")[0]) > 30.0
+        assert "down none (never climbs)" in line
     # The best wheel's is the odometry's own pick or a nearer one, at every sample.
     assert (
         speed_errors["the best wheel's, chosen with the truth at each sample"]
