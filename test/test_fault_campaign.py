@@ -1233,7 +1233,16 @@ class Drives:
             stdout=subprocess.PIPE,
             text=True,
         )
-        assert publisher.stdout is not None and publisher.stdout.readline().strip() == "ready"
+        # Lines until "ready": Fast DDS logs on the same standard output, before it, an SHM port
+        # it could not lock and tried the next (a fresh clone of 73a998b: "RTPS_TRANSPORT_SHM
+        # Error ... Failed init_port fastrtps_port7001: open_and_lock_file failed").
+        assert publisher.stdout is not None
+        before: list[str] = []
+        while (line := publisher.stdout.readline()) and line.strip() != "ready" and len(before) < 100:
+            before.append(line.strip())
+        if line.strip() != "ready":
+            publisher.kill()
+            pytest.fail(f"reference_publisher.py never printed ready; it printed {before!r}")
         return publisher
 
     def references(self, line: str) -> None:
