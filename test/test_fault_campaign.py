@@ -1190,14 +1190,30 @@ class Drives:
     def __init__(self, params_path) -> None:
         self.server = CanServer()
         self.server.start()
+        self._started: list[str] = []
+        """The attributes holding what started, in order (a case may replace one: a killed driver restarted)."""
+        try:
+            self._start(params_path)
+        except BaseException:
+            # A start that fails leaves nothing running (a fresh clone of 73a998b, whose publisher
+            # never said ready, kept the bus server, the emulator and the driver for 40 minutes).
+            self._stop_started()
+            self.server.stop()
+            raise
+
+    def _start(self, params_path) -> None:
         wheels = tuple(WHEELS)
         self.protocol = MotorProtocol(
             params_path.parent / "stepclimb.dbc", default_ids(wheels, 0x100), default_ids(wheels, 0x180)
         )
         self.tap = BusTap(self.server.url, self.protocol)
+        self._started.append("tap")
         self.emulator = self.start_emulator()
+        self._started.append("emulator")
         self.driver = self.start_driver()
+        self._started.append("driver")
         self.publisher = self.start_publisher()
+        self._started.append("publisher")
         self.node = Node("campaign_drives_monitor")
         self.diagnostics: list[DiagnosticArray] = []
         self.node.create_subscription(DiagnosticArray, "/diagnostics", self.diagnostics.append, 100)
@@ -1277,14 +1293,21 @@ class Drives:
         spin_until(self.executor, found, timeout, what)
 
     def shutdown(self) -> None:
-        for process in (self.driver, self.publisher):
-            if process.poll() is None:
-                process.kill()
-            process.wait(timeout=10)
-        self.emulator.stop()
-        self.tap.stop()
+        self._stop_started()
         self.server.stop()
         self.node.destroy_node()
+
+    def _stop_started(self) -> None:
+        """The processes killed, the emulator and the tap stopped: whatever of them started."""
+        for name in reversed(self._started):
+            started = getattr(self, name)
+            if isinstance(started, subprocess.Popen):
+                if started.poll() is None:
+                    started.kill()
+                started.wait(timeout=10)
+            else:
+                started.stop()
+        self._started.clear()
 
 
 def _text(status) -> str:
