@@ -318,7 +318,8 @@ class JointStateEstimator:
         Unknown joint names are ignored (a sensor frame may carry more than this vehicle uses).
         """
         problems = []
-        back: Attitude | None | bool = False  # the back's attitude at ``time``, worked out once if needed
+        # The back's attitude at ``time``, once, where a carried joint's ground filter needs it.
+        back = self.imu_attitude(time) if self.link_rates_from_imu and not self.carried.keys().isdisjoint(raw) else None
         for name, value in raw.items():
             joint = self.joints.get(name)
             if joint is None:
@@ -333,8 +334,6 @@ class JointStateEstimator:
                 self._rejection.pop(name, None)
                 self.filters[name].update(time, angle)
                 if self.link_rates_from_imu and name in self.ground_filters:
-                    if back is False:
-                        back = self.imu_attitude(time)
                     self._update_ground(name, time, angle, back)
                 self.samples_accepted += 1
                 continue
@@ -348,13 +347,13 @@ class JointStateEstimator:
             problems.append(detail)
         return problems
 
-    def _update_ground(self, name: str, time: float, angle: float, back: Attitude | None | bool) -> None:
+    def _update_ground(self, name: str, time: float, angle: float, back: Attitude | None) -> None:
         """The link's angle in the ground frame at ``time``: the joint's plus the back's fused angle
         about the same axis; without a fresh attitude the ground filter restarts (its gap has no
         rate). Only while ``link_rates_from_imu`` is on (its cost, 5-10 us a sample, is not paid
         otherwise); a filter that restarted is used once it has run one time constant."""
         ground_filter = self.ground_filters[name]
-        if not isinstance(back, Attitude) or back.status is not AttitudeStatus.OK:
+        if back is None or back.status is not AttitudeStatus.OK:
             ground_filter.reset()
             return
         assert self.back is not None  # an attitude estimator comes with the back's joints
