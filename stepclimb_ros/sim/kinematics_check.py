@@ -191,7 +191,7 @@ class _Observer:
             joint_states = ((sensed_angles, sensed_rates), (sensed_angles, rates), (angles, sensed_rates))
             for name, (case_angles, case_rates) in zip(SENSED_TRUE_SPEED, joint_states):
                 direction = np.array(compute(turning, case_angles, case_rates).body_velocity)
-                if case_angles is sensed_angles and case_rates is sensed_rates:
+                if name == "row_median/sensors/true_speed":  # the whole joint state as sensed
                     sensed_direction_error = _degrees_from(direction, ground_angle)
                 direction *= speed / np.linalg.norm(direction)
                 at_true_speed[name] = compute(

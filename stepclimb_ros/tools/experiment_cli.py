@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 import itertools
 import json
 import math
@@ -64,6 +65,7 @@ from stepclimb_ros.tools import command_line
 if TYPE_CHECKING:
     from collections.abc import Callable, Sequence
 
+    from stepclimb_ros.sim.kinematics_check import ScenarioResult
     from stepclimb_ros.sim.study import SweepPoint
 
 GROUP_KEYS = ("front", "middle", "rear", "average")
@@ -584,9 +586,14 @@ def _nan_to_none(value: Any) -> Any:
     return value
 
 
+def node_settings_of(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
+    """Per node, the ``--params`` file's values (the package's file without it)."""
+    return load_node_settings(args.params or default_params_path())
+
+
 def run_options(args: argparse.Namespace, vehicle: Vehicle) -> RunOptions:
     """The nodes' settings from the same params file as the vehicle and the world, and the overrides."""
-    settings = load_node_settings(args.params or default_params_path())
+    settings = node_settings_of(args)
     options = RunOptions(
         BodyVelocity(args.body_velocity) if args.body_velocity else None,
         args.rate_filter_bandwidth,
@@ -803,7 +810,7 @@ def run_kinematics(args: argparse.Namespace, vehicle: Vehicle, config: Simulatio
 
     progress = Progress(len(scenarios(args.step_height)) * args.repeats, not args.no_progress, "kinematics")
     draws = ensemble_draws(config.seed, args.repeats, len(vehicle.wheels), args.symmetric)
-    settings = load_node_settings(args.params or default_params_path())  # the estimator's, as the node's
+    settings = node_settings_of(args)  # the estimator's, as the node's
     try:
         document, results = kinematics_check(
             vehicle, config, height=args.step_height, v0=args.v0, progress=progress, draws=draws, jobs=args.jobs,
@@ -817,23 +824,13 @@ def run_kinematics(args: argparse.Namespace, vehicle: Vehicle, config: Simulatio
             document, [(f"{r.scenario.name}" + (f" #{r.draw}" if args.repeats > 1 else ""), r.climbed) for r in results]
         )
     )
-    names = dict.fromkeys(r.scenario.name for r in results)
     for best_wheel, what in ((False, "the odometry's (the slowest wheel)"),
                              (True, "the best wheel's, chosen with the truth at each sample")):  # fmt: skip
-        speed = {"all": odometry_speed_error(results, best_wheel)} | {
-            name: odometry_speed_error([r for r in results if r.scenario.name == name], best_wheel) for name in names
-        }
-        figures = ", ".join(f"{name} {e['rms']:.3f} / {e['max']:.3f}" for name, e in speed.items())
+        figures = _by_scenario(results, functools.partial(odometry_speed_error, best_wheel=best_wheel), 3)
         print(f"odometry: wheel 4's speed from the encoders, {what}, minus its true speed (m/s), RMS / max, climbing "
               f"phase: {figures}")  # fmt: skip
     for sensed, what in ((False, "the true"), (True, "the sensed")):
-        errors = {"all": direction_error(results, sensed)} | {
-            name: direction_error([r for r in results if r.scenario.name == name], sensed) for name in names
-        }
-        figures = ", ".join(
-            f"{name} {e['rms']:.1f} / {e['max']:.1f}" if math.isfinite(e["rms"]) else f"{name} none (never climbs)"
-            for name, e in errors.items()
-        )
+        figures = _by_scenario(results, functools.partial(direction_error, sensed=sensed), 1)
         print(f"direction: wheel 4's, the row median's from {what} joint state minus the ground's while wheel 4 "
               f"climbs (degrees), RMS / max, climbing phase: {figures}")  # fmt: skip
     if args.plots is not None:
@@ -844,6 +841,23 @@ def run_kinematics(args: argparse.Namespace, vehicle: Vehicle, config: Simulatio
             + ", ".join(str(p) for p in kinematics_figures([r for r in results if r.draw == 0], vehicle, args.plots))
         )
     return document
+
+
+def _by_scenario(
+    results: Sequence[ScenarioResult], measure: Callable[[Sequence[ScenarioResult]], dict[str, float]], digits: int
+) -> str:
+    """``all RMS / max, up ..., ...``: ``measure`` over every run, then over each scenario's; a
+    scenario without a sample (wheel 4 never climbs on a step down) says so."""
+    by_name: dict[str, list[ScenarioResult]] = {}
+    for result in results:
+        by_name.setdefault(result.scenario.name, []).append(result)
+    figures = {"all": measure(results)} | {name: measure(runs) for name, runs in by_name.items()}
+    return ", ".join(
+        f"{name} {e['rms']:.{digits}f} / {e['max']:.{digits}f}"
+        if math.isfinite(e["rms"])
+        else f"{name} none (never climbs)"
+        for name, e in figures.items()
+    )
 
 
 def format_kinematics(document: dict[str, Any], runs: Sequence[tuple[str, bool]]) -> str:
