@@ -23,7 +23,7 @@ import numpy as np
 from results import entry, record  # bench/ is on sys.path when run as a script
 
 from stepclimb_ros.core.reference import Mode
-from stepclimb_ros.core.vehicle import load_vehicle
+from stepclimb_ros.core.vehicle import Vehicle, load_vehicle
 from stepclimb_ros.sim.config import SimulationConfig, Step
 from stepclimb_ros.sim.experiment import run_climb
 from stepclimb_ros.sim.world import World
@@ -42,13 +42,17 @@ def real_time_factor(run) -> float:
     return statistics.median(factors)
 
 
+def flat_floor() -> tuple[Vehicle, SimulationConfig, int]:
+    """The package's vehicle on a flat floor, and the physics steps in :data:`SIMULATED` s."""
+    config = SimulationConfig(steps=(Step(0.3, 0.0),))
+    return load_vehicle(PARAMS), config, round(SIMULATED / config.timestep)
+
+
 def mj_step_factor() -> float:
     """``mj_step`` alone on this model: its real-time factor, the median of :data:`REPEATS` runs of
     :data:`SIMULATED` s (the floor under every other figure, and the unit bench_bringup.py
     measures the standstill's CPU in)."""
-    vehicle = load_vehicle(PARAMS)
-    config = SimulationConfig(steps=(Step(0.3, 0.0),))
-    steps = round(SIMULATED / config.timestep)
+    vehicle, config, steps = flat_floor()
 
     def raw() -> None:
         world = World(vehicle, config)
@@ -59,9 +63,7 @@ def mj_step_factor() -> float:
 
 
 def main() -> None:
-    vehicle = load_vehicle(PARAMS)
-    config = SimulationConfig(steps=(Step(0.3, 0.0),))
-    steps = round(SIMULATED / config.timestep)
+    vehicle, config, steps = flat_floor()
     torques = np.full(len(vehicle.wheels), 0.5)
 
     def stepped() -> None:
