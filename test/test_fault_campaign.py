@@ -1258,6 +1258,7 @@ class Drives:
             before.append(line.strip())
         if line.strip() != "ready":
             publisher.kill()
+            publisher.wait(timeout=10)
             pytest.fail(f"reference_publisher.py never printed ready; it printed {before!r}")
         return publisher
 
