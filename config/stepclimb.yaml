@@ -129,7 +129,7 @@ reference_node:
   ros__parameters:
     # the reference controller (core/reference_control.py)
     mode: configuration                  # configuration | fixed
-    body_velocity: row_median            # eq13 | row_median | odometry
+    body_velocity: row_median            # eq13 | row_median | odometry | front_path
     cmd_vel_stamped: false               # read-only
     control_rate: 100.0                  # Hz; 1 .. 500; read-only
     cmd_vel_timeout: 0.5                 # s; 0.01 .. 10
@@ -143,8 +143,11 @@ reference_node:
     max_angular_acceleration: 2.0        # rad/s^2; 0.01 .. 100
     joint_state_source: joint_state_node # the node whose joint_states are used
     accept_foreign_joint_states: false   # true: use other publishers of joint_states too
-    odometry_source: joint_state_node    # the node whose odom is used (body_velocity: odometry)
+    odometry_source: joint_state_node    # the node whose odom is used (body_velocity: odometry or front_path)
     accept_foreign_odometry: false       # true: use other publishers of odom too
+    # body_velocity front_path (core/front_path.py)
+    front_path_tolerance: 0.03           # m; 0 .. 0.5
+    front_path_min_rise: 0.015           # m; 0.001 .. 0.5
 joint_state_node:
   ros__parameters:
     # joint-state estimation (core/joint_estimation.py)

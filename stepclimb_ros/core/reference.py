@@ -144,6 +144,15 @@ class BodyVelocity(str, enum.Enum):
     ODOMETRY = "odometry"
     """Wheel 4's velocity as measured (``odom``, :mod:`stepclimb_ros.core.odometry`), while the
     measurement is fresh; ``row_median`` without one."""
+    FRONT_PATH = "front_path"
+    """On a rise the front row has climbed, the direction of the path it took there
+    (:mod:`stepclimb_ros.core.front_path`, placed by ``odom``'s distance) at ``|V0|``; ``row_median``
+    elsewhere and without a fresh ``odom``."""
+
+    @property
+    def needs_odometry(self) -> bool:
+        """The estimate reads ``odom`` (the reference node subscribes it only then)."""
+        return self in (BodyVelocity.ODOMETRY, BodyVelocity.FRONT_PATH)
 
     @classmethod
     def parse(cls, value: str) -> BodyVelocity:

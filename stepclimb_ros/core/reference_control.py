@@ -20,7 +20,9 @@ import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, NoReturn
 
+from stepclimb_ros.core import front_path
 from stepclimb_ros.core.errors import CommandError, SettingError
+from stepclimb_ros.core.front_path import FrontRowPath
 from stepclimb_ros.core.kinematics import BodyTwist
 from stepclimb_ros.core.reference import BodyVelocity, Mode, ReferenceGenerator, parse_choice
 from stepclimb_ros.core.settings import FUTURE_STAMP_TOLERANCE, MAX_MESSAGE_ENTRIES, Schema, Setting, input_source
@@ -54,7 +56,8 @@ SETTINGS = Schema(
         "body_velocity",
         BodyVelocity.ROW_MEDIAN.value,
         "wheel 4's velocity for the configuration reference: row_median (estimated from the configuration), eq13 (the "
-        "paper: horizontal) or odometry (odom's, where faster than the command)",
+        "paper: horizontal), odometry (odom's, where faster than the command) or front_path (row_median, and on a rise "
+        "the front row has climbed the direction of its path there, placed by odom's distance)",
         choices=tuple(b.value for b in BodyVelocity),
     ),  # fmt: skip
     Setting("cmd_vel_stamped", False, "cmd_vel is TwistStamped (true) or Twist (false)", read_only=True),
@@ -102,9 +105,10 @@ SETTINGS = Schema(
         "odometry_source",
         "accept_foreign_odometry",
         "joint_state_node",
-        "odom is used (body_velocity: odometry)",
+        "odom is used (body_velocity: odometry or front_path)",
         "wheel 4's velocity comes from the row_median estimate, with WARN",
     ),  # fmt: skip
+    *front_path.SETTINGS,
 )
 """The reference controller's settings (``reference_node``'s parameters)."""
 
@@ -138,6 +142,8 @@ class ControllerConfig:
     limits: TwistLimits = field(default_factory=TwistLimits)
     command_deadband: float = SETTINGS.number("command_deadband")
     max_joint_rate: float = SETTINGS.number("max_joint_rate")
+    front_path_tolerance: float = SETTINGS.number("front_path_tolerance")
+    front_path_min_rise: float = SETTINGS.number("front_path_min_rise")
 
     @classmethod
     def from_settings(cls, values: Mapping[str, Any]) -> ControllerConfig:
@@ -160,6 +166,8 @@ class ControllerConfig:
             policy=StalePolicy.parse(str(v["joint_state_policy"])),
             command_deadband=float(v["command_deadband"]),
             max_joint_rate=float(v["max_joint_rate"]),
+            front_path_tolerance=float(v["front_path_tolerance"]),
+            front_path_min_rise=float(v["front_path_min_rise"]),
             limits=TwistLimits(
                 max_linear=float(v["max_linear_velocity"]),
                 max_angular=float(v["max_angular_velocity"]),
@@ -244,6 +252,9 @@ class ReferenceController:
         """Why every reference is held at zero (a stranger on joint_states); empty when not."""
         self._measured_velocity: tuple[float, float, float] | None = None
         self._measured_time = -math.inf
+        self.front_path = FrontRowPath(vehicle, config.front_path_tolerance, config.front_path_min_rise)
+        """``body_velocity: front_path``'s memory, fed by :meth:`on_joints`."""
+        self._path_direction: tuple[float, float] | None = None
 
     def on_command(self, vx: float, vy: float, wz: float, received: float, stamp_age: float = 0.0) -> None:
         """A ``cmd_vel``: REP-103 vx, vy (m/s), wz (rad/s). ``stamp_age`` is now minus the header
@@ -286,6 +297,22 @@ class ReferenceController:
                 f"joint state needs {self._joint_count} angles and rates, got {len(angles)} and {len(rates)}"
             )
         self._angles, self._rates, self._joint_time = [float(a) for a in angles], [float(r) for r in rates], received
+        if self.config.body_velocity is BodyVelocity.FRONT_PATH:
+            self._follow_path(received)
+
+    def _follow_path(self, now: float) -> None:
+        """``body_velocity: front_path``: the path advanced by the odometry's forward speed, and
+        wheel 4's direction on it for the steps until the next joint state. Cleared where the
+        distance or the path cannot be trusted: no fresh ``odom``, or the vehicle not driving
+        straight forward (:mod:`stepclimb_ros.core.front_path`)."""
+        path, config, applied = self.front_path, self.config, self._applied
+        fresh = now - self._measured_time <= config.joint_state_timeout
+        if self._measured_velocity is None or not fresh or applied.vx <= 0.0 or applied.vy or applied.wz:
+            path.clear()
+            self._path_direction = None
+            return
+        path.tolerance, path.min_rise = config.front_path_tolerance, config.front_path_min_rise  # settable at run time
+        self._path_direction = path.update(now, self._angles, self._measured_velocity[0])
 
     def on_body_velocity(self, velocity: Sequence[float] | None, received: float) -> None:
         """A measurement of wheel 4's velocity ``^4 v_4`` (m/s, frame {4}): while it is younger
@@ -467,7 +494,12 @@ class ReferenceController:
             else:
                 mode, condition = Mode.FIXED, Condition.JOINTS_STALE_FIXED
         measured = self._measured_velocity if now - self._measured_time <= config.joint_state_timeout else None
-        if measured is not None and config.body_velocity is BodyVelocity.ODOMETRY:
+        if config.body_velocity is BodyVelocity.FRONT_PATH:
+            # odom only places the path; the speed stays the command's (Eq. 13's |V0|).
+            direction = self._path_direction if joint_age <= config.joint_state_timeout else None
+            forward = direction is not None and twist.vx > 0.0 and not (twist.vy or twist.wz)
+            measured = (twist.vx * direction[0], twist.vx * direction[1], 0.0) if forward and direction else None
+        elif measured is not None and config.body_velocity is BodyVelocity.ODOMETRY:
             measured = _at_least(measured, twist.vx)
         references = self.generator.compute(twist, self._angles, self._rates, mode, config.body_velocity, measured)
         return ControlOutput(references, twist, condition, command_age, joint_age)

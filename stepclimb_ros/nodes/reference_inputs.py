@@ -22,7 +22,6 @@ from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
 
 from stepclimb_ros.core.errors import CommandError
-from stepclimb_ros.core.reference import BodyVelocity
 from stepclimb_ros.nodes.inputs import (
     CONTROL_SUBSCRIPTION_QOS,
     PublisherTypeWatch,
@@ -102,7 +101,7 @@ class OdometryInput:
 
     @property
     def wanted(self) -> bool:
-        return self.controller.config.body_velocity is BodyVelocity.ODOMETRY
+        return self.controller.config.body_velocity.needs_odometry
 
     def follow(self) -> None:
         """Subscribe ``odom`` while ``body_velocity`` is odometry, and only then (called again

@@ -280,7 +280,9 @@ def run_climb(
             dbc=dbc,
             perturbation=perturbation,
         )
-        climb = _Climb(vehicle, config, plant, bus, mode, node_settings, gains, body_velocity, rate_filter_bandwidth)
+        climb = _Climb(
+            vehicle, config, plant, bus, mode, node_settings, gains, body_velocity, rate_filter_bandwidth, oracle
+        )
         reason = climb.run(v0, time_limit, observer, true_joint_states, oracle)
         return climb.finish(reason)
     finally:
@@ -304,6 +306,7 @@ class _Climb:
         gains: PidGains | None,
         body_velocity: BodyVelocity | None,
         rate_filter_bandwidth: float | None,
+        oracle: OracleVelocity | None = None,
     ) -> None:
         self.vehicle, self.plant, self.bus, self.mode = vehicle, plant, bus, mode
         self.names = names = vehicle.wheel_names
@@ -316,17 +319,14 @@ class _Climb:
         self.estimator = JointStateEstimator.from_settings(vehicle, joint_values, bandwidth_hz=rate_filter_bandwidth)
         reference_values = reference_control.SETTINGS.values(settings.get("reference_node", {}))
         base = ControllerConfig.from_settings(reference_values)
+        chosen = body_velocity if body_velocity is not None else base.body_velocity
+        if oracle is not None and chosen.needs_odometry:
+            chosen = BodyVelocity.ROW_MEDIAN  # the oracle gives wheel 4's velocity; where it gives none, the estimate
         self.controller = ReferenceController(
-            vehicle,
-            dataclasses.replace(
-                base, mode=mode, body_velocity=body_velocity if body_velocity is not None else base.body_velocity
-            ),
-            now=0.0,
+            vehicle, dataclasses.replace(base, mode=mode, body_velocity=chosen), now=0.0
         )
         reference_rate, control_rate = float(reference_values["control_rate"]), float(driver_values["control_rate"])
-        self.odometry = (
-            WheelOdometry(vehicle) if self.controller.config.body_velocity is BodyVelocity.ODOMETRY else None
-        )
+        self.odometry = WheelOdometry(vehicle) if self.controller.config.body_velocity.needs_odometry else None
         self.record = ClimbRecord(rate=reference_rate)
         dt = config.timestep
         self.steps_per = {
@@ -406,19 +406,22 @@ class _Climb:
         if now >= SETTLE_TIME:
             controller.on_command(v0, 0.0, 0.0, now)
         estimates = self.estimator.estimates(now)
+        joints: tuple[list[float], list[float]] | None = None
         if true_joint_states or oracle:
             true = world.true_motion()
-            controller.on_joints(true.joint_angles.tolist(), true.joint_rates.tolist(), now)
+            joints = true.joint_angles.tolist(), true.joint_rates.tolist()
             if oracle is not None:
                 velocity = oracle_body_velocity(true, self.reference_index, self.applied_speed, oracle)
                 controller.on_body_velocity(None if velocity is None else velocity.tolist(), now)
         elif all(e.status is JointStatus.OK for e in estimates):
-            angles, rates = [e.angle for e in estimates], [e.rate for e in estimates]
-            controller.on_joints(angles, rates, now)
+            joints = [e.angle for e in estimates], [e.rate for e in estimates]
+        if joints is not None:
+            angles, rates = joints
             if self.odometry is not None:  # as joint_state_node publishes odom from wheel_states
                 speeds = [self.driver.wheels[n].measured_velocity for n in self.names]
                 if all(math.isfinite(v) for v in speeds):  # feedback from every drive yet
                     controller.on_body_velocity(self.odometry.update(now, speeds, angles, rates).velocity, now)
+            controller.on_joints(angles, rates, now)
         output = controller.step(now)
         self.applied_speed = output.applied.vx  # the oracle's speed in the next period: forward runs only
         self.references, self.c = output.references.omega, output.references.c

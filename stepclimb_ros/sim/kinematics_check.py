@@ -97,8 +97,9 @@ SENSED_TRUE_SPEED = (
     "row_median/sensed_rates/true_speed",
 )
 """The cases of the sensed joint state at wheel 4's true speed: all of it, its angles, its rates."""
-ESTIMATES = tuple(method for method in BodyVelocity if method is not BodyVelocity.ODOMETRY)
-"""The estimates of wheel 4's direction (odometry measures the speed along row_median's)."""
+ESTIMATES = tuple(method for method in BodyVelocity if not method.needs_odometry)
+"""The estimates of wheel 4's direction from the joint state alone (odometry measures the speed
+along row_median's; front_path is placed by the odometry's distance)."""
 
 
 def case_names() -> list[str]:
