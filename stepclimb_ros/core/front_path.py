@@ -15,8 +15,9 @@ take. This module remembers it:
   odometry's forward speed (:mod:`stepclimb_ros.core.odometry`), and heights are measured from
   the rear row's centroid, which stands on the floor the rise starts from.
 * **Use.** Where the remembered path, within ``front_path_tolerance`` of wheel 4's distance (the
-  odometry's error over the wheelbase), rises at least ``front_path_min_rise`` above wheel 4's
-  own height (from the rear row), wheel 4 is at the foot of that rise or on it: its direction is
+  odometry's error over the wheelbase), passes wheel 4's own height (from the rear row) going up
+  and rises at least ``front_path_min_rise`` beyond it, wheel 4 is at the foot of that rise or on
+  it (a path going down, a step down, never passes it going up): its direction is
   the path's chord from wheel 4's height to :data:`LOOK` higher, taken from the heights, not the
   distance (a wall's path is vertical, so the distance cannot say where on it wheel 4 is).
   Elsewhere there is no direction, and the reference uses ``row_median``.
@@ -143,28 +144,37 @@ class FrontRowPath:
         return self.direction()
 
     def direction(self) -> tuple[float, float] | None:
-        """Wheel 4's direction on the remembered path at its distance and height (module docstring)."""
+        """Wheel 4's direction on the remembered path at its distance and height (module docstring):
+        where the path, near wheel 4's distance, passes its height going up and rises at least
+        ``min_rise`` beyond that. A path going down (a step down) never passes it going up."""
         s, z = self.distance, self.height
         start, end = s - self.tolerance, s + self.tolerance + LOOK
         near = []
         for ps, pz in self.points:  # in the order driven: the window is near the start, the front row far ahead
             if ps > end + BACKWARD_SLACK:
                 break
-            if ps >= start and ps <= end:
+            if start <= ps <= end:
                 near.append((ps, pz))
-        if len(near) < 2 or max(pz for _, pz in near) < z + self.min_rise:
-            return None
-        top = max(pz for _, pz in near)
-        low, high = self._distance_at(near, z), self._distance_at(near, min(z + LOOK, top) - 1e-9)
-        along, up = max(0.0, high[0] - low[0]), high[1] - low[1]
-        norm = math.hypot(along, up)
-        return (along / norm, up / norm) if norm > 0.0 and up > 0.0 else None
+        for k in range(1, len(near)):
+            (s0, z0), (s1, z1) = near[k - 1], near[k]
+            if not z0 <= z < z1:
+                continue
+            ahead = near[k:]
+            top = max(pz for _, pz in ahead)
+            if top < z + self.min_rise:
+                continue  # the sensors' drift, not a step: a real rise may come later in the window
+            low = s0 + (s1 - s0) * (z - z0) / (z1 - z0)
+            high = self._distance_at([(low, z), *ahead], min(z + LOOK, top) - 1e-9)
+            along, up = max(0.0, high - low), min(z + LOOK, top) - z
+            norm = math.hypot(along, up)
+            return along / norm, up / norm
+        return None
 
     @staticmethod
-    def _distance_at(points: Sequence[tuple[float, float]], height: float) -> tuple[float, float]:
-        """Where the path leaves ``height`` on its way up (distance, height): on the segment from
-        at or below it to above it; the path's start where it begins above it."""
+    def _distance_at(points: Sequence[tuple[float, float]], height: float) -> float:
+        """The distance where the path first passes ``height`` going up (its last point's where it
+        never does)."""
         for (s0, z0), (s1, z1) in zip(points, points[1:]):
             if z0 <= height < z1:
-                return s0 + (s1 - s0) * (height - z0) / (z1 - z0), height
-        return points[0]
+                return s0 + (s1 - s0) * (height - z0) / (z1 - z0)
+        return points[-1][0]

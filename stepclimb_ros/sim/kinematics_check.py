@@ -33,6 +33,12 @@ phase; the sideways wheels 2 and 6 are left out):
 * ``odometry/best_wheel``: as ``odometry/sensors``, but at each sample the speed of the one wheel
   whose own solution is nearest wheel 4's true speed, chosen with the truth: the bound of any rule
   that picks among the encoders (the odometry takes the slowest). Unscaled.
+* ``front_path/true_speed``: true joint states, wheel 4's true speed, the direction of
+  :mod:`stepclimb_ros.core.front_path` (the front row's path placed by wheel 4's true distance)
+  where it gives one, the row median's elsewhere. Unscaled.
+* ``front_path/sensors``: what ``body_velocity: front_path`` computes: the emulated sensors
+  through the joint-state filter, the path placed by the odometry's distance, V0. Unscaled, and
+  ``/scaled``.
 """
 
 from __future__ import annotations
@@ -43,6 +49,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from stepclimb_ros.core import reference_control
+from stepclimb_ros.core.front_path import FrontRowPath
 from stepclimb_ros.core.joint_estimation import JointStatus
 from stepclimb_ros.core.kinematics import BodyTwist
 from stepclimb_ros.core.metrics import GROUPS, no_slip_rate, rms_and_max
@@ -102,6 +110,12 @@ ESTIMATES = tuple(method for method in BodyVelocity if not method.needs_odometry
 along row_median's; front_path is placed by the odometry's distance)."""
 
 
+DIRECTIONS = ("row_median/true", "row_median/sensed", "front_path/true", "front_path/sensed")
+"""Whose direction of wheel 4 is compared with the ground's: the row median's or the front path's
+(the row median's where it gives none), from the true joint state (and for the path, wheel 4's
+true distance) or from the sensed one (and the odometry's distance)."""
+
+
 def case_names() -> list[str]:
     names = ["fixed", "exact", "oracle"]
     for method in ESTIMATES:
@@ -112,6 +126,9 @@ def case_names() -> list[str]:
         "odometry/sensors",
         "odometry/sensors/scaled",
         "odometry/best_wheel",
+        "front_path/true_speed",
+        "front_path/sensors",
+        "front_path/sensors/scaled",
     ]
 
 
@@ -128,18 +145,23 @@ class Trace:
     """Wheel 4's true speed (m/s, negative backwards)."""
     best_wheel_speed: list[float] = field(default_factory=list)
     """The one wheel's solution nearest the true speed (m/s; NaN where none has one)."""
-    direction_error: dict[str, list[float]] = field(default_factory=lambda: {"true": [], "sensed": []})
-    """Wheel 4's direction, the row median's minus the ground's while wheel 4 climbs (degrees, in
-    the vertical plane of frame {4}; NaN where the oracle gives none: flat ground, a convex edge,
-    the air), from the true joint state and from the sensed one."""
+    direction_error: dict[str, list[float]] = field(default_factory=lambda: {key: [] for key in DIRECTIONS})
+    """Wheel 4's direction, an estimate's minus the ground's while wheel 4 climbs (degrees, in the
+    vertical plane of frame {4}; NaN where the oracle gives none: flat ground, a convex edge, the
+    air), by :data:`DIRECTIONS`."""
 
 
 class _Observer:
     """Called by :func:`run_climb` every reference period: evaluates every case on the true state."""
 
-    def __init__(self, vehicle: Vehicle, v0: float) -> None:
+    def __init__(self, vehicle: Vehicle, v0: float, node_settings: Mapping[str, Mapping[str, Any]] | None) -> None:
         self.generator = ReferenceGenerator(vehicle)
         self.odometry = WheelOdometry(vehicle)
+        values = reference_control.SETTINGS.values((node_settings or {}).get("reference_node", {}))
+        self.paths = {
+            source: FrontRowPath(vehicle, float(values["front_path_tolerance"]), float(values["front_path_min_rise"]))
+            for source in ("true", "sensed")
+        }
         self.v0 = v0
         self.radius = vehicle.wheel_radius
         self.reference = vehicle.wheel_names.index(vehicle.reference_wheel)
@@ -168,7 +190,13 @@ class _Observer:
             direction = np.array(compute(turning, angles, rates, body_velocity=method).body_velocity)
             direction /= np.linalg.norm(direction)
             if method is BodyVelocity.ROW_MEDIAN:
-                self.trace.direction_error["true"].append(_degrees_from(direction, ground_angle))
+                self.trace.direction_error["row_median/true"].append(_degrees_from(direction, ground_angle))
+                path = self.paths["true"].update(now, angles, float(v4[0]))
+                along = direction if path is None else np.array([path[0], path[1], 0.0])
+                self.trace.direction_error["front_path/true"].append(_degrees_from(along, ground_angle))
+                cases["front_path/true_speed"].append(
+                    compute(turning, angles, rates, reference_velocity=(speed * along).tolist()).omega_unscaled
+                )
             cases[f"{method.value}/true_speed"].append(
                 compute(turning, angles, rates, reference_velocity=(speed * direction).tolist()).omega_unscaled
             )
@@ -185,7 +213,8 @@ class _Observer:
         unknown = np.full(len(true.in_contact), math.nan)
         unscaled, scaled, best_case = unknown, unknown, unknown
         at_true_speed = dict.fromkeys(SENSED_TRUE_SPEED, unknown)
-        sensed_direction_error = math.nan
+        sensed_direction_error = path_direction_error = math.nan
+        path_unscaled = path_scaled = unknown
         measured_speed = best_speed = math.nan
         if sensed:  # the joint state as sensed, wheel 4's velocity from the encoders' odometry
             sensed_angles, sensed_rates = [e.angle for e in estimates], [e.rate for e in estimates]
@@ -199,6 +228,15 @@ class _Observer:
                     turning, case_angles, case_rates, reference_velocity=direction.tolist()
                 ).omega_unscaled
             odometry = self.odometry.update(now, true.encoder.tolist(), sensed_angles, sensed_rates)
+            path = self.paths["sensed"].update(now, sensed_angles, odometry.velocity[0])
+            result = compute(
+                command,
+                sensed_angles,
+                sensed_rates,
+                reference_velocity=None if path is None else [self.v0 * path[0], self.v0 * path[1], 0.0],
+            )
+            path_unscaled, path_scaled = result.omega_unscaled, result.omega
+            path_direction_error = _degrees_from(np.array(result.body_velocity), ground_angle)
             result = compute(command, sensed_angles, sensed_rates, reference_velocity=odometry.velocity)
             unscaled, scaled, measured_speed = result.omega_unscaled, result.omega, odometry.speed
             solutions = [c for c in odometry.candidates if math.isfinite(c)]
@@ -206,7 +244,10 @@ class _Observer:
                 best_speed = min(solutions, key=lambda c: abs(c - true_speed))
                 velocity = [best_speed * u for u in odometry.direction]
                 best_case = compute(command, sensed_angles, sensed_rates, reference_velocity=velocity).omega_unscaled
-        self.trace.direction_error["sensed"].append(sensed_direction_error)
+        self.trace.direction_error["row_median/sensed"].append(sensed_direction_error)
+        self.trace.direction_error["front_path/sensed"].append(path_direction_error)
+        cases["front_path/sensors"].append(path_unscaled)
+        cases["front_path/sensors/scaled"].append(path_scaled)
         self.trace.odometry_speed.append(measured_speed)
         self.trace.best_wheel_speed.append(best_speed)
         self.trace.true_speed.append(true_speed)
@@ -250,7 +291,7 @@ def run_scenario(
     ``views``: its GIF and MP4, ``SCENARIO_drawNN.gif`` and ``.mp4``; ``node_settings``: the nodes'
     settings the cores are built from, the joint-state estimator's included (None: the package's
     params file, :func:`~stepclimb_ros.sim.experiment.run_climb`)."""
-    observer = _Observer(vehicle, v0)
+    observer = _Observer(vehicle, v0, node_settings)
     name = f"{scenario.name}_draw{draw:02d}"
     setting = config.with_step(height=scenario.height).replace(
         floor_friction=max(config.floor_friction, scenario.min_friction),
@@ -291,11 +332,11 @@ def odometry_speed_error(results: Sequence[ScenarioResult], best_wheel: bool = F
     )
 
 
-def direction_error(results: Sequence[ScenarioResult], sensed: bool = False) -> dict[str, float]:
-    """``{"rms", "max"}`` (degrees) of wheel 4's direction, the row median's minus the ground's
-    while wheel 4 climbs (:attr:`Trace.direction_error`), over the climbing phases of ``results``;
-    from the sensed joint state with ``sensed``, else the true one."""
-    return _over_phases(results, lambda trace: np.array(trace.direction_error["sensed" if sensed else "true"]))
+def direction_error(results: Sequence[ScenarioResult], key: str = "row_median/true") -> dict[str, float]:
+    """``{"rms", "max"}`` (degrees) of wheel 4's direction, an estimate's minus the ground's while
+    wheel 4 climbs (:attr:`Trace.direction_error`, ``key`` one of :data:`DIRECTIONS`), over the
+    climbing phases of ``results``."""
+    return _over_phases(results, lambda trace: np.array(trace.direction_error[key]))
 
 
 def _over_phases(

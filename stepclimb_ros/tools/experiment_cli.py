@@ -151,8 +151,8 @@ def _add_common(parser: argparse.ArgumentParser) -> None:
         "--body-velocity",
         choices=[b.value for b in BodyVelocity],
         default=None,
-        help="wheel 4's velocity for the configuration reference: row_median (estimated) or eq13 (the paper); default: "
-        "reference_node's in the params file",
+        help="wheel 4's velocity for the configuration reference: row_median (estimated), eq13 (the paper), odometry "
+        "or front_path (doc/parameters.md); default: reference_node's in the params file",
     )
     parser.add_argument(
         "--rate-filter-bandwidth",
@@ -829,10 +829,15 @@ def run_kinematics(args: argparse.Namespace, vehicle: Vehicle, config: Simulatio
         figures = _by_scenario(results, functools.partial(odometry_speed_error, best_wheel=best_wheel), 3)
         print(f"odometry: wheel 4's speed from the encoders, {what}, minus its true speed (m/s), RMS / max, climbing "
               f"phase: {figures}")  # fmt: skip
-    for sensed, what in ((False, "the true"), (True, "the sensed")):
-        figures = _by_scenario(results, functools.partial(direction_error, sensed=sensed), 1)
-        print(f"direction: wheel 4's, the row median's from {what} joint state minus the ground's while wheel 4 "
-              f"climbs (degrees), RMS / max, climbing phase: {figures}")  # fmt: skip
+    for key, what in (
+        ("row_median/true", "the row median's from the true joint state"),
+        ("row_median/sensed", "the row median's from the sensed joint state"),
+        ("front_path/true", "the front path's from the true joint state and distance"),
+        ("front_path/sensed", "the front path's from the sensed joint state and the odometry's distance"),
+    ):
+        figures = _by_scenario(results, functools.partial(direction_error, key=key), 1)
+        print(f"direction: wheel 4's, {what}, minus the ground's while wheel 4 climbs (degrees), RMS / max, climbing "
+              f"phase: {figures}")  # fmt: skip
     if args.plots is not None:
         from stepclimb_ros.sim.plots import kinematics_figures
 

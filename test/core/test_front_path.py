@@ -169,3 +169,17 @@ def test_controller_drives_wheel_4_up_the_wall_at_the_commanded_speed(vehicle) -
         output = period(0.0, STEP, 0.0, odom=False)
     assert output.references.body_velocity == pytest.approx((0.1, 0.0, 0.0))  # the row median's at rest joints
     assert len(controller.front_path.points) == 0
+
+
+def test_a_step_down_gives_no_direction(vehicle) -> None:
+    """The front row went down a step; wheel 4, following it down, is never sent up."""
+    path = FrontRowPath(vehicle)
+    drive = _Drive(vehicle, path)
+    while path.distance + drive.reach < WALL:
+        drive.go(0.1, 0.0, 0.0)
+    for drop in np.linspace(0.0, STEP, 14):  # the front row's centres go down the edge
+        assert drive.go(0.05, -float(drop), 0.0) is None
+    while path.distance < WALL:
+        assert drive.go(0.1, -STEP, 0.0) is None
+    for drop in np.linspace(0.0, STEP, 14):  # wheel 4 goes down: it is below the rear row
+        assert drive.go(0.05, float(drop) - STEP, -float(drop)) is None
