@@ -19,6 +19,7 @@ import numpy as np
 from results import entry, record  # bench/ is on sys.path when run as a script
 from results import measure as timed
 
+from stepclimb_ros.core.front_path import FrontRowPath
 from stepclimb_ros.core.kinematics import BodyTwist
 from stepclimb_ros.core.reference import BodyVelocity, Mode, ReferenceGenerator
 from stepclimb_ros.core.vehicle import load_vehicle
@@ -33,7 +34,8 @@ def measure(call) -> list[float]:
 
 
 def main() -> None:
-    generator = ReferenceGenerator(load_vehicle(PARAMS))
+    vehicle = load_vehicle(PARAMS)
+    generator = ReferenceGenerator(vehicle)
     rng = np.random.default_rng(0)
     angles = rng.uniform(-0.3, 0.3, 4).tolist()
     rates = rng.uniform(-1.0, 1.0, 4).tolist()
@@ -45,6 +47,7 @@ def main() -> None:
         "configuration, Eq. 13": lambda: generator.compute(twist, angles, rates, body_velocity=BodyVelocity.EQ13),
         "configuration, ndarray input": lambda: generator.compute(twist, np.array(angles), np.array(rates)),
         "fixed": lambda: generator.compute(twist, angles, rates, Mode.FIXED),
+        "front_path memory update": _front_path_update(vehicle, angles),
     }
     print(f"reference update, 7 wheels, {SAMPLES} samples of {BATCH} calls (microseconds per call)")
     medians = {}
@@ -68,6 +71,16 @@ def main() -> None:
             if name != "fixed"
         ]
     )
+
+
+def _front_path_update(vehicle, angles):
+    """``body_velocity: front_path``'s extra work per joint state (core/front_path.py), in steady
+    state: driving at 0.1 m/s, 100 joint states a second, the memory as full as the wheelbase makes it."""
+    path = FrontRowPath(vehicle)
+    clock = itertools.count()
+    for _ in range(1000):
+        path.update(next(clock) * 0.01, angles, 0.1)
+    return lambda: path.update(next(clock) * 0.01, angles, 0.1)
 
 
 if __name__ == "__main__":

@@ -42,6 +42,7 @@ from stepclimb_ros.core.settings import Schema, Setting
 if TYPE_CHECKING:
     from collections.abc import Sequence
 
+    from stepclimb_ros.core.kinematics import Matrix, Vector
     from stepclimb_ros.core.vehicle import Vehicle
 
 SETTINGS = Schema(
@@ -91,13 +92,12 @@ class FrontRowPath:
     ) -> None:
         self.model = KinematicModel(vehicle)
         self.tolerance, self.min_rise = tolerance, min_rise
-        groups = [wheel.group for wheel in vehicle.wheels]
-        # The rows by their rest position: the front row is the farthest forward, the rear the farthest back.
-        rest_x = {group: sum(w.position[0] for w in vehicle.wheels if w.group == group) for group in set(groups)}
-        counts = collections.Counter(groups)
-        order = sorted(rest_x, key=lambda group: rest_x[group] / counts[group])
-        self._front = [i for i, group in enumerate(groups) if group == order[-1]]
-        self._rear = [i for i, group in enumerate(groups) if group == order[0]]
+        # The rows by their centroids at rest: the front row is the farthest forward, the rear the farthest back.
+        rows = sorted(
+            (self.model.row_parts(group) for group in dict.fromkeys(wheel.group for wheel in vehicle.wheels)),
+            key=lambda parts: sum(weight * centroid[0] for _, weight, centroid in parts),
+        )
+        self._front, self._rear = rows[-1], rows[0]
         self.points: collections.deque[tuple[float, float]] = collections.deque(maxlen=MOST_POINTS)
         """The path: (distance, height above the rear row) of the front row's centroid (m)."""
         self.distance = 0.0
@@ -118,12 +118,11 @@ class FrontRowPath:
         if math.isfinite(self._time) and time > self._time:
             self.distance += forward_speed * (time - self._time)
         self._time = time if math.isnan(self._time) else max(self._time, time)
-        positions = self.model.wheel_positions(angles)
-        front_x = sum(positions[i][0] for i in self._front) / len(self._front)
-        front_y = sum(positions[i][1] for i in self._front) / len(self._front)
-        rear_y = sum(positions[i][1] for i in self._rear) / len(self._rear)
-        point = (self.distance + float(front_x), float(front_y - rear_y))
-        self.height = float(-rear_y)  # wheel 4 is frame {4}'s origin
+        poses = self.model.carrier_poses(angles)
+        front_x, front_y = _centroid(poses, self._front)
+        _, rear_y = _centroid(poses, self._rear)
+        point = (self.distance + front_x, front_y - rear_y)
+        self.height = -rear_y  # wheel 4 is frame {4}'s origin
         points = self.points
         # The last point follows the front row. It stays behind as a point of the path when the
         # front row is SPACING past the point before it, or turns off the line from there (a rise
@@ -135,7 +134,7 @@ class FrontRowPath:
             dx, dz = point[0] - ax, point[1] - az
             length = math.hypot(dx, dz)
             off_line = abs(dx * (hz - az) - dz * (hx - ax)) / length if length > 0.0 else 0.0
-            if length > SPACING or off_line > TURN:
+            if length > SPACING * (1.0 + 1e-6) or off_line > TURN:  # (a whole SPACING in rounded steps stays one)
                 points.append(point)
             else:
                 points[-1] = point
@@ -178,3 +177,16 @@ class FrontRowPath:
             if z0 <= height < z1:
                 return s0 + (s1 - s0) * (height - z0) / (z1 - z0)
         return points[-1][0]
+
+
+def _centroid(
+    poses: Sequence[tuple[Matrix, Vector]], parts: Sequence[tuple[int, float, Vector]]
+) -> tuple[float, float]:
+    """A row's centroid (x forward, y up) in frame {4} from the carriers' poses and its
+    :meth:`~stepclimb_ros.core.kinematics.KinematicModel.row_parts`."""
+    x = y = 0.0
+    for carrier, weight, (qx, qy, qz) in parts:
+        a, origin = poses[carrier]
+        x += weight * (a[0] * qx + a[1] * qy + a[2] * qz + origin[0])
+        y += weight * (a[3] * qx + a[4] * qy + a[5] * qz + origin[1])
+    return x, y

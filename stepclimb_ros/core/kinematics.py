@@ -220,6 +220,22 @@ class KinematicModel:
         self.axles = tuple(_cross(up, wheel.drive_direction) for wheel in vehicle.wheels)
         """Each wheel's positive rotation axis at rest, ``e = y × d``."""
 
+    def row_parts(self, group: str) -> tuple[tuple[int, float, Vector], ...]:
+        """The wheels of one row (a description's ``group``) by carrier: ``(carrier, share of the
+        row's wheels, centroid of those wheels at rest)``; the row's centroid is the shares' sum of
+        ``A x + a`` (:meth:`carrier_poses`), and its velocity is affine in the carriers' motion."""
+        members = [
+            (carrier, q)
+            for carrier, q, wheel in zip(self.carriers, self.offsets, self.vehicle.wheels)
+            if wheel.group == group
+        ]
+        parts = []
+        for carrier in dict.fromkeys(carrier for carrier, _ in members):
+            points = [q for k, q in members if k == carrier]
+            x, y, z = (sum(q[i] for q in points) / len(points) for i in range(3))
+            parts.append((carrier, len(points) / len(members), (float(x), float(y), float(z))))
+        return tuple(parts)
+
     def carrier_motion(
         self, linear: Vector, angular: Vector, angles: Sequence[float], rates: Sequence[float]
     ) -> list[CarrierMotion]:

@@ -195,22 +195,9 @@ class ReferenceGenerator:
             0.0,
             (),
         )
-        self._rows = tuple(self._row_centroids(group) for group in dict.fromkeys(w.group for w in vehicle.wheels))
+        self._rows = tuple(self.model.row_parts(group) for group in dict.fromkeys(w.group for w in vehicle.wheels))
         """Per wheel row (the description's groups): ``(carrier, share of the row's wheels, centroid
         of those wheels at rest)`` for each carrier in it; the row's mean velocity is affine in them."""
-
-    def _row_centroids(self, group: str) -> tuple[tuple[int, float, tuple[float, float, float]], ...]:
-        members = [
-            (carrier, q)
-            for carrier, q, wheel in zip(self.model.carriers, self.model.offsets, self.vehicle.wheels)
-            if wheel.group == group
-        ]
-        parts = []
-        for carrier in dict.fromkeys(carrier for carrier, _ in members):
-            points = np.array([q for k, q in members if k == carrier])
-            x, y, z = (float(v) for v in points.mean(axis=0))
-            parts.append((carrier, len(points) / len(members), (x, y, z)))
-        return tuple(parts)
 
     def nominal_velocity(self, twist: BodyTwist) -> NDArray[np.float64]:
         """Wheel-centre velocities the command asks for at rest links, shape (wheels, 3)."""

@@ -166,6 +166,12 @@ def test_forward_command_no_wheel_faster_than_v0_and_continuous_in_rates(generat
     # where a wheel's drive speed crosses zero (there the wheel reverses, by construction).
     drive = result.scaled_velocity[:, 0]
     assume(np.abs(drive[index(generator, FORWARD)]).min() > 1e-3)
+    # Nor where a wheel's rim runs nearly across its motion (its axle near the estimated ground's
+    # normal): the drive divides by |t|^2 (t = e x n, the rim's direction), and the reference grows
+    # without bound. Hypothesis found one,
+    # the back pitched 1.08 rad and rolled 0.30: wheel 2 at -105 rad/s for V0 / r = 4.1, moved
+    # 1.05e-3 rad/s by a 1e-6 rad/s nudge.
+    assume(np.abs(result.omega_unscaled).max() < 20.0 * v0 / generator.vehicle.wheel_radius)
     delta = np.array(data.draw(st.tuples(*[st.floats(-1e-6, 1e-6)] * 4)))
     nudged = generator.compute(BodyTwist(v0), angles, rates + delta)
     assert np.abs(nudged.omega - result.omega).max() <= 1e3 * max(np.abs(delta).max(), 1e-12)

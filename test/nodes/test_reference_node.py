@@ -482,6 +482,39 @@ def test_body_velocity_odometry_follows_odom_when_faster_and_warns_without_it(ri
     )
 
 
+@pytest.mark.parametrize("rig", [[Parameter("body_velocity", value="front_path")]], indirect=True)
+def test_body_velocity_front_path_is_placed_by_odom_and_cleared_without_it(rig, vehicle) -> None:
+    """odom's forward speed moves the front row's path memory (core/front_path.py); with no rise
+    remembered the reference is the row median's, and when odom stops the memory is cleared and
+    diagnostics warn."""
+    odom = rig.sensors.create_publisher(Odometry, "odom", 10)
+
+    def both() -> None:
+        message = Odometry(child_frame_id="frame_4")
+        message.header.stamp = rig.sensors.get_clock().now().to_msg()
+        message.twist.twist.linear.x = 0.25
+        odom.publish(message)
+        rig.publish()
+
+    path = rig.node.controller.front_path
+    spin_until(rig.executor, lambda: path.distance > 0.05, 10.0, "the path's distance from odom", every=both)
+    assert rig.omega() == pytest.approx(_expected(vehicle, Mode.CONFIGURATION))  # flat: the row median's
+    assert len(path.points) >= 2
+    spin_until(
+        rig.executor,
+        lambda: (
+            not path.points
+            and any(
+                s.level == DiagnosticStatus.WARN and "odom" in s.message for s in statuses(rig.diagnostics, DIAGNOSTICS)
+            )
+        ),
+        5.0,
+        "the memory cleared and a WARN once odom stops",
+        every=rig.publish,
+    )
+    assert rig.omega() == pytest.approx(_expected(vehicle, Mode.CONFIGURATION))
+
+
 def test_an_integer_is_taken_for_a_floating_point_parameter(rig) -> None:
     """``ros2 param set /reference_node max_linear_acceleration 5`` sends an integer: taken as 5.0,
     range-checked as any double (it was refused as "expected Type.DOUBLE got Type.INTEGER")."""
