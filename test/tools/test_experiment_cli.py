@@ -262,20 +262,32 @@ def test_kinematics_against_ground_truth(tmp_path) -> None:
     cases = (
         {"fixed", "exact", "oracle", "odometry/sensors", "odometry/sensors/scaled", "odometry/best_wheel"}
         | {f"row_median/{k}/true_speed" for k in ("sensors", "sensed_angles", "sensed_rates")}
-        | {f"{m}/{k}" for m in ("eq13", "row_median") for k in ("true_speed", "sensors", "sensors/scaled")}
+        | {
+            f"{m}/{k}"
+            for m in ("eq13", "row_median", "front_path")
+            for k in ("true_speed", "sensors", "sensors/scaled")
+        }
     )
     assert set(document) == cases
     speed_errors = {}
     for what in ("the odometry's (the slowest wheel)", "the best wheel's, chosen with the truth at each sample"):
         line = next(line for line in completed.stdout.splitlines() if f"from the encoders, {what}," in line)
         speed_errors[what] = float(line.split("phase: all ")[1].split(" /")[0])
+
     # While wheel 4 climbs the wall the row median's direction is far from the ground's (measured
     # when this was written: 65.2 / 70.5 degrees RMS from the true / the sensed joint state), and
     # the step down has no such phase.
-    for what in ("true", "sensed"):
-        line = next(line for line in completed.stdout.splitlines() if f"row median's from the {what} joint" in line)
-        assert float(line.split("phase: all ")[1].split(" /")[0]) > 30.0
+    def climbing_up(whose: str) -> float:
+        line = next(line for line in completed.stdout.splitlines() if f"direction: wheel 4's, {whose}" in line)
         assert "down none (never climbs)" in line
+        return float(line.split(", up ")[1].split(" /")[0])
+
+    for what in ("true", "sensed"):
+        row_median = climbing_up(f"the row median's from the {what} joint")
+        assert row_median > 30.0
+        # The front row's path knows the wall (measured when this was written, up: 7.1 / 13.3
+        # degrees RMS from the true / the sensed joint state against the row median's 63.3 / 68.3).
+        assert climbing_up(f"the front path's from the {what} joint") < 0.5 * row_median
     # The best wheel's is the odometry's own pick or a nearer one, at every sample.
     assert (
         speed_errors["the best wheel's, chosen with the truth at each sample"]
