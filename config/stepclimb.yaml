@@ -129,7 +129,7 @@ reference_node:
   ros__parameters:
     # the reference controller (core/reference_control.py)
     mode: configuration                  # configuration | fixed
-    body_velocity: row_median            # eq13 | row_median | odometry | front_path
+    body_velocity: front_path            # eq13 | row_median | odometry | front_path
     cmd_vel_stamped: false               # read-only
     control_rate: 100.0                  # Hz; 1 .. 500; read-only
     cmd_vel_timeout: 0.5                 # s; 0.01 .. 10

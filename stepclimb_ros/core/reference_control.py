@@ -54,7 +54,7 @@ SETTINGS = Schema(
     ),
     Setting(
         "body_velocity",
-        BodyVelocity.ROW_MEDIAN.value,
+        BodyVelocity.FRONT_PATH.value,
         "wheel 4's velocity for the configuration reference: row_median (estimated from the configuration), eq13 (the "
         "paper: horizontal), odometry (odom's, where faster than the command) or front_path (row_median, and on a rise "
         "the front row has climbed the direction of its path there, placed by odom's distance)",
@@ -134,8 +134,8 @@ class TwistLimits:
 @dataclass(frozen=True)
 class ControllerConfig:
     mode: Mode = Mode.CONFIGURATION
-    body_velocity: BodyVelocity = BodyVelocity.ROW_MEDIAN
-    """How the configuration reference finds wheel 4's velocity (Eq. 13 or the row median)."""
+    body_velocity: BodyVelocity = BodyVelocity.FRONT_PATH
+    """How the configuration reference finds wheel 4's velocity (:class:`BodyVelocity`)."""
     cmd_vel_timeout: float = SETTINGS.number("cmd_vel_timeout")
     joint_state_timeout: float = SETTINGS.number("joint_state_timeout")
     policy: StalePolicy = StalePolicy.STOP
@@ -303,11 +303,12 @@ class ReferenceController:
     def _follow_path(self, now: float) -> None:
         """``body_velocity: front_path``: the path advanced by the odometry's forward speed, and
         wheel 4's direction on it for the steps until the next joint state. Cleared where the
-        distance or the path cannot be trusted: no fresh ``odom``, or the vehicle not driving
-        straight forward (:mod:`stepclimb_ros.core.front_path`)."""
+        distance or the path cannot be trusted: no fresh ``odom``, or the vehicle turning, moving
+        sideways or backwards (:mod:`stepclimb_ros.core.front_path`); a stop keeps it, so a
+        teleop may pause in front of a step."""
         path, config, applied = self.front_path, self.config, self._applied
         fresh = now - self._measured_time <= config.joint_state_timeout
-        if self._measured_velocity is None or not fresh or applied.vx <= 0.0 or applied.vy or applied.wz:
+        if self._measured_velocity is None or not fresh or applied.vx < 0.0 or applied.vy or applied.wz:
             path.clear()
             self._path_direction = None
             return

@@ -142,11 +142,11 @@ def test_controller_drives_wheel_4_up_the_wall_at_the_commanded_speed(vehicle) -
     reach = _Drive(vehicle, FrontRowPath(vehicle)).reach
     now, distance = 0.0, 0.0
 
-    def period(speed: float, front: float, wheel_4: float, odom: bool = True):
+    def period(speed: float, front: float, wheel_4: float, odom: bool = True, command: float = 0.1):
         nonlocal now, distance
         now += PERIOD
         distance += speed * PERIOD
-        controller.on_command(0.1, 0.0, 0.0, now)
+        controller.on_command(command, 0.0, 0.0, now)
         if odom:
             controller.on_body_velocity((speed, 0.0, 0.0), now)
         controller.on_joints(_angles(vehicle, front, wheel_4), [0.0] * 4, now)
@@ -157,6 +157,9 @@ def test_controller_drives_wheel_4_up_the_wall_at_the_commanded_speed(vehicle) -
         assert output.references.body_velocity[1] == pytest.approx(0.0, abs=1e-12)
     for rise in np.linspace(0.0, STEP, 14):
         period(0.0, float(rise), 0.0)
+    for _ in range(100):  # the teleop pauses for a second: the memory stays
+        paused = period(0.0, STEP, 0.0, command=0.0)
+    assert paused.applied.vx == 0.0 and len(controller.front_path.points) > 10
     while distance < WALL:
         period(0.1, STEP, 0.0)
     output = period(0.0, STEP, 0.0)

@@ -136,7 +136,7 @@ def test_a_joint_state_message_is_used_only_when_complete_and_unambiguous(vehicl
     assert not controller.on_joint_message(names, [0.1, 0.0, 0.2], [0.0] * 4, 0.0)  # fewer angles than names
     assert controller.joint_states_incomplete == 4
     status = controller.status(controller.step(0.01))
-    assert status["incomplete_joint_states"] == "4" and status["body_velocity"] == "row_median"
+    assert status["incomplete_joint_states"] == "4" and status["body_velocity"] == "front_path"
 
 
 def test_implausible_joint_states_are_refused_and_stop_the_wheels_at_once(vehicle) -> None:

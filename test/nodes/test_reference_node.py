@@ -38,6 +38,7 @@ class Rig:
         self.cmd = self.helper.create_publisher(TwistStamped if self.stamped else Twist, "cmd_vel", 10)
         self.sensors = Node("joint_state_node")  # the expected publisher of joint_states
         self.joints = self.sensors.create_publisher(JointState, "joint_states", 10)
+        self.odom = self.sensors.create_publisher(Odometry, "odom", 10)
         self.references: list[JointState] = []
         self.diagnostics: list[DiagnosticArray] = []
         self.helper.create_subscription(JointState, "wheel_reference", self.references.append, 50)
@@ -48,6 +49,8 @@ class Rig:
         self.executor.add_node(self.sensors)
         self.vx = 0.25
         self.send_joints = True
+        self.send_odom = True
+        """odom at rest, as joint_state_node publishes it (the default body_velocity places its path by it)."""
 
     def publish(self) -> None:
         twist = Twist()
@@ -61,6 +64,13 @@ class Rig:
             self.cmd.publish(twist)
         if self.send_joints:
             self.joints.publish(JointState(name=JOINTS, position=CLIMBING[0], velocity=CLIMBING[1]))
+        if self.send_odom:
+            self.publish_odom()
+
+    def publish_odom(self) -> None:
+        message = Odometry(child_frame_id="frame_4")
+        message.header.stamp = self.sensors.get_clock().now().to_msg()
+        self.odom.publish(message)
 
     def omega(self) -> list[float]:
         return list(self.references[-1].velocity) if self.references else []
@@ -143,8 +153,9 @@ def test_cmd_vel_timeout_zeroes_the_references(rig, vehicle) -> None:
         every=rig.publish,
     )
 
-    def joints_only() -> None:
+    def joints_only() -> None:  # and odom: what joint_state_node publishes, without a teleop
         rig.joints.publish(JointState(name=JOINTS, position=CLIMBING[0], velocity=CLIMBING[1]))
+        rig.publish_odom()
 
     took = spin_until(
         rig.executor, lambda: rig.omega() and not any(rig.omega()), 3.0, "zero references", every=joints_only
@@ -444,6 +455,7 @@ def test_a_refused_joint_state_gives_zero_references_at_once(rig, vehicle) -> No
 def test_body_velocity_odometry_follows_odom_when_faster_and_warns_without_it(rig, vehicle) -> None:
     """No odom: the row_median estimate and a WARN; odom faster than the command: wheel 4's
     velocity from it (frame_4 on REP-103 axes)."""
+    rig.send_odom = False
     spin_until(
         rig.executor,
         lambda: len(rig.omega()) == 7 and rig.omega() == pytest.approx(_expected(vehicle, Mode.CONFIGURATION)),
@@ -487,6 +499,7 @@ def test_body_velocity_front_path_is_placed_by_odom_and_cleared_without_it(rig, 
     """odom's forward speed moves the front row's path memory (core/front_path.py); with no rise
     remembered the reference is the row median's, and when odom stops the memory is cleared and
     diagnostics warn."""
+    rig.send_odom = False  # this test's own odom, then none
     odom = rig.sensors.create_publisher(Odometry, "odom", 10)
 
     def both() -> None:
