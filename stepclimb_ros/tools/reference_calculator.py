@@ -116,10 +116,11 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--mode", choices=[m.value for m in Mode], default=Mode.CONFIGURATION.value)
     parser.add_argument(
         "--body-velocity",
-        choices=[b.value for b in BodyVelocity],
+        choices=[b.value for b in BodyVelocity if not b.needs_odometry],  # one configuration, no odom
         default=BodyVelocity.ROW_MEDIAN.value,
         help="wheel 4's velocity (Eq. 13): row_median estimates its direction from the configuration, eq13 is the "
-        "paper's (horizontal)",
+        "paper's (horizontal); reference_node's default, front_path, needs the odometry's history and is the row "
+        "median's for one configuration",
     )
     parser.add_argument("--vx", type=float, required=True, help="forward speed (m/s)")
     parser.add_argument("--vy", type=float, default=0.0, help="speed to the left, REP-103 (m/s)")
