@@ -101,9 +101,14 @@ def drive(
         found = None
         while now() < SETTLE + DRIVE + 0.5:
             if process.poll() is not None or time.monotonic() > deadline:
+                # Killed first: reading a live process's stderr to its end waits for ever (a run past
+                # its deadline on a loaded machine once hung the suite and left the bringup behind).
+                if process.poll() is None:
+                    process.kill()
+                _, err = process.communicate(timeout=60)
                 raise RuntimeError(
-                    f"the drive did not reach {SETTLE + DRIVE + 0.5} s of simulated time (at {now():.2f} s): "
-                    f"{process.communicate()[1][-2000:]}"
+                    f"the drive did not reach {SETTLE + DRIVE + 0.5} s of simulated time (at {now():.2f} s) within "
+                    f"{WALL_LIMIT:g} s of wall time: {err[-2000:]}"
                 )
             executor.spin_once(timeout_sec=0.01)
             if found is None and publisher.get_subscription_count() > 0:
