@@ -840,9 +840,9 @@ def _odometry_stranger_case(campaign: Campaign, monitor: Monitor) -> None:
             assert found.level == DiagnosticStatus.WARN and "/intruder" in found.message, found.message
     finally:
         monitor.intruder.destroy_publisher(odometry)
-    with campaign.case("the odom stranger gone: the WARN clears; body_velocity back to row_median"):
+    with campaign.case("the odom stranger gone: the WARN clears; body_velocity back to the default, front_path"):
         monitor.wait_status(status, lambda s: "odom also published" not in s.message, "the WARN cleared", timeout=5.0)
-        body_velocity("row_median")
+        body_velocity("front_path")
         monitor.vx = 0.0
     monitor.node.destroy_client(client)
 

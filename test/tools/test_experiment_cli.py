@@ -128,7 +128,7 @@ def test_table2_runs_are_physical(table2) -> None:
             assert run_["reason"] in ("climbed", "stalled", "timed out")
             if run_["climbed"]:
                 assert 0.02 < run_["slip"]["average"] < 0.6 and run_["max_torque_nm"] < 8.0
-    assert document["body_velocity"] == "row_median" and document["oracle_velocity"] == "ground"
+    assert document["body_velocity"] == "front_path" and document["oracle_velocity"] == "ground"
 
 
 def test_symmetric_without_noise_every_draw_is_the_same_run(tmp_path) -> None:
@@ -316,7 +316,7 @@ def test_the_experiment_runs_with_the_params_files_node_settings(tmp_path, param
     eq13 in the file makes the configuration run use Eq. 13, as the node would."""
     text = (
         params_path.read_text()
-        .replace("    body_velocity: row_median", "    body_velocity: eq13")
+        .replace("    body_velocity: front_path", "    body_velocity: eq13")
         .replace("        kp: 0.4 ", "        kp: 0.5 ")
     )
     assert "body_velocity: eq13" in text and "kp: 0.5" in text
