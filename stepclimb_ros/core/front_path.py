@@ -9,8 +9,8 @@ doc/results.md). The front row has been over that step before: its wheels have t
 and roll over the same terrain, so the path their centres took is the path wheel 4's centre will
 take. This module remembers it:
 
-* **Recording.** Each update places the front row's centroid (its wheels' centres from the joint
-  angles, :meth:`~stepclimb_ros.core.kinematics.KinematicModel.wheel_positions`) at
+* **Recording.** Each update places the front row's centroid (from the carriers' poses at the
+  joint angles, :meth:`~stepclimb_ros.core.kinematics.KinematicModel.row_parts`) at
   ``(s + x_front, z_front)``: ``s`` is wheel 4's distance travelled, integrated from the
   odometry's forward speed (:mod:`stepclimb_ros.core.odometry`), and heights are measured from
   the rear row's centroid, which stands on the floor the rise starts from.
@@ -27,7 +27,8 @@ command moves the front row off wheel 4's path; backwards, the path ahead is not
 and the rear row stays on one level from the moment the front row starts a rise until wheel 4 has
 climbed it (steps farther apart than the rear row is from the front row). Without a fresh
 distance (no odometry) the memory is cleared: a path placed by a distance that stopped counting
-would be placed wrong.
+would be placed wrong. A stop keeps it (:class:`~stepclimb_ros.core.reference_control.ReferenceController`
+clears it).
 """
 
 from __future__ import annotations
@@ -93,10 +94,7 @@ class FrontRowPath:
         self.model = KinematicModel(vehicle)
         self.tolerance, self.min_rise = tolerance, min_rise
         # The rows by their centroids at rest: the front row is the farthest forward, the rear the farthest back.
-        rows = sorted(
-            (self.model.row_parts(group) for group in dict.fromkeys(wheel.group for wheel in vehicle.wheels)),
-            key=lambda parts: sum(weight * centroid[0] for _, weight, centroid in parts),
-        )
+        rows = sorted(self.model.rows(), key=lambda parts: sum(weight * centroid[0] for _, weight, centroid in parts))
         self._front, self._rear = rows[-1], rows[0]
         self.points: collections.deque[tuple[float, float]] = collections.deque(maxlen=MOST_POINTS)
         """The path: (distance, height above the rear row) of the front row's centroid (m)."""
@@ -155,14 +153,13 @@ class FrontRowPath:
             if start <= ps <= end:
                 near.append((ps, pz))
         for k in range(1, len(near)):
-            (s0, z0), (s1, z1) = near[k - 1], near[k]
-            if not z0 <= z < z1:
+            if not near[k - 1][1] <= z < near[k][1]:
                 continue
             ahead = near[k:]
             top = max(pz for _, pz in ahead)
             if top < z + self.min_rise:
                 continue  # the sensors' drift, not a step: a real rise may come later in the window
-            low = s0 + (s1 - s0) * (z - z0) / (z1 - z0)
+            low = self._distance_at(near[k - 1 : k + 1], z)
             high = self._distance_at([(low, z), *ahead], min(z + LOOK, top) - 1e-9)
             along, up = max(0.0, high - low), min(z + LOOK, top) - z
             norm = math.hypot(along, up)

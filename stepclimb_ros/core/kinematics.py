@@ -220,6 +220,10 @@ class KinematicModel:
         self.axles = tuple(_cross(up, wheel.drive_direction) for wheel in vehicle.wheels)
         """Each wheel's positive rotation axis at rest, ``e = y × d``."""
 
+    def rows(self) -> tuple[tuple[tuple[int, float, Vector], ...], ...]:
+        """:meth:`row_parts` of every row, in the order the description first names each group."""
+        return tuple(self.row_parts(group) for group in dict.fromkeys(wheel.group for wheel in self.vehicle.wheels))
+
     def row_parts(self, group: str) -> tuple[tuple[int, float, Vector], ...]:
         """The wheels of one row (a description's ``group``) by carrier: ``(carrier, share of the
         row's wheels, centroid of those wheels at rest)``; the row's centroid is the shares' sum of

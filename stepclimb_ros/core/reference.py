@@ -195,7 +195,7 @@ class ReferenceGenerator:
             0.0,
             (),
         )
-        self._rows = tuple(self.model.row_parts(group) for group in dict.fromkeys(w.group for w in vehicle.wheels))
+        self._rows = self.model.rows()
         """Per wheel row (the description's groups): ``(carrier, share of the row's wheels, centroid
         of those wheels at rest)`` for each carrier in it; the row's mean velocity is affine in them."""
 

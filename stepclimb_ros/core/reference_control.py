@@ -498,8 +498,9 @@ class ReferenceController:
         if config.body_velocity is BodyVelocity.FRONT_PATH:
             # odom only places the path; the speed stays the command's (Eq. 13's |V0|).
             direction = self._path_direction if joint_age <= config.joint_state_timeout else None
-            forward = direction is not None and twist.vx > 0.0 and not (twist.vy or twist.wz)
-            measured = (twist.vx * direction[0], twist.vx * direction[1], 0.0) if forward and direction else None
+            measured = None
+            if direction is not None and twist.vx > 0.0 and not (twist.vy or twist.wz):
+                measured = (twist.vx * direction[0], twist.vx * direction[1], 0.0)
         elif measured is not None and config.body_velocity is BodyVelocity.ODOMETRY:
             measured = _at_least(measured, twist.vx)
         references = self.generator.compute(twist, self._angles, self._rates, mode, config.body_velocity, measured)
