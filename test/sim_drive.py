@@ -19,7 +19,10 @@ import subprocess
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
 
 REPO = Path(__file__).resolve().parents[1]
 V0 = 0.25
@@ -36,6 +39,15 @@ WALL_LIMIT = 600.0
 """s of wall time after which a drive has failed (0.02x real time: far slower than any machine)."""
 
 
+def stop_for(process: subprocess.Popen, seconds: float) -> None:
+    """Stop ``process`` (SIGSTOP, as Ctrl-Z in its terminal would) for ``seconds`` of wall time."""
+    process.send_signal(signal.SIGSTOP)
+    try:
+        time.sleep(seconds)
+    finally:
+        process.send_signal(signal.SIGCONT)
+
+
 def drive(
     bag: Path,
     real_time_factor: float,
@@ -43,9 +55,12 @@ def drive(
     domain_id: int,
     step_height: float = STEP_HEIGHT,
     params: Path | None = None,
+    pauses: Sequence[tuple[float, float]] = (),
 ) -> dict[str, Any]:
     """Run the drive, record it into ``bag``, return the analysis summary with the simulation's
-    exit line under ``simulation``."""
+    exit line under ``simulation`` and the bringup's reports of a stopped clock under
+    ``clock_stalls``. ``pauses``: ``(at, seconds)`` pairs; once the simulated clock passes ``at``, the
+    bringup is stopped (SIGSTOP, as Ctrl-Z would) for ``seconds`` of wall time, then continued."""
     import rclpy
     from geometry_msgs.msg import Twist
     from rclpy.context import Context
@@ -97,8 +112,8 @@ def drive(
 
     node.create_timer(0.02, command)  # 50 Hz of simulated time, as a teleop would on this clock
     try:
-        deadline = time.monotonic() + WALL_LIMIT
-        found = None
+        deadline = time.monotonic() + WALL_LIMIT + sum(seconds for _, seconds in pauses)
+        found, pending = None, sorted(pauses)
         while now() < SETTLE + DRIVE + 0.5:
             if process.poll() is not None or time.monotonic() > deadline:
                 # Killed first: reading a live process's stderr to its end waits for ever (a run past
@@ -111,6 +126,8 @@ def drive(
                     f"{WALL_LIMIT:g} s of wall time: {err[-2000:]}"
                 )
             executor.spin_once(timeout_sec=0.01)
+            if pending and now() >= pending[0][0]:
+                stop_for(process, pending.pop(0)[1])
             if found is None and publisher.get_subscription_count() > 0:
                 found = now()
                 if found >= SETTLE:
@@ -133,6 +150,7 @@ def drive(
     data = read_bag(bag, vehicle)
     summary = analyze(data, vehicle).summary
     summary["simulation"] = next((line for line in err.splitlines() if line.startswith("simulation:")), "")
+    summary["clock_stalls"] = [line for line in err.splitlines() if "the simulated clock stopped" in line]
     from stepclimb_ros.core.params_file import load_params_file
     from stepclimb_ros.sim.config import SimulationConfig
 

@@ -11,7 +11,9 @@ ROS timers stop with it, so without a watchdog the last torque would stay on the
 the drives' own watchdog cut them, and nothing would be reported. :class:`ClockWatchdog` runs on
 the steady (wall) clock and calls the node back when the ROS clock has not advanced for
 ``CLOCK_TIMEOUT`` s of wall time, again every check while it stays stopped, and once when it
-moves again.
+moves again. That wall time is the node process's running time
+(:class:`~stepclimb_ros.core.running_time.RunningTime`): a stop of the process itself (Ctrl-Z of a
+``stepclimb-bringup --sim``, which holds the simulator too) is not a stopped simulator.
 """
 
 from __future__ import annotations
@@ -23,6 +25,8 @@ from typing import TYPE_CHECKING
 
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
+
+from stepclimb_ros.core.running_time import RunningTime
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Sequence
@@ -38,6 +42,9 @@ simulated wheels stand behind it (a stopped simulator moves nothing): it is ther
 take the torque off, not to race a crash."""
 CLOCK_CHECK_PERIOD = 0.1
 """s of wall time between two checks of the simulated clock."""
+MAX_CHECK_GAP = 2.5 * CLOCK_CHECK_PERIOD
+"""s: the most one gap between two checks counts (a check may come late on a loaded machine; a
+longer gap is the process stopped)."""
 REPORT_EVERY = 10
 """Checks between two diagnostics reports while the clock stands (1 s: the nodes' diagnostics rate)."""
 
@@ -132,21 +139,21 @@ class ClockWatchdog:
         self.reason = ""
         self._node, self._on_stalled = node, on_stalled
         self._last_time = node.get_clock().now().nanoseconds
-        self._last_change = time.monotonic()
+        self._running = RunningTime(MAX_CHECK_GAP)
+        self._last_change = self._running.now()
         self._checks_stalled = 0
         if self.enabled:
             node.create_timer(CLOCK_CHECK_PERIOD, self._check, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def _check(self) -> None:
         now = self._node.get_clock().now().nanoseconds
-        wall = time.monotonic()
         if now != self._last_time:
-            self._last_time, self._last_change = now, wall
+            self._last_time, self._last_change = now, self._running.now()
             if self.stalled:
                 self.stalled, self.reason = False, ""
                 self._node.get_logger().info("the simulated clock moves again")
             return
-        standing = wall - self._last_change
+        standing = self._running.now() - self._last_change
         if standing < self.timeout:
             return
         if not self.stalled:

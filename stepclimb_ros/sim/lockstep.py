@@ -27,7 +27,9 @@ first step that reaches a multiple. A wait that times out is counted in
 running (``--only``) or has stopped costs one timeout, not one per step. Every wait of one step
 shares one deadline, so the simulated clock never stands still for more than ``timeout`` of wall
 time (:data:`LOCKSTEP_TIMEOUT`) because of the lockstep (the nodes' clock watchdogs see a stop of more than that as a
-stalled simulator).
+stalled simulator). That wall time is the process's running time
+(:class:`~stepclimb_ros.core.running_time.RunningTime`): a stop of the process (Ctrl-Z, SIGSTOP, a
+paused machine) stops the nodes it waits for as well, and does not count.
 """
 
 from __future__ import annotations
@@ -38,17 +40,28 @@ import threading
 import time
 from typing import TYPE_CHECKING
 
+from stepclimb_ros.core.running_time import RunningTime
+
 if TYPE_CHECKING:
     from collections.abc import Callable, Sequence
 
 LOCKSTEP_TIMEOUT = 2.0
-"""s of wall time one step may wait for the graph. One DDS hop and a callback take about a
-millisecond on an idle machine, but a wait that reaches the deadline breaks the lock (the run then
-depends on the machine). At 0.45 s, two drives side by side on this 2-core machine broke it in 2
-of 6 runs (2026-12-17: the reference node slow to its first answer, and one driver period
-at 11 s of a drive), so the deadline is far above any hiccup seen, and a 2.5x slower machine's.
-Shorter than the nodes' clock watchdog (3 s: stepclimb_ros.nodes.clock.CLOCK_TIMEOUT), which must
-never take a slow step for a stopped simulator."""
+"""s of wall time (the process's running time: module docstring) one step may wait for the graph.
+One DDS hop and a callback take about a millisecond on an idle machine, but a wait that reaches the
+deadline breaks the lock (the run then depends on the machine). At 0.45 s, two drives side by side
+on this 2-core machine broke it in 2 of 6 runs (2026-12-17: the reference node slow to its first
+answer, and one driver period at 11 s of a drive), so the deadline is far above any hiccup seen,
+and a 2.5x slower machine's. Shorter than the nodes' clock watchdog (3 s:
+stepclimb_ros.nodes.clock.CLOCK_TIMEOUT), which must never take a slow step for a stopped
+simulator. On plain wall time a CI machine once broke the lock with one wait late in two drives
+side by side (2026-12-18, its cause not caught: 6 such pairs here on one core beside a CPU burner,
+at 0.43-0.54x real time, and 8 on two cores beside two, had none), and a drive stopped for 4 s
+(SIGSTOP) lost a sensor poll in 1 of 4 runs: a stop no longer counts."""
+CHECK_PERIOD = 0.05
+"""s of wall time between two looks at the deadline while a wait lasts (an answer ends it at once)."""
+MAX_GAP = 0.25
+"""s: the most one gap between two of those looks adds to a wait (:class:`RunningTime`): a process
+stopped for longer resumes with its deadline where it was, plus this."""
 EPSILON = 1e-6
 """s: stamps and clock times are compared with this slack (the clock is published in ns)."""
 
@@ -88,6 +101,8 @@ class Lockstep:
         if not timeout > 0:
             raise ValueError(f"lockstep timeout = {timeout!r} s: expected > 0")
         self.timeout = timeout
+        self.running = RunningTime(MAX_GAP)
+        """The deadlines' clock; read by the simulation thread alone (the session paces on it)."""
         self.driver = Participant("wheel driver (wheel_states)")
         self.poll = Participant("joint-state node (sensor poll)")
         self.joint_states = Participant("joint_states")
@@ -180,7 +195,7 @@ class Lockstep:
 
     def wait(self, now: float) -> None:
         """Block until the graph has done what simulated time ``now`` (given to :meth:`advance`
-        before the clock was published) asked of it, or the step's deadline (``timeout`` of wall
+        before the clock was published) asked of it, or the step's deadline (``timeout`` of running
         time) passed."""
         now_ns = round(now * 1e9)
         with self._condition:
@@ -191,7 +206,7 @@ class Lockstep:
             if not (driver_due or poll_due or imu_due):
                 return
             start = time.monotonic()
-            deadline = start + self.timeout
+            deadline = self.running.now() + self.timeout
             self.waits += 1
             try:
                 if imu_due and not self._wait_for(self.imu, lambda: self.imu.last >= sent - EPSILON, deadline):
@@ -213,22 +228,27 @@ class Lockstep:
                 self.wait_time += time.monotonic() - start
 
     def _wait_for(self, participant: Participant, condition: Callable[[], bool], deadline: float) -> bool:
-        """Wait (the condition's lock held) until ``condition()``; on the deadline count the
-        participant late and stop expecting it until it is seen again."""
+        """Wait (the condition's lock held) until ``condition()``; on the deadline (running time)
+        count the participant late and stop expecting it until it is seen again."""
         while not condition():
-            remaining = deadline - time.monotonic()
+            remaining = deadline - self.running.now()
             if self._closed or remaining <= 0:
                 if not self._closed:
                     participant.late += 1
                     participant.expected = False
                 return False
-            self._condition.wait(remaining)
+            self._condition.wait(min(remaining, CHECK_PERIOD))
         return True
 
     @property
     def late(self) -> int:
         """Waits that ended on the deadline, over every participant."""
         return sum(p.late for p in (self.driver, self.poll, self.joint_states, self.reference, self.imu))
+
+    def late_by_participant(self) -> str:
+        """Who the late waits waited for, e.g. ``"reference (wheel_reference) 1"``; "" for none."""
+        participants = (self.driver, self.poll, self.joint_states, self.reference, self.imu)
+        return ", ".join(f"{p.name} {p.late}" for p in participants if p.late)
 
     def status(self) -> dict[str, str]:
         values = {

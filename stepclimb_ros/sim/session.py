@@ -7,7 +7,9 @@ and every node of the simulated graph runs with ``use_sim_time``), then waits fo
 lockstep (:mod:`stepclimb_ros.sim.lockstep`), then, with a real-time factor F > 0, sleeps until
 the wall clock has caught up with simulated time / F. A machine too slow for F runs the same
 experiment slower, with the same result: the achieved factor is reported, never traded for steps.
-F = 0 runs as fast as the machine and the graph can.
+F = 0 runs as fast as the machine and the graph can. The pacing's wall clock is the lockstep's
+running time (:class:`~stepclimb_ros.core.running_time.RunningTime`): after a stop of the process
+(Ctrl-Z, then ``fg``) the simulation goes on at F instead of racing to make up the time it stood.
 
 Each step the motor-driver emulator gets the wheels' motion and gives their torques; it answers
 the wheel driver's command frames on a python-can virtual channel with the real protocol, on
@@ -34,7 +36,7 @@ from stepclimb_ros.core.params_file import load_params_file
 from stepclimb_ros.core.vehicle import Vehicle
 from stepclimb_ros.native_thread import name_this_thread
 from stepclimb_ros.sim.config import DEFAULT_PROFILE, SimulationConfig, with_profile
-from stepclimb_ros.sim.lockstep import LOCKSTEP_TIMEOUT, Lockstep
+from stepclimb_ros.sim.lockstep import CHECK_PERIOD, LOCKSTEP_TIMEOUT, Lockstep
 from stepclimb_ros.sim.plant import SimulatedVehicle
 from stepclimb_ros.sim.sensors import SimJointSource
 
@@ -159,6 +161,8 @@ class SimulationSession:
         factor = self.real_time_factor
         step = 0
         origin = time.monotonic()
+        running = self.lockstep.running
+        running_origin = running.now()
         try:
             while not self._stop.is_set():
                 with self._lock:
@@ -175,10 +179,10 @@ class SimulationSession:
                 if on_step is not None:
                     on_step(self.time)
                 self.lockstep.wait(self.time)
-                if factor > 0:
-                    delay = origin + self.time / factor - time.monotonic()
-                    if delay > 0:
-                        self._stop.wait(delay)
+                if factor > 0:  # in slices: the running clock must be read at least every MAX_GAP
+                    while (delay := running_origin + self.time / factor - running.now()) > 0:
+                        if self._stop.wait(min(delay, CHECK_PERIOD)):
+                            break
                 self._wall_time = time.monotonic() - origin
         except BaseException as exc:
             self.error = exc
@@ -227,6 +231,8 @@ class SimulationSession:
             f"simulation: {self.time:.1f} s simulated in {self._wall_time:.1f} s, {self.achieved_factor:.2f}x real "
             f"time ({asked}); waited {self.lockstep.wait_time:.1f} s for the graph, {self.lockstep.late} waits late"
         )
+        if self.lockstep.late:
+            line += f" ({self.lockstep.late_by_participant()})"
         return line + (f"; stopped by {self.error!r}" if self.error else "")
 
     # -- resource -------------------------------------------------------------------------------

@@ -8,7 +8,10 @@ import os
 import threading
 
 import pytest
-from sim_drive import drive
+from sim_drive import SETTLE, drive
+
+from stepclimb_ros.nodes.clock import CLOCK_TIMEOUT
+from stepclimb_ros.sim.lockstep import LOCKSTEP_TIMEOUT
 
 pytestmark = [pytest.mark.graph, pytest.mark.timeout(900)]
 
@@ -69,12 +72,7 @@ def test_a_drive_as_fast_as_possible_matches_the_same_drive_at_real_time(tmp_pat
     )
     runs = f"(factor 0: {fast['simulation']}; factor 1: {real['simulation']})"
     for factor, result in results.items():
-        assert " 0 waits late" in result["simulation"], f"factor {factor:g}: the lockstep timed out {runs}"
-        ticks = result["ticks"]
-        twice = {k: v for k, v in ticks.items() if k.endswith(("_repeated", "_off_grid")) and v}
-        assert not twice, f"factor {factor:g}: the graph was out of lock: {ticks}"
-        lost = ticks["driver_missing"] + ticks["poll_missing"] + ticks["unanswered_joint_states"]
-        assert lost <= RECORDER_LOSSES, f"factor {factor:g}: {lost} periods or answers missing from the bag: {ticks}"
+        _in_lock(result, f"factor {factor:g} {runs}")
     for row, tolerance in SLIP_TOLERANCE.items():
         assert abs(fast["slip"][row] - real["slip"][row]) <= tolerance, (
             f"{row} slip {fast['slip'][row]:.4f} at factor 0, {real['slip'][row]:.4f} at 1 {runs}"
@@ -88,3 +86,36 @@ def test_a_drive_as_fast_as_possible_matches_the_same_drive_at_real_time(tmp_pat
         assert abs(times[0.0] - times[1.0]) <= PHASE_TOLERANCE, (
             f"climbing phase {name} {times[0.0]:.3f} s at factor 0, {times[1.0]:.3f} s at 1"
         )
+
+
+def _in_lock(result: dict, what: str) -> None:
+    """No wait late, no period run twice or off the grid, no more lost than the recorder loses."""
+    assert " 0 waits late" in result["simulation"], f"{what}: the lockstep timed out ({result['simulation']})"
+    ticks = result["ticks"]
+    twice = {k: v for k, v in ticks.items() if k.endswith(("_repeated", "_off_grid")) and v}
+    assert not twice, f"{what}: the graph was out of lock: {ticks}"
+    lost = ticks["driver_missing"] + ticks["poll_missing"] + ticks["unanswered_joint_states"]
+    assert lost <= RECORDER_LOSSES, f"{what}: {lost} periods or answers missing from the bag: {ticks}"
+
+
+STOP = max(CLOCK_TIMEOUT, LOCKSTEP_TIMEOUT) + 0.5
+"""s of wall time each stop lasts: longer than both deadlines of the simulated graph."""
+
+
+def test_a_drive_stopped_with_ctrl_z_and_continued_holds_the_lock(tmp_path) -> None:
+    """SIGSTOP, as Ctrl-Z in the terminal of a ``stepclimb-bringup --sim`` does, twice during the
+    climb for longer than the lockstep's deadline and the nodes' clock watchdog, then SIGCONT: the
+    simulation goes on where it stood. The stopped process held the nodes with the physics, so
+    neither deadline may count the stop: no wait late, no stopped clock reported. Before the
+    deadlines counted running time, a 4 s stop broke the lock in 1 of 4 drives (a sensor poll
+    lost); the deterministic check is ``test_lockstep``'s stopped child."""
+    result = drive(
+        tmp_path / "stopped",
+        0.0,
+        seed=1,
+        domain_id=int(os.environ["ROS_DOMAIN_ID"]),
+        step_height=STEP_HEIGHT,
+        pauses=[(SETTLE + 1.0, STOP), (SETTLE + 2.5, STOP)],
+    )
+    _in_lock(result, "stopped twice")
+    assert not result["clock_stalls"], result["clock_stalls"]

@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
 import threading
 import time
 from typing import TYPE_CHECKING
 
 import pytest
+from sim_drive import stop_for
 
 from stepclimb_ros.sim.lockstep import Lockstep
 
@@ -71,6 +74,50 @@ def test_a_participant_that_does_not_answer_costs_one_timeout_then_is_not_expect
     thread = answer_later(0.05, lambda: lockstep.driver_ran(0.020))
     assert stepped(lockstep, 0.020) >= 0.04
     thread.join()
+
+
+STOPPED_CHILD = """
+import sys, threading, time
+from stepclimb_ros.sim.lockstep import Lockstep
+lockstep = Lockstep(timeout=2.0)
+lockstep.expect(0.005, None)
+lockstep.advance(0.005)
+lockstep.wait(0.005)
+lockstep.driver_ran(0.005)
+
+def answer_after_the_stop():
+    last = time.monotonic()
+    while time.monotonic() - last < 1.0:  # a gap of a second: the process was stopped
+        last = time.monotonic()
+        time.sleep(0.01)
+    time.sleep(0.2)
+    lockstep.driver_ran(0.010)
+
+threading.Thread(target=answer_after_the_stop).start()
+print("waiting", flush=True)
+lockstep.advance(0.010)
+lockstep.wait(0.010)
+print(lockstep.late, lockstep.status()["lockstep wheel driver (wheel_states)"], flush=True)
+"""
+
+
+def test_a_stop_of_the_process_during_a_wait_does_not_count_against_its_deadline() -> None:
+    """Ctrl-Z, SIGSTOP or a paused machine stops the nodes with the simulation: the answer comes
+    0.2 s after the process continues and must still be waited for, though the stop (3 s) was
+    longer than the deadline (2 s). On plain wall time the wait ended late at once."""
+    child = subprocess.Popen(
+        [sys.executable, "-c", STOPPED_CHILD], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
+    try:
+        assert child.stdout is not None and child.stdout.readline() == "waiting\n"
+        stop_for(child, 3.0)
+        out, err = child.communicate(timeout=30)
+    finally:
+        if child.poll() is None:
+            child.kill()
+            child.communicate()
+    assert child.returncode == 0, err
+    assert out.startswith("0 last 0.010 s"), out
 
 
 def test_a_stamp_ahead_of_simulated_time_is_ignored() -> None:
