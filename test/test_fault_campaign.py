@@ -61,7 +61,7 @@ from rclpy.parameter import Parameter as NodeParameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-from stepclimb_ros.core.can_protocol import MotorProtocol, default_ids
+from stepclimb_ros.core.can_protocol import MotorProtocol, WheelCommand, default_ids
 
 if TYPE_CHECKING:
     from collections.abc import Callable
@@ -1382,6 +1382,32 @@ def test_campaign_on_the_drives_in_their_own_process(ros, params_path) -> None:
                     bus.send(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False))
                     time.sleep(0.001)
             assert drives.driver.poll() is None, "the driver died of garbage"
+            drives.driven()
+        with campaign.case("a second commander (wheel_3's command frames from another client): zero, named, recovers"):
+            # As a second wheel driver would, holding at zero; the drives obey it for wheel_3, the
+            # driver must take every other wheel off within a period or two (bound 0.1 s).
+            sending = threading.Event()
+            sending.set()
+
+            def second_commander() -> None:
+                with can.Bus(interface="remote", channel=drives.server.url) as bus:
+                    counter = 0
+                    while sending.is_set():
+                        counter = (counter + 1) % 16
+                        frame_id, data = drives.protocol.encode_command(WheelCommand("wheel_3", 0.0, False, counter))
+                        bus.send(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False))
+                        time.sleep(0.005)
+
+            thread = threading.Thread(target=second_commander)
+            start = time.monotonic()
+            thread.start()
+            try:
+                drives.zero_after(campaign, "a second commander -> zero torque", start, 0.1)
+                drives.driver_status(lambda s: "another sender" in _text(s), "the second commander on diagnostics")
+            finally:
+                sending.clear()
+                thread.join(timeout=10)
+            assert drives.driver.poll() is None, "the driver died of a second commander"
             drives.driven()
         with campaign.case("the bus gone and back: zero torque, reported, the driver runs on and drives again"):
             start = time.monotonic()

@@ -225,6 +225,10 @@ class MotorProtocol:
             raise FrameEncodeError(f"{feedback.wheel} feedback {values}: {exc}") from exc
         return self.feedback_ids[feedback.wheel], data
 
+    def command_wheel(self, frame_id: int) -> str | None:
+        """The wheel whose command frame has id ``frame_id``; None for any other id."""
+        return self._wheel_by_command.get(frame_id)
+
     def decode(self, frame_id: int, data: bytes) -> WheelFeedback | JointSample | None:
         """A received frame: wheel feedback, a joint-sensor sample, or None for ids we do not own
         (our own command frames, other nodes on the bus). Raises :class:`FrameDecodeError` for a

@@ -187,6 +187,8 @@ class Counters:
     worst_period: float = 0.0
     """s: the longest control period seen."""
     overruns_reported: int = 0
+    foreign_commands: int = 0
+    """Frames with one of the wheels' command ids that this driver did not send."""
 
     def overruns_since_report(self) -> str:
         """For a report once a second: the overruns since the last call ("" if none), so a
@@ -199,6 +201,12 @@ class Counters:
 
 OVERRUN_FACTOR = 1.5
 """A control period longer than this many nominal periods is an overrun (a missed tick, at least)."""
+COMMANDER = "commander"
+"""The kind of block (:meth:`WheelDriverCore.block`) another commander on the bus holds."""
+COMMANDER_HOLD = 1.0
+"""s without another sender's command frame before the wheels may run again: 200 of this
+driver's periods, long enough that a second driver's zero frames (every period while it holds)
+keep both held for as long as both run."""
 OSCILLATION_TORQUE = 0.5
 """N m: a torque sign counts for the oscillation check only beyond this (noise about zero at
 standstill is not an oscillation)."""
@@ -237,8 +245,9 @@ class WheelDriverCore:
         self._counter = dict.fromkeys(config.wheels, 0)
         self._blocks: dict[str, str] = {}
         """What holds every wheel at zero for as long as it lasts (the lost bus, a stranger on
-        wheel_reference), by kind."""
+        wheel_reference, another commander on the bus), by kind."""
         self._last_step: float | None = None
+        self._foreign_command_at = -math.inf
         self.state_reason = "starting: waiting for feedback from every wheel and a reference"
         self._torque_sign = dict.fromkeys(config.wheels, 0.0)
         self._flips: dict[str, deque[float]] = {name: deque() for name in config.wheels}
@@ -355,6 +364,24 @@ class WheelDriverCore:
         """Why the wheels are held (empty when nothing holds them)."""
         return "; ".join(self._blocks.values())
 
+    def on_foreign_command(self, wheel: str, frame_id: int, now: float) -> bool:
+        """A frame with ``wheel``'s command id that this driver did not send (a bus does not hand a
+        sender its own frames): another commander on the bus, a second wheel driver or a tool
+        sending by hand. The drives would obey both, so every wheel is held at zero, disabled, until
+        none has come for :data:`COMMANDER_HOLD` s; then only a new reference starts them. The
+        other commander, if it is a wheel driver too, sees this one's zero frames and holds as
+        well. Returns True when this frame started the hold (the node logs it)."""
+        self.counters.foreign_commands += 1
+        self._foreign_command_at = now
+        if COMMANDER in self._blocks:
+            return False
+        self.block(
+            COMMANDER,
+            f"{wheel}'s command frame (id {frame_id:#05x}) came from another sender on the bus: two commanders "
+            f"on one bus (a second wheel driver?); every wheel held at zero until none comes for {COMMANDER_HOLD:g} s",
+        )
+        return True
+
     def fault(self, reason: str) -> None:
         """A fault from outside the core (the node's control step failed): zero and disabled until
         a new reference arrives, as after any fault."""
@@ -372,6 +399,8 @@ class WheelDriverCore:
             if dt > OVERRUN_FACTOR * self.config.control_period:
                 counters.overruns += 1
         self._last_step = now
+        if COMMANDER in self._blocks and now - self._foreign_command_at > COMMANDER_HOLD:
+            self.unblock(COMMANDER)
         unhealthy = self._unhealthy_wheels(now)
         reference_time = self._reference_time
         reference_fresh = reference_time is not None and now - reference_time <= self.config.reference_timeout
@@ -446,6 +475,7 @@ class WheelDriverCore:
             "loop_period_p99_ms": percentile_ms(counters.periods, 0.99),
             "loop_period_worst_ms": f"{1e3 * counters.worst_period:.3f}",
             "loop_overruns": str(counters.overruns),
+            "foreign_command_frames": str(counters.foreign_commands),
         }
         for wheel in self.config.wheels:
             status = self.wheels[wheel]

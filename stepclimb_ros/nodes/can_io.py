@@ -36,9 +36,13 @@ class BoundedListener(can.Listener):
     """Frames from the Notifier thread into a bounded deque, stamped on ``clock`` (the node's);
     overflow drops the oldest and counts."""
 
-    def __init__(self, clock: Callable[[], float] = time.monotonic) -> None:
+    def __init__(self, clock: Callable[[], float] = time.monotonic, watch_commands: bool = False) -> None:
         self._clock = clock
         self.frames: deque[tuple[float, can.Message]] = deque(maxlen=RX_QUEUE)
+        self.watch_commands = watch_commands
+        self.commands: deque[tuple[float, str, int]] = deque(maxlen=64)
+        """With ``watch_commands``: (receive time, wheel, id) of each received frame with a wheel's
+        command id, which only another sender can have sent (the newest 64)."""
         self.dropped = 0
         self.decode_errors = 0
         self.last_decode_error = ""
@@ -66,18 +70,25 @@ class BoundedListener(can.Listener):
                 continue
             if decoded is not None:
                 decoded_frames.append((received, decoded))
+            elif self.watch_commands and (wheel := protocol.command_wheel(message.arbitration_id)) is not None:
+                self.commands.append((received, wheel, message.arbitration_id))
         return decoded_frames
 
 
 def open_bus(
-    interface: str, channel: str, bitrate: int = 0, clock: Callable[[], float] = time.monotonic
+    interface: str,
+    channel: str,
+    bitrate: int = 0,
+    clock: Callable[[], float] = time.monotonic,
+    watch_commands: bool = False,
 ) -> tuple[can.BusABC, can.Notifier, BoundedListener]:
-    """Bus, its Notifier and the listener it feeds (receive times on ``clock``). Raises one of :data:`OPEN_ERRORS`."""
+    """Bus, its Notifier and the listener it feeds (receive times on ``clock``; ``watch_commands``:
+    see :class:`BoundedListener`). Raises one of :data:`OPEN_ERRORS`."""
     kwargs: dict[str, Any] = {"interface": interface, "channel": channel}
     if bitrate:
         kwargs["bitrate"] = bitrate
     bus = can.Bus(**kwargs)
-    listener = BoundedListener(clock)
+    listener = BoundedListener(clock, watch_commands)
     try:
         notifier = can.Notifier(bus, [listener], timeout=0.1)
     except Exception:
@@ -111,13 +122,16 @@ class CanLink:
         on_lost: Callable[[str, float], None] | None = None,
         on_restored: Callable[[], None] | None = None,
         clock: Callable[[], float] = time.monotonic,
+        watch_commands: bool = False,
     ) -> None:
         self.interface, self.channel, self.bitrate = interface, channel, bitrate
+        self.watch_commands = watch_commands
+        """Keep the wheels' command frames that others send (the wheel driver's link): :meth:`take_foreign_commands`."""
         self.description = f"{interface}:{channel}"
         self._on_lost, self._on_restored, self._clock = on_lost, on_restored, clock
         self.bus: can.BusABC | None = None
         self._notifier: can.Notifier | None = None
-        self._listener = BoundedListener(clock)
+        self._listener = BoundedListener(clock, watch_commands)
         self.error = ""
         """Why the link is down (empty while it is up)."""
         self.backoff = BACKOFF_START
@@ -165,6 +179,14 @@ class CanLink:
             self.fail(f"receive failed: {error}")
             return []
         return self._listener.decode_pending(protocol)
+
+    def take_foreign_commands(self) -> list[tuple[float, str, int]]:
+        """(receive time, wheel, id) of every frame with a wheel's command id that :meth:`poll`
+        found since the last call: a bus does not hand a sender its own frames, so another sender
+        sent them. Empty unless ``watch_commands``."""
+        commands = list(self._listener.commands)
+        self._listener.commands.clear()
+        return commands
 
     def send(self, frame_id: int, data: bytes, timeout: float = 0.005) -> bool:
         """One standard frame; False (and the link down, to retry later) when the send fails."""
@@ -233,7 +255,9 @@ class CanLink:
     # -- internals ---------------------------------------------------------------------------------
     def _open(self) -> None:
         try:
-            bus, notifier, listener = open_bus(self.interface, self.channel, self.bitrate, self._clock)
+            bus, notifier, listener = open_bus(
+                self.interface, self.channel, self.bitrate, self._clock, self.watch_commands
+            )
         except OPEN_ERRORS as exc:
             self.fail(f"cannot open {self.description}: {exc}")
             return
@@ -248,6 +272,6 @@ class CanLink:
         self._decode_errors += self._listener.decode_errors
         self._last_decode_error = self._listener.last_decode_error or self._last_decode_error
         self._dropped += self._listener.dropped
-        self._listener = BoundedListener(self._clock)
+        self._listener = BoundedListener(self._clock, self.watch_commands)
         shutdown_bus(self.bus, self._notifier)
         self.bus, self._notifier = None, None

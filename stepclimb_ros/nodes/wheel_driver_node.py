@@ -7,7 +7,9 @@ parameters, diagnostics, and the zero-torque frames on every way out.
 The receive path never blocks the executor: python-can's Notifier thread appends frames to a
 bounded deque, and the control timer drains it. Commands are sent by the timer itself, never with
 the bus's kernel-side periodic sending, so a hung process stops commanding and the motor drivers'
-watchdog takes over.
+watchdog takes over. A received frame with one of the wheels' command ids comes from another
+sender (a bus does not hand a sender its own frames): every wheel is held at zero while they
+come (:meth:`~stepclimb_ros.core.wheel_control.WheelDriverCore.on_foreign_command`).
 """
 
 from __future__ import annotations
@@ -45,7 +47,7 @@ class WheelDriverNode(SettingsNode):
         )  # fmt: skip
         self.link = CanLink(
             str(values["can_interface"]), str(values["can_channel"]), int(values["can_bitrate"]),
-            on_lost=self._bus_lost, on_restored=self.core.bus_restored, clock=self.time.now,
+            on_lost=self._bus_lost, on_restored=self.core.bus_restored, clock=self.time.now, watch_commands=True,
         )  # fmt: skip
         self.state_publisher = self.create_publisher(JointState, "wheel_states", inputs.STATE_QOS)
         self.create_subscription(JointState, "wheel_reference", self._on_reference, inputs.CONTROL_SUBSCRIPTION_QOS)
@@ -94,6 +96,9 @@ class WheelDriverNode(SettingsNode):
             for received, decoded in self.link.poll(self.protocol):
                 if isinstance(decoded, WheelFeedback):
                     self.core.on_feedback(decoded, received)
+            for received, wheel, frame_id in self.link.take_foreign_commands():
+                if self.core.on_foreign_command(wheel, frame_id, received):
+                    self.get_logger().error(f"{self.link.description}: {self.core.blocked}")
             self.link.send_commands(self.protocol, self.core.step(now), self.get_logger().error)
             self._publish_states()
         except Exception as exc:  # no exception in the control loop may end the node

@@ -9,7 +9,7 @@ import pytest
 from stepclimb_ros.core.can_protocol import WheelFeedback
 from stepclimb_ros.core.errors import CommandError
 from stepclimb_ros.core.pid import PidGains
-from stepclimb_ros.core.wheel_control import DriverState, WheelDriverConfig, WheelDriverCore
+from stepclimb_ros.core.wheel_control import COMMANDER_HOLD, DriverState, WheelDriverConfig, WheelDriverCore
 
 WHEELS = ("wheel_1", "wheel_2")
 GAINS = PidGains(kp=0.4, ki=2.0, kd=0.0, kff=0.0, output_limit=8.0)
@@ -261,3 +261,42 @@ def test_a_huge_reference_is_refused_unread_with_a_short_reason() -> None:
     with pytest.raises(CommandError, match=r"unknown \['wheel_9'") as unknown:
         core.on_reference_lists([*(f"wheel_{i}" for i in range(9, 60)), "wheel_1", "wheel_2"], [0.0] * 53, 0.0)
     assert "and 43 more" in str(unknown.value) and len(str(unknown.value)) < 400
+
+
+def test_another_commander_on_the_bus_holds_every_wheel_until_it_has_been_gone_a_while() -> None:
+    """A frame with a wheel's command id that this driver did not send: a second driver, or a
+    hand-sent frame. The drives would obey both, so every wheel is zero and disabled while they
+    come, and for COMMANDER_HOLD after the last; then a new reference restarts them."""
+    core = make()
+    reference = {"wheel_1": 3.0, "wheel_2": 3.0}
+    now, commands = run_until(core, 0.0, 0.1, reference=reference)
+    assert core.state is DriverState.RUNNING and enabled(commands)
+    assert core.on_foreign_command("wheel_2", 0x101, now) is True
+    assert core.on_foreign_command("wheel_1", 0x100, now) is False  # the hold goes on, reported once
+    now, commands = run_until(core, now, now + DT, reference=reference)
+    assert core.state is DriverState.FAULT and not enabled(commands)
+    assert "wheel_2's command frame (id 0x101) came from another sender" in core.state_reason
+    assert core.status()[0] == "error" and core.status()[2]["foreign_command_frames"] == "2"
+    # The other commander keeps sending (a second driver's zero frames, every period): held.
+    last_foreign = now
+    while now < 0.5:
+        core.on_foreign_command("wheel_1", 0x100, now)
+        last_foreign = now
+        now, commands = run_until(core, now, now + DT, reference=reference)
+        assert not enabled(commands)
+    # Gone: held for COMMANDER_HOLD after its last frame, the references still coming.
+    now, commands = run_until(core, now, last_foreign + COMMANDER_HOLD - 0.01, reference=reference)
+    assert core.state is DriverState.FAULT and not enabled(commands) and core.blocked
+    now, commands = run_until(core, now, last_foreign + COMMANDER_HOLD + 0.05, reference=reference)
+    assert core.state is DriverState.RUNNING and enabled(commands) and not core.blocked
+
+
+def test_after_another_commander_only_a_new_reference_restarts_the_wheels() -> None:
+    core = make(reference_timeout=10.0)
+    reference = {"wheel_1": 3.0, "wheel_2": 3.0}
+    now, _ = run_until(core, 0.0, 0.1, reference=reference)
+    core.on_foreign_command("wheel_1", 0x100, now)
+    now, commands = run_until(core, now, now + COMMANDER_HOLD + 0.1)  # no reference meanwhile
+    assert not core.blocked and core.state is DriverState.FAULT and not enabled(commands)
+    now, commands = run_until(core, now, now + DT, reference=reference)
+    assert core.state is DriverState.RUNNING and enabled(commands)

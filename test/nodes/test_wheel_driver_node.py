@@ -13,8 +13,8 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
-from stepclimb_ros.core.can_protocol import MotorProtocol, default_ids
-from stepclimb_ros.core.wheel_control import DriverState
+from stepclimb_ros.core.can_protocol import MotorProtocol, WheelCommand, default_ids
+from stepclimb_ros.core.wheel_control import COMMANDER_HOLD, DriverState
 from stepclimb_ros.nodes.wheel_driver_node import WheelDriverNode
 from stepclimb_ros.sim.motor_emulator import EmulatedWheel, MotorDriverEmulator
 
@@ -97,6 +97,15 @@ def wait_for(condition, timeout: float, what: str) -> None:
     pytest.fail(f"timed out after {timeout} s waiting for {what}")
 
 
+def error_reported(rig, text: str) -> bool:
+    """An ERROR status whose message holds ``text`` on /diagnostics."""
+    return any(
+        status.level == DiagnosticStatus.ERROR and text in status.message
+        for array in rig.diagnostics
+        for status in array.status
+    )
+
+
 def all_stopped(emulator) -> bool:
     return all(not w.enabled and w.torque == 0.0 for w in emulator.wheels.values())
 
@@ -139,17 +148,45 @@ def test_a_silent_motor_driver_stops_every_wheel(rig) -> None:
     rig.spin_until(
         lambda: all(w.torque == 0.0 for w in rig.emulator.wheels.values()), 1.0, "all torques zero", value=TARGET
     )
-
-    def error_reported() -> bool:
-        return any(
-            status.level == DiagnosticStatus.ERROR and "wheel_3" in status.message
-            for array in rig.diagnostics
-            for status in array.status
-        )
-
-    rig.spin_until(error_reported, 3.0, "ERROR on diagnostics naming wheel_3", value=TARGET)
+    rig.spin_until(lambda: error_reported(rig, "wheel_3"), 3.0, "ERROR on diagnostics naming wheel_3", value=TARGET)
     values = {kv.key: kv.value for kv in rig.diagnostics[-1].status[0].values}
     assert values["state"] == "fault" and "disabled" in values["wheel_3"] and float(values["loop_period_p50_ms"]) > 0
+
+
+def test_a_second_commander_on_the_bus_stops_every_wheel_and_is_named(rig) -> None:
+    """Another sender of wheel_3's command frames (a second wheel driver holding at zero, as this
+    one does while it sees the other): every wheel zero and disabled, ERROR on diagnostics naming
+    the frame; once it has been gone COMMANDER_HOLD (1 s), the references still coming start the
+    wheels again (bound: the hold plus 3 s for the restart, the PID and a loaded machine)."""
+    rig.spin_until(lambda: all_at(rig.emulator, TARGET, 0.2 * TARGET), 6.0, "wheels moving", value=TARGET)
+    other = can.Bus(interface="virtual", channel=rig.channel)
+    counter, last_sent = 0, 0.0
+
+    def second_driver() -> None:
+        nonlocal counter, last_sent
+        counter = (counter + 1) % 16
+        frame_id, data = rig.protocol.encode_command(WheelCommand("wheel_3", 0.0, False, counter))
+        other.send(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False))
+        last_sent = time.monotonic()
+
+    try:
+        start = time.monotonic()
+        while time.monotonic() - start < 0.5:
+            second_driver()
+            rig.spin_until(lambda: True, 1.0, "a spin", value=TARGET)
+            time.sleep(0.005)
+        assert rig.node.core.state is DriverState.FAULT
+        assert "wheel_3's command frame (id 0x103) came from another sender" in rig.node.core.state_reason
+        rig.spin_until(lambda: error_reported(rig, "another sender"), 3.0, "ERROR on diagnostics", value=TARGET)
+        wait_for(lambda: all_stopped(rig.emulator), 1.0, "every wheel zero and disabled")
+        assert int(rig.node.core.counters.foreign_commands) >= 10
+    finally:
+        other.shutdown()
+    rig.spin_until(lambda: time.monotonic() - last_sent >= 0.8 * COMMANDER_HOLD, 3.0, "most of the hold", value=TARGET)
+    assert rig.node.core.state is DriverState.FAULT and all_stopped(rig.emulator)
+    rig.spin_until(
+        lambda: all_at(rig.emulator, TARGET, 0.2 * TARGET), COMMANDER_HOLD + 3.0, "driving again", value=TARGET
+    )
 
 
 def test_garbage_frames_are_counted_not_fatal(rig) -> None:
