@@ -125,6 +125,7 @@ class SimulatorNode(Node):
             ("wheel_reference", lockstep.reference_published),
         ):
             self.create_subscription(JointState, topic, _stamp_to(observe), CONTROL_SUBSCRIPTION_QOS, raw=True)
+        self._other_clocks = ""
         # Wall time: a slow or stalled simulation is exactly what this must still report.
         self.create_timer(1.0, self._publish_diagnostics, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
@@ -186,6 +187,29 @@ class SimulatorNode(Node):
         twist.linear.x, twist.linear.y, twist.linear.z = (float(v) for v in linear)
         self.odometry.publish(odometry)
 
+    def other_clocks(self) -> str:
+        """Why another ``/clock`` publisher on this domain is a problem, naming it; "" for none.
+        Two simulations on one ROS_DOMAIN_ID (two ``stepclimb-bringup --sim``, or a bag played
+        with ``--clock``) drive every node's clock back and forth, and with the same node names
+        neither graph can tell the other's topics from its own: the lockstep breaks and stamps are
+        refused as stale or from the future. Nothing tells them apart but this count, which for
+        this node alone is one."""
+        others = self.count_publishers("/clock") - 1
+        if others <= 0:
+            return ""
+        names = sorted(
+            {
+                f"{info.node_namespace.rstrip('/')}/{info.node_name}"
+                for info in self.get_publishers_info_by_topic("/clock")
+            }
+        )
+        domain = self.context.get_domain_id()
+        return (
+            f"/clock has {others} other publisher(s) on ROS_DOMAIN_ID {domain} (their nodes {names}, this one "
+            "included): another simulation, or a bag played with --clock; every node's clock follows both. Give "
+            "each simulation its own ROS_DOMAIN_ID"
+        )
+
     def _publish_diagnostics(self) -> None:
         status = dict(self.session.status())
         factor, asked = status["achieved_factor"], status["real_time_factor"]
@@ -194,4 +218,13 @@ class SimulatorNode(Node):
         message = f"{status['sim_time_s']:.1f} s simulated, {factor:.2f}x real time ({target})"
         if status["error"]:
             message += f"; stopped by {status['error']}"
+        clocks = self.other_clocks()
+        if clocks != self._other_clocks:
+            if clocks:
+                self.get_logger().error(clocks)
+            else:
+                self.get_logger().info("/clock has no other publisher any more")
+            self._other_clocks = clocks
+        if clocks:
+            level, message = "error", f"{message}; {clocks}"
         publish_status(self, self.diagnostics_publisher, level, "simulation", message, "mujoco", status)

@@ -95,3 +95,51 @@ def test_ground_truth_is_worked_out_only_while_something_subscribes(ros, params_
         listener.destroy_node()
         node.destroy_node()
         session.shutdown()
+
+
+def test_a_second_clock_on_the_domain_is_an_error_naming_it(ros, params_path) -> None:
+    """Two simulations on one ROS_DOMAIN_ID (measured: two bringups side by side ran 0.31x and
+    0.12x real time, 9 and 6 waits late, every clock jumping): each simulator reports the other
+    on /diagnostics as ERROR, logged once, and clears it when the other goes."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+    from rosgraph_msgs.msg import Clock
+
+    session = SimulationSession.from_params_file(params_path)
+    node = SimulatorNode(session)
+    second = Node("simulator", namespace="/other")  # a second bringup's simulator, say
+    statuses: list[DiagnosticStatus] = []
+
+    def collect(array: DiagnosticArray) -> None:
+        statuses.extend(array.status)
+
+    second.create_subscription(DiagnosticArray, "/diagnostics", collect, 10)
+    executor = SingleThreadedExecutor()
+    executor.add_node(second)
+    try:
+        assert node.other_clocks() == ""
+        publisher = second.create_publisher(Clock, "/clock", 10)
+        deadline = time.monotonic() + MATCH_TIMEOUT
+        while not node.other_clocks():
+            if time.monotonic() > deadline:
+                pytest.fail(f"the second /clock publisher not seen in {MATCH_TIMEOUT} s")
+            executor.spin_once(timeout_sec=0.05)
+        reason = node.other_clocks()
+        domain = node.context.get_domain_id()
+        assert f"1 other publisher(s) on ROS_DOMAIN_ID {domain}" in reason and "/other/simulator" in reason, reason
+        deadline = time.monotonic() + MATCH_TIMEOUT
+        while not any(s.level == DiagnosticStatus.ERROR and "other publisher" in s.message for s in statuses):
+            if time.monotonic() > deadline:
+                pytest.fail(f"no ERROR naming the second clock on /diagnostics in {MATCH_TIMEOUT} s: {statuses[-2:]}")
+            node._publish_diagnostics()
+            executor.spin_once(timeout_sec=0.05)
+        second.destroy_publisher(publisher)
+        deadline = time.monotonic() + MATCH_TIMEOUT
+        while node.other_clocks():
+            if time.monotonic() > deadline:
+                pytest.fail(f"the second /clock publisher still counted {MATCH_TIMEOUT} s after it went")
+            executor.spin_once(timeout_sec=0.05)
+    finally:
+        executor.shutdown()
+        second.destroy_node()
+        node.destroy_node()
+        session.shutdown()
