@@ -5,13 +5,14 @@ one seed run again)."""
 from __future__ import annotations
 
 import os
+import re
 import threading
 
 import pytest
 from sim_drive import SETTLE, drive
 
 from stepclimb_ros.nodes.clock import CLOCK_TIMEOUT
-from stepclimb_ros.sim.lockstep import LOCKSTEP_TIMEOUT
+from stepclimb_ros.sim.lockstep import LOCKSTEP_TIMEOUT, MAX_GAP
 
 pytestmark = [pytest.mark.graph, pytest.mark.timeout(900)]
 
@@ -102,16 +103,20 @@ STOP = max(CLOCK_TIMEOUT, LOCKSTEP_TIMEOUT) + 0.5
 """s of wall time each stop lasts: longer than both deadlines of the simulated graph."""
 
 
-def test_a_drive_stopped_with_ctrl_z_and_continued_holds_the_lock(tmp_path) -> None:
+def test_a_drive_stopped_with_ctrl_z_and_continued_holds_the_lock_and_the_pace(tmp_path) -> None:
     """SIGSTOP, as Ctrl-Z in the terminal of a ``stepclimb-bringup --sim`` does, twice during the
     climb for longer than the lockstep's deadline and the nodes' clock watchdog, then SIGCONT: the
     simulation goes on where it stood. The stopped process held the nodes with the physics, so
     neither deadline may count the stop: no wait late, no stopped clock reported. Before the
-    deadlines counted running time, a 4 s stop broke the lock in 1 of 4 drives (a sensor poll
-    lost); the deterministic check is ``test_lockstep``'s stopped child."""
+    deadlines counted running time, a 4 s stop broke the lock in 1 of 4 drives at factor 0 (a
+    sensor poll lost); the deterministic check is ``test_lockstep``'s stopped child. At factor 1
+    the simulation then goes on at 1x: its wall time holds both stops (less one ``MAX_GAP`` each,
+    and 0.5 s of margin), where racing to make up for them would have taken it back to the
+    simulated time's (measured before: 14.5 s simulated in 14.4-15.8 s with one 4 s stop at
+    factor 0; after: 18.4 s at factor 1)."""
     result = drive(
         tmp_path / "stopped",
-        0.0,
+        1.0,
         seed=1,
         domain_id=int(os.environ["ROS_DOMAIN_ID"]),
         step_height=STEP_HEIGHT,
@@ -119,3 +124,7 @@ def test_a_drive_stopped_with_ctrl_z_and_continued_holds_the_lock(tmp_path) -> N
     )
     _in_lock(result, "stopped twice")
     assert not result["clock_stalls"], result["clock_stalls"]
+    found = re.search(r"simulation: ([\d.]+) s simulated in ([\d.]+) s", result["simulation"])
+    assert found is not None, result["simulation"]
+    simulated, wall = float(found[1]), float(found[2])
+    assert wall >= simulated + 2 * (STOP - MAX_GAP) - 0.5, f"it raced to make up for the stops: {result['simulation']}"
