@@ -228,6 +228,8 @@ class ReferenceController:
 
     def __init__(self, vehicle: Vehicle, config: ControllerConfig, now: float) -> None:
         self.generator = ReferenceGenerator(vehicle)
+        self.front_path = FrontRowPath(vehicle, config.front_path_tolerance, config.front_path_min_rise)
+        """``body_velocity: front_path``'s memory, fed by :meth:`on_joints`."""
         self.config = config
         self._joint_count = len(vehicle.joints)
         self._command: BodyTwist | None = None
@@ -252,9 +254,17 @@ class ReferenceController:
         """Why every reference is held at zero (a stranger on joint_states); empty when not."""
         self._measured_velocity: tuple[float, float, float] | None = None
         self._measured_time = -math.inf
-        self.front_path = FrontRowPath(vehicle, config.front_path_tolerance, config.front_path_min_rise)
-        """``body_velocity: front_path``'s memory, fed by :meth:`on_joints`."""
         self._path_direction: tuple[float, float] | None = None
+
+    @property
+    def config(self) -> ControllerConfig:
+        return self._config
+
+    @config.setter
+    def config(self, config: ControllerConfig) -> None:
+        """The node sets it again on every parameter change: the front path's settings follow."""
+        self._config = config
+        self.front_path.tolerance, self.front_path.min_rise = config.front_path_tolerance, config.front_path_min_rise
 
     def on_command(self, vx: float, vy: float, wz: float, received: float, stamp_age: float = 0.0) -> None:
         """A ``cmd_vel``: REP-103 vx, vy (m/s), wz (rad/s). ``stamp_age`` is now minus the header
@@ -312,7 +322,6 @@ class ReferenceController:
             path.clear()
             self._path_direction = None
             return
-        path.tolerance, path.min_rise = config.front_path_tolerance, config.front_path_min_rise  # settable at run time
         self._path_direction = path.update(now, self._angles, self._measured_velocity[0])
 
     def on_body_velocity(self, velocity: Sequence[float] | None, received: float) -> None:

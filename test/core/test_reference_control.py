@@ -215,3 +215,14 @@ def test_a_preview_leaves_the_ramp_where_it_was(vehicle) -> None:
     first = previewed.preview(0.1)
     assert first.applied.vx > 0.0
     assert previewed.step(0.05).applied.vx == plain.step(0.05).applied.vx  # as if no preview had run
+
+
+def test_the_front_paths_settings_follow_a_new_config(vehicle) -> None:
+    """reference_node sets the config again on every parameter change: the path's window and rise
+    must change with it, not only in a new controller."""
+    import dataclasses
+
+    controller = _controller(vehicle)
+    assert controller.front_path.tolerance == controller.config.front_path_tolerance
+    controller.config = dataclasses.replace(controller.config, front_path_tolerance=0.07, front_path_min_rise=0.02)
+    assert (controller.front_path.tolerance, controller.front_path.min_rise) == (0.07, 0.02)
