@@ -14,8 +14,8 @@ simulator.
 reading, capped at ``max_gap``: a caller that checks at least that often measures wall time while
 it runs, and a stop of any length counts as ``max_gap`` at most. The simulation's pacing to a
 real-time factor (:mod:`stepclimb_ros.sim.session`) runs on the lockstep's: after a stop the
-simulation goes on at the factor asked, instead of racing to make up the time it stood. A simulator stopped in another
-process still counts in full: the checking process keeps running.
+simulation goes on at the factor asked, instead of racing to make up the time it stood. A
+simulator stopped in another process still counts in full: the checking process keeps running.
 """
 
 from __future__ import annotations

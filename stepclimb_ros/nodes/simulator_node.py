@@ -194,15 +194,11 @@ class SimulatorNode(Node):
         neither graph can tell the other's topics from its own: the lockstep breaks and stamps are
         refused as stale or from the future. Nothing tells them apart but this count, which for
         this node alone is one."""
-        others = self.count_publishers("/clock") - 1
+        publishers = self.get_publishers_info_by_topic("/clock")
+        others = len(publishers) - 1
         if others <= 0:
             return ""
-        names = sorted(
-            {
-                f"{info.node_namespace.rstrip('/')}/{info.node_name}"
-                for info in self.get_publishers_info_by_topic("/clock")
-            }
-        )
+        names = sorted({f"{info.node_namespace.rstrip('/')}/{info.node_name}" for info in publishers})
         domain = self.context.get_domain_id()
         return (
             f"/clock has {others} other publisher(s) on ROS_DOMAIN_ID {domain} (their nodes {names}, this one "

@@ -108,6 +108,7 @@ class Lockstep:
         self.joint_states = Participant("joint_states")
         self.reference = Participant("reference (wheel_reference)")
         self.imu = Participant("joint-state node (imu)")
+        self._participants = (self.driver, self.poll, self.joint_states, self.reference, self.imu)
         self._imu_sent = -math.inf
         """Stamp of the newest IMU sample the simulator published."""
         self._condition = threading.Condition()
@@ -243,12 +244,11 @@ class Lockstep:
     @property
     def late(self) -> int:
         """Waits that ended on the deadline, over every participant."""
-        return sum(p.late for p in (self.driver, self.poll, self.joint_states, self.reference, self.imu))
+        return sum(p.late for p in self._participants)
 
     def late_by_participant(self) -> str:
         """Who the late waits waited for, e.g. ``"reference (wheel_reference) 1"``; "" for none."""
-        participants = (self.driver, self.poll, self.joint_states, self.reference, self.imu)
-        return ", ".join(f"{p.name} {p.late}" for p in participants if p.late)
+        return ", ".join(f"{p.name} {p.late}" for p in self._participants if p.late)
 
     def status(self) -> dict[str, str]:
         values = {
@@ -256,7 +256,7 @@ class Lockstep:
             "lockstep_wait_s": f"{self.wait_time:.2f}",
             "lockstep_late": str(self.late),
         }
-        for participant in (self.driver, self.poll, self.joint_states, self.reference, self.imu):
+        for participant in self._participants:
             seen = f"last {participant.last:.3f} s" if math.isfinite(participant.last) else "not seen"
             values[f"lockstep {participant.name}"] = f"{seen}, late {participant.late}"
         return values

@@ -111,9 +111,9 @@ def test_a_drive_stopped_with_ctrl_z_and_continued_holds_the_lock_and_the_pace(t
     deadlines counted running time, a 4 s stop broke the lock in 1 of 4 drives at factor 0 (a
     sensor poll lost); the deterministic check is ``test_lockstep``'s stopped child. At factor 1
     the simulation then goes on at 1x: its wall time holds both stops (less one ``MAX_GAP`` each,
-    and 0.5 s of margin), where racing to make up for them would have taken it back to the
-    simulated time's (measured before: 14.5 s simulated in 14.4-15.8 s with one 4 s stop at
-    factor 0; after: 18.4 s at factor 1)."""
+    and 0.5 s of margin), where racing to make up for them would have taken it back toward the
+    simulated time (measured with the pacing on plain wall time: 19.3 s for 14.5 s simulated,
+    under the bound of 20.5; one 4 s stop at factor 1 now takes 18.4 s)."""
     result = drive(
         tmp_path / "stopped",
         1.0,
