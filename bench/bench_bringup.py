@@ -21,10 +21,11 @@ Prints figures, asserts nothing; merges them into bench/results.json.
 
     .venv/bin/python bench/bench_bringup.py [--duration 600]
     .venv/bin/python bench/bench_bringup.py --standstill-only --ros-args -p reference_node:body_velocity:=row_median
+    .venv/bin/python bench/bench_bringup.py --standstill-only --bringup-option=--threads=per-node
 
-``--standstill-only`` measures the standstill alone. Anything after ``--ros-args`` goes to the
-standstill's bringup, to compare a setting with the default: then only the standstill is
-measured, and nothing is recorded.
+``--standstill-only`` measures the standstill alone. Anything after ``--ros-args``, and every
+``--bringup-option``, goes to the standstill's bringup, to compare a setting with the default:
+then only the standstill is measured, and nothing is recorded.
 """
 
 from __future__ import annotations
@@ -138,13 +139,18 @@ def main() -> None:
     parser.add_argument("--memory-seconds", type=float, default=10.0)
     parser.add_argument("--standstill-seconds", type=float, default=30.0)
     parser.add_argument("--standstill-only", action="store_true", help="measure the standstill alone")
+    parser.add_argument(
+        "--bringup-option", action="append", default=[], metavar="OPTION",
+        help="an option for the standstill's stepclimb-bringup (--bringup-option=--threads=per-node); not recorded",
+    )  # fmt: skip
     args, ros_args = parser.parse_known_args()
     if ros_args and ros_args[0] != "--ros-args":
         parser.error(f"unrecognized arguments: {' '.join(ros_args)} (only --ros-args ... may follow)")
     # mj_step's own factor just before and after, with nothing else running: the standstill's CPU
     # in units of the physics alone at real time, which machines 2-3x apart in speed share.
     before = mj_step_factor()
-    standstill, threads = standstill_cpu([*BRINGUP, "--sim", *ros_args], 10.0, args.standstill_seconds)
+    compared = [*args.bringup_option, *ros_args]
+    standstill, threads = standstill_cpu([*BRINGUP, "--sim", *compared], 10.0, args.standstill_seconds)
     mj_factor = (before + mj_step_factor()) / 2.0
     print(f"bringup --sim at standstill: {standstill:.2f} of a core over {args.standstill_seconds:g} s; by thread:")
     for name, share in sorted(threads.items(), key=lambda item: -item[1]):
@@ -153,14 +159,14 @@ def main() -> None:
     print(
         f"  mj_step alone {mj_factor:.1f}x real time around it (it would use {1 / mj_factor:.4f} of a core at 1x): "
         f"the standstill costs {standstill * mj_factor:.1f} times the physics alone"
-        + (f" (with {' '.join(ros_args)}: not recorded)" if ros_args else "")
+        + (f" (with {' '.join(compared)}: not recorded)" if compared else "")
     )
     standstill_entries = [
         entry("bringup_sim_standstill_cpu", standstill, "cores", 0.5),
         entry("bringup_sim_standstill_in_mj_step_units", standstill * mj_factor, "x", 1.0),
     ]
-    if args.standstill_only or ros_args:
-        if not ros_args:
+    if args.standstill_only or compared:
+        if not compared:
             record(standstill_entries)
         return
     rclpy.init()

@@ -82,22 +82,27 @@ def refuse_sim_time_change(node: Node, parameters: Sequence[Parameter]) -> SetPa
 
 
 class PeriodTimer:
-    """A timer that runs ``callback`` once per ``period`` of the node's clock. rclpy's
-    EventsExecutor waits for a ROS-time timer on the wall clock (as rclcpp's TimersManager does,
-    ros2/rclcpp#2480), and on a simulated clock slower than real time it can call the timer
-    before the clock reached its tick: that period then ran at the previous tick's time, and rcl
-    moved the next call past the tick it should have run at. Measured beside a CPU burner: a
-    driver period stamped twice at 3.005 s and none at 3.010 s, the lockstep waiting its full 2 s
-    for it, twice in one drive. A call less than half a period after the last one is such an early
-    call: it is skipped, counted in ``early_calls``, and the timer re-armed one period from now,
-    the tick it skipped. On the system clock no call is early and nothing changes. The CPU time
-    of the last 2000 calls is kept for diagnostics (:meth:`status`)."""
+    """A timer that runs ``callback`` once per ``period`` of the node's clock, on the grid of
+    multiples of ``period`` from its creation. rclpy's EventsExecutor waits for a ROS-time timer
+    on the wall clock (as rclcpp's TimersManager does, ros2/rclcpp#2480), and on a simulated clock
+    it can call the timer before the clock reached its tick: that period then ran at an earlier
+    tick's time, and rcl moved the next call past the tick it should have run at. Measured beside a
+    CPU burner: a driver period stamped twice at 3.005 s and none at 3.010 s, the lockstep waiting
+    its full 2 s for it, twice in one drive; and with every node in one executor, the joint-state
+    node's 10 ms poll called at 3.005 s for its 3.010 s tick (the clock steps by 5 ms). A call
+    that finds no new tick of the grid reached since the last call is such an early call: it is
+    skipped, counted in ``early_calls``, and the timer re-armed for the tick it skipped. On the
+    system clock no call is early and nothing changes. A clock gone back (a new simulation) runs.
+    The CPU time of the last 2000 calls is kept for diagnostics (:meth:`status`)."""
 
     def __init__(self, node: Node, period: float, callback: Callable[[], None]) -> None:
         self._clock = node.get_clock()
         self._callback = callback
-        self._half_period_ns = int(period * 1e9) // 2
+        self._period_ns = int(period * 1e9)
+        self._origin_ns = self._clock.now().nanoseconds
+        """rcl counts a timer's calls from its creation: the grid's zero."""
         self._last_ns: int | None = None
+        self._last_tick = 0
         self.early_calls = 0
         self.cpu: deque[float] = deque(maxlen=2000)
         """s of CPU time per call, the last 2000 calls."""
@@ -105,18 +110,25 @@ class PeriodTimer:
 
     def _fire(self) -> None:
         now = self._clock.now().nanoseconds
-        if (
-            self._last_ns is not None and 0 <= now - self._last_ns < self._half_period_ns
-        ):  # a clock gone back (a new simulation) runs
+        tick = (now - self._origin_ns) // self._period_ns
+        if self._last_ns is not None and now >= self._last_ns and tick <= self._last_tick:
             self.early_calls += 1
-            self.timer.reset()  # the next call one period from this clock's now: the skipped tick
+            self._rearm(self._origin_ns + (self._last_tick + 1) * self._period_ns - now)
             return
-        self._last_ns = now
+        self._last_ns, self._last_tick = now, tick
         start = time.process_time()
         try:
             self._callback()
         finally:
             self.cpu.append(time.process_time() - start)
+
+    def _rearm(self, delay_ns: int) -> None:
+        """The next call ``delay_ns`` from this clock's now, then every period again: rcl's reset
+        counts one period from now, so the period is ``delay_ns`` for the reset alone (changing a
+        timer's period leaves its next call where it was)."""
+        self.timer.timer_period_ns = delay_ns
+        self.timer.reset()
+        self.timer.timer_period_ns = self._period_ns
 
     def status(self) -> dict[str, str]:
         cpu = f"{1e6 * statistics.fmean(self.cpu):.1f}" if self.cpu else "n/a"

@@ -1,5 +1,6 @@
 """The Jazzy ``main()`` of this package's programs: rclpy init with the params files checked
-first, the nodes built, spun one executor per thread, and stopped the safe way on every signal
+first, the nodes built and spun (one executor for all, or one per node on a thread each), and
+stopped the safe way on every signal
 that would end the process, on external shutdown and on an exception."""
 
 from __future__ import annotations
@@ -109,6 +110,7 @@ def run_nodes(
     executor_factory: Callable[[], Executor] = SingleThreadedExecutor,
     prog: str = "",
     on_built: Callable[[Sequence[Node]], None] | None = None,
+    one_executor: bool = False,
 ) -> int:
     """The Jazzy ``main()`` shape for one or more nodes in this process: init, build the nodes in
     order, spin, and on every way out (SIGINT, SIGTERM, external shutdown, exception) call each
@@ -116,11 +118,13 @@ def run_nodes(
     zeros reach other processes, then destroy the nodes.
 
     ``on_built(nodes)`` is called once every node is built, before they spin (the bringup starts
-    the simulation's clock there). Every node has its own executor from ``executor_factory``. One
-    node spins in the calling thread; several spin on a thread each. rclpy 7.1's
-    MultiThreadedExecutor busy-waits while a callback sits in its pool (rclpy issues #1452,
-    #1223): with the three nodes it held a core at 100 %, which starved the simulation thread; one
-    executor per thread does not.
+    the simulation's clock there). With ``one_executor`` every node is added to one executor from
+    ``executor_factory``, spun on one thread: under the GIL the nodes' callbacks never ran side by
+    side anyway, and one thread spares the hand-overs between threads. Otherwise every node has its
+    own executor; one node spins in the calling thread, several on a thread each. rclpy 7.1's
+    MultiThreadedExecutor is not used: it busy-waits while a callback sits in its pool (rclpy issues
+    #1452, #1223), and with the three nodes it held a core at 100 %, which starved the simulation
+    thread.
 
     Returns the exit code: 0 for a signal or shutdown, 2 for a configuration error (printed as one
     line ``PROG: error: ...`` naming the value, an override that no node declares included), 1 for
@@ -142,7 +146,7 @@ def run_nodes(
         return refused
     stop = threading.Event()
     previous = {signum: signal.signal(signum, lambda *_: stop.set()) for signum in stopping_signals()}
-    graph = _Graph(executor_factory, stop)
+    graph = _Graph(executor_factory, stop, one_executor)
     status = 0
     try:
         if _interrupted_before_run(name):  # one that came during rclpy's init
@@ -193,24 +197,24 @@ def _init(argv: list[str], name: str) -> int | None:
 
 
 class _Graph:
-    """The nodes of this process, each with its executor: built, spun until ``stop`` is set, and
-    stopped the safe way."""
+    """The nodes of this process, in one executor or each in its own: built, spun until ``stop``
+    is set, and stopped the safe way."""
 
-    def __init__(self, executor_factory: Callable[[], Executor], stop: threading.Event) -> None:
-        self._executor_factory, self._stop = executor_factory, stop
+    def __init__(self, executor_factory: Callable[[], Executor], stop: threading.Event, one_executor: bool) -> None:
+        self._executor_factory, self._stop, self._one_executor = executor_factory, stop, one_executor
         self.nodes: list[Node] = []
         self._executors: list[Executor] = []
         self._threads: list[threading.Thread] = []
         self._failures: list[BaseException] = []
 
     def build(self, factories: Sequence[Callable[[], Node]], on_built: Callable[[Sequence[Node]], None] | None) -> None:
-        """Each node in order, with its executor; then the overrides checked and ``on_built``."""
+        """Each node in order, added to its executor; then the overrides checked and ``on_built``."""
         for factory in factories:
             node = factory()
             self.nodes.append(node)
-            executor = self._executor_factory()
-            executor.add_node(node)
-            self._executors.append(executor)
+            if not (self._one_executor and self._executors):
+                self._executors.append(self._executor_factory())
+            self._executors[-1].add_node(node)
         check_overrides(self.nodes)
         if on_built is not None:
             on_built(self.nodes)
@@ -229,13 +233,15 @@ class _Graph:
 
     def spin(self) -> None:
         """Until a stopping signal, an external shutdown or an exception in a callback (raised
-        here). One node spins in the calling thread; several spin on a thread each."""
-        if len(self._executors) == 1:
+        here). One node spins in the calling thread; several on a thread per executor
+        (``spin-nodes`` for all, ``spin-<node>`` for each: top -H and /proc show them)."""
+        if len(self.nodes) == 1:
             self._spin_one(self._executors[0])
         else:
+            names = ["spin-nodes"] if self._one_executor else [f"spin-{node.get_name()}" for node in self.nodes]
             self._threads = [
-                threading.Thread(target=self._spin_one, args=(e,), name=f"spin-{n.get_name()}", daemon=True)
-                for e, n in zip(self._executors, self.nodes)
+                threading.Thread(target=self._spin_one, args=(executor,), name=name, daemon=True)
+                for executor, name in zip(self._executors, names)
             ]
             for thread in self._threads:
                 thread.start()
@@ -245,11 +251,24 @@ class _Graph:
             raise self._failures[0]
 
     def stop(self) -> None:
-        """Every node's ``shutdown()`` in order (zero references, zero torque), ``LINGER`` s for
-        the zeros to reach other processes, then the executors and the nodes destroyed."""
+        """Every node's ``shutdown()`` in order (zero references, zero torque), ``LINGER`` s for the
+        zeros to reach other processes, then the executors and the nodes destroyed.
+
+        Nodes that shared one executor are each given an executor of their own first. The recorder,
+        shut down last, spins its executor to take the others' zeros: the shared one ran the
+        callbacks of the nodes already shut down (a joint-state poll after the simulation had
+        stopped, in 3 of 4 drives; a wheel driver's period would send commands after its zero
+        torque). Taking a node out of an EventsExecutor does not drop the events already queued
+        for it, so the shared executor is left with them and never spun again."""
         self._stop.set()
         for thread in self._threads:
             thread.join(timeout=2.0)
+        if self._one_executor and len(self.nodes) > 1:
+            for node in self.nodes:
+                self._executors[0].remove_node(node)
+                own = self._executor_factory()
+                own.add_node(node)
+                self._executors.append(own)
         for node in self.nodes:
             shutdown = getattr(node, "shutdown", None)
             if shutdown is not None:

@@ -76,6 +76,18 @@ class DrivesBus(VirtualBus):
         if full:
             raise can.CanOperationError("Could not send message to one or more recipients")
 
+    def recv(self, timeout: float | None = None) -> can.Message | None:
+        """python-can's receive; but the emulator's poll each physics step (``timeout`` 0, and no
+        filters set) takes the next frame straight off the queue, without the bus's debug log and
+        clock reads: 17 of every 24 polls find nothing (1,000 steps a second, 1,400 frames)."""
+        if timeout != 0.0 or self._filters:
+            return super().recv(timeout)
+        self._check_if_open()
+        try:
+            return self.queue.get_nowait()
+        except queue.Empty:
+            return None
+
 
 def check_real_time_factor(value: float) -> float:
     """A real-time factor: 0 (as fast as possible) or in (0, MAX_REAL_TIME_FACTOR]; ValueError naming it."""

@@ -1,4 +1,4 @@
-"""``stepclimb-bringup``: every node of the vehicle in one process, each on its own executor thread.
+"""``stepclimb-bringup``: every node of the vehicle in one process, spun by one executor on one thread.
 
 Examples::
 
@@ -150,7 +150,12 @@ def parse_args(argv: Sequence[str]) -> tuple[argparse.Namespace, list[str]]:
     )
     parser.add_argument(
         "--executor", choices=("events", "single"), default="events",
-        help="each node's executor: rclpy's EventsExecutor (default; a third of the CPU) or SingleThreadedExecutor",
+        help="the executor: rclpy's EventsExecutor (default; a third of the CPU) or SingleThreadedExecutor",
+    )  # fmt: skip
+    parser.add_argument(
+        "--threads", choices=("one", "per-node"), default="one",
+        help="spin every node in one executor on one thread (default: less CPU) or each node in an executor "
+        "and a thread of its own",
     )  # fmt: skip
     args = parser.parse_args(argv)
     if not args.sim:
@@ -282,6 +287,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             executor_factory=_executor_factory(args.executor),
             prog="stepclimb-bringup",
             on_built=start_clock if args.sim else None,
+            one_executor=args.threads == "one",
         )
     finally:
         if session is not None:

@@ -135,7 +135,7 @@ def test_cmd_vel_drives_the_simulated_vehicle_and_sigint_stops_it(ros, params_pa
         # The package's threads by name for top -H and /proc (stepclimb_ros.native_thread).
         if sys.platform.startswith("linux"):
             names = {(task / "comm").read_text().strip() for task in Path(f"/proc/{process.pid}/task").iterdir()}
-            assert {"stepclimb-sim", "spin-wheel_driv", "spin-reference_", "spin-joint_stat"} <= names, names
+            assert {"stepclimb-sim", "spin-nodes"} <= names, names  # every node in one executor (--threads one)
         stop_and_expect_zero(process, signal.SIGINT, executor, references)
     finally:
         process.kill()

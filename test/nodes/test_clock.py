@@ -238,16 +238,22 @@ class _FakeTime:
 
 
 class _FakeTimer:
-    def __init__(self) -> None:
-        self.resets = 0
+    """rcl's rules: a reset sets the next call one period from now; a period change alone does not
+    move it."""
+
+    def __init__(self, clock: _FakeTime) -> None:
+        self.clock, self.resets, self.timer_period_ns = clock, 0, 0
+        self.next_call_ns: int | None = None
 
     def reset(self) -> None:
         self.resets += 1
+        self.next_call_ns = self.clock.nanoseconds + self.timer_period_ns
 
 
 class _FakeNode:
     def __init__(self) -> None:
-        self.clock, self.timer = _FakeTime(), _FakeTimer()
+        self.clock = _FakeTime()
+        self.timer = _FakeTimer(self.clock)
 
     def get_clock(self) -> _FakeTime:
         return self.clock
@@ -268,6 +274,28 @@ def test_a_period_timer_skips_a_call_before_its_tick_and_rearms_for_it() -> None
         timer._fire()
     assert ran == [3_000_000_000, 3_005_000_000, 3_010_000_000, 3_015_000_000]
     assert timer.early_calls == 1 and node.timer.resets == 1
+    assert node.timer.next_call_ns == 3_010_000_000 and node.timer.timer_period_ns == 5_000_000
     node.clock.nanoseconds = 5_000_000  # a clock gone back (a simulator restarted): it runs
     timer._fire()
     assert ran[-1] == 5_000_000 and timer.early_calls == 1
+
+
+def test_a_period_timer_longer_than_the_clock_step_is_rearmed_for_its_own_tick() -> None:
+    """With every node in one executor, the joint-state node's 10 ms poll was called at 3.005 s
+    (the clock steps by 5 ms) for its 3.010 s tick: it had run at 3.000 s, half a period before,
+    and so ran off its grid. A call that reaches no new tick is early; the re-armed call comes at
+    3.010 s (one period from the early call would be 3.015 s, off the grid again)."""
+    from stepclimb_ros.nodes.clock import PeriodTimer
+
+    node, ran = _FakeNode(), []
+    timer = PeriodTimer(node, 0.010, lambda: ran.append(node.clock.nanoseconds))  # type: ignore[arg-type]
+    node.clock.nanoseconds = 3_000_000_000
+    timer._fire()
+    node.clock.nanoseconds = 3_005_000_000
+    timer._fire()
+    assert ran == [3_000_000_000] and timer.early_calls == 1
+    assert node.timer.next_call_ns == 3_010_000_000 and node.timer.timer_period_ns == 10_000_000
+    for tick in (3_010_000_000, 3_020_000_000):
+        node.clock.nanoseconds = tick
+        timer._fire()
+    assert ran == [3_000_000_000, 3_010_000_000, 3_020_000_000] and timer.early_calls == 1

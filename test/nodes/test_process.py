@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import signal
 from typing import TYPE_CHECKING
 
@@ -57,3 +58,87 @@ def test_an_interrupt_in_a_destructor_at_start_up_prints_nothing(tmp_path) -> No
     assert done.returncode == 0, done.stderr
     assert "KeyboardInterrupt" not in done.stderr and "Interrupted.__del__" not in done.stderr, done.stderr
     assert "Exception ignored in" in done.stderr and "a destructor that fails" in done.stderr, done.stderr
+
+
+def _probe_node(name: str, ran_on: dict[str, str]) -> Node:
+    """A node whose 10 ms timer records the thread it first ran on; once two have, SIGINT."""
+    import os
+    import threading
+
+    from rclpy.node import Node as RclpyNode
+
+    node = RclpyNode(name)
+
+    def tick() -> None:
+        if name not in ran_on:
+            ran_on[name] = threading.current_thread().name
+            if len(ran_on) == 2:
+                os.kill(os.getpid(), signal.SIGINT)  # run_nodes' handler: the stop the user asks for
+
+    node.create_timer(0.01, tick)
+    return node
+
+
+def test_the_nodes_spin_in_one_executor_or_each_in_its_own() -> None:
+    """``one_executor`` (the bringup's default, ``--threads one``) puts every node in one executor
+    on the thread ``spin-nodes``; without it each node spins on ``spin-<node>``."""
+    from rclpy.experimental import EventsExecutor
+
+    cases = ((True, {"a": "spin-nodes", "b": "spin-nodes"}), (False, {"a": "spin-a", "b": "spin-b"}))
+    for one_executor, expected in cases:
+        ran_on: dict[str, str] = {}
+        status = run_nodes(
+            [functools.partial(_probe_node, "a", ran_on), functools.partial(_probe_node, "b", ran_on)],
+            ["probe"],
+            executor_factory=EventsExecutor,
+            prog="probe",
+            one_executor=one_executor,
+        )
+        assert status == 0 and ran_on == expected, (one_executor, status, ran_on)
+
+
+def test_a_node_shut_down_runs_no_callback_while_a_later_node_spins_the_shared_executor() -> None:
+    """The recorder, shut down last, spins its executor to take the zeros the others sent on their
+    way out. In one executor with the others, that ran their timers after their shutdown (a
+    joint-state poll after the simulation had stopped; a wheel driver's period would send commands
+    after its zero torque): at the stop every node gets an executor of its own. (Without that,
+    the commander's timer ran 41 times in the drainer's 0.2 s.)"""
+    import time
+
+    from rclpy.experimental import EventsExecutor
+    from rclpy.node import Node as RclpyNode
+
+    after_shutdown: list[float] = []
+    drained: list[int] = []
+    ran_on: dict[str, str] = {}
+
+    class Commander(RclpyNode):
+        def __init__(self) -> None:
+            super().__init__("commander")
+            self.stopped = False
+            self.create_timer(0.005, lambda: after_shutdown.append(time.monotonic()) if self.stopped else None)
+
+        def shutdown(self) -> None:
+            self.stopped = True
+
+    class Drainer(RclpyNode):
+        def __init__(self) -> None:
+            super().__init__("drainer")
+            self.create_timer(0.005, lambda: drained.append(1))
+
+        def shutdown(self) -> None:
+            assert self.executor is not None
+            end = time.monotonic() + 0.2
+            while time.monotonic() < end:
+                self.executor.spin_once(timeout_sec=0.02)
+
+    status = run_nodes(
+        [Commander, functools.partial(_probe_node, "a", ran_on), functools.partial(_probe_node, "b", ran_on), Drainer],
+        ["probe"],
+        executor_factory=EventsExecutor,
+        prog="probe",
+        one_executor=True,
+    )
+    assert status == 0 and ran_on == {"a": "spin-nodes", "b": "spin-nodes"}
+    assert drained, "the drainer's own timer did not run while it drained"
+    assert not after_shutdown, f"the commander's timer ran {len(after_shutdown)} times after its shutdown"

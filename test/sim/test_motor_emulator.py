@@ -124,3 +124,28 @@ def test_the_drives_bus_hands_its_frame_to_the_first_receiver_and_a_copy_to_each
         assert drives.recv(timeout=0.0) is None and driver.recv(timeout=0.0) is None
     with pytest.raises(can.CanOperationError, match="closed bus"):
         drives.send(frame)
+
+
+def test_the_drives_bus_polled_with_no_timeout_gives_each_frame_once_in_order_and_honours_filters() -> None:
+    """DrivesBus.recv(timeout=0.0), the emulator's poll each physics step, takes the next frame
+    straight off the queue: the same frames, in order, as python-can's receive gives, None when
+    none waits; with filters set (or a timeout) it is python-can's receive; closed, it raises."""
+    from stepclimb_ros.sim.session import DrivesBus
+
+    channel = f"drives-{uuid.uuid4().hex[:8]}"
+    with DrivesBus(channel=channel) as drives, can.Bus(interface="virtual", channel=channel) as driver:
+        assert drives.recv(timeout=0.0) is None
+        frames = [can.Message(arbitration_id=0x201 + i, data=bytes([i]), is_extended_id=False) for i in range(3)]
+        for frame in frames:
+            driver.send(frame)
+        received = [drives.recv(timeout=0.0) for _ in frames]
+        assert [m.arbitration_id for m in received if m is not None] == [0x201, 0x202, 0x203]
+        assert all(m is not None and m.is_rx and m.channel == channel for m in received)
+        assert drives.recv(timeout=0.0) is None
+        drives.set_filters([{"can_id": 0x202, "can_mask": 0x7FF}])
+        for frame in frames:
+            driver.send(frame)
+        polled = [drives.recv(timeout=0.0) for _ in frames]  # python-can's: None for a frame filtered out
+        assert [m.arbitration_id for m in polled if m is not None] == [0x202], polled
+    with pytest.raises(can.CanOperationError, match="closed bus"):
+        drives.recv(timeout=0.0)
