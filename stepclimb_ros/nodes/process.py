@@ -254,25 +254,25 @@ class _Graph:
         """Every node's ``shutdown()`` in order (zero references, zero torque), ``LINGER`` s for the
         zeros to reach other processes, then the executors and the nodes destroyed.
 
-        Nodes that shared one executor are each given an executor of their own first. The recorder,
-        shut down last, spins its executor to take the others' zeros: the shared one ran the
-        callbacks of the nodes already shut down (a joint-state poll after the simulation had
+        Nodes that share one executor lose their timers and subscriptions once shut down. The
+        recorder, shut down last, spins its executor to take the others' zeros: the shared one ran
+        the callbacks of the nodes already shut down (a joint-state poll after the simulation had
         stopped, in 3 of 4 drives; a wheel driver's period would send commands after its zero
-        torque). Taking a node out of an EventsExecutor does not drop the events already queued
-        for it, so the shared executor is left with them and never spun again."""
+        torque). Taking a node out of an EventsExecutor does not drop the events already queued for
+        it, and moving the recorder to an executor of its own lost the events queued for it (its
+        bag ended with a reference from before the zeros)."""
         self._stop.set()
         for thread in self._threads:
             thread.join(timeout=2.0)
-        if self._one_executor and len(self.nodes) > 1:
-            for node in self.nodes:
-                self._executors[0].remove_node(node)
-                own = self._executor_factory()
-                own.add_node(node)
-                self._executors.append(own)
         for node in self.nodes:
             shutdown = getattr(node, "shutdown", None)
             if shutdown is not None:
                 shutdown()
+            if self._one_executor:
+                for timer in list(node.timers):
+                    node.destroy_timer(timer)
+                for subscription in list(node.subscriptions):
+                    node.destroy_subscription(subscription)
         if self.nodes:
             time.sleep(LINGER)  # Fast DDS delivers from its own threads; nothing needs spinning
         for executor in self._executors:

@@ -101,8 +101,8 @@ def test_a_node_shut_down_runs_no_callback_while_a_later_node_spins_the_shared_e
     """The recorder, shut down last, spins its executor to take the zeros the others sent on their
     way out. In one executor with the others, that ran their timers after their shutdown (a
     joint-state poll after the simulation had stopped; a wheel driver's period would send commands
-    after its zero torque): at the stop every node gets an executor of its own. (Without that,
-    the commander's timer ran 41 times in the drainer's 0.2 s.)"""
+    after its zero torque): in one executor, a node shut down loses its timers and subscriptions.
+    (Without that, the commander's timer ran 41 times in the drainer's 0.2 s.)"""
     import time
 
     from rclpy.experimental import EventsExecutor
