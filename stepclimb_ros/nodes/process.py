@@ -204,17 +204,33 @@ class _Graph:
         self._executor_factory, self._stop, self._one_executor = executor_factory, stop, one_executor
         self.nodes: list[Node] = []
         self._executors: list[Executor] = []
+        self._thread_names: list[str] = []
         self._threads: list[threading.Thread] = []
         self._failures: list[BaseException] = []
 
     def build(self, factories: Sequence[Callable[[], Node]], on_built: Callable[[Sequence[Node]], None] | None) -> None:
-        """Each node in order, added to its executor; then the overrides checked and ``on_built``."""
+        """Each node in order, added to its executor; then the overrides checked and ``on_built``.
+        With ``one_executor``, a node that spins its executor in its shutdown (``SPINS_AT_SHUTDOWN``:
+        the recorder, stopped last, takes the others' zeros) still gets one of its own: in the
+        shared one it ran the callbacks of the nodes already stopped (a joint-state poll after the
+        simulation had stopped, in 3 of 4 drives; a wheel driver's period would send commands after
+        its zero torque). Neither taking those nodes out of the executor nor destroying their
+        timers drops the events an EventsExecutor has queued for them."""
+        shared: Executor | None = None
         for factory in factories:
             node = factory()
             self.nodes.append(node)
-            if not (self._one_executor and self._executors):
-                self._executors.append(self._executor_factory())
-            self._executors[-1].add_node(node)
+            if self._one_executor and not getattr(node, "SPINS_AT_SHUTDOWN", False):
+                if shared is None:
+                    shared = self._executor_factory()
+                    self._executors.append(shared)
+                    self._thread_names.append("spin-nodes")
+                shared.add_node(node)
+            else:
+                executor = self._executor_factory()
+                executor.add_node(node)
+                self._executors.append(executor)
+                self._thread_names.append(f"spin-{node.get_name()}")
         check_overrides(self.nodes)
         if on_built is not None:
             on_built(self.nodes)
@@ -238,10 +254,9 @@ class _Graph:
         if len(self.nodes) == 1:
             self._spin_one(self._executors[0])
         else:
-            names = ["spin-nodes"] if self._one_executor else [f"spin-{node.get_name()}" for node in self.nodes]
             self._threads = [
                 threading.Thread(target=self._spin_one, args=(executor,), name=name, daemon=True)
-                for executor, name in zip(self._executors, names)
+                for executor, name in zip(self._executors, self._thread_names)
             ]
             for thread in self._threads:
                 thread.start()
@@ -251,16 +266,8 @@ class _Graph:
             raise self._failures[0]
 
     def stop(self) -> None:
-        """Every node's ``shutdown()`` in order (zero references, zero torque), ``LINGER`` s for the
-        zeros to reach other processes, then the executors and the nodes destroyed.
-
-        Nodes that share one executor lose their timers and subscriptions once shut down. The
-        recorder, shut down last, spins its executor to take the others' zeros: the shared one ran
-        the callbacks of the nodes already shut down (a joint-state poll after the simulation had
-        stopped, in 3 of 4 drives; a wheel driver's period would send commands after its zero
-        torque). Taking a node out of an EventsExecutor does not drop the events already queued for
-        it, and moving the recorder to an executor of its own lost the events queued for it (its
-        bag ended with a reference from before the zeros)."""
+        """Every node's ``shutdown()`` in order (zero references, zero torque), ``LINGER`` s for
+        the zeros to reach other processes, then the executors and the nodes destroyed."""
         self._stop.set()
         for thread in self._threads:
             thread.join(timeout=2.0)
@@ -268,11 +275,6 @@ class _Graph:
             shutdown = getattr(node, "shutdown", None)
             if shutdown is not None:
                 shutdown()
-            if self._one_executor:
-                for timer in list(node.timers):
-                    node.destroy_timer(timer)
-                for subscription in list(node.subscriptions):
-                    node.destroy_subscription(subscription)
         if self.nodes:
             time.sleep(LINGER)  # Fast DDS delivers from its own threads; nothing needs spinning
         for executor in self._executors:

@@ -84,6 +84,10 @@ def message_class(msgtype: str) -> Any:
 
 
 class RecorderNode(Node):
+    SPINS_AT_SHUTDOWN = True
+    """Its :meth:`shutdown` spins its executor to take the zeros of the nodes stopped before it:
+    that executor must be its own (:func:`stepclimb_ros.nodes.process.run_nodes`)."""
+
     def __init__(self, bag: BagWriter, topics: Sequence[str] = DEFAULT_TOPICS, **kwargs: Any) -> None:
         super().__init__("stepclimb_recorder", **kwargs)
         self.bag = bag

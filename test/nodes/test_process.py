@@ -101,8 +101,9 @@ def test_a_node_shut_down_runs_no_callback_while_a_later_node_spins_the_shared_e
     """The recorder, shut down last, spins its executor to take the zeros the others sent on their
     way out. In one executor with the others, that ran their timers after their shutdown (a
     joint-state poll after the simulation had stopped; a wheel driver's period would send commands
-    after its zero torque): in one executor, a node shut down loses its timers and subscriptions.
-    (Without that, the commander's timer ran 41 times in the drainer's 0.2 s.)"""
+    after its zero torque): a node that spins its executor at its shutdown (``SPINS_AT_SHUTDOWN``)
+    gets one of its own. (In the shared one, the commander's timer ran 41 times in the drainer's
+    0.2 s.)"""
     import time
 
     from rclpy.experimental import EventsExecutor
@@ -122,6 +123,8 @@ def test_a_node_shut_down_runs_no_callback_while_a_later_node_spins_the_shared_e
             self.stopped = True
 
     class Drainer(RclpyNode):
+        SPINS_AT_SHUTDOWN = True
+
         def __init__(self) -> None:
             super().__init__("drainer")
             self.create_timer(0.005, lambda: drained.append(1))
@@ -140,5 +143,5 @@ def test_a_node_shut_down_runs_no_callback_while_a_later_node_spins_the_shared_e
         one_executor=True,
     )
     assert status == 0 and ran_on == {"a": "spin-nodes", "b": "spin-nodes"}
-    assert drained, "the drainer's own timer did not run while it drained"
+    assert drained, "the drainer's own timer did not run"
     assert not after_shutdown, f"the commander's timer ran {len(after_shutdown)} times after its shutdown"
