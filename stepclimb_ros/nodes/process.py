@@ -1,7 +1,7 @@
 """The Jazzy ``main()`` of this package's programs: rclpy init with the params files checked
 first, the nodes built and spun (one executor for all, or one per node on a thread each), and
-stopped the safe way on every signal
-that would end the process, on external shutdown and on an exception."""
+stopped the safe way on every signal that would end the process, on external shutdown and on an
+exception."""
 
 from __future__ import annotations
 
@@ -212,10 +212,9 @@ class _Graph:
         """Each node in order, added to its executor; then the overrides checked and ``on_built``.
         With ``one_executor``, a node that spins its executor in its shutdown (``SPINS_AT_SHUTDOWN``:
         the recorder, stopped last, takes the others' zeros) still gets one of its own: in the
-        shared one it ran the callbacks of the nodes already stopped (a joint-state poll after the
-        simulation had stopped, in 3 of 4 drives; a wheel driver's period would send commands after
-        its zero torque). Neither taking those nodes out of the executor nor destroying their
-        timers drops the events an EventsExecutor has queued for them."""
+        shared one it ran the timers of the nodes already stopped (a joint-state poll after the
+        simulation had stopped, in 3 of 4 drives). Neither taking those nodes out of the executor
+        nor destroying their timers drops the events an EventsExecutor has queued for them."""
         shared: Executor | None = None
         for factory in factories:
             node = factory()

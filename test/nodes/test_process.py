@@ -97,13 +97,12 @@ def test_the_nodes_spin_in_one_executor_or_each_in_its_own() -> None:
         assert status == 0 and ran_on == expected, (one_executor, status, ran_on)
 
 
-def test_a_node_shut_down_runs_no_callback_while_a_later_node_spins_the_shared_executor() -> None:
+def test_a_node_shut_down_runs_no_callback_while_the_recorder_drains_its_executor() -> None:
     """The recorder, shut down last, spins its executor to take the zeros the others sent on their
     way out. In one executor with the others, that ran their timers after their shutdown (a
-    joint-state poll after the simulation had stopped; a wheel driver's period would send commands
-    after its zero torque): a node that spins its executor at its shutdown (``SPINS_AT_SHUTDOWN``)
-    gets one of its own. (In the shared one, the commander's timer ran 41 times in the drainer's
-    0.2 s.)"""
+    joint-state poll after the simulation had stopped, in 3 of 4 drives): a node that spins its
+    executor at its shutdown (``SPINS_AT_SHUTDOWN``) gets one of its own. (In the shared one, the
+    commander's timer ran 41 times in the drainer's 0.2 s.)"""
     import time
 
     from rclpy.experimental import EventsExecutor
