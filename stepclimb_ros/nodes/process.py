@@ -221,18 +221,20 @@ class _Graph:
             self.nodes.append(node)
             if self._one_executor and not getattr(node, "SPINS_AT_SHUTDOWN", False):
                 if shared is None:
-                    shared = self._executor_factory()
-                    self._executors.append(shared)
-                    self._thread_names.append("spin-nodes")
+                    shared = self._new_executor("spin-nodes")
                 shared.add_node(node)
             else:
-                executor = self._executor_factory()
-                executor.add_node(node)
-                self._executors.append(executor)
-                self._thread_names.append(f"spin-{node.get_name()}")
+                self._new_executor(f"spin-{node.get_name()}").add_node(node)
         check_overrides(self.nodes)
         if on_built is not None:
             on_built(self.nodes)
+
+    def _new_executor(self, thread_name: str) -> Executor:
+        """An executor from the factory, spun (with several nodes) on a thread named ``thread_name``."""
+        executor = self._executor_factory()
+        self._executors.append(executor)
+        self._thread_names.append(thread_name)
+        return executor
 
     def _spin_one(self, executor: Executor) -> None:
         if threading.current_thread() is not threading.main_thread():
