@@ -3,7 +3,8 @@
 Per 10 ms of the robot: one sensor-board sample through calibration, range checks and the rate
 filters; one IMU sample through imufusion's AHRS; the joint estimates; and the odometry from the
 wheel speeds (two reference evaluations). Each part is timed alone and the whole together, beside
-the fixed reference's update (the floor of a core call, as in bench_reference.py).
+the fixed reference's update (the floor of a core call, as in bench_reference.py); and the whole
+with ``velocity_fusion`` on (the IMU sample into the fusion too, the odometry through it).
 
 Target (issue 18): the whole update under 50 microseconds median. Prints figures; it asserts
 nothing, because these machines are shared and noisy.
@@ -18,8 +19,8 @@ import math
 import statistics
 import time
 
-from bench_reference import PARAMS, measure
-from results import entry, record  # bench/ is on sys.path when run as a script
+from bench_reference import PARAMS
+from results import entry, measure_together, record  # bench/ is on sys.path when run as a script
 
 from stepclimb_ros.core.attitude import GRAVITY, ImuSample
 from stepclimb_ros.core.joint_estimation import SETTINGS, JointStateEstimator, node_settings
@@ -27,12 +28,14 @@ from stepclimb_ros.core.kinematics import BodyTwist
 from stepclimb_ros.core.odometry import WheelOdometry
 from stepclimb_ros.core.reference import Mode, ReferenceGenerator
 from stepclimb_ros.core.vehicle import load_vehicle
+from stepclimb_ros.core.velocity_fusion import VelocityFusion
 
 
 def main() -> None:
     vehicle = load_vehicle(PARAMS)
     estimator = JointStateEstimator.from_settings(vehicle, node_settings(vehicle.joint_names).defaults())
     odometry = WheelOdometry(vehicle)
+    fused_odometry = WheelOdometry(vehicle, VelocityFusion(vehicle))
     fixed = ReferenceGenerator(vehicle)
     clock = itertools.count()
     raw = {"front_pitch": 0.2, "front_roll": 0.01, "rear_pitch": 0.05, "rear_roll": 0.0}
@@ -58,24 +61,38 @@ def main() -> None:
         valid = estimator.estimates(now)
         odometry.update(now, speeds, [e.angle for e in valid], [e.rate for e in valid])
 
+    def whole_fused() -> None:
+        now = next(clock) * 0.01
+        estimator.update(now, raw)
+        sample = ImuSample(now, (0.001, -0.2, 0.0), force)
+        estimator.update_imu(sample)
+        fused_odometry.update_imu(sample)
+        valid = estimator.estimates(now)
+        fused_odometry.update(now, speeds, [e.angle for e in valid], [e.rate for e in valid])
+
     cases = {
         "sensor-board sample": joints,
         "imu sample (imufusion)": imu,
         "joint estimates": estimates,
         "odometry": wheel_odometry,
         "whole update": whole,
+        "whole, velocity_fusion": whole_fused,
     }
     print(
         f"state estimator, 7 wheels, {SETTINGS.number('publish_rate'):g} Hz node (microseconds per call, medians of "
         "batches)"
     )
-    floor = statistics.median(measure(lambda: fixed.compute(BodyTwist(0.25), [0.0] * 4, [0.0] * 4, Mode.FIXED)))
+    floor_case = "fixed reference (floor)"
+    measured = measure_together(
+        {**cases, floor_case: lambda: fixed.compute(BodyTwist(0.25), [0.0] * 4, [0.0] * 4, Mode.FIXED)}
+    )  # the cases in turn, so that all see the machine alike
+    floor = statistics.median(measured.pop(floor_case))
     medians = {}
-    for name, call in cases.items():
-        samples = sorted(measure(call))
+    for name, samples in measured.items():
+        samples.sort()
         medians[name] = statistics.median(samples)
         print(f"  {name:<26} median {medians[name]:6.2f}  p99 {samples[int(0.99 * (len(samples) - 1))]:6.2f}")
-    print(f"  fixed reference (floor)    median {floor:6.2f}")
+    print(f"  {floor_case:<26} median {floor:6.2f}")
     # The whole update's parts, each timed inside it: alone, "joint estimates" has no new sample
     # and works nothing out, while in the update every IMU sample makes it work out the attitude.
     parts = {"sensor-board sample": 0, "imu sample": 0, "joint estimates": 0, "odometry": 0}
@@ -96,7 +113,7 @@ def main() -> None:
     print("  the whole update's parts, mean over 20,000 updates: " + ", ".join(
         f"{name} {spent / calls / 1000:.1f}" for name, spent in parts.items()
     ))  # fmt: skip
-    print("target: whole update median < 50 us")
+    print("target: whole update median < 50 us (velocity_fusion is off by default)")
     record([entry(f"estimator_update {name} median", median, "us", floor) for name, median in medians.items()])
 
 

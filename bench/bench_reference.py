@@ -16,8 +16,7 @@ import statistics
 from pathlib import Path
 
 import numpy as np
-from results import entry, record  # bench/ is on sys.path when run as a script
-from results import measure as timed
+from results import entry, measure_together, record  # bench/ is on sys.path when run as a script
 
 from stepclimb_ros.core.front_path import FrontRowPath
 from stepclimb_ros.core.kinematics import BodyTwist
@@ -27,10 +26,6 @@ from stepclimb_ros.core.vehicle import load_vehicle
 PARAMS = Path(__file__).resolve().parents[1] / "config" / "stepclimb.yaml"
 BATCH = 200
 SAMPLES = 300
-
-
-def measure(call) -> list[float]:
-    return timed(call, BATCH, SAMPLES)
 
 
 def main() -> None:
@@ -49,14 +44,17 @@ def main() -> None:
         "fixed": lambda: generator.compute(twist, angles, rates, Mode.FIXED),
         "front_path memory update": _front_path_update(vehicle, angles),
     }
-    print(f"reference update, 7 wheels, {SAMPLES} samples of {BATCH} calls (microseconds per call)")
+    print(f"reference update, 7 wheels, {SAMPLES} samples of {BATCH} calls, the cases in turn (microseconds per call)")
     medians = {}
-    for name, call in cases.items():
-        samples = sorted(measure(call))
+    for name, samples in measure_together(cases, BATCH, SAMPLES).items():
+        samples.sort()
         p99 = samples[int(0.99 * (len(samples) - 1))]
         medians[name] = (statistics.median(samples), p99)
         print(f"  {name:<30} median {medians[name][0]:6.2f}  p99 {p99:6.2f}  min {samples[0]:6.2f}")
-    print("target: configuration median < 20 us")
+    print(
+        "target: configuration median < 20 us; against the fixed one, measured alike: "
+        f"{medians['configuration, list input'][0] / medians['fixed'][0]:.2f}x"
+    )
     # Each beside the fixed reference's update, the floor of a call through the same interface.
     fixed = medians["fixed"][0]
     record(

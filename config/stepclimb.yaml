@@ -164,6 +164,14 @@ joint_state_node:
     gyro_bias_period: 3.0                # s; 0.1 .. 60
     # odom from wheel_states (core/odometry.py)
     wheel_state_timeout: 0.1             # s; 0.005 .. 5
+    # odom's velocity fused with the back's IMU (core/velocity_fusion.py)
+    velocity_fusion: false               # true: the IMU's accelerometer and gyro fused with the encoders' odometry
+    fusion_accelerometer_noise: 0.02     # m/s^2/sqrt(Hz); 0.0001 .. 1
+    fusion_gyro_noise: 0.002             # rad/s/sqrt(Hz); 1e-05 .. 0.1
+    fusion_odometry_noise: 0.03          # m/s; 0.001 .. 1
+    fusion_gate: 2.0                     # 0.1 .. 100
+    fusion_outlier_inflation: 10.0       # 1 .. 10000
+    fusion_outlier_time: 0.3             # s; 0.01 .. 10
     # who may publish imu and wheel_states
     imu_source: ""                       # the node whose imu is used; "": none (the bringup's --sim names its simulator)
     accept_foreign_imu: false            # true: use other publishers of imu too

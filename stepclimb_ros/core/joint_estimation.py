@@ -51,7 +51,7 @@ from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Any
 
 from stepclimb_ros.core import attitude as attitude_settings
-from stepclimb_ros.core import odometry
+from stepclimb_ros.core import odometry, velocity_fusion
 from stepclimb_ros.core.attitude import Attitude, AttitudeEstimator, AttitudeStatus
 from stepclimb_ros.core.can_protocol import CAN_LINK
 from stepclimb_ros.core.errors import JointInputError
@@ -118,6 +118,7 @@ def node_settings(joint_names: Sequence[str]) -> Schema:
         SETTINGS
         + attitude_settings.SETTINGS
         + odometry.SETTINGS
+        + velocity_fusion.SETTINGS
         + INPUT_SOURCES
         + CAN_LINK
         + Schema.each(CALIBRATION, (f"calibration.{joint}" for joint in joint_names))

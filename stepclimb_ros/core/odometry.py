@@ -15,6 +15,11 @@ slower, and a wheel pushed against a wall stops with the vehicle, so the estimat
 wheel's (the smallest ``|s_i|``): diff_drive_controller's mean of the wheels would carry every
 wheel that spins out.
 
+With ``velocity_fusion`` on and a fresh IMU, the velocity is the back's IMU fused with that
+estimate (:mod:`stepclimb_ros.core.velocity_fusion`): the encoders' velocity corrects the
+integrated accelerometer, which carries the velocity through the surges where the wheels read
+wrong; the encoders' estimate stays in :attr:`OdometryEstimate.encoder_velocity`.
+
 The pose is integrated from that: the heading from the yaw rate (the IMU's, where there is one;
 without it the heading is held and its covariance says it is unknown), the position along the
 heading and up. Frame {4} is ground-aligned (x forward along the heading, y up), at wheel 4's
@@ -34,7 +39,9 @@ from stepclimb_ros.core.settings import Schema, Setting
 if TYPE_CHECKING:
     from collections.abc import Sequence
 
+    from stepclimb_ros.core.attitude import ImuSample
     from stepclimb_ros.core.vehicle import Vehicle
+    from stepclimb_ros.core.velocity_fusion import FusedVelocity, VelocityFusion
 
 SETTINGS = Schema(
     Setting("wheel_state_timeout", 0.1, "time without a wheel_states message before odom stops", "s", (0.005, 5.0)),
@@ -65,14 +72,22 @@ class OdometryEstimate:
     """``u``: the ``row_median`` direction of ``^4 v_4`` the speed is along (unit, frame {4})."""
     candidates: tuple[float, ...] = ()
     """Each forward-driving wheel's own solution for the speed (m/s, NaN where its quadratic has
-    none), in the vehicle's wheel order: the estimate is the smallest in size."""
+    none), in the vehicle's wheel order: the encoders' estimate is the smallest in size."""
+    encoder_velocity: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """The encoders' estimate of ``^4 v_4`` alone (m/s, frame {4}): ``velocity`` without the fusion."""
+    fused: bool = False
+    """``velocity`` is the IMU's fused with the encoders' (:mod:`stepclimb_ros.core.velocity_fusion`)."""
+    velocity_variance: tuple[float, float, float] | None = None
+    """The fused velocity's variance per axis of frame {4} (m^2/s^2); None unfused."""
 
 
 class WheelOdometry:
     """Wheel 4's velocity and pose from the encoders and the joint state (module docstring)."""
 
-    def __init__(self, vehicle: Vehicle) -> None:
+    def __init__(self, vehicle: Vehicle, fusion: VelocityFusion | None = None) -> None:
+        """``fusion``: the back's IMU fused into the velocity (None: the encoders alone)."""
         self.vehicle = vehicle
+        self.fusion = fusion
         self.generator = ReferenceGenerator(vehicle, BodyVelocity.ROW_MEDIAN)
         self._names = vehicle.wheel_names
         self._forward = tuple(i for i, w in enumerate(vehicle.wheels) if abs(w.drive_direction[0]) > FORWARD)
@@ -83,6 +98,11 @@ class WheelOdometry:
         self._position = [0.0, 0.0, 0.0]
         self._yaw = 0.0
         self._heading_known = True
+
+    def update_imu(self, sample: ImuSample) -> None:
+        """One sample of the back's IMU, for the fusion (nothing without one)."""
+        if self.fusion is not None:
+            self.fusion.predict(sample)
 
     def update(
         self,
@@ -120,7 +140,12 @@ class WheelOdometry:
             if abs(estimate) < abs(best):
                 best, wheel = estimate, self._names[index]
         speed = 0.0 if math.isinf(best) else best
-        velocity = (speed * direction[0], speed * direction[1], speed * direction[2])
+        encoder_velocity = velocity = (speed * direction[0], speed * direction[1], speed * direction[2])
+        fused = self._fused(time, velocity)
+        if fused is not None:
+            velocity = fused.velocity
+            along = velocity[0] * ux + velocity[1] * uy + velocity[2] * uz
+            speed = math.copysign(math.sqrt(sum(v * v for v in velocity)), along)
         if not math.isnan(self._time) and time > self._time:
             dt = time - self._time
             if yaw_rate is not None and math.isfinite(yaw_rate):
@@ -143,7 +168,19 @@ class WheelOdometry:
             wheel,
             direction,
             tuple(candidates),
+            encoder_velocity,
+            fused is not None,
+            None if fused is None else fused.variance,
         )
+
+    def _fused(self, time: float, velocity: tuple[float, float, float]) -> FusedVelocity | None:
+        """The fusion's velocity after it takes the encoders' ``velocity`` at ``time``; None
+        without a fusion, before it runs, or with its IMU silent for more than its timeout."""
+        fusion = self.fusion
+        if fusion is None or math.isnan(fusion.time) or abs(time - fusion.time) > fusion.imu_timeout:
+            return None
+        fusion.correct(velocity)
+        return fusion.estimate()
 
 
 def rep103(vector_4: tuple[float, float, float]) -> tuple[float, float, float]:

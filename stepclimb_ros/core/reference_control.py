@@ -205,18 +205,17 @@ def _approach(current: float, target: float, step: float) -> float:
 
 def _at_least(velocity: tuple[float, float, float], command: float) -> tuple[float, float, float] | None:
     """``body_velocity: odometry``: the measured velocity where wheel 4 goes the commanded way
-    faster than the command ``vx``, else the command's speed in the measured direction; None (the
-    ``row_median`` estimate) where the measurement has no direction or goes against the command.
-    Following a measured stop would never start again (at rest the measured speed is 0, and so
-    would every reference be), and following a measured reversal would drive it (doc/results.md, "The
-    method's bound")."""
+    faster than the command ``vx``; None (the ``row_median`` estimate, at the command's speed)
+    where it is slower or goes against the command. Following a measured stop would never start
+    again (at rest the measured speed is 0, and so would every reference be), and following a
+    measured reversal would drive it (doc/results.md, "The method's bound"). Slower, the
+    measurement's direction is not taken either: the encoders' odometry is along the row median's
+    direction anyway, and the IMU's fused velocity of a vehicle stopped at a wall points anywhere
+    (taking it: 62 % of 40 draws climbed 90 mm at friction 1.2, against 78 %; doc/results.md)."""
     norm = math.sqrt(sum(v * v for v in velocity))
-    speed = abs(command)
-    if norm < 1e-3 or velocity[0] * command <= 0.0:
+    if norm < abs(command) or velocity[0] * command <= 0.0:
         return None
-    if norm >= speed:
-        return velocity
-    return (velocity[0] * speed / norm, velocity[1] * speed / norm, velocity[2] * speed / norm)
+    return velocity
 
 
 def _clamp(value: float, bound: float) -> float:

@@ -112,6 +112,12 @@ class Chassis:
     front_offset: float
     """x of the chassis front face in frame {4} (m)."""
 
+    @property
+    def centre(self) -> tuple[float, float, float]:
+        """The box's centre in frame {4} at rest (m): where the back's inertia and its IMU sit
+        (the simulator's, the URDF's)."""
+        return (self.front_offset - self.length / 2.0, self.clearance + self.height / 2.0, 0.0)
+
 
 @dataclass(frozen=True)
 class Vehicle:

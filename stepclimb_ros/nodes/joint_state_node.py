@@ -30,12 +30,13 @@ from nav_msgs.msg import Odometry
 from rclpy.duration import Duration
 from sensor_msgs.msg import Imu, JointState
 
-from stepclimb_ros.core import attitude
+from stepclimb_ros.core import attitude, velocity_fusion
 from stepclimb_ros.core.attitude import AttitudeStatus, ImuSample
 from stepclimb_ros.core.errors import JointInputError
 from stepclimb_ros.core.joint_estimation import JointCalibration, JointStateEstimator, JointStatus, node_settings
 from stepclimb_ros.core.odometry import WheelOdometry, rep103
 from stepclimb_ros.core.settings import MAX_MESSAGE_ENTRIES
+from stepclimb_ros.core.velocity_fusion import VelocityFusion
 from stepclimb_ros.nodes.clock import ClockWatchdog, PeriodTimer
 from stepclimb_ros.nodes.inputs import CONTROL_SUBSCRIPTION_QOS, STATE_QOS, SourceGuard, stamp_age, stamp_fresh
 from stepclimb_ros.nodes.joint_sources import JointSource, make_source
@@ -77,7 +78,7 @@ class JointStateNode(SettingsNode):
             )
         }
         self.create_subscription(Imu, "imu", self._on_imu, CONTROL_SUBSCRIPTION_QOS)
-        self.odometry = WheelOdometry(self.vehicle)
+        self.odometry = WheelOdometry(self.vehicle, VelocityFusion.from_settings(self.vehicle, values))
         self.odometry_publisher = self.create_publisher(Odometry, "odom", STATE_QOS)
         self._wheel_subscription: Any = None
         """``wheel_states``, subscribed only while ``odom`` has a listener (:meth:`_follow_odom_listeners`)."""
@@ -117,6 +118,9 @@ class JointStateNode(SettingsNode):
                 self.wheel_state_timeout = parameter.value
             elif parameter.name in attitude.SETTINGS and self.estimator.attitude is not None:
                 self.estimator.attitude.configure(**{parameter.name: parameter.value})
+            if parameter.name in velocity_fusion.SETTINGS or parameter.name == "imu_timeout":
+                # A new filter (its state restarts): its noises are in the covariance it has built.
+                self.odometry.fusion = VelocityFusion.from_settings(self.vehicle, values)
 
     # -- the IMU -------------------------------------------------------------------------------
     def _on_imu(self, message: Imu) -> None:
@@ -141,9 +145,12 @@ class JointStateNode(SettingsNode):
             )
             return
         w, a = message.angular_velocity, message.linear_acceleration
-        problem = self.estimator.update_imu(ImuSample(self.time.now() - age, (w.x, w.y, w.z), (a.x, a.y, a.z)))
+        sample = ImuSample(self.time.now() - age, (w.x, w.y, w.z), (a.x, a.y, a.z))
+        problem = self.estimator.update_imu(sample)
         if problem:
             self._refuse_imu(problem)
+        else:
+            self.odometry.update_imu(sample)
 
     # -- odometry --------------------------------------------------------------------------------
     def _follow_odom_listeners(self) -> None:
@@ -210,6 +217,9 @@ class JointStateNode(SettingsNode):
         # Unknown heading (no IMU): a yaw variance that says so, as robot_localization reads it.
         pose.covariance[35] = 0.01 if estimate.heading_known else 1e6
         twist.twist.linear.x, twist.twist.linear.y, twist.twist.linear.z = rep103(estimate.velocity)
+        if estimate.velocity_variance is not None:  # the fusion's: frame {4}'s x, z (right) and y (up)
+            variance_x, variance_up, variance_right = estimate.velocity_variance
+            twist.covariance[0], twist.covariance[7], twist.covariance[14] = variance_x, variance_right, variance_up
         if yaw_rate is not None:
             twist.twist.angular.z = yaw_rate
         self.odometry_publisher.publish(message)
@@ -293,6 +303,12 @@ class JointStateNode(SettingsNode):
         values["odom"] = f"{self._odometry_published} published" + (
             f"; not now: {self._odometry_problem}" if self._odometry_problem else ""
         )
+        fusion = self.odometry.fusion
+        if fusion is not None:
+            values["velocity_fusion"] = (
+                f"{'running' if fusion.running else 'waiting for an imu sample at rest and a wheel_states'}; "
+                f"{fusion.outliers} odometry outliers, {fusion.restarts} restarts"
+            )
         values.update(self.clock_watchdog.status())
         values.update(self.period_timer.status())
         self._log_bus_state()

@@ -22,7 +22,8 @@ that surface.
 
 ``observer``, if given, is called at every reference period with the simulated time, the world
 (its ground truth), the joint-state estimates and the controller's output: the kinematics
-harness (:mod:`stepclimb_ros.sim.kinematics_check`) watches a run through it.
+harness (:mod:`stepclimb_ros.sim.kinematics_check`) watches a run through it; an observer with an
+``on_imu`` method is given every IMU sample as it is delivered, too.
 """
 
 from __future__ import annotations
@@ -36,7 +37,7 @@ from typing import TYPE_CHECKING, Any
 import can
 import numpy as np
 
-from stepclimb_ros.core import attitude, joint_estimation, reference_control, wheel_control
+from stepclimb_ros.core import attitude, joint_estimation, reference_control, velocity_fusion, wheel_control
 from stepclimb_ros.core.can_protocol import WheelFeedback
 from stepclimb_ros.core.errors import CommandError
 from stepclimb_ros.core.joint_estimation import JointStateEstimator, JointStatus
@@ -46,6 +47,7 @@ from stepclimb_ros.core.params_file import load_params_sections
 from stepclimb_ros.core.pid import PidGains
 from stepclimb_ros.core.reference import BodyVelocity, Mode
 from stepclimb_ros.core.reference_control import ControllerConfig, ReferenceController
+from stepclimb_ros.core.velocity_fusion import VelocityFusion
 from stepclimb_ros.core.wheel_control import WheelDriverConfig, WheelDriverCore
 from stepclimb_ros.share import default_params_path
 from stepclimb_ros.sim.oracle import OracleVelocity, oracle_body_velocity
@@ -58,6 +60,7 @@ if TYPE_CHECKING:
 
     from numpy.typing import NDArray
 
+    from stepclimb_ros.core.attitude import ImuSample
     from stepclimb_ros.core.joint_estimation import JointEstimate
     from stepclimb_ros.core.reference_control import ControlOutput
     from stepclimb_ros.core.vehicle import Vehicle
@@ -315,7 +318,9 @@ class _Climb:
         driver_values = wheel_control.node_settings(names).values(settings.get("wheel_driver_node", {}))
         wheel_gains = dict.fromkeys(names, gains) if gains is not None else None  # else each wheel's own
         self.driver = WheelDriverCore(WheelDriverConfig.from_settings(names, driver_values, wheel_gains), now=0.0)
-        joint_values = (joint_estimation.SETTINGS + attitude.SETTINGS).values(settings.get("joint_state_node", {}))
+        joint_values = (joint_estimation.SETTINGS + attitude.SETTINGS + velocity_fusion.SETTINGS).values(
+            settings.get("joint_state_node", {})
+        )
         self.estimator = JointStateEstimator.from_settings(vehicle, joint_values, bandwidth_hz=rate_filter_bandwidth)
         reference_values = reference_control.SETTINGS.values(settings.get("reference_node", {}))
         base = ControllerConfig.from_settings(reference_values)
@@ -326,7 +331,15 @@ class _Climb:
             vehicle, dataclasses.replace(base, mode=mode, body_velocity=chosen), now=0.0
         )
         reference_rate, control_rate = float(reference_values["control_rate"]), float(driver_values["control_rate"])
-        self.odometry = WheelOdometry(vehicle) if self.controller.config.body_velocity.needs_odometry else None
+        self.odometry = (
+            WheelOdometry(vehicle, VelocityFusion.from_settings(vehicle, joint_values))
+            if self.controller.config.body_velocity.needs_odometry
+            else None
+        )
+        self.imu_listeners: list[Callable[[ImuSample], object]] = [self.estimator.update_imu]
+        """Who takes each IMU sample: the estimator's attitude, the odometry's fusion, an observer's ``on_imu``."""
+        if self.odometry is not None:
+            self.imu_listeners.append(self.odometry.update_imu)
         self.record = ClimbRecord(rate=reference_rate)
         dt = config.timestep
         self.steps_per = {
@@ -353,6 +366,9 @@ class _Climb:
         plant, world = self.plant, self.plant.world
         first_edge, top, last_edge = self.edges
         plant.emulator.send_feedback_all()
+        on_imu = getattr(observer, "on_imu", None)
+        if on_imu is not None:
+            self.imu_listeners.append(on_imu)
         on_top_since: float | None = None
         step = 0
         while world.time < time_limit:
@@ -390,7 +406,8 @@ class _Climb:
         for values in readings:
             self.estimator.update(now, values)
         for sample in samples:
-            self.estimator.update_imu(sample)
+            for listener in self.imu_listeners:
+                listener(sample)
 
     def _reference_period(
         self,

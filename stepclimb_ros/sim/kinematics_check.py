@@ -33,6 +33,11 @@ phase; the sideways wheels 2 and 6 are left out):
 * ``odometry/best_wheel``: as ``odometry/sensors``, but at each sample the speed of the one wheel
   whose own solution is nearest wheel 4's true speed, chosen with the truth: the bound of any rule
   that picks among the encoders (the odometry takes the slowest). Unscaled.
+* ``fusion/sensors``: as ``odometry/sensors``, but wheel 4's velocity vector from the odometry
+  fused with the back's IMU (:mod:`stepclimb_ros.core.velocity_fusion`): what ``body_velocity:
+  odometry`` computes with ``velocity_fusion: true``. Unscaled.
+* ``fusion/sensors/measured_yaw``: the same, with the yaw rate the fusion measures in the body
+  twist instead of the command's (none): what the reference would need of the gyro. Unscaled.
 * ``front_path/true_speed``: true joint states, wheel 4's true speed, the direction of
   :mod:`stepclimb_ros.core.front_path` (the front row's path placed by wheel 4's true distance)
   where it gives one, the row median's elsewhere. Unscaled.
@@ -49,13 +54,14 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from stepclimb_ros.core import reference_control
+from stepclimb_ros.core import attitude, reference_control, velocity_fusion
 from stepclimb_ros.core.front_path import FrontRowPath
 from stepclimb_ros.core.joint_estimation import JointStatus
 from stepclimb_ros.core.kinematics import BodyTwist
 from stepclimb_ros.core.metrics import GROUPS, no_slip_rate, rms_and_max
 from stepclimb_ros.core.odometry import WheelOdometry
 from stepclimb_ros.core.reference import BodyVelocity, Mode, ReferenceGenerator
+from stepclimb_ros.core.velocity_fusion import VelocityFusion
 from stepclimb_ros.sim.experiment import V0, run_climb
 from stepclimb_ros.sim.oracle import OracleVelocity, oracle_body_velocity
 from stepclimb_ros.sim.perturbation import SYMMETRIC
@@ -66,6 +72,7 @@ if TYPE_CHECKING:
 
     from numpy.typing import NDArray
 
+    from stepclimb_ros.core.attitude import ImuSample
     from stepclimb_ros.core.joint_estimation import JointEstimate
     from stepclimb_ros.core.reference_control import ControlOutput
     from stepclimb_ros.core.vehicle import Vehicle
@@ -126,6 +133,8 @@ def case_names() -> list[str]:
         "odometry/sensors",
         "odometry/sensors/scaled",
         "odometry/best_wheel",
+        "fusion/sensors",
+        "fusion/sensors/measured_yaw",
         "front_path/true_speed",
         "front_path/sensors",
         "front_path/sensors/scaled",
@@ -145,6 +154,8 @@ class Trace:
     """Wheel 4's true speed (m/s, negative backwards)."""
     best_wheel_speed: list[float] = field(default_factory=list)
     """The one wheel's solution nearest the true speed (m/s; NaN where none has one)."""
+    fusion_speed: list[float] = field(default_factory=list)
+    """Wheel 4's speed from the odometry fused with the IMU (m/s; NaN before it runs)."""
     direction_error: dict[str, list[float]] = field(default_factory=lambda: {key: [] for key in DIRECTIONS})
     """Wheel 4's direction, an estimate's minus the ground's while wheel 4 climbs (degrees, in the
     vertical plane of frame {4}; NaN where the oracle gives none: flat ground, a convex edge, the
@@ -157,6 +168,13 @@ class _Observer:
     def __init__(self, vehicle: Vehicle, v0: float, node_settings: Mapping[str, Mapping[str, Any]] | None) -> None:
         self.generator = ReferenceGenerator(vehicle)
         self.odometry = WheelOdometry(vehicle)
+        joint_values = (attitude.SETTINGS + velocity_fusion.SETTINGS).values(
+            (node_settings or {}).get("joint_state_node", {})
+        )
+        self.fused_odometry = WheelOdometry(
+            vehicle, VelocityFusion.from_settings(vehicle, {**joint_values, "velocity_fusion": True})
+        )
+        """The odometry with ``velocity_fusion`` on (the settings' noises), whatever the flag says."""
         values = reference_control.SETTINGS.values((node_settings or {}).get("reference_node", {}))
         self.paths = {
             source: FrontRowPath(vehicle, float(values["front_path_tolerance"]), float(values["front_path_min_rise"]))
@@ -166,6 +184,9 @@ class _Observer:
         self.radius = vehicle.wheel_radius
         self.reference = vehicle.wheel_names.index(vehicle.reference_wheel)
         self.trace = Trace()
+
+    def on_imu(self, sample: ImuSample) -> None:
+        self.fused_odometry.update_imu(sample)
 
     def __call__(self, now: float, world: World, estimates: Sequence[JointEstimate], output: ControlOutput) -> None:
         if output.applied.is_zero:
@@ -215,7 +236,8 @@ class _Observer:
         at_true_speed = dict.fromkeys(SENSED_TRUE_SPEED, unknown)
         sensed_direction_error = path_direction_error = math.nan
         path_unscaled = path_scaled = unknown
-        measured_speed = best_speed = math.nan
+        measured_speed = best_speed = fused_speed = math.nan
+        fused_case = fused_yaw_case = unknown
         if sensed:  # the joint state as sensed, wheel 4's velocity from the encoders' odometry
             sensed_angles, sensed_rates = [e.angle for e in estimates], [e.rate for e in estimates]
             joint_states = ((sensed_angles, sensed_rates), (sensed_angles, rates), (angles, sensed_rates))
@@ -237,6 +259,18 @@ class _Observer:
             )
             path_unscaled, path_scaled = result.omega_unscaled, result.omega
             path_direction_error = _degrees_from(np.array(result.body_velocity), ground_angle)
+            fused = self.fused_odometry.update(now, true.encoder.tolist(), sensed_angles, sensed_rates)
+            if fused.fused:
+                fused_speed = fused.speed
+                fused_case = compute(
+                    command, sensed_angles, sensed_rates, reference_velocity=fused.velocity
+                ).omega_unscaled
+                assert self.fused_odometry.fusion is not None
+                estimate = self.fused_odometry.fusion.estimate()
+                yaw_rate = 0.0 if estimate is None else estimate.yaw_rate
+                fused_yaw_case = compute(
+                    BodyTwist(self.v0, 0.0, yaw_rate), sensed_angles, sensed_rates, reference_velocity=fused.velocity
+                ).omega_unscaled
             result = compute(command, sensed_angles, sensed_rates, reference_velocity=odometry.velocity)
             unscaled, scaled, measured_speed = result.omega_unscaled, result.omega, odometry.speed
             solutions = [c for c in odometry.candidates if math.isfinite(c)]
@@ -250,6 +284,9 @@ class _Observer:
         cases["front_path/sensors/scaled"].append(path_scaled)
         self.trace.odometry_speed.append(measured_speed)
         self.trace.best_wheel_speed.append(best_speed)
+        self.trace.fusion_speed.append(fused_speed)
+        cases["fusion/sensors"].append(fused_case)
+        cases["fusion/sensors/measured_yaw"].append(fused_yaw_case)
         self.trace.true_speed.append(true_speed)
         cases["odometry/sensors"].append(unscaled)
         cases["odometry/sensors/scaled"].append(scaled)
@@ -321,15 +358,15 @@ def run_scenario(
     return ScenarioResult(scenario, result.climbed, (start, end), errors, trace, draw)
 
 
-def odometry_speed_error(results: Sequence[ScenarioResult], best_wheel: bool = False) -> dict[str, float]:
-    """``{"rms", "max"}`` (m/s) of the odometry's speed of wheel 4 minus its true speed over the
-    climbing phases of ``results``; ``best_wheel``: of the best wheel's (:data:`Trace.best_wheel_speed`)."""
-    return _over_phases(
-        results,
-        lambda trace: (
-            np.array(trace.best_wheel_speed if best_wheel else trace.odometry_speed) - np.array(trace.true_speed)
-        ),
-    )
+SPEEDS = ("odometry_speed", "best_wheel_speed", "fusion_speed")
+"""The :class:`Trace`'s estimates of wheel 4's speed."""
+
+
+def odometry_speed_error(results: Sequence[ScenarioResult], speed: str = "odometry_speed") -> dict[str, float]:
+    """``{"rms", "max"}`` (m/s) of an estimate of wheel 4's speed (``speed``, one of :data:`SPEEDS`:
+    the odometry's, the best wheel's, the fusion's) minus its true speed over the climbing phases
+    of ``results``."""
+    return _over_phases(results, lambda trace: np.array(getattr(trace, speed)) - np.array(trace.true_speed))
 
 
 def direction_error(results: Sequence[ScenarioResult], key: str = "row_median/true") -> dict[str, float]:

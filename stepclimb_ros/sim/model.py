@@ -155,7 +155,7 @@ def build_mjcf(vehicle: Vehicle, config: SimulationConfig) -> str:
     chassis = vehicle.chassis
     body_wheels = [w for w in vehicle.wheels if w.link == BODY]
     body_mass = vehicle.body_mass - vehicle.wheel_mass * len(body_wheels)
-    centre = np.array([chassis.front_offset - chassis.length / 2.0, 0.0, chassis.clearance + chassis.height / 2.0])
+    centre = to_world(chassis.centre)
     lines += [
         f'    <body name="body" pos="{_fmt(origin)}">',
         '      <freejoint name="body_free"/>',

@@ -824,10 +824,13 @@ def run_kinematics(args: argparse.Namespace, vehicle: Vehicle, config: Simulatio
             document, [(f"{r.scenario.name}" + (f" #{r.draw}" if args.repeats > 1 else ""), r.climbed) for r in results]
         )
     )
-    for best_wheel, what in ((False, "the odometry's (the slowest wheel)"),
-                             (True, "the best wheel's, chosen with the truth at each sample")):  # fmt: skip
-        figures = _by_scenario(results, functools.partial(odometry_speed_error, best_wheel=best_wheel), 3)
-        print(f"odometry: wheel 4's speed from the encoders, {what}, minus its true speed (m/s), RMS / max, climbing "
+    for speed, what in (
+        ("odometry_speed", "from the encoders, the odometry's (the slowest wheel)"),
+        ("best_wheel_speed", "from the encoders, the best wheel's, chosen with the truth at each sample"),
+        ("fusion_speed", "from the encoders' odometry fused with the IMU"),
+    ):
+        figures = _by_scenario(results, functools.partial(odometry_speed_error, speed=speed), 3)
+        print(f"odometry: wheel 4's speed {what}, minus its true speed (m/s), RMS / max, climbing "
               f"phase: {figures}")  # fmt: skip
     for key, what in (
         ("row_median/true", "the row median's from the true joint state"),

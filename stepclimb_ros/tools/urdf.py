@@ -71,7 +71,7 @@ def build_urdf(vehicle: Vehicle) -> str:
     ]
     body_wheels = [w for w in vehicle.wheels if w.link in (BODY, root.name)]
     back_mass = vehicle.body_mass + root.mass - vehicle.wheel_mass * len(body_wheels)
-    centre = np.array([chassis.front_offset - chassis.length / 2.0, chassis.clearance + chassis.height / 2.0, 0.0])
+    centre = np.array(chassis.centre)
     box = f'<box size="{chassis.length:.6g} {chassis.width:.6g} {chassis.height:.6g}"/>'
     lines += [
         f'  <link name="{root.name}">',

@@ -97,8 +97,18 @@ def test_rep103_axes() -> None:
 
 @pytest.mark.parametrize(
     ("measured", "expected_speed"),
-    [((0.05, 0.0, 0.0), 0.2), ((0.35, 0.05, 0.0), math.hypot(0.35, 0.05)), ((-0.3, 0.0, 0.0), 0.2)],
-    ids=["slower: the command's speed", "faster: the measurement", "reversed: the estimate"],
+    [
+        ((0.05, 0.0, 0.0), 0.2),
+        ((0.01, 0.0, 0.05), 0.2),
+        ((0.35, 0.05, 0.0), math.hypot(0.35, 0.05)),
+        ((-0.3, 0.0, 0.0), 0.2),
+    ],
+    ids=[
+        "slower: the command's speed",
+        "slower and sideways: the estimate's direction",
+        "faster: the measurement",
+        "reversed: the estimate",
+    ],
 )
 def test_controller_takes_odometry_as_a_lower_bound(vehicle, measured, expected_speed) -> None:
     config = dataclasses.replace(
@@ -115,3 +125,5 @@ def test_controller_takes_odometry_as_a_lower_bound(vehicle, measured, expected_
     assert output.applied.vx == pytest.approx(0.2)
     assert float(np.linalg.norm(output.references.body_velocity)) == pytest.approx(expected_speed, abs=1e-9)
     assert output.references.body_velocity[0] > 0.0  # never the measured reversal
+    if float(np.linalg.norm(measured)) < 0.2:  # slower: the row median's direction (level joints: forward)
+        assert output.references.body_velocity == pytest.approx((0.2, 0.0, 0.0), abs=1e-9)

@@ -150,6 +150,17 @@ def test_nan_reading_is_reported(rig, params_path) -> None:
     )
 
 
+def _until_diagnostic(executor, diagnostics, key: str, start: str, every) -> None:
+    """Spin (calling ``every``) until a diagnostics status of the node has ``key`` starting with ``start``."""
+    spin_until(
+        executor,
+        lambda: any(value(s, key).startswith(start) for s in statuses(diagnostics, DIAGNOSTICS)),
+        5.0,
+        f"{key} {start} on diagnostics",
+        every=every,
+    )
+
+
 def _imu_message(node: Node, pitch: float, pitch_rate: float, angular_x: float = 0.0) -> Imu:
     """A level-heading IMU on the back pitched ``pitch`` (nose up), turning nose up at ``pitch_rate``."""
     message = Imu()
@@ -190,13 +201,7 @@ def test_the_back_joints_come_from_the_imu_and_back_from_the_tilt_sensor(rig) ->
             "rear_pitch from the imu (0.2 rad)",
             every=both,
         )
-        spin_until(
-            executor,
-            lambda: any(value(s, "imu").startswith("ok") for s in statuses(diagnostics, DIAGNOSTICS)),
-            5.0,
-            "imu ok on diagnostics",
-            every=both,
-        )
+        _until_diagnostic(executor, diagnostics, "imu", "ok", both)
         spin_until(
             executor,
             lambda: abs(rear_pitch()[0] - 0.05) < 0.005,
@@ -278,3 +283,47 @@ def test_link_rates_from_imu_is_set_at_run_time(rig) -> None:
     assert node.estimator.link_rates_from_imu is True
     result = node.set_parameters([Parameter("link_rates_from_imu", value="yes")])[0]
     assert not result.successful and node.estimator.link_rates_from_imu is True
+
+
+def test_velocity_fusion_set_at_run_time_fuses_the_imu_into_odom(rig, vehicle) -> None:
+    """``velocity_fusion:=true`` at run time: odom's twist is the fusion's, with its variance, and
+    diagnostics say it runs; a fusion setting out of range is refused."""
+    node, board, executor, states, diagnostics = rig
+    assert node.odometry.fusion is None  # off by default
+    refused = node.set_parameters([Parameter("fusion_gate", value=0.0)])[0]
+    assert not refused.successful and "fusion_gate" in refused.reason
+    results = node.set_parameters(
+        [Parameter("imu_source", value="imu_driver"), Parameter("velocity_fusion", value=True)]
+    )
+    assert all(result.successful for result in results) and node.odometry.fusion is not None
+    imu_node = Node("imu_driver")
+    imu = imu_node.create_publisher(Imu, "imu", 10)
+    driver = Node("wheel_driver_node")
+    wheel_states = driver.create_publisher(JointState, "wheel_states", 10)
+    odometry: list[Odometry] = []
+    driver.create_subscription(Odometry, "odom", odometry.append, 10)
+    for helper in (imu_node, driver):
+        executor.add_node(helper)
+    speeds = [0.2 / vehicle.wheel_radius if abs(w.drive_direction[0]) > 0.5 else 0.0 for w in vehicle.wheels]
+
+    def all_three() -> None:
+        board.send()
+        imu.publish(_imu_message(imu_node, 0.0, 0.0))
+        message = JointState(name=list(vehicle.wheel_names), velocity=speeds)
+        message.header.stamp = driver.get_clock().now().to_msg()
+        wheel_states.publish(message)
+
+    try:
+        spin_until(
+            executor,
+            lambda: bool(odometry) and odometry[-1].twist.covariance[0] > 0.0,
+            5.0,
+            "odom with the fusion's variance",
+            every=all_three,
+        )
+        assert odometry[-1].twist.twist.linear.x == pytest.approx(0.2, abs=5e-3)
+        _until_diagnostic(executor, diagnostics, "velocity_fusion", "running", all_three)
+    finally:
+        for helper in (imu_node, driver):
+            executor.remove_node(helper)
+            helper.destroy_node()

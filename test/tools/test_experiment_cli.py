@@ -261,6 +261,7 @@ def test_kinematics_against_ground_truth(tmp_path) -> None:
     document = json.loads((tmp_path / "k.json").read_text())
     cases = (
         {"fixed", "exact", "oracle", "odometry/sensors", "odometry/sensors/scaled", "odometry/best_wheel"}
+        | {"fusion/sensors", "fusion/sensors/measured_yaw"}
         | {f"row_median/{k}/true_speed" for k in ("sensors", "sensed_angles", "sensed_rates")}
         | {
             f"{m}/{k}"
@@ -270,8 +271,12 @@ def test_kinematics_against_ground_truth(tmp_path) -> None:
     )
     assert set(document) == cases
     speed_errors = {}
-    for what in ("the odometry's (the slowest wheel)", "the best wheel's, chosen with the truth at each sample"):
-        line = next(line for line in completed.stdout.splitlines() if f"from the encoders, {what}," in line)
+    for what in (
+        "from the encoders, the odometry's (the slowest wheel)",
+        "from the encoders, the best wheel's, chosen with the truth at each sample",
+        "from the encoders' odometry fused with the IMU",
+    ):
+        line = next(line for line in completed.stdout.splitlines() if f"wheel 4's speed {what}," in line)
         speed_errors[what] = float(line.split("phase: all ")[1].split(" /")[0])
 
     # While wheel 4 climbs the wall the row median's direction is far from the ground's (measured
@@ -289,10 +294,13 @@ def test_kinematics_against_ground_truth(tmp_path) -> None:
         # degrees RMS from the true / the sensed joint state against the row median's 63.3 / 68.3).
         assert climbing_up(f"the front path's from the {what} joint") < 0.5 * row_median
     # The best wheel's is the odometry's own pick or a nearer one, at every sample.
-    assert (
-        speed_errors["the best wheel's, chosen with the truth at each sample"]
-        <= speed_errors["the odometry's (the slowest wheel)"]
-    )
+    encoders = speed_errors["from the encoders, the odometry's (the slowest wheel)"]
+    assert speed_errors["from the encoders, the best wheel's, chosen with the truth at each sample"] <= encoders
+    # The IMU fused in: measured when this was written, 0.036 m/s RMS against the encoders' 0.064
+    # on these three symmetric runs; and every row closer to the truth.
+    assert speed_errors["from the encoders' odometry fused with the IMU"] < 0.7 * encoders
+    for row in ("front", "middle", "rear"):
+        assert document["fusion/sensors"][row]["rms"] < document["odometry/sensors"][row]["rms"]
     for entry in document.values():
         assert {"front", "middle", "rear"} <= set(entry) and set(entry["scenarios"]) == {"up", "down", "diagonal"}
         assert all(set(entry[row]) == {"rms", "max"} for row in ("front", "middle", "rear"))
