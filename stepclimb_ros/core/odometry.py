@@ -17,8 +17,9 @@ wheel that spins out.
 
 With ``velocity_fusion`` on and a fresh IMU, the velocity is the back's IMU fused with that
 estimate (:mod:`stepclimb_ros.core.velocity_fusion`): the encoders' velocity corrects the
-integrated accelerometer, which carries the velocity through the surges where the wheels read
-wrong; the encoders' estimate stays in :attr:`OdometryEstimate.encoder_velocity`.
+integrated accelerometer, which carries the velocity through the wheels' sudden wrong readings
+(a smooth surge they miss only in part); the encoders' estimate stays in
+:attr:`OdometryEstimate.encoder_velocity`.
 
 The pose is integrated from that: the heading from the yaw rate (the IMU's, where there is one;
 without it the heading is held and its covariance says it is unknown), the position along the

@@ -225,7 +225,6 @@ class VelocityFusion:
         self._transition = np.eye(12)
         self.outliers = 0
         """Odometry velocities taken as outliers since the start."""
-
         self.restarts = 0
         """Restarts after a sample that was not finite or came after a gap."""
         self.reset()
@@ -240,9 +239,8 @@ class VelocityFusion:
             [0.0] * 3 + [START_ATTITUDE**2] * 3 + [START_GYRO_OFFSET**2] * 3 + [START_ACCELEROMETER_OFFSET**2] * 3
         )
         self._time = math.nan
-        self._rate_4 = np.zeros(3)
+        self._rate = np.zeros(3)
         """The last angular velocity, offset off, in the fusion's frame."""
-
         self._outlier = False
         self._outliers_since = math.nan
 
@@ -272,7 +270,7 @@ class VelocityFusion:
             if abs(float(np.linalg.norm(force)) - GRAVITY) <= START_TOLERANCE * GRAVITY:
                 self._rotation = _from_tilt(*tilt_of(*(float(v) for v in force)))
                 self._time = sample.time
-                self._rate_4 = self._rotation @ (gyro - self._gyro_offset)
+                self._rate = self._rotation @ (gyro - self._gyro_offset)
             return
         dt = sample.time - self._time
         if dt <= 0.0:
@@ -293,7 +291,7 @@ class VelocityFusion:
         covariance.flat[::13] += self._noise * dt  # the diagonal
         self._covariance = covariance
         self._rotation = self._rotation @ _exp(rate * dt)
-        self._rate_4 = self._rotation @ rate
+        self._rate = self._rotation @ rate
         self._time = sample.time
 
     def correct(self, velocity_4: Sequence[float]) -> None:
@@ -368,7 +366,7 @@ class VelocityFusion:
         return FusedVelocity(
             self._time,
             (float(wheel @ heading), float(wheel[2]), float(wheel @ right)),
-            float(self._rate_4[2]),
+            float(self._rate[2]),
             (
                 float(heading[0:2] @ horizontal @ heading[0:2]),
                 float(self._covariance[2, 2]),
@@ -387,7 +385,7 @@ class VelocityFusion:
     def _lever_velocity(self) -> NDArray[np.float64]:
         """``w x R r``: wheel 4's velocity relative to the IMU's."""
         assert self._rotation is not None
-        return _cross(self._rate_4, self._rotation @ self._lever)
+        return _cross(self._rate, self._rotation @ self._lever)
 
     def _restart(self) -> None:
         self.restarts += 1

@@ -211,3 +211,24 @@ def test_a_reference_the_driver_refuses_ramps_the_wheels_down_as_on_the_robot(ve
     assert result.rejected_references > 50 and "max_wheel_speed = 3" in result.last_rejection
     omega = np.abs(result.record.arrays()["omega"])
     assert omega.max() < 3.5 and omega[-1].max() < 1.0
+
+
+def test_velocity_fusion_in_the_params_reaches_the_climbs_odometry(vehicle, params_path) -> None:
+    """``velocity_fusion: true`` in joint_state_node's settings: the run's odometry takes the IMU's
+    samples, and ``body_velocity: odometry`` commands what the fused velocity says where wheel 4
+    goes faster than the command, as the node would."""
+    from stepclimb_ros.core.reference import BodyVelocity
+    from stepclimb_ros.sim.experiment import load_node_settings
+
+    settings = load_node_settings(params_path)
+    fused = {**settings, "joint_state_node": {**settings["joint_state_node"], "velocity_fusion": True}}
+    runs = [
+        run_climb(
+            vehicle, SimulationConfig(), Mode.CONFIGURATION, body_velocity=BodyVelocity.ODOMETRY, time_limit=3.5,
+            node_settings=node_settings,
+        ).record.arrays()
+        for node_settings in (settings, fused)
+    ]  # fmt: skip
+    # The same draw (a run is deterministic for its seed): only the odometry's velocity differs.
+    assert np.array_equal(runs[0]["time"], runs[1]["time"])
+    assert not np.array_equal(runs[0]["omega_ref"], runs[1]["omega_ref"])
