@@ -35,9 +35,9 @@ with the true orientation ``Exp(dtheta) R``.
 
 What that gives (``test/core/test_velocity_fusion.py``): the encoders reading 0.1 m/s low for
 0.2 s move the fused velocity by less than 0.02; but an error that grows smoothly is not an
-outlier, and the filter follows the encoders with a time constant of about 0.15 s (the settings'
-noises, tuned on the kinematics runs: a slower one, ``fusion_accelerometer_noise`` 0.01, drifted
-to 0.08 m/s RMS), so a surge the encoders miss for half a second is only partly carried.
+outlier: encoders drifting off at 0.1 m/s per second are trailed by at most 0.06 s and then
+followed exactly, the difference taken for the IMU's offsets (the settings' noises, tuned on the
+kinematics runs), so a surge the encoders miss for half a second is only partly carried.
 
 The IMU is where ``Chassis.centre`` is (the simulator's, the URDF's), with the back's axes. It
 starts at the first sample whose specific force is within 5 % of g, attitude from the

@@ -114,6 +114,22 @@ def test_encoders_that_stay_off_are_followed_after_outlier_time(vehicle) -> None
     assert max(abs(fused[0] - 0.15) for t, fused, _ in rows if t >= 2.0) < 0.01
 
 
+def test_encoders_that_drift_off_smoothly_are_followed(vehicle) -> None:
+    """Not an outlier: encoders drifting off at 0.1 m/s per second (wheel 4 at 0.25 m/s all along)
+    are trailed by at most 0.1 s (measured when this was written: 0.064 s) and then followed, the
+    difference taken for the IMU's offsets: what the fusion cannot tell from a drifting IMU."""
+    motion = Motion(vehicle, lambda t: np.array([0.25 * t, 0.0, 0.0]), lambda t: 0.0)
+    fusion = VelocityFusion(vehicle)
+
+    def drifting(t: float) -> float:
+        return 0.25 + (0.1 * (t - 1.0) if t > 1.0 else 0.0)
+
+    rows = _drive(fusion, motion, lambda t: np.array([drifting(t), 0.0, 0.0]), 2.5)
+    assert fusion.outliers == 0
+    assert max((drifting(t) - fused[0]) / 0.1 for t, fused, _ in rows if t > 1.0) < 0.1
+    assert max(abs(drifting(t) - fused[0]) for t, fused, _ in rows if t > 2.0) < 0.005
+
+
 def test_pitching_about_wheel_4_is_not_wheel_4_moving(vehicle) -> None:
     """The back rocks 0.2 rad at 1 Hz about wheel 4's axle, which stays put: the IMU moves at up to
     0.24 m/s, and the fused velocity of wheel 4 stays near zero (the lever arm is taken out)."""
