@@ -118,9 +118,10 @@ class JointStateNode(SettingsNode):
                 self.wheel_state_timeout = parameter.value
             elif parameter.name in attitude.SETTINGS and self.estimator.attitude is not None:
                 self.estimator.attitude.configure(**{parameter.name: parameter.value})
-            if parameter.name in velocity_fusion.SETTINGS or parameter.name == "imu_timeout":
-                # A new filter (its state restarts): its noises are in the covariance it has built.
-                self.odometry.fusion = VelocityFusion.from_settings(self.vehicle, values)
+        if any(p.name in velocity_fusion.SETTINGS or p.name == "imu_timeout" for p in changed):
+            # A new filter, once for the whole change (its state restarts): its noises are in the
+            # covariance it has built.
+            self.odometry.fusion = VelocityFusion.from_settings(self.vehicle, values)
 
     # -- the IMU -------------------------------------------------------------------------------
     def _on_imu(self, message: Imu) -> None:
