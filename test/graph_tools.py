@@ -131,11 +131,26 @@ that stopped or hung), never because the machine is slow. Measured here: 0.5-0.6
 lockstep on a 2-core machine, so 0.05 is ten times slower than that."""
 SIM_START_MARGIN = 30.0
 """s of wall time on top, for start-up (MuJoCo, DDS discovery) and a loaded machine."""
+DRAIN_WALL = 0.5
+"""s of wall time a wait that ran out of simulated time still takes what the executor has queued
+before it fails. The test's process is outside the lockstep: starved on a loaded machine, it may
+take a /clock past the deadline before the messages the graph sent inside it. What it then finds
+was at most this much wall time late (0.5 s of simulated time at 1x), the margin on every bound."""
 
 
 def sim_seconds(node) -> float:
     """``node``'s clock in seconds: simulated time when it runs with use_sim_time."""
     return node.get_clock().now().nanoseconds * 1e-9
+
+
+def _drained(executor: Executor, condition: Callable[[], bool]) -> bool:
+    """Whether ``condition()`` holds once the executor has taken what it has queued (DRAIN_WALL)."""
+    end = time.monotonic() + DRAIN_WALL
+    while time.monotonic() < end:
+        executor.spin_once(timeout_sec=0.01)
+        if condition():
+            return True
+    return False
 
 
 def spin_sim_until(
@@ -157,6 +172,8 @@ def spin_sim_until(
     while True:
         now = sim_seconds(clock_node)
         if now - start > sim_timeout:
+            if _drained(executor, condition):
+                return sim_seconds(clock_node) - start
             pytest.fail(f"timed out after {sim_timeout} s of simulated time waiting for {what}")
         if time.monotonic() > wall_end:
             pytest.fail(

@@ -81,6 +81,14 @@ TELEOP_ALLOWANCE = 0.5
 """s of simulated time for the teleop's last command to reach reference_node. The teleop is outside
 the lockstep: its messages take whatever wall time DDS and the node's executor take while the
 simulation runs on (runs measured 525-545 ms to zero, one 1000 ms in a fresh clone)."""
+DRIVING_HOLD = 0.2
+"""s of simulated time every reference must have been moving for the vehicle to count as driving."""
+DRIVING_TIMEOUT = 2.0 * TELEOP_ALLOWANCE + DRIVING_HOLD + 2.0
+"""s of simulated time from setting ``vx`` to a moving wheel_reference: the teleop's command reaching
+reference_node (the once-measured 1000 ms, twice TELEOP_ALLOWANCE), one 10 ms control period and the
+hold, with 2 s of margin for a loaded machine. A fixed 1 s window instead failed once, after the
+parameter faults in a fresh clone run beside two CPU-bound jobs (no moving reference in it); it was
+not reproduced alone or beside 1, 2 and 4 CPU burners."""
 STANDSTILL_SPEED = 0.2
 """rad/s: every wheel slower than this on wheel_states is a vehicle standing still."""
 STANDSTILL_HOLD = 0.2
@@ -179,6 +187,29 @@ class Monitor:
     def spin(self, seconds: float) -> float:
         """Spin for ``seconds`` of simulated time, commanding ``vx`` at 50 Hz; returns when it started."""
         return spin_sim(self.executor, self.node, seconds, every=self.drive)
+
+    def wait_driving(self, what: str) -> float:
+        """Until every wheel_reference received in the last DRIVING_HOLD s, since the wait started,
+        is a moving one (commanding ``vx``, set non-zero first), within DRIVING_TIMEOUT; returns when
+        it started. Receive times come in the clock's 5 ms steps: the zero before the first moving
+        reference can share its time, and a silence timed from then would find that zero."""
+        start = self.now()
+
+        def moving() -> bool:
+            now = self.now()
+            received = [(t, m) for t, m in self.references if t >= start]
+            held = [m for t, m in received if t >= now - DRIVING_HOLD]
+            return bool(held) and received[0][0] <= now - DRIVING_HOLD and all(any(m.velocity) for m in held)
+
+        spin_sim_until(
+            self.executor,
+            self.node,
+            moving,
+            DRIVING_TIMEOUT,
+            what,
+            every=self.drive,
+        )
+        return start
 
     def wait_standstill(self) -> None:
         """Until every wheel has been slower than STANDSTILL_SPEED for STANDSTILL_HOLD s (commanding
@@ -385,10 +416,7 @@ def _cmd_vel_cases(campaign: Campaign, monitor: Monitor) -> None:
         )
     with campaign.case("cmd_vel silence: references zero within cmd_vel_timeout"):
         monitor.vx = 0.05
-        monitor.spin(1.0)
-        assert any(any(m.velocity) for m in monitor.since(monitor.references, monitor.now() - 0.2)), (
-            "not driving before the silence"
-        )
+        monitor.wait_driving("a moving reference before the silence")
         silent = monitor.now()
         spin_sim(monitor.executor, monitor.node, 1.5)  # no cmd_vel
         monitor.vx = 0.0
@@ -651,11 +679,9 @@ def _parameter_cases(campaign: Campaign, monitor: Monitor) -> None:
                 node.destroy_client(client)
     with campaign.case("after every parameter fault: the graph runs on and drives"):
         monitor.vx = 0.05
-        start = monitor.spin(1.0)
+        start = monitor.wait_driving("a moving reference after the parameter faults")
+        monitor.spin(0.5)
         monitor.vx = 0.0
-        assert any(any(m.velocity) for m in monitor.since(monitor.references, start)), (
-            "no reference after the parameter faults"
-        )
         assert_bounded(monitor, start)
 
 
