@@ -38,6 +38,12 @@ phase; the sideways wheels 2 and 6 are left out):
   odometry`` computes with ``velocity_fusion: true``. Unscaled.
 * ``fusion/sensors/measured_yaw``: the same, with the yaw rate the fusion measures in the body
   twist instead of the command's (none): what the reference would need of the gyro. Unscaled.
+* ``fusion/true_joints``: the true joint state, with wheel 4's velocity vector and the yaw rate from
+  the fusion (as ``fusion/sensors/measured_yaw``): what the fused velocity costs alone. Unscaled.
+* ``true_velocity/sensors``: the emulated sensors through the joint-state filter, with wheel 4's
+  true velocity vector and the frame's true yaw rate: what sensing the joints costs alone once the
+  velocity is known (``row_median/sensors/true_speed`` keeps the row median's direction, which
+  is worked out from the same sensed joints). Unscaled.
 * ``front_path/true_speed``: true joint states, wheel 4's true speed, the direction of
   :mod:`stepclimb_ros.core.front_path` (the front row's path placed by wheel 4's true distance)
   where it gives one, the row median's elsewhere. Unscaled.
@@ -135,6 +141,8 @@ def case_names() -> list[str]:
         "odometry/best_wheel",
         "fusion/sensors",
         "fusion/sensors/measured_yaw",
+        "fusion/true_joints",
+        "true_velocity/sensors",
         "front_path/true_speed",
         "front_path/sensors",
         "front_path/sensors/scaled",
@@ -237,7 +245,7 @@ class _Observer:
         sensed_direction_error = path_direction_error = math.nan
         path_unscaled = path_scaled = unknown
         measured_speed = best_speed = fused_speed = math.nan
-        fused_case = fused_yaw_case = unknown
+        fused_case = fused_yaw_case = fused_true_joints = true_velocity_case = unknown
         if sensed:  # the joint state as sensed, wheel 4's velocity from the encoders' odometry
             sensed_angles, sensed_rates = [e.angle for e in estimates], [e.rate for e in estimates]
             joint_states = ((sensed_angles, sensed_rates), (sensed_angles, rates), (angles, sensed_rates))
@@ -249,6 +257,9 @@ class _Observer:
                 at_true_speed[name] = compute(
                     turning, case_angles, case_rates, reference_velocity=direction.tolist()
                 ).omega_unscaled
+            true_velocity_case = compute(
+                turning, sensed_angles, sensed_rates, reference_velocity=v4.tolist()
+            ).omega_unscaled
             odometry = self.odometry.update(now, true.encoder.tolist(), sensed_angles, sensed_rates)
             path = self.paths["sensed"].update(now, sensed_angles, odometry.velocity[0])
             result = compute(
@@ -268,8 +279,12 @@ class _Observer:
                 assert self.fused_odometry.fusion is not None
                 estimate = self.fused_odometry.fusion.estimate()
                 yaw_rate = 0.0 if estimate is None else estimate.yaw_rate
+                measured_turning = BodyTwist(self.v0, 0.0, yaw_rate)
                 fused_yaw_case = compute(
-                    BodyTwist(self.v0, 0.0, yaw_rate), sensed_angles, sensed_rates, reference_velocity=fused.velocity
+                    measured_turning, sensed_angles, sensed_rates, reference_velocity=fused.velocity
+                ).omega_unscaled
+                fused_true_joints = compute(
+                    measured_turning, angles, rates, reference_velocity=fused.velocity
                 ).omega_unscaled
             result = compute(command, sensed_angles, sensed_rates, reference_velocity=odometry.velocity)
             unscaled, scaled, measured_speed = result.omega_unscaled, result.omega, odometry.speed
@@ -287,6 +302,8 @@ class _Observer:
         self.trace.fusion_speed.append(fused_speed)
         cases["fusion/sensors"].append(fused_case)
         cases["fusion/sensors/measured_yaw"].append(fused_yaw_case)
+        cases["fusion/true_joints"].append(fused_true_joints)
+        cases["true_velocity/sensors"].append(true_velocity_case)
         self.trace.true_speed.append(true_speed)
         cases["odometry/sensors"].append(unscaled)
         cases["odometry/sensors/scaled"].append(scaled)

@@ -261,7 +261,7 @@ def test_kinematics_against_ground_truth(tmp_path) -> None:
     document = json.loads((tmp_path / "k.json").read_text())
     cases = (
         {"fixed", "exact", "oracle", "odometry/sensors", "odometry/sensors/scaled", "odometry/best_wheel"}
-        | {"fusion/sensors", "fusion/sensors/measured_yaw"}
+        | {"fusion/sensors", "fusion/sensors/measured_yaw", "fusion/true_joints", "true_velocity/sensors"}
         | {f"row_median/{k}/true_speed" for k in ("sensors", "sensed_angles", "sensed_rates")}
         | {
             f"{m}/{k}"
@@ -301,6 +301,14 @@ def test_kinematics_against_ground_truth(tmp_path) -> None:
     assert speed_errors["from the encoders' odometry fused with the IMU"] < 0.7 * encoders
     for row in ("front", "middle", "rear"):
         assert document["fusion/sensors"][row]["rms"] < document["odometry/sensors"][row]["rms"]
+    # Where the rest comes from (measured when this was written, front / middle / rear): the true
+    # joint state with the fused velocity 0.64 / 0.56 / 0.45, the sensed joints with the true
+    # velocity 0.79 / 0.13 / 0.25. The middle row's error is the velocity's; the sensed joints'
+    # on the front row is the step down's (1.07 there, 0.58 up).
+    velocity_known = document["true_velocity/sensors"]
+    assert velocity_known["middle"]["rms"] < 0.5 * document["fusion/true_joints"]["middle"]["rms"]
+    front = {name: velocity_known["scenarios"][name]["front"]["rms"] for name in ("up", "down")}
+    assert front["down"] > 1.5 * front["up"], front
     for entry in document.values():
         assert {"front", "middle", "rear"} <= set(entry) and set(entry["scenarios"]) == {"up", "down", "diagonal"}
         assert all(set(entry[row]) == {"rms", "max"} for row in ("front", "middle", "rear"))
