@@ -188,6 +188,15 @@ class Monitor:
         """Spin for ``seconds`` of simulated time, commanding ``vx`` at 50 Hz; returns when it started."""
         return spin_sim(self.executor, self.node, seconds, every=self.drive)
 
+    def held(self, records: list, since: float, hold: float) -> list | None:
+        """The messages of ``records`` received in the last ``hold`` s, or None while those received
+        from ``since`` on do not yet reach back ``hold`` s."""
+        now = self.now()
+        received = [(t, m) for t, m in records if t >= since]
+        if not received or received[0][0] > now - hold:
+            return None
+        return [m for t, m in received if t >= now - hold]
+
     def wait_driving(self, what: str) -> float:
         """Until every wheel_reference received in the last DRIVING_HOLD s, since the wait started,
         is a moving one (commanding ``vx``, set non-zero first), within DRIVING_TIMEOUT; returns when
@@ -196,10 +205,8 @@ class Monitor:
         start = self.now()
 
         def moving() -> bool:
-            now = self.now()
-            received = [(t, m) for t, m in self.references if t >= start]
-            held = [m for t, m in received if t >= now - DRIVING_HOLD]
-            return bool(held) and received[0][0] <= now - DRIVING_HOLD and all(any(m.velocity) for m in held)
+            held = self.held(self.references, start, DRIVING_HOLD)
+            return bool(held) and all(any(m.velocity) for m in held)
 
         spin_sim_until(
             self.executor,
@@ -216,13 +223,8 @@ class Monitor:
         ``vx``, which a case at standstill sets to zero first)."""
 
         def standing() -> bool:
-            now = self.now()
-            recent = [m for t, m in self.wheel_states if t >= now - STANDSTILL_HOLD]
-            return (
-                bool(self.wheel_states)
-                and self.wheel_states[0][0] <= now - STANDSTILL_HOLD
-                and all(abs(v) < STANDSTILL_SPEED for m in recent for v in m.velocity)
-            )
+            held = self.held(self.wheel_states, -math.inf, STANDSTILL_HOLD)
+            return held is not None and all(abs(v) < STANDSTILL_SPEED for m in held for v in m.velocity)
 
         spin_sim_until(
             self.executor,
