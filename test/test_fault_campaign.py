@@ -206,7 +206,9 @@ class Monitor:
 
         def moving() -> bool:
             held = self.held(self.references, start, DRIVING_HOLD)
-            return bool(held) and all(any(m.velocity) for m in held)
+            if not held:
+                return False
+            return all(any(m.velocity) for m in held)
 
         spin_sim_until(
             self.executor,
