@@ -61,6 +61,8 @@ if TYPE_CHECKING:
     from stepclimb_ros.core.vehicle import Vehicle
 
 ChoiceT = TypeVar("ChoiceT", bound=enum.Enum)
+AxleGroup = tuple[float, float, float, tuple[tuple[int, float, float, float], ...]]
+"""A carrier's wheels on one axle at rest: the axle, then per wheel ``(index, rest position)``."""
 
 
 class Mode(str, enum.Enum):
@@ -178,18 +180,12 @@ class ReferenceGenerator:
             (carrier, q, float(q[0]), float(q[2]), tuple(map(float, d)), e)
             for carrier, q, d, e in zip(self.model.carriers, self.model.offsets, self._drive, self.model.axles)
         )
-        self._by_carrier = tuple(
-            tuple(
-                (i, *q, *e)
-                for i, (k, q, e) in enumerate(zip(self.model.carriers, self.model.offsets, self.model.axles))
-                if k == carrier
-            )
-            for carrier in range(len(self.model.link_names))
-        )
-        """Per carrier, its wheels: ``(index, rest position, axle at rest)``, so the hot loop reads
-        each carrier's motion once."""
-        self._wheel_rows = {row[0]: row for rows in self._by_carrier for row in rows}
-        """The same rows by wheel index."""
+        self._wheel_rows = {i: (i, *q, *e) for i, (q, e) in enumerate(zip(self.model.offsets, self.model.axles))}
+        """Per wheel index: ``(index, rest position, axle at rest)``."""
+        self._by_carrier = tuple(self._axle_groups(carrier) for carrier in range(len(self.model.link_names)))
+        """Per carrier, its wheels grouped by their axle at rest: ``(axle, ((index, rest position),
+        ...))``, so the hot loop reads each carrier's motion once and turns each axle once (the
+        prototype's seven wheels have three: the back's forward and sideways ones, the front's)."""
         self._travel_cache: tuple[tuple[float, float, float], float, tuple[tuple[float, float, bool], ...]] = (
             (math.nan,) * 3,
             0.0,
@@ -198,6 +194,16 @@ class ReferenceGenerator:
         self._rows = self.model.rows()
         """Per wheel row (the description's groups): ``(carrier, share of the row's wheels, centroid
         of those wheels at rest)`` for each carrier in it; the row's mean velocity is affine in them."""
+
+    def _axle_groups(self, carrier: int) -> tuple[AxleGroup, ...]:
+        """``carrier``'s wheels grouped by their axle at rest (see ``_by_carrier``)."""
+        wheels: dict[tuple[float, float, float], list[tuple[int, float, float, float]]] = {}
+        for i, (k, (qx, qy, qz), (ex, ey, ez)) in enumerate(
+            zip(self.model.carriers, self.model.offsets, self.model.axles)
+        ):
+            if k == carrier:
+                wheels.setdefault((float(ex), float(ey), float(ez)), []).append((i, float(qx), float(qy), float(qz)))
+        return tuple((*axle, tuple(rows)) for axle, rows in wheels.items())
 
     def nominal_velocity(self, twist: BodyTwist) -> NDArray[np.float64]:
         """Wheel-centre velocities the command asks for at rest links, shape (wheels, 3)."""
@@ -324,44 +330,47 @@ class ReferenceGenerator:
             (c0, c1, c2),
             (sx, sy, sz),
             (a0, a1, a2, a3, a4, a5, a6, a7, a8),
-        ), wheels in zip(carriers, self._by_carrier):
+        ), axles in zip(carriers, self._by_carrier):
             c0, c1, c2 = c0 + ux, c1 + uy, c2 + uz
-            for i, qx, qy, qz, ex_, ey_, ez_ in wheels:
-                v0 = m0 * qx + m1 * qy + m2 * qz + c0
-                v1 = m3 * qx + m4 * qy + m5 * qz + c1
-                v2 = m6 * qx + m7 * qy + m8 * qz + c2
-                speed_sq = v0 * v0 + v1 * v1 + v2 * v2
-                if speed_sq > fastest_sq:  # max(), without its call: the same for every input, NaN too
-                    fastest_sq = speed_sq
-                hx, hz, backwards = travel[i]
-                along = v0 * hx + v2 * hz
-                slope = hypot(along, v1)
-                # The ground is below the wheel, or ahead of it while it rises (a wall): a rising
-                # wheel climbs forward unless it moves back faster than it rises.
-                sign = -1.0 if along + (v1 if v1 > 0.0 else 0.0) < 0.0 else 1.0
-                # Eq. (6): the ground's normal n lies in the plane of travel, perpendicular to the velocity.
-                if slope > 0.0:
-                    gx, gy, gz = -sign * v1 * hx / slope, sign * along / slope, -sign * v1 * hz / slope
-                else:
-                    gx, gy, gz = 0.0, 1.0, 0.0
-                # The axle turned with the carrier; the wheel pushes its centre along t = e × n (its
-                # rim at the contact), its rollers carry the rest.
+            for ex_, ey_, ez_, wheels in axles:
+                # The axle turned with the carrier, and Eq. (17)'s sigma term: one per carrier and axle.
                 ex = a0 * ex_ + a1 * ey_ + a2 * ez_
                 ey = a3 * ex_ + a4 * ey_ + a5 * ez_
                 ez = a6 * ex_ + a7 * ey_ + a8 * ez_
-                tx, ty, tz = ey * gz - ez * gy, ez * gx - ex * gz, ex * gy - ey * gx
-                tt = tx * tx + ty * ty + tz * tz
-                drive = (v0 * tx + v1 * ty + v2 * tz) / tt if tt > 1e-12 else 0.0
-                # Eq. (18)'s alpha in the wheel's own frame (x along d): mirrored for a wheel driving backwards.
-                alpha = atan2(-sign * v1, sign * along)
-                rows[i] = (
-                    v0,
-                    v1,
-                    v2,
-                    -alpha if backwards else alpha,
-                    drive * inverse_radius,
-                    -(sx * ex + sy * ey + sz * ez),
-                )
+                spin = -(sx * ex + sy * ey + sz * ez)
+                for i, qx, qy, qz in wheels:
+                    v0 = m0 * qx + m1 * qy + m2 * qz + c0
+                    v1 = m3 * qx + m4 * qy + m5 * qz + c1
+                    v2 = m6 * qx + m7 * qy + m8 * qz + c2
+                    speed_sq = v0 * v0 + v1 * v1 + v2 * v2
+                    if speed_sq > fastest_sq:  # max(), without its call: the same for every input, NaN too
+                        fastest_sq = speed_sq
+                    hx, hz, backwards = travel[i]
+                    along = v0 * hx + v2 * hz
+                    slope = hypot(along, v1)
+                    # The ground is below the wheel, or ahead of it while it rises (a wall): a rising
+                    # wheel climbs forward unless it moves back faster than it rises.
+                    sign = -1.0 if along + (v1 if v1 > 0.0 else 0.0) < 0.0 else 1.0
+                    # Eq. (6): the ground's normal n lies in the plane of travel, perpendicular to the velocity.
+                    if slope > 0.0:
+                        gx, gy, gz = -sign * v1 * hx / slope, sign * along / slope, -sign * v1 * hz / slope
+                    else:
+                        gx, gy, gz = 0.0, 1.0, 0.0
+                    # The wheel pushes its centre along t = e × n (its rim at the contact), its
+                    # rollers carry the rest.
+                    tx, ty, tz = ey * gz - ez * gy, ez * gx - ex * gz, ex * gy - ey * gx
+                    tt = tx * tx + ty * ty + tz * tz
+                    drive = (v0 * tx + v1 * ty + v2 * tz) / tt if tt > 1e-12 else 0.0
+                    # Eq. (18)'s alpha in the wheel's own frame (x along d): mirrored for a wheel driving backwards.
+                    alpha = atan2(-sign * v1, sign * along)
+                    rows[i] = (
+                        v0,
+                        v1,
+                        v2,
+                        -alpha if backwards else alpha,
+                        drive * inverse_radius,
+                        spin,
+                    )
         # Eq. (14) and c = min c_i: only the fastest wheel can set it.
         c = math.sqrt(bound_sq / fastest_sq) if fastest_sq > bound_sq else 1.0
         if not math.isfinite(fastest_sq):  # finite but huge input overflowed: never a wheel command
