@@ -155,6 +155,7 @@ joint_state_node:
     publish_rate: 100.0                  # Hz; 1 .. 1000; read-only
     sensor_timeout: 0.1                  # s; 0.005 .. 5
     rate_filter_bandwidth: 10.0          # Hz; 0.1 .. 100
+    rate_filter_gate: 0.0                # rad; 0 .. 1
     link_rates_from_imu: false           # true: the front link's rates in the ground frame, the gyro's share out (with an imu)
     # the back's IMU on `imu`, where there is one (core/attitude.py)
     imu_timeout: 0.05                    # s; 0.005 .. 5

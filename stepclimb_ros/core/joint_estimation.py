@@ -20,6 +20,21 @@ differences (0.049 vs 0.28 rad/s standard deviation); a rate step settles to wit
 on a 0.3 rad, 0.5 Hz swing the rms rate error is 0.074 rad/s against 0.27 for differences. 5 Hz
 rejects 16x but settles in 0.11 s; 2 Hz rejects 59x but lags the swing worse than differencing.
 
+**Restarted at an impact** (``rate_filter_gate``, rad; 0, the default, never): a sample farther
+than the gate from the filter's prediction restarts it, the angle at the sample and the rate the
+difference of the last two samples, which has no lag, only noise (``sqrt(2) sigma / dt``). A
+link that lands, or a back that stops on the floor, changes its rate within one sample; the
+filter alone takes 50-80 ms to follow, overshooting on the way (type 2). Only the
+potentiometers' filters restart, and the ground-frame ones of ``link_rates_from_imu``: a tilt
+sensor is an inclinometer, which reads the back's acceleration at an impact as tilt, and a
+restart would pass it on unfiltered. Measured (test/core/test_joint_estimation.py, 1 mrad of
+noise, a 4 mrad gate): a joint stopping dead from 5 rad/s reads within 0.05 rad/s of zero from
+the first sample after, where the filter alone still reads 3.9, 2.8 and 1.8 rad/s; at rest it
+restarts on 17 of 2000 samples (a restart's rate is a difference, which makes the next
+prediction noisier) and the rate's noise is 0.043 rad/s against 0.023. What it changes in the
+simulator, against the wheels' true no-slip rates and in closed loop: doc/results.md ("A restart
+at the impact").
+
 A sample is never used when it is not finite or outside the joint's declared range (after
 calibration); a joint whose last valid sample is older than the sensor timeout is ``silent``.
 
@@ -75,6 +90,14 @@ SETTINGS = Schema(
     Setting("sensor_timeout", 0.1, "time without a valid reading before a joint is silent", "s", (0.005, 5.0)),
     Setting("rate_filter_bandwidth", 10.0, "bandwidth of the joint-rate filter (module docstring)", "Hz", (0.1, 100.0)),
     Setting(
+        "rate_filter_gate",
+        0.0,
+        "a sample this far from the rate filter's prediction restarts it from its last two samples "
+        "(an impact; module docstring); 0: never",
+        "rad",
+        (0.0, 1.0),
+    ),
+    Setting(
         "link_rates_from_imu",
         False,
         "the rates of the links hung from the back filtered in the ground frame, the gyro's share taken out "
@@ -89,6 +112,7 @@ CALIBRATION = Schema(
 )
 """One joint's calibration, under ``calibration.<joint>.``."""
 DEFAULT_BANDWIDTH_HZ = SETTINGS.number("rate_filter_bandwidth")
+DEFAULT_GATE = SETTINGS.number("rate_filter_gate")
 
 
 INPUT_SOURCES = Schema(
@@ -157,37 +181,57 @@ class JointCalibration:
 
 
 class RateFilter:
-    """Critically damped alpha-beta filter for one joint (see the module docstring)."""
+    """Critically damped alpha-beta filter for one joint, restarted at an impact where ``gate`` is
+    set (see the module docstring)."""
 
-    def __init__(self, bandwidth_hz: float = DEFAULT_BANDWIDTH_HZ) -> None:
+    def __init__(self, bandwidth_hz: float = DEFAULT_BANDWIDTH_HZ, gate: float = DEFAULT_GATE) -> None:
         self.bandwidth_hz = check_bandwidth(bandwidth_hz)
+        self.gate = check_gate(gate)
+        """rad: a sample farther than this from the prediction restarts the filter; 0: never."""
         self.angle = math.nan
         self.rate = 0.0
         self.time = math.nan
+        self.sample = math.nan
+        """The last sample taken, rad."""
+        self.restarts = 0
+        """How many samples restarted the filter since it was made."""
 
     def reset(self) -> None:
-        self.angle, self.rate, self.time = math.nan, 0.0, math.nan
+        self.angle, self.rate, self.time, self.sample = math.nan, 0.0, math.nan, math.nan
 
     def update(self, time: float, angle: float) -> None:
         """Take one sample (s, rad). The first sample after a reset starts the filter at rest there."""
         if math.isnan(self.time):
-            self.angle, self.rate, self.time = angle, 0.0, time
+            self.angle, self.rate, self.time, self.sample = angle, 0.0, time, angle
             return
         dt = time - self.time
         if dt <= 0.0:
             return  # a repeated or reordered sample carries no rate information
-        theta = math.exp(-2.0 * math.pi * self.bandwidth_hz * dt)
         predicted = self.angle + self.rate * dt
         error = angle - predicted
-        self.angle = predicted + (1.0 - theta * theta) * error
-        self.rate += (1.0 - theta) ** 2 * error / dt
-        self.time = time
+        if 0.0 < self.gate < abs(error):
+            # An impact: the filter's memory of the motion before it is wrong now. Start again
+            # from the last two samples (their difference has no lag, only noise).
+            self.rate = (angle - self.sample) / dt
+            self.angle = angle
+            self.restarts += 1
+        else:
+            theta = math.exp(-2.0 * math.pi * self.bandwidth_hz * dt)
+            self.angle = predicted + (1.0 - theta * theta) * error
+            self.rate += (1.0 - theta) ** 2 * error / dt
+        self.time, self.sample = time, angle
 
 
 def check_bandwidth(bandwidth_hz: float) -> float:
     if not (math.isfinite(bandwidth_hz) and bandwidth_hz > 0.0):
         raise JointInputError(f"rate_filter_bandwidth = {bandwidth_hz!r}: expected a positive number of Hz")
     return float(bandwidth_hz)
+
+
+def check_gate(gate: float) -> float:
+    if not (math.isfinite(gate) and gate >= 0.0):
+        raise JointInputError(f"rate_filter_gate = {gate!r}: expected 0 (never) or a positive angle in rad")
+    return float(gate)
 
 
 class JointStatus(str, enum.Enum):
@@ -245,6 +289,7 @@ class JointStateEstimator:
             (back.pitch_joint, back.roll_joint),
             carried,
             bool(values["link_rates_from_imu"]),
+            float(values["rate_filter_gate"]),
         )
 
     def __init__(
@@ -257,6 +302,7 @@ class JointStateEstimator:
         back: tuple[str, str] | None = None,
         carried: Mapping[str, str] | None = None,
         link_rates_from_imu: bool = False,
+        rate_filter_gate: float = DEFAULT_GATE,
     ) -> None:
         """``attitude`` and ``back`` (the back's pitch and roll joints): the IMU fusion that gives
         those two joints while its samples are fresh (module docstring). ``carried``: each joint
@@ -278,6 +324,7 @@ class JointStateEstimator:
         self._link_rates_from_imu = link_rates_from_imu
         self.ground_filters = {name: RateFilter(bandwidth_hz) for name in self.carried}
         """Per carried joint, the link's angle in the ground frame (module docstring)."""
+        self.set_gate(rate_filter_gate)
         self._ground_start: dict[str, float] = {}
         """Per carried joint, the time of its ground filter's first sample since it restarted."""
         self.sensor_timeout = sensor_timeout
@@ -312,6 +359,20 @@ class JointStateEstimator:
         check_bandwidth(bandwidth_hz)
         for rate_filter in (*self.filters.values(), *self.ground_filters.values()):
             rate_filter.bandwidth_hz = bandwidth_hz
+
+    def set_gate(self, gate: float) -> None:
+        """``rate_filter_gate`` for the potentiometers' filters (0: never restart). A tilt sensor's
+        never restart: an inclinometer reads the back's acceleration at an impact as tilt, and a
+        restart would pass it on unfiltered (module docstring)."""
+        check_gate(gate)
+        gated = [self.filters[name] for name, joint in self.joints.items() if joint.sensor != "tilt"]
+        for rate_filter in (*gated, *self.ground_filters.values()):
+            rate_filter.gate = gate
+
+    @property
+    def restarts(self) -> int:
+        """Samples that restarted a joint's rate filter (``rate_filter_gate``), over every joint."""
+        return sum(f.restarts for f in self.filters.values()) + sum(f.restarts for f in self.ground_filters.values())
 
     def update(self, time: float, raw: Mapping[str, float]) -> list[str]:
         """Take raw readings (sensor units) sampled at ``time``; returns one line per rejected reading.

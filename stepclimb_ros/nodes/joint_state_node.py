@@ -110,6 +110,8 @@ class JointStateNode(SettingsNode):
                 self.estimator.set_calibration(joint, _calibration(joint, values))
             elif parameter.name == "rate_filter_bandwidth":
                 self.estimator.set_bandwidth(parameter.value)
+            elif parameter.name == "rate_filter_gate":
+                self.estimator.set_gate(parameter.value)
             elif parameter.name == "link_rates_from_imu":
                 self.estimator.link_rates_from_imu = parameter.value
             elif parameter.name == "sensor_timeout":
@@ -316,6 +318,7 @@ class JointStateNode(SettingsNode):
         values.update(
             samples_accepted=self.estimator.samples_accepted, samples_rejected=self.estimator.samples_rejected,
             last_rejection=self.estimator.last_rejection, messages_published=self._published,
+            rate_filter_restarts=self.estimator.restarts,
         )  # fmt: skip
         self.report(level, "joints", summary, values, hardware_id=self.source.description)
 

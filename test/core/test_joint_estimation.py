@@ -7,9 +7,11 @@ import math
 import numpy as np
 import pytest
 
+from stepclimb_ros.core import attitude
 from stepclimb_ros.core.errors import JointInputError
 from stepclimb_ros.core.joint_estimation import (
     DEFAULT_BANDWIDTH_HZ,
+    SETTINGS,
     JointCalibration,
     JointStateEstimator,
     JointStatus,
@@ -20,8 +22,11 @@ DT = 0.01  # 100 Hz, the sensor board's rate
 NOISE = 0.002  # rad: a potentiometer through a 12-bit ADC with some pick-up
 
 
-def _run(signal: np.ndarray, bandwidth: float = DEFAULT_BANDWIDTH_HZ) -> np.ndarray:
-    rate_filter = RateFilter(bandwidth)
+def _run(signal: np.ndarray, bandwidth: float = DEFAULT_BANDWIDTH_HZ, gate: float = 0.0) -> np.ndarray:
+    return _run_filter(signal, RateFilter(bandwidth, gate))
+
+
+def _run_filter(signal: np.ndarray, rate_filter: RateFilter) -> np.ndarray:
     rates = []
     for i, value in enumerate(signal):
         rate_filter.update(i * DT, float(value))
@@ -71,6 +76,66 @@ def test_irregular_samples_keep_the_rate() -> None:
 def test_bad_bandwidth_is_refused(bandwidth: float) -> None:
     with pytest.raises(JointInputError, match="rate_filter_bandwidth"):
         RateFilter(bandwidth)
+
+
+POTENTIOMETER_NOISE = 0.001  # rad: simulation.potentiometer_noise, the default the gate is measured at
+GATE = 0.004  # rad: the setting measured in doc/results.md, 4x that noise
+
+
+def test_gate_restarts_the_filter_at_an_impact() -> None:
+    """A joint turning at 5 rad/s stops dead (a link landing): with the gate the rate is the last
+    two samples' from the first sample after the stop; the filter alone still reads 1.8-3.9 rad/s
+    three samples later (measured)."""
+    t = np.arange(0.0, 2.0, DT)
+    angle = np.where(t < 1.0, 5.0 * t, 5.0) + np.random.default_rng(5).normal(0.0, POTENTIOMETER_NOISE, t.size)
+    stop = int(round(1.0 / DT))  # the last sample of the turn
+    gated = RateFilter(gate=GATE)
+    gated_rates = _run_filter(angle, gated)
+    plain_rates = _run(angle)
+    assert gated.restarts >= 1
+    assert np.abs(gated_rates[stop + 1 : stop + 11]).max() < 0.2  # measured 0.05: the differences' noise
+    assert plain_rates[stop + 1 : stop + 4].min() > 1.5  # measured 3.91, 2.76, 1.82
+    assert gated_rates[stop - 5 : stop].tolist() == pytest.approx(plain_rates[stop - 5 : stop].tolist(), abs=0.05)
+
+
+def test_gate_costs_little_noise_at_rest() -> None:
+    """At rest with the potentiometer's noise the gate restarts on under 2 % of the samples
+    (measured 17 of 2000: a restart's rate is a difference, which makes the next prediction
+    noisier) and the rate's noise stays under 0.06 rad/s (measured 0.043 against 0.023)."""
+    noise = np.random.default_rng(7).normal(0.0, POTENTIOMETER_NOISE, 2000)
+    gated = RateFilter(gate=GATE)
+    gated_noise = _run_filter(noise, gated)[200:].std()
+    assert gated.restarts < 0.02 * noise.size
+    assert gated_noise < 0.06
+    assert gated_noise < 2.5 * _run(noise)[200:].std()
+
+
+@pytest.mark.parametrize("gate", [-0.001, math.nan, math.inf])
+def test_bad_gate_is_refused(gate: float) -> None:
+    with pytest.raises(JointInputError, match="rate_filter_gate"):
+        RateFilter(gate=gate)
+
+
+def test_gate_reaches_the_potentiometers_only(vehicle) -> None:
+    """``rate_filter_gate`` from the settings and at run time: the potentiometers' filters and the
+    ground-frame ones (``link_rates_from_imu``) restart, the tilt sensors' never (an inclinometer
+    reads the back's acceleration at an impact as tilt)."""
+    values = {**attitude.SETTINGS.values({}), **SETTINGS.values({"rate_filter_gate": GATE})}
+    estimator = JointStateEstimator.from_settings(vehicle, values)
+    sensors = {joint.name: joint.sensor for joint in vehicle.joints}
+    gates = {name: f.gate for name, f in estimator.filters.items()}
+    assert gates == {name: (0.0 if sensors[name] == "tilt" else GATE) for name in gates}
+    assert {f.gate for f in estimator.ground_filters.values()} == {GATE}
+    estimator.set_gate(0.0)
+    assert {f.gate for f in (*estimator.filters.values(), *estimator.ground_filters.values())} == {0.0}
+    with pytest.raises(JointInputError, match="rate_filter_gate"):
+        estimator.set_gate(-1.0)
+    estimator.set_gate(GATE)
+    for i in range(20):  # front_pitch starts turning at 2 rad/s, then stops dead
+        estimator.update(i * DT, {"front_pitch": 0.02 * min(i, 10)})
+    assert estimator.restarts == 2  # the start and the stop
+    front = {e.name: e for e in estimator.estimates(19 * DT)}["front_pitch"]
+    assert front.rate == pytest.approx(0.0, abs=1e-9)
 
 
 def test_calibration_offset_gain_sign() -> None:

@@ -285,6 +285,38 @@ def test_link_rates_from_imu_is_set_at_run_time(rig) -> None:
     assert not result.successful and node.estimator.link_rates_from_imu is True
 
 
+def test_rate_filter_gate_set_at_run_time_follows_a_joint_that_stops_dead(rig) -> None:
+    """``rate_filter_gate`` at run time: a front link turning at 1 rad/s that stops dead reads
+    0 rad/s from the first samples after the stop (the filter alone took 26 frames to get under
+    1e-6), and diagnostics count the restarts; a negative gate is refused, naming it."""
+    node, board, executor, states, diagnostics = rig
+    refused = node.set_parameters([Parameter("rate_filter_gate", value=-0.001)])[0]
+    assert not refused.successful and "rate_filter_gate" in refused.reason
+    assert node.set_parameters([Parameter("rate_filter_gate", value=0.004)])[0].successful
+    assert node.estimator.filters["front_pitch"].gate == 0.004
+    held = []
+
+    def turn_then_stop() -> None:
+        if board.time < 0.4:
+            board.angles["front_pitch"] = 0.1 + board.time  # 10 mrad a frame: every frame beyond the gate at first
+        else:
+            held.append(board.time)
+        board.send()
+
+    def front_rate() -> float:
+        return dict(zip(states[-1].name, states[-1].velocity))["front_pitch"] if states else math.nan
+
+    spin_until(executor, lambda: len(held) > 0 and abs(front_rate()) < 1e-6, 5.0, "a rate of 0", every=turn_then_stop)
+    assert len(held) <= 5  # the stop's frame, and the time a joint_states takes to come
+    spin_until(
+        executor,
+        lambda: any(int(value(s, "rate_filter_restarts")) >= 1 for s in statuses(diagnostics, DIAGNOSTICS)),
+        5.0,
+        "diagnostics counting a restart",
+        every=board.send,
+    )
+
+
 def test_velocity_fusion_set_at_run_time_fuses_the_imu_into_odom(rig, vehicle) -> None:
     """``velocity_fusion:=true`` at run time: odom's twist is the fusion's, with its variance, and
     diagnostics say it runs; a fusion setting out of range is refused."""
