@@ -327,6 +327,28 @@ def test_kinematics_against_ground_truth(tmp_path) -> None:
     assert (tmp_path / "kinematics_down.png").stat().st_size > 20_000
 
 
+def test_kinematics_with_the_rate_filter_gate(tmp_path, params_path) -> None:
+    """``rate_filter_gate: 0.004`` in the params file (doc/results.md, "A restart at the impact"):
+    the best sensed case's front row comes down to that of the true joint state with the same
+    fused velocity, and no row gets worse. Measured when this was written on these three
+    symmetric runs, front / middle / rear: 0.88 / 0.61 / 0.51 without the gate, 0.65 / 0.58 / 0.49
+    with it, the true joints' front row 0.61 with it and 0.64 without."""
+    gated = tmp_path / "gated.yaml"
+    gated.write_text(params_path.read_text().replace("    rate_filter_gate: 0.0 ", "    rate_filter_gate: 0.004 "))
+    assert "rate_filter_gate: 0.004" in gated.read_text()
+    documents = {}
+    for name, params in (("plain", params_path), ("gated", gated)):
+        completed = run("kinematics", "--params", str(params), "--json", str(tmp_path / f"{name}.json"))
+        assert completed.returncode == 0, completed.stderr
+        documents[name] = json.loads((tmp_path / f"{name}.json").read_text())
+    best = {name: document["fusion/sensors/measured_yaw"] for name, document in documents.items()}
+    assert best["gated"]["front"]["rms"] < 0.85 * best["plain"]["front"]["rms"]
+    true_joints = documents["gated"]["fusion/true_joints"]["front"]["rms"]
+    assert best["gated"]["front"]["rms"] < 1.15 * true_joints < best["plain"]["front"]["rms"]
+    for row in ("middle", "rear"):
+        assert best["gated"][row]["rms"] < best["plain"][row]["rms"] + 0.02
+
+
 def test_the_experiment_runs_with_the_params_files_node_settings(tmp_path, params_path) -> None:
     """The robot's params file sets the experiment's cores too: reference_node's body_velocity
     eq13 in the file makes the configuration run use Eq. 13, as the node would."""
