@@ -149,6 +149,7 @@ class RunOptions:
             "rate_filter_bandwidth": self.rate_filter_bandwidth
             if self.rate_filter_bandwidth is not None
             else joints["rate_filter_bandwidth"],
+            "rate_filter_gate": joints["rate_filter_gate"],
             "true_joint_states": self.true_joint_states,
             "oracle_velocity": self.oracle_velocity.value,
         }

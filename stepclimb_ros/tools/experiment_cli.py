@@ -515,6 +515,7 @@ def format_table2(result: dict[str, Any], config: SimulationConfig, gains: PidGa
     lines.append(
         f"configuration reference: body_velocity {result['body_velocity']}, rate filter "
         f"{result['rate_filter_bandwidth']:g} Hz"
+        + (f", restarted beyond {result['rate_filter_gate']:g} rad" if result["rate_filter_gate"] else "")
         + (", true joint states" if result["true_joint_states"] else "")
         + (f"; oracle: true joint states, wheel 4's velocity {result['oracle_velocity']}" if "oracle" in arms else "")
     )

@@ -351,13 +351,15 @@ def test_kinematics_with_the_rate_filter_gate(tmp_path, params_path) -> None:
 
 def test_the_experiment_runs_with_the_params_files_node_settings(tmp_path, params_path) -> None:
     """The robot's params file sets the experiment's cores too: reference_node's body_velocity
-    eq13 in the file makes the configuration run use Eq. 13, as the node would."""
+    eq13 in the file makes the configuration run use Eq. 13, as the node would; the joint-state
+    filter's gate is in the JSON and the table."""
     text = (
         params_path.read_text()
         .replace("    body_velocity: front_path", "    body_velocity: eq13")
         .replace("        kp: 0.4 ", "        kp: 0.5 ")
+        .replace("    rate_filter_gate: 0.0 ", "    rate_filter_gate: 0.004 ")
     )
-    assert "body_velocity: eq13" in text and "kp: 0.5" in text
+    assert "body_velocity: eq13" in text and "kp: 0.5" in text and "rate_filter_gate: 0.004" in text
     custom = tmp_path / "robot.yaml"
     custom.write_text(text)
     completed = run(
@@ -374,6 +376,7 @@ def test_the_experiment_runs_with_the_params_files_node_settings(tmp_path, param
     assert completed.returncode == 0, completed.stderr
     document = json.loads((tmp_path / "t.json").read_text())
     assert document["body_velocity"] == "eq13" and "body_velocity eq13" in completed.stdout
+    assert document["rate_filter_gate"] == 0.004 and "restarted beyond 0.004 rad" in completed.stdout
     assert "kp 0.5, ki 4" in completed.stdout  # the wheel driver's gains from the same file
 
 
