@@ -151,6 +151,11 @@ def drive(
     summary = analyze(data, vehicle).summary
     summary["simulation"] = next((line for line in err.splitlines() if line.startswith("simulation:")), "")
     summary["clock_stalls"] = [line for line in err.splitlines() if "the simulated clock stopped" in line]
+    references = data.series["/wheel_reference"]
+    summary["drive_start"] = next(
+        (stamp for stamp, (speeds, _) in zip(references.times, references.rows) if any(abs(v) > 0.0 for v in speeds)),
+        math.nan,
+    )  # s of simulated time: the first reference that moves a wheel, when the teleop's cmd_vel took effect
     from stepclimb_ros.core.params_file import load_params_file
     from stepclimb_ros.sim.config import SimulationConfig
 

@@ -39,9 +39,13 @@ RECORDER_LOSSES = 5
 the recorder's losses: 1 or 2 in 4 of 39 drives measured (``sim_drive.tick_accounting``). A graph
 out of lock also runs periods twice, which no loss explains."""
 PHASE_TOLERANCE = 0.06
-"""s: the climbing phase's start and end. With the teleop's start fixed at 4 s of simulated time
-(``sim_drive.SETTLE``), 18 of those drives started it at 5.045-5.055 s and ended it at
-7.465-7.505 s."""
+"""s: the climbing phase's start and end, from the drive's start (the first ``wheel_reference``
+that moves a wheel, ``sim_drive``'s ``drive_start``). With the teleop's start at 4 s of simulated
+time (``sim_drive.SETTLE``), 18 of those drives started the phase at 5.045-5.055 s and ended it
+at 7.465-7.505 s. The teleop is outside the lockstep: in a fresh clone's run on 2026-12-25 the
+drive as fast as possible got its first command 0.74 s of simulated time late (the first moving
+reference at 4.74 s, against 4.00 at real time), and its phase started at 5.785 s against 5.045
+s: 1.045 s after the drive's start in both, and ended 3.475 s and 3.515 s after it."""
 
 
 def test_a_drive_as_fast_as_possible_matches_the_same_drive_at_real_time(tmp_path) -> None:
@@ -83,9 +87,10 @@ def test_a_drive_as_fast_as_possible_matches_the_same_drive_at_real_time(tmp_pat
         f"rotation error {rotation[0.0]:.4f} at factor 0, {rotation[1.0]:.4f} at 1 {runs}"
     )
     for which, name in ((0, "start"), (1, "end")):
-        times = {factor: result["phase_s"][which] for factor, result in results.items()}
+        times = {factor: result["phase_s"][which] - result["drive_start"] for factor, result in results.items()}
         assert abs(times[0.0] - times[1.0]) <= PHASE_TOLERANCE, (
-            f"climbing phase {name} {times[0.0]:.3f} s at factor 0, {times[1.0]:.3f} s at 1"
+            f"climbing phase {name} {times[0.0]:.3f} s after the drive's start at factor 0, {times[1.0]:.3f} s at 1 "
+            f"(drive starts {fast['drive_start']:.3f} and {real['drive_start']:.3f} s)"
         )
 
 
