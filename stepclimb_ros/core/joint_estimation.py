@@ -372,7 +372,7 @@ class JointStateEstimator:
     @property
     def restarts(self) -> int:
         """Samples that restarted a joint's rate filter (``rate_filter_gate``), over every joint."""
-        return sum(f.restarts for f in self.filters.values()) + sum(f.restarts for f in self.ground_filters.values())
+        return sum(f.restarts for f in (*self.filters.values(), *self.ground_filters.values()))
 
     def update(self, time: float, raw: Mapping[str, float]) -> list[str]:
         """Take raw readings (sensor units) sampled at ``time``; returns one line per rejected reading.

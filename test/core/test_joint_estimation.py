@@ -22,8 +22,8 @@ DT = 0.01  # 100 Hz, the sensor board's rate
 NOISE = 0.002  # rad: a potentiometer through a 12-bit ADC with some pick-up
 
 
-def _run(signal: np.ndarray, bandwidth: float = DEFAULT_BANDWIDTH_HZ, gate: float = 0.0) -> np.ndarray:
-    return _run_filter(signal, RateFilter(bandwidth, gate))
+def _run(signal: np.ndarray, bandwidth: float = DEFAULT_BANDWIDTH_HZ) -> np.ndarray:
+    return _run_filter(signal, RateFilter(bandwidth))
 
 
 def _run_filter(signal: np.ndarray, rate_filter: RateFilter) -> np.ndarray:
