@@ -388,6 +388,7 @@ def max_step(
         "paper": PAPER_MAX_STEP,
         "friction": config.floor_friction,
         "tolerance_m": tolerance,
+        **options.summary(),
         **ensemble_summary(vehicle, draws, ranges, symmetric),
         "arms": [arm.value for arm in arms],
     }

@@ -63,7 +63,7 @@ from stepclimb_ros.sim.video import VideoUnavailableError, Views, check_renderin
 from stepclimb_ros.tools import command_line
 
 if TYPE_CHECKING:
-    from collections.abc import Callable, Sequence
+    from collections.abc import Callable, Mapping, Sequence
 
     from stepclimb_ros.sim.kinematics_check import ScenarioResult
     from stepclimb_ros.sim.study import SweepPoint
@@ -512,13 +512,7 @@ def format_table2(result: dict[str, Any], config: SimulationConfig, gains: PidGa
             for name, entry in result["differences"].items()
             if (alone := _climbed_alone(entry))
         ]
-    lines.append(
-        f"configuration reference: body_velocity {result['body_velocity']}, rate filter "
-        f"{result['rate_filter_bandwidth']:g} Hz"
-        + (f", restarted beyond {result['rate_filter_gate']:g} rad" if result["rate_filter_gate"] else "")
-        + (", true joint states" if result["true_joint_states"] else "")
-        + (f"; oracle: true joint states, wheel 4's velocity {result['oracle_velocity']}" if "oracle" in arms else "")
-    )
+    lines.append(describe_options(result, arms))
     for arm in arms:
         runs = result[arm]["runs"]
         reasons: dict[str, int] = {}
@@ -544,6 +538,17 @@ def format_table2(result: dict[str, Any], config: SimulationConfig, gains: PidGa
             + _at_limits(runs)
         )
     return "\n".join(lines)
+
+
+def describe_options(summary: Mapping[str, Any], arms: Sequence[str]) -> str:
+    """How the configuration and oracle arms were set up (:meth:`RunOptions.summary`), one line."""
+    return (
+        f"configuration reference: body_velocity {summary['body_velocity']}, rate filter "
+        f"{summary['rate_filter_bandwidth']:g} Hz"
+        + (f", restarted beyond {summary['rate_filter_gate']:g} rad" if summary["rate_filter_gate"] else "")
+        + (", true joint states" if summary["true_joint_states"] else "")
+        + (f"; oracle: true joint states, wheel 4's velocity {summary['oracle_velocity']}" if "oracle" in arms else "")
+    )
 
 
 def _say_views(args: argparse.Namespace, run: str) -> None:
@@ -687,6 +692,7 @@ def run_max_step(args: argparse.Namespace, vehicle: Vehicle, config: SimulationC
         )
     for name, entry in result["differences"].items():
         print(f"paired difference {name}: {_interval(entry, 1000)} mm over {entry['count']} draws")
+    print(describe_options(result, result["arms"]))
     print(
         f"{'mechanical limit':<16}{1000 * result['mechanical_limit_m']:>11.0f} mm   (chassis underside above ground; "
         f"paper {1000 * PAPER_MAX_STEP['mechanical_limit']:.0f}mm)"
@@ -706,12 +712,13 @@ def _run_points(
     points: list[SweepPoint],
     label: str,
     study: Execution,
+    options: RunOptions,
 ) -> list[dict[str, Any]]:
-    """A grid's runs with the progress bar, the command line's settings and ``study``'s execution."""
+    """A grid's runs with the progress bar, ``options`` (:func:`run_options`) and ``study``'s execution."""
     progress = Progress(len(points), not args.no_progress, label)
     try:
         return sweep(
-            vehicle, config, points, v0=args.v0, progress=progress, options=run_options(args, vehicle),
+            vehicle, config, points, v0=args.v0, progress=progress, options=options,
             step_friction=args.step_friction, execution=study,
         )  # fmt: skip
     finally:
@@ -723,7 +730,8 @@ def run_sweep(args: argparse.Namespace, vehicle: Vehicle, config: SimulationConf
     draws = ensemble_draws(config.seed, args.repeats, len(vehicle.wheels), args.symmetric)
     points = sweep_points(args.frictions, args.heights, torques, draws, arms(args))
     study = execution(args)
-    rows = _run_points(args, vehicle, config, points, "sweep", study)
+    options = run_options(args, vehicle)
+    rows = _run_points(args, vehicle, config, points, "sweep", study, options)
     print(study.summary())
     print(
         f"{len(points)} runs, {args.repeats} draws per cell{' (symmetric)' if args.symmetric else ''}: success rate, "
@@ -761,10 +769,14 @@ def run_sweep(args: argparse.Namespace, vehicle: Vehicle, config: SimulationConf
         from stepclimb_ros.sim.plots import sweep_heatmaps
 
         print("plots: " + ", ".join(str(p) for p in sweep_heatmaps(rows, args.plots)))
+    summary = options.summary()
+    print(describe_options(summary, arms(args)))
     return {
         "rows": rows,
         "repeats": args.repeats,
         "symmetric": args.symmetric,
+        "step_friction": args.step_friction,
+        **summary,
         "lowest_friction_both_climb": {str(h): lowest_friction_both_climb(rows, h) for h in args.heights},
     }
 
@@ -782,7 +794,8 @@ def run_calibrate(args: argparse.Namespace, vehicle: Vehicle, config: Simulation
         config.replace(**dict(extra))  # a bad value fails here, before any run
     draws = ensemble_draws(config.seed, args.repeats, len(vehicle.wheels), args.symmetric)
     points = sweep_points(args.frictions, target.heights, torques, draws, (Arm.FIXED,), settings)
-    rows = _run_points(args, vehicle, config, points, "calibrate", Execution(jobs=args.jobs))
+    study, options = Execution(jobs=args.jobs), run_options(args, vehicle)
+    rows = _run_points(args, vehicle, config, points, "calibrate", study, options)
     found = candidates(rows, target)
     drawn = ensemble_summary(vehicle, draws, None, args.symmetric)
     print(f"calibration of the fixed reference: {len(points)} runs, {describe_draws(drawn)}")

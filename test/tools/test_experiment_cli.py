@@ -191,15 +191,26 @@ def test_sweep_table_json_and_heat_map(tmp_path) -> None:
             }
     assert all(r["success_rate"] == 1.0 for r in rows)  # 20 mm is well within reach
     assert document["lowest_friction_both_climb"] == {"0.02": 1.1}
+    # The options the runs had, from the package's params file, as table2's JSON records them.
+    assert {k: document[k] for k in ("body_velocity", "rate_filter_bandwidth", "rate_filter_gate")} == {
+        "body_velocity": "front_path",
+        "rate_filter_bandwidth": 10.0,
+        "rate_filter_gate": 0.0,
+    }
+    assert document["step_friction"] is None and document["true_joint_states"] is False
+    assert "configuration reference: body_velocity front_path, rate filter 10 Hz; oracle:" in completed.stdout
     assert (tmp_path / "sweep_success_8Nm.png").stat().st_size > 10_000
     assert "lowest friction at which both references climbed 20 mm in every run: 1.1" in completed.stdout
     assert "; climbed alone 0 / 0" in completed.stdout  # no discordant draw: no McNemar p
 
 
 def test_max_step_json_shape(tmp_path) -> None:
-    completed = run("max-step", "--tolerance", "0.05", "--repeats", "1", "--json", str(tmp_path / "max.json"))
+    completed = run("max-step", "--tolerance", "0.05", "--repeats", "1", "--json", str(tmp_path / "max.json"),
+                    "--body-velocity", "row_median", "--rate-filter-bandwidth", "12")  # fmt: skip
     assert completed.returncode == 0, completed.stderr
     document = json.loads((tmp_path / "max.json").read_text())
+    assert (document["body_velocity"], document["rate_filter_bandwidth"]) == ("row_median", 12.0)
+    assert "configuration reference: body_velocity row_median, rate filter 12 Hz" in completed.stdout
     assert document["mechanical_limit_m"] == pytest.approx(0.180) and document["repeats"] == 1
     for arm in ARM_NAMES:
         heights = document[arm]["by_draw_m"]
