@@ -113,11 +113,13 @@
       tilt_bandwidth: 18.0           # Hz: a Murata SCA100T inclinometer (gravity plus the back's acceleration, -3 dB at 18 Hz); 0: the true attitude
       sensor_rate: 100.0             # Hz, the sensor board
       sensor_latency: 0.002          # s, reading to delivery (ADC, board loop, CAN frames). ASSUMPTION
+      sensor_phase: 0.0              # s a reading precedes the controllers' ticks; 0: taken at a tick, read a period late
       imu_rate: 100.0                # Hz of the back's IMU (MuJoCo's gyro and accelerometer); 0: none (the paper's vehicle)
       gyro_noise_density: 2.44e-4    # rad/s/sqrt(Hz): 0.014 deg/s/sqrt(Hz), Bosch BMG160 (CISS manual 4.11)
       gyro_offset: 0.01745           # rad/s: zero-rate offset 1 deg/s (BMG160), each axis drawn within +- this
       accelerometer_noise_density: 1.18e-3  # m/s^2/sqrt(Hz): 120 ug/sqrt(Hz), Bosch BMA280
       imu_latency: 0.005             # s, measurement to delivery: a 32 Hz filter's group delay (BMG160 at 100 Hz). ASSUMPTION
+      imu_phase: 0.0                 # s a measurement precedes the controllers' ticks (as sensor_phase)
       seed: 0
 
 

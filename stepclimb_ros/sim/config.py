@@ -88,6 +88,13 @@ class SimulationConfig:
     """s from a sensor-board reading to its delivery to the estimator, which stamps it on arrival:
     the ADC, the board's loop and its CAN frames (ASSUMPTION: 1 ms loop, 3 frames of 0.13 ms at
     1 Mbit/s, rounded up)."""
+    sensor_phase: float = 0.0
+    """s by which the sensor board's readings precede the simulation's period ticks, where the
+    experiments' controllers run (multiples of each period from the start; rounded to the time
+    step, below one board period). 0: a reading is taken at a tick, so with any latency the
+    reference at that tick reads the reading before: a whole period plus the latency old. A real
+    board's clock is not the computer's, so on a vehicle the phase is anything and drifts;
+    ``sensor_latency`` here has each reading delivered at a tick, the freshest it can be."""
     imu_rate: float = 100.0
     """Hz of the back's IMU (MuJoCo's gyro and accelerometer at the body's centre; 0: the vehicle
     has none, as the paper's). Its noise and offset below are a Bosch BMG160 gyro's and BMA280
@@ -105,6 +112,9 @@ class SimulationConfig:
     filter): each sample is held this long, and keeps the time it was taken. 5 ms: the group
     delay of a first-order 32 Hz filter, the BMG160's bandwidth at 100 Hz output (ASSUMPTION: the
     data sheet gives the bandwidth, not the delay)."""
+    imu_phase: float = 0.0
+    """s by which the IMU's measurements (the end of each averaging period) precede the
+    simulation's period ticks, as ``sensor_phase`` for the board (below one IMU period)."""
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -136,6 +146,8 @@ class SimulationConfig:
             "gyro_offset",
             "accelerometer_noise_density",
             "imu_latency",
+            "sensor_phase",
+            "imu_phase",
         )
         check_numbers(
             self, "simulation.", positive, non_negative + (("edge_friction",) if self.edge_friction is not None else ())
@@ -151,6 +163,14 @@ class SimulationConfig:
                 f"simulation.contact_time_constant = {self.contact_time_constant}: at least two time steps "
                 f"({2.0 * self.timestep} s), or the contacts go unstable"
             )
+        for name, rate in (("sensor_phase", self.sensor_rate), ("imu_phase", self.imu_rate)):
+            phase = getattr(self, name)
+            if phase and (rate == 0.0 or phase >= 1.0 / rate):
+                raise SimulationConfigError(
+                    f"simulation.{name} = {phase}: expected 0 .. below one period of the "
+                    f"{'sensor board' if name == 'sensor_phase' else 'IMU'} ("
+                    + (f"{1.0 / rate:g} s at {rate:g} Hz)" if rate else "there is no IMU: imu_rate 0)")
+                )
         if self.dynamic_friction_ratio > 1.0:
             raise SimulationConfigError(
                 f"simulation.dynamic_friction_ratio = {self.dynamic_friction_ratio}: dynamic friction cannot exceed "

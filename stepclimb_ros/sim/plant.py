@@ -54,6 +54,9 @@ class SimulatedVehicle:
         self.imu = ImuEmulator(config)
         self._sensor_steps = max(1, round(self.sensors.period / config.timestep))
         self._imu_steps = self.imu.steps(config.timestep)
+        # Each samples at the steps where step + phase is a multiple of its period (config.py).
+        self._sensor_phase = round(config.sensor_phase / config.timestep) % self._sensor_steps
+        self._imu_phase = round(config.imu_phase / config.timestep) % self._imu_steps if self._imu_steps else 0
 
     def step(self, now: float) -> list[float]:
         """One physics step: the drives see the encoders, handle their frames at ``now`` (their
@@ -74,10 +77,10 @@ class SimulatedVehicle:
         so that no delivery is held over."""
         readings: list[dict[str, float]] = []
         samples: list[ImuSample] = []
-        sensing = step % self._sensor_steps == 0
+        sensing = (step + self._sensor_phase) % self._sensor_steps == 0
         if sensing or self.sensors.pending:
             readings = self.sensors.measure(now, self.world.sensed_angles() if sensing else None)
-        imu_sensing = bool(self._imu_steps) and step % self._imu_steps == 0
+        imu_sensing = bool(self._imu_steps) and (step + self._imu_phase) % self._imu_steps == 0
         if imu_sensing or self.imu.pending:
             # The mean over the steps since the last measurement, as a MEMS IMU filters; an
             # instant's reading at the first step, before any was accumulated.

@@ -232,3 +232,48 @@ def test_velocity_fusion_in_the_params_reaches_the_climbs_odometry(vehicle, para
     # The same draw (a run is deterministic for its seed): only the odometry's velocity differs.
     assert np.array_equal(runs[0]["time"], runs[1]["time"])
     assert not np.array_equal(runs[0]["omega_ref"], runs[1]["omega_ref"])
+
+
+@pytest.mark.parametrize(
+    ("sensor_phase", "imu_phase", "joint_age", "imu_age"), [(0.0, 0.0, 0.008, 0.01), (0.002, 0.005, 0.0, 0.005)]
+)
+def test_the_sensors_phase_sets_how_old_a_reference_tick_finds_them(
+    vehicle, sensor_phase, imu_phase, joint_age, imu_age
+) -> None:
+    """At every reference tick, the joint state was delivered ``joint_age`` before it (its
+    readings are stamped on arrival) and the newest IMU sample taken ``imu_age`` before it: at
+    phase 0 each arrived its latency after the tick before; read its latency before each tick, it
+    is delivered at the tick itself."""
+    config = FLAT.replace(sensor_latency=0.002, imu_latency=0.005, sensor_phase=sensor_phase, imu_phase=imu_phase)
+    ages: list[tuple[float, float]] = []
+
+    class Watch:
+        imu_time = float("nan")
+
+        def on_imu(self, sample) -> None:
+            self.imu_time = sample.time
+
+        def __call__(self, now, world, estimates, output) -> None:
+            if now > 0.1:
+                ages.append((now - max(e.time for e in estimates), now - self.imu_time))
+
+    run_climb(vehicle, config, Mode.FIXED, time_limit=0.5, observer=Watch())
+    assert len(ages) >= 39  # a tick every 10 ms from 0.1 s to the end at 0.5 s
+    assert all(joints == pytest.approx(joint_age, abs=1e-9) for joints, _ in ages)
+    assert all(imu == pytest.approx(imu_age, abs=1e-9) for _, imu in ages)
+
+
+@pytest.mark.parametrize(
+    ("settings", "message"),
+    [
+        (
+            {"sensor_phase": 0.01},
+            r"simulation.sensor_phase = 0.01: expected 0 .. below one period of the sensor board \(0.01 s at 100 Hz\)",
+        ),
+        ({"imu_phase": -0.001}, "simulation.imu_phase"),
+        ({"imu_phase": 0.002, "imu_rate": 0.0}, r"simulation.imu_phase = 0.002: .*there is no IMU"),
+    ],
+)
+def test_a_phase_outside_its_period_is_named(settings, message) -> None:
+    with pytest.raises(SimulationConfigError, match=message):
+        SimulationConfig(**settings)
