@@ -73,7 +73,8 @@ class SimulatedVehicle:
     def sense(self, now: float, step: int) -> tuple[list[dict[str, float]], list[ImuSample]]:
         """The sensor board's readings and the IMU's samples delivered at physics step ``step``
         (simulated time ``now``), with a reading or a measurement taken where one is due
-        (``sensor_rate``, ``imu_rate``; each delivered its latency later). Call it on every step,
+        (``sensor_rate``, ``imu_rate``, shifted earlier by ``sensor_phase`` and ``imu_phase``;
+        each delivered its latency later). Call it on every step,
         so that no delivery is held over."""
         readings: list[dict[str, float]] = []
         samples: list[ImuSample] = []
