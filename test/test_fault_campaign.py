@@ -1778,9 +1778,11 @@ def test_campaign_on_files_and_arguments(params_path, tmp_path) -> None:
             _, err = _communicate_or_explain(process, 60.0)
             assert "Traceback" not in err, err[-400:]
             if process.returncode == 130:
-                assert [line for line in err.splitlines() if line.strip()] == [
+                lines = [line for line in err.splitlines() if line.strip()]
+                # One line in the message: the campaign keeps the first line of a failure only.
+                assert lines == [
                     f"{Path(cast('list[str]', process.args)[0]).name}: interrupted (SIGINT) before it ran"
-                ], err[-400:]
+                ], f"{len(lines)} lines on stderr: " + " | ".join(lines)[-600:]
             else:
                 assert process.returncode == 0, f"exit {process.returncode}: {err[-300:]}"
     for cut in (0.5, 0.9):

@@ -5,6 +5,7 @@ object, so both couple the physics to the drives in one way.
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING
 
 from stepclimb_ros.core.can_protocol import MotorProtocol, default_ids
@@ -25,6 +26,42 @@ if TYPE_CHECKING:
 
 WATCHDOG = 0.05
 """s: the emulated drives' command watchdog, as config/PROTOCOL.md recommends for 200 Hz."""
+
+
+def sampling_steps(config: SimulationConfig) -> tuple[tuple[int, int], tuple[int, int]]:
+    """``((period, phase), (period, phase))`` in physics steps, the sensor board's and the IMU's:
+    each takes a reading at the steps where step + phase is a multiple of its period (the IMU's
+    period 0: there is none)."""
+    board = max(1, round((1.0 / config.sensor_rate) / config.timestep))
+    imu = max(1, round((1.0 / config.imu_rate) / config.timestep)) if config.imu_rate > 0.0 else 0
+    return (
+        (board, round(config.sensor_phase / config.timestep) % board),
+        (imu, round(config.imu_phase / config.timestep) % imu if imu else 0),
+    )
+
+
+def reading_ages(config: SimulationConfig, tick_rate: float) -> dict[str, tuple[float, float]]:
+    """How long before a tick of a ``tick_rate`` loop (its ticks at multiples of its period from
+    the start, as the experiments' controllers run) the newest reading delivered by then was
+    taken, least and most over the ticks (s): ``"sensor board"`` and, with an IMU, ``"imu"``
+    (its sample's end). At the defaults, 100 Hz everywhere and phase 0, both are a whole period:
+    each reading arrives its latency after the tick it was taken at."""
+    tick = max(1, round(1.0 / (tick_rate * config.timestep)))
+    ages = {}
+    for name, (period, phase), latency in zip(
+        ("sensor board", "imu"), sampling_steps(config), (config.sensor_latency, config.imu_latency)
+    ):
+        if not period:
+            continue
+        delay = math.ceil(latency / config.timestep - 1e-9)  # the first step it is delivered at
+        cycle = period * tick // math.gcd(period, tick)
+        # Ticks after the first delivery, over one cycle of the two grids; the newest reading
+        # delivered by a tick at T was taken at the last sampling step at or before T - delay.
+        first = (-phase) % period + delay
+        start = -(-first // tick) * tick
+        steps = [t - ((t - delay + phase) // period * period - phase) for t in range(start, start + cycle, tick)]
+        ages[name] = (min(steps) * config.timestep, max(steps) * config.timestep)
+    return ages
 
 
 class SimulatedVehicle:
@@ -52,11 +89,7 @@ class SimulatedVehicle:
         )
         self.sensors = SensorEmulator(vehicle, config, self.protocol)
         self.imu = ImuEmulator(config)
-        self._sensor_steps = max(1, round(self.sensors.period / config.timestep))
-        self._imu_steps = self.imu.steps(config.timestep)
-        # Each samples at the steps where step + phase is a multiple of its period (config.py).
-        self._sensor_phase = round(config.sensor_phase / config.timestep) % self._sensor_steps
-        self._imu_phase = round(config.imu_phase / config.timestep) % self._imu_steps if self._imu_steps else 0
+        (self._sensor_steps, self._sensor_phase), (self._imu_steps, self._imu_phase) = sampling_steps(config)
 
     def step(self, now: float) -> list[float]:
         """One physics step: the drives see the encoders, handle their frames at ``now`` (their

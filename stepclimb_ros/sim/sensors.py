@@ -175,10 +175,6 @@ class ImuEmulator:
         self._count = 0
         return mean
 
-    def steps(self, timestep: float) -> int:
-        """Physics steps of ``timestep`` between two measurements; 0 without an IMU."""
-        return max(1, round(self.period / timestep)) if math.isfinite(self.period) else 0
-
     @property
     def pending(self) -> bool:
         """Samples taken and not yet delivered."""

@@ -33,6 +33,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from stepclimb_ros import INTERRUPTED
+from stepclimb_ros.core import reference_control
 from stepclimb_ros.core.errors import StepclimbError
 from stepclimb_ros.core.metrics import GROUPS
 from stepclimb_ros.core.params_file import load_params_file
@@ -45,6 +46,7 @@ from stepclimb_ros.sim.calibration import CalibrationTarget
 from stepclimb_ros.sim.config import DEFAULT_PROFILE, PROFILES, SimulationConfig, with_profile
 from stepclimb_ros.sim.experiment import DEFAULT_GAINS, V0, load_node_settings
 from stepclimb_ros.sim.oracle import OracleVelocity
+from stepclimb_ros.sim.plant import reading_ages
 from stepclimb_ros.sim.runner import Execution
 from stepclimb_ros.sim.study import (
     ARMS,
@@ -551,6 +553,24 @@ def describe_options(summary: Mapping[str, Any], arms: Sequence[str]) -> str:
     )
 
 
+def describe_sensing(config: SimulationConfig, node_settings: Mapping[str, Mapping[str, Any]]) -> str:
+    """How old the newest sensor-board reading and IMU sample are at each reference tick
+    (:func:`~stepclimb_ros.sim.plant.reading_ages`), one line."""
+    rate = float(reference_control.SETTINGS.values(node_settings.get("reference_node", {}))["control_rate"])
+    ages = reading_ages(config, rate)
+
+    def age(name: str) -> str:
+        least, most = (round(1000 * a, 3) for a in ages[name])
+        return f"{least:g} ms" if least == most else f"{least:g}-{most:g} ms"
+
+    return (
+        f"sensing at each reference tick ({rate:g} Hz): the sensor board's newest reading taken {age('sensor board')} "
+        "before it"
+        + (f", the IMU's newest sample {age('imu')}" if "imu" in ages else ", no IMU")
+        + f" (simulation.sensor_phase {config.sensor_phase:g} s, imu_phase {config.imu_phase:g} s)"
+    )
+
+
 def _say_views(args: argparse.Namespace, run: str) -> None:
     """Where ``--animation`` and ``--video`` put each run's GIF and MP4 (``run``: how a run is named)."""
     for directory, what, suffix in ((args.animation, "animations", "gif"), (args.video, "videos", "mp4")):
@@ -937,6 +957,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             return 2
     start = time.perf_counter()
     print(f"profile {args.profile}: {PROFILES[args.profile].summary}")
+    print(describe_sensing(config, node_settings_of(args)))
     try:
         result = runners[args.command](args, vehicle, config)
     except StepclimbError as exc:  # a setting only a run checks (calibrate's --grid values)

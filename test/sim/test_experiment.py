@@ -10,6 +10,7 @@ from stepclimb_ros.core.metrics import slip_ratio
 from stepclimb_ros.core.reference import Mode
 from stepclimb_ros.sim.config import SimulationConfig, Step
 from stepclimb_ros.sim.experiment import V0, run_climb, run_pair
+from stepclimb_ros.sim.plant import reading_ages
 from stepclimb_ros.sim.study import (
     ARMS,
     Arm,
@@ -258,6 +259,11 @@ def test_the_sensors_phase_sets_how_old_a_reference_tick_finds_them(
                 ages.append((now - max(e.time for e in estimates), now - self.imu_time))
 
     run_climb(vehicle, config, Mode.FIXED, time_limit=0.5, observer=Watch())
+    # What stepclimb-experiment prints of it (reading_ages): the reading's age, latency included.
+    assert reading_ages(config, 100.0) == {
+        "sensor board": pytest.approx((joint_age + 0.002,) * 2),
+        "imu": pytest.approx((imu_age,) * 2),
+    }
     assert len(ages) >= 39  # a tick every 10 ms from 0.1 s to the end at 0.5 s
     assert all(joints == pytest.approx(joint_age, abs=1e-9) for joints, _ in ages)
     assert all(imu == pytest.approx(imu_age, abs=1e-9) for _, imu in ages)

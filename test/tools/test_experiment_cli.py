@@ -199,6 +199,10 @@ def test_sweep_table_json_and_heat_map(tmp_path) -> None:
     }
     assert document["step_friction"] is None and document["true_joint_states"] is False
     assert "configuration reference: body_velocity front_path, rate filter 10 Hz; oracle:" in completed.stdout
+    assert (
+        "sensing at each reference tick (100 Hz): the sensor board's newest reading taken 10 ms before it, the "
+        "IMU's newest sample 10 ms (simulation.sensor_phase 0 s, imu_phase 0 s)" in completed.stdout
+    )
     assert (tmp_path / "sweep_success_8Nm.png").stat().st_size > 10_000
     assert "lowest friction at which both references climbed 20 mm in every run: 1.1" in completed.stdout
     assert "; climbed alone 0 / 0" in completed.stdout  # no discordant draw: no McNemar p
