@@ -553,10 +553,15 @@ def describe_options(summary: Mapping[str, Any], arms: Sequence[str]) -> str:
     )
 
 
+def reference_rate(node_settings: Mapping[str, Mapping[str, Any]]) -> float:
+    """Hz of ``reference_node``'s loop in the params file's settings."""
+    return float(reference_control.SETTINGS.values(node_settings.get("reference_node", {}))["control_rate"])
+
+
 def describe_sensing(config: SimulationConfig, node_settings: Mapping[str, Mapping[str, Any]]) -> str:
     """How old the newest sensor-board reading and IMU sample are at each reference tick
     (:func:`~stepclimb_ros.sim.plant.reading_ages`), one line."""
-    rate = float(reference_control.SETTINGS.values(node_settings.get("reference_node", {}))["control_rate"])
+    rate = reference_rate(node_settings)
     ages = reading_ages(config, rate)
 
     def age(name: str) -> str:
@@ -957,7 +962,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return 2
     start = time.perf_counter()
     print(f"profile {args.profile}: {PROFILES[args.profile].summary}")
-    print(describe_sensing(config, node_settings_of(args)))
+    settings = node_settings_of(args)
+    print(describe_sensing(config, settings))
     try:
         result = runners[args.command](args, vehicle, config)
     except StepclimbError as exc:  # a setting only a run checks (calibrate's --grid values)
@@ -973,6 +979,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command != "kinematics":  # its JSON is {CASE: ...} alone
         result["wall_time_s"] = wall
         result["profile"] = args.profile
+        result["sensing_age_s"] = reading_ages(config, reference_rate(settings))
     _write_json(args.json, _nan_to_none(result))
     return 0
 

@@ -198,6 +198,7 @@ def test_sweep_table_json_and_heat_map(tmp_path) -> None:
         "rate_filter_gate": 0.0,
     }
     assert document["step_friction"] is None and document["true_joint_states"] is False
+    assert document["sensing_age_s"] == {"sensor board": [0.01, 0.01], "imu": [0.01, 0.01]}
     assert "configuration reference: body_velocity front_path, rate filter 10 Hz; oracle:" in completed.stdout
     assert (
         "sensing at each reference tick (100 Hz): the sensor board's newest reading taken 10 ms before it, the "
