@@ -51,7 +51,7 @@ from stepclimb_ros.core.velocity_fusion import VelocityFusion
 from stepclimb_ros.core.wheel_control import WheelDriverConfig, WheelDriverCore
 from stepclimb_ros.share import default_params_path
 from stepclimb_ros.sim.oracle import OracleVelocity, oracle_body_velocity
-from stepclimb_ros.sim.plant import SimulatedVehicle
+from stepclimb_ros.sim.plant import SimulatedVehicle, period_steps
 from stepclimb_ros.sim.world import terrain_edges
 
 if TYPE_CHECKING:
@@ -343,8 +343,8 @@ class _Climb:
         self.record = ClimbRecord(rate=reference_rate)
         dt = config.timestep
         self.steps_per = {
-            name: max(1, round(period / dt))
-            for name, period in (("reference", 1 / reference_rate), ("control", 1 / control_rate))
+            "reference": period_steps(reference_rate, dt),
+            "control": period_steps(control_rate, dt),
         }
         self.reference_index = names.index(vehicle.reference_wheel)
         self.applied_speed = 0.0

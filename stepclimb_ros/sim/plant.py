@@ -28,12 +28,18 @@ WATCHDOG = 0.05
 """s: the emulated drives' command watchdog, as config/PROTOCOL.md recommends for 200 Hz."""
 
 
+def period_steps(rate: float, timestep: float) -> int:
+    """Physics steps of ``timestep`` in one period of a ``rate`` Hz loop, at least one: where the
+    simulation runs the sensors and the controllers."""
+    return max(1, round((1.0 / rate) / timestep))
+
+
 def sampling_steps(config: SimulationConfig) -> tuple[tuple[int, int], tuple[int, int]]:
     """``((period, phase), (period, phase))`` in physics steps, the sensor board's and the IMU's:
     each takes a reading at the steps where step + phase is a multiple of its period (the IMU's
     period 0: there is none)."""
-    board = max(1, round((1.0 / config.sensor_rate) / config.timestep))
-    imu = max(1, round((1.0 / config.imu_rate) / config.timestep)) if config.imu_rate > 0.0 else 0
+    board = period_steps(config.sensor_rate, config.timestep)
+    imu = period_steps(config.imu_rate, config.timestep) if config.imu_rate > 0.0 else 0
     return (
         (board, round(config.sensor_phase / config.timestep) % board),
         (imu, round(config.imu_phase / config.timestep) % imu if imu else 0),
@@ -46,7 +52,7 @@ def reading_ages(config: SimulationConfig, tick_rate: float) -> dict[str, tuple[
     taken, least and most over the ticks (s): ``"sensor board"`` and, with an IMU, ``"imu"``
     (its sample's end). At the defaults, 100 Hz everywhere and phase 0, both are a whole period:
     each reading arrives its latency after the tick it was taken at."""
-    tick = max(1, round(1.0 / (tick_rate * config.timestep)))
+    tick = period_steps(tick_rate, config.timestep)
     ages = {}
     for name, (period, phase), latency in zip(
         ("sensor board", "imu"), sampling_steps(config), (config.sensor_latency, config.imu_latency)

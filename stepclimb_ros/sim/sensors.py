@@ -87,7 +87,6 @@ class SensorEmulator:
                 self._track[joint.name] = (float(a1), float(a2))
         self._track_scale = config.potentiometer_linearity * config.potentiometer_span / 2.0
         self._span = config.potentiometer_span
-        self.period = 1.0 / config.sensor_rate
         self._held: _Delivery[list[dict[str, float]]] = _Delivery(config.sensor_latency)
 
     def track_error(self, name: str, angle: float) -> float:

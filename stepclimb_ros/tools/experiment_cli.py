@@ -558,11 +558,9 @@ def reference_rate(node_settings: Mapping[str, Mapping[str, Any]]) -> float:
     return float(reference_control.SETTINGS.values(node_settings.get("reference_node", {}))["control_rate"])
 
 
-def describe_sensing(config: SimulationConfig, node_settings: Mapping[str, Mapping[str, Any]]) -> str:
-    """How old the newest sensor-board reading and IMU sample are at each reference tick
-    (:func:`~stepclimb_ros.sim.plant.reading_ages`), one line."""
-    rate = reference_rate(node_settings)
-    ages = reading_ages(config, rate)
+def describe_sensing(config: SimulationConfig, rate: float, ages: Mapping[str, tuple[float, float]]) -> str:
+    """How old the newest sensor-board reading and IMU sample are at each tick of the ``rate`` Hz
+    reference loop (``ages``: :func:`~stepclimb_ros.sim.plant.reading_ages`), one line."""
 
     def age(name: str) -> str:
         least, most = (round(1000 * a, 3) for a in ages[name])
@@ -962,8 +960,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             return 2
     start = time.perf_counter()
     print(f"profile {args.profile}: {PROFILES[args.profile].summary}")
-    settings = node_settings_of(args)
-    print(describe_sensing(config, settings))
+    rate = reference_rate(node_settings_of(args))
+    ages = reading_ages(config, rate)
+    print(describe_sensing(config, rate, ages))
     try:
         result = runners[args.command](args, vehicle, config)
     except StepclimbError as exc:  # a setting only a run checks (calibrate's --grid values)
@@ -979,7 +978,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command != "kinematics":  # its JSON is {CASE: ...} alone
         result["wall_time_s"] = wall
         result["profile"] = args.profile
-        result["sensing_age_s"] = reading_ages(config, reference_rate(settings))
+        result["sensing_age_s"] = ages
     _write_json(args.json, _nan_to_none(result))
     return 0
 
