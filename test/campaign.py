@@ -4,10 +4,16 @@ conftest.py prints the counts at the end of every pytest run that tried any."""
 
 from __future__ import annotations
 
+import re
+import sys
 from contextlib import contextmanager
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import pytest
+
+if TYPE_CHECKING:
+    from pathlib import Path
 
 
 @dataclass
@@ -61,3 +67,27 @@ def summary_lines() -> list[str]:
             f"fault campaign: {sum(c.tried for c in RESULTS)} cases tried, {sum(c.held for c in RESULTS)} held"
         )
     return lines
+
+
+DOCUMENTED = {
+    "README.md": r"fault campaign of (\d+) hostile cases",
+    "doc/overview.md": r"the fault campaign: (\d+) hostile cases",
+}
+"""Where the docs state the campaign's size, and how."""
+
+
+def documented_count_errors(root: Path) -> list[str]:
+    """Where the docs' count of cases is not what the campaign tried, once every group of it ran and
+    held (one test function per group in test_fault_campaign.py); nothing otherwise."""
+    module = sys.modules.get("test_fault_campaign")
+    groups = [name for name in dir(module) if name.startswith("test_campaign_")] if module else []
+    if not groups or len(RESULTS) != len(groups) or any(c.failures for c in RESULTS):
+        return []
+    tried = sum(c.tried for c in RESULTS)
+    errors = []
+    for path, pattern in DOCUMENTED.items():
+        found = re.search(pattern, (root / path).read_text(encoding="utf-8"))
+        if found is None or int(found.group(1)) != tried:
+            said = f"says {found.group(1)} cases" if found else f"has no /{pattern}/"
+            errors.append(f"{path} {said}; the campaign tried {tried}: update it")
+    return errors

@@ -93,8 +93,23 @@ def no_node_left_open(request, monkeypatch):
         pytest.fail(f"{request.node.nodeid} left rclpy nodes undestroyed: {left}")
 
 
+DOCS_WRONG = pytest.StashKey[list]()
+
+
+def pytest_sessionfinish(session, exitstatus) -> None:
+    """A run whose fault campaign ran whole fails where the docs give another count of its cases:
+    the docs must say what the suite does."""
+    from campaign import documented_count_errors
+
+    errors = documented_count_errors(REPO)
+    session.config.stash[DOCS_WRONG] = errors
+    if errors and exitstatus == pytest.ExitCode.OK:
+        session.exitstatus = pytest.ExitCode.TESTS_FAILED
+
+
 def pytest_terminal_summary(terminalreporter) -> None:
-    """The fault campaign's counts (test_fault_campaign.py), when it ran."""
+    """The fault campaign's counts (test_fault_campaign.py), when it ran, and where the docs
+    disagree with them."""
     from campaign import summary_lines
 
     lines = summary_lines()
@@ -102,3 +117,5 @@ def pytest_terminal_summary(terminalreporter) -> None:
         terminalreporter.section("fault campaign")
         for line in lines:
             terminalreporter.write_line(line)
+    for error in terminalreporter.config.stash.get(DOCS_WRONG, []):
+        terminalreporter.write_line(error, red=True)
