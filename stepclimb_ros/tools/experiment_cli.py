@@ -464,7 +464,7 @@ def format_table2(result: dict[str, Any], config: SimulationConfig, gains: PidGa
         f"{'mean ± sd [%]':<16}{'reference':<15}{'climbed':<18}"
         + "".join(f"{k:>13}" for k in GROUP_KEYS)
         + "   | paper:"
-        + "".join(f"{k:>7}" for k in GROUP_KEYS),
+        + "".join(f"{k:>8}" for k in GROUP_KEYS),
     ]
     for metric, label in (
         ("slip", "slippage"),
@@ -478,7 +478,7 @@ def format_table2(result: dict[str, Any], config: SimulationConfig, gains: PidGa
                 f"{label:<16}{arm:<15}{_success(ensemble['success']):<18}"
                 + "".join(f"{_estimate(ensemble[metric][k]):>13}" for k in GROUP_KEYS)
                 + "   |       "
-                + ("".join(f"{_percent(paper[k]):>7}" for k in GROUP_KEYS) if paper else "")
+                + ("".join(f"{_percent(paper[k]):>8}" for k in GROUP_KEYS) if paper else "")
             )
     for arm in arms:
         ensemble = result[arm]

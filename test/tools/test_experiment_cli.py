@@ -45,6 +45,9 @@ def test_table2_prints_the_ensembles_beside_the_papers(table2) -> None:
         assert line in completed.stdout
     assert "2 draws (sensor seeds 0-1), each: start yaw ±0.50°" in completed.stdout
     assert "25.7" in completed.stdout and "13.4" in completed.stdout  # the paper's averages
+    header = next(line for line in completed.stdout.splitlines() if line.startswith("mean ± sd [%]"))
+    ours, papers = header.split("| paper:")
+    assert ours.split()[-4:] == papers.split() == ["front", "middle", "rear", "average"], header
     assert "kp 0.4, ki 4" in completed.stdout  # the PID, the same in every run
     assert f"plots (draw 0): {plots / 'fig8_references.png'}" in completed.stdout
 
