@@ -11,7 +11,8 @@ factor ``stepclimb-bringup --sim`` achieves over a long drive (simulated time, i
   and each thread's share by its name (the physics ``stepclimb-sim``, ``spin-<node>`` per node,
   Fast DDS's ``dds.*``). Beside it, the same figure in units of ``mj_step`` alone at real time
   (its real-time factor measured in this process just before and after, ``bench_sim.py``'s):
-  machines of this kind differ 2-3x in speed, and so does the core fraction.
+  machines of this kind differ 2-3x in speed, and so does the core fraction. The target in those
+  units: half a core where ``mj_step`` runs at 68x, the fastest of these machines, is 34.
 * The factor is what the simulation reports at exit (simulated over wall seconds, asked for 1),
   with the share of wall time it spent waiting for the graph in lockstep, after ``--duration``
   seconds of wall time (default 600) of driving at 0.1 m/s on a flat floor. A factor below 1 is
@@ -133,6 +134,13 @@ def standstill_cpu(argv: list[str], settle: float, window: float) -> tuple[float
             process.kill()
 
 
+FASTEST_MJ_STEP = 68.0
+"""x real time: the fastest ``mj_step`` issue 21 measured on machines of this kind (24-68x)."""
+TARGET_UNITS = 0.5 * FASTEST_MJ_STEP
+"""Half a core on that machine, in units of ``mj_step``'s cost at 1x: the standstill's target as a
+ratio measured in one run, the way issue 21 turns its 10x loop into 0.15 of ``mj_step``'s factor."""
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=600.0, help="seconds of wall time driving (default 600)")
@@ -161,9 +169,15 @@ def main() -> None:
         f"the standstill costs {standstill * mj_factor:.1f} times the physics alone"
         + (f" (with {' '.join(compared)}: not recorded)" if compared else "")
     )
+    units = standstill * mj_factor
+    print(
+        f"  target: half a core where mj_step gives {FASTEST_MJ_STEP:g}x, {TARGET_UNITS:g} times the physics alone "
+        f"(issue 21's 10x loop target is 0.15 by the same rule): {'met' if units < TARGET_UNITS else 'not met'}"
+        f" ({units / TARGET_UNITS:.2f} of it); here {standstill / 0.5:.2f} of half a core"
+    )
     standstill_entries = [
         entry("bringup_sim_standstill_cpu", standstill, "cores", 0.5),
-        entry("bringup_sim_standstill_in_mj_step_units", standstill * mj_factor, "x", 1.0),
+        entry("bringup_sim_standstill_in_mj_step_units", units, "x", TARGET_UNITS),
     ]
     if args.standstill_only or compared:
         if not compared:
