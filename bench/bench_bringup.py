@@ -173,7 +173,7 @@ def main() -> None:
     print(
         f"  target: half a core where mj_step gives {FASTEST_MJ_STEP:g}x, {TARGET_UNITS:g} times the physics alone "
         f"(issue 21's 10x loop target is 0.15 by the same rule): {'met' if units < TARGET_UNITS else 'not met'}"
-        f" ({units / TARGET_UNITS:.2f} of it); here {standstill / 0.5:.2f} of half a core"
+        f" ({units / TARGET_UNITS:.2f} of it); on this machine {standstill / 0.5:.2f} times half a core"
     )
     standstill_entries = [
         entry("bringup_sim_standstill_cpu", standstill, "cores", 0.5),
