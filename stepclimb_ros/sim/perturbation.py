@@ -15,6 +15,11 @@ hand in front of a step, and what a floor and a load vary by:
 * each wheel's friction coefficient within +-5 % of the setting's (wear, dust, tyre compound);
 * the body's mass within +-5 % and its centre of mass within +-1 cm forward and sideways
   (battery, payload, cables).
+
+On request (``sensing_phase``, ``stepclimb-experiment --sensing-phase drawn``) a draw also says
+where in its period the sensor board and the IMU take their readings against the controllers'
+ticks, uniformly: a board on its own clock starts at any phase. It is drawn from a stream of its
+own, so the other parts of every draw stay what they were without it.
 """
 
 from __future__ import annotations
@@ -44,6 +49,9 @@ class PerturbationRanges:
     """Fraction of the body's mass."""
     centre_of_mass: float = 0.01
     """m, forward and sideways, each independently."""
+    sensing_phase: bool = False
+    """Draw each run's :attr:`Perturbation.sensing_phase` (False: every run senses at the params
+    file's ``simulation.sensor_phase`` and ``imu_phase``)."""
 
     def __post_init__(self) -> None:
         check_numbers(
@@ -72,6 +80,10 @@ class Perturbation:
     """Factor on the body's mass and inertia."""
     centre_of_mass: tuple[float, float] = (0.0, 0.0)
     """m, the body's centre of mass moved forward and to the left."""
+    sensing_phase: tuple[float, float] | None = None
+    """Where in its period the sensor board and the IMU take a reading before each tick of the
+    controllers' grid, as fractions of each period in [0, 1) (:func:`~stepclimb_ros.sim.plant.phased`;
+    None: the params file's ``simulation.sensor_phase`` and ``imu_phase``)."""
 
     @property
     def symmetric(self) -> bool:
@@ -86,7 +98,7 @@ class Perturbation:
             "friction_scale": list(self.friction_scale),
             "mass_scale": self.mass_scale,
             "centre_of_mass_m": list(self.centre_of_mass),
-        }
+        } | ({} if self.sensing_phase is None else {"sensing_phase_fraction": list(self.sensing_phase)})
 
 
 SYMMETRIC = Perturbation()
@@ -109,6 +121,8 @@ def draw_perturbations(
         rng = np.random.default_rng([seed, index])
         yaw, longitudinal, lateral, mass, forward, left = rng.uniform(-1.0, 1.0, 6)
         friction = rng.uniform(-1.0, 1.0, wheels)
+        # Its own stream (seed, index, 1): the draw's other parts are the same with it or without.
+        phase = np.random.default_rng([seed, index, 1]).uniform(0.0, 1.0, 2) if ranges.sensing_phase else None
         draws.append(
             Perturbation(
                 yaw=float(yaw * ranges.yaw),
@@ -117,6 +131,7 @@ def draw_perturbations(
                 friction_scale=tuple(float(1.0 + f * ranges.friction) for f in friction),
                 mass_scale=float(1.0 + mass * ranges.mass),
                 centre_of_mass=(float(forward * ranges.centre_of_mass), float(left * ranges.centre_of_mass)),
+                sensing_phase=None if phase is None else (float(phase[0]), float(phase[1])),
             )
         )
     return draws

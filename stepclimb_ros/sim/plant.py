@@ -9,6 +9,7 @@ import math
 from typing import TYPE_CHECKING
 
 from stepclimb_ros.core.can_protocol import MotorProtocol, default_ids
+from stepclimb_ros.core.errors import SimulationConfigError
 from stepclimb_ros.share import dbc_path
 from stepclimb_ros.sim.motor_emulator import EmulatedWheel, MotorDriverEmulator
 from stepclimb_ros.sim.sensors import ImuEmulator, SensorEmulator
@@ -46,12 +47,37 @@ def sampling_steps(config: SimulationConfig) -> tuple[tuple[int, int], tuple[int
     )
 
 
-def reading_ages(config: SimulationConfig, tick_rate: float) -> dict[str, tuple[float, float]]:
+def phased(config: SimulationConfig, fractions: tuple[float, float]) -> SimulationConfig:
+    """``config`` with the sensor board's and the IMU's phases at ``fractions`` (each in [0, 1)) of
+    their periods, as whole physics steps: a draw's
+    :attr:`~stepclimb_ros.sim.perturbation.Perturbation.sensing_phase`."""
+    for fraction in fractions:
+        if not 0.0 <= fraction < 1.0:
+            raise SimulationConfigError(f"sensing phase fractions {list(fractions)}: expected each in [0, 1)")
+    (board, _), (imu, _) = sampling_steps(config)
+    return config.replace(
+        sensor_phase=math.floor(fractions[0] * board) * config.timestep,
+        imu_phase=math.floor(fractions[1] * imu) * config.timestep,
+    )
+
+
+def reading_ages(config: SimulationConfig, tick_rate: float, any_phase: bool = False) -> dict[str, tuple[float, float]]:
     """How long before a tick of a ``tick_rate`` loop (its ticks at multiples of its period from
     the start, as the experiments' controllers run) the newest reading delivered by then was
     taken, least and most over the ticks (s): ``"sensor board"`` and, with an IMU, ``"imu"``
     (its sample's end). At the defaults, 100 Hz everywhere and phase 0, both are a whole period:
-    each reading arrives its latency after the tick it was taken at."""
+    each reading arrives its latency after the tick it was taken at. ``any_phase``: least and most
+    over every phase each could have (:func:`phased`), as when the phases are drawn per run."""
+    if any_phase:
+        (board, _), (imu, _) = sampling_steps(config)
+        # Each sensor's ages depend on its own phase alone: step both through every phase at once
+        # (the middle of each step's share of the period, which phased() floors to that step).
+        spans = [reading_ages(phased(config, ((k % board + 0.5) / board, (k % imu + 0.5) / imu if imu else 0.0)),
+                              tick_rate) for k in range(max(board, imu))]  # fmt: skip
+        return {
+            name: (min(s[name][0] for s in spans if name in s), max(s[name][1] for s in spans if name in s))
+            for name in spans[0]
+        }
     tick = period_steps(tick_rate, config.timestep)
     ages = {}
     for name, (period, phase), latency in zip(
@@ -71,7 +97,8 @@ def reading_ages(config: SimulationConfig, tick_rate: float) -> dict[str, tuple[
 
 
 class SimulatedVehicle:
-    """World, emulated motor drivers answering on ``bus``, and the sensor board. A context manager."""
+    """World, emulated motor drivers answering on ``bus``, and the sensor board, sampling at
+    ``perturbation``'s sensing phase where it has one (:func:`phased`). A context manager."""
 
     def __init__(
         self,
@@ -83,6 +110,8 @@ class SimulatedVehicle:
         dbc: str | Path | None = None,
         perturbation: Perturbation | None = None,
     ) -> None:
+        if perturbation is not None and perturbation.sensing_phase is not None:
+            config = phased(config, perturbation.sensing_phase)
         self.names = vehicle.wheel_names
         self.protocol = MotorProtocol(dbc_path(dbc), default_ids(self.names, 0x100), default_ids(self.names, 0x180))
         self.world = World(vehicle, config, start_offset=start_offset, start_yaw=start_yaw, perturbation=perturbation)

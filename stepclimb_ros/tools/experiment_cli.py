@@ -46,6 +46,7 @@ from stepclimb_ros.sim.calibration import CalibrationTarget
 from stepclimb_ros.sim.config import DEFAULT_PROFILE, PROFILES, SimulationConfig, with_profile
 from stepclimb_ros.sim.experiment import DEFAULT_GAINS, V0, load_node_settings
 from stepclimb_ros.sim.oracle import OracleVelocity
+from stepclimb_ros.sim.perturbation import PerturbationRanges
 from stepclimb_ros.sim.plant import reading_ages
 from stepclimb_ros.sim.runner import Execution
 from stepclimb_ros.sim.study import (
@@ -172,6 +173,14 @@ def _add_common(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="no perturbation: every run square to the edge, every wheel alike, the load centred (default: drawn per "
         "run)",
+    )
+    parser.add_argument(
+        "--sensing-phase",
+        choices=("params", "drawn"),
+        default="params",
+        help="where the sensor board and the IMU sample against the controllers' ticks: params (simulation."
+        "sensor_phase and imu_phase, default) or drawn per run, uniformly over each period, as a board on its own "
+        "clock gives it (not with --symmetric)",
     )
     parser.add_argument(
         "--arms",
@@ -305,6 +314,8 @@ def parse_args(argv: Sequence[str]) -> argparse.Namespace:
             parser.error(str(exc))
     if args.repeats < 1 or args.jobs < 1:
         parser.error(f"--repeats {args.repeats} and --jobs {args.jobs} must be at least 1")
+    if args.symmetric and args.sensing_phase == "drawn":
+        parser.error("--sensing-phase drawn draws a phase per run, and --symmetric draws nothing: choose one")
     return args
 
 
@@ -448,6 +459,7 @@ def describe_draws(result: dict[str, Any]) -> str:
         f"along / ±{1000 * ranges['lateral']:.0f} mm across, "
         f"grip ±{100 * ranges['friction']:.0f} % per wheel, body mass ±{100 * ranges['mass']:.0f} %, centre of mass "
         f"±{1000 * ranges['centre_of_mass']:.0f} mm"
+        + (", the sensing's phases over each period" if ranges.get("sensing_phase") else "")
     )
 
 
@@ -558,9 +570,12 @@ def reference_rate(node_settings: Mapping[str, Mapping[str, Any]]) -> float:
     return float(reference_control.SETTINGS.values(node_settings.get("reference_node", {}))["control_rate"])
 
 
-def describe_sensing(config: SimulationConfig, rate: float, ages: Mapping[str, tuple[float, float]]) -> str:
+def describe_sensing(
+    config: SimulationConfig, rate: float, ages: Mapping[str, tuple[float, float]], drawn: bool = False
+) -> str:
     """How old the newest sensor-board reading and IMU sample are at each tick of the ``rate`` Hz
-    reference loop (``ages``: :func:`~stepclimb_ros.sim.plant.reading_ages`), one line."""
+    reference loop (``ages``: :func:`~stepclimb_ros.sim.plant.reading_ages`; ``drawn``: over every
+    phase, as each run draws its own), one line."""
 
     def age(name: str) -> str:
         least, most = (round(1000 * a, 3) for a in ages[name])
@@ -570,7 +585,11 @@ def describe_sensing(config: SimulationConfig, rate: float, ages: Mapping[str, t
         f"sensing at each reference tick ({rate:g} Hz): the sensor board's newest reading taken {age('sensor board')} "
         "before it"
         + (f", the IMU's newest sample {age('imu')}" if "imu" in ages else ", no IMU")
-        + f" (simulation.sensor_phase {config.sensor_phase:g} s, imu_phase {config.imu_phase:g} s)"
+        + (
+            " (the phases drawn per run, uniformly over each period)"
+            if drawn
+            else f" (simulation.sensor_phase {config.sensor_phase:g} s, imu_phase {config.imu_phase:g} s)"
+        )
     )
 
 
@@ -639,6 +658,11 @@ def arms(args: argparse.Namespace) -> list[Arm]:
     return [Arm(name) for name in dict.fromkeys(args.arms)]
 
 
+def perturbation_ranges(args: argparse.Namespace) -> PerturbationRanges:
+    """The draws' ranges: the defaults, with the sensing's phases drawn as ``--sensing-phase`` says."""
+    return PerturbationRanges(sensing_phase=args.sensing_phase == "drawn")
+
+
 def run_table2(args: argparse.Namespace, vehicle: Vehicle, config: SimulationConfig) -> dict[str, Any]:
     progress = Progress(args.repeats * len(arms(args)), not args.no_progress, "table2")
     options = run_options(args, vehicle)
@@ -653,6 +677,7 @@ def run_table2(args: argparse.Namespace, vehicle: Vehicle, config: SimulationCon
             symmetric=args.symmetric,
             arms=arms(args),
             jobs=args.jobs,
+            ranges=perturbation_ranges(args),
             views=Views(args.animation, args.video),
         )
     finally:
@@ -691,6 +716,7 @@ def run_max_step(args: argparse.Namespace, vehicle: Vehicle, config: SimulationC
             symmetric=args.symmetric,
             arms=arms(args),
             jobs=args.jobs,
+            ranges=perturbation_ranges(args),
             execution=(study := execution(args)),
         )
     finally:
@@ -750,7 +776,7 @@ def _run_points(
 
 def run_sweep(args: argparse.Namespace, vehicle: Vehicle, config: SimulationConfig) -> dict[str, Any]:
     torques = args.torque_limits or [config.drive_torque_limit]
-    draws = ensemble_draws(config.seed, args.repeats, len(vehicle.wheels), args.symmetric)
+    draws = ensemble_draws(config.seed, args.repeats, len(vehicle.wheels), args.symmetric, perturbation_ranges(args))
     points = sweep_points(args.frictions, args.heights, torques, draws, arms(args))
     study = execution(args)
     options = run_options(args, vehicle)
@@ -815,12 +841,12 @@ def run_calibrate(args: argparse.Namespace, vehicle: Vehicle, config: Simulation
     ]
     for extra in settings:
         config.replace(**dict(extra))  # a bad value fails here, before any run
-    draws = ensemble_draws(config.seed, args.repeats, len(vehicle.wheels), args.symmetric)
+    draws = ensemble_draws(config.seed, args.repeats, len(vehicle.wheels), args.symmetric, perturbation_ranges(args))
     points = sweep_points(args.frictions, target.heights, torques, draws, (Arm.FIXED,), settings)
     study, options = Execution(jobs=args.jobs), run_options(args, vehicle)
     rows = _run_points(args, vehicle, config, points, "calibrate", study, options)
     found = candidates(rows, target)
-    drawn = ensemble_summary(vehicle, draws, None, args.symmetric)
+    drawn = ensemble_summary(vehicle, draws, perturbation_ranges(args), args.symmetric)
     print(f"calibration of the fixed reference: {len(points)} runs, {describe_draws(drawn)}")
     print(
         f"target: slip ({args.omega}) {100 * target.slip:.1f} ± {100 * target.slip_tolerance:.1f} % at 65 mm; climbs "
@@ -846,7 +872,7 @@ def run_kinematics(args: argparse.Namespace, vehicle: Vehicle, config: Simulatio
     from stepclimb_ros.sim.kinematics_check import direction_error, kinematics_check, odometry_speed_error, scenarios
 
     progress = Progress(len(scenarios(args.step_height)) * args.repeats, not args.no_progress, "kinematics")
-    draws = ensemble_draws(config.seed, args.repeats, len(vehicle.wheels), args.symmetric)
+    draws = ensemble_draws(config.seed, args.repeats, len(vehicle.wheels), args.symmetric, perturbation_ranges(args))
     settings = node_settings_of(args)  # the estimator's, as the node's
     try:
         document, results = kinematics_check(
@@ -961,8 +987,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     start = time.perf_counter()
     print(f"profile {args.profile}: {PROFILES[args.profile].summary}")
     rate = reference_rate(node_settings_of(args))
-    ages = reading_ages(config, rate)
-    print(describe_sensing(config, rate, ages))
+    drawn = getattr(args, "sensing_phase", "params") == "drawn"
+    ages = reading_ages(config, rate, any_phase=drawn)
+    print(describe_sensing(config, rate, ages, drawn))
     try:
         result = runners[args.command](args, vehicle, config)
     except StepclimbError as exc:  # a setting only a run checks (calibrate's --grid values)
@@ -979,6 +1006,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         result["wall_time_s"] = wall
         result["profile"] = args.profile
         result["sensing_age_s"] = ages
+        result["sensing_phase"] = "drawn per run" if drawn else "params"
     _write_json(args.json, _nan_to_none(result))
     return 0
 

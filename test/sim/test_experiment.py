@@ -10,7 +10,8 @@ from stepclimb_ros.core.metrics import slip_ratio
 from stepclimb_ros.core.reference import Mode
 from stepclimb_ros.sim.config import SimulationConfig, Step
 from stepclimb_ros.sim.experiment import V0, run_climb, run_pair
-from stepclimb_ros.sim.plant import reading_ages
+from stepclimb_ros.sim.perturbation import Perturbation
+from stepclimb_ros.sim.plant import phased, reading_ages
 from stepclimb_ros.sim.study import (
     ARMS,
     Arm,
@@ -235,17 +236,9 @@ def test_velocity_fusion_in_the_params_reaches_the_climbs_odometry(vehicle, para
     assert not np.array_equal(runs[0]["omega_ref"], runs[1]["omega_ref"])
 
 
-@pytest.mark.parametrize(
-    ("sensor_phase", "imu_phase", "joint_age", "imu_age"), [(0.0, 0.0, 0.008, 0.01), (0.002, 0.005, 0.0, 0.005)]
-)
-def test_the_sensors_phase_sets_how_old_a_reference_tick_finds_them(
-    vehicle, sensor_phase, imu_phase, joint_age, imu_age
-) -> None:
-    """At every reference tick, the joint state was delivered ``joint_age`` before it (its
-    readings are stamped on arrival) and the newest IMU sample taken ``imu_age`` before it: at
-    phase 0 each arrived its latency after the tick before; read its latency before each tick, it
-    is delivered at the tick itself."""
-    config = FLAT.replace(sensor_latency=0.002, imu_latency=0.005, sensor_phase=sensor_phase, imu_phase=imu_phase)
+def tick_ages(vehicle, config: SimulationConfig, perturbation: Perturbation | None = None) -> list[tuple[float, float]]:
+    """At every reference tick after 0.1 s of a 0.5 s run: how long before it the joint state was
+    delivered (its readings are stamped on arrival) and the newest IMU sample taken."""
     ages: list[tuple[float, float]] = []
 
     class Watch:
@@ -258,15 +251,47 @@ def test_the_sensors_phase_sets_how_old_a_reference_tick_finds_them(
             if now > 0.1:
                 ages.append((now - max(e.time for e in estimates), now - self.imu_time))
 
-    run_climb(vehicle, config, Mode.FIXED, time_limit=0.5, observer=Watch())
+    run_climb(vehicle, config, Mode.FIXED, time_limit=0.5, observer=Watch(), perturbation=perturbation)
+    assert len(ages) >= 39  # a tick every 10 ms from 0.1 s to the end at 0.5 s
+    return ages
+
+
+@pytest.mark.parametrize(
+    ("sensor_phase", "imu_phase", "joint_age", "imu_age"), [(0.0, 0.0, 0.008, 0.01), (0.002, 0.005, 0.0, 0.005)]
+)
+def test_the_sensors_phase_sets_how_old_a_reference_tick_finds_them(
+    vehicle, sensor_phase, imu_phase, joint_age, imu_age
+) -> None:
+    """The joint state was delivered ``joint_age`` before every tick and the newest IMU sample
+    taken ``imu_age`` before it: at phase 0 each arrived its latency after the tick before; read
+    its latency before each tick, it is delivered at the tick itself."""
+    config = FLAT.replace(sensor_latency=0.002, imu_latency=0.005, sensor_phase=sensor_phase, imu_phase=imu_phase)
+    ages = tick_ages(vehicle, config)
     # What stepclimb-experiment prints of it (reading_ages): the reading's age, latency included.
     assert reading_ages(config, 100.0) == {
         "sensor board": pytest.approx((joint_age + 0.002,) * 2),
         "imu": pytest.approx((imu_age,) * 2),
     }
-    assert len(ages) >= 39  # a tick every 10 ms from 0.1 s to the end at 0.5 s
     assert all(joints == pytest.approx(joint_age, abs=1e-9) for joints, _ in ages)
     assert all(imu == pytest.approx(imu_age, abs=1e-9) for _, imu in ages)
+
+
+def test_a_draws_sensing_phase_samples_as_the_phases_would(vehicle) -> None:
+    """A draw's phases, fractions of each period (``--sensing-phase drawn``), move the sampling
+    as ``sensor_phase`` and ``imu_phase`` do: a quarter and 55 % of 10 ms are 2 and 5 ms, whole
+    steps, so the joint state arrives at the tick and the IMU sample is 5 ms old. Over every
+    phase, the ages printed for drawn phases span each sensor's latency to a period later."""
+    config = FLAT.replace(sensor_latency=0.002, imu_latency=0.005)
+    ages = tick_ages(vehicle, config, Perturbation(sensing_phase=(0.25, 0.55)))
+    assert all(joints == pytest.approx(0.0, abs=1e-9) for joints, _ in ages)
+    assert all(imu == pytest.approx(0.005, abs=1e-9) for _, imu in ages)
+    assert phased(config, (0.25, 0.55)) == config.replace(sensor_phase=0.002, imu_phase=0.005)
+    assert reading_ages(config, 100.0, any_phase=True) == {
+        "sensor board": pytest.approx((0.002, 0.011)),
+        "imu": pytest.approx((0.005, 0.014)),
+    }
+    with pytest.raises(SimulationConfigError, match=r"sensing phase fractions \[0.5, 1.0\]: expected each in \[0, 1\)"):
+        phased(config, (0.5, 1.0))
 
 
 @pytest.mark.parametrize(

@@ -3,6 +3,7 @@ the oracle that feeds the configuration reference the simulator's truth."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import mujoco
@@ -39,6 +40,19 @@ def test_draws_are_seeded_within_their_ranges_and_keep_their_order() -> None:
     # Ten draws spread over their ranges: left and right, early and late.
     assert min(d.yaw for d in ten) < 0.0 < max(d.yaw for d in ten)
     assert SYMMETRIC.symmetric and draw_perturbations(3, 0, wheels=7) == []
+
+
+def test_a_drawn_sensing_phase_leaves_the_rest_of_each_draw_as_it_was() -> None:
+    """``sensing_phase`` draws from a stream of its own: the draws' poses, grips and loads are the
+    ones drawn without it, and only the phases are added, spread over each period."""
+    plain = draw_perturbations(3, 10, wheels=7)
+    phased = draw_perturbations(3, 10, wheels=7, ranges=PerturbationRanges(sensing_phase=True))
+    assert [dataclasses.replace(d, sensing_phase=None) for d in phased] == plain
+    assert all(d.sensing_phase is None and "sensing_phase_fraction" not in d.summary() for d in plain)
+    fractions = np.array([d.sensing_phase for d in phased])
+    assert fractions.shape == (10, 2) and np.all((fractions >= 0.0) & (fractions < 1.0))
+    assert fractions.min(axis=0).max() < 0.3 and fractions.max(axis=0).min() > 0.7  # spread, board and IMU alike
+    assert phased[0].summary()["sensing_phase_fraction"] == fractions[0].tolist()
 
 
 @pytest.mark.parametrize(

@@ -255,12 +255,34 @@ def test_max_step_json_shape(tmp_path) -> None:
         (["kinematics", "--step-height", "-0.1"], "--step-height -0.1: expected 0 < height <= 0.5 m"),
         (["table2", "--body-velocity", "guess"], "invalid choice: 'guess'"),
         (["table2", "--animation", "/proc/version/gif"], "--animation /proc/version/gif: cannot be a directory"),
+        (["sweep", "--symmetric", "--sensing-phase", "drawn"], "--symmetric draws nothing: choose one"),
+        (["table2", "--sensing-phase", "late"], "invalid choice: 'late'"),
     ],
 )
 def test_bad_options_exit_2_and_name_the_value(arguments, message) -> None:
     completed = run(*arguments, timeout=60)
     assert completed.returncode == 2
     assert message in completed.stderr
+
+
+def test_table2_draws_each_runs_sensing_phase_on_request(tmp_path) -> None:
+    """``--sensing-phase drawn``: each draw's phases (fractions of each period) in its runs' JSON,
+    the same for every reference and not for every draw, and the ages printed over every phase."""
+    completed = run("table2", "--repeats", "2", "--sensing-phase", "drawn", "--json", str(tmp_path / "t.json"))
+    assert completed.returncode == 0, completed.stderr
+    assert (
+        "sensing at each reference tick (100 Hz): the sensor board's newest reading taken 2-11 ms before it, the "
+        "IMU's newest sample 5-14 ms (the phases drawn per run, uniformly over each period)"
+    ) in completed.stdout
+    assert "centre of mass ±10 mm, the sensing's phases over each period" in completed.stdout
+    document = json.loads((tmp_path / "t.json").read_text())
+    assert document["sensing_phase"] == "drawn per run" and document["perturbation_ranges"]["sensing_phase"]
+    phases = {
+        arm: [run["perturbation"]["sensing_phase_fraction"] for run in document[arm]["runs"]] for arm in ARM_NAMES
+    }
+    assert phases["fixed"] == phases["configuration"] == phases["oracle"]
+    assert phases["fixed"][0] != phases["fixed"][1]
+    assert all(0.0 <= f < 1.0 for draw in phases["fixed"] for f in draw)
 
 
 def test_kinematics_against_ground_truth(tmp_path) -> None:
