@@ -70,14 +70,13 @@ def reading_ages(config: SimulationConfig, tick_rate: float, any_phase: bool = F
     over every phase each could have (:func:`phased`), as when the phases are drawn per run."""
     if any_phase:
         (board, _), (imu, _) = sampling_steps(config)
-        # Each sensor's ages depend on its own phase alone: step both through every phase at once
-        # (the middle of each step's share of the period, which phased() floors to that step).
-        spans = [reading_ages(phased(config, ((k % board + 0.5) / board, (k % imu + 0.5) / imu if imu else 0.0)),
-                              tick_rate) for k in range(max(board, imu))]  # fmt: skip
-        return {
-            name: (min(s[name][0] for s in spans if name in s), max(s[name][1] for s in spans if name in s))
-            for name in spans[0]
-        }
+        dt = config.timestep
+        # Each sensor's ages depend on its own phase alone: step both through every phase at once.
+        spans = [
+            reading_ages(config.replace(sensor_phase=k % board * dt, imu_phase=k % imu * dt if imu else 0.0), tick_rate)
+            for k in range(max(board, imu))
+        ]
+        return {name: (min(s[name][0] for s in spans), max(s[name][1] for s in spans)) for name in spans[0]}
     tick = period_steps(tick_rate, config.timestep)
     ages = {}
     for name, (period, phase), latency in zip(

@@ -987,7 +987,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     start = time.perf_counter()
     print(f"profile {args.profile}: {PROFILES[args.profile].summary}")
     rate = reference_rate(node_settings_of(args))
-    drawn = getattr(args, "sensing_phase", "params") == "drawn"
+    drawn = perturbation_ranges(args).sensing_phase
     ages = reading_ages(config, rate, any_phase=drawn)
     print(describe_sensing(config, rate, ages, drawn))
     try:
