@@ -20,7 +20,14 @@ take. This module remembers it:
   it (a path going down, a step down, never passes it going up): its direction is
   the path's chord from wheel 4's height to :data:`LOOK` higher, taken from the heights, not the
   distance (a wall's path is vertical, so the distance cannot say where on it wheel 4 is).
-  Elsewhere there is no direction, and the reference uses ``row_median``.
+  Elsewhere there is no direction, and the reference uses ``row_median``. Wheel 4's height is
+  taken no lower than :data:`FLOOR_BAND` above the path's floor there (the rows' sensed heights
+  differ by millimetres on one floor, and a path traced above wheel 4 would never be passed).
+* **Held at a wall's foot.** Wheel 4 cannot be past the foot of a rise it has not climbed, so the
+  distance never advances past where the path passes wheel 4's height going up. At a wall the
+  wheels spin while wheel 4 stands, and the odometry, which counts their turning, runs on: in the
+  ``paper`` profile the distance had run 0.15 m ahead of wheel 4's on average by the end of a
+  climb, out of the rise's window (doc/results.md).
 
 What it assumes, and what resets it: the vehicle drives straight forward (a turn or a sideways
 command moves the front row off wheel 4's path; backwards, the path ahead is not the one behind),
@@ -80,6 +87,9 @@ MOST_POINTS = 4096
 """A bound on the memory: a front link rocking in place adds points without the vehicle moving."""
 BACKWARD_SLACK = 0.01
 """m a new point may lie behind the last one (the sensors' noise) and still be recorded."""
+FLOOR_BAND = 0.002
+"""m above the path's lowest point near wheel 4 that its height is taken to be at least: the
+sensed heights of the rows differ by millimetres on one floor (:meth:`FrontRowPath._rise`)."""
 
 
 class FrontRowPath:
@@ -113,14 +123,22 @@ class FrontRowPath:
         """Advance the distance at ``forward_speed`` (m/s, wheel 4's, from the odometry) since the
         last update, record the front row's place and return wheel 4's direction ``(along,
         up)`` in frame {4} (a unit vector), or None where the path does not rise ahead of it."""
+        previous = self.distance
         if math.isfinite(self._time) and time > self._time:
             self.distance += forward_speed * (time - self._time)
         self._time = time if math.isnan(self._time) else max(self._time, time)
         poses = self.model.carrier_poses(angles)
         front_x, front_y = _centroid(poses, self._front)
         _, rear_y = _centroid(poses, self._rear)
-        point = (self.distance + front_x, front_y - rear_y)
         self.height = -rear_y  # wheel 4 is frame {4}'s origin
+        if self.distance > previous:
+            # Wheel 4 cannot be past the foot of a rise it has not climbed: at a wall its wheels
+            # spin while it stands, and the odometry's distance would run on up the wall and
+            # beyond it (a distance past the rise's window gives no direction).
+            rise = self._rise(previous - self.tolerance, self.distance + self.tolerance + LOOK)
+            if rise is not None and rise[0] < self.distance:
+                self.distance = max(previous, rise[0])
+        point = (self.distance + front_x, front_y - rear_y)
         points = self.points
         # The last point follows the front row. It stays behind as a point of the path when the
         # front row is SPACING past the point before it, or turns off the line from there (a rise
@@ -142,28 +160,46 @@ class FrontRowPath:
 
     def direction(self) -> tuple[float, float] | None:
         """Wheel 4's direction on the remembered path at its distance and height (module docstring):
-        where the path, near wheel 4's distance, passes its height going up and rises at least
-        ``min_rise`` beyond that. A path going down (a step down) never passes it going up."""
-        s, z = self.distance, self.height
-        start, end = s - self.tolerance, s + self.tolerance + LOOK
+        the chord from where the path, near wheel 4's distance, passes its height going up, to
+        :data:`LOOK` higher. None where no rise of at least ``min_rise`` passes it there (a path
+        going down, a step down, never passes it going up)."""
+        s = self.distance
+        rise = self._rise(s - self.tolerance, s + self.tolerance + LOOK)
+        if rise is None:
+            return None
+        low, z, ahead = rise
+        top = min(z + LOOK, max(pz for _, pz in ahead))
+        high = self._distance_at([(low, z), *ahead], top - 1e-9)
+        along, up = max(0.0, high - low), top - z
+        norm = math.hypot(along, up)
+        return along / norm, up / norm
+
+    def _rise(self, start: float, end: float) -> tuple[float, float, list[tuple[float, float]]] | None:
+        """The rise of the remembered path, between distances ``start`` and ``end``, that wheel 4 is
+        at: ``(distance, height, the points after it)`` where the path last passes wheel 4's height
+        going up before it is ``min_rise`` above it (the foot, for wheel 4 at that height), or None.
+
+        Wheel 4's height is taken at least :data:`FLOOR_BAND` above the lowest point of the window:
+        wheel 4 rolls on the ground the path was traced on, and a height the sensors put below the
+        path (the rows' small offsets, 1-6 mm measured) would never meet it. The last passing, not
+        the first: where the path wanders on the floor before the rise, wheel 4 is at the rise."""
         near = []
         for ps, pz in self.points:  # in the order driven: the window is near the start, the front row far ahead
             if ps > end + BACKWARD_SLACK:
                 break
             if start <= ps <= end:
                 near.append((ps, pz))
+        if len(near) < 2:
+            return None
+        z = max(self.height, min(pz for _, pz in near) + FLOOR_BAND)
+        crossing: int | None = None
         for k in range(1, len(near)):
-            if not near[k - 1][1] <= z < near[k][1]:
-                continue
-            ahead = near[k:]
-            top = max(pz for _, pz in ahead)
-            if top < z + self.min_rise:
-                continue  # the sensors' drift, not a step: a real rise may come later in the window
-            low = self._distance_at(near[k - 1 : k + 1], z)
-            high = self._distance_at([(low, z), *ahead], min(z + LOOK, top) - 1e-9)
-            along, up = max(0.0, high - low), min(z + LOOK, top) - z
-            norm = math.hypot(along, up)
-            return along / norm, up / norm
+            if near[k - 1][1] <= z < near[k][1]:
+                crossing = k
+            elif near[k][1] <= z:
+                crossing = None  # back down to wheel 4's height: not the rise yet
+            if crossing is not None and near[k][1] >= z + self.min_rise:
+                return self._distance_at(near[crossing - 1 : crossing + 1], z), z, near[crossing:]
         return None
 
     @staticmethod

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pytest
@@ -18,6 +19,9 @@ from stepclimb_ros.core.reference_control import SETTINGS as CONTROLLER
 from stepclimb_ros.core.reference_control import ControllerConfig, ReferenceController
 from stepclimb_ros.core.vehicle import Vehicle
 from stepclimb_ros.share import default_params_path
+
+if TYPE_CHECKING:
+    from collections.abc import Callable
 
 STEP = 0.065
 """m: the README's step."""
@@ -52,10 +56,20 @@ class _Drive:
     """A vehicle driving straight at a wall: the front row's centres rise on it at ``WALL`` minus
     the front row's reach, then wheel 4's at ``WALL``."""
 
-    def __init__(self, vehicle: Vehicle, path: FrontRowPath) -> None:
+    def __init__(self, vehicle: Vehicle, path: FrontRowPath, floor: Callable[[int], float] = lambda _: 0.0) -> None:
         self.vehicle, self.path, self.time = vehicle, path, 0.0
+        self.floor = floor
+        """The front row's sensed height on the floor at each update (m): the rows' offset, a ripple."""
+        self.updates = 0
         reach = KinematicModel(vehicle).wheel_positions([0.0] * 4)
         self.reach = float(reach[[i for i, w in enumerate(vehicle.wheels) if w.group == "front"], 0].mean())
+
+    def front_x(self, front: float, wheel_4: float) -> float:
+        """The front row's distance ahead of wheel 4 with the rows at those heights (m): less than
+        ``reach`` where the front link pitches."""
+        model = KinematicModel(self.vehicle)
+        x = model.wheel_positions(_angles(self.vehicle, front, wheel_4))[:, 0]
+        return float(x[[i for i, w in enumerate(self.vehicle.wheels) if w.group == "front"]].mean())
 
     def go(self, speed: float, front: float, wheel_4: float) -> tuple[float, float] | None:
         self.time += PERIOD
@@ -64,9 +78,10 @@ class _Drive:
     def front_climbs(self) -> None:
         """Drive to where the front row meets the wall, stand while it climbs, drive on."""
         while self.path.distance + self.reach < WALL - 0.1 * PERIOD:
-            assert self.go(0.1, 0.0, 0.0) is None  # flat: no rise ahead of wheel 4
+            self.updates += 1
+            assert self.go(0.1, self.floor(self.updates), 0.0) is None  # flat: no rise ahead of wheel 4
         for rise in np.linspace(0.0, STEP, 14):  # the front row's centres go up the wall, wheel 4 stands
-            self.go(0.0, float(rise), 0.0)
+            self.go(0.0, max(float(rise), self.floor(self.updates)), 0.0)
         while self.path.distance < WALL - 0.1:
             assert self.go(0.1, STEP, 0.0) is None  # the rise is 0.1 m ahead: not wheel 4's yet
 
@@ -90,8 +105,11 @@ def test_at_the_wall_the_direction_is_up_until_wheel_4_is_on_top(vehicle) -> Non
     while path.distance < early:
         direction = drive.go(0.1, STEP, 0.0)
     assert direction is not None, "within the tolerance of the wall: wheel 4's rise"
-    while path.distance < WALL:
-        drive.go(0.1, STEP, 0.0)
+    for _ in range(100):  # 1 s at the wall, the wheels spinning: the odometry counts 0.1 m on
+        assert drive.go(0.1, STEP, 0.0) is not None
+    # Held at the wall's foot, where the front row's centres left the floor (a millimetre's step
+    # of the drive before WALL), not 0.1 m up the wall and past its window.
+    assert WALL - 0.002 < path.distance <= WALL
     angles = []
     for rise in np.linspace(0.0, STEP, 14):  # wheel 4 goes up the wall, the front row stays on top
         direction = drive.go(0.0, STEP - float(rise), float(rise))
@@ -100,6 +118,54 @@ def test_at_the_wall_the_direction_is_up_until_wheel_4_is_on_top(vehicle) -> Non
     assert len(climbing) >= 10, angles  # all but the last min_rise of it
     assert min(climbing) > 85.0, angles  # the ground's direction on a wall is straight up
     assert angles[-1] is None  # on top: the row median's
+    on_top = path.distance
+    for _ in range(10):  # on top, nothing ahead to hold it: the distance counts again
+        drive.go(0.1, STEP, STEP)
+    assert path.distance == pytest.approx(on_top + 0.01)
+
+
+@pytest.mark.parametrize(
+    "floor",
+    [lambda _: 0.003, lambda k: 0.0005 * math.sin(0.7 * k)],
+    ids=["traced 3 mm above wheel 4", "a 0.5 mm ripple on the floor"],
+)
+def test_a_floor_traced_off_wheel_4_s_height_still_leads_to_the_wall(vehicle, floor) -> None:
+    """The sensed heights of the two rows on one floor differ by millimetres (1-6 mm in the
+    simulator's paper profile), and the front row's trace wanders: wheel 4 at the wall's foot is
+    still at the wall, and the direction there is the wall's, not a chord from the floor behind it."""
+    path = FrontRowPath(vehicle)
+    drive = _Drive(vehicle, path, floor)
+    drive.front_climbs()
+    while path.distance < WALL - 0.002:
+        drive.go(0.1, STEP, 0.0)
+    foot = path.distance
+    for _ in range(50):  # standing at the wall, the wheels spinning
+        direction = drive.go(0.1, STEP, 0.0)
+        assert direction is not None
+        assert math.degrees(math.atan2(direction[1], direction[0])) > 85.0, direction
+    assert path.distance == pytest.approx(foot, abs=1e-3)
+
+
+def test_wheels_spinning_while_wheel_4_climbs_keep_its_place_on_the_wall(vehicle) -> None:
+    """The odometry's speed at a wall is the wheels' spin, not wheel 4's motion: the distance stays
+    at the foot while wheel 4 climbs, so the direction stays the wall's all the way up."""
+    path = FrontRowPath(vehicle)
+    drive = _Drive(vehicle, path)
+    drive.front_climbs()
+    while path.distance < WALL - 0.002:
+        drive.go(0.1, STEP, 0.0)
+    foot = path.distance
+    angles, held = [], []
+    for rise in np.linspace(0.0, STEP, 40):  # 0.4 s up the wall at 0.1 m/s of spin: 0.04 m counted
+        direction = drive.go(0.1, STEP - float(rise), float(rise))
+        angles.append(None if direction is None else math.degrees(math.atan2(direction[1], direction[0])))
+        if rise < STEP - SETTINGS.number("front_path_min_rise"):
+            held.append(path.distance)
+    # Up to the last min_rise, which is no longer a step ahead of wheel 4: from there it counts again.
+    assert held == pytest.approx([foot] * len(held), abs=1e-3)
+    climbing = [a for a in angles if a is not None]
+    assert len(climbing) >= 30, angles  # all but the last min_rise of it
+    assert min(climbing) > 85.0, angles
 
 
 def test_the_chord_follows_a_slope(vehicle) -> None:
@@ -111,9 +177,15 @@ def test_the_chord_follows_a_slope(vehicle) -> None:
     def height(x: float) -> float:  # the ramp's centre path: its foot where wheel 4 meets it at WALL
         return min(STEP, max(0.0, (x - WALL) * slope))
 
-    while path.distance < WALL + 0.05:
-        s = path.distance
-        direction = drive.go(0.1, height(s + drive.reach), height(s))  # the rear row still on the floor
+    drive.go(0.1, 0.0, 0.0)  # the first update counts nothing: no period before it
+    s = path.distance  # wheel 4's true distance, which the odometry's counts (the path holds it at most at its height)
+    while s < WALL + 0.05:
+        s += 0.1 * PERIOD
+        front = height(s + drive.reach)
+        for _ in range(4):  # where the front row is on the ramp depends on its height: a few iterations agree
+            front = height(s + drive.front_x(front, height(s)))
+        direction = drive.go(0.1, front, height(s))  # the rear row still on the floor
+        assert path.distance == pytest.approx(s, abs=1e-3)
         if WALL + 0.01 < s < WALL + 0.05:
             assert direction is not None
             assert math.degrees(math.atan2(direction[1], direction[0])) == pytest.approx(30.0, abs=3.0)
