@@ -1776,7 +1776,10 @@ def test_campaign_on_files_and_arguments(params_path, tmp_path) -> None:
     for label, _, process in interrupted:
         with campaign.case(label):
             _, err = _communicate_or_explain(process, 60.0)
-            assert "Traceback" not in err, err[-400:]
+            # On one line (the campaign keeps a failure's first): the traceback's end, which names it.
+            assert "Traceback" not in err, (
+                f"exit {process.returncode}, stderr ends: " + " | ".join(err.strip().splitlines()[-5:])[-400:]
+            )
             if process.returncode == 130:
                 lines = [line for line in err.splitlines() if line.strip()]
                 # One line in the message: the campaign keeps the first line of a failure only.
