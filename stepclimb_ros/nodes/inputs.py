@@ -92,8 +92,8 @@ def foreign_publishers(node: Node, topic: str, expected: str) -> list[str]:
 
 BACKLOG_DRAIN = 0.25
 """s from the first message without a stamp that a node takes after standing still during which
-every such message is taken as backlog: a queue (5 deep, CONTROL_SUBSCRIPTION_QOS) empties in a
-burst; a publisher that goes on is obeyed again a quarter second later."""
+every such message is taken as backlog (and the queue's depth of them however late,
+:class:`StallWatch`): a publisher that goes on is obeyed again a quarter second later."""
 BACKLOG_WAIT = 2.0
 """s of wall time after a stand-still within which the first message without a stamp opens that
 window. Not the stand-still's end itself: beside a CPU burner, the timer events that piled up
@@ -105,32 +105,41 @@ class StallWatch:
     called first in every callback of the node; a gap of more than ``timeout`` of wall time since
     the last (a node's control timer keeps them far closer while it runs) means the node stood
     still (SIGSTOP, a starved process) while its publishers went on, and what queued meanwhile
-    comes out of the queue in a burst: the first unstamped message within ``BACKLOG_WAIT`` of it,
-    and every one for ``BACKLOG_DRAIN`` s from that one, are that backlog (:meth:`backlog`).
-    Rclpy's EventsExecutor gives no message info, so no DDS source timestamp judges them one by
-    one (doc/nodes.md, "stale commands without a stamp")."""
+    comes out of the queue: within ``BACKLOG_WAIT`` of the stand-still, the first unstamped
+    message, every one for ``BACKLOG_DRAIN`` s from it, and however late they come the first
+    ``queue_depth`` (all a subscription of that depth can have kept) are that backlog
+    (:meth:`backlog`). Rclpy's EventsExecutor gives no message info, so no DDS source timestamp
+    judges them one by one (doc/nodes.md, "stale commands without a stamp")."""
 
-    def __init__(self) -> None:
+    def __init__(self, queue_depth: int = CONTROL_SUBSCRIPTION_QOS.depth) -> None:
         self.last = time.monotonic()
         self.stall = 0.0
         """Wall seconds the node last stood still."""
+        self.queue_depth = queue_depth
         self._waiting_until = -math.inf
         self._draining_until = -math.inf
+        self._queued = 0
 
     def ran(self, timeout: float) -> None:
         now = time.monotonic()
         gap, self.last = now - self.last, now
         if gap > timeout:
             self.stall, self._waiting_until = gap, now + BACKLOG_WAIT
+            self._draining_until, self._queued = -math.inf, self.queue_depth
 
     def backlog(self) -> bool:
-        """For a message without a stamp taken now (after :meth:`ran`): whether it is backlog."""
+        """For a message without a stamp taken now (after :meth:`ran`): whether it is backlog.
+        Counted as well as timed: beside a CPU burner the five queued commands of a 1 s SIGSTOP
+        came out over more than ``BACKLOG_DRAIN`` (the fault campaign's case once took one)."""
         now = time.monotonic()
-        if now < self._draining_until:
+        if now >= self._waiting_until:
+            return False
+        if self._draining_until == -math.inf:
+            self._draining_until = now + BACKLOG_DRAIN  # the first one opens the window
+        self._queued -= 1
+        if now < self._draining_until or self._queued >= 0:
             return True
-        if now < self._waiting_until:
-            self._waiting_until, self._draining_until = -math.inf, now + BACKLOG_DRAIN
-            return True
+        self._waiting_until = -math.inf  # the queue is empty and the window over: all fresh now
         return False
 
 
