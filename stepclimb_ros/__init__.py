@@ -4,6 +4,7 @@
 import os
 import signal
 import sys
+import threading
 from types import TracebackType
 from typing import TYPE_CHECKING, Any
 
@@ -58,6 +59,7 @@ def _quiet_interrupts() -> None:
 
     sys.excepthook = hook
     sys.unraisablehook = _quiet_unraisable(sys.unraisablehook)
+    threading.excepthook = _quiet_after_interrupt(threading.excepthook)
     signal.signal(signal.SIGINT, _remember_and_interrupt)
 
 
@@ -68,11 +70,26 @@ def _quiet_unraisable(previous: "Callable[[Any], object]") -> "Callable[[Any], N
     traceback (a fresh clone, SIGINT 0.1 and 0.6 s after rclpy loaded in ``stepclimb-bringup
     --sim``). It is dropped here: the signal is in :data:`INTERRUPTS_BEFORE_RUN` already, and
     ``nodes.process.run_nodes`` ends the program on it with the one line. Anything else goes to
-    the hook that was there."""
+    the hook that was there, until the program ends on such an interrupt (:func:`_quiet_after_interrupt`)."""
 
     def hook(unraisable: Any) -> None:
-        if not _interrupted(unraisable.exc_value):
+        if not _interrupted(unraisable.exc_value) and not ENDING_ON_INTERRUPT:
             previous(unraisable)
+
+    return hook
+
+
+def _quiet_after_interrupt(previous: "Callable[[Any], object]") -> "Callable[[Any], None]":
+    """``threading.excepthook`` (and, above, the unraisable hook) once the program is ending on a
+    SIGINT that interrupted its start-up (:data:`ENDING_ON_INTERRUPT`): its one line is printed,
+    the exit status is 130, and an error in a thread or a destructor over what the interrupt left
+    half done is the interrupt's consequence. A fresh clone's fault campaign once had a short
+    traceback after that line (``stepclimb-bringup --sim``, SIGINT 0.3 s after rclpy loaded; not
+    reproduced in 200 tries since). Until then it prints as Python prints it."""
+
+    def hook(arguments: Any) -> None:
+        if not ENDING_ON_INTERRUPT:
+            previous(arguments)
 
     return hook
 
@@ -84,6 +101,11 @@ spinning normally: the KeyboardInterrupt was lost. The likely way (not reproduce
 in a C extension's import surfaces as an ImportError, and a library's ``try: import ... except
 ImportError`` goes on without it. ``nodes.process.run_nodes`` looks here before it starts
 anything."""
+
+
+ENDING_ON_INTERRUPT: list[bool] = []
+"""Not empty once ``nodes.process.run_nodes`` ends the program on :data:`INTERRUPTS_BEFORE_RUN`
+(its one line printed): what fails in a thread or a destructor from then on prints nothing."""
 
 
 def _remember_and_interrupt(signum: int, frame: object) -> None:

@@ -19,7 +19,7 @@ from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 
-from stepclimb_ros import INTERRUPTED, INTERRUPTS_BEFORE_RUN
+from stepclimb_ros import ENDING_ON_INTERRUPT, INTERRUPTED, INTERRUPTS_BEFORE_RUN
 from stepclimb_ros.core.errors import StepclimbError
 from stepclimb_ros.core.params_file import check_rcl_lists, read_params_document
 from stepclimb_ros.core.settings import error_line, plain_text
@@ -176,6 +176,7 @@ def _interrupted_before_run(name: str) -> bool:
     (``stepclimb_ros.INTERRUPTS_BEFORE_RUN``): the one line the package's excepthook prints."""
     if not INTERRUPTS_BEFORE_RUN:
         return False
+    ENDING_ON_INTERRUPT.append(True)
     print(f"{name}: interrupted (SIGINT) before it ran", file=sys.stderr)
     return True
 

@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING
 
 import rclpy
 
-from stepclimb_ros import INTERRUPTED, INTERRUPTS_BEFORE_RUN
+from stepclimb_ros import ENDING_ON_INTERRUPT, INTERRUPTED, INTERRUPTS_BEFORE_RUN
 from stepclimb_ros.nodes.process import run_nodes
 
 if TYPE_CHECKING:
@@ -29,7 +29,10 @@ def test_a_sigint_whose_interrupt_was_lost_before_the_nodes_ran_still_ends_the_p
     try:
         status = run_nodes([build], ["reference_node"], prog="reference_node")
     finally:
+        ending = list(ENDING_ON_INTERRUPT)
         INTERRUPTS_BEFORE_RUN.clear()
+        ENDING_ON_INTERRUPT.clear()
+    assert ending, "the program's end on the interrupt not marked (what fails after it prints nothing)"
     assert status == INTERRUPTED and not built and not rclpy.ok()
     assert capsys.readouterr().err.splitlines() == ["reference_node: interrupted (SIGINT) before it ran"]
 
@@ -77,6 +80,42 @@ def _probe_node(name: str, ran_on: dict[str, str]) -> Node:
 
     node.create_timer(0.01, tick)
     return node
+
+
+def test_a_program_ending_on_a_start_up_interrupt_prints_nothing_after_its_line(tmp_path) -> None:
+    """Once ``run_nodes`` ends a program on a SIGINT whose interrupt was lost at start-up, a
+    destructor or a thread that fails over what the interrupt left half done prints nothing after
+    the one line; before that, both print as Python prints them."""
+    import subprocess
+    import sys
+
+    probe = tmp_path / "stepclimb-probe"
+    probe.write_text(
+        "import signal, sys, threading\n"
+        "import stepclimb_ros\n"
+        "from stepclimb_ros.nodes.process import run_nodes\n"
+        "class Broken:\n"
+        "    def __del__(self):\n"
+        "        raise ValueError('a destructor that fails')\n"
+        "def fail():\n"
+        "    raise RuntimeError('a thread that fails')\n"
+        "if sys.argv[1] == 'interrupted':\n"
+        "    stepclimb_ros.INTERRUPTS_BEFORE_RUN.append(signal.SIGINT)\n"
+        "    status = run_nodes([], ['stepclimb-probe'], prog='stepclimb-probe')\n"
+        "else:\n"
+        "    status = 0\n"
+        "Broken()\n"
+        "thread = threading.Thread(target=fail)\n"
+        "thread.start()\n"
+        "thread.join()\n"
+        "sys.exit(status)\n"
+    )
+    ended = subprocess.run([sys.executable, str(probe), "interrupted"], capture_output=True, text=True, timeout=60)
+    assert ended.returncode == INTERRUPTED, ended.stderr
+    assert ended.stderr.splitlines() == ["stepclimb-probe: interrupted (SIGINT) before it ran"], ended.stderr
+    ran = subprocess.run([sys.executable, str(probe), "ran"], capture_output=True, text=True, timeout=60)
+    assert ran.returncode == 0, ran.stderr
+    assert "a destructor that fails" in ran.stderr and "a thread that fails" in ran.stderr, ran.stderr
 
 
 def test_the_nodes_spin_in_one_executor_or_each_in_its_own() -> None:
