@@ -91,13 +91,13 @@ def foreign_publishers(node: Node, topic: str, expected: str) -> list[str]:
 
 
 BACKLOG_DRAIN = 0.25
-"""s from the first message without a stamp that a node takes after standing still during which
-every such message is taken as backlog (and the queue's depth of them however late,
-:class:`StallWatch`): a publisher that goes on is obeyed again a quarter second later."""
+"""s without a message without a stamp that end a backlog (:class:`StallWatch`): after a
+stand-still a publisher that stopped is obeyed again from its next message after this pause, one
+that goes on from ``BACKLOG_WAIT`` after the stand-still."""
 BACKLOG_WAIT = 2.0
-"""s of wall time after a stand-still within which the first message without a stamp opens that
-window. Not the stand-still's end itself: beside a CPU burner, the timer events that piled up
-during a 1 s SIGSTOP ran first, and the queued commands came more than 0.25 s after it."""
+"""s of wall time after a stand-still within which messages without a stamp can be backlog.
+Timed from the stand-still, not from a first message: beside a CPU burner, the timer events that
+piled up during a 1 s SIGSTOP ran first, and the queued commands came more than 0.25 s after it."""
 
 
 class StallWatch:
@@ -105,42 +105,39 @@ class StallWatch:
     called first in every callback of the node; a gap of more than ``timeout`` of wall time since
     the last (a node's control timer keeps them far closer while it runs) means the node stood
     still (SIGSTOP, a starved process) while its publishers went on, and what queued meanwhile
-    comes out of the queue: within ``BACKLOG_WAIT`` of the stand-still, the first unstamped
-    message, every one for ``BACKLOG_DRAIN`` s from it, and however late they come the first
-    ``queue_depth`` (all a subscription of that depth can have kept) are that backlog
-    (:meth:`backlog`). Rclpy's EventsExecutor gives no message info, so no DDS source timestamp
-    judges them one by one (doc/nodes.md, "stale commands without a stamp")."""
+    comes out of the queue: within ``BACKLOG_WAIT`` of the stand-still, every unstamped message
+    until one comes ``BACKLOG_DRAIN`` or more after the one before it (the queue has emptied) is
+    that backlog (:meth:`backlog`). Rclpy's EventsExecutor gives no message info, so no DDS source
+    timestamp judges them one by one (doc/nodes.md, "stale commands without a stamp")."""
 
-    def __init__(self, queue_depth: int = CONTROL_SUBSCRIPTION_QOS.depth) -> None:
+    def __init__(self) -> None:
         self.last = time.monotonic()
         self.stall = 0.0
         """Wall seconds the node last stood still."""
-        self.queue_depth = queue_depth
         self._waiting_until = -math.inf
-        self._draining_until = -math.inf
-        self._queued = 0
+        self._previous = -math.inf
+        """When the last backlog message was taken."""
 
     def ran(self, timeout: float) -> None:
         now = time.monotonic()
         gap, self.last = now - self.last, now
         if gap > timeout:
-            self.stall, self._waiting_until = gap, now + BACKLOG_WAIT
-            self._draining_until, self._queued = -math.inf, self.queue_depth
+            self.stall, self._waiting_until, self._previous = gap, now + BACKLOG_WAIT, -math.inf
 
     def backlog(self) -> bool:
         """For a message without a stamp taken now (after :meth:`ran`): whether it is backlog.
-        Counted as well as timed: beside a CPU burner the five queued commands of a 1 s SIGSTOP
-        came out over more than ``BACKLOG_DRAIN`` (the fault campaign's case once took one)."""
+        Ended by a quiet gap, not by a count or a window from the first: beside a CPU burner the
+        commands queued in a 1 s SIGSTOP came out over more than ``BACKLOG_DRAIN``, and more than
+        the subscription's depth of them (DDS's receive thread refills the reader's history while
+        the executor takes from it; the fault campaign's case took one, twice)."""
         now = time.monotonic()
         if now >= self._waiting_until:
             return False
-        if self._draining_until == -math.inf:
-            self._draining_until = now + BACKLOG_DRAIN  # the first one opens the window
-        self._queued -= 1
-        if now < self._draining_until or self._queued >= 0:
-            return True
-        self._waiting_until = -math.inf  # the queue is empty and the window over: all fresh now
-        return False
+        if now - self._previous >= BACKLOG_DRAIN and self._previous > -math.inf:
+            self._waiting_until = -math.inf  # a quiet gap: the queue is empty, this one is fresh
+            return False
+        self._previous = now
+        return True
 
 
 def unstamped(stamp: Any) -> bool:

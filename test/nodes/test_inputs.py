@@ -35,33 +35,33 @@ def test_without_a_stall_nothing_is_backlog(clock) -> None:
         assert not watch.backlog()
 
 
-def test_the_queued_ones_are_backlog_however_slowly_they_come_out(clock) -> None:
-    """A starved executor hands the queue out over more than BACKLOG_DRAIN: each of the queue's
-    depth is still backlog, and the next, fresh, is obeyed."""
+def test_a_queue_that_comes_out_slowly_is_backlog_until_it_pauses(clock) -> None:
+    """A starved executor hands a queue out over more than BACKLOG_DRAIN, and more of it than the
+    subscription's depth (DDS refills the reader's history while it is taken): every one is
+    backlog until a pause of BACKLOG_DRAIN, and the first after the pause is obeyed."""
     watch = _after_a_stall(clock)
-    depth = CONTROL_SUBSCRIPTION_QOS.depth
-    for _ in range(depth):
-        clock[0] += 1.5 * BACKLOG_DRAIN / depth
+    for _ in range(4 * CONTROL_SUBSCRIPTION_QOS.depth):  # 20 queued commands over 1 s
+        clock[0] += 0.05
         watch.ran(TIMEOUT)
         assert watch.backlog()
-    clock[0] += 0.05
+    clock[0] += BACKLOG_DRAIN + 0.01  # the queue is empty: the operator had stopped
     watch.ran(TIMEOUT)
     assert not watch.backlog()
-    clock[0] += 0.05
+    clock[0] += 0.02
     watch.ran(TIMEOUT)
     assert not watch.backlog()
 
 
-def test_a_publisher_that_goes_on_is_refused_for_the_window_then_obeyed(clock) -> None:
+def test_a_publisher_that_goes_on_is_obeyed_from_backlog_wait_after_the_stall(clock) -> None:
     watch = _after_a_stall(clock)
     taken = []
-    for _ in range(40):  # 50 Hz for 0.8 s after the stand-still
+    for _ in range(int(1.5 * BACKLOG_WAIT / 0.02)):  # 50 Hz, no pause
         clock[0] += 0.02
         watch.ran(TIMEOUT)
         taken.append(watch.backlog())
     refused = taken.index(False)
     assert all(taken[:refused]) and not any(taken[refused:])
-    assert refused == pytest.approx(BACKLOG_DRAIN / 0.02, abs=1.0)  # the window, longer than five at 50 Hz
+    assert refused == pytest.approx(BACKLOG_WAIT / 0.02, abs=1.0)
 
 
 def test_a_first_command_long_after_the_stall_is_fresh(clock) -> None:
