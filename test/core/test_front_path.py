@@ -61,15 +61,15 @@ class _Drive:
         self.floor = floor
         """The front row's sensed height on the floor at each update (m): the rows' offset, a ripple."""
         self.updates = 0
-        reach = KinematicModel(vehicle).wheel_positions([0.0] * 4)
-        self.reach = float(reach[[i for i, w in enumerate(vehicle.wheels) if w.group == "front"], 0].mean())
+        self._model = KinematicModel(vehicle)
+        self._front_wheels = [i for i, w in enumerate(vehicle.wheels) if w.group == "front"]
+        self.reach = float(self._model.wheel_positions([0.0] * 4)[self._front_wheels, 0].mean())
 
     def front_x(self, front: float, wheel_4: float) -> float:
         """The front row's distance ahead of wheel 4 with the rows at those heights (m): less than
         ``reach`` where the front link pitches."""
-        model = KinematicModel(self.vehicle)
-        x = model.wheel_positions(_angles(self.vehicle, front, wheel_4))[:, 0]
-        return float(x[[i for i, w in enumerate(self.vehicle.wheels) if w.group == "front"]].mean())
+        positions = self._model.wheel_positions(_angles(self.vehicle, front, wheel_4))
+        return float(positions[self._front_wheels, 0].mean())
 
     def go(self, speed: float, front: float, wheel_4: float) -> tuple[float, float] | None:
         self.time += PERIOD
