@@ -120,6 +120,7 @@
       accelerometer_noise_density: 1.18e-3  # m/s^2/sqrt(Hz): 120 ug/sqrt(Hz), Bosch BMA280
       imu_latency: 0.005             # s, measurement to delivery: a 32 Hz filter's group delay (BMG160 at 100 Hz). ASSUMPTION
       imu_phase: 0.0                 # s a measurement precedes the controllers' ticks (as sensor_phase)
+      imu_on_board_clock: false      # true: the board reads the IMU in its loop, at its readings (sensor_phase sets both)
       seed: 0
 
 
@@ -155,6 +156,7 @@ joint_state_node:
     # joint-state estimation (core/joint_estimation.py)
     source: can                          # can | sim; read-only
     publish_rate: 100.0                  # Hz; 1 .. 1000; read-only
+    publish_on: timer                    # timer | arrival (each reading in, at its latency alone); read-only
     sensor_timeout: 0.1                  # s; 0.005 .. 5
     rate_filter_bandwidth: 10.0          # Hz; 0.1 .. 100
     rate_filter_gate: 0.0                # rad; 0 .. 1

@@ -177,6 +177,11 @@ class MotorProtocol:
                 pass  # cantools codes it
 
     @property
+    def sensor_ids(self) -> frozenset[int]:
+        """The joint-sensor frames' ids (none for a DBC of motor drivers only)."""
+        return frozenset(self._sensors)
+
+    @property
     def torque_limit(self) -> float:
         """The largest absolute torque the command frame can carry (N m)."""
         return min(-self._torque_range[0], self._torque_range[1])

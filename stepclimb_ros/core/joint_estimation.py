@@ -87,6 +87,16 @@ SETTINGS = Schema(
         read_only=True,
     ),
     Setting("publish_rate", 100.0, "joint_states rate", "Hz", (1.0, 1000.0), read_only=True),
+    Setting(
+        "publish_on",
+        "timer",
+        "when joint_states goes out: timer (each publish_rate tick, with whatever is new) or arrival (as soon as "
+        "every joint has a reading newer than in the last message, taken within half a period of each other: the "
+        "sensor board's frames and, while the imu is fresh, its sample; a period and a half after the last "
+        "message, with whatever is new)",
+        choices=("timer", "arrival"),
+        read_only=True,
+    ),
     Setting("sensor_timeout", 0.1, "time without a valid reading before a joint is silent", "s", (0.005, 5.0)),
     Setting("rate_filter_bandwidth", 10.0, "bandwidth of the joint-rate filter (module docstring)", "Hz", (0.1, 100.0)),
     Setting(
@@ -255,6 +265,52 @@ class JointEstimate:
     time: float
     """Time of the last valid sample (s, the source's clock)."""
     detail: str = ""
+
+
+class PublicationRule:
+    """When ``joint_state_node`` publishes a joint state (``publish_on``), from the estimates alone.
+
+    ``timer``: at each tick of the ``publish_rate`` timer, when some joint has a reading newer than
+    in the last message. ``arrival``: whenever every valid joint has a reading newer than in the
+    last message and those readings were taken within half a period of each other (the board's
+    frames and, with a fresh IMU, the back's sample of the same instant: the later of the two to
+    arrive completes them), or when some joint has a newer reading and a period and a half has
+    passed since the last message (a reading refused or late: nothing new waits longer). Without
+    the half period a message would pair whichever readings came first after the one before, and
+    with two streams at one rate either pairing, once taken, repeats for good: the board's frame
+    with the IMU's sample of the period before (its age a period more) as readily as with its own.
+    A reference computed on each message then reads the sensing at its latency alone, whatever the
+    phase of the sensor board's clock to the computer's; on a timer it reads it up to a period
+    later (doc/results.md, "The sensors' age at the reference's tick")."""
+
+    def __init__(self, publish_on: str, period: float) -> None:
+        if publish_on not in ("timer", "arrival"):
+            raise JointInputError(f"publish_on = {publish_on!r}: expected 'timer' or 'arrival'")
+        if not (math.isfinite(period) and period > 0.0):
+            raise JointInputError(f"publication period = {period!r} s: expected a positive number")
+        self.on_arrival = publish_on == "arrival"
+        self.period = period
+        self._times: dict[str, float] = {}
+        """Each joint's sample time in the last message."""
+        self.last = -math.inf
+        """When the last message was published (s, the estimates' clock)."""
+
+    def due(self, valid: Sequence[JointEstimate], now: float) -> bool:
+        """Whether a message carrying ``valid`` (the joints whose status is OK) goes out at
+        ``now``: on a timer call it at each tick, on arrival whenever a reading arrives and at
+        each tick (for the period-and-a-half bound)."""
+        fresh = [e.time > self._times.get(e.name, -math.inf) for e in valid]
+        if not any(fresh):
+            return False
+        if not self.on_arrival or now - self.last >= 1.5 * self.period - 1e-9:
+            return True
+        times = [e.time for e in valid]
+        return all(fresh) and max(times) - min(times) <= 0.5 * self.period + 1e-9
+
+    def published(self, valid: Sequence[JointEstimate], now: float) -> None:
+        """A message carrying ``valid`` went out at ``now``."""
+        self._times.update((e.name, e.time) for e in valid)
+        self.last = now
 
 
 class JointStateEstimator:

@@ -25,6 +25,9 @@ if TYPE_CHECKING:
 
     from stepclimb_ros.core.can_protocol import JointSample, MotorProtocol, WheelFeedback
 
+    Arrival = tuple[frozenset[int], Callable[[], None]]
+    """Frame ids, and what to call (from the Notifier's thread) when one of them is received."""
+
 RX_QUEUE = 4096
 BACKOFF_START, BACKOFF_MAX = 0.1, 5.0
 """s before the first retry after a failure, doubling up to the last."""
@@ -47,11 +50,23 @@ class BoundedListener(can.Listener):
         self.decode_errors = 0
         self.last_decode_error = ""
         self.error: Exception | None = None
+        self.arrival: Arrival | None = None
+        """Called for each received frame with one of its ids, once the frame is queued
+        (:meth:`CanLink.notify_arrival`)."""
+        self.arrival_error = ""
+        """Why the arrival call failed, after which it is not called again: the Notifier's thread
+        must not die of it (python-can stops a Notifier whose listener raises)."""
 
     def on_message_received(self, msg: can.Message) -> None:
         if len(self.frames) == self.frames.maxlen:
             self.dropped += 1
         self.frames.append((self._clock(), msg))
+        arrival = self.arrival
+        if arrival is not None and msg.arbitration_id in arrival[0]:
+            try:
+                arrival[1]()
+            except Exception as exc:  # a node shut down under the Notifier, say
+                self.arrival, self.arrival_error = None, f"{type(exc).__name__}: {exc}"
 
     def on_error(self, exc: Exception) -> None:
         self.error = exc
@@ -142,8 +157,17 @@ class CanLink:
         self._decode_errors = 0
         self._last_decode_error = ""
         self._dropped = 0
+        self._arrival: Arrival | None = None
+        self._arrival_error = ""
         self._closed = False
         self._open()
+
+    def notify_arrival(self, frame_ids: frozenset[int], callback: Callable[[], None]) -> None:
+        """Call ``callback`` (from python-can's Notifier thread: it must only signal, as rclpy's
+        ``GuardCondition.trigger`` does) each time a frame with one of ``frame_ids`` is queued, on
+        this bus and every one it reopens."""
+        self._arrival = (frozenset(frame_ids), callback)
+        self._listener.arrival = self._arrival
 
     # -- resource ---------------------------------------------------------------------------------
     @property
@@ -237,6 +261,11 @@ class CanLink:
         return self._listener.last_decode_error or self._last_decode_error
 
     @property
+    def arrival_error(self) -> str:
+        """Why the last :meth:`notify_arrival` call failed ("" for never)."""
+        return self._listener.arrival_error or self._arrival_error
+
+    @property
     def dropped(self) -> int:
         """Frames dropped from a full receive queue, over every bus this link opened."""
         return self._dropped + self._listener.dropped
@@ -261,6 +290,7 @@ class CanLink:
         except OPEN_ERRORS as exc:
             self.fail(f"cannot open {self.description}: {exc}")
             return
+        listener.arrival = self._arrival
         self.bus, self._notifier, self._listener = bus, notifier, listener
         self.error = ""
         self.backoff = BACKOFF_START
@@ -272,6 +302,7 @@ class CanLink:
         self._decode_errors += self._listener.decode_errors
         self._last_decode_error = self._listener.last_decode_error or self._last_decode_error
         self._dropped += self._listener.dropped
+        self._arrival_error = self._listener.arrival_error or self._arrival_error
         self._listener = BoundedListener(self._clock, self.watch_commands)
         shutdown_bus(self.bus, self._notifier)
         self.bus, self._notifier = None, None

@@ -2,7 +2,10 @@
 
 A source is polled by the node's timer and returns the samples received since the last poll, each
 with its receive time on the node's clock (``clock``: ``time.monotonic()`` on the robot); it never
-blocks and never raises for a sensor problem (it reports it in :meth:`JointSource.health`).
+blocks and never raises for a sensor problem (it reports it in :meth:`JointSource.health`). A
+source that can say when a reading arrives has ``notify_arrival(callback)``: the node's
+``publish_on: arrival`` polls it then (``callback`` may be called from another thread, and only
+signals).
 Readings are raw: calibration and range checks are the estimator's (:mod:`stepclimb_ros.core.joint_estimation`).
 """
 
@@ -43,6 +46,10 @@ class CanJointSource:
         self.link = CanLink(interface, channel, bitrate, clock=clock)
         self.frames = 0
 
+    def notify_arrival(self, callback: Callable[[], None]) -> None:
+        """``callback()`` (from python-can's Notifier thread) at each joint-sensor frame received."""
+        self.link.notify_arrival(self.protocol.sensor_ids, callback)
+
     def poll(self) -> list[RawSample]:
         samples = [
             RawSample(received, decoded.angles)
@@ -58,7 +65,7 @@ class CanJointSource:
             "bus": "open" if self.link.is_open else f"down ({self.link.error})", "sensor_frames": self.frames,
             "frames_rejected": health["frames_rejected"], "last_frame_rejection": health["last_frame_rejection"],
             "rx_queue_dropped": health["rx_queue_dropped"], "bus_failures": health["bus_failures"],
-        }  # fmt: skip
+        } | ({"arrival_signal_failed": self.link.arrival_error} if self.link.arrival_error else {})  # fmt: skip
 
     def shutdown(self) -> None:
         self.link.shutdown()

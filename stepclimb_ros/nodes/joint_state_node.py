@@ -2,7 +2,12 @@
 
 A thin adapter over :class:`stepclimb_ros.core.joint_estimation.JointStateEstimator`. The source
 (parameter ``source``: ``can`` on the robot, ``sim`` in the simulator) is polled by the publish
-timer. Each publish carries only the joints whose last reading was valid and recent, with
+timer, and with ``publish_on: arrival`` also as each sensor frame and each ``imu`` message
+arrives (a guard condition the CAN source's Notifier thread triggers), so a message goes out as
+soon as every joint has a new reading
+(:class:`~stepclimb_ros.core.joint_estimation.PublicationRule`), at the sensing's latency from
+its readings whatever the sensor board's clock (the simulated graph's source steps on the timer
+alone). Each publish carries only the joints whose last reading was valid and recent, with
 ``position`` the filtered angle (rad) and ``velocity`` the estimated rate (rad/s); the stamp is
 the time of the newest sample in it. A joint that is out of range, not a number or silent is left
 out and reported on ``diagnostics`` as ERROR.
@@ -32,8 +37,14 @@ from sensor_msgs.msg import Imu, JointState
 
 from stepclimb_ros.core import attitude, velocity_fusion
 from stepclimb_ros.core.attitude import AttitudeStatus, ImuSample
-from stepclimb_ros.core.errors import JointInputError
-from stepclimb_ros.core.joint_estimation import JointCalibration, JointStateEstimator, JointStatus, node_settings
+from stepclimb_ros.core.errors import JointInputError, StepclimbError
+from stepclimb_ros.core.joint_estimation import (
+    JointCalibration,
+    JointStateEstimator,
+    JointStatus,
+    PublicationRule,
+    node_settings,
+)
 from stepclimb_ros.core.odometry import WheelOdometry, rep103
 from stepclimb_ros.core.settings import MAX_MESSAGE_ENTRIES
 from stepclimb_ros.core.velocity_fusion import VelocityFusion
@@ -67,7 +78,7 @@ class JointStateNode(SettingsNode):
             )
         )
 
-        self._published_time = -math.inf
+        self.publication = PublicationRule(str(values["publish_on"]), 1.0 / self.publish_rate)
         self._published = 0
         self.publisher = self.create_publisher(JointState, "joint_states", STATE_QOS)
         self.input_sources = {
@@ -90,11 +101,24 @@ class JointStateNode(SettingsNode):
         self._imu_refused = 0
         self._imu_problem = ""
         self.period_timer = PeriodTimer(self, 1.0 / self.publish_rate, self._publish)
+        if self.publication.on_arrival:
+            notify = getattr(self.source, "notify_arrival", None)
+            if notify is None:
+                raise StepclimbError(
+                    f"publish_on = 'arrival': the source {self.source.description} cannot say when a reading arrives; "
+                    "publish_on: timer polls it (stepclimb-bringup --sim steps the joint-state node on its timer; "
+                    "stepclimb-experiment runs publish_on: arrival)"
+                )
+            self._arrival = self.create_guard_condition(self._publish)
+            notify(self._arrival.trigger)
         self.create_timer(1.0, self._publish_diagnostics)
         self.clock_watchdog = ClockWatchdog(self, self._on_clock_stalled)
-        self.get_logger().info(
-            f"joints {list(self.vehicle.joint_names)} from {self.source.description} at {self.publish_rate:g} Hz"
+        when = (
+            f"as readings arrive (at most {1.5 / self.publish_rate:g} s apart with new ones)"
+            if self.publication.on_arrival
+            else f"at {self.publish_rate:g} Hz"
         )
+        self.get_logger().info(f"joints {list(self.vehicle.joint_names)} from {self.source.description} {when}")
         self._bus_state = ""
         self._log_bus_state()
 
@@ -128,17 +152,19 @@ class JointStateNode(SettingsNode):
     # -- the IMU -------------------------------------------------------------------------------
     def _on_imu(self, message: Imu) -> None:
         try:
-            self._take_imu(message)
+            if self._take_imu(message) and self.publication.on_arrival:
+                self._publish()
         finally:  # the simulator's lockstep waits until every sample it sent is taken
             taken = getattr(self.source, "imu_taken", None)
             if taken is not None:
                 taken(message.header.stamp.sec + message.header.stamp.nanosec * 1e-9)
 
-    def _take_imu(self, message: Imu) -> None:
+    def _take_imu(self, message: Imu) -> bool:
+        """Whether the sample was used."""
         self.input_sources["imu"].on_message()
         if self.input_sources["imu"].reason:
             self._refuse_imu(self.input_sources["imu"].reason)
-            return
+            return False
         age = stamp_age(self, message.header.stamp)
         timeout = self.estimator.attitude.timeout if self.estimator.attitude is not None else 0.0
         if not stamp_fresh(age, timeout):
@@ -146,14 +172,15 @@ class JointStateNode(SettingsNode):
                 f"imu stamp {message.header.stamp.sec}.{message.header.stamp.nanosec:09d} is {age:.3f} s old (at most "
                 f"imu_timeout = {timeout} s, and not in the future)"
             )
-            return
+            return False
         w, a = message.angular_velocity, message.linear_acceleration
         sample = ImuSample(self.time.now() - age, (w.x, w.y, w.z), (a.x, a.y, a.z))
         problem = self.estimator.update_imu(sample)
         if problem:
             self._refuse_imu(problem)
-        else:
-            self.odometry.update_imu(sample)
+            return False
+        self.odometry.update_imu(sample)
+        return True
 
     # -- odometry --------------------------------------------------------------------------------
     def _follow_odom_listeners(self) -> None:
@@ -236,17 +263,17 @@ class JointStateNode(SettingsNode):
 
     # -- publishing -----------------------------------------------------------------------------
     def _publish(self) -> None:
+        """Poll the source and publish when :attr:`publication` says so: at each timer tick, and
+        on arrival at each sensor frame and ``imu`` sample as well."""
         for sample in self.source.poll():
             for problem in self.estimator.update(sample.time, sample.values):
                 self.get_logger().error(f"not published: {problem}", throttle_duration_sec=2.0)
         now = self.time.now()
         valid = [e for e in self.estimator.estimates(now) if e.status is JointStatus.OK]
-        if not valid:
-            return
+        if not valid or not self.publication.due(valid, now):
+            return  # nothing new since the last message (on arrival: not every joint yet)
+        self.publication.published(valid, now)
         newest = max(e.time for e in valid)
-        if newest <= self._published_time:
-            return  # nothing new since the last message
-        self._published_time = newest
         message = JointState()
         message.header.stamp = (self.get_clock().now() - Duration(seconds=now - newest)).to_msg()
         message.name = [e.name for e in valid]

@@ -115,6 +115,11 @@ class SimulationConfig:
     imu_phase: float = 0.0
     """s by which the IMU's measurements (the end of each averaging period) precede the
     simulation's period ticks, as ``sensor_phase`` for the board (below one IMU period)."""
+    imu_on_board_clock: bool = False
+    """The IMU is read by the sensor board in its own loop, at the board's readings: it takes each
+    measurement at one of the board's reading instants (its rate the board's or a whole multiple
+    of it; ``imu_phase`` 0, the board's ``sensor_phase`` sets both). False: the IMU keeps its own
+    clock, at ``imu_phase`` (which a board on its own clock makes anything)."""
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -152,6 +157,12 @@ class SimulationConfig:
         check_numbers(
             self, "simulation.", positive, non_negative + (("edge_friction",) if self.edge_friction is not None else ())
         )
+        if not isinstance(self.imu_on_board_clock, bool):
+            raise SimulationConfigError(
+                f"simulation.imu_on_board_clock = {self.imu_on_board_clock!r}: expected true or false"
+            )
+        if self.imu_on_board_clock:
+            self._check_board_clock()
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise SimulationConfigError(f"simulation.seed = {self.seed!r}: expected a whole number >= 0")
         if self.timestep > 0.01:
@@ -193,6 +204,21 @@ class SimulationConfig:
                     f"simulation.step_heights[{index}] = {step.height!r}: expected -0.5 .. 0.5 m (negative: a step "
                     "down)"
                 )
+
+    def _check_board_clock(self) -> None:
+        """The IMU on the board's clock (``imu_on_board_clock``) needs an IMU at the board's rate
+        or a whole multiple of it, and no phase of its own."""
+        ratio = self.imu_rate / self.sensor_rate
+        if self.imu_rate == 0.0 or abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+            raise SimulationConfigError(
+                f"simulation.imu_on_board_clock with imu_rate = {self.imu_rate:g} Hz: expected the sensor board's "
+                f"sensor_rate ({self.sensor_rate:g} Hz) or a whole multiple of it"
+            )
+        if self.imu_phase:
+            raise SimulationConfigError(
+                f"simulation.imu_phase = {self.imu_phase}: expected 0 with imu_on_board_clock (the board's "
+                "sensor_phase sets both)"
+            )
 
     @property
     def edge_static(self) -> float:
@@ -253,7 +279,9 @@ class SimulationConfig:
         for field in dataclasses.fields(cls):
             if field.name == "steps" or not reader.has(field.name):
                 continue
-            if field.name == "seed":
+            if field.name == "imu_on_board_clock":
+                values[field.name] = reader.raw(field.name)  # a bool, checked by the constructor
+            elif field.name == "seed":
                 seed = reader.number(field.name)
                 if seed != int(seed):
                     raise SimulationConfigError(f"{prefix}.seed = {seed!r}: expected a whole number >= 0")

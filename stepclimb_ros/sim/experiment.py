@@ -7,7 +7,11 @@ One climb (:func:`run_climb`) wires, on simulated time and in one thread:
   DBC's sensor frames, into the joint-state estimator of ``joint_state_node``
   (:class:`~stepclimb_ros.core.joint_estimation.JointStateEstimator`, same rate filter);
 * ``reference_node``'s controller (:class:`~stepclimb_ros.core.reference_control.ReferenceController`)
-  at 100 Hz with the commanded forward speed V0;
+  at 100 Hz with the commanded forward speed V0, at each ``joint_states`` the joint-state node
+  would publish: on its timer's ticks (``publish_on: timer``, the default, so at 100 Hz from
+  the start), or as the readings arrive (``publish_on: arrival``,
+  :class:`~stepclimb_ros.core.joint_estimation.PublicationRule`; and, as ``reference_node``'s
+  timer does, at a tick with no step in the last period and a half);
 * ``wheel_driver_node``'s core (:class:`~stepclimb_ros.core.wheel_control.WheelDriverCore`, the
   PID) at 200 Hz, whose commands travel as CAN frames on a python-can virtual bus to the motor
   driver emulator (:class:`~stepclimb_ros.sim.motor_emulator.MotorDriverEmulator`), which
@@ -40,7 +44,7 @@ import numpy as np
 from stepclimb_ros.core import attitude, joint_estimation, reference_control, velocity_fusion, wheel_control
 from stepclimb_ros.core.can_protocol import WheelFeedback
 from stepclimb_ros.core.errors import CommandError
-from stepclimb_ros.core.joint_estimation import JointStateEstimator, JointStatus
+from stepclimb_ros.core.joint_estimation import JointStateEstimator, JointStatus, PublicationRule
 from stepclimb_ros.core.metrics import run_figures, wheel_phase_flags
 from stepclimb_ros.core.odometry import WheelOdometry
 from stepclimb_ros.core.params_file import load_params_sections
@@ -322,6 +326,13 @@ class _Climb:
             settings.get("joint_state_node", {})
         )
         self.estimator = JointStateEstimator.from_settings(vehicle, joint_values, bandwidth_hz=rate_filter_bandwidth)
+        self.publication = (
+            PublicationRule("arrival", 1.0 / float(joint_values["publish_rate"]))
+            if joint_values["publish_on"] == "arrival"
+            else None
+        )
+        """On arrival (:class:`PublicationRule`): the reference steps when the joint-state node
+        would publish; None: at every reference period's tick, as on the timer."""
         reference_values = reference_control.SETTINGS.values(settings.get("reference_node", {}))
         base = ControllerConfig.from_settings(reference_values)
         chosen = body_velocity if body_velocity is not None else base.body_velocity
@@ -347,6 +358,9 @@ class _Climb:
             "control": period_steps(control_rate, dt),
         }
         self.reference_index = names.index(vehicle.reference_wheel)
+        self.reference_period = 1.0 / reference_rate
+        self.last_reference = -math.inf
+        """When the reference last stepped (s)."""
         self.applied_speed = 0.0
         """Wheel 4's commanded speed in the last reference period (the oracle's speed in the next)."""
         self.rejected, self.last_rejection = 0, ""
@@ -373,9 +387,9 @@ class _Climb:
         step = 0
         while world.time < time_limit:
             now = world.time
-            self._sense(step, now)
+            delivered = self._sense(step, now)
             recording = step % self.steps_per["reference"] == 0
-            if recording:
+            if self._reference_due(now, delivered, recording):
                 self._reference_period(now, v0, observer, true_joint_states, oracle)
             if step % self.steps_per["control"] == 0:
                 self._control_period(now)
@@ -400,14 +414,30 @@ class _Climb:
                 on_top_since = None
         return "timed out"
 
-    def _sense(self, step: int, now: float) -> None:
-        """The sensor board's and the IMU's readings delivered at ``step``, into the estimator."""
+    def _sense(self, step: int, now: float) -> bool:
+        """The sensor board's and the IMU's readings delivered at ``step``, into the estimator;
+        whether there were any."""
         readings, samples = self.plant.sense(now, step)
         for values in readings:
             self.estimator.update(now, values)
         for sample in samples:
             for listener in self.imu_listeners:
                 listener(sample)
+        return bool(readings or samples)
+
+    def _reference_due(self, now: float, delivered: bool, tick: bool) -> bool:
+        """Whether the reference steps at ``now``: at each tick on the timer; on arrival when the
+        joint-state node would publish (a delivery, or a tick for its bound), or at a tick with
+        no step in the last period and a half (``reference_node``'s own timer)."""
+        rule = self.publication
+        if rule is None:
+            return tick
+        if delivered or tick:
+            valid = [e for e in self.estimator.estimates(now) if e.status is JointStatus.OK]
+            if rule.due(valid, now):
+                rule.published(valid, now)
+                return True
+        return tick and now - self.last_reference >= 1.5 * self.reference_period - 1e-9
 
     def _reference_period(
         self,
@@ -420,6 +450,7 @@ class _Climb:
         """``reference_node``'s control step: the command, the joint state (sensed, or the truth),
         the references, and the wheel driver told them."""
         controller, world = self.controller, self.plant.world
+        self.last_reference = now
         if now >= SETTLE_TIME:
             controller.on_command(v0, 0.0, 0.0, now)
         estimates = self.estimator.estimates(now)

@@ -33,7 +33,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from stepclimb_ros import INTERRUPTED
-from stepclimb_ros.core import reference_control
+from stepclimb_ros.core import joint_estimation, reference_control
 from stepclimb_ros.core.errors import StepclimbError
 from stepclimb_ros.core.metrics import GROUPS
 from stepclimb_ros.core.params_file import load_params_file
@@ -571,25 +571,31 @@ def reference_rate(node_settings: Mapping[str, Mapping[str, Any]]) -> float:
 
 
 def describe_sensing(
-    config: SimulationConfig, rate: float, ages: Mapping[str, tuple[float, float]], drawn: bool = False
+    config: SimulationConfig,
+    rate: float,
+    ages: Mapping[str, tuple[float, float]],
+    drawn: bool = False,
+    on_arrival: bool = False,
 ) -> str:
     """How old the newest sensor-board reading and IMU sample are at each tick of the ``rate`` Hz
-    reference loop (``ages``: :func:`~stepclimb_ros.sim.plant.reading_ages`; ``drawn``: over every
-    phase, as each run draws its own), one line."""
+    reference loop, or at each joint state published on arrival (``ages``:
+    :func:`~stepclimb_ros.sim.plant.reading_ages`; ``drawn``: over every phase, as each run draws
+    its own), one line."""
 
     def age(name: str) -> str:
         least, most = (round(1000 * a, 3) for a in ages[name])
         return f"{least:g} ms" if least == most else f"{least:g}-{most:g} ms"
 
+    when = "each joint state, published on arrival" if on_arrival else f"each reference tick ({rate:g} Hz)"
     return (
-        f"sensing at each reference tick ({rate:g} Hz): the sensor board's newest reading taken {age('sensor board')} "
-        "before it"
+        f"sensing at {when}: the sensor board's newest reading taken {age('sensor board')} before it"
         + (f", the IMU's newest sample {age('imu')}" if "imu" in ages else ", no IMU")
         + (
             " (the phases drawn per run, uniformly over each period)"
             if drawn
             else f" (simulation.sensor_phase {config.sensor_phase:g} s, imu_phase {config.imu_phase:g} s)"
         )
+        + (", the IMU on the board's clock" if config.imu_on_board_clock and "imu" in ages else "")
     )
 
 
@@ -986,10 +992,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             return 2
     start = time.perf_counter()
     print(f"profile {args.profile}: {PROFILES[args.profile].summary}")
-    rate = reference_rate(node_settings_of(args))
+    settings = node_settings_of(args)
+    rate = reference_rate(settings)
     drawn = perturbation_ranges(args).sensing_phase
-    ages = reading_ages(config, rate, any_phase=drawn)
-    print(describe_sensing(config, rate, ages, drawn))
+    on_arrival = joint_estimation.SETTINGS.values(settings.get("joint_state_node", {}))["publish_on"] == "arrival"
+    ages = reading_ages(config, rate, any_phase=drawn, on_arrival=on_arrival)
+    print(describe_sensing(config, rate, ages, drawn, on_arrival))
     try:
         result = runners[args.command](args, vehicle, config)
     except StepclimbError as exc:  # a setting only a run checks (calibrate's --grid values)

@@ -13,8 +13,10 @@ from stepclimb_ros.core.joint_estimation import (
     DEFAULT_BANDWIDTH_HZ,
     SETTINGS,
     JointCalibration,
+    JointEstimate,
     JointStateEstimator,
     JointStatus,
+    PublicationRule,
     RateFilter,
 )
 
@@ -169,3 +171,43 @@ def test_calibration_decides_the_range_check(vehicle) -> None:
     estimator = JointStateEstimator(vehicle.joints, {"front_pitch": JointCalibration(offset=2.0)})
     assert estimator.update(0.0, {"front_pitch": 2.5}) == []
     assert estimator.estimates(0.0)[0].angle == pytest.approx(0.5)
+
+
+def _joints(**times: float) -> list[JointEstimate]:
+    return [JointEstimate(name, JointStatus.OK, 0.0, 0.0, time) for name, time in times.items()]
+
+
+def test_on_arrival_a_joint_state_waits_for_every_joint_and_at_most_a_period_and_a_half() -> None:
+    """``publish_on: arrival``: the board's front frame alone is not a message, the back's sample
+    (the IMU's, 3 ms later) completes it; readings more than half a period apart are not one
+    message; a joint whose reading stays old holds the next one back a period and a half at most.
+    On a timer, anything new goes out at the tick."""
+    rule = PublicationRule("arrival", 0.01)
+    assert not rule.due([], 0.0)
+    assert rule.due(_joints(front=0.002, back=0.0), 0.005)  # the first: every joint is new
+    rule.published(_joints(front=0.002, back=0.0), 0.005)
+    assert not rule.due(_joints(front=0.012, back=0.0), 0.012)  # the board's frame, the IMU's not yet
+    assert rule.due(_joints(front=0.012, back=0.010), 0.015)  # the IMU's sample of the same instant
+    rule.published(_joints(front=0.012, back=0.010), 0.015)
+    assert not rule.due(_joints(front=0.012, back=0.010), 0.03)  # nothing new, however late
+    assert not rule.due(_joints(front=0.022, back=0.010), 0.0299)  # the IMU silent: the board's waits...
+    assert rule.due(_joints(front=0.022, back=0.010), 0.030)  # ...until 1.5 periods after the last message
+    # The IMU's sample of the period before does not complete the board's next reading: 12 ms
+    # apart, where half a period is 5; its own sample does.
+    rule.published(_joints(front=0.022, back=0.010), 0.030)
+    assert not rule.due(_joints(front=0.022, back=0.020), 0.035)  # the IMU's, the board's not yet
+    assert not rule.due(_joints(front=0.042, back=0.030), 0.042)
+    assert rule.due(_joints(front=0.042, back=0.040), 0.045)
+    timer = PublicationRule("timer", 0.01)
+    timer.published(_joints(front=0.002, back=0.0), 0.01)
+    assert timer.due(_joints(front=0.012, back=0.0), 0.02) and not timer.due(_joints(front=0.002, back=0.0), 0.02)
+
+
+@pytest.mark.parametrize(
+    ("publish_on", "period", "message"),
+    [("event", 0.01, "publish_on = 'event': expected 'timer' or 'arrival'"), ("arrival", 0.0, "period = 0.0 s")],
+)
+def test_a_bad_publication_rule_is_refused(publish_on: str, period: float, message: str) -> None:
+    with pytest.raises(JointInputError, match=message):
+        PublicationRule(publish_on, period)
+    assert SETTINGS["publish_on"].choices == ("timer", "arrival") and SETTINGS["publish_on"].read_only

@@ -120,3 +120,47 @@ def test_close_is_idempotent_and_a_link_left_open_warns() -> None:
     with pytest.warns(ResourceWarning, match="was not shut down"):
         del forgotten
         gc.collect()
+
+
+def test_an_arrival_is_signalled_for_the_chosen_frames_and_a_failing_signal_stops_alone(protocol, monkeypatch) -> None:
+    """``notify_arrival``: the callback runs (on the Notifier's thread) once each chosen frame is
+    queued, not for other frames; one that raises is named in ``arrival_error`` and not called
+    again, and the Notifier goes on queueing; a reopened bus signals again."""
+    clock = FakeClock()
+    channel = f"link-{uuid.uuid4().hex[:8]}"
+    calls: list[int] = []
+    with CanLink("virtual", channel, clock=clock) as link, can.Bus(interface="virtual", channel=channel) as board:
+        sensor = min(protocol.sensor_ids)
+        link.notify_arrival(protocol.sensor_ids, lambda: calls.append(len(link._listener.frames)))
+        board.send(can.Message(arbitration_id=0x181, data=b"\x00" * 8, is_extended_id=False))  # a wheel's feedback
+        board.send(can.Message(arbitration_id=sensor, data=b"\x00" * 8, is_extended_id=False))
+        deadline = time.monotonic() + 2.0
+        while not calls and time.monotonic() < deadline:
+            time.sleep(0.005)
+        assert calls == [2]  # once, for the sensor frame, after it was queued behind the other
+
+        def broken() -> None:
+            raise RuntimeError("guard condition gone")
+
+        link.notify_arrival(protocol.sensor_ids, broken)
+        for _ in range(2):
+            board.send(can.Message(arbitration_id=sensor, data=b"\x00" * 8, is_extended_id=False))
+        deadline = time.monotonic() + 2.0
+        while len(link._listener.frames) < 4 and time.monotonic() < deadline:
+            time.sleep(0.005)
+        assert len(link._listener.frames) == 4  # the Notifier still runs
+        assert link.arrival_error == "RuntimeError: guard condition gone"
+        link.notify_arrival(protocol.sensor_ids, lambda: calls.append(-1))
+
+        def fail(*args: object, **kwargs: object) -> None:
+            raise can.CanOperationError("Network is down")
+
+        monkeypatch.setattr(link.bus, "send", fail)
+        assert not link.send(0x101, b"\x00" * 4)  # the bus goes down, and is reopened
+        clock.now = link.reopen_at
+        link.poll(protocol)
+        board.send(can.Message(arbitration_id=sensor, data=b"\x00" * 8, is_extended_id=False))
+        deadline = time.monotonic() + 2.0
+        while calls[-1] != -1 and time.monotonic() < deadline:
+            time.sleep(0.005)
+        assert calls[-1] == -1 and link.arrival_error == "RuntimeError: guard condition gone"

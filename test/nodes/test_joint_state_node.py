@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import time
 import uuid
 
 import can
@@ -36,21 +37,40 @@ class SensorBoard:
         self.time += 0.01
         messages = ["RearTiltSensor"] if self.front_silent else ["FrontJointSensors", "RearTiltSensor"]
         for message in messages:
-            frame_id, data = self.protocol.encode_joint_sample(message, self.angles)
-            self.bus.send(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False))
+            self.send_frame(message)
+
+    def send_frame(self, message: str) -> None:
+        frame_id, data = self.protocol.encode_joint_sample(message, self.angles)
+        self.bus.send(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False))
 
 
 @pytest.fixture
 def rig(ros, params_path):
+    yield from _rig(params_path)
+
+
+@pytest.fixture
+def arrival_rig(ros, params_path):
+    # A reading and an IMU sample stay valid for a second (the test waits 0.2 s between the parts of one).
+    yield from _rig(
+        params_path,
+        Parameter("publish_on", value="arrival"),
+        Parameter("publish_rate", value=1.0),
+        Parameter("sensor_timeout", value=1.0),
+        Parameter("imu_timeout", value=1.0),
+    )
+
+
+def _rig(params_path, *overrides: Parameter):
     channel = f"joints-{uuid.uuid4().hex[:8]}"
     board = SensorBoard(channel, params_path.parent / "stepclimb.dbc")
-    node = JointStateNode(
-        parameter_overrides=[
-            Parameter("can_interface", value="virtual"),
-            Parameter("can_channel", value=channel),
-            Parameter("sensor_timeout", value=0.1),
-        ]
-    )
+    given = [
+        Parameter("can_interface", value="virtual"),
+        Parameter("can_channel", value=channel),
+        Parameter("sensor_timeout", value=0.1),
+        *overrides,
+    ]
+    node = JointStateNode(parameter_overrides=list({p.name: p for p in given}.values()))
     helper = Node("joint_listener")
     states: list[JointState] = []
     diagnostics: list[DiagnosticArray] = []
@@ -359,3 +379,55 @@ def test_velocity_fusion_set_at_run_time_fuses_the_imu_into_odom(rig, vehicle) -
         for helper in (imu_node, driver):
             executor.remove_node(helper)
             helper.destroy_node()
+
+
+def _spin_for(executor, seconds: float) -> None:
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        executor.spin_once(timeout_sec=0.01)
+
+
+def test_on_arrival_a_reading_goes_out_once_every_joint_has_it(arrival_rig) -> None:
+    """``publish_on: arrival``, its timer stopped (only an arrival can publish): a reading goes out
+    as its last frame arrives, and the front frame alone is not one; with the IMU giving the back's
+    joints, the board's whole reading waits for the IMU's sample, and goes out with it."""
+    node, board, executor, states, _ = arrival_rig
+    node.period_timer.timer.cancel()
+    board.send()
+    spin_until(executor, lambda: len(states) == 1, 5.0, "the first reading's joint_states")
+    assert sorted(states[0].name) == ["front_pitch", "front_roll", "rear_pitch", "rear_roll"]
+    board.angles["front_pitch"] = 0.3
+    board.send_frame("FrontJointSensors")
+    _spin_for(executor, 0.2)
+    assert len(states) == 1  # the back's frame of this reading is not in yet
+    board.send_frame("RearTiltSensor")
+    spin_until(executor, lambda: len(states) == 2, 5.0, "the reading's joint_states once its back frame is in")
+    assert dict(zip(states[1].name, states[1].position))["front_pitch"] > 0.01  # the filter took the 0.3 rad
+
+    assert node.set_parameters([Parameter("imu_source", value="imu_driver")])[0].successful
+    imu_node = Node("imu_driver")
+    publisher = imu_node.create_publisher(Imu, "imu", 10)
+    executor.add_node(imu_node)
+    try:
+
+        def both() -> None:
+            board.send()
+            publisher.publish(_imu_message(imu_node, 0.2, 0.0))
+
+        spin_until(
+            executor,
+            lambda: abs(dict(zip(states[-1].name, states[-1].position))["rear_pitch"] - 0.2) < 0.005,
+            5.0,
+            "rear_pitch from the imu (0.2 rad)",
+            every=both,
+        )
+        _spin_for(executor, 0.05)  # every frame and sample sent so far taken
+        count = len(states)
+        board.send()
+        _spin_for(executor, 0.2)
+        assert len(states) == count  # the board's reading waits for the IMU's sample
+        publisher.publish(_imu_message(imu_node, 0.2, 0.0))
+        spin_until(executor, lambda: len(states) == count + 1, 5.0, "the reading with the IMU's sample")
+    finally:
+        executor.remove_node(imu_node)
+        imu_node.destroy_node()

@@ -236,9 +236,11 @@ def test_velocity_fusion_in_the_params_reaches_the_climbs_odometry(vehicle, para
     assert not np.array_equal(runs[0]["omega_ref"], runs[1]["omega_ref"])
 
 
-def tick_ages(vehicle, config: SimulationConfig, perturbation: Perturbation | None = None) -> list[tuple[float, float]]:
-    """At every reference tick after 0.1 s of a 0.5 s run: how long before it the joint state was
-    delivered (its readings are stamped on arrival) and the newest IMU sample taken."""
+def tick_ages(
+    vehicle, config: SimulationConfig, perturbation: Perturbation | None = None, node_settings=None
+) -> list[tuple[float, float]]:
+    """At every reference tick after 0.1 s of a 0.5 s run: how long before it the board's reading
+    was delivered (its readings are stamped on arrival) and the newest IMU sample taken."""
     ages: list[tuple[float, float]] = []
 
     class Watch:
@@ -249,10 +251,19 @@ def tick_ages(vehicle, config: SimulationConfig, perturbation: Perturbation | No
 
         def __call__(self, now, world, estimates, output) -> None:
             if now > 0.1:
-                ages.append((now - max(e.time for e in estimates), now - self.imu_time))
+                # estimates[0]: front_pitch, a potentiometer's (the back's joints are the IMU's).
+                ages.append((now - estimates[0].time, now - self.imu_time))
 
-    run_climb(vehicle, config, Mode.FIXED, time_limit=0.5, observer=Watch(), perturbation=perturbation)
-    assert len(ages) >= 39  # a tick every 10 ms from 0.1 s to the end at 0.5 s
+    run_climb(
+        vehicle,
+        config,
+        Mode.FIXED,
+        time_limit=0.5,
+        observer=Watch(),
+        perturbation=perturbation,
+        node_settings=node_settings,
+    )
+    assert 39 <= len(ages) <= 41  # a tick (or a reading) every 10 ms from 0.1 s to the end at 0.5 s
     return ages
 
 
@@ -294,9 +305,47 @@ def test_a_draws_sensing_phase_samples_as_the_phases_would(vehicle) -> None:
         phased(config, (0.5, 1.0))
 
 
+@pytest.mark.parametrize("fractions", [(0.0, 0.0), (0.25, 0.55), (0.75, 0.1)])
+def test_on_arrival_with_the_imu_on_the_boards_clock_every_phase_reads_the_sensing_at_its_latency(
+    vehicle, fractions
+) -> None:
+    """``publish_on: arrival`` and ``imu_on_board_clock``: whatever the board's phase, the
+    reference steps as the IMU's sample of each reading arrives, 5 ms after both were taken (the
+    board's frame delivered 3 ms before, at its 2 ms latency), once per reading; what
+    stepclimb-experiment prints says so. On the IMU's own clock the board's age follows the two
+    phases."""
+    config = FLAT.replace(sensor_latency=0.002, imu_latency=0.005, imu_on_board_clock=True)
+    arrival = {"joint_state_node": {"publish_on": "arrival"}}
+    ages = tick_ages(vehicle, config, Perturbation(sensing_phase=fractions), node_settings=arrival)
+    assert all(joints == pytest.approx(0.003, abs=1e-9) for joints, _ in ages)
+    assert all(imu == pytest.approx(0.005, abs=1e-9) for _, imu in ages)
+    five = {"sensor board": pytest.approx((0.005, 0.005)), "imu": pytest.approx((0.005, 0.005))}
+    assert reading_ages(config, 100.0, on_arrival=True) == five
+    assert reading_ages(config, 100.0, any_phase=True, on_arrival=True) == five
+    own = config.replace(imu_on_board_clock=False, sensor_phase=0.002)  # the board's reading 8 ms after the IMU's
+    assert reading_ages(own, 100.0, on_arrival=True) == {
+        "sensor board": pytest.approx((0.007, 0.007)),  # published with the IMU's next sample
+        "imu": pytest.approx((0.005, 0.005)),
+    }
+    assert reading_ages(own, 100.0, any_phase=True, on_arrival=True) == {
+        "sensor board": pytest.approx((0.002, 0.011)),
+        "imu": pytest.approx((0.005, 0.005)),
+    }
+    ages = tick_ages(vehicle, own, node_settings=arrival)
+    assert all(joints == pytest.approx(0.005, abs=1e-9) and imu == pytest.approx(0.005) for joints, imu in ages)
+
+
 @pytest.mark.parametrize(
     ("settings", "message"),
     [
+        ({"imu_on_board_clock": 1}, r"simulation.imu_on_board_clock = 1: expected true or false"),
+        (
+            {"imu_on_board_clock": True, "imu_rate": 150.0},
+            r"imu_on_board_clock with imu_rate = 150 Hz: expected the sensor board's sensor_rate \(100 Hz\) or a "
+            "whole multiple",
+        ),
+        ({"imu_on_board_clock": True, "imu_rate": 0.0}, r"imu_on_board_clock with imu_rate = 0 Hz"),
+        ({"imu_on_board_clock": True, "imu_phase": 0.003}, r"simulation.imu_phase = 0.003: expected 0 with"),
         (
             {"sensor_phase": 0.01},
             r"simulation.sensor_phase = 0.01: expected 0 .. below one period of the sensor board \(0.01 s at 100 Hz\)",
