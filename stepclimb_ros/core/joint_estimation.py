@@ -294,6 +294,11 @@ class PublicationRule:
         """Each joint's sample time in the last message."""
         self.last = -math.inf
         """When the last message was published (s, the estimates' clock)."""
+        self.messages = 0
+        self.by_bound = 0
+        """Messages on arrival that went out by the period-and-a-half bound, not paired."""
+        self.last_bound = ""
+        """Why the last of them was not paired: a joint with no new reading, or readings too far apart."""
 
     def due(self, valid: Sequence[JointEstimate], now: float) -> bool:
         """Whether a message carrying ``valid`` (the joints whose status is OK) goes out at
@@ -308,9 +313,30 @@ class PublicationRule:
         return all(fresh) and max(times) - min(times) <= 0.5 * self.period + 1e-9
 
     def published(self, valid: Sequence[JointEstimate], now: float) -> None:
-        """A message carrying ``valid`` went out at ``now``."""
+        """A message carrying ``valid`` went out at ``now``; on arrival, counted in
+        :attr:`by_bound` when the bound sent it (a reading refused or late, or an IMU stamped on
+        another clock than the board's frames: readings apart by more than half a period)."""
+        if self.on_arrival and valid:
+            old = [e.name for e in valid if e.time <= self._times.get(e.name, -math.inf)]
+            times = [e.time for e in valid]
+            spread = max(times) - min(times)
+            if old or spread > 0.5 * self.period + 1e-9:
+                self.by_bound += 1
+                self.last_bound = (
+                    f"no new reading of {old}"
+                    if old
+                    else f"its readings taken {spread:.3f} s apart (more than half a period, {0.5 * self.period:g} s)"
+                )
+        self.messages += 1
         self._times.update((e.name, e.time) for e in valid)
         self.last = now
+
+    def status(self) -> str:
+        """For diagnostics: the rule, and on arrival how many messages the bound sent."""
+        if not self.on_arrival:
+            return "timer"
+        last = f" (the last with {self.last_bound})" if self.by_bound else ""
+        return f"arrival: {self.by_bound} of {self.messages} messages by the bound{last}"
 
 
 class JointStateEstimator:

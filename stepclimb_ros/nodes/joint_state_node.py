@@ -79,6 +79,8 @@ class JointStateNode(SettingsNode):
         )
 
         self.publication = PublicationRule(str(values["publish_on"]), 1.0 / self.publish_rate)
+        self._counted = (0, 0)
+        """The publication's (messages, by_bound) at the last diagnostics."""
         self._published = 0
         self.publisher = self.create_publisher(JointState, "joint_states", STATE_QOS)
         self.input_sources = {
@@ -313,6 +315,16 @@ class JointStateNode(SettingsNode):
             guard.reason for guard in self.input_sources.values() if guard.reason
         ]  # a stranger is named even when it is why the IMU is silent
         warnings += [report for report in (guard.accepted_report() for guard in self.input_sources.values()) if report]
+        publication = self.publication
+        messages, by_bound = publication.messages - self._counted[0], publication.by_bound - self._counted[1]
+        self._counted = (publication.messages, publication.by_bound)
+        if publication.on_arrival and messages >= 2 and 2 * by_bound > messages:
+            # Most messages waited the bound: on arrival, the rate fell to 2/3 of publish_rate.
+            warnings.append(
+                f"publish_on arrival: {by_bound} of {messages} joint_states since the last report went out by the "
+                f"bound of a period and a half, the last with {publication.last_bound}; is the imu stamped on "
+                "another clock than the board's frames?"
+            )
         if warnings and level == "ok":
             level, summary = "warn", "; ".join(warnings)
         values: dict[str, Any] = {
@@ -345,6 +357,7 @@ class JointStateNode(SettingsNode):
         values.update(
             samples_accepted=self.estimator.samples_accepted, samples_rejected=self.estimator.samples_rejected,
             last_rejection=self.estimator.last_rejection, messages_published=self._published,
+            publish_on=publication.status(),
             rate_filter_restarts=self.estimator.restarts,
         )  # fmt: skip
         self.report(level, "joints", summary, values, hardware_id=self.source.description)

@@ -195,12 +195,19 @@ def test_on_arrival_a_joint_state_waits_for_every_joint_and_at_most_a_period_and
     # The IMU's sample of the period before does not complete the board's next reading: 12 ms
     # apart, where half a period is 5; its own sample does.
     rule.published(_joints(front=0.022, back=0.010), 0.030)
+    assert (rule.messages, rule.by_bound, rule.last_bound) == (3, 1, "no new reading of ['back']")
     assert not rule.due(_joints(front=0.022, back=0.020), 0.035)  # the IMU's, the board's not yet
     assert not rule.due(_joints(front=0.042, back=0.030), 0.042)
     assert rule.due(_joints(front=0.042, back=0.040), 0.045)
+    rule.published(_joints(front=0.052, back=0.100), 0.101)  # an IMU stamped on another clock: by the bound
+    assert rule.status() == (
+        "arrival: 2 of 4 messages by the bound (the last with its readings taken 0.048 s apart (more than half a "
+        "period, 0.005 s))"
+    )
     timer = PublicationRule("timer", 0.01)
     timer.published(_joints(front=0.002, back=0.0), 0.01)
     assert timer.due(_joints(front=0.012, back=0.0), 0.02) and not timer.due(_joints(front=0.002, back=0.0), 0.02)
+    assert timer.status() == "timer"
 
 
 @pytest.mark.parametrize(

@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import contextlib
 import math
+import re
 import time
 import uuid
+from typing import TYPE_CHECKING, Any
 
 import can
 import pytest
@@ -18,6 +21,9 @@ from sensor_msgs.msg import Imu, JointState
 
 from stepclimb_ros.core.can_protocol import MotorProtocol
 from stepclimb_ros.nodes.joint_state_node import JointStateNode
+
+if TYPE_CHECKING:
+    from collections.abc import Iterator
 
 pytestmark = pytest.mark.graph
 DIAGNOSTICS = "joint_state_node: joints"
@@ -51,14 +57,24 @@ def rig(ros, params_path):
 
 @pytest.fixture
 def arrival_rig(ros, params_path):
-    # A reading and an IMU sample stay valid for a second (the test waits 0.2 s between the parts of one).
-    yield from _rig(
-        params_path,
+    yield from _rig(params_path, *_on_arrival(1.0))
+
+
+@pytest.fixture
+def fast_arrival_rig(ros, params_path):
+    # 20 Hz: the bound of a period and a half is 75 ms, so the test sees many messages in a second.
+    yield from _rig(params_path, *_on_arrival(20.0), Parameter("imu_source", value="imu_driver"))
+
+
+def _on_arrival(rate: float) -> list[Parameter]:
+    """``publish_on: arrival`` at ``rate``; a reading and an IMU sample stay valid for a second
+    (a test waits 0.2 s between the parts of one)."""
+    return [
         Parameter("publish_on", value="arrival"),
-        Parameter("publish_rate", value=1.0),
+        Parameter("publish_rate", value=rate),
         Parameter("sensor_timeout", value=1.0),
         Parameter("imu_timeout", value=1.0),
-    )
+    ]
 
 
 def _rig(params_path, *overrides: Parameter):
@@ -181,6 +197,30 @@ def _until_diagnostic(executor, diagnostics, key: str, start: str, every) -> Non
     )
 
 
+@contextlib.contextmanager
+def _imu_driver(executor) -> Iterator[tuple[Node, Any]]:
+    """An IMU driver's node, ``imu_driver``, and its ``imu`` publisher, spun by ``executor`` while in use."""
+    imu_node = Node("imu_driver")
+    publisher = imu_node.create_publisher(Imu, "imu", 10)
+    executor.add_node(imu_node)
+    try:
+        yield imu_node, publisher
+    finally:
+        executor.remove_node(imu_node)
+        imu_node.destroy_node()
+
+
+def _until_warn(executor, diagnostics, text: str, every) -> None:
+    """Spin (calling ``every``) until a WARN of the node's says ``text``."""
+    spin_until(
+        executor,
+        lambda: any(s.level == DiagnosticStatus.WARN and text in s.message for s in statuses(diagnostics, DIAGNOSTICS)),
+        5.0,
+        f"a WARN saying {text!r}",
+        every=every,
+    )
+
+
 def _imu_message(node: Node, pitch: float, pitch_rate: float, angular_x: float = 0.0) -> Imu:
     """A level-heading IMU on the back pitched ``pitch`` (nose up), turning nose up at ``pitch_rate``."""
     message = Imu()
@@ -199,10 +239,7 @@ def test_the_back_joints_come_from_the_imu_and_back_from_the_tilt_sensor(rig) ->
     assert node.set_parameters([Parameter("imu_source", value="imu_driver")])[
         0
     ].successful  # none is expected by default
-    imu_node = Node("imu_driver")
-    publisher = imu_node.create_publisher(Imu, "imu", 10)
-    executor.add_node(imu_node)
-    try:
+    with _imu_driver(executor) as (imu_node, publisher):
         board.angles["rear_pitch"] = 0.05  # the tilt sensor's reading
 
         def both() -> None:
@@ -229,16 +266,7 @@ def test_the_back_joints_come_from_the_imu_and_back_from_the_tilt_sensor(rig) ->
             "rear_pitch from the tilt sensor again",
             every=board.send,
         )
-        spin_until(
-            executor,
-            lambda: any(
-                s.level == DiagnosticStatus.WARN and "imu silent" in s.message
-                for s in statuses(diagnostics, DIAGNOSTICS)
-            ),
-            5.0,
-            "imu silent WARN",
-            every=board.send,
-        )
+        _until_warn(executor, diagnostics, "imu silent", board.send)
 
         def refused() -> bool:
             return any(
@@ -251,9 +279,6 @@ def test_the_back_joints_come_from_the_imu_and_back_from_the_tilt_sensor(rig) ->
             publisher.publish(_imu_message(imu_node, 0.2, 0.0, angular_x=math.nan))
 
         spin_until(executor, refused, 5.0, "the NaN imu sample refused and named", every=send)
-    finally:
-        executor.remove_node(imu_node)
-        imu_node.destroy_node()
 
 
 def test_odom_from_wheel_states(rig, vehicle) -> None:
@@ -405,10 +430,7 @@ def test_on_arrival_a_reading_goes_out_once_every_joint_has_it(arrival_rig) -> N
     assert dict(zip(states[1].name, states[1].position))["front_pitch"] > 0.01  # the filter took the 0.3 rad
 
     assert node.set_parameters([Parameter("imu_source", value="imu_driver")])[0].successful
-    imu_node = Node("imu_driver")
-    publisher = imu_node.create_publisher(Imu, "imu", 10)
-    executor.add_node(imu_node)
-    try:
+    with _imu_driver(executor) as (imu_node, publisher):
 
         def both() -> None:
             board.send()
@@ -428,6 +450,25 @@ def test_on_arrival_a_reading_goes_out_once_every_joint_has_it(arrival_rig) -> N
         assert len(states) == count  # the board's reading waits for the IMU's sample
         publisher.publish(_imu_message(imu_node, 0.2, 0.0))
         spin_until(executor, lambda: len(states) == count + 1, 5.0, "the reading with the IMU's sample")
-    finally:
-        executor.remove_node(imu_node)
-        imu_node.destroy_node()
+
+
+def test_on_arrival_an_imu_stamped_on_another_clock_is_a_warn_that_says_so(fast_arrival_rig) -> None:
+    """IMU samples stamped 0.2 s behind the board's frames never pair with them (half a period is
+    25 ms at 20 Hz): every message waits the bound of a period and a half, and diagnostics WARN,
+    naming how far apart the readings were; the messages still go out."""
+    node, board, executor, states, diagnostics = fast_arrival_rig
+    with _imu_driver(executor) as (imu_node, publisher):
+
+        def both() -> None:
+            board.send()
+            message = _imu_message(imu_node, 0.2, 0.0)
+            stamp = message.header.stamp
+            stamp.sec -= 1 if stamp.nanosec < 200_000_000 else 0
+            stamp.nanosec = (stamp.nanosec - 200_000_000) % 1_000_000_000
+            publisher.publish(message)
+
+        _until_warn(executor, diagnostics, "went out by the bound of a period and a half", both)
+        warn = [s for s in statuses(diagnostics, DIAGNOSTICS) if s.level == DiagnosticStatus.WARN][-1]
+        assert re.search(r"its readings taken 0\.(19|20|21)\d s apart", warn.message), warn.message
+        assert "is the imu stamped on another clock" in warn.message and len(states) > 5
+        assert value(warn, "publish_on").startswith("arrival: ")
