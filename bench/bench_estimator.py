@@ -6,6 +6,9 @@ wheel speeds (two reference evaluations). Each part is timed alone and the whole
 the fixed reference's update (the floor of a core call, as in bench_reference.py); and the whole
 with ``velocity_fusion`` on (the IMU sample into the fusion too, the odometry through it).
 
+With ``publish_on: arrival`` the node also asks its publication rule at each arrival (two per
+reading here: the board's frames, then the IMU's sample, which completes it).
+
 Target (issue 18): the whole update under 50 microseconds median. Prints figures; it asserts
 nothing, because these machines are shared and noisy.
 
@@ -23,7 +26,14 @@ from bench_reference import PARAMS
 from results import entry, measure_together, record  # bench/ is on sys.path when run as a script
 
 from stepclimb_ros.core.attitude import GRAVITY, ImuSample
-from stepclimb_ros.core.joint_estimation import SETTINGS, JointStateEstimator, node_settings
+from stepclimb_ros.core.joint_estimation import (
+    SETTINGS,
+    JointEstimate,
+    JointStateEstimator,
+    JointStatus,
+    PublicationRule,
+    node_settings,
+)
 from stepclimb_ros.core.kinematics import BodyTwist
 from stepclimb_ros.core.odometry import WheelOdometry
 from stepclimb_ros.core.reference import Mode, ReferenceGenerator
@@ -54,6 +64,17 @@ def main() -> None:
     def wheel_odometry() -> None:
         odometry.update(next(clock) * 0.01, speeds, [0.2, 0.01, 0.05, 0.0], [0.5, 0.0, 0.1, 0.0])
 
+    rule = PublicationRule("arrival", 0.01)
+
+    def publication() -> None:  # publish_on: arrival, per reading: the board's frames, then the IMU's sample
+        now = next(clock) * 0.01
+        board = [JointEstimate(name, JointStatus.OK, 0.0, 0.0, now) for name in ("front_pitch", "front_roll")]
+        back = [JointEstimate(name, JointStatus.OK, 0.0, 0.0, now - 0.002) for name in ("rear_pitch", "rear_roll")]
+        previous = [JointEstimate(e.name, e.status, 0.0, 0.0, e.time - 0.01) for e in back]
+        rule.due(board + previous, now)  # the board's frames in: the IMU's sample of that instant not yet
+        if rule.due(board + back, now):
+            rule.published(board + back, now)
+
     def whole() -> None:
         now = next(clock) * 0.01
         estimator.update(now, raw)
@@ -77,6 +98,7 @@ def main() -> None:
         "odometry": wheel_odometry,
         "whole update": whole,
         "whole, velocity_fusion": whole_fused,
+        "publication rule (arrival)": publication,
     }
     print(
         f"state estimator, 7 wheels, {SETTINGS.number('publish_rate'):g} Hz node (microseconds per call, medians of "
