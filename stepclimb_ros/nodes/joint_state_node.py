@@ -3,13 +3,12 @@
 A thin adapter over :class:`stepclimb_ros.core.joint_estimation.JointStateEstimator`. The source
 (parameter ``source``: ``can`` on the robot, ``sim`` in the simulator) is polled by the publish
 timer, and with ``publish_on: arrival`` also as each sensor frame and each ``imu`` message
-arrives (a guard condition the CAN source's Notifier thread triggers), so a message goes out as
-soon as every joint has a new reading
-(:class:`~stepclimb_ros.core.joint_estimation.PublicationRule`), at the sensing's latency from
-its readings whatever the sensor board's clock (the simulated graph's source steps on the timer
-alone). Each publish carries only the joints whose last reading was valid and recent, with
-``position`` the filtered angle (rad) and ``velocity`` the estimated rate (rad/s); the stamp is
-the time of the newest sample in it. A joint that is out of range, not a number or silent is left
+arrives (a task the source's thread hands the node's executor), so a message goes out as soon
+as every joint has a new reading (:class:`~stepclimb_ros.core.joint_estimation.PublicationRule`),
+at the sensing's latency from its readings whatever the sensor board's clock. Each publish
+carries only the joints whose last reading was valid and recent, with ``position`` the filtered
+angle (rad) and ``velocity`` the estimated rate (rad/s); the stamp is the time of the newest
+sample in it. A joint that is out of range, not a number or silent is left
 out and reported on ``diagnostics`` as ERROR.
 
 With an IMU driver publishing ``imu`` (sensor_msgs/Imu, REP-145, mounted with the back's axes),
@@ -108,11 +107,11 @@ class JointStateNode(SettingsNode):
             if notify is None:
                 raise StepclimbError(
                     f"publish_on = 'arrival': the source {self.source.description} cannot say when a reading arrives; "
-                    "publish_on: timer polls it (stepclimb-bringup --sim steps the joint-state node on its timer; "
-                    "stepclimb-experiment runs publish_on: arrival)"
+                    "publish_on: timer polls it"
                 )
-            self._arrival = self.create_guard_condition(self._publish)
-            notify(self._arrival.trigger)
+            notify(self._on_reading_arrived)
+        self._handled = getattr(self.source, "handled", None)
+        """The simulated source's report of each publish decision (the lockstep waits on it)."""
         self.create_timer(1.0, self._publish_diagnostics)
         self.clock_watchdog = ClockWatchdog(self, self._on_clock_stalled)
         when = (
@@ -152,6 +151,15 @@ class JointStateNode(SettingsNode):
             self.odometry.fusion = VelocityFusion.from_settings(self.vehicle, values)
 
     # -- the IMU -------------------------------------------------------------------------------
+    def _on_reading_arrived(self) -> None:
+        """From the source's thread (python-can's Notifier, or the simulation's): :meth:`_publish`
+        as a task of the node's executor. Not a guard condition: rclpy's EventsExecutor, which
+        stepclimb-bringup spins, has none ("Guard conditions not supported"); ``create_task`` is
+        thread-safe in both executors."""
+        executor = self.executor
+        if executor is not None:
+            executor.create_task(self._publish)
+
     def _on_imu(self, message: Imu) -> None:
         try:
             if self._take_imu(message) and self.publication.on_arrival:
@@ -267,13 +275,22 @@ class JointStateNode(SettingsNode):
     def _publish(self) -> None:
         """Poll the source and publish when :attr:`publication` says so: at each timer tick, and
         on arrival at each sensor frame and ``imu`` sample as well."""
+        published = None
+        try:
+            published = self._poll_and_publish()
+        finally:
+            if self._handled is not None:
+                self._handled(published)
+
+    def _poll_and_publish(self) -> float | None:
+        """:meth:`_publish`'s work; the newest sample time of the joint state published, or None."""
         for sample in self.source.poll():
             for problem in self.estimator.update(sample.time, sample.values):
                 self.get_logger().error(f"not published: {problem}", throttle_duration_sec=2.0)
         now = self.time.now()
         valid = [e for e in self.estimator.estimates(now) if e.status is JointStatus.OK]
         if not valid or not self.publication.due(valid, now):
-            return  # nothing new since the last message (on arrival: not every joint yet)
+            return None  # nothing new since the last message (on arrival: not every joint yet)
         self.publication.published(valid, now)
         newest = max(e.time for e in valid)
         message = JointState()
@@ -285,6 +302,7 @@ class JointStateNode(SettingsNode):
         self._published += 1
         if len(valid) == len(self.vehicle.joints):
             self._publish_odometry(valid, now)
+        return newest
 
     def _on_clock_stalled(self, reason: str, report: bool) -> None:
         if report:

@@ -17,6 +17,11 @@ that simulated instant asked of it:
 * **the joint-state chain**: when the joint-state node's poll of the simulated sensor board is due,
   the simulation waits for the poll; after a poll that took samples, for the ``joint_states`` that
   carries them and then for the ``wheel_reference`` that answers it.
+* **readings on arrival** (the joint-state node's ``publish_on: arrival``): the session makes every
+  step that delivers a reading or an IMU sample a clock step (:meth:`Lockstep.delivered`), and
+  the simulation waits until the node has taken the step's board readings and IMU samples; when
+  the node then reports a joint state published (:meth:`Lockstep.sensors_polled`'s
+  ``published``), for that ``joint_states`` and the ``wheel_reference`` that answers it.
 
 A stamp ahead of the simulated time cannot come from the graph (a foreign publisher, say) and is
 ignored. Every node of the simulated graph is built at simulated time zero, so its timers fire at exact
@@ -114,6 +119,12 @@ class Lockstep:
         self._condition = threading.Condition()
         self._polled_sample = -math.inf
         """Newest sample time the last poll took (-inf: that poll took none)."""
+        self._taken = -math.inf
+        """On arrival: the newest board reading any poll took (its delivery's time)."""
+        self._published = -math.inf
+        """On arrival: the newest sample time of a joint state the node reported published."""
+        self._delivered = -math.inf
+        """On arrival: the time of the step that last delivered board readings."""
         self._reference_after_joints = True
         self._now = 0.0
         """Simulated time of the latest step: no stamp of the graph can be later."""
@@ -151,6 +162,23 @@ class Lockstep:
             self.poll.observe(now)
             self._polled_sample = newest_sample if newest_sample is not None else -math.inf
             self._condition.notify_all()
+
+    def arrival_handled(self, taken: float | None, published: float | None) -> None:
+        """On arrival: the joint-state node handled a reading (its arrival task or an ``imu``
+        sample): ``taken`` the newest board reading it took (None for none), ``published`` the
+        newest sample time in the joint state it published (None: it held it back)."""
+        with self._condition:
+            if taken is not None:
+                self._taken = max(self._taken, taken)
+            if published is not None and published <= self._now + EPSILON:
+                self._published = max(self._published, published)
+            self._condition.notify_all()
+
+    def delivered(self, now: float) -> None:
+        """On arrival: the step at ``now`` delivered board readings, which the node must take before
+        the physics goes on (from the simulation thread, before this step's :meth:`wait`)."""
+        with self._condition:
+            self._delivered = now
 
     def imu_sent(self, stamp: float) -> None:
         """The simulator published an IMU sample stamped ``stamp`` (from the simulation thread,
@@ -204,7 +232,8 @@ class Lockstep:
             driver_due, poll_due = self.driver.due(now_ns, previous_ns), self.poll.due(now_ns, previous_ns)
             sent = self._imu_sent
             imu_due = self.imu.expected and sent > self.imu.last + EPSILON
-            if not (driver_due or poll_due or imu_due):
+            delivery_due = self.poll.expected and self._delivered >= now - EPSILON
+            if not (driver_due or poll_due or imu_due or delivery_due):
                 return
             start = time.monotonic()
             deadline = self.running.now() + self.timeout
@@ -212,6 +241,17 @@ class Lockstep:
             try:
                 if imu_due and not self._wait_for(self.imu, lambda: self.imu.last >= sent - EPSILON, deadline):
                     return
+                if delivery_due and not self._wait_for(self.poll, lambda: self._taken >= now - EPSILON, deadline):
+                    return
+                if self._published > self.joint_states.last + EPSILON and self.joint_states.expected:
+                    # On arrival: the joint state the node published at this step, and its answer.
+                    published = self._published
+                    if not self._wait_for(
+                        self.joint_states, lambda: self.joint_states.last >= published - EPSILON, deadline
+                    ):
+                        return
+                    if self.reference.expected:
+                        self._wait_for(self.reference, lambda: self._reference_after_joints, deadline)
                 if poll_due:
                     if not self._wait_for(self.poll, lambda: self.poll.last >= now - EPSILON, deadline):
                         return

@@ -207,7 +207,11 @@ class SimJointSource:
     (``JointStateNode(source=...)``); nothing is process-global. Samples carry their simulated
     time (the nodes run on the simulator's clock); ``on_poll(now, newest)`` is told of every poll,
     with the simulated time and the newest sample taken (None for none), and ``on_imu(stamp)`` of
-    every ``imu`` message the node took: the lockstep waits on both.
+    every ``imu`` message the node took: the lockstep waits on both. With ``publish_on: arrival``
+    the node asks for :meth:`notify_arrival`: the session then calls :meth:`signal_arrival` at each
+    delivery once its clock is out, a poll tells ``on_poll`` of no sample (the node may hold the
+    readings back), and the node's :meth:`handled` tells ``on_arrival(taken, published)`` what it
+    took and published.
     """
 
     def __init__(
@@ -215,11 +219,36 @@ class SimJointSource:
         clock: Callable[[], float],
         on_poll: Callable[[float, float | None], None] | None = None,
         on_imu: Callable[[float], None] | None = None,
+        on_arrival: Callable[[float | None, float | None], None] | None = None,
     ) -> None:
         self.description = "sim (emulated sensor board)"
         self._queue: deque[RawSample] = deque(maxlen=1000)
-        self._clock, self._on_poll, self._on_imu = clock, on_poll, on_imu
+        self._clock, self._on_poll, self._on_imu, self._on_arrival = clock, on_poll, on_imu, on_arrival
         self.samples = 0
+        self._arrival: Callable[[], None] | None = None
+        self._taken: float | None = None
+        """The newest sample polled since the last :meth:`handled`."""
+
+    @property
+    def on_arrival(self) -> bool:
+        """The node publishes on arrival (it asked for :meth:`notify_arrival`)."""
+        return self._arrival is not None
+
+    def notify_arrival(self, callback: Callable[[], None]) -> None:
+        """``callback()`` at each delivery of board readings (:meth:`signal_arrival`)."""
+        self._arrival = callback
+
+    def signal_arrival(self) -> None:
+        """Called by the simulation thread after publishing the clock of a step that pushed readings."""
+        if self._arrival is not None:
+            self._arrival()
+
+    def handled(self, published: float | None) -> None:
+        """The node decided after a poll: ``published`` the newest sample time of the joint state it
+        published, None for none. On arrival, the lockstep waits on it."""
+        taken, self._taken = self._taken, None
+        if self._arrival is not None and self._on_arrival is not None:
+            self._on_arrival(taken, published)
 
     def imu_taken(self, stamp: float) -> None:
         """The node's ``imu`` callback took a message stamped ``stamp`` (s): the lockstep waits on it."""
@@ -235,8 +264,11 @@ class SimJointSource:
         while self._queue:
             samples.append(self._queue.popleft())
         self.samples += len(samples)
+        if samples:
+            self._taken = max(self._taken or -math.inf, samples[-1].time)
         if self._on_poll is not None:
-            self._on_poll(self._clock(), samples[-1].time if samples else None)
+            # On arrival the node may hold what it took back: :meth:`handled` says what went out.
+            self._on_poll(self._clock(), samples[-1].time if samples and self._arrival is None else None)
         return samples
 
     def health(self) -> dict[str, Any]:

@@ -117,7 +117,10 @@ class SimulationSession:
         self.plant = SimulatedVehicle(vehicle, config, self.bus, dbc=dbc)
         self.lockstep = Lockstep(lockstep_timeout)
         self.source = SimJointSource(
-            clock=lambda: self.time, on_poll=self.lockstep.sensors_polled, on_imu=self.lockstep.imu_taken
+            clock=lambda: self.time,
+            on_poll=self.lockstep.sensors_polled,
+            on_imu=self.lockstep.imu_taken,
+            on_arrival=self.lockstep.arrival_handled,
         )
         """The joint-state node's ``sim`` source; the bringup hands it to the node."""
         self._stop = threading.Event()
@@ -185,11 +188,18 @@ class SimulationSession:
                     self._imu_samples += imu_samples
                 for values in samples:
                     self.source.push(values, self.time)
-                if step % clock_steps:
+                # On arrival (the joint-state node's publish_on) a delivery is a clock step: the node
+                # handles it at its own instant, and the physics waits for that.
+                arrival = self.source.on_arrival and bool(samples or imu_samples)
+                if step % clock_steps and not arrival:
                     continue
                 self.lockstep.advance(self.time)
+                if arrival and samples:
+                    self.lockstep.delivered(self.time)
                 if on_step is not None:
                     on_step(self.time)
+                if arrival and samples:
+                    self.source.signal_arrival()  # after the clock: the node polls at this instant
                 self.lockstep.wait(self.time)
                 if factor > 0:  # in slices: the running clock must be read at least every MAX_GAP
                     while (delay := running_origin + self.time / factor - running.now()) > 0:

@@ -105,16 +105,6 @@ def test_an_unknown_profile_exits_2_naming_the_profiles(params_path) -> None:
     assert process.returncode == 2 and "profile 'moon': expected one of ['nominal'" in err and "Traceback" not in err
 
 
-def test_publish_on_arrival_in_the_simulated_graph_exits_2_naming_what_runs_it(params_path) -> None:
-    """The simulated graph steps the joint-state node on its timer: ``publish_on: arrival`` there
-    is one clear line that says where it runs, not a graph that silently publishes on the timer."""
-    process = _start(params_path, "--sim", "--ros-args", "-p", "joint_state_node:publish_on:=arrival")
-    _, err = process.communicate(timeout=60)
-    assert process.returncode == 2, err
-    assert "stepclimb-bringup: error: publish_on = 'arrival': the source sim (emulated sensor board)" in err
-    assert "stepclimb-experiment runs publish_on: arrival" in err and "Traceback" not in err
-
-
 def test_help_and_an_override_no_node_declares(params_path) -> None:
     """--help names today's executors and no reST markup; ``-p reference_node.mode:=fixed`` (the
     node's parameter is ``mode``) exits 2, naming it and the NODE:NAME form that works."""

@@ -15,6 +15,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from graph_tools import spin_until, statuses, value
 from nav_msgs.msg import Odometry
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import Imu, JointState
@@ -55,9 +56,12 @@ def rig(ros, params_path):
     yield from _rig(params_path)
 
 
-@pytest.fixture
-def arrival_rig(ros, params_path):
-    yield from _rig(params_path, *_on_arrival(1.0))
+@pytest.fixture(params=["single", "events"])
+def arrival_rig(ros, params_path, request):
+    """Under rclpy's SingleThreadedExecutor and under the EventsExecutor stepclimb-bringup spins
+    (which has no guard conditions: the arrival is a task handed to the executor)."""
+    executor = SingleThreadedExecutor if request.param == "single" else EventsExecutor
+    yield from _rig(params_path, *_on_arrival(1.0), executor_factory=executor)
 
 
 @pytest.fixture
@@ -77,7 +81,7 @@ def _on_arrival(rate: float) -> list[Parameter]:
     ]
 
 
-def _rig(params_path, *overrides: Parameter):
+def _rig(params_path, *overrides: Parameter, executor_factory: Any = SingleThreadedExecutor):
     channel = f"joints-{uuid.uuid4().hex[:8]}"
     board = SensorBoard(channel, params_path.parent / "stepclimb.dbc")
     given = [
@@ -92,7 +96,7 @@ def _rig(params_path, *overrides: Parameter):
     diagnostics: list[DiagnosticArray] = []
     helper.create_subscription(JointState, "joint_states", states.append, 50)
     helper.create_subscription(DiagnosticArray, "diagnostics", diagnostics.append, 10)
-    executor = SingleThreadedExecutor()
+    executor = executor_factory()
     executor.add_node(node)
     executor.add_node(helper)
     yield node, board, executor, states, diagnostics

@@ -4,6 +4,8 @@ one seed run again)."""
 
 from __future__ import annotations
 
+import bisect
+import math
 import os
 import re
 import threading
@@ -92,6 +94,46 @@ def test_a_drive_as_fast_as_possible_matches_the_same_drive_at_real_time(tmp_pat
             f"climbing phase {name} {times[0.0]:.3f} s after the drive's start at factor 0, {times[1.0]:.3f} s at 1 "
             f"(drive starts {fast['drive_start']:.3f} and {real['drive_start']:.3f} s)"
         )
+
+
+def test_on_arrival_the_graph_holds_the_lock_and_answers_each_reading_as_its_imu_sample_arrives(
+    tmp_path, params_path
+) -> None:
+    """``publish_on: arrival`` and the IMU on the board's clock, as fast as the machine can: no
+    wait late, the joint states every 10 ms at the board's stamps (2 ms after each reading),
+    none missing or twice, and the reference answering each 3 ms later, where the IMU's sample
+    of that instant arrives (its latency 5 ms), not at the next 10 ms tick as on the timer; or
+    at the board's stamp itself, where the reference node had not yet taken the ``/clock`` of
+    that instant (DDS does not order it against ``joint_states``: 11 of 1449 in a drive on
+    2026-12-25)."""
+    from stepclimb_ros.bags.analysis import read_bag
+    from stepclimb_ros.core.vehicle import load_vehicle
+
+    text = params_path.read_text()
+    for default, arrival in (
+        ("publish_on: timer ", "publish_on: arrival"),
+        ("imu_on_board_clock: false", "imu_on_board_clock: true"),
+    ):
+        assert default in text
+        text = text.replace(default, arrival)
+    params = tmp_path / "arrival.yaml"
+    params.write_text(text)
+    bag = tmp_path / "bag"
+    result = drive(bag, 0.0, seed=1, domain_id=int(os.environ["ROS_DOMAIN_ID"]), step_height=STEP_HEIGHT, params=params)
+    what = f"on arrival ({result['simulation']})"
+    assert " 0 waits late" in result["simulation"], what
+    ticks = result["ticks"]
+    assert not {k: v for k, v in ticks.items() if k.endswith(("_repeated", "_off_grid")) and v}, (what, ticks)
+    assert ticks["driver_missing"] + ticks["poll_missing"] <= RECORDER_LOSSES, (what, ticks)
+    data = read_bag(bag, load_vehicle(params))
+    answers = sorted(data.series["/wheel_reference"].times)
+    delays = []
+    for stamp in data.series["/joint_states"].times:
+        index = bisect.bisect_left(answers, stamp - 1e-6)
+        delays.append(round(answers[index] - stamp, 6) if index < len(answers) else math.inf)
+    late = [d for d in delays if d not in (0.0, 0.003)]
+    assert len(late) <= RECORDER_LOSSES, f"{what}: joint states answered after {sorted(set(late))} s"
+    assert 2 * delays.count(0.003) > len(delays), f"{what}: {delays.count(0.003)} of {len(delays)} at 3 ms"
 
 
 def _in_lock(result: dict, what: str) -> None:

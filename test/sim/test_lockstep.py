@@ -37,6 +37,30 @@ def answer_later(delay: float, action: Callable[[], object]) -> threading.Thread
     return thread
 
 
+def answered_in_turn(
+    lockstep: Lockstep, now: float, first: Callable[[], object], joint_stamp: float, reference_stamp: float
+) -> float:
+    """Step to ``now`` while the graph, 50 ms apart: does ``first`` (a poll, an IMU sample taken),
+    publishes the ``joint_states`` stamped ``joint_stamp``, then the reference stamped
+    ``reference_stamp``. Returns the wall seconds the wait took: 0.15 s or more when it waited
+    for all three."""
+
+    def graph() -> None:
+        for action in (
+            first,
+            lambda: lockstep.joint_states_published(joint_stamp),
+            lambda: lockstep.reference_published(reference_stamp),
+        ):
+            time.sleep(0.05)
+            action()
+
+    thread = threading.Thread(target=graph)
+    thread.start()
+    took = stepped(lockstep, now)
+    thread.join()
+    return took
+
+
 def test_the_clock_period_is_the_common_divisor_of_every_timer() -> None:
     assert Lockstep().expect(DRIVER, POLL, other_periods=(0.01, 1.0)) == 5_000_000
     assert Lockstep().expect(1 / 300, POLL) == 1  # 3333333 ns and 10 ms share only 1 ns: every step
@@ -137,24 +161,8 @@ def test_the_joint_chain_waits_for_the_poll_the_joint_states_and_the_reference_i
     lockstep.joint_states_published(0.010)
     lockstep.reference_published(0.010)
     stepped(lockstep, 0.010)
-    events = []
-
-    def graph() -> None:
-        time.sleep(0.05)
-        lockstep.sensors_polled(0.020, 0.020)
-        events.append("polled")
-        time.sleep(0.05)
-        lockstep.joint_states_published(0.020)
-        events.append("joint_states")
-        time.sleep(0.05)
-        events.append("reference")
-        lockstep.reference_published(0.020)
-
-    thread = threading.Thread(target=graph)
-    thread.start()
-    took = stepped(lockstep, 0.020)
-    thread.join()
-    assert events == ["polled", "joint_states", "reference"] and 0.14 <= took < 1.5 and lockstep.late == 0
+    took = answered_in_turn(lockstep, 0.020, lambda: lockstep.sensors_polled(0.020, 0.020), 0.020, 0.020)
+    assert 0.14 <= took < 1.5 and lockstep.late == 0
 
 
 def test_close_ends_a_wait_at_once() -> None:
@@ -192,3 +200,33 @@ def test_published_imu_samples_are_waited_for_until_the_node_takes_the_newest() 
     assert stepped(lockstep, 0.021) < 0.05  # nothing new published: no wait
     lockstep.imu_taken(0.5)  # a stamp ahead of the simulation (a stranger's) is not the node's answer
     assert lockstep.imu.last == 0.015
+
+
+def test_on_arrival_a_delivery_waits_for_the_node_to_take_it_and_a_published_joint_state_for_its_answer() -> None:
+    """``publish_on: arrival``: a step that delivered board readings waits until the node has taken
+    them; the node holding them back (the IMU's sample of that instant not in yet) ends the wait
+    there. The step that delivers the IMU's sample waits for the node to take it, then for the
+    joint state it reported published and the reference that answers it."""
+    lockstep = Lockstep(timeout=2.0)
+    lockstep.expect(None, None)  # no timer tick in this test: its polls are the other test's
+    lockstep.advance(0.002)
+    lockstep.sensors_polled(0.002, None)  # the node's first poll: it is seen
+    lockstep.imu_taken(0.0)
+    lockstep.joint_states_published(0.0)
+    lockstep.reference_published(0.0)
+    lockstep.advance(0.012)
+    lockstep.delivered(0.012)
+    thread = answer_later(0.1, lambda: lockstep.arrival_handled(0.012, None))  # taken, held back
+    took = stepped(lockstep, 0.012)
+    thread.join()
+    assert 0.09 <= took < 1.0 and lockstep.late == 0
+    lockstep.advance(0.015)
+    lockstep.imu_sent(0.010)
+
+    def imu_completes_the_reading() -> None:  # the node's imu callback: published, then taken
+        lockstep.arrival_handled(None, 0.012)
+        lockstep.imu_taken(0.010)
+
+    took = answered_in_turn(lockstep, 0.015, imu_completes_the_reading, 0.012, 0.015)
+    assert 0.14 <= took < 1.5 and lockstep.late == 0
+    assert stepped(lockstep, 0.016) < 0.05  # nothing delivered, nothing new published: no wait
