@@ -270,8 +270,11 @@ class JointEstimate:
 class PublicationRule:
     """When ``joint_state_node`` publishes a joint state (``publish_on``), from the estimates alone.
 
-    ``timer``: at each tick of the ``publish_rate`` timer, when some joint has a reading newer than
-    in the last message. ``arrival``: whenever every valid joint has a reading newer than in the
+    A message's stamp is its newest reading's time, and it advances: nothing goes out unless some
+    reading is newer than every one in the last message (a joint whose source changes, the back's
+    from the tilt sensor to the IMU, can bring an older time that is still its own newest).
+    ``timer``: at each tick of the ``publish_rate`` timer, when there is such a reading.
+    ``arrival``: whenever every valid joint has a reading newer than in the
     last message and those readings were taken within half a period of each other (the board's
     frames and, with a fresh IMU, the back's sample of the same instant: the later of the two to
     arrive completes them), or when some joint has a newer reading and a period and a half has
@@ -292,6 +295,8 @@ class PublicationRule:
         self.period = period
         self._times: dict[str, float] = {}
         """Each joint's sample time in the last message."""
+        self._newest = -math.inf
+        """The newest of them: the last message's stamp."""
         self.last = -math.inf
         """When the last message was published (s, the estimates' clock)."""
         self.messages = 0
@@ -304,13 +309,16 @@ class PublicationRule:
         """Whether a message carrying ``valid`` (the joints whose status is OK) goes out at
         ``now``: on a timer call it at each tick, on arrival whenever a reading arrives and at
         each tick (for the period-and-a-half bound)."""
-        fresh = [e.time > self._times.get(e.name, -math.inf) for e in valid]
-        if not any(fresh):
+        if not valid:
             return False
+        times = [e.time for e in valid]
+        newest = max(times)
+        if newest <= self._newest:
+            return False  # nothing newer than the last message's newest: its stamp would not advance
         if not self.on_arrival or now - self.last >= 1.5 * self.period - 1e-9:
             return True
-        times = [e.time for e in valid]
-        return all(fresh) and max(times) - min(times) <= 0.5 * self.period + 1e-9
+        fresh = all(e.time > self._times.get(e.name, -math.inf) for e in valid)
+        return fresh and newest - min(times) <= 0.5 * self.period + 1e-9
 
     def published(self, valid: Sequence[JointEstimate], now: float) -> None:
         """A message carrying ``valid`` went out at ``now``; on arrival, counted in
@@ -329,6 +337,7 @@ class PublicationRule:
                 )
         self.messages += 1
         self._times.update((e.name, e.time) for e in valid)
+        self._newest = max((e.time for e in valid), default=self._newest)
         self.last = now
 
     def status(self) -> str:

@@ -208,6 +208,10 @@ def test_on_arrival_a_joint_state_waits_for_every_joint_and_at_most_a_period_and
     timer.published(_joints(front=0.002, back=0.0), 0.01)
     assert timer.due(_joints(front=0.012, back=0.0), 0.02) and not timer.due(_joints(front=0.002, back=0.0), 0.02)
     assert timer.status() == "timer"
+    # The back's joints going from the tilt sensor (the board's 0.012) to the IMU (its 0.010): new
+    # for them, but no newer than the last message's stamp, so no message of that stamp again.
+    timer.published(_joints(front=0.012, back=0.012), 0.02)
+    assert not timer.due(_joints(front=0.012, back=0.010), 0.03)
 
 
 @pytest.mark.parametrize(
