@@ -96,6 +96,10 @@ def test_a_drive_as_fast_as_possible_matches_the_same_drive_at_real_time(tmp_pat
         )
 
 
+TICKED = ("/wheel_states", "/joint_states")
+"""The topics whose stamps say the driver's periods and the joint-state node's publications."""
+
+
 def test_on_arrival_the_graph_holds_the_lock_and_answers_each_reading_as_its_imu_sample_arrives(
     tmp_path, params_path
 ) -> None:
@@ -126,11 +130,8 @@ def test_on_arrival_the_graph_holds_the_lock_and_answers_each_reading_as_its_imu
     # From 0.1 s on: the lockstep waits for a node once it has seen it, and before that, with the
     # clock out at every delivery, a first period can run off the grid (beside two CPU burners the
     # driver's first wheel_states was stamped 0.022 s).
-    ticks = tick_accounting(
-        *([t for t in data.series[topic].times if t >= 0.1] for topic in ("/wheel_states", "/joint_states")),
-        [],
-        sample_latency=0.002,
-    )
+    wheel_states, joint_states = ([t for t in data.series[topic].times if t >= 0.1] for topic in TICKED)
+    ticks = tick_accounting(wheel_states, joint_states, [], sample_latency=0.002)
     assert not {k: v for k, v in ticks.items() if k.endswith(("_repeated", "_off_grid")) and v}, (what, ticks)
     assert ticks["driver_missing"] + ticks["poll_missing"] <= RECORDER_LOSSES, (what, ticks)
     answers = sorted(data.series["/wheel_reference"].times)
