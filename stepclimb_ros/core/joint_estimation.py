@@ -317,24 +317,29 @@ class PublicationRule:
             return False  # nothing newer than the last message's newest: its stamp would not advance
         if not self.on_arrival or now - self.last >= 1.5 * self.period - 1e-9:
             return True
-        fresh = all(e.time > self._times.get(e.name, -math.inf) for e in valid)
-        return fresh and newest - min(times) <= 0.5 * self.period + 1e-9
+        return self._unpaired(valid) is None
+
+    def _unpaired(self, valid: Sequence[JointEstimate]) -> tuple[list[str], float] | None:
+        """None when ``valid`` is one reading of every joint (the board's frames and the IMU's
+        sample of one instant); else the joints with no reading newer than in the last message,
+        and how far apart the readings were taken (s), more than half a period where none is."""
+        old = [e.name for e in valid if e.time <= self._times.get(e.name, -math.inf)]
+        times = [e.time for e in valid]
+        spread = max(times) - min(times)
+        return (old, spread) if old or spread > 0.5 * self.period + 1e-9 else None
 
     def published(self, valid: Sequence[JointEstimate], now: float) -> None:
         """A message carrying ``valid`` went out at ``now``; on arrival, counted in
         :attr:`by_bound` when the bound sent it (a reading refused or late, or an IMU stamped on
         another clock than the board's frames: readings apart by more than half a period)."""
-        if self.on_arrival and valid:
-            old = [e.name for e in valid if e.time <= self._times.get(e.name, -math.inf)]
-            times = [e.time for e in valid]
-            spread = max(times) - min(times)
-            if old or spread > 0.5 * self.period + 1e-9:
-                self.by_bound += 1
-                self.last_bound = (
-                    f"no new reading of {old}"
-                    if old
-                    else f"its readings taken {spread:.3f} s apart (more than half a period, {0.5 * self.period:g} s)"
-                )
+        if self.on_arrival and valid and (unpaired := self._unpaired(valid)) is not None:
+            old, spread = unpaired
+            self.by_bound += 1
+            self.last_bound = (
+                f"no new reading of {old}"
+                if old
+                else f"its readings taken {spread:.3f} s apart (more than half a period, {0.5 * self.period:g} s)"
+            )
         self.messages += 1
         self._times.update((e.name, e.time) for e in valid)
         self._newest = max((e.time for e in valid), default=self._newest)

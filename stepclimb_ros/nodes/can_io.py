@@ -163,8 +163,8 @@ class CanLink:
         self._open()
 
     def notify_arrival(self, frame_ids: frozenset[int], callback: Callable[[], None]) -> None:
-        """Call ``callback`` (from python-can's Notifier thread: it must only signal, as rclpy's
-        ``GuardCondition.trigger`` does) each time a frame with one of ``frame_ids`` is queued, on
+        """Call ``callback`` (from python-can's Notifier thread: it must only hand the work on, as
+        ``Executor.create_task`` does) each time a frame with one of ``frame_ids`` is queued, on
         this bus and every one it reopens."""
         self._arrival = (frozenset(frame_ids), callback)
         self._listener.arrival = self._arrival

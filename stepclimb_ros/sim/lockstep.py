@@ -20,7 +20,7 @@ that simulated instant asked of it:
 * **readings on arrival** (the joint-state node's ``publish_on: arrival``): the session makes every
   step that delivers a reading or an IMU sample a clock step (:meth:`Lockstep.delivered`), and
   the simulation waits until the node has taken the step's board readings and IMU samples; when
-  the node then reports a joint state published (:meth:`Lockstep.sensors_polled`'s
+  the node then reports a joint state published (:meth:`Lockstep.arrival_handled`'s
   ``published``), for that ``joint_states`` and the ``wheel_reference`` that answers it.
 
 A stamp ahead of the simulated time cannot come from the graph (a foreign publisher, say) and is

@@ -210,7 +210,7 @@ class SimJointSource:
     every ``imu`` message the node took: the lockstep waits on both. With ``publish_on: arrival``
     the node asks for :meth:`notify_arrival`: the session then calls :meth:`signal_arrival` at each
     delivery once its clock is out, a poll tells ``on_poll`` of no sample (the node may hold the
-    readings back), and the node's :meth:`handled` tells ``on_arrival(taken, published)`` what it
+    readings back), and the node's :meth:`handled` tells ``on_handled(taken, published)`` what it
     took and published.
     """
 
@@ -219,11 +219,11 @@ class SimJointSource:
         clock: Callable[[], float],
         on_poll: Callable[[float, float | None], None] | None = None,
         on_imu: Callable[[float], None] | None = None,
-        on_arrival: Callable[[float | None, float | None], None] | None = None,
+        on_handled: Callable[[float | None, float | None], None] | None = None,
     ) -> None:
         self.description = "sim (emulated sensor board)"
         self._queue: deque[RawSample] = deque(maxlen=1000)
-        self._clock, self._on_poll, self._on_imu, self._on_arrival = clock, on_poll, on_imu, on_arrival
+        self._clock, self._on_poll, self._on_imu, self._on_handled = clock, on_poll, on_imu, on_handled
         self.samples = 0
         self._arrival: Callable[[], None] | None = None
         self._taken: float | None = None
@@ -247,8 +247,8 @@ class SimJointSource:
         """The node decided after a poll: ``published`` the newest sample time of the joint state it
         published, None for none. On arrival, the lockstep waits on it."""
         taken, self._taken = self._taken, None
-        if self._arrival is not None and self._on_arrival is not None:
-            self._on_arrival(taken, published)
+        if self._arrival is not None and self._on_handled is not None:
+            self._on_handled(taken, published)
 
     def imu_taken(self, stamp: float) -> None:
         """The node's ``imu`` callback took a message stamped ``stamp`` (s): the lockstep waits on it."""

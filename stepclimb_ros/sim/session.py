@@ -120,7 +120,7 @@ class SimulationSession:
             clock=lambda: self.time,
             on_poll=self.lockstep.sensors_polled,
             on_imu=self.lockstep.imu_taken,
-            on_arrival=self.lockstep.arrival_handled,
+            on_handled=self.lockstep.arrival_handled,
         )
         """The joint-state node's ``sim`` source; the bringup hands it to the node."""
         self._stop = threading.Event()
